@@ -57,11 +57,24 @@ def _assert_same(ref, fast):
     assert np.max(np.abs(ref.inputs - fast.inputs)) <= 1e3 * TOL  # inputs divide by xi near the threshold
     np.testing.assert_array_equal(ref.modes, fast.modes)
     np.testing.assert_array_equal(ref.initial_modes, fast.initial_modes)
+    # the engine takes m, m', m'' from its path table rows at the output instants: same floats as evaluating
+    np.testing.assert_allclose(fast.path, ref.path, rtol=0, atol=1e-14)
+    assert np.max(np.abs(ref.errors - fast.errors)) <= 2 * TOL
     assert [(e.robot, e.old, e.new) for e in ref.switches] == [(e.robot, e.old, e.new) for e in fast.switches]
     np.testing.assert_allclose([e.t for e in ref.switches], [e.t for e in fast.switches], rtol=0, atol=1e-12)
 
 
 METHOD_KW = {"rk4": {"dt": 0.005, "output_dt": 0.01}, "sampled": {"control_period": 0.02, "output_dt": 0.005}}
+
+
+@pytest.mark.parametrize("method", ["rk4", "sampled"])
+@pytest.mark.parametrize("t_final, dt, output_dt, period", [(20.0, 0.001, 0.002, 0.02), (1.2345, 0.001, 0.0005, 0.02),
+                                                            (0.7, 0.003, 0.01, 0.03)])
+def test_output_rows_of_the_path_table_are_the_output_instants(method, t_final, dt, output_dt, period):
+    from unimarch.engine import Grid
+
+    grid = Grid.build(method, t_final, dt=dt, output_dt=output_dt, control_period=period)
+    np.testing.assert_array_equal(grid.table_times()[grid.output_rows()], grid.output_t)
 
 
 @pytest.mark.parametrize("method", ["rk4", "sampled"])

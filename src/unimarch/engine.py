@@ -78,7 +78,7 @@ _BOUND = float(DIVERGENCE_BOUND)
 
 
 # ---------------------------------------------------------------------------------------------- kernels
-@njit(**_OPTS)
+@njit(**_INLINE)
 def _wrap(angle):
     """Wrap to (-pi, pi] exactly as :func:`unimarch.switching.wrap_angle` (numpy's float mod)."""
     a = math.pi - angle
@@ -447,7 +447,7 @@ _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015
 _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
 
 
-@njit(**_OPTS)
+@njit(**_INLINE)
 def _sincos1(xb):
     """(cos, sin) of one angle, as :func:`_vsincos` (libm beyond |x| >= 1e5)."""
     if not abs(xb) < 1e5:
@@ -904,6 +904,14 @@ class Grid:
         samples = np.arange(self.steps) * self.h
         return np.concatenate([samples, [self.t_final], self.output_t[:-1]])
 
+    def output_rows(self) -> np.ndarray:
+        """Rows of :meth:`table_times` that are the output instants ``output_t`` (the same floats)."""
+        if self.method == "rk4":
+            ks = np.arange(0, self.steps + 1, self.every)
+            return 2 * (ks if ks[-1] == self.steps else np.append(ks, self.steps))
+        inner = self.steps + 1 + np.arange(self.output_t.size - 1)
+        return np.append(inner, self.steps)
+
     def switch_time(self, step: int) -> float:
         if self.method == "sampled" and step == self.steps:
             return self.t_final
@@ -936,6 +944,8 @@ class BatchResult:
     states: np.ndarray | None = None
     inputs: np.ndarray | None = None
     modes: np.ndarray | None = None
+    #: with ``record``: the first run's path table (rows of :meth:`Grid.table_times`, see :func:`path_table`)
+    path_table: np.ndarray | None = None
 
 
 def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float = 0.001,
@@ -1031,6 +1041,7 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
         initial_modes=init_modes, status=status[:, 0].copy(), fail_step=status[:, 1].copy(),
         fail_robot=status[:, 2].copy(), switch_log=switch_log,
         states=rs if record else None, inputs=ri if record else None, modes=rm if record else None,
+        path_table=tables[tab_idx[0]] if record else None,
     )
 
 
@@ -1119,5 +1130,6 @@ def simulate_engine(controller, path, x0, t_final: float, *, method: str, dt: fl
         t = float(grid.switch_time(int(step)))
         switches.append(SwitchEvent(t, int(robot), int(mode[robot]), int(new)))
         mode[robot] = new
+    path_terms = batch.path_table[grid.output_rows(), :6].reshape(-1, 3, 2)  # m, m', m'' at output_t
     return _finish(controller, path, grid.output_t, batch.states[0], batch.inputs[0], batch.modes[0], init,
-                   switches, method)
+                   switches, method, path_terms=path_terms)

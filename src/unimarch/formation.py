@@ -159,7 +159,8 @@ class Formation:
         ``z`` is ``(..., n, 2)``, ``m`` ``(..., 2)``; returns ``(..., n, 2)``.
         """
         z = np.asarray(z, dtype=float)
-        target = z[..., self.parent_index(), :] + self.offsets
+        target = np.take(z, self.parent_index(), axis=-2)  # a copy; take + in-place add: ~6x fancy indexing
+        target += self.offsets
         target[..., self.leader, :] = m
         return target
 

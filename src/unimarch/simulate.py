@@ -46,12 +46,16 @@ def _check_initial(controller: GroupController, x0) -> np.ndarray:
     return x0
 
 
-def _finish(controller, path, t, states, inputs, modes, init_modes, switches, method) -> SimulationResult:
-    m, dm, ddm = path.evaluate(t)
+def _finish(controller, path, t, states, inputs, modes, init_modes, switches, method,
+            path_terms=None) -> SimulationResult:
+    """The :class:`SimulationResult` of recorded arrays; ``path_terms`` ``(T, 3, 2)`` = ``m, m', m''`` at
+    ``t`` when the caller has them already (the compiled engine's path table), else evaluated here."""
+    if path_terms is None:
+        path_terms = np.stack(path.evaluate(t), axis=1)
     formation = controller.formation
-    desired = formation.desired_positions(states[..., :2], m)
+    desired = formation.desired_positions(states[..., :2], path_terms[:, 0])
     return SimulationResult(
-        t=t, states=states, inputs=inputs, modes=modes.astype(np.int8), path=np.stack([m, dm, ddm], axis=1),
+        t=t, states=states, inputs=inputs, modes=modes.astype(np.int8, copy=False), path=path_terms,
         desired=desired, errors=states[..., :2] - desired, initial_modes=init_modes.astype(np.int8),
         switches=tuple(switches), formation=formation, law=str(controller.law), method=method,
     )
