@@ -103,9 +103,9 @@ def test_inputs_are_the_result_inputs_and_eta4_is_shaded_exactly(r43):
         ax = lines[f"u-R{k + 1}"].axes
         assert expected, "the Sec. 4.3 start is in eta4"
         np.testing.assert_allclose(_spans(ax), expected, rtol=0, atol=1e-12)
-        assert "(m/s$^2$)" in ax.get_ylabel()
+        assert "(m/s²)" in ax.get_ylabel()
         assert "(rad/s)" in lines[f"w-R{k + 1}"].axes.get_ylabel()
-    titles = [ax.get_title(loc="left") for ax in fig.axes]
+    titles = [ax.get_title(loc="right") for ax in fig.axes]
     assert titles[0] == "R3 (leader)"
     _close(fig)
 

@@ -144,13 +144,13 @@ def _reproduction_figures(directory: Path, runs: dict, robot43) -> None:
             r41, title="Fig. 3 (Sec. 4.1): trajectories in the plane, eta1, continuous time"
         ),
         "fig04_orientation": lambda: plots.fig_orientation(
-            r41, title="Fig. 4 (Sec. 4.1): orientation differences, wrapped to (-$\\pi$, $\\pi$]"
+            r41, title="Fig. 4 (Sec. 4.1): orientation differences, wrapped to (−π, π]"
         ),
         "fig05_inputs": lambda: plots.fig_inputs(
             r41, title="Fig. 5 (Sec. 4.1): control inputs u (left) and w (right), eta1"
         ),
         "fig08_trajectories": lambda: plots.fig_trajectories(
-            r43, title="Fig. 8 (Sec. 4.3 set-up, simulated): trajectories, eta2, T$_s$ = 20 ms"
+            r43, title="Fig. 8 (Sec. 4.3 set-up, simulated): trajectories, eta2, Tₛ = 20 ms"
         ),
         "fig09_orientation": lambda: plots.fig_orientation(
             r43, title="Fig. 9 (Sec. 4.3 set-up, simulated): orientation differences"

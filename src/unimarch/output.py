@@ -96,9 +96,11 @@ def write_timeseries_csv(result: SimulationResult, file: Path) -> None:
 
 
 def save_result_arrays(result: SimulationResult, file: Path) -> None:
-    """Exact arrays of a result (``result.npz``), so figures can be redrawn without simulating again."""
+    """Exact arrays of a result (``result.npz``), so figures can be redrawn without simulating again.
+
+    Uncompressed: the arrays are floats that deflate by only ~20 %, and compressing cost ~0.1 s a run."""
     switches = np.array([tuple(ev) for ev in result.switches], dtype=float).reshape(-1, 4)
-    np.savez_compressed(
+    np.savez(
         file, t=result.t, states=result.states, inputs=result.inputs, modes=result.modes, path=result.path,
         desired=result.desired, errors=result.errors, initial_modes=result.initial_modes, switches=switches,
         parents=np.array(result.formation.parents), offsets=result.formation.offsets,

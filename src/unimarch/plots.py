@@ -77,7 +77,7 @@ RUN_FIGURES = {
 }
 
 ETA4_COLOR = "#f4a259"
-ETA4_LABEL = "in $\\eta_4$ (orientation law)"
+ETA4_LABEL = "in η₄ (orientation law)"
 _DPI = 110
 
 
@@ -105,6 +105,48 @@ def _mpl():
     return plt
 
 
+_SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+_SUPERSCRIPTS = str.maketrans("0123456789-\u2212", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁻")
+
+
+def sub(text) -> str:
+    """Digits as Unicode subscripts: ``sub(12) == "₁₂"``.
+
+    The figures write symbols in plain Unicode (u₁, ‖e₂‖, η₄, m/s²), not mathtext: matplotlib parses every
+    mathtext string once per resolution, which was about a fifth of the drawing time of a run's figures.
+    """
+    return str(text).translate(_SUBSCRIPTS)
+
+
+def _log_tick_formatter():
+    """matplotlib's log-axis labels with the mathtext ``$\\mathdefault{10^{-3}}$`` written as ``10⁻³``."""
+    import re
+
+    from matplotlib.ticker import LogFormatterSciNotation
+
+    power = re.compile(r"^\$\\mathdefault\{(?:(.+?)\\times)?10\^\{(.+?)\}\}\$$")
+    plain = re.compile(r"^\$\\mathdefault\{(.*)\}\$$")
+
+    class UnicodeLogFormatter(LogFormatterSciNotation):
+        def __call__(self, x, pos=None):
+            text = super().__call__(x, pos)
+            m = power.match(text)
+            if m:
+                coeff, exp = m.groups()
+                return (f"{coeff}×" if coeff else "") + "10" + exp.replace("\\!", "").translate(_SUPERSCRIPTS)
+            m = plain.match(text)
+            return m.group(1) if m else text
+
+    return UnicodeLogFormatter(labelOnlyBase=False)  # matplotlib's defaults for both major and minor
+
+
+def set_log_scale(ax) -> None:
+    """Log y axis with plain-Unicode tick labels (see :func:`sub`)."""
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(_log_tick_formatter())
+    ax.yaxis.set_minor_formatter(_log_tick_formatter())
+
+
 def robot_label(result: SimulationResult, k: int) -> str:
     """``"R2"``, or ``"R3 (leader)"`` for the leader."""
     lead = " (leader)" if k == result.formation.leader else ""
@@ -128,7 +170,7 @@ def robot_colors(n: int) -> list:
 
 
 def _title(result: SimulationResult, what: str) -> str:
-    return f"{what} ({result.law}, {result.method}, t$_f$ = {result.t_final:g} s)"
+    return f"{what} ({result.law}, {result.method}, t_f = {result.t_final:g} s)"
 
 
 # ---------------------------------------------------------------------------------------- glyphs
@@ -208,6 +250,43 @@ def _links(result: SimulationResult) -> list[tuple[int, int]]:
     return [(k, p) for k, p in enumerate(result.formation.parents) if p >= 0]
 
 
+# ---------------------------------------------------------------------------------------- layout
+# The run figures are placed with margins in inches rather than by a layout engine: constrained layout
+# draws the whole figure once more just to measure it (about 40 % of a run's drawing time). Tick labels
+# here are short (at most ~6 characters: the data are errors, inputs and positions near 0), so fixed
+# margins hold; figure legends are measured (text only, cheap) and given their room.
+# tests/test_plots_layout.py checks that no text leaves the figure or runs into another axes.
+_LEFT, _RIGHT, _TOP, _BOTTOM = 0.85, 0.2, 0.5, 0.55  # inches: y labels | edge | suptitle | x labels
+
+
+def _size_inches(fig, artist) -> tuple[float, float]:
+    """Width and height (inches) of a figure-level artist (a legend), from the figure's Agg renderer."""
+    bb = artist.get_window_extent(fig.canvas.get_renderer())
+    return bb.width / fig.dpi, bb.height / fig.dpi
+
+
+def _place_grid(fig, nrows: int, ncols: int, *, left: float = _LEFT, right: float = _RIGHT, top: float = _TOP,
+                bottom: float = _BOTTOM, hspace: float = 0.3, wspace: float = 0.95) -> None:
+    """Place the figure's subplot grid with margins and gaps given in inches."""
+    W, H = fig.get_size_inches()
+    aw = (W - left - right - (ncols - 1) * wspace) / ncols
+    ah = (H - top - bottom - (nrows - 1) * hspace) / nrows
+    fig.subplots_adjust(left=left / W, right=1 - right / W, bottom=bottom / H, top=1 - top / H,
+                        wspace=wspace / aw, hspace=hspace / ah)
+
+
+def _suptitle(fig, text: str) -> None:
+    """Figure title in the top margin (a figure text: no per-axes title positioning at draw time)."""
+    fig.suptitle(text, y=1 - 0.12 / fig.get_figheight(), va="top", fontsize=10.5)
+
+
+def _panel_label(ax, text: str) -> None:
+    """A panel's name above its top-right corner (an explicit position skips matplotlib's automatic title
+    placement, which lays out the y axis once per title and draw; the right side keeps clear of a y offset
+    text, which matplotlib puts at the top left)."""
+    ax.set_title(text, loc="right", y=1.0, pad=3, fontsize=9)
+
+
 # ---------------------------------------------------------------------------------------- figures
 def fig_trajectories(result: SimulationResult, *, instants: int = 5, title: str | None = None):
     """Figs. 3/8: path m(t), robot trajectories, oriented glyphs and formation links at ``instants`` times.
@@ -219,7 +298,7 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, title: str 
     pts = np.concatenate([result.states[..., :2].reshape(-1, 2), m])
     dx, dy = np.maximum(np.ptp(pts, axis=0), 1e-9)
     fig, ax = plt.subplots(
-        figsize=(10.0, float(np.clip(6.4 * dy / dx + 1.2, 3.6, 7.5))), layout="constrained"
+        figsize=(10.0, float(np.clip(6.4 * dy / dx + 1.2, 3.6, 7.5)))
     )
     colors = robot_colors(result.n)
     ax.plot(
@@ -287,13 +366,15 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, title: str 
         "formation link (robot to the one it follows)",
         "m(t) at the drawn instants",
         "start",
-        "robot in $\\eta_4$ at that instant",
+        "robot in η₄ at that instant",
     ]
-    fig.legend(handles, labels, loc="outside right upper")
+    W, H = fig.get_size_inches()
+    legend = fig.legend(handles, labels, loc="upper right", bbox_to_anchor=(1 - 0.1 / W, 1 - _TOP / H))
+    _place_grid(fig, 1, 1, right=_size_inches(fig, legend)[0] + 0.3)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(title or _title(result, "Trajectories in the plane"))
+    _suptitle(fig, title or _title(result, "Trajectories in the plane"))
     return fig
 
 
@@ -306,7 +387,8 @@ def _break_wraps(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def fig_orientation(result: SimulationResult, *, title: str | None = None):
     """Figs. 4/9: ``theta_i - theta_j`` wrapped to (-pi, pi] for every pair; line gid ``"dtheta-Ri-Rj"``."""
     plt = _mpl()
-    fig, ax = plt.subplots(figsize=(7.6, 4.2), layout="constrained")
+    fig, ax = plt.subplots(figsize=(7.6, 4.2))
+    _place_grid(fig, 1, 1)
     styles = ["-", "--", "-.", ":"]
     for c, ((i, j), d) in enumerate(orientation_differences(result).items()):
         tt, dd = _break_wraps(result.t, d)
@@ -315,7 +397,7 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
             dd,
             linestyle=styles[c % 4],
             linewidth=1.4,
-            label=f"$\\theta_{{{paper_number(i)}}} - \\theta_{{{paper_number(j)}}}$",
+            label=f"θ{sub(paper_number(i))} − θ{sub(paper_number(j))}",
             gid=f"dtheta-R{paper_number(i)}-R{paper_number(j)}",
         )
     ax.axhline(0.0, color="black", linewidth=0.6)
@@ -327,7 +409,7 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
     lead = robot_label(result, result.formation.leader)
     if result.n >= 2:
         ax.legend(loc="best", title=f"robots R1..R{result.n}, leader {lead.split()[0]}")
-    ax.set_title(title or _title(result, "Orientation differences, wrapped to (-$\\pi$, $\\pi$]"))
+    _suptitle(fig, title or _title(result, "Orientation differences, wrapped to (−π, π]"))
     return fig
 
 
@@ -371,16 +453,23 @@ def _per_robot_axes(result: SimulationResult, ncols: int, height: float = 1.85):
         figsize=(7.6 if ncols == 1 else 9.6, 0.9 + height * result.n),
         sharex=True,
         squeeze=False,
-        layout="constrained",
     )
     return fig, axes
 
 
 def _eta4_legend(fig, result: SimulationResult, extra: Sequence = ()) -> None:
+    """The shading key (and ``extra`` entries) under the axes; places the grid around it."""
     from matplotlib.patches import Patch
 
     handles = [Patch(facecolor=ETA4_COLOR, alpha=0.35, label=ETA4_LABEL), *extra]
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), frameon=False)
+    anchor = (0.5, 0.04 / fig.get_figheight())
+    legend = fig.legend(handles=handles, loc="lower center", bbox_to_anchor=anchor, ncols=len(handles),
+                        frameon=False)
+    if _size_inches(fig, legend)[0] > fig.get_figwidth() - 0.2:  # too wide for one row: one entry per row
+        legend.remove()
+        legend = fig.legend(handles=handles, loc="lower center", bbox_to_anchor=anchor, frameon=False)
+    nrows, ncols = fig.axes[0].get_gridspec().get_geometry()
+    _place_grid(fig, nrows, ncols, bottom=_BOTTOM + _size_inches(fig, legend)[1] + 0.05, top=_TOP + 0.1)
 
 
 def fig_inputs(result: SimulationResult, *, title: str | None = None):
@@ -391,21 +480,19 @@ def fig_inputs(result: SimulationResult, *, title: str | None = None):
     fig, axes = _per_robot_axes(result, 2)
     colors = robot_colors(result.n)
     for row, k in enumerate(_display_order(result)):
-        for col, (sym, unit) in enumerate((("u", "m/s$^2$"), ("w", "rad/s"))):
+        for col, (sym, unit) in enumerate((("u", "m/s²"), ("w", "rad/s"))):
             ax = axes[row, col]
             _shade_eta4(ax, result, k)
             y = result.inputs[:, k, col]
             ax.plot(result.t, y, color=colors[k], linewidth=1.1, gid=f"{sym}-R{paper_number(k)}")
-            _robust_ylim(ax, y, unit.replace("$^2$", "^2"))
-            ax.set_ylabel(f"${sym}_{{{paper_number(k)}}}$ ({unit})")
-            ax.set_title(robot_label(result, k), loc="left", fontsize=9)
+            _robust_ylim(ax, y, unit)
+            ax.set_ylabel(f"{sym}{sub(paper_number(k))} ({unit})")
+            _panel_label(ax, robot_label(result, k))
     for ax in axes[-1]:
         ax.set_xlabel("time t (s)")
     axes[0, 0].set_xlim(result.t[0], result.t[-1])
     _eta4_legend(fig, result)
-    fig.suptitle(
-        title or _title(result, "Control inputs: u = $\\dot\\xi$ (left), w = $\\dot\\theta$ (right)")
-    )
+    _suptitle(fig, title or _title(result, "Control inputs: u = dξ/dt (left), w = dθ/dt (right)"))
     return fig
 
 
@@ -443,7 +530,7 @@ def fig_wheels(
     speeds = right if side == "right" else left
     fig, axes = _per_robot_axes(result, 1, height=1.6)
     colors = robot_colors(result.n)
-    sub = "R" if side == "right" else "L"
+    side_sub = "ᵣ" if side == "right" else "ₗ"
     for row, k in enumerate(_display_order(result)):
         ax = axes[row, 0]
         _shade_eta4(ax, result, k)
@@ -451,19 +538,20 @@ def fig_wheels(
             result.t, speeds[:, k], color=colors[k], linewidth=1.1, gid=f"wheel-{side}-R{paper_number(k)}"
         )
         _robust_ylim(ax, speeds[:, k], "rad/s")
-        ax.set_ylabel(f"$\\omega_{{{sub},{paper_number(k)}}}$ (rad/s)")
-        ax.set_title(robot_label(result, k), loc="left", fontsize=9)
+        ax.set_ylabel(f"ω{side_sub},{sub(paper_number(k))} (rad/s)")
+        _panel_label(ax, robot_label(result, k))
     axes[-1, 0].set_xlabel("time t (s)")
     axes[0, 0].set_xlim(result.t[0], result.t[-1])
     from matplotlib.lines import Line2D
 
     _eta4_legend(fig, result, [Line2D([], [], linestyle="none", label=_geometry_note(geo, assumed))])
-    fig.suptitle(
+    _suptitle(
+        fig,
         title
         or _title(
             result,
             f"{side.capitalize()} wheel angular speed "
-            f"$\\omega_{sub} = (\\xi {'+' if side == 'right' else '-'} wL/2)/r$",
+            f"ω{side_sub} = (ξ {'+' if side == 'right' else '−'} wL/2)/r",
         )
     )
     return fig
@@ -480,7 +568,8 @@ def fig_errors(result: SimulationResult, *, title: str | None = None):
     Line gids ``"error-R<k+1>"``, ``"error-total"`` (log panel: ``"log-error-..."``).
     """
     plt = _mpl()
-    fig, (ax, axl) = plt.subplots(2, 1, figsize=(7.6, 6.2), sharex=True, layout="constrained")
+    fig, (ax, axl) = plt.subplots(2, 1, figsize=(7.6, 6.2), sharex=True)
+    _place_grid(fig, 2, 1, hspace=0.25)
     colors = robot_colors(result.n)
     norms, total = error_norms(result), total_error(result)
     for a, prefix in ((ax, ""), (axl, "log-")):
@@ -493,7 +582,7 @@ def fig_errors(result: SimulationResult, *, title: str | None = None):
                 color=colors[k],
                 linewidth=1.2,
                 gid=f"{prefix}error-R{paper_number(k)}",
-                label=f"{robot_label(result, k)}: {what} $\\|e_{{{paper_number(k)}}}\\|$",
+                label=f"{robot_label(result, k)}: {what} ‖e{sub(paper_number(k))}‖",
             )
         a.plot(
             result.t,
@@ -502,12 +591,12 @@ def fig_errors(result: SimulationResult, *, title: str | None = None):
             linewidth=1.0,
             linestyle="--",
             gid=f"{prefix}error-total",
-            label="$\\sqrt{\\sum_i \\|e_i\\|^2}$ (integrand of J)",
+            label="√(Σᵢ ‖eᵢ‖²) (integrand of J)",
         )
-        a.set_ylabel("error (m)")
-    axl.set_yscale("log")
-    ax.set_title(title or _title(result, "Formation errors $e_i = z_i - z_i^*$"))
-    axl.set_title("same, log scale", loc="left", fontsize=9)
+    ax.set_ylabel("error (m)")
+    axl.set_ylabel("error (m), log scale")
+    set_log_scale(axl)
+    _suptitle(fig, title or _title(result, "Formation errors eᵢ = zᵢ − zᵢ*"))
     ax.legend(loc="upper right")
     axl.set_xlabel("time t (s)")
     ax.set_xlim(result.t[0], result.t[-1])
@@ -524,12 +613,13 @@ def fig_compare_laws(
     from .metrics import J_integral
 
     plt = _mpl()
-    fig, (ax, axl) = plt.subplots(2, 1, figsize=(7.6, 6.2), sharex=True, layout="constrained")
+    fig, (ax, axl) = plt.subplots(2, 1, figsize=(7.6, 6.2), sharex=True)
+    _place_grid(fig, 2, 1, hspace=0.25)
     styles = ["-", "--", "-."]
     colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"]
     for c, (law, res) in enumerate(results.items()):
         total = total_error(res)
-        lab = f"$\\eta_{law[-1]}$: J = {J_integral(res):.4f} m·s" if law[-1].isdigit() else law
+        lab = f"η{sub(law[-1])}: J = {J_integral(res):.4f} m·s" if law[-1].isdigit() else law
         if paper_j and law in paper_j:
             lab += f" (paper {paper_j[law]:.4f})"
         for a, prefix, y in ((ax, "", total), (axl, "log-", _positive(total))):
@@ -543,13 +633,12 @@ def fig_compare_laws(
                 label=lab,
             )
         ax.set_xlim(res.t[0], res.t[-1])
-    for a in (ax, axl):
-        a.set_ylabel("$\\sqrt{\\sum_i \\|e_i\\|^2}$ (m)")
-    axl.set_yscale("log")
+    ax.set_ylabel("√(Σᵢ ‖eᵢ‖²) (m)")
+    axl.set_ylabel("√(Σᵢ ‖eᵢ‖²) (m), log scale")
+    set_log_scale(axl)
     axl.set_xlabel("time t (s)")
-    ax.legend(loc="upper right", title="J = $\\int_0^{t_f}\\sqrt{\\sum_i e_i^2}\\,dt$")
-    axl.set_title("same, log scale", loc="left", fontsize=9)
-    ax.set_title(title or "Sec. 4.2: the three marching laws compared (same set-up, continuous time)")
+    ax.legend(loc="upper right", title="J = ∫ √(Σᵢ ‖eᵢ‖²) dt over [0, t_f]")
+    _suptitle(fig, title or "Sec. 4.2: the three marching laws compared (same set-up, continuous time)")
     return fig
 
 
@@ -675,7 +764,7 @@ class AnimationScene:
             "m(t) now",
             "formation link",
             "robot colour: marching law",
-            "orange: in $\\eta_4$",
+            "orange: in η₄",
         ]
         for k in range(result.n):
             handles.insert(k, Line2D([], [], color=self.colors[k], linewidth=2))
@@ -838,8 +927,9 @@ def warm_up() -> None:
 
     plt = _mpl()
     fig, ax = plt.subplots(figsize=(2, 1.5), layout="constrained")
-    ax.plot([0.0, 1.0], [0.0, 1.0], label="$\\eta_4$")
-    ax.set_ylabel("$u_{1}$ (m/s$^2$)")
+    ax.plot([0.0, 1.0], [0.1, 1.0], label="η₄")
+    ax.set_ylabel("u₁ (m/s²)")
+    set_log_scale(ax)
     ax.legend()
     for fmt in ("png", "svg"):
         fig.savefig(io.BytesIO(), format=fmt)

@@ -1,0 +1,104 @@
+"""The run figures are placed with fixed margins (no layout engine): nothing may be cut off or collide.
+
+For each run figure of several runs (three robots, a six-robot tree, one robot, the Sec. 4.3 spikes), after
+drawing: every visible text lies inside the figure, no axes' decorations (tick labels, axis labels, panel
+labels) run into another axes, and the figure legends and the title stay clear of every axes.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from unimarch import plots
+from unimarch.models import DifferentialDrive
+from unimarch.scenario import Scenario, load_preset
+
+TOL = 1.0  # pixels
+
+
+def _tree6() -> Scenario:
+    data = load_preset("paper-4.1").to_dict()
+    data["formation"] = {"kind": "tree", "parents": [3, 3, 6, 5, 6, 0],  # paper numbers, 0: the leader
+                         "offsets": [[-0.3, 0.1], [-0.3, -0.1], [-0.3, 0.1], [-0.3, 0.0], [-0.3, -0.1], [0.0, 0.0]]}
+    data["robots"] = [{"x": -0.3 * k, "y": 0.05 * (k % 3), "xi": 0.0, "theta": 0.2 * k} for k in range(6)]
+    data["simulation"].update(t_final=3.0, method="rk4")
+    return Scenario.from_dict(data)
+
+
+def _single() -> Scenario:
+    data = load_preset("paper-4.1").to_dict()
+    data["formation"] = {"kind": "chain", "offsets": []}
+    data["robots"] = [{"x": 0.05, "y": -0.02, "xi": 0.0, "theta": 1.0}]
+    data["simulation"]["t_final"] = 3.0
+    return Scenario.from_dict(data)
+
+
+RUNS = {
+    "paper-4.1": lambda: load_preset("paper-4.1").with_override("simulation.t_final", 4.0),
+    "paper-4.3": lambda: load_preset("paper-4.3").with_override("simulation.t_final", 4.0),
+    "tree-6": _tree6,
+    "single": _single,
+}
+
+
+@pytest.fixture(scope="module", params=list(RUNS))
+def result(request):
+    return RUNS[request.param]().run()
+
+
+def _inside(bb, box) -> bool:
+    return bb.x0 >= box.x0 - TOL and bb.y0 >= box.y0 - TOL and bb.x1 <= box.x1 + TOL and bb.y1 <= box.y1 + TOL
+
+
+def _overlap(a, b) -> bool:
+    return (min(a.x1, b.x1) - max(a.x0, b.x0)) > TOL and (min(a.y1, b.y1) - max(a.y0, b.y0)) > TOL
+
+
+def check_layout(fig) -> list[str]:
+    """Problems of a drawn figure's layout, as readable strings (empty: fine)."""
+    r = fig.canvas.get_renderer()
+    fig.canvas.draw()
+    box = fig.bbox
+    problems = []
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    others = list(fig.legends) + ([fig._suptitle] if fig._suptitle is not None else [])
+    for name, art in [(f"axes {i}", ax) for i, ax in enumerate(axes)] + [(type(o).__name__, o) for o in others]:
+        # an Axes' tight bbox holds what is drawn of it: tick labels in view, axis labels, panel labels, texts
+        bb = art.get_tightbbox(r) if hasattr(art, "get_tightbbox") else art.get_window_extent(r)
+        if not _inside(bb, box):
+            problems.append(f"{name} leaves the figure: {bb.bounds} vs {box.bounds}")
+    for i, a in enumerate(axes):
+        tight = a.get_tightbbox(r)
+        for j, b in enumerate(axes):
+            if i != j and _overlap(tight, b.get_window_extent(r)):
+                problems.append(f"axes {i}'s decorations run into axes {j}")
+    for art in others:
+        bb = art.get_window_extent(r)
+        for j, b in enumerate(axes):
+            if _overlap(bb, b.get_tightbbox(r)):
+                problems.append(f"{type(art).__name__} overlaps axes {j}")
+    return problems
+
+
+@pytest.mark.parametrize("stem", list(plots.RUN_FIGURES))
+def test_run_figures_keep_every_text_inside_and_apart(result, stem):
+    robot = DifferentialDrive(wheel_radius=0.03, axle_length=0.1) if result.n == 6 else None
+    fig = plots.run_figures(result, robot)[stem]()
+    try:
+        assert check_layout(fig) == []
+    finally:
+        plots._mpl().close(fig)
+
+
+def test_the_layout_check_catches_a_cut_label(r=None):
+    # the check is not vacuous: a figure whose margins are too small is reported
+    plt = plots._mpl()
+    fig, axes = plt.subplots(2, 2, figsize=(4, 3))
+    for ax in axes.flat:
+        ax.plot([0, 1], [-1000.5, 1000.5])
+        ax.set_ylabel("a long y label (unit)")
+    plots._place_grid(fig, 2, 2, left=0.05, wspace=0.05)
+    problems = check_layout(fig)
+    plt.close(fig)
+    assert any("leaves the figure" in p for p in problems)
+    assert any("run into" in p for p in problems)
