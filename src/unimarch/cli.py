@@ -229,8 +229,21 @@ def main(argv: list[str] | None = None) -> int:
     return EXIT_OK
 
 
+def entry() -> None:
+    """The ``unimarch`` console script: :func:`main`, then exit without the collector's final sweep.
+
+    Everything is written and closed when :func:`main` returns; freezing the heap first lets the
+    interpreter's shutdown skip scanning numba's, scipy's and matplotlib's objects (~0.15 s of a run).
+    Not in :func:`main`, which tests call in-process."""
+    import gc
+
+    code = main()
+    gc.freeze()
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
 
 
 # --- unimarch sweep (issue 6) ---

@@ -895,8 +895,22 @@ def _write_run_figures_forked(directory, result, robot, formats, ways: int) -> d
     """Worker side of :class:`FigureWorkers`: every run figure, split over ``ways`` processes forked from
     this (warm) one, largest figures first, dealt in turn. A child that fails has its figures drawn again
     here, so its error surfaces with its own traceback."""
+    import gc
+
     stems = sorted(RUN_FIGURES, key=lambda s: _COST_ORDER.index(s) if s in _COST_ORDER else -1)
     groups = [stems[i::ways] for i in range(max(1, ways))]
+    # Drawing makes many short-lived artists; the cyclic collector scanning them (and matplotlib's modules)
+    # cost ~10 % of the drawing time. These processes draw a handful of figures: collect once at the end.
+    gc.freeze()
+    gc.disable()
+    try:
+        return _draw_groups(directory, result, robot, formats, groups)
+    finally:
+        gc.enable()
+        gc.unfreeze()
+
+
+def _draw_groups(directory, result, robot, formats, groups) -> dict[str, list[Path]]:
     children = []
     for group in groups[1:]:
         pid = os.fork()
@@ -922,15 +936,19 @@ def _write_run_figures_forked(directory, result, robot, formats, ways: int) -> d
 
 
 def warm_up() -> None:
-    """Import matplotlib and draw a small figure with mathtext to PNG and SVG (loads fonts and caches)."""
+    """Import matplotlib and draw a small figure with Unicode symbols, a log axis and a figure legend to
+    PNG and SVG (loads the fonts, their glyphs and the backends)."""
     import io
 
     plt = _mpl()
-    fig, ax = plt.subplots(figsize=(2, 1.5), layout="constrained")
+    fig, ax = plt.subplots(figsize=(2, 1.5))
+    _place_grid(fig, 1, 1)
     ax.plot([0.0, 1.0], [0.1, 1.0], label="η₄")
     ax.set_ylabel("u₁ (m/s²)")
     set_log_scale(ax)
     ax.legend()
+    fig.legend(handles=ax.get_lines(), loc="lower center")
+    _suptitle(fig, "t_f = 20 s")
     for fmt in ("png", "svg"):
         fig.savefig(io.BytesIO(), format=fmt)
     plt.close(fig)
