@@ -93,19 +93,18 @@ def bench_paper(results: list, repeats: int) -> None:
 
 
 def bench_chain(results: list, repeats: int) -> None:
+    """One chain of n = 1000 under eta1 and under eta2 on the robot-lane kernel, each against its own
+    numpy reference measured here (the numpy eta2 walks the chain level by level, ~0.7 s per step, so it
+    runs a shorter horizon); the scalar kernel's eta2 time is informational (1 repeat, no target)."""
     from unimarch.engine import run_batch
     from unimarch.simulate import simulate
 
     n = 1000
-    sc = _scenario(n)
-    c, p, x0 = sc.controller, sc.path, sc.initial_state
-    run_batch([c], [p], x0[None], method="rk4", t_final=0.1)
-    t, _ = _median_time(lambda: run_batch([c], [p], x0[None], method="rk4", t_final=20.0), repeats)
-    t_ref, _ = _median_time(lambda: simulate(c, p, x0, 0.1, method="rk4", engine="numpy"), 2)
-    t_ref *= 200
-    results.append(
-        {
-            "case": "chain n=1000, 20 s at 1 ms (eta1), robot-lane kernel",
+    base = _scenario(n)
+
+    def row(case, t, t_ref, ref_note, informational=False):
+        return {
+            "case": case,
             "n": n,
             "runs": 1,
             "threads": 1,
@@ -113,28 +112,28 @@ def bench_chain(results: list, repeats: int) -> None:
             "robot_steps_per_s": n * 20_000 / t,
             "numpy_ref_seconds": t_ref,
             "speedup_vs_numpy": t_ref / t,
-            "ref_note": "ref scaled from 0.1 s",
-            "target": "<= 1 s",
-            "met": t <= 1.0,
+            "ref_note": ref_note,
+            "target": "-" if informational else "<= 1 s",
+            "met": None if informational else t <= 1.0,
         }
-    )
+
+    for law, ref_horizon, ref_repeats in (("eta1", 0.1, 2), ("eta2", 0.01, 1)):
+        sc = base.with_override("controller.law", law)
+        c, p, x0 = sc.controller, sc.path, sc.initial_state
+        run_batch([c], [p], x0[None], method="rk4", t_final=0.1)  # warm-up (compilation, cache load)
+        t, _ = _median_time(lambda c=c, p=p, x0=x0: run_batch([c], [p], x0[None], method="rk4", t_final=20.0),
+                            repeats)
+        t_ref, _ = _median_time(
+            lambda c=c, p=p, x0=x0, tf=ref_horizon: simulate(c, p, x0, tf, method="rk4", engine="numpy"),
+            ref_repeats,
+        )
+        t_ref *= 20.0 / ref_horizon
+        note = f"ref scaled from {ref_horizon:g} s" + ("; ref 1 repeat" if ref_repeats == 1 else "")
+        results.append(row(f"chain n=1000, 20 s at 1 ms ({law}), robot-lane kernel", t, t_ref, note))
+    # c, p, x0, t_ref, note: the eta2 case
     run_batch([c], [p], x0[None], method="rk4", t_final=0.1, kernel="scalar")
     t, _ = _median_time(lambda: run_batch([c], [p], x0[None], method="rk4", t_final=20.0, kernel="scalar"), 1)
-    results.append(
-        {
-            "case": "chain n=1000, 20 s at 1 ms (eta1), scalar kernel (eta2's path)",
-            "n": n,
-            "runs": 1,
-            "threads": 1,
-            "seconds": t,
-            "robot_steps_per_s": n * 20_000 / t,
-            "numpy_ref_seconds": t_ref,
-            "speedup_vs_numpy": t_ref / t,
-            "ref_note": "ref scaled from 0.1 s; 1 repeat",
-            "target": "<= 1 s",
-            "met": t <= 1.0,
-        }
-    )
+    results.append(row("  informational: same (eta2), scalar kernel", t, t_ref, f"{note}; kernel 1 repeat", True))
 
 
 def bench_batch(results: list, repeats: int, ref_rate: float) -> None:
@@ -351,7 +350,7 @@ def main() -> int:
         extra = f"  peak RSS {r['peak_rss_mb']:.0f} MB" if "peak_rss_mb" in r else ""
         print(
             f"{r['case']:<62} {r['seconds']:>10.4g} {rate:>14} {sp:>9}  {r['target']:<13} "
-            f"{'yes' if r['met'] else 'NO'}{extra}"
+            f"{'-' if r['met'] is None else 'yes' if r['met'] else 'NO'}{extra}"
         )
     print(f"load average {info['load_average']}, SVML {info['svml']}; wrote {target}")
     return 0

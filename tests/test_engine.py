@@ -175,7 +175,7 @@ def test_simd_batch_mixes_laws_readings_and_a_diverging_run():
     assert simd.switch_counts[ok].sum() > 0
 
 
-@pytest.mark.parametrize("law", ["eta1", "eta3"])
+@pytest.mark.parametrize("law", ["eta1", "eta2", "eta3"])
 def test_robot_lane_kernel_matches_the_reference_metrics(law):
     from unimarch.engine import run_batch
 
@@ -189,11 +189,81 @@ def test_robot_lane_kernel_matches_the_reference_metrics(law):
     assert b.final_error[0] == pytest.approx(m["final_formation_error"], rel=1e-8)
     np.testing.assert_allclose(b.time_in_eta4[0], m["time_in_eta4"], atol=1e-9)
     np.testing.assert_allclose(b.peak_abs_w[0], m["peak_abs_w"], rtol=1e-8)
+    np.testing.assert_allclose(b.peak_abs_u[0], m["peak_abs_u"], rtol=1e-8)
     np.testing.assert_array_equal(b.switch_counts[0], m["mode_switches"])
     assert sum(m["mode_switches"]) > 0
     with pytest.raises(InputError, match="lanes"):
         run_batch([sc.controller], [sc.path], x0[None], method="rk4", t_final=0.1, kernel="lanes",
                   record=True)
+
+
+def _big_formation(kind: str, n: int = 40, law: str = "eta2") -> Scenario:
+    """n robots on a chain (line) or a random branching tree (leader last); every third robot starts at
+    rest (in eta4), the others moving, so followers march while their parent is still in eta4."""
+    data = load_preset("paper-4.1").to_dict()
+    data["controller"]["law"] = law
+    rng = np.random.default_rng(11)
+    if kind == "chain":
+        data["formation"] = {"kind": "line", "spacing": 0.3}
+        parents = list(range(1, n)) + [-1]
+        offsets = np.tile([-0.3, 0.0], (n, 1))
+    else:
+        parents = [int(rng.integers(k + 1, min(k + 4, n))) for k in range(n - 1)] + [-1]
+        offsets = np.column_stack([np.full(n, -0.3), rng.uniform(-0.2, 0.2, n)])
+        offsets[-1] = 0.0
+        data["formation"] = {"kind": "tree", "parents": [q + 1 for q in parents],
+                             "offsets": offsets.tolist()}
+    z = np.zeros((n, 2))
+    for k in range(n - 2, -1, -1):  # parents have higher indices
+        z[k] = z[parents[k]] + offsets[k] + rng.normal(0, 0.03, 2)
+    data["robots"] = [{"x": float(z[k, 0]), "y": float(z[k, 1]),
+                       "xi": 0.0 if k % 3 == 0 else float(rng.choice([-1, 1]) * rng.uniform(0.03, 0.08)),
+                       "theta": float(rng.uniform(-1.5, 1.5))} for k in range(n)]
+    return Scenario.from_dict(data)
+
+
+def _rel(a, b):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300)))
+
+
+@pytest.mark.parametrize("kind", ["chain", "tree"])
+def test_robot_lane_kernel_runs_eta2_as_the_scalar_kernel(kind):
+    """eta2 on the robot lanes (the z'' recurrence in breadth-first order) against the scalar kernel."""
+    from unimarch.engine import run_batch
+
+    sc = _big_formation(kind)
+    c, x0 = sc.controller, sc.initial_state
+    assert c.formation.is_chain == (kind == "chain")
+    kw = {"method": "rk4", "t_final": 4.0, "dt": 0.005, "output_dt": 0.01}
+    lanes = run_batch([c], [sc.path], x0[None], kernel="lanes", **kw)
+    scalar = run_batch([c], [sc.path], x0[None], kernel="scalar", **kw)
+    auto = run_batch([c], [sc.path], x0[None], **kw)  # n = 40 >= 32: auto takes the lanes for eta2 too
+    parents = np.array(c.formation.parents)
+    init = lanes.initial_modes[0]
+    followers = parents >= 0
+    # a follower marching while its parent is in eta4: the parent's eta4-realised z'' feeds the recurrence
+    assert np.any((init[followers] == 0) & (init[parents[followers]] == 1))
+    for res in (lanes, auto):
+        assert _rel(res.J_integral, scalar.J_integral) <= TOL
+        assert _rel(res.final_error, scalar.final_error) <= TOL
+        assert _rel(res.time_in_eta4, scalar.time_in_eta4) <= TOL
+        assert _rel(res.peak_abs_u, scalar.peak_abs_u) <= TOL
+        assert _rel(res.peak_abs_w, scalar.peak_abs_w) <= TOL
+        np.testing.assert_array_equal(res.switch_counts, scalar.switch_counts)
+        np.testing.assert_array_equal(res.status, [0])
+    np.testing.assert_array_equal(auto.J_integral, lanes.J_integral)
+    np.testing.assert_array_equal(auto.peak_abs_u, lanes.peak_abs_u)
+    # the run starts in eta4 and switches out (and back) during the run
+    assert scalar.switch_counts.sum() >= 20
+    t4 = scalar.time_in_eta4[0]
+    assert np.any((t4 > 0) & (t4 < 4.0))
+    # the case is sensitive to the recurrence: eta1 (m'' in place of the parent's z'') differs by far more
+    # than the tolerance
+    e1 = _big_formation(kind, law="eta1")
+    other = run_batch([e1.controller], [e1.path], x0[None], kernel="lanes", **kw)
+    assert _rel(other.J_integral, scalar.J_integral) > 1e4 * TOL
+    assert _rel(other.peak_abs_u, scalar.peak_abs_u) > 1e4 * TOL
 
 
 def test_vectorised_sincos_matches_libm():

@@ -27,8 +27,9 @@ Split of the work
   - *SIMD blocks* (``rk4_blocks``): metrics-only RK4 batches; blocks of up to 256 runs advance in
     lock-step with the run axis last and contiguous, per-run law/mode/readings as selects, so LLVM
     vectorises the loops; blocks go to the cores with ``prange``;
-  - *robot lanes* (``robot_lanes_rk4``): metrics-only RK4 of one large eta1/eta3 formation with the
-    robots on the vector lanes (eta2 needs its parent's same-stage output, so it stays scalar).
+  - *robot lanes* (``robot_lanes_rk4``): metrics-only RK4 of one large formation with the robots on the
+    vector lanes; eta2, which needs its parent's realised ``z''`` of the same stage, adds one sequential
+    pass in breadth-first order between the lane loops.
 
   Each run of a batch has its own gains, commutation thresholds, law, readings, offsets, initial state
   and path table; the formation's parent array, the step and the horizon are shared by a batch.
@@ -687,14 +688,18 @@ def rk4_blocks(S0, md, order, parents, off, g, dd, l2, l3, raw, tab, tab_idx, h,
 # Metrics-only RK4 of ONE large formation with the robots on the vector lanes (structure of arrays
 # ``(4, n)``). Under eta1 and eta3 a follower's law reads only its parent's state, not the parent's
 # output of the same stage, so all robots of a stage are independent: one gather of the parents'
-# positions and velocities, then branch-free loops over robots. (eta2 needs the parent's realised z''
-# of the same stage, level by level, and stays on the scalar kernel.)
+# positions and velocities, then branch-free loops over robots. Under eta2 a follower's z'' is its
+# parent's realised z'' of the same stage minus its own feedback: the feedback, eta4's inputs and eta4's
+# realised z'' are computed on the lanes, then one sequential pass in breadth-first order carries
+# z'' = z''_parent - feedback down the tree (the only serial part: one subtraction per robot and axis),
+# then the inputs follow on the lanes again.
 @njit(**_OPTS)
-def _robot_lanes_rhs(S, md, par, lead, off, g, law3, raw, pt, C, Sn, P, D):
+def _robot_lanes_rhs(S, md, order, par, lead, off, g, law, raw, pt, C, Sn, P, D, A, X, IND):
     n = S.shape[1]
     k0, k1, c0, c1, q0 = g[0], g[1], g[2], g[3], g[4]
     mx, my, dmx, dmy, ddx, ddy = pt[0], pt[1], pt[2], pt[3], pt[4], pt[5]
     xid, thd, ffx, ffth = pt[6], pt[7], pt[8], pt[9]
+    law3 = law == 2
     _vsincos(S[3], C, Sn)
     for i in range(n):  # gather what each robot takes from its parent
         q = par[i]
@@ -702,6 +707,39 @@ def _robot_lanes_rhs(S, md, par, lead, off, g, law3, raw, pt, C, Sn, P, D):
         P[1, i] = S[1, q] + off[1, i]
         P[2, i] = S[2, q] * C[q]
         P[3, i] = S[2, q] * Sn[q]
+    if law != 1:
+        for i in range(n):
+            xi = S[2, i]
+            c = C[i]
+            si = Sn[i]
+            vx = xi * c
+            vy = xi * si
+            ld = lead[i]
+            # leader: m'' - c1 (z' - m') - c0 (z - m); followers: m'' - k1 (z' - ref) - k0 (z - z_p - c)
+            rx = dmx if (ld | law3) else P[2, i]
+            ry = dmy if (ld | law3) else P[3, i]
+            tx = mx if ld else P[0, i]
+            ty = my if ld else P[1, i]
+            gv = c1 if ld else k1
+            gp = c0 if ld else k0
+            ax = ddx - gv * (vx - rx) - gp * (S[0, i] - tx)
+            ay = ddy - gv * (vy - ry) - gp * (S[1, i] - ty)
+            um = c * ax + si * ay
+            wm = (c * ay - si * ax) / xi
+            wm = wm if xi != 0.0 else np.nan
+            eth = S[3, i] - thd
+            a = math.pi - eth
+            wrapped = math.pi - (a - _TWO_PI * np.floor(a / _TWO_PI))
+            eth = eth if raw else wrapped
+            e4 = md[i] > 0.5
+            D[0, i] = vx
+            D[1, i] = vy
+            D[2, i] = (ffx - q0 * (xi - xid)) if e4 else um
+            D[3, i] = (ffth - q0 * eth) if e4 else wm
+        return
+    # eta2, on the lanes: X = z'' where it does not depend on the parent (the leader marching:
+    # m'' - feedback; anyone in eta4: its realised z''), else the follower's feedback
+    # k1 (z' - z'_p) + k0 (z - z_p - c); IND marks the first kind; D[2:] holds eta4's inputs for now
     for i in range(n):
         xi = S[2, i]
         c = C[i]
@@ -709,39 +747,84 @@ def _robot_lanes_rhs(S, md, par, lead, off, g, law3, raw, pt, C, Sn, P, D):
         vx = xi * c
         vy = xi * si
         ld = lead[i]
-        # leader: m'' - c1 (z' - m') - c0 (z - m); followers: m'' - k1 (z' - ref) - k0 (z - z_p - c)
-        rx = dmx if (ld | law3) else P[2, i]
-        ry = dmy if (ld | law3) else P[3, i]
+        rx = dmx if ld else P[2, i]
+        ry = dmy if ld else P[3, i]
         tx = mx if ld else P[0, i]
         ty = my if ld else P[1, i]
         gv = c1 if ld else k1
         gp = c0 if ld else k0
-        ax = ddx - gv * (vx - rx) - gp * (S[0, i] - tx)
-        ay = ddy - gv * (vy - ry) - gp * (S[1, i] - ty)
-        um = c * ax + si * ay
-        wm = (c * ay - si * ax) / xi
-        wm = wm if xi != 0.0 else np.nan
+        fx = gv * (vx - rx) + gp * (S[0, i] - tx)
+        fy = gv * (vy - ry) + gp * (S[1, i] - ty)
         eth = S[3, i] - thd
         a = math.pi - eth
         wrapped = math.pi - (a - _TWO_PI * np.floor(a / _TWO_PI))
         eth = eth if raw else wrapped
+        ue = ffx - q0 * (xi - xid)
+        we = ffth - q0 * eth
         e4 = md[i] > 0.5
+        X[0, i] = (c * ue - xi * si * we) if e4 else (ddx - fx if ld else fx)
+        X[1, i] = (si * ue + xi * c * we) if e4 else (ddy - fy if ld else fy)
+        IND[i] = e4 | ld
         D[0, i] = vx
         D[1, i] = vy
-        D[2, i] = (ffx - q0 * (xi - xid)) if e4 else um
-        D[3, i] = (ffth - q0 * eth) if e4 else wm
+        D[2, i] = ue
+        D[3, i] = we
+    # the serial part, parents before children. In a chain the parent is the robot just done: its z'' is
+    # carried in registers (reloading what was just stored adds the store-forwarding latency to the
+    # dependency chain: measured ~10% slower for n = 1000). ``order`` and ``par`` are unsigned, so the
+    # indexing has no negative-index wrap-around (fewer instructions in this latency-bound loop); the
+    # eta4/leader test is a (well-predicted) branch: a branch-free multiply-add by 0/1 measured ~20% slower.
+    X0 = X[0]
+    X1 = X[1]
+    A0 = A[0]
+    A1 = A[1]
+    prev = order[0]  # the root: par[root] == root, and a root's z'' does not read bx
+    bx = 0.0
+    by = 0.0
+    for j in range(n):
+        k = order[j]
+        q = par[k]
+        if q != prev:
+            bx = A0[q]
+            by = A1[q]
+        if IND[k]:
+            bx = X0[k]
+            by = X1[k]
+        else:
+            bx = bx - X0[k]
+            by = by - X1[k]
+        A0[k] = bx
+        A1[k] = by
+        prev = k
+    for i in range(n):
+        xi = S[2, i]
+        c = C[i]
+        si = Sn[i]
+        ax = A[0, i]
+        ay = A[1, i]
+        um = c * ax + si * ay
+        wm = (c * ay - si * ax) / xi
+        wm = wm if xi != 0.0 else np.nan
+        e4 = md[i] > 0.5
+        D[2, i] = D[2, i] if e4 else um
+        D[3, i] = D[3, i] if e4 else wm
 
 
 @njit(**_OPTS)
-def robot_lanes_rk4(S0, md, par, lead, off, g, dd, law3, raw, tab, h, steps, every, out, status, counts):
-    """RK4, metrics only, one run: ``S0 (4, n)``, ``md (n,)`` 0./1., ``par`` parents (leader -> itself),
-    ``lead (n,)`` bool, ``off (2, n)``; ``out (2 + 3n,)`` as :func:`_output`, ``status (3,)``."""
+def robot_lanes_rk4(S0, md, order, par, lead, off, g, dd, law, raw, tab, h, steps, every, out, status,
+                    counts):
+    """RK4, metrics only, one run: ``S0 (4, n)``, ``md (n,)`` 0./1., ``order`` breadth-first and ``par``
+    parents (leader -> itself), both uint64, ``lead (n,)`` bool, ``off (2, n)``, ``law`` 0/1/2
+    (eta1/eta2/eta3); ``out (2 + 3n,)`` as :func:`_output`, ``status (3,)``."""
     n = S0.shape[1]
     S = S0.copy()
     T = np.empty_like(S)
     D = np.empty_like(S)
     TOT = np.empty_like(S)
     P = np.empty_like(S)
+    A = np.zeros((2, n))
+    X = np.empty((2, n))
+    IND = np.zeros(n, dtype=np.bool_)
     C = np.empty(n)
     Sn = np.empty(n)
     chk = np.empty(n)
@@ -757,7 +840,7 @@ def robot_lanes_rk4(S0, md, par, lead, off, g, dd, law3, raw, tab, h, steps, eve
                 new = 1.0 if enter else (0.0 if (old > 0.5) & (sp >= dd[1]) else old)
                 counts[i] += 1 if new != old else 0
                 md[i] = new
-        _robot_lanes_rhs(S, md, par, lead, off, g, law3, raw, tab[2 * k], C, Sn, P, D)
+        _robot_lanes_rhs(S, md, order, par, lead, off, g, law, raw, tab[2 * k], C, Sn, P, D, A, X, IND)
         if k % every == 0 or k == steps:
             pt = tab[2 * k]
             f2 = 0.0
@@ -784,17 +867,17 @@ def robot_lanes_rk4(S0, md, par, lead, off, g, dd, law3, raw, tab, h, steps, eve
             for i in range(n):
                 TOT[c, i] = D[c, i]
                 T[c, i] = S[c, i] + h / 2 * D[c, i]
-        _robot_lanes_rhs(T, md, par, lead, off, g, law3, raw, tab[2 * k + 1], C, Sn, P, D)
+        _robot_lanes_rhs(T, md, order, par, lead, off, g, law, raw, tab[2 * k + 1], C, Sn, P, D, A, X, IND)
         for c in range(4):
             for i in range(n):
                 TOT[c, i] += 2 * D[c, i]
                 T[c, i] = S[c, i] + h / 2 * D[c, i]
-        _robot_lanes_rhs(T, md, par, lead, off, g, law3, raw, tab[2 * k + 1], C, Sn, P, D)
+        _robot_lanes_rhs(T, md, order, par, lead, off, g, law, raw, tab[2 * k + 1], C, Sn, P, D, A, X, IND)
         for c in range(4):
             for i in range(n):
                 TOT[c, i] += 2 * D[c, i]
                 T[c, i] = S[c, i] + h * D[c, i]
-        _robot_lanes_rhs(T, md, par, lead, off, g, law3, raw, tab[2 * k + 2], C, Sn, P, D)
+        _robot_lanes_rhs(T, md, order, par, lead, off, g, law, raw, tab[2 * k + 2], C, Sn, P, D, A, X, IND)
         chk[:] = 0.0
         for c in range(4):
             for i in range(n):
@@ -951,9 +1034,9 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
 
     ``kernel``: ``"scalar"`` runs one run per ``prange`` iteration; ``"simd"`` (RK4, metrics only) runs
     blocks of ``block`` runs in lock-step with the run axis vectorised; ``"auto"`` takes ``"simd"`` for
-    RK4 batches of at least 2 runs without recording or switch log; ``"lanes"`` (one RK4 run of eta1 or
-    eta3, metrics only) puts the robots on the vector lanes, taken by ``"auto"`` from n >= 32 robots;
-    otherwise ``"scalar"``.
+    RK4 batches of at least 2 runs without recording or switch log; ``"lanes"`` (one RK4 run of any law,
+    metrics only, no switch log) puts the robots on the vector lanes, taken by ``"auto"`` from n >= 32
+    robots; otherwise ``"scalar"``.
     """
     if kernel not in ("auto", "scalar", "simd", "lanes"):
         raise InputError(f"kernel must be one of auto, scalar, simd, lanes; got {kernel!r}")
@@ -1001,10 +1084,10 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
     logs = np.zeros((R, cap, 3), dtype=np.int64)
     counts = np.zeros((R, n), dtype=np.int64)
     if (kernel in ("auto", "lanes") and R == 1 and method == "rk4" and not record and log_capacity == 0
-            and laws[0] != 1 and (n >= 32 or kernel == "lanes")):
-        return _run_robot_lanes(grid, x0s, modes, parents, off, g, dd, laws, raw, tab)
+            and (n >= 32 or kernel == "lanes")):
+        return _run_robot_lanes(grid, x0s, modes, order, parents, off, g, dd, laws, raw, tab)
     if kernel == "lanes":
-        raise InputError("kernel = 'lanes' runs one rk4 run of eta1 or eta3 without recording")
+        raise InputError("kernel = 'lanes' runs one rk4 run (any law) without recording or switch log")
     use_simd = kernel == "simd" or (kernel == "auto" and R >= 2 and not record and log_capacity == 0)
     if use_simd and method == "rk4" and not record and log_capacity == 0:
         return _run_blocks(grid, x0s, modes, order, parents, off, g, dd, laws, raw, tab, tab_idx, block)
@@ -1034,16 +1117,17 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
     )
 
 
-def _run_robot_lanes(grid, x0s, modes, parents, off, g, dd, laws, raw, tab):
+def _run_robot_lanes(grid, x0s, modes, order, parents, off, g, dd, laws, raw, tab):
     n = x0s.shape[1]
     par = parents.copy()
     lead = par < 0
     par[lead] = np.flatnonzero(lead)
+    par = par.astype(np.uint64)  # unsigned indices: no negative-index wrap-around in the kernel
     out = np.zeros(2 + 3 * n)
     status = np.zeros(3, dtype=np.int64)
     counts = np.zeros(n, dtype=np.int64)
-    robot_lanes_rk4(np.ascontiguousarray(x0s[0].T), modes[0].astype(float), par, lead,
-                    np.ascontiguousarray(off[0].T), g[0].copy(), dd[0].copy(), bool(laws[0] == 2),
+    robot_lanes_rk4(np.ascontiguousarray(x0s[0].T), modes[0].astype(float), order.astype(np.uint64), par,
+                    lead, np.ascontiguousarray(off[0].T), g[0].copy(), dd[0].copy(), int(laws[0]),
                     bool(raw[0]), tab[0], grid.h, grid.steps, grid.every, out, status, counts)
     return BatchResult(
         grid=grid, J_integral=out[None, 0], final_error=out[None, 1], time_in_eta4=out[None, 2:2 + n],
