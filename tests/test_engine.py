@@ -69,12 +69,15 @@ METHOD_KW = {"rk4": {"dt": 0.005, "output_dt": 0.01}, "sampled": {"control_perio
 
 @pytest.mark.parametrize("method", ["rk4", "sampled"])
 @pytest.mark.parametrize("t_final, dt, output_dt, period", [(20.0, 0.001, 0.002, 0.02), (1.2345, 0.001, 0.0005, 0.02),
-                                                            (0.7, 0.003, 0.01, 0.03)])
+                                                            (0.7, 0.003, 0.01, 0.03), (1.0, 0.001, 0.003, 0.03)])
 def test_output_rows_of_the_path_table_are_the_output_instants(method, t_final, dt, output_dt, period):
     from unimarch.engine import Grid
 
     grid = Grid.build(method, t_final, dt=dt, output_dt=output_dt, control_period=period)
-    np.testing.assert_array_equal(grid.table_times()[grid.output_rows()], grid.output_t)
+    times = grid.table_times()
+    np.testing.assert_array_equal(times[grid.output_rows()], grid.output_t)
+    table = np.stack([times, -times], axis=1)
+    np.testing.assert_array_equal(grid.output_table(table), table[grid.output_rows()])
 
 
 @pytest.mark.parametrize("method", ["rk4", "sampled"])

@@ -72,6 +72,18 @@ def check_layout(fig) -> list[str]:
         for j, b in enumerate(axes):
             if i != j and _overlap(tight, b.get_window_extent(r)):
                 problems.append(f"axes {i}'s decorations run into axes {j}")
+    for i, a in enumerate(axes):  # axis labels sit at fixed distances: they must clear their tick labels
+        for axis, ticks, labels in ((a.yaxis, a.get_yticks(), a.get_yticklabels()),
+                                    (a.xaxis, a.get_xticks(), a.get_xticklabels())):
+            label = axis.get_label()
+            if not (label.get_visible() and label.get_text()):
+                continue
+            lo, hi = sorted(axis.get_view_interval())
+            lb = label.get_window_extent(r)
+            for tick, text in zip(ticks, labels, strict=True):
+                if lo <= tick <= hi and text.get_visible() and text.get_text() and _overlap(
+                        lb, text.get_window_extent(r)):
+                    problems.append(f"axes {i}: label {label.get_text()!r} overlaps tick label {text.get_text()!r}")
     for art in others:
         bb = art.get_window_extent(r)
         for j, b in enumerate(axes):
@@ -102,3 +114,15 @@ def test_the_layout_check_catches_a_cut_label(r=None):
     plt.close(fig)
     assert any("leaves the figure" in p for p in problems)
     assert any("run into" in p for p in problems)
+
+
+def test_the_layout_check_catches_a_label_on_long_tick_labels():
+    plt = plots._mpl()
+    fig, ax = plt.subplots(figsize=(4, 3))
+    ax.plot([0, 1], [-0.000012345, 0.000012345])
+    ax.ticklabel_format(axis="y", style="plain", useOffset=False)  # tick labels like -0.0000100
+    ax.set_ylabel("u (m/s²)")
+    plots._place_grid(fig, 1, 1, left=1.6)
+    problems = check_layout(fig)
+    plt.close(fig)
+    assert any("overlaps tick label" in p for p in problems), problems

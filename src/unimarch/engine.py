@@ -995,6 +995,13 @@ class Grid:
         inner = self.steps + 1 + np.arange(self.output_t.size - 1)
         return np.append(inner, self.steps)
 
+    def output_table(self, table: np.ndarray) -> np.ndarray:
+        """``table[self.output_rows()]`` by slicing (a fancy-index gather cost ~0.3 ms for 10^4 rows)."""
+        if self.method == "rk4":
+            picked = table[0:2 * self.steps + 1:2 * self.every]
+            return picked if self.steps % self.every == 0 else np.concatenate([picked, table[2 * self.steps:]])
+        return np.concatenate([table[self.steps + 1:], table[self.steps:self.steps + 1]])
+
     def switch_time(self, step: int) -> float:
         if self.method == "sampled" and step == self.steps:
             return self.t_final
@@ -1214,6 +1221,6 @@ def simulate_engine(controller, path, x0, t_final: float, *, method: str, dt: fl
         t = float(grid.switch_time(int(step)))
         switches.append(SwitchEvent(t, int(robot), int(mode[robot]), int(new)))
         mode[robot] = new
-    path_terms = batch.path_table[grid.output_rows(), :6].reshape(-1, 3, 2)  # m, m', m'' at output_t
+    path_terms = grid.output_table(batch.path_table)[:, :6].reshape(-1, 3, 2)  # m, m', m'' at output_t
     return _finish(controller, path, grid.output_t, batch.states[0], batch.inputs[0], batch.modes[0], init,
                    switches, method, path_terms=path_terms)

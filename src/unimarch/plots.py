@@ -257,6 +257,7 @@ def _links(result: SimulationResult) -> list[tuple[int, int]]:
 # margins hold; figure legends are measured (text only, cheap) and given their room.
 # tests/test_plots_layout.py checks that no text leaves the figure or runs into another axes.
 _LEFT, _RIGHT, _TOP, _BOTTOM = 0.85, 0.2, 0.5, 0.55  # inches: y labels | edge | suptitle | x labels
+_YLABEL_GAP, _XLABEL_GAP = 0.66, 0.25  # inches from the spine to the axis label (beyond the tick labels)
 
 
 def _size_inches(fig, artist) -> tuple[float, float]:
@@ -273,6 +274,30 @@ def _place_grid(fig, nrows: int, ncols: int, *, left: float = _LEFT, right: floa
     ah = (H - top - bottom - (nrows - 1) * hspace) / nrows
     fig.subplots_adjust(left=left / W, right=1 - right / W, bottom=bottom / H, top=1 - top / H,
                         wspace=wspace / aw, hspace=hspace / ah)
+    for ax in fig.axes:
+        _fix_label_positions(ax)
+
+
+def _fix_label_positions(ax) -> None:
+    """Axis labels at fixed distances from the spines (inches): matplotlib otherwise places them at every
+    draw from the extents of the tick labels of the axis and its siblings (~10 % of the drawing time).
+    The distances clear tick labels of up to ~7 characters; tests/test_plots_layout.py checks it."""
+    from matplotlib.transforms import offset_copy
+
+    fig = ax.get_figure()
+    ax.yaxis.set_label_coords(0.0, 0.5, transform=offset_copy(ax.transAxes, fig, x=-_YLABEL_GAP, y=0.0,
+                                                               units="inches"))
+    ax.xaxis.set_label_coords(0.5, 0.0, transform=offset_copy(ax.transAxes, fig, x=0.0, y=-_XLABEL_GAP,
+                                                              units="inches"))
+
+
+def _time_axis(ax) -> None:
+    """Label the (shared) time axis; ticks on 1-2-5 steps (0, 5, ..., 20 s for the paper's runs): every
+    tick is a few artists that each draw lays out, and per-robot figures have many axes."""
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 5, 10]))
+    ax.set_xlabel("time t (s)")
 
 
 def _suptitle(fig, text: str) -> None:
@@ -403,7 +428,7 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
     ax.axhline(0.0, color="black", linewidth=0.6)
     if result.n < 2:
         ax.text(0.5, 0.5, "one robot: no orientation differences", transform=ax.transAxes, ha="center")
-    ax.set_xlabel("time t (s)")
+    _time_axis(ax)
     ax.set_ylabel("orientation difference (rad)")
     ax.set_xlim(result.t[0], result.t[-1])
     lead = robot_label(result, result.formation.leader)
@@ -489,7 +514,7 @@ def fig_inputs(result: SimulationResult, *, title: str | None = None):
             ax.set_ylabel(f"{sym}{sub(paper_number(k))} ({unit})")
             _panel_label(ax, robot_label(result, k))
     for ax in axes[-1]:
-        ax.set_xlabel("time t (s)")
+        _time_axis(ax)
     axes[0, 0].set_xlim(result.t[0], result.t[-1])
     _eta4_legend(fig, result)
     _suptitle(fig, title or _title(result, "Control inputs: u = dξ/dt (left), w = dθ/dt (right)"))
@@ -540,7 +565,7 @@ def fig_wheels(
         _robust_ylim(ax, speeds[:, k], "rad/s")
         ax.set_ylabel(f"ω{side_sub},{sub(paper_number(k))} (rad/s)")
         _panel_label(ax, robot_label(result, k))
-    axes[-1, 0].set_xlabel("time t (s)")
+    _time_axis(axes[-1, 0])
     axes[0, 0].set_xlim(result.t[0], result.t[-1])
     from matplotlib.lines import Line2D
 
@@ -598,7 +623,7 @@ def fig_errors(result: SimulationResult, *, title: str | None = None):
     set_log_scale(axl)
     _suptitle(fig, title or _title(result, "Formation errors eᵢ = zᵢ − zᵢ*"))
     ax.legend(loc="upper right")
-    axl.set_xlabel("time t (s)")
+    _time_axis(axl)
     ax.set_xlim(result.t[0], result.t[-1])
     return fig
 
@@ -636,7 +661,7 @@ def fig_compare_laws(
     ax.set_ylabel("√(Σᵢ ‖eᵢ‖²) (m)")
     axl.set_ylabel("√(Σᵢ ‖eᵢ‖²) (m), log scale")
     set_log_scale(axl)
-    axl.set_xlabel("time t (s)")
+    _time_axis(axl)
     ax.legend(loc="upper right", title="J = ∫ √(Σᵢ ‖eᵢ‖²) dt over [0, t_f]")
     _suptitle(fig, title or "Sec. 4.2: the three marching laws compared (same set-up, continuous time)")
     return fig
