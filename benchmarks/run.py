@@ -176,7 +176,7 @@ def bench_batch(results: list, repeats: int, ref_rate: float) -> None:
     t, _ = _median_time(lambda: run_batch(ctrls, paths, x0s, method="rk4", t_final=20.0, kernel="scalar"), 1)
     results.append(
         {
-            "case": "batch 1000 x n=3, 20 s at 1 ms, 1 thread, scalar kernel",
+            "case": "  informational: same, 1 thread, scalar kernel",
             "n": 3,
             "runs": R,
             "threads": 1,
@@ -184,9 +184,9 @@ def bench_batch(results: list, repeats: int, ref_rate: float) -> None:
             "robot_steps_per_s": work / t,
             "numpy_ref_seconds": work / ref_rate,
             "speedup_vs_numpy": work / t / ref_rate,
-            "ref_note": "1 repeat",
-            "target": ">= 2.5e+07/s",
-            "met": work / t >= 2.5e7,
+            "ref_note": "1 repeat; the kernel a batch would use without SIMD blocks",
+            "target": "-",
+            "met": None,
         }
     )
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
@@ -218,7 +218,7 @@ def bench_compile(results: list) -> None:
             "met": True,
         }
     )
-    results.append({"case": "same, warm on-disk cache", "seconds": warm, "target": "-", "met": True})
+    results.append({"case": "same, warm on-disk cache", "seconds": warm, "target": "-", "met": None})
 
 
 def bench_sweep_memory(results: list) -> None:
@@ -291,7 +291,7 @@ def bench_cli(results: list, repeats: int = 5) -> None:
                     "seconds": t,
                     "all_seconds": times,
                     "target": "<= 1.5 s" if target else "baseline",
-                    "met": t <= target if target else True,
+                    "met": t <= target if target else None,
                 }
             )
 

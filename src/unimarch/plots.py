@@ -141,10 +141,17 @@ def _log_tick_formatter():
 
 
 def set_log_scale(ax) -> None:
-    """Log y axis with plain-Unicode tick labels (see :func:`sub`)."""
+    """Log y axis with plain-Unicode tick labels (see :func:`sub`); call it after plotting: over more than
+    four decades of data only the decades are ticked (minor marks there are clutter, and every tick is a
+    few artists to lay out and draw)."""
+    from matplotlib.ticker import NullLocator
+
     ax.set_yscale("log")
     ax.yaxis.set_major_formatter(_log_tick_formatter())
     ax.yaxis.set_minor_formatter(_log_tick_formatter())
+    lo, hi = ax.dataLim.intervaly
+    if lo > 0 and hi > 1e4 * lo:
+        ax.yaxis.set_minor_locator(NullLocator())
 
 
 def robot_label(result: SimulationResult, k: int) -> str:
