@@ -84,3 +84,52 @@ def test_undamped_followers_do_not_converge_in_simulation():
     followers = np.linalg.norm(res.errors[:, :2].reshape(res.t.size, -1), axis=1)
     last = res.t >= 5.0
     assert followers[last].max() > 0.5 * followers[0]
+
+
+# ---------------------------------------------------------------------------------------------- string stability
+@pytest.mark.parametrize("k0, k1", [(5.0, 5.0), (2.0, 1.0), (9.0, 7.0)])
+def test_link_gains_are_the_hand_derived_transfer_functions(k0, k1):
+    # From the laws with robot and parent marching (docs/analysis.md): eta1 (k1 s + k0), eta2 0, eta3 k0,
+    # over s^2 + k1 s + k0; the derivation reads them off the law code, so this is an independent check.
+    from scipy.optimize import minimize_scalar
+
+    from unimarch.analysis import link_gains, string_gain
+
+    want = {"eta1": (k1, k0), "eta2": (0.0, 0.0), "eta3": (0.0, k0)}
+    for law, (b1, b0) in want.items():
+        dyn = derive_error_dynamics(controller(law, chain(5), k0=k0, k1=k1))
+        inner = [g for g in link_gains(dyn) if not g.parent_is_leader]
+        assert len(inner) == 3
+        for g in inner:
+            np.testing.assert_allclose(g.numerator, (b1, b0), atol=1e-9)
+            np.testing.assert_allclose(g.denominator, (k1, k0), atol=1e-9)
+
+        def neg_mag(w, b1=b1, b0=b0):
+            s = 1j * w
+            return -abs((b1 * s + b0) / (s * s + k1 * s + k0))
+
+        best = minimize_scalar(neg_mag, bounds=(0.0, 50.0), method="bounded", options={"xatol": 1e-10})
+        np.testing.assert_allclose(string_gain(dyn).peak, max(-best.fun, -neg_mag(0.0)), rtol=1e-6)
+
+
+def test_eta1_loses_a_long_line_that_eta2_holds():
+    # The link gain predicts it (eta1 peak 1.128 > 1 at the paper gains, eta2 0); the nonlinear loop with the
+    # commutation shows it: 100 robots at rest in a line, 0.3 m apart, on the paper's path (compiled engine).
+    from unimarch.analysis import string_gain
+    from unimarch.engine import run_batch
+    from unimarch.scenario import Scenario, load_preset
+
+    data = load_preset("paper-4.1").to_dict()
+    n = 100
+    rng = np.random.default_rng(0)
+    data["formation"] = {"kind": "line", "spacing": 0.3}
+    data["robots"] = [{"x": -0.3 * (n - 1 - k) + float(rng.normal(0, 0.02)), "y": float(rng.normal(0, 0.02)),
+                       "xi": 0.0, "theta": 0.0} for k in range(n)]
+    final = {}
+    for law in ("eta1", "eta2"):
+        sc = Scenario.from_dict(data).with_override("controller.law", law)
+        assert (string_gain(derive_error_dynamics(sc.controller)).peak > 1.0) == (law == "eta1")
+        r = run_batch([sc.controller], [sc.path], sc.initial_state[None], method="rk4", t_final=20.0)
+        final[law] = float(r.final_error[0])
+    assert final["eta1"] > 1.0  # metres: the formation is lost
+    assert final["eta2"] < 1e-5

@@ -44,7 +44,7 @@ from .switching import Mode
 __all__ = [
     "ErrorDynamics", "DiagonalBlock", "StabilityReport", "DerivationError",
     "derive_error_dynamics", "gamma_matrix", "diagonal_blocks", "stability", "linear_error_response",
-    "block_roots", "jordan_index",
+    "block_roots", "jordan_index", "LinkGain", "link_gains", "string_gain",
 ]
 
 #: Path points at which the derivation is evaluated: (m, m', m''). Two, to confirm independence of m.
@@ -377,3 +377,65 @@ def linear_error_response(dyn: ErrorDynamics, e0: np.ndarray, e0_dot: np.ndarray
         out[j, idx] = gamma[0::2]
         gamma = step @ gamma
     return out
+
+
+# ---------------------------------------------------------------------------------------------- string stability
+@dataclass(frozen=True)
+class LinkGain:
+    """How the error of robot ``parent`` drives the error of ``robot`` (array indices), from the row of
+    ``e_robot''`` in eq. (10): ``E_robot(s) / E_parent(s) = (b1 s + b0) / (s^2 + a1 s + a0)``.
+
+    ``peak`` is the largest ``|G(j w)|`` over frequency and ``at`` where it is (rad/s; 0 for the static
+    gain). A peak above 1 on the links of a chain means a disturbance can grow from robot to robot by up to
+    that factor per link (string instability), even though every eigenvalue is stable."""
+
+    robot: int
+    parent: int
+    parent_is_leader: bool
+    numerator: tuple[float, float]     # (b1, b0)
+    denominator: tuple[float, float]   # (a1, a0)
+    peak: float
+    at: float
+
+    @property
+    def text(self) -> str:
+        b1, b0 = self.numerator
+        a1, a0 = self.denominator
+        num = "0" if b1 == 0 and b0 == 0 else (f"{b1:g} s {_signed(b0)}" if b1 else f"{b0:g}")
+        return f"({num}) / (s^2 {_signed(a1)} s {_signed(a0)})"
+
+
+_FREQUENCIES = np.concatenate([[0.0], np.logspace(-4, 4, 40_001)])
+
+
+def link_gains(dyn: ErrorDynamics) -> tuple[LinkGain, ...]:
+    """One :class:`LinkGain` per follower, in :attr:`ErrorDynamics.order`.
+
+    Raises :class:`DerivationError` if a follower's error depends on errors other than its own and its
+    parent's (not the case for eqs. 7-9): the link picture would not be the whole story."""
+    f = dyn.formation
+    out = []
+    for k in dyn.order:
+        p = f.parents[k]
+        if p < 0:
+            continue
+        others = [j for j in range(dyn.n) if j not in (k, p) and (dyn.F[k, j] != 0 or dyn.D[k, j] != 0)]
+        if others:
+            raise DerivationError(f"the error of R{paper_number(k)} depends on robots other than its parent "
+                                  f"({', '.join(f'R{paper_number(j)}' for j in others)})")
+        b1, b0, a1, a0 = dyn.F[k, p], dyn.D[k, p], -dyn.F[k, k], -dyn.D[k, k]
+        s = 1j * _FREQUENCIES
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mag = np.abs((b1 * s + b0) / (s * s + a1 * s + a0))
+        mag = np.where(np.isfinite(mag), mag, np.inf)
+        i = int(np.argmax(mag))
+        out.append(LinkGain(robot=k, parent=p, parent_is_leader=f.parents[p] < 0, numerator=(b1, b0),
+                            denominator=(a1, a0), peak=float(mag[i]), at=float(_FREQUENCIES[i])))
+    return tuple(out)
+
+
+def string_gain(dyn: ErrorDynamics) -> LinkGain | None:
+    """The link with the largest peak among followers whose parent is a follower (the links a long chain
+    repeats); None when no follower follows a follower."""
+    links = [g for g in link_gains(dyn) if not g.parent_is_leader]
+    return max(links, key=lambda g: g.peak) if links else None

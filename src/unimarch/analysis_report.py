@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import derive_error_dynamics, jordan_index, linear_error_response, stability
+from .analysis import derive_error_dynamics, jordan_index, linear_error_response, link_gains, stability, string_gain
 from .controller import GroupController
 from .errors import InputError, ScenarioError, SimulationError
 from .formation import Formation, paper_number
@@ -248,6 +248,9 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
             "window": t_final,
         },
         "validity": "while every robot runs its marching law (|xi_i| >= delta); eta4 phases are not covered",
+        "links": [{"robot": name(lg.robot), "parent": name(lg.parent), "transfer": lg.text, "peak": lg.peak,
+                   "at_rad_s": lg.at} for lg in link_gains(dyn)],
+        "string_gain": _string(string_gain(dyn), name),
     }
     if simulate:
         report["settling"]["simulation"] = _simulated(setup)
@@ -255,6 +258,17 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
     if paper:
         report["paper_check"] = _paper(controller)
     return report
+
+
+def _string(link, name) -> dict | None:
+    if link is None:
+        return None
+    grows = link.peak > 1.0 + 1e-9
+    return {"peak": link.peak, "at_rad_s": link.at, "link": f"{name(link.parent)} -> {name(link.robot)}",
+            "string_stable": not grows,
+            "meaning": (f"an error can grow by up to {link.peak:.3g}x per follower-to-follower link "
+                        "(string instability): long chains can lose the formation although M is Hurwitz")
+            if grows else "errors do not grow from follower to follower (peak <= 1)"}
 
 
 def _paper(controller: GroupController) -> dict:

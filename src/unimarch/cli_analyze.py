@@ -60,6 +60,10 @@ def render_text(rep: dict) -> str:
     out.append(f"verdict: {rep['verdict']}")
     for line in rep["offending_blocks"]:
         out.append(f"  offending: {line}")
+    sg = rep["string_gain"]
+    if sg is not None:
+        out.append(f"link gain (predecessor's error -> follower's error, peak over frequency): {sg['peak']:.4g} "
+                   f"at {sg['at_rad_s']:.3g} rad/s on {sg['link']}: {sg['meaning']}")
     if rep["run_would_refuse"]:
         out.append(f"  note: `unimarch run` refuses these gains: {rep['run_refusal']}")
     s = rep["settling"]
