@@ -80,6 +80,19 @@ def test_output_rows_of_the_path_table_are_the_output_instants(method, t_final, 
     np.testing.assert_array_equal(grid.output_table(table), table[grid.output_rows()])
 
 
+def test_a_result_does_not_share_memory_with_the_path_table_cache():
+    # a user editing result.path in place must not change later runs (the table is cached per path and grid)
+    sc = _scenario()
+    kw = {"method": "rk4", "engine": "numba", "dt": 0.005, "output_dt": 0.01}
+    first = simulate(sc.controller, sc.path, sc.initial_state, 1.0, **kw)
+    first.path[:] = 0.0
+    second = simulate(sc.controller, sc.path, sc.initial_state, 1.0, **kw)
+    ref = simulate(sc.controller, sc.path, sc.initial_state, 1.0, method="rk4", engine="numpy", dt=0.005,
+                   output_dt=0.01)
+    np.testing.assert_array_equal(second.path, ref.path)
+    assert np.max(np.abs(second.states - ref.states)) <= TOL
+
+
 @pytest.mark.parametrize("method", ["rk4", "sampled"])
 @pytest.mark.parametrize("law", ["eta1", "eta2", "eta3"])
 def test_engines_agree_for_every_law_on_a_switching_run(law, method):

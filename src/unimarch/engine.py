@@ -931,7 +931,8 @@ def _cached_table(path, grid, times, theta_reading, eta4_reading) -> np.ndarray:
            theta_reading, eta4_reading)
     tab = _TABLES.get(key)
     if tab is None:
-        tab = path_table(path, times, theta_reading, eta4_reading)  # shared: the kernels only read it
+        # shared: the kernels only read it; not marked read-only, which numba would type (and compile) apart
+        tab = path_table(path, times, theta_reading, eta4_reading)
         if len(_TABLES) >= _TABLES_MAX:
             _TABLES.pop(next(iter(_TABLES)))
         _TABLES[key] = tab
@@ -1221,6 +1222,7 @@ def simulate_engine(controller, path, x0, t_final: float, *, method: str, dt: fl
         t = float(grid.switch_time(int(step)))
         switches.append(SwitchEvent(t, int(robot), int(mode[robot]), int(new)))
         mode[robot] = new
-    path_terms = grid.output_table(batch.path_table)[:, :6].reshape(-1, 3, 2)  # m, m', m'' at output_t
+    # m, m', m'' at output_t; a copy: the table is shared by the cache of later runs
+    path_terms = grid.output_table(batch.path_table)[:, :6].reshape(-1, 3, 2).copy()
     return _finish(controller, path, grid.output_t, batch.states[0], batch.inputs[0], batch.modes[0], init,
                    switches, method, path_terms=path_terms)

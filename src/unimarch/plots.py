@@ -932,7 +932,9 @@ def _write_run_figures_forked(directory, result, robot, formats, ways: int) -> d
     stems = sorted(RUN_FIGURES, key=lambda s: _COST_ORDER.index(s) if s in _COST_ORDER else -1)
     groups = [stems[i::ways] for i in range(max(1, ways))]
     # Drawing makes many short-lived artists; the cyclic collector scanning them (and matplotlib's modules)
-    # cost ~10 % of the drawing time. These processes draw a handful of figures: collect once at the end.
+    # cost ~10 % of the drawing time. These processes draw a handful of figures: collect what earlier calls
+    # left, freeze the survivors (matplotlib's modules, the result), draw with the collector off.
+    gc.collect()
     gc.freeze()
     gc.disable()
     try:
