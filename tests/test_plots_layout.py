@@ -1,17 +1,20 @@
 """The run figures are placed with fixed margins (no layout engine): nothing may be cut off or collide.
 
-For each run figure of several runs (three robots, a six-robot tree, one robot, the Sec. 4.3 spikes), after
+For each run figure of several runs (three robots, a six-robot tree, one robot, the Sec. 4.3 spikes, tiny
+inputs with long tick labels, a 4 ms horizon, 8- and 16-robot formations: tests/data/layout), after
 drawing: every visible text lies inside the figure, no axes' decorations (tick labels, axis labels, panel
 labels) run into another axes, and the figure legends and the title stay clear of every axes.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from unimarch import plots
 from unimarch.models import DifferentialDrive
-from unimarch.scenario import Scenario, load_preset
+from unimarch.scenario import Scenario, load_preset, load_scenario
 
 TOL = 1.0  # pixels
 
@@ -33,8 +36,13 @@ def _single() -> Scenario:
     return Scenario.from_dict(data)
 
 
+DATA = Path(__file__).parent / "data" / "layout"
+
 RUNS = {
     "paper-4.1": lambda: load_preset("paper-4.1").with_override("simulation.t_final", 4.0),
+    # found in review: inputs of 1e-4 with long tick labels; a 4 ms horizon; 8 and 16 robots (legends)
+    **{name: (lambda name=name: load_scenario(DATA / f"{name}.toml")) for name in ("steady", "tiny", "wedge8",
+                                                                                      "line16")},
     "paper-4.3": lambda: load_preset("paper-4.3").with_override("simulation.t_final", 4.0),
     "tree-6": _tree6,
     "single": _single,
@@ -123,6 +131,7 @@ def test_the_layout_check_catches_a_label_on_long_tick_labels():
     ax.ticklabel_format(axis="y", style="plain", useOffset=False)  # tick labels like -0.0000100
     ax.set_ylabel("u (m/s²)")
     plots._place_grid(fig, 1, 1, left=1.6)
+    ax.yaxis.set_label_coords(-0.04, 0.5)  # a fixed label position too close for these tick labels
     problems = check_layout(fig)
     plt.close(fig)
     assert any("overlaps tick label" in p for p in problems), problems

@@ -28,7 +28,7 @@ from .formation import paper_number
 from .metrics import error_norms, orientation_differences, total_error
 from .models import DifferentialDrive, wheel_speeds
 from .result import SimulationResult
-from .switching import Mode
+from .switching import Mode, wrap_angle
 
 __all__ = [
     "DEFAULT_ROBOT",
@@ -177,7 +177,7 @@ def robot_colors(n: int) -> list:
 
 
 def _title(result: SimulationResult, what: str) -> str:
-    return f"{what} ({result.law}, {result.method}, t_f = {result.t_final:g} s)"
+    return f"{what} ({result.law}, {result.method}, 0–{result.t_final:g} s)"
 
 
 # ---------------------------------------------------------------------------------------- glyphs
@@ -259,12 +259,14 @@ def _links(result: SimulationResult) -> list[tuple[int, int]]:
 
 # ---------------------------------------------------------------------------------------- layout
 # The run figures are placed with margins in inches rather than by a layout engine: constrained layout
-# draws the whole figure once more just to measure it (about 40 % of a run's drawing time). Tick labels
-# here are short (at most ~6 characters: the data are errors, inputs and positions near 0), so fixed
-# margins hold; figure legends are measured (text only, cheap) and given their room.
-# tests/test_plots_layout.py checks that no text leaves the figure or runs into another axes.
+# draws the whole figure once more just to measure it (about 40 % of a run's drawing time). Instead the
+# few things that vary are measured as text only (cheap): figure legends, and the y tick labels of each
+# axes (:func:`_finish_layout`), which set the left margin, the gap between columns and where the y labels
+# go. tests/test_plots_layout.py checks that no text leaves the figure or runs into another.
 _LEFT, _RIGHT, _TOP, _BOTTOM = 0.85, 0.2, 0.5, 0.55  # inches: y labels | edge | suptitle | x labels
-_YLABEL_GAP, _XLABEL_GAP = 0.66, 0.25  # inches from the spine to the axis label (beyond the tick labels)
+_XLABEL_GAP = 0.25        # inches from the spine to the x label (tick labels are one line)
+_TICK_TO_TEXT = 7.0 / 72  # tick length + pad (3.5 pt each, matplotlib's defaults)
+_LABEL_ROOM = 0.26        # inches for a y label (one line) and the space around it
 
 
 def _size_inches(fig, artist) -> tuple[float, float]:
@@ -275,27 +277,87 @@ def _size_inches(fig, artist) -> tuple[float, float]:
 
 def _place_grid(fig, nrows: int, ncols: int, *, left: float = _LEFT, right: float = _RIGHT, top: float = _TOP,
                 bottom: float = _BOTTOM, hspace: float = 0.3, wspace: float = 0.95) -> None:
-    """Place the figure's subplot grid with margins and gaps given in inches."""
+    """Place the figure's subplot grid with margins and gaps given in inches (kept for
+    :func:`_finish_layout`, which may widen ``left`` and ``wspace``)."""
+    fig._unimarch_grid = {"nrows": nrows, "ncols": ncols, "left": left, "right": right, "top": top,
+                          "bottom": bottom, "hspace": hspace, "wspace": wspace}
+    _apply_grid(fig, fig._unimarch_grid)
+
+
+def _apply_grid(fig, g: dict) -> None:
     W, H = fig.get_size_inches()
-    aw = (W - left - right - (ncols - 1) * wspace) / ncols
-    ah = (H - top - bottom - (nrows - 1) * hspace) / nrows
-    fig.subplots_adjust(left=left / W, right=1 - right / W, bottom=bottom / H, top=1 - top / H,
-                        wspace=wspace / aw, hspace=hspace / ah)
-    for ax in fig.axes:
-        _fix_label_positions(ax)
+    aw = (W - g["left"] - g["right"] - (g["ncols"] - 1) * g["wspace"]) / g["ncols"]
+    ah = (H - g["top"] - g["bottom"] - (g["nrows"] - 1) * g["hspace"]) / g["nrows"]
+    fig.subplots_adjust(left=g["left"] / W, right=1 - g["right"] / W, bottom=g["bottom"] / H,
+                        top=1 - g["top"] / H, wspace=g["wspace"] / aw, hspace=g["hspace"] / ah)
 
 
-def _fix_label_positions(ax) -> None:
-    """Axis labels at fixed distances from the spines (inches): matplotlib otherwise places them at every
-    draw from the extents of the tick labels of the axis and its siblings (~10 % of the drawing time).
-    The distances clear tick labels of up to ~7 characters; tests/test_plots_layout.py checks it."""
+def _legend_right(fig, handles, labels, **kw):
+    """A figure legend at the top right, in as many columns as its height needs (up to 4), with the
+    grid's right margin widened to hold it."""
+    g = fig._unimarch_grid
+    W, H = fig.get_size_inches()
+    room = H - g["top"] - g["bottom"]
+    for ncols in range(1, 5):
+        legend = fig.legend(handles, labels, loc="upper right", bbox_to_anchor=(1 - 0.1 / W, 1 - g["top"] / H),
+                            ncols=ncols, **kw)
+        width, height = _size_inches(fig, legend)
+        if height <= room or ncols == 4:
+            break
+        legend.remove()
+    g["right"] = max(g["right"], width + 0.3)
+    _apply_grid(fig, g)
+    return legend
+
+
+#: Above this many robots the orientation figure shows each follower against the leader (n - 1 curves)
+#: rather than every pair (n (n - 1) / 2 curves: 28 for 8 robots).
+PAIRWISE_ORIENTATION_MAX = 4
+
+
+def _ytick_label_width(ax, renderer) -> float:
+    """Width (inches) of the widest y tick label the axes will draw at its current limits (text only)."""
+    from matplotlib.font_manager import FontProperties
+
+    plt = _mpl()
+    prop = FontProperties(size=plt.rcParams["ytick.labelsize"])
+    lo, hi = sorted(ax.get_ylim())
+    widest = 0.0
+    for locator, formatter in ((ax.yaxis.get_major_locator(), ax.yaxis.get_major_formatter()),
+                               (ax.yaxis.get_minor_locator(), ax.yaxis.get_minor_formatter())):
+        locs = [v for v in locator() if lo <= v <= hi]
+        for text in formatter.format_ticks(locs) if locs else ():
+            if text:
+                widest = max(widest, renderer.get_text_width_height_descent(text, prop, ismath=False)[0])
+    return widest / ax.get_figure().dpi
+
+
+def _finish_layout(fig) -> None:
+    """After the data are in: widen the left margin and the column gaps to the widest y tick labels and
+    put every y label just beside its tick labels; x labels at a fixed distance. Placing the labels here
+    also spares matplotlib doing it at every draw (~10 % of the drawing time)."""
     from matplotlib.transforms import offset_copy
 
-    fig = ax.get_figure()
-    ax.yaxis.set_label_coords(0.0, 0.5, transform=offset_copy(ax.transAxes, fig, x=-_YLABEL_GAP, y=0.0,
-                                                               units="inches"))
-    ax.xaxis.set_label_coords(0.5, 0.0, transform=offset_copy(ax.transAxes, fig, x=0.0, y=-_XLABEL_GAP,
-                                                              units="inches"))
+    g = getattr(fig, "_unimarch_grid", None)
+    if g is None:
+        return
+    renderer = fig.canvas.get_renderer()
+    need = [0.0] * g["ncols"]
+    gaps = {}
+    for ax in fig.axes:
+        if not hasattr(ax, "get_subplotspec") or ax.get_subplotspec() is None:
+            continue
+        gaps[ax] = _ytick_label_width(ax, renderer) + _TICK_TO_TEXT + 0.04
+        col = ax.get_subplotspec().colspan.start
+        need[col] = max(need[col], gaps[ax] + _LABEL_ROOM)
+    g["left"] = max(g["left"], need[0] + 0.05)
+    if g["ncols"] > 1:
+        g["wspace"] = max(g["wspace"], max(need[1:]) + 0.1)
+    _apply_grid(fig, g)
+    for ax, gap in gaps.items():
+        ax.yaxis.set_label_coords(0.0, 0.5, transform=offset_copy(ax.transAxes, fig, x=-gap, y=0.0, units="inches"))
+        ax.xaxis.set_label_coords(0.5, 0.0, transform=offset_copy(ax.transAxes, fig, x=0.0, y=-_XLABEL_GAP,
+                                                                  units="inches"))
 
 
 def _time_axis(ax) -> None:
@@ -382,6 +444,7 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, title: str 
             ha="center",
             zorder=7,
             bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.75},
+            clip_on=True,  # a label near the edge is cut at the axes rather than run under the legend
         )
         ax.plot(m[i, 0], m[i, 1], marker="*", markersize=7, color="black", zorder=6)
     from matplotlib.lines import Line2D
@@ -400,13 +463,13 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, title: str 
         "start",
         "robot in η₄ at that instant",
     ]
-    W, H = fig.get_size_inches()
-    legend = fig.legend(handles, labels, loc="upper right", bbox_to_anchor=(1 - 0.1 / W, 1 - _TOP / H))
-    _place_grid(fig, 1, 1, right=_size_inches(fig, legend)[0] + 0.3)
+    _place_grid(fig, 1, 1)
+    _legend_right(fig, handles, labels)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     _suptitle(fig, title or _title(result, "Trajectories in the plane"))
+    _finish_layout(fig)
     return fig
 
 
@@ -417,12 +480,19 @@ def _break_wraps(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fig_orientation(result: SimulationResult, *, title: str | None = None):
-    """Figs. 4/9: ``theta_i - theta_j`` wrapped to (-pi, pi] for every pair; line gid ``"dtheta-Ri-Rj"``."""
+    """Figs. 4/9: ``theta_i - theta_j`` wrapped to (-pi, pi] for every pair; line gid ``"dtheta-Ri-Rj"``.
+
+    With more than :data:`PAIRWISE_ORIENTATION_MAX` robots, each follower against the leader instead."""
     plt = _mpl()
     fig, ax = plt.subplots(figsize=(7.6, 4.2))
     _place_grid(fig, 1, 1)
     styles = ["-", "--", "-.", ":"]
-    for c, ((i, j), d) in enumerate(orientation_differences(result).items()):
+    diffs = orientation_differences(result)
+    if result.n > PAIRWISE_ORIENTATION_MAX:
+        lead = result.formation.leader
+        diffs = {(k, lead): wrap_angle(result.states[:, k, 3] - result.states[:, lead, 3])
+                 for k in range(result.n) if k != lead}
+    for c, ((i, j), d) in enumerate(diffs.items()):
         tt, dd = _break_wraps(result.t, d)
         ax.plot(
             tt,
@@ -439,9 +509,13 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
     ax.set_ylabel("orientation difference (rad)")
     ax.set_xlim(result.t[0], result.t[-1])
     lead = robot_label(result, result.formation.leader)
-    if result.n >= 2:
+    if result.n > PAIRWISE_ORIENTATION_MAX:
+        handles, labels = ax.get_legend_handles_labels()
+        _legend_right(fig, handles, labels, title=f"each robot against the leader {lead.split()[0]}")
+    elif result.n >= 2:
         ax.legend(loc="best", title=f"robots R1..R{result.n}, leader {lead.split()[0]}")
     _suptitle(fig, title or _title(result, "Orientation differences, wrapped to (−π, π]"))
+    _finish_layout(fig)
     return fig
 
 
@@ -525,6 +599,7 @@ def fig_inputs(result: SimulationResult, *, title: str | None = None):
     axes[0, 0].set_xlim(result.t[0], result.t[-1])
     _eta4_legend(fig, result)
     _suptitle(fig, title or _title(result, "Control inputs: u = dξ/dt (left), w = dθ/dt (right)"))
+    _finish_layout(fig)
     return fig
 
 
@@ -570,7 +645,7 @@ def fig_wheels(
             result.t, speeds[:, k], color=colors[k], linewidth=1.1, gid=f"wheel-{side}-R{paper_number(k)}"
         )
         _robust_ylim(ax, speeds[:, k], "rad/s")
-        ax.set_ylabel(f"ω{side_sub},{sub(paper_number(k))} (rad/s)")
+        ax.set_ylabel(f"ω{side_sub} (rad/s)")  # the panel label names the robot
         _panel_label(ax, robot_label(result, k))
     _time_axis(axes[-1, 0])
     axes[0, 0].set_xlim(result.t[0], result.t[-1])
@@ -586,6 +661,7 @@ def fig_wheels(
             f"ω{side_sub} = (ξ {'+' if side == 'right' else '−'} wL/2)/r",
         )
     )
+    _finish_layout(fig)
     return fig
 
 
@@ -629,9 +705,14 @@ def fig_errors(result: SimulationResult, *, title: str | None = None):
     axl.set_ylabel("error (m), log scale")
     set_log_scale(axl)
     _suptitle(fig, title or _title(result, "Formation errors eᵢ = zᵢ − zᵢ*"))
-    ax.legend(loc="upper right")
+    if result.n > 4:  # n + 1 entries would cover the curves (and run into the lower axes)
+        handles, labels = ax.get_legend_handles_labels()
+        _legend_right(fig, handles, labels)
+    else:
+        ax.legend(loc="upper right")
     _time_axis(axl)
     ax.set_xlim(result.t[0], result.t[-1])
+    _finish_layout(fig)
     return fig
 
 
@@ -671,6 +752,7 @@ def fig_compare_laws(
     _time_axis(axl)
     ax.legend(loc="upper right", title="J = ∫ √(Σᵢ ‖eᵢ‖²) dt over [0, t_f]")
     _suptitle(fig, title or "Sec. 4.2: the three marching laws compared (same set-up, continuous time)")
+    _finish_layout(fig)
     return fig
 
 
