@@ -771,7 +771,7 @@ def _robot_lanes_rhs(S, md, order, par, lead, off, g, law, raw, pt, C, Sn, P, D,
         D[3, i] = we
     # the serial part, parents before children. In a chain the parent is the robot just done: its z'' is
     # carried in registers (reloading what was just stored adds the store-forwarding latency to the
-    # dependency chain: measured ~10% slower for n = 1000). ``order`` and ``par`` are unsigned, so the
+    # dependency chain: 0.96 s vs 0.84 s for n = 1000, eta2, 20 s). ``order`` and ``par`` are unsigned, so the
     # indexing has no negative-index wrap-around (fewer instructions in this latency-bound loop); the
     # eta4/leader test is a (well-predicted) branch: a branch-free multiply-add by 0/1 measured ~20% slower.
     X0 = X[0]

@@ -98,7 +98,8 @@ def write_timeseries_csv(result: SimulationResult, file: Path) -> None:
 def save_result_arrays(result: SimulationResult, file: Path) -> None:
     """Exact arrays of a result (``result.npz``), so figures can be redrawn without simulating again.
 
-    Uncompressed: the arrays are floats that deflate by only ~20 %, and compressing cost ~0.1 s a run."""
+    Uncompressed: float arrays deflate by 20 % (the paper run, 3.0 -> 2.4 MB) to 45 % (a long rk4 run of
+    8 robots, 21 -> 12 MB), and compressing cost ~0.1 s per 3 MB, more than the rest of writing a run."""
     switches = np.array([tuple(ev) for ev in result.switches], dtype=float).reshape(-1, 4)
     np.savez(
         file, t=result.t, states=result.states, inputs=result.inputs, modes=result.modes, path=result.path,
