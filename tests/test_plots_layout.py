@@ -135,3 +135,13 @@ def test_the_layout_check_catches_a_label_on_long_tick_labels():
     problems = check_layout(fig)
     plt.close(fig)
     assert any("overlaps tick label" in p for p in problems), problems
+
+
+def test_the_law_comparison_keeps_every_text_inside_and_apart():
+    runs = {law: load_preset("paper-4.1").with_override("simulation.t_final", 3.0)
+            .with_override("controller.law", law).run() for law in ("eta1", "eta2", "eta3")}
+    fig = plots.fig_compare_laws(runs, {"eta1": 0.1627, "eta2": 0.1616, "eta3": 0.1456})
+    try:
+        assert check_layout(fig) == []
+    finally:
+        plots._mpl().close(fig)
