@@ -342,6 +342,9 @@ def _finish_layout(fig) -> None:
     if g is None:
         return
     renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:  # equal-aspect axes widen their limits to the box; measure at those limits
+        if ax.get_aspect() != "auto":
+            ax.apply_aspect()
     need = [0.0] * g["ncols"]
     gaps = {}
     for ax in fig.axes:
