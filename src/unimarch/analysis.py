@@ -419,7 +419,8 @@ def link_gains(dyn: ErrorDynamics) -> tuple[LinkGain, ...]:
         p = f.parents[k]
         if p < 0:
             continue
-        others = [j for j in range(dyn.n) if j not in (k, p) and (dyn.F[k, j] != 0 or dyn.D[k, j] != 0)]
+        coupled = np.flatnonzero((dyn.F[k] != 0) | (dyn.D[k] != 0))
+        others = [int(j) for j in coupled if j not in (k, p)]
         if others:
             raise DerivationError(f"the error of R{paper_number(k)} depends on robots other than its parent "
                                   f"({', '.join(f'R{paper_number(j)}' for j in others)})")
@@ -434,8 +435,9 @@ def link_gains(dyn: ErrorDynamics) -> tuple[LinkGain, ...]:
     return tuple(out)
 
 
-def string_gain(dyn: ErrorDynamics) -> LinkGain | None:
+def string_gain(dyn: ErrorDynamics, links: tuple[LinkGain, ...] | None = None) -> LinkGain | None:
     """The link with the largest peak among followers whose parent is a follower (the links a long chain
-    repeats); None when no follower follows a follower."""
-    links = [g for g in link_gains(dyn) if not g.parent_is_leader]
+    repeats); None when no follower follows a follower. ``links``: :func:`link_gains` of ``dyn`` if the
+    caller has them."""
+    links = [g for g in (link_gains(dyn) if links is None else links) if not g.parent_is_leader]
     return max(links, key=lambda g: g.peak) if links else None

@@ -204,6 +204,7 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
     controller = setup.controller
     dyn = derive_error_dynamics(controller)
     spec = stability(dyn)
+    links = link_gains(dyn)
     g = controller.gains
     formation = controller.formation
     name = lambda k: f"R{paper_number(k)}"  # noqa: E731
@@ -249,8 +250,8 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
         },
         "validity": "while every robot runs its marching law (|xi_i| >= delta); eta4 phases are not covered",
         "links": [{"robot": name(lg.robot), "parent": name(lg.parent), "transfer": lg.text, "peak": lg.peak,
-                   "at_rad_s": lg.at} for lg in link_gains(dyn)],
-        "string_gain": _string(string_gain(dyn), name),
+                   "at_rad_s": lg.at} for lg in links],
+        "string_gain": _string(string_gain(dyn, links), name),
     }
     if simulate:
         report["settling"]["simulation"] = _simulated(setup)

@@ -142,8 +142,8 @@ def _log_tick_formatter():
 
 def set_log_scale(ax) -> None:
     """Log y axis with plain-Unicode tick labels (see :func:`sub`); call it after plotting: over more than
-    four decades of data only the decades are ticked (minor marks there are clutter, and every tick is a
-    few artists to lay out and draw)."""
+    four decades of data there are no minor ticks (marks there are clutter, and every tick is a few
+    artists to lay out and draw)."""
     from matplotlib.ticker import NullLocator
 
     ax.set_yscale("log")
@@ -317,10 +317,10 @@ PAIRWISE_ORIENTATION_MAX = 4
 
 def _ytick_label_width(ax, renderer) -> float:
     """Width (inches) of the widest y tick label the axes will draw at its current limits (text only)."""
+    import matplotlib
     from matplotlib.font_manager import FontProperties
 
-    plt = _mpl()
-    prop = FontProperties(size=plt.rcParams["ytick.labelsize"])
+    prop = FontProperties(size=matplotlib.rcParams["ytick.labelsize"])
     lo, hi = sorted(ax.get_ylim())
     widest = 0.0
     for locator, formatter in ((ax.yaxis.get_major_locator(), ax.yaxis.get_major_formatter()),
@@ -348,7 +348,7 @@ def _finish_layout(fig) -> None:
     need = [0.0] * g["ncols"]
     gaps = {}
     for ax in fig.axes:
-        if not hasattr(ax, "get_subplotspec") or ax.get_subplotspec() is None:
+        if ax.get_subplotspec() is None:  # not in the grid
             continue
         gaps[ax] = _ytick_label_width(ax, renderer) + _TICK_TO_TEXT + 0.04
         col = ax.get_subplotspec().colspan.start
@@ -490,11 +490,12 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
     fig, ax = plt.subplots(figsize=(7.6, 4.2))
     _place_grid(fig, 1, 1)
     styles = ["-", "--", "-.", ":"]
-    diffs = orientation_differences(result)
     if result.n > PAIRWISE_ORIENTATION_MAX:
-        lead = result.formation.leader
-        diffs = {(k, lead): wrap_angle(result.states[:, k, 3] - result.states[:, lead, 3])
-                 for k in range(result.n) if k != lead}
+        ld = result.formation.leader
+        diffs = {(k, ld): wrap_angle(result.states[:, k, 3] - result.states[:, ld, 3])
+                 for k in range(result.n) if k != ld}
+    else:
+        diffs = orientation_differences(result)
     for c, ((i, j), d) in enumerate(diffs.items()):
         tt, dd = _break_wraps(result.t, d)
         ax.plot(
