@@ -163,33 +163,57 @@ def test_compare_laws_draws_each_law(r41):
     _close(fig)
 
 
-def test_write_run_figures_png_and_svg(tmp_path, r41):
-    files = write_run_figures(tmp_path, r41)
+def test_write_run_figures_in_every_asked_format(tmp_path, r41):
+    files = write_run_figures(tmp_path, r41, formats=("png", "svg", "pdf"))
     assert list(files) == list(RUN_FIGURES)
     for stem in RUN_FIGURES:
-        png, svg = tmp_path / f"{stem}.png", tmp_path / f"{stem}.svg"
+        assert files[stem] == [tmp_path / f"{stem}.{fmt}" for fmt in ("png", "svg", "pdf")]
+        png, svg, pdf = files[stem]
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert b"<svg" in svg.read_bytes()[:2000]
+        assert pdf.read_bytes()[:5] == b"%PDF-"
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")], "temporary files left behind"
 
 
-def test_figure_workers_write_the_same_figures_as_the_serial_path(tmp_path, r41):
-    """Drawn by forked workers (two processes) or in this process: the same files, pixel for pixel."""
+def test_write_run_figures_writes_png_only_by_default(tmp_path, r41):
+    write_run_figures(tmp_path, r41)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{stem}.png" for stem in RUN_FIGURES)
+
+
+@pytest.mark.parametrize("how", ["workers", "forked here"])
+def test_parallel_drawing_writes_the_same_figures_as_the_serial_path(tmp_path, r41, how):
+    """Drawn by forked workers or by processes forked from this one (two processes) or serially in this
+    process: the same files, pixel for pixel."""
     from PIL import Image
 
     serial, parallel = tmp_path / "serial", tmp_path / "parallel"
     serial.mkdir(), parallel.mkdir()
-    write_run_figures(serial, r41)
-    with FigureWorkers(processes=2) as workers:
-        if not workers.parallel:
-            pytest.skip("no fork start method here")
-        files = write_run_figures(parallel, r41, workers=workers)
+    write_run_figures(serial, r41, formats=("png", "svg"), processes=0)
+    if how == "workers":
+        with FigureWorkers(processes=2, formats=("png", "svg")) as workers:
+            if not workers.parallel:
+                pytest.skip("no fork start method here")
+            files = write_run_figures(parallel, r41, formats=("png", "svg"), workers=workers)
+    else:
+        files = write_run_figures(parallel, r41, formats=("png", "svg"), processes=2)
     assert list(files) == list(RUN_FIGURES)
     assert sorted(p.name for p in parallel.iterdir()) == sorted(p.name for p in serial.iterdir())
     for stem in RUN_FIGURES:
         a, b = (np.asarray(Image.open(d / f"{stem}.png").convert("RGB")) for d in (serial, parallel))
         np.testing.assert_array_equal(a, b)
         assert b"<svg" in (parallel / f"{stem}.svg").read_bytes()[:2000]
+
+
+def test_a_failing_figure_in_a_forked_process_raises_here(tmp_path):
+    """A child's failure is not lost: its figures are drawn again in this process, which raises."""
+    from unimarch.viz.files import write_figures
+
+    def bad():
+        raise RuntimeError("cannot draw this one")
+
+    with pytest.raises(RuntimeError, match="cannot draw this one"):
+        write_figures(tmp_path, {"good": lambda: pyplot().figure(), "bad": bad}, processes=2)
+    assert (tmp_path / "good.png").exists()
 
 
 def test_figure_workers_can_be_switched_off(monkeypatch):

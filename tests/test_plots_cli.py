@@ -55,7 +55,7 @@ def repro_dir(tmp_path_factory):
 def test_run_writes_figures_animation_and_report(run_dir):
     for stem in RUN_FIGS:
         assert (run_dir / f"{stem}.png").stat().st_size > 1000
-        assert (run_dir / f"{stem}.svg").stat().st_size > 1000
+    assert not list(run_dir.glob("*.svg")) and not list(run_dir.glob("*.pdf")), "PNG only unless asked"
     assert Image.open(run_dir / "animation.gif").n_frames == 6
     assert (run_dir / "animation.mp4").stat().st_size > 0
     assert (run_dir / "report.html").stat().st_size > 10000
@@ -77,7 +77,7 @@ def test_run_rejects_bad_fps_before_simulating(tmp_path, capsys):
 def test_reproduce_writes_the_paper_figures(repro_dir):
     for stem in REPRO_FIGS:
         assert (repro_dir / f"{stem}.png").stat().st_size > 1000, stem
-        assert (repro_dir / f"{stem}.svg").stat().st_size > 1000, stem
+        assert not (repro_dir / f"{stem}.svg").exists(), stem
     for stem in ("animation_sec_4_1", "animation_sec_4_3"):
         assert Image.open(repro_dir / f"{stem}.gif").n_frames == 3
     assert (repro_dir / "report.html").exists()
@@ -158,10 +158,96 @@ def test_run_uses_the_scenario_robot_geometry(tmp_path):
     text = _without_robot_table(Path(__file__).parents[1] / "src/unimarch/scenarios/paper-4.3.toml")
     scen.write_text(text + "\n[robot]\nwheel_radius = 0.03\naxle_length = 0.08\n", encoding="utf-8")
     out = tmp_path / "geo"
-    assert main(["run", str(scen), "--out", str(out), *SHORT]) == 0
+    assert main(["run", str(scen), "--out", str(out), *SHORT, "--formats", "png,svg"]) == 0
     svg = (out / "wheels_right.svg").read_text(encoding="utf-8")
     assert "r = 0.03 m, L = 0.08 m" in svg and "ASSUMED" not in svg
     assert "wheel_radius = 0.03 m" in (out / "report.html").read_text(encoding="utf-8")
+
+
+# ------------------------------------------------------------------------------------ figure formats
+@pytest.fixture(scope="module")
+def svg_dir(tmp_path_factory):
+    """A run asked for SVG only (``--formats svg``)."""
+    out = tmp_path_factory.mktemp("svg") / "s"
+    assert main(["run", "--out", str(out), *SHORT, "--formats", "SVG"]) == 0
+    return out
+
+
+def test_formats_flag_writes_those_formats_and_the_scenario_records_them(svg_dir):
+    import tomllib
+
+    assert sorted(p.name for p in svg_dir.glob("*.svg")) == sorted(f"{s}.svg" for s in RUN_FIGS)
+    assert not list(svg_dir.glob("*.png"))
+    saved = tomllib.loads((svg_dir / "scenario.toml").read_text(encoding="utf-8"))
+    assert saved["output"] == {"formats": ["svg"]}  # re-running the saved scenario writes the same files
+    text = (svg_dir / "report.html").read_text(encoding="utf-8")
+    assert text.count("data:image/svg+xml;base64,") == len(RUN_FIGS) and "data:image/png" not in text
+
+
+def test_output_formats_from_a_scenario_file(tmp_path):
+    scen = tmp_path / "s.toml"
+    text = (Path(__file__).parents[1] / "src/unimarch/scenarios/paper-4.1.toml").read_text(encoding="utf-8")
+    scen.write_text(text + '\n[output]\nformats = ["pdf", "png"]\n', encoding="utf-8")
+    out = tmp_path / "o"
+    assert main(["run", str(scen), "--out", str(out), *SHORT]) == 0
+    for stem in RUN_FIGS:
+        assert (out / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-" and (out / f"{stem}.png").exists()
+    report = (out / "report.html").read_text(encoding="utf-8")
+    assert "data:image/png;base64," in report and "Also as <code>errors.pdf</code>" in report
+
+
+@pytest.mark.parametrize("value, shown", [('["jpg"]', "['jpg']"), ("[]", "[]"), ('["png", "png"]', "['png', 'png']"),
+                                          ('"png"', "'png'")])
+def test_bad_output_formats_are_one_line_exit_2(tmp_path, capsys, value, shown):
+    scen = tmp_path / "s.toml"
+    text = (Path(__file__).parents[1] / "src/unimarch/scenarios/paper-4.1.toml").read_text(encoding="utf-8")
+    scen.write_text(text + f"\n[output]\nformats = {value}\n", encoding="utf-8")
+    assert main(["run", str(scen), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "output.formats" in err[0] and f"got {shown}" in err[0] and "'svg'" in err[0], err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "reproduce", "plot"])
+def test_bad_formats_flag_is_one_line_exit_2_before_any_work(command, tmp_path, capsys, monkeypatch):
+    import unimarch.sim.simulate
+
+    def boom(*_a, **_k):
+        raise AssertionError("a bad flag must stop the command before it simulates")
+
+    monkeypatch.setattr(unimarch.sim.simulate, "simulate", boom)
+    args = {"run": ["run", "--out", str(tmp_path / "x")], "reproduce": ["reproduce", "--out", str(tmp_path / "x")],
+            "plot": ["plot", str(tmp_path)]}[command]
+    assert main([*args, "--formats", "png,jpeg"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--formats" in err[0] and "'jpeg'" in err[0] and "png,svg" in err[0], err
+
+
+def test_plot_redraws_every_format_a_directory_has(run_dir, tmp_path):
+    copy = tmp_path / "c"
+    shutil.copytree(run_dir, copy)
+    assert main(["plot", str(copy), "--formats", "pdf"]) == 0
+    assert all((copy / f"{s}.pdf").exists() for s in RUN_FIGS)
+    (copy / "errors.pdf").unlink()
+    for f in copy.glob("*.png"):
+        f.unlink()
+    assert main(["plot", str(copy)]) == 0  # the run's own format (png) and the pdf its figures have
+    assert all((copy / f"{s}.png").exists() and (copy / f"{s}.pdf").exists() for s in RUN_FIGS)
+    for f in copy.glob("*.png"):
+        f.unlink()
+    assert main(["plot", str(copy), "--formats", "pdf"]) == 0
+    assert "Written as PDF only" in (copy / "report.html").read_text(encoding="utf-8")
+
+
+def test_plot_a_reproduction_dir_in_svg(repro_dir, tmp_path):
+    copy = tmp_path / "rep"
+    shutil.copytree(repro_dir, copy)
+    assert main(["plot", str(copy), "--formats", "svg"]) == 0
+    for stem in REPRO_FIGS:
+        assert b"<svg" in (copy / f"{stem}.svg").read_bytes()[:2000], stem
+    text = (copy / "report.html").read_text(encoding="utf-8")
+    assert 'id="fig03_trajectories"><img src="data:image/png;' in text
+    assert "Also as <code>fig03_trajectories.svg" in text
 
 
 # ------------------------------------------------------------------------------------ the report's content
@@ -307,6 +393,10 @@ def test_run_report_renders_in_chromium(run_dir, tmp_path):
     assert any(i["alt"] == "animation of the robots" for i in seen["images"])
 
 
+def test_svg_report_renders_in_chromium(svg_dir, tmp_path):
+    _assert_page_ok(_open_in_chromium(svg_dir / "report.html", tmp_path), len(RUN_FIGS))
+
+
 def test_reproduction_report_renders_in_chromium(repro_dir, tmp_path):
     seen = _open_in_chromium(repro_dir / "report.html", tmp_path)
     _assert_page_ok(seen, len(REPRO_FIGS) + 2)
@@ -330,5 +420,5 @@ def test_plot_resolves_a_robot_preset_from_the_saved_scenario(tmp_path):
     scen.write_text(text + '\n[robot]\npreset = "e-puck"\n', encoding="utf-8")
     out = tmp_path / "ep"
     assert main(["run", str(scen), "--out", str(out), *SHORT, "--no-plots"]) == 0
-    assert main(["plot", str(out)]) == 0
+    assert main(["plot", str(out), "--formats", "svg"]) == 0
     assert "r = 0.0205 m, L = 0.053 m" in (out / "wheels_left.svg").read_text(encoding="utf-8")

@@ -17,20 +17,22 @@ __all__ = ["reproduce"]
 @click.option("--json", "as_json", is_flag=True, help="Print reproduction.json to stdout.")
 @click.option("--no-plots", is_flag=True, help="Skip figures and animations (report.html is still written).")
 @click.option("--no-animate", is_flag=True, help="Skip the animations.")
-def reproduce(out, force, as_json, no_plots, no_animate):
+@click.option("--formats", metavar="png,svg,pdf", help="Figure file formats, comma-separated (default png).")
+def reproduce(out, force, as_json, no_plots, no_animate, formats):
     """Reproduce the paper's Section 4 (4.1-4.3): reproduction.json, REPORT.md, the paper's figures, report.html."""
     from ..study.output import atomic_directory, check_target, dumps
-    from ..study.render import render_reproduction
+    from ..study.render import parse_formats, render_reproduction
     from ..study.reproduce import reproduce as run_reproduction
     from ..study.reproduce import write_reproduction
 
+    formats = parse_formats(formats) or ("png",)
     target = Path(out)
     check_target(target, force)
     rep, runs = run_reproduction(progress=quiet if as_json else status)
     with atomic_directory(target, force=force) as tmp:
         write_reproduction(tmp, rep, runs)
         render_reproduction(tmp, {k: v[1] for k, v in runs.items()}, runs["sec_4_3"][0].robot,
-                            plots=not no_plots, animate=not no_animate, progress=not as_json,
+                            plots=not no_plots, formats=formats, animate=not no_animate, progress=not as_json,
                             say=quiet if as_json else status)
     if as_json:
         click.echo(dumps(rep), nl=False)

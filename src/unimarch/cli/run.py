@@ -33,26 +33,30 @@ def proximity_warning(near: dict) -> str | None:
 @click.option("--force", is_flag=True, help="Replace the output directory if it exists.")
 @click.option("--json", "as_json", is_flag=True, help="Print metrics.json to stdout.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures (report.html is still written).")
+@click.option("--formats", metavar="png,svg,pdf",
+              help="Figure file formats, comma-separated (default: the scenario's [output] formats, png).")
 @click.option("--animate", "animate_", is_flag=True, help="Also write animation.gif (and .mp4).")
 @click.option("--fps", type=float, default=None, help="Animation frames per second (default 15).")
 @click.option("--duration", type=float, default=None, help="Animation playback length in s (default 10).")
-def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, animate_, fps, duration):
+def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, formats, animate_, fps, duration):
     """Simulate one scenario; write scenario.toml, timeseries.csv, metrics.json, figures and report.html."""
     from ..sim.metrics import compute_metrics
     from ..study.output import atomic_directory, check_target, dumps, save_run
+    from ..study.render import check_animation_options, figure_workers, parse_formats, render_run
 
     scenario = load_scenario_option(scenario_file, preset, overrides, law)
+    if formats is not None:  # recorded in the saved scenario.toml, so a re-run writes the same files
+        scenario = scenario.with_override("output.formats", list(parse_formats(formats)))
+    formats = scenario.output.formats
     law_name = str(scenario.controller.law)
     target = Path(out) if out else Path("results") / f"{scenario.name}-{law_name}-{time.strftime('%Y%m%d-%H%M%S')}"
     check_target(target, force)
     scenario.check()
-    from ..study.render import check_animation_options, figure_workers, render_run
-
     check_animation_options(fps, duration)
     if not as_json:
         status(f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
                 f"t_f = {scenario.simulation.t_final:g} s)")
-    with figure_workers(not no_plots) as workers:  # draw the figures in parallel (warm during the run)
+    with figure_workers(not no_plots, formats) as workers:  # draw the figures in parallel (warm during the run)
         result = scenario.run()
         for note in result.notes:
             click.echo(f"note: {note}", err=True)
@@ -66,9 +70,9 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, an
                     metrics[f"peak_wheel_speed_{side}"] = metrics["testbed"][f"peak_wheel_speed_{side}"]
         with atomic_directory(target, force=force) as tmp:
             if workers is not None:  # the figures are drawn while the data files are written
-                workers.start_run_figures(tmp, result, scenario.robot)
+                workers.start_run_figures(tmp, result, scenario.robot, formats)
             save_run(tmp, scenario.to_dict(), result, metrics)
-            render_run(tmp, result, scenario.robot, plots=not no_plots, animate=animate_, fps=fps,
+            render_run(tmp, result, scenario.robot, plots=not no_plots, formats=formats, animate=animate_, fps=fps,
                        duration=duration, progress=not as_json, workers=workers,
                        say=quiet if as_json else status)
     contact = proximity_warning(metrics.get("proximity", {}))

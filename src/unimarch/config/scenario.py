@@ -30,8 +30,8 @@ from ..model.unicycle import DifferentialDrive
 from ..sim.settings import DEFAULTS, ENGINES, METHODS, SimulationSettings
 from ..sim.testbed import COMPENSATIONS, ON_LOSS, ROBOT_PRESETS, CommandPath, Measurement, RobotLimits, Testbed
 
-__all__ = ["Scenario", "SimulationSettings", "load_scenario", "read_scenario_data", "apply_override",
-           "robot_geometry"]
+__all__ = ["FIGURE_FORMATS", "OutputSettings", "Scenario", "SimulationSettings", "apply_override", "check_formats",
+           "load_scenario", "read_scenario_data", "robot_geometry"]
 
 _NUMBER = (int, float)
 
@@ -70,11 +70,14 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
                   "safety_distance": (_NUMBER, None), "radial_gain": (_NUMBER, None),
                   "tangential_gain": (_NUMBER, None), "braking_gain": (_NUMBER, None)},
     "robots": {"x": (_NUMBER, ...), "y": (_NUMBER, ...), "xi": (_NUMBER, 0.0), "theta": (_NUMBER, 0.0)},
+    "output": {"formats": ((list, str), None)},   # a string is refused by check_formats, with the fix
 }
 #: Sections validated by the layer that owns them (``[live]``: unimarch.live.settings), kept here as given.
 _OWNED_ELSEWHERE = ("live",)
 _SECTIONS = ("controller", "path", "formation", "simulation", "robot", "robots", "measurement", "command",
-             "avoidance", *_OWNED_ELSEWHERE)
+             "avoidance", "output", *_OWNED_ELSEWHERE)
+#: File formats the figures can be written in (``[output] formats``, ``--formats``).
+FIGURE_FORMATS = ("png", "svg", "pdf")
 _CHOICES = {
     ("controller", "law"): tuple(law.value for law in Law),
     ("controller", "theta_reading"): THETA_READINGS,
@@ -87,6 +90,13 @@ _CHOICES = {
     ("command", "on_loss"): ON_LOSS,
     ("robot", "preset"): tuple(sorted(ROBOT_PRESETS)),
 }
+
+
+@dataclass(frozen=True, kw_only=True)
+class OutputSettings:
+    """``[output]``: ``formats``, the figure file formats a run writes (PNG only unless asked)."""
+
+    formats: tuple[str, ...] = ("png",)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -103,6 +113,7 @@ class Scenario:
     robot: DifferentialDrive | None
     data: dict = field(repr=False)
     testbed: Testbed | None = None
+    output: OutputSettings = OutputSettings()
 
     @classmethod
     def from_dict(cls, raw: dict, *, origin: str = "scenario") -> Scenario:
@@ -303,10 +314,26 @@ def _build(raw: dict) -> Scenario:
             if not isinstance(raw[name], dict):
                 raise InputError(f"[{name}] must be a table; got {raw[name]!r}")
             data[name] = copy.deepcopy(raw[name])
+    output = OutputSettings()
+    if "output" in raw:
+        data["output"] = _section(raw, "output")
+        if "formats" in data["output"]:
+            output = OutputSettings(formats=check_formats(data["output"]["formats"], "output.formats"))
     data["robots"] = robots
     return Scenario(name=top["name"], description=top["description"], source=top["source"],
                     controller=controller, path=path, initial_state=x0, simulation=settings, robot=robot,
-                    data=data, testbed=testbed)
+                    data=data, testbed=testbed, output=output)
+
+
+def check_formats(formats, where: str, example: str = "['png', 'svg']") -> tuple[str, ...]:
+    """The figure formats of a list such as ``["png", "svg"]``: each one of :data:`FIGURE_FORMATS`, at least
+    one, none twice; ``where`` names the field and ``example`` shows a valid value in the one-line error."""
+    if (isinstance(formats, list | tuple) and formats and all(f in FIGURE_FORMATS for f in formats)
+            and len(set(formats)) == len(formats)):
+        return tuple(formats)
+    got = list(formats) if isinstance(formats, list | tuple) else formats
+    raise InputError(f"{where} must list one or more of {', '.join(map(repr, FIGURE_FORMATS))}, each once "
+                     f"(e.g. {example}); got {got!r}")
 
 
 def _avoidance(raw: dict, gains: Gains) -> Avoidance | None:

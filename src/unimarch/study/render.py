@@ -8,8 +8,8 @@ simulating; each file they write appears atomically (temporary file + rename).
 Where things land
 -----------------
 run directory: ``trajectories``, ``errors``, ``orientation``, ``inputs``, ``wheels_right``, ``wheels_left``
-(``.png`` + ``.svg``), ``animation.gif`` / ``animation.mp4`` (``--animate`` or ``unimarch animate``),
-``report.html``.
+(``.png``; ``.svg`` / ``.pdf`` when asked: ``[output] formats``, ``--formats``), ``animation.gif`` /
+``animation.mp4`` (``--animate`` or ``unimarch animate``), ``report.html``.
 
 reproduction directory: ``fig03_trajectories``, ``fig04_orientation``, ``fig05_inputs`` (Sec. 4.1, the
 eta1 run), ``fig08_trajectories``, ``fig09_orientation``, ``fig10_right_wheels``, ``fig11_left_wheels``,
@@ -28,7 +28,7 @@ from ..errors import InputError
 
 __all__ = ["check_animation_options", "figure_workers", "render_run", "render_reproduction",
            "robot_from_scenario", "open_run_directory", "read_result", "read_saved_scenario", "reproduction_results",
-           "reproduction_animations", "defaults_of_animation"]
+           "reproduction_animations", "defaults_of_animation", "parse_formats", "redraw_formats"]
 
 Say = Callable[[str], None]
 
@@ -62,16 +62,43 @@ def robot_from_scenario(data: dict):
                          "axle_length in metres") from None
 
 
-def figure_workers(enabled: bool = True):
+def parse_formats(text: str | None) -> tuple[str, ...] | None:
+    """``--formats png,svg`` -> ``("png", "svg")`` (None: not given); raises InputError naming the flag."""
+    if text is None:
+        return None
+    from ..config.scenario import check_formats
+
+    return check_formats([f.strip().lower() for f in text.split(",")], "--formats", "--formats png,svg")
+
+
+def redraw_formats(directory: Path, asked: tuple[str, ...] | None, *, reproduction: bool = False) -> tuple:
+    """The formats ``unimarch plot`` redraws: ``asked`` (``--formats``) if given, else the saved scenario's
+    ``[output] formats`` (png for a reproduction) and every other format one of the directory's figures
+    already has (so that none is left stale beside a redrawn one)."""
+    if asked is not None:
+        return asked
+    from ..config.scenario import FIGURE_FORMATS
+    from ..viz.files import RUN_FIGURES
+
+    if reproduction:
+        own, stems = ("png",), REPRODUCTION_FIGURES
+    else:
+        own, stems = tuple((read_saved_scenario(directory).get("output") or {}).get("formats") or ("png",)), RUN_FIGURES
+    present = [f for f in FIGURE_FORMATS if f not in own and any((directory / f"{s}.{f}").exists() for s in stems)]
+    return (*own, *present)
+
+
+def figure_workers(enabled: bool = True, formats: tuple[str, ...] = ("png",)):
     """A context manager: :class:`unimarch.viz.files.FigureWorkers` when ``enabled`` (figures will be drawn),
-    else a no-op yielding None. Enter it before simulating so the workers warm up meanwhile."""
+    else a no-op yielding None. Enter it before simulating so the workers warm up (for ``formats``)
+    meanwhile."""
     import contextlib
 
     if not enabled:
         return contextlib.nullcontext(None)
     from ..viz.files import FigureWorkers
 
-    return FigureWorkers()
+    return FigureWorkers(formats=formats)
 
 
 def render_run(
@@ -80,6 +107,7 @@ def render_run(
     robot=None,
     *,
     plots: bool = True,
+    formats: tuple[str, ...] = ("png",),
     animate: bool = False,
     fps: float | None = None,
     duration: float | None = None,
@@ -87,7 +115,8 @@ def render_run(
     say: Say = _quiet,
     workers=None,
 ) -> dict[str, float]:
-    """Figures (unless ``plots`` is False), the animation (if ``animate``) and ``report.html`` of one run.
+    """Figures in ``formats`` (unless ``plots`` is False), the animation (if ``animate``) and
+    ``report.html`` of one run.
 
     ``workers``: a started :class:`unimarch.viz.files.FigureWorkers` to draw the figures in parallel (see
     :func:`figure_workers`). Returns the seconds each step took."""
@@ -99,7 +128,7 @@ def render_run(
         t0 = time.perf_counter()
         from ..viz.files import write_run_figures
 
-        write_run_figures(directory, result, robot, workers=workers)
+        write_run_figures(directory, result, robot, formats=formats, workers=workers)
         timing["figures"] = time.perf_counter() - t0
     if animate:
         say("rendering the animation")
@@ -120,9 +149,16 @@ def render_run(
     return timing
 
 
-def _reproduction_figures(directory: Path, runs: dict, robot43) -> None:
+#: File stems of the reproduction's figures, most expensive to draw first (the order they are dealt to the
+#: drawing processes in).
+REPRODUCTION_FIGURES = ("fig05_inputs", "sec43_errors", "compare_laws_errors", "fig10_right_wheels",
+                        "fig11_left_wheels", "fig03_trajectories", "fig08_trajectories", "fig04_orientation",
+                        "fig09_orientation")
+
+
+def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[str, ...]) -> None:
     from ..viz import figures
-    from ..viz.files import save_figure
+    from ..viz.files import write_figures
     from .reproduce import PAPER_J
 
     r41 = runs["sec_4_2_eta1"]
@@ -156,8 +192,7 @@ def _reproduction_figures(directory: Path, runs: dict, robot43) -> None:
             {law: runs[f"sec_4_2_{law}"] for law in PAPER_J if f"sec_4_2_{law}" in runs}, PAPER_J
         ),
     }
-    for stem, make in figs.items():
-        save_figure(make(), directory, stem)
+    write_figures(directory, {stem: figs[stem] for stem in REPRODUCTION_FIGURES}, formats)
 
 
 def reproduction_animations(directory: Path, runs: dict, fps, duration, progress: bool) -> None:
@@ -184,14 +219,15 @@ def render_reproduction(
     robot43=None,
     *,
     plots: bool = True,
+    formats: tuple[str, ...] = ("png",),
     animate: bool = True,
     fps: float | None = None,
     duration: float | None = None,
     progress: bool = False,
     say: Say = _quiet,
 ) -> dict[str, float]:
-    """Figures, animations and reports of a reproduction directory. ``results`` maps run names
-    (``sec_4_2_eta1`` .. ``sec_4_3``) to results. Returns the seconds each step took."""
+    """Figures (in ``formats``), animations and reports of a reproduction directory. ``results`` maps run
+    names (``sec_4_2_eta1`` .. ``sec_4_3``) to results. Returns the seconds each step took."""
 
     from ..viz.report import write_reproduction_report, write_run_report
 
@@ -199,7 +235,7 @@ def render_reproduction(
     if plots:
         say("drawing the paper's figures")
         t0 = time.perf_counter()
-        _reproduction_figures(directory, results, robot43)
+        _reproduction_figures(directory, results, robot43, formats)
         timing["figures"] = time.perf_counter() - t0
     if plots and animate:
         say("rendering the animations")

@@ -20,14 +20,19 @@ from .layout import place_grid, suptitle
 from .style import pyplot, set_log_scale
 
 __all__ = [
+    "DEFAULT_FORMATS",
     "RUN_FIGURES",
     "FigureWorkers",
     "atomic_savefig",
     "run_figures",
     "save_figure",
     "warm_up",
+    "write_figures",
     "write_run_figures",
 ]
+
+#: What a figure is written as unless asked otherwise (a scenario's ``[output] formats``, ``--formats``).
+DEFAULT_FORMATS = ("png",)
 
 #: File stems written by :func:`write_run_figures`, in report order, with a one-line caption each.
 RUN_FIGURES = {
@@ -55,8 +60,9 @@ def atomic_savefig(fig, file: Path, **kwargs) -> None:
         raise
 
 
-def save_figure(fig, directory: str | Path, stem: str, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
-    """Write ``stem.png`` and ``stem.svg`` (each via a temporary file and a rename); close the figure."""
+def save_figure(fig, directory: str | Path, stem: str, formats: Sequence[str] = DEFAULT_FORMATS) -> list[Path]:
+    """Write ``stem.<format>`` for each of ``formats`` (each via a temporary file and a rename); close the
+    figure. Returns the files."""
     plt = pyplot()
     directory = Path(directory)
     out = []
@@ -97,28 +103,53 @@ def write_run_figures(
     result: SimulationResult,
     robot: DifferentialDrive | None = None,
     *,
-    formats: Sequence[str] = ("png", "svg"),
+    formats: Sequence[str] = DEFAULT_FORMATS,
     workers: FigureWorkers | None = None,
+    processes: int | None = None,
 ) -> dict[str, list[Path]]:
     """Draw and write every figure of :data:`RUN_FIGURES` into ``directory``; returns ``{stem: files}``.
 
-    With ``workers`` (a started :class:`FigureWorkers`) the figures are drawn in its processes in
-    parallel; the files are the same. Either way this returns once every file is in place."""
+    With ``workers`` (a started :class:`FigureWorkers`) the figures are drawn in its processes; without,
+    by :func:`write_figures` in ``processes`` processes forked from this one. The files are the same
+    either way, and this returns once every file is in place."""
     if workers is not None and workers.parallel:
         return workers.write_run_figures(directory, result, robot, formats)
-    return {
-        stem: save_figure(make(), directory, stem, formats)
-        for stem, make in run_figures(result, robot).items()
-    }
+    files = write_figures(directory, _by_cost(run_figures(result, robot)), formats, processes=processes)
+    return {stem: files[stem] for stem in RUN_FIGURES}
+
+
+def _by_cost(makers: dict) -> dict:
+    return dict(sorted(makers.items(), key=lambda kv: _COST_ORDER.index(kv[0]) if kv[0] in _COST_ORDER else -1))
+
+
+def write_figures(directory: str | Path, makers: dict, formats: Sequence[str] = DEFAULT_FORMATS, *,
+                  processes: int | None = None) -> dict[str, list[Path]]:
+    """Draw ``makers`` (``{stem: callable returning a Figure}``, most expensive first) and write each figure
+    in ``formats``; returns ``{stem: files}`` in the order of ``makers``.
+
+    The figures are dealt in turn to ``processes`` processes: this one and ``processes - 1`` forked from
+    it after matplotlib is imported (default: as :class:`FigureWorkers`, 2 on two or more cores,
+    ``UNIMARCH_FIGURE_WORKERS``); serially here with 0 or 1, or where ``fork`` is unavailable."""
+    ways = _worker_count() if processes is None else int(processes)
+    if ways < 2 or not hasattr(os, "fork"):
+        return {stem: save_figure(make(), directory, stem, formats) for stem, make in makers.items()}
+    pyplot()  # imported once, before forking
+    return _draw_forked(directory, makers, formats, ways)
 
 
 def _write_run_figures_forked(directory, result, robot, formats, ways: int) -> dict[str, list[Path]]:
-    """Worker side of :class:`FigureWorkers`: every run figure, split over ``ways`` processes forked from
-    this (warm) one, largest figures first, dealt in turn. A child that fails has its figures drawn again
-    here, so its error surfaces with its own traceback."""
+    """Worker side of :class:`FigureWorkers`: every run figure, drawn by :func:`_draw_forked` from this
+    (warm) process."""
+    files = _draw_forked(directory, _by_cost(run_figures(result, robot)), formats, ways)
+    return {stem: files[stem] for stem in RUN_FIGURES}
+
+
+def _draw_forked(directory, makers: dict, formats, ways: int) -> dict[str, list[Path]]:
+    """``makers`` split over ``ways`` processes forked from this one, dealt in turn. A child that fails
+    has its figures drawn again here, so its error surfaces with its own traceback."""
     import gc
 
-    stems = sorted(RUN_FIGURES, key=lambda s: _COST_ORDER.index(s) if s in _COST_ORDER else -1)
+    stems = list(makers)
     groups = [stems[i::ways] for i in range(max(1, ways))]
     # Drawing makes many short-lived artists; the cyclic collector scanning them (and matplotlib's modules)
     # cost ~10 % of the drawing time. These processes draw a handful of figures: collect what earlier calls
@@ -127,13 +158,13 @@ def _write_run_figures_forked(directory, result, robot, formats, ways: int) -> d
     gc.freeze()
     gc.disable()
     try:
-        return _draw_groups(directory, result, robot, formats, groups)
+        return _draw_groups(directory, makers, formats, groups)
     finally:
         gc.enable()
         gc.unfreeze()
 
 
-def _draw_groups(directory, result, robot, formats, groups) -> dict[str, list[Path]]:
+def _draw_groups(directory, makers: dict, formats, groups) -> dict[str, list[Path]]:
     children = []
     for group in groups[1:]:
         parent = os.getpid()
@@ -143,26 +174,25 @@ def _draw_groups(directory, result, robot, formats, groups) -> dict[str, list[Pa
             try:
                 die_with_parent(parent)
                 for stem in group:
-                    save_figure(run_figures(result, robot)[stem](), directory, stem, formats)
+                    save_figure(makers[stem](), directory, stem, formats)
                 code = 0
             finally:
                 os._exit(code)
         children.append((pid, group))
-    files = {stem: save_figure(run_figures(result, robot)[stem](), directory, stem, formats)
-             for stem in groups[0]}
+    files = {stem: save_figure(makers[stem](), directory, stem, formats) for stem in groups[0]}
     for pid, group in children:
         _, status = os.waitpid(pid, 0)
         for stem in group:
             file_list = [Path(directory) / f"{stem}.{fmt}" for fmt in formats]
             if status != 0 or not all(f.exists() for f in file_list):
-                file_list = save_figure(run_figures(result, robot)[stem](), directory, stem, formats)
+                file_list = save_figure(makers[stem](), directory, stem, formats)
             files[stem] = file_list
-    return {stem: files[stem] for stem in RUN_FIGURES}
+    return {stem: files[stem] for stem in makers}
 
 
-def warm_up() -> None:
-    """Import matplotlib and draw a small figure with Unicode symbols, a log axis and a figure legend to
-    PNG and SVG (loads the fonts, their glyphs and the backends)."""
+def warm_up(formats: Sequence[str] = DEFAULT_FORMATS) -> None:
+    """Import matplotlib and draw a small figure with Unicode symbols, a log axis and a figure legend in
+    each of ``formats`` (loads the fonts, their glyphs and the backends)."""
     import io
 
     plt = pyplot()
@@ -174,7 +204,7 @@ def warm_up() -> None:
     ax.legend()
     fig.legend(handles=ax.get_lines(), loc="lower center")
     suptitle(fig, "t_f = 20 s")
-    for fmt in ("png", "svg"):
+    for fmt in formats:
         fig.savefig(io.BytesIO(), format=fmt)
     plt.close(fig)
 
@@ -221,8 +251,9 @@ class FigureWorkers:
     when it is renamed into place.
     """
 
-    def __init__(self, processes: int | None = None):
+    def __init__(self, processes: int | None = None, *, formats: Sequence[str] = DEFAULT_FORMATS):
         self.processes = _worker_count() if processes is None else int(processes)
+        self.formats = tuple(formats)  # the formats to warm up for
         self._pool = None
         self._warm, self._pending = [], {}
 
@@ -239,7 +270,7 @@ class FigureWorkers:
             # one warm worker; it forks the other drawing processes once matplotlib is imported (cheap)
             self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
                                              initializer=die_with_parent, initargs=(os.getpid(),))
-            self._warm = [self._pool.submit(warm_up)]
+            self._warm = [self._pool.submit(warm_up, self.formats)]
         return self
 
     def __exit__(self, *exc) -> None:
@@ -247,7 +278,7 @@ class FigureWorkers:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
-    def start_run_figures(self, directory, result, robot=None, formats=("png", "svg")) -> None:
+    def start_run_figures(self, directory, result, robot=None, formats=DEFAULT_FORMATS) -> None:
         """Hand out the figures of :func:`write_run_figures` now and return; that call then waits."""
         if self._pool is None:
             return
@@ -255,7 +286,7 @@ class FigureWorkers:
         self._pending[key] = self._pool.submit(_write_run_figures_forked, Path(directory), result, robot,
                                                tuple(formats), self.processes)
 
-    def write_run_figures(self, directory, result, robot=None, formats=("png", "svg")) -> dict[str, list[Path]]:
+    def write_run_figures(self, directory, result, robot=None, formats=DEFAULT_FORMATS) -> dict[str, list[Path]]:
         key = (str(directory), tuple(formats))
         if key not in self._pending:
             self.start_run_figures(directory, result, robot, formats)

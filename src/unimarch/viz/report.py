@@ -127,14 +127,33 @@ def _data_uri(file: Path, mime: str) -> str:
     return f"data:{mime};base64," + base64.b64encode(file.read_bytes()).decode("ascii")
 
 
+#: Image types a browser shows in an ``<img>``, in the order a figure's files are preferred for embedding.
+_EMBEDDABLE = {".png": "image/png", ".svg": "image/svg+xml", ".gif": "image/gif"}
+_FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
+
+
 def _figure(file: Path, caption: str, alt: str) -> str:
     if not file.exists():
         return ""
-    mime = "image/gif" if file.suffix == ".gif" else "image/png"
     return (
-        f'<figure id="{_esc(file.stem)}"><img src="{_data_uri(file, mime)}" alt="{_esc(alt)}">'
+        f'<figure id="{_esc(file.stem)}"><img src="{_data_uri(file, _EMBEDDABLE[file.suffix])}" alt="{_esc(alt)}">'
         f"<figcaption>{caption}</figcaption></figure>"
     )
+
+
+def _drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
+    """Figure ``stem`` as it was written: its PNG embedded, else its SVG; a PDF alone is named, not shown
+    (browsers do not show PDF in an image). The caption names the figure's other files."""
+    files = [directory / f"{stem}{suffix}" for suffix in _FIGURE_SUFFIXES]
+    files = [f for f in files if f.exists()]
+    if not files:
+        return ""
+    others = files[1:] if files[0].suffix in _EMBEDDABLE else files
+    also = (" Also as " + ", ".join(f"<code>{_esc(f.name)}</code>" for f in others) + ".") if others else ""
+    if files[0].suffix in _EMBEDDABLE:
+        return _figure(files[0], caption + also, alt)
+    return (f'<figure id="{_esc(stem)}"><p class="note">Written as PDF only (not shown here): '
+            f"<code>{_esc(files[0].name)}</code>.</p><figcaption>{caption}</figcaption></figure>")
 
 
 def metrics_table(metrics: dict, *, robots: list[str] | None = None, run: str = "") -> str:
@@ -229,10 +248,10 @@ def _scenario_summary(sc: dict, metrics: dict) -> str:
     return "<dl>" + "".join(f"<dt>{_esc(k)}</dt><dd>{_esc(v)}</dd>" for k, v in items) + "</dl>"
 
 
-def _run_figures_html(directory: Path, prefix: str = "") -> str:
+def _run_figures_html(directory: Path) -> str:
     from .files import RUN_FIGURES  # a dict of captions; importing files does not import matplotlib
 
-    parts = [_figure(directory / f"{prefix}{stem}.png", _esc(cap), stem) for stem, cap in RUN_FIGURES.items()]
+    parts = [_drawn_figure(directory, stem, _esc(cap), stem) for stem, cap in RUN_FIGURES.items()]
     return "".join(p for p in parts if p)
 
 
@@ -448,7 +467,7 @@ def _sec_4_1(directory: Path) -> list[str]:
         "w = 2&pi;/10, continuous time, t_f = 20 s (preset <code>paper-4.1</code>).</p>",
     ]
     b += [
-        _figure(directory / f"{stem}.png", f"<strong>{num}.</strong> {_esc(cap)}", num)
+        _drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
         for stem, num, cap in REPRO_FIGURES["sec_4_1"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_1.gif", "Sec. 4.1 animated. " + _ANIMATION_CAPTION))
@@ -463,8 +482,9 @@ def _sec_4_2(directory: Path) -> list[str]:
         "J values are about t_f = 20 times what its formula (with 1/t_f) gives for our runs and "
         "agree with the "
         "integral without 1/t_f, which is what we compare (see readings).</p>",
-        _figure(
-            directory / "compare_laws_errors.png",
+        _drawn_figure(
+            directory,
+            "compare_laws_errors",
             "Total formation error sqrt(sum_i e_i^2) of the three laws, linear and log scale; the legend "
             "gives our J and the paper's.",
             "comparison of the laws",
@@ -499,7 +519,7 @@ def _sec_4_3(directory: Path, rep: dict) -> list[str]:
             + "</p>"
         )
     b += [
-        _figure(directory / f"{stem}.png", f"<strong>{num}.</strong> {_esc(cap)}", num)
+        _drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
         for stem, num, cap in REPRO_FIGURES["sec_4_3"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_3.gif", "Sec. 4.3 animated. " + _ANIMATION_CAPTION))
