@@ -204,6 +204,27 @@ def test_parallel_drawing_writes_the_same_figures_as_the_serial_path(tmp_path, r
         assert b"<svg" in (parallel / f"{stem}.svg").read_bytes()[:2000]
 
 
+def test_figures_are_shared_out_in_groups_of_about_equal_cost():
+    """Every stem in exactly one group; against the best split (brute force over all assignments) the
+    dearest group costs at most 4/3 as much (the bound of longest-first scheduling), and for the run
+    figures the two groups differ by less than the cheapest figure."""
+    import itertools
+
+    from unimarch.viz.files import RUN_FIGURE_COSTS, balanced_groups
+
+    rng = np.random.default_rng(1)
+    for ways in (1, 2, 3):
+        for _ in range(20):
+            costs = {f"f{i}": float(c) for i, c in enumerate(rng.uniform(0.05, 1.0, rng.integers(1, 8)))}
+            groups = balanced_groups(list(costs), costs, ways)
+            assert len(groups) == ways and sorted(s for g in groups for s in g) == sorted(costs)
+            best = min(max(sum(costs[s] for s, w in zip(costs, assign, strict=True) if w == g) for g in range(ways))
+                       for assign in itertools.product(range(ways), repeat=len(costs)))
+            assert max(sum(costs[s] for s in g) for g in groups) <= 4 / 3 * best + 1e-12
+    loads = [sum(RUN_FIGURE_COSTS[s] for s in g) for g in balanced_groups(list(RUN_FIGURES), RUN_FIGURE_COSTS, 2)]
+    assert abs(loads[0] - loads[1]) < min(RUN_FIGURE_COSTS.values())
+
+
 def test_a_failing_figure_in_a_forked_process_raises_here(tmp_path):
     """A child's failure is not lost: its figures are drawn again in this process, which raises."""
     from unimarch.viz.files import write_figures

@@ -149,11 +149,13 @@ def render_run(
     return timing
 
 
-#: File stems of the reproduction's figures, most expensive to draw first (the order they are dealt to the
-#: drawing processes in).
-REPRODUCTION_FIGURES = ("fig05_inputs", "sec43_errors", "compare_laws_errors", "fig10_right_wheels",
-                        "fig11_left_wheels", "fig03_trajectories", "fig08_trajectories", "fig04_orientation",
-                        "fig09_orientation")
+#: The reproduction's figures and the CPU seconds each takes to draw as PNG (measured), by which they are
+#: shared out among the drawing processes.
+REPRODUCTION_FIGURE_COSTS = {"fig03_trajectories": 0.13, "fig04_orientation": 0.08, "fig05_inputs": 0.19,
+                             "fig08_trajectories": 0.15, "fig09_orientation": 0.08, "fig10_right_wheels": 0.12,
+                             "fig11_left_wheels": 0.12, "sec43_errors": 0.11, "compare_laws_errors": 0.12}
+#: File stems of the reproduction's figures.
+REPRODUCTION_FIGURES = tuple(REPRODUCTION_FIGURE_COSTS)
 
 
 def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[str, ...]) -> None:
@@ -192,7 +194,8 @@ def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[s
             {law: runs[f"sec_4_2_{law}"] for law in PAPER_J if f"sec_4_2_{law}" in runs}, PAPER_J
         ),
     }
-    write_figures(directory, {stem: figs[stem] for stem in REPRODUCTION_FIGURES}, formats)
+    write_figures(directory, {stem: figs[stem] for stem in REPRODUCTION_FIGURES}, formats,
+                  costs=REPRODUCTION_FIGURE_COSTS)
 
 
 def reproduction_animations(directory: Path, runs: dict, fps, duration, progress: bool) -> None:

@@ -229,10 +229,17 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
 
 
 def _shade_eta4(ax, result: SimulationResult, k: int) -> bool:
+    """Shade robot ``k``'s eta4 intervals over the full height: the rectangles ``axvspan`` would draw,
+    added without its data-limit update (a sixth of the figures' build time; the time axis gets explicit
+    limits and the y limits must not change anyway)."""
+    from matplotlib.patches import Rectangle
+
     shaded = False
     for a, b, mode in result.mode_intervals(k):
         if mode == Mode.ETA4 and b > a:
-            ax.axvspan(a, b, color=ETA4_COLOR, alpha=0.35, linewidth=0, zorder=0)
+            span = Rectangle((a, 0.0), b - a, 1.0, color=ETA4_COLOR, alpha=0.35, linewidth=0, zorder=0)
+            span.set_transform(ax.get_xaxis_transform(which="grid"))
+            ax.add_artist(span)
             shaded = True
     return shaded
 

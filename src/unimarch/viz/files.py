@@ -23,7 +23,9 @@ __all__ = [
     "DEFAULT_FORMATS",
     "RUN_FIGURES",
     "FigureWorkers",
+    "RUN_FIGURE_COSTS",
     "atomic_savefig",
+    "balanced_groups",
     "run_figures",
     "save_figure",
     "warm_up",
@@ -94,8 +96,10 @@ def run_figures(result: SimulationResult, robot: DifferentialDrive | None = None
     }
 
 
-#: Relative drawing cost of the run figures (measured), largest first: the order work is handed out in.
-_COST_ORDER = ("inputs", "errors", "wheels_left", "wheels_right", "trajectories", "orientation")
+#: CPU seconds to draw and write each run figure as PNG (paper-4.1, three robots; measured): the drawing
+#: processes get shares of about equal cost (:func:`balanced_groups`).
+RUN_FIGURE_COSTS = {"inputs": 0.22, "trajectories": 0.14, "wheels_left": 0.13, "wheels_right": 0.13,
+                    "errors": 0.12, "orientation": 0.085}
 
 
 def write_run_figures(
@@ -114,43 +118,52 @@ def write_run_figures(
     either way, and this returns once every file is in place."""
     if workers is not None and workers.parallel:
         return workers.write_run_figures(directory, result, robot, formats)
-    files = write_figures(directory, _by_cost(run_figures(result, robot)), formats, processes=processes)
-    return {stem: files[stem] for stem in RUN_FIGURES}
+    return write_figures(directory, run_figures(result, robot), formats, processes=processes,
+                         costs=RUN_FIGURE_COSTS)
 
 
-def _by_cost(makers: dict) -> dict:
-    return dict(sorted(makers.items(), key=lambda kv: _COST_ORDER.index(kv[0]) if kv[0] in _COST_ORDER else -1))
+def balanced_groups(stems: Sequence[str], costs: dict[str, float], ways: int) -> list[list[str]]:
+    """``stems`` split into ``ways`` groups of about equal total cost: most expensive first, each to the
+    group with the least so far (an unknown stem costs as much as the dearest known one)."""
+    dearest = max(costs.values(), default=1.0)
+    groups: list[list[str]] = [[] for _ in range(max(1, ways))]
+    load = [0.0] * len(groups)
+    for stem in sorted(stems, key=lambda s: -costs.get(s, dearest)):
+        g = load.index(min(load))
+        groups[g].append(stem)
+        load[g] += costs.get(stem, dearest)
+    return groups
 
 
 def write_figures(directory: str | Path, makers: dict, formats: Sequence[str] = DEFAULT_FORMATS, *,
-                  processes: int | None = None) -> dict[str, list[Path]]:
-    """Draw ``makers`` (``{stem: callable returning a Figure}``, most expensive first) and write each figure
-    in ``formats``; returns ``{stem: files}`` in the order of ``makers``.
+                  processes: int | None = None, costs: dict[str, float] | None = None) -> dict[str, list[Path]]:
+    """Draw ``makers`` (``{stem: callable returning a Figure}``) and write each figure in ``formats``;
+    returns ``{stem: files}`` in the order of ``makers``.
 
-    The figures are dealt in turn to ``processes`` processes: this one and ``processes - 1`` forked from
-    it after matplotlib is imported (default: as :class:`FigureWorkers`, 2 on two or more cores,
+    The figures are shared out by :func:`balanced_groups` (``costs``: seconds or any relative measure per
+    stem; default equal) among ``processes`` processes: this one and ``processes - 1`` forked from it
+    after matplotlib is imported (default: as :class:`FigureWorkers`, 2 on two or more cores,
     ``UNIMARCH_FIGURE_WORKERS``); serially here with 0 or 1, or where ``fork`` is unavailable."""
     ways = _worker_count() if processes is None else int(processes)
     if ways < 2 or not hasattr(os, "fork"):
         return {stem: save_figure(make(), directory, stem, formats) for stem, make in makers.items()}
     pyplot()  # imported once, before forking
-    return _draw_forked(directory, makers, formats, ways)
+    return _draw_forked(directory, makers, formats, balanced_groups(list(makers), costs or {}, ways))
 
 
 def _write_run_figures_forked(directory, result, robot, formats, ways: int) -> dict[str, list[Path]]:
     """Worker side of :class:`FigureWorkers`: every run figure, drawn by :func:`_draw_forked` from this
     (warm) process."""
-    files = _draw_forked(directory, _by_cost(run_figures(result, robot)), formats, ways)
-    return {stem: files[stem] for stem in RUN_FIGURES}
+    return _draw_forked(directory, run_figures(result, robot), formats,
+                        balanced_groups(list(RUN_FIGURES), RUN_FIGURE_COSTS, ways))
 
 
-def _draw_forked(directory, makers: dict, formats, ways: int) -> dict[str, list[Path]]:
-    """``makers`` split over ``ways`` processes forked from this one, dealt in turn. A child that fails
-    has its figures drawn again here, so its error surfaces with its own traceback."""
+def _draw_forked(directory, makers: dict, formats, groups: list[list[str]]) -> dict[str, list[Path]]:
+    """``makers`` drawn in one process per group of stems: this one (the first group) and one forked per
+    other group. A child that fails has its figures drawn again here, so its error surfaces with its own
+    traceback."""
     import gc
 
-    stems = list(makers)
-    groups = [stems[i::ways] for i in range(max(1, ways))]
     # Drawing makes many short-lived artists; the cyclic collector scanning them (and matplotlib's modules)
     # cost ~10 % of the drawing time. These processes draw a handful of figures: collect what earlier calls
     # left, freeze the survivors (matplotlib's modules, the result), draw with the collector off.
