@@ -13,7 +13,7 @@ from unimarch.sim.metrics import error_norms, total_error
 from unimarch.viz import figures
 from unimarch.viz.files import RUN_FIGURES, FigureWorkers, write_run_figures
 from unimarch.viz.glyphs import unicycle_outline
-from unimarch.viz.style import DEFAULT_ROBOT, pyplot
+from unimarch.viz.style import DEFAULT_ROBOT, ETA4_COLOR, pyplot
 
 
 @pytest.fixture(scope="module")
@@ -64,26 +64,44 @@ def test_instants_are_distinct_configurations(r41):
     assert idx[0] == 0 and idx[-1] == r41.t.size - 1 and len(idx) == 5 and np.all(np.diff(idx) > 0)
 
 
-def test_orientation_lines_are_wrapped_differences(r43):
+def test_orientation_lines_are_the_differences_drawn_without_jumps(r43):
+    """Sec. 4.3: R1 spins two turns more than the others early on. Each line is theta_i - theta_j up to whole
+    turns (the wrapped values agree), never steps by pi or more between samples (no jump from pi to -pi),
+    and ends in (-pi, pi] like the wrapped difference."""
     fig = figures.fig_orientation(r43)
     lines = _lines(fig)
     th = r43.states[..., 3]
+    jumped = 0
     for i, j in ((0, 1), (0, 2), (1, 2)):
         line = lines[f"dtheta-R{i + 1}-R{j + 1}"]
         x, y = np.asarray(line.get_xdata()), np.asarray(line.get_ydata())
-        keep = ~np.isnan(y)
-        np.testing.assert_array_equal(x[keep], r43.t)
-        np.testing.assert_array_equal(y[keep], wrap_angle(th[:, i] - th[:, j]))
-        assert np.all((y[keep] > -np.pi) & (y[keep] <= np.pi))
+        wrapped = wrap_angle(th[:, i] - th[:, j])
+        np.testing.assert_array_equal(x, r43.t)
+        np.testing.assert_allclose(wrap_angle(y - wrapped), 0.0, atol=1e-9)
+        assert np.all(np.abs(np.diff(y)) < np.pi) and -np.pi < y[-1] <= np.pi
+        jumped += int(np.any(np.abs(np.diff(wrapped)) > np.pi))
+    assert jumped == 2, "the wrapped R1 differences jump: the case this figure is about"
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert labels[0] == "θ₁ − θ₂ (+2 turns)" and labels[2] == "θ₂ − θ₃"
     assert fig.axes[0].get_ylabel().endswith("(rad)") and fig.axes[0].get_xlabel() == "time t (s)"
     _close(fig)
 
 
-def test_break_wraps_inserts_nan_only_at_jumps():
-    t = np.arange(4.0)
-    y = np.array([3.0, -3.0, -2.9, -2.8])
-    tt, yy = figures.break_wraps(t, y)
-    assert np.isnan(yy[1]) and np.isnan(tt[1]) and np.count_nonzero(np.isnan(yy)) == 1
+def test_orientation_lines_without_wraps_are_the_wrapped_differences_exactly(r41):
+    fig = figures.fig_orientation(r41)
+    th = r41.states[..., 3]
+    for (i, j), line in (((0, 1), _lines(fig)["dtheta-R1-R2"]), ((1, 2), _lines(fig)["dtheta-R2-R3"])):
+        np.testing.assert_array_equal(line.get_ydata(), wrap_angle(th[:, i] - th[:, j]))
+    assert "wrapped to (−π, π]" in fig._suptitle.get_text()
+    _close(fig)
+
+
+def test_unwrapped_difference_counts_whole_turns():
+    t = np.linspace(0.0, 1.0, 201)
+    a, b = 0.3 + 4 * np.pi * t, np.zeros_like(t)  # a turns twice and ends 0.3 rad ahead
+    d = figures.unwrapped_difference(a, b)
+    np.testing.assert_allclose(d, 0.3 - 4 * np.pi + 4 * np.pi * t, atol=1e-12)
+    assert figures.unwrapped_difference(np.array([3.0, -3.0]), np.zeros(2))[0] < -np.pi  # ends in (-pi, pi]
 
 
 def _spans(ax):
@@ -161,6 +179,96 @@ def test_compare_laws_draws_each_law(r41):
     text = " ".join(t.get_text() for t in fig.axes[0].get_legend().get_texts())
     assert "paper 0.1627" in text and "paper 0.1616" in text
     _close(fig)
+
+
+def test_robot_colours_differ_from_1_to_100_robots_and_keep_the_paper_palette():
+    from unimarch.viz.style import MANY_ROBOTS, robot_colors
+
+    for n in (1, 3, MANY_ROBOTS, MANY_ROBOTS + 1, 50, 100):
+        colors = robot_colors(n)
+        assert len(colors) == n and len(set(colors)) == n, n
+        assert ETA4_COLOR not in colors
+    assert robot_colors(3) == ["#1f77b4", "#2ca02c", "#d62728"]  # Figs. 3-11 as they were
+
+
+def _many(n: int, t_final: float = 2.0):
+    """``n`` robots in a line (the formation of Sec. 4.1 extended), rk4."""
+    data = load_preset("paper-4.1").to_dict()
+    data["formation"] = {"kind": "line", "spacing": 0.3}
+    data["robots"] = [{"x": -0.3 * (n - 1 - k), "y": 0.02 * (k % 2), "xi": 0.0, "theta": 0.1 * k} for k in range(n)]
+    data["simulation"].update(t_final=t_final, method="rk4")
+    from unimarch.config.scenario import Scenario
+
+    return Scenario.from_dict(data).run()
+
+
+def test_trajectories_of_many_robots_draw_the_leader_glyph_and_a_colour_bar():
+    from matplotlib.patches import Polygon
+
+    r = _many(12)
+    fig = figures.fig_trajectories(r, instants=4)
+    ax = fig.axes[0]
+    glyphs = [p for p in ax.patches if isinstance(p, Polygon)]
+    assert len(glyphs) == 4, "one glyph (the leader's) per instant, the others are dots"
+    for k in range(r.n):  # every robot's path is still drawn from its own samples
+        np.testing.assert_array_equal(_lines(fig)[f"trajectory-R{k + 1}"].get_xydata(), r.states[:, k, :2])
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "R12 (leader)" in labels and "R3" not in labels and len(labels) <= 9
+    assert len(fig.axes) == 2, "the trajectories and a colour bar"
+    _close(fig)
+    few = figures.fig_trajectories(load_preset("paper-4.1").with_override("simulation.t_final", 1.0).run(),
+                                   instants=4)
+    assert len([p for p in few.axes[0].patches if isinstance(p, Polygon)]) == 3 * 4
+    _close(few)
+
+
+def test_trajectories_draw_the_links_they_are_given(r41):
+    """The hook for formation graphs: links are drawn from (child, parent) pairs, the formation's by default."""
+    idx = figures.instant_indices(r41.states, 5)
+    fig = figures.fig_trajectories(r41)
+    gids = [ln.get_gid() for ln in fig.axes[0].get_lines() if (ln.get_gid() or "").startswith("link-")]
+    assert sorted(set(gids)) == ["link-R1-R2", "link-R2-R3"] and len(gids) == 2 * len(idx)
+    _close(fig)
+    fig = figures.fig_trajectories(r41, links=[(0, 2)])
+    links = [ln for ln in fig.axes[0].get_lines() if (ln.get_gid() or "").startswith("link-")]
+    assert {ln.get_gid() for ln in links} == {"link-R1-R3"} and len(links) == len(idx)
+    for ln, i in zip(links, idx, strict=True):
+        np.testing.assert_array_equal(ln.get_xydata(), r41.states[i][[0, 2], :2])
+    _close(fig)
+
+
+def test_inputs_and_wheels_of_many_robots_share_panels_and_show_eta4_per_robot():
+    r = _many(12, 1.0)
+    fig = figures.fig_inputs(r)
+    lines = _lines(fig)
+    for k in range(r.n):
+        np.testing.assert_array_equal(lines[f"w-R{k + 1}"].get_ydata(), r.inputs[:, k, 1])
+    strip = fig.axes[2]
+    bars = {round(float(np.mean(b.get_paths()[0].vertices[:, 1]))): b for b in strip.collections}
+    for k in range(r.n):
+        want = [(a, b) for a, b, m in r.mode_intervals(k) if m == Mode.ETA4 and b > a]
+        assert (k + 1 in bars) == bool(want), k
+    assert fig.get_size_inches()[1] < 10
+    _close(fig)
+    fig = figures.fig_wheels(r, "left")
+    assert len([ax for ax in fig.axes if ax.get_lines()]) == 1 and fig.get_size_inches()[1] < 10
+    _close(fig)
+
+
+def test_histogram_is_logarithmic_when_values_span_decades():
+    from unimarch.viz.sweep_figures import fig_histogram
+
+    rng = np.random.default_rng(0)
+    wide = np.concatenate([10 ** rng.uniform(-9, -1, 300), [0.0, np.nan]])
+    fig = fig_histogram(wide, "final formation error (m)")
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log" and "1 at or below 0" in ax.get_title() and "301 runs" in ax.get_title()
+    counts = [p.get_height() for p in ax.patches]
+    assert sum(counts) == 300 and max(counts) < 100, "runs spread over the bins, not in the first one"
+    pyplot().close(fig)
+    fig = fig_histogram(rng.uniform(0.1, 0.3, 100), "J")
+    assert fig.axes[0].get_xscale() == "linear"
+    pyplot().close(fig)
 
 
 def test_write_run_figures_in_every_asked_format(tmp_path, r41):

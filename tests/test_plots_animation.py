@@ -68,3 +68,23 @@ def test_no_mp4_encoder_gives_gif_only(tmp_path, result, monkeypatch):
 def test_bad_format(tmp_path, result):
     with pytest.raises(InputError, match="formats"):
         animation.write_animation(result, tmp_path, formats=("avi",))
+
+
+def test_scene_of_many_robots_names_the_leader_only():
+    from unimarch.config.scenario import Scenario
+    from unimarch.viz.scene import AnimationScene
+
+    data = load_preset("paper-4.1").to_dict()
+    data["formation"] = {"kind": "line", "spacing": 0.3}
+    data["robots"] = [{"x": -0.3 * (19 - k), "y": 0.0, "xi": 0.0, "theta": 0.0} for k in range(20)]
+    data["simulation"].update(t_final=1.0, method="rk4")
+    r = Scenario.from_dict(data).run()
+    scene = AnimationScene(r, None)
+    try:
+        assert [t.get_text() for t in scene.names if t.get_visible()] == ["R20"]
+        labels = [t.get_text() for t in scene.fig.legends[0].get_texts()]
+        assert labels[0] == "R20 (leader)" and len(labels) == 6
+        assert len(set(scene.colors)) == 20
+        assert scene.draw(r.t.size - 1).shape == (scene.pixels[1], scene.pixels[0], 3)
+    finally:
+        scene.close()

@@ -1,9 +1,11 @@
 """The run figures are placed with fixed margins (no layout engine): nothing may be cut off or collide.
 
 For each run figure of several runs (three robots, a six-robot tree, one robot, the Sec. 4.3 spikes, tiny
-inputs with long tick labels, a 4 ms horizon, 8- and 16-robot formations: tests/data/layout), after
+inputs with long tick labels, a 4 ms horizon, 8-, 16- and 50-robot formations: tests/data/layout), after
 drawing: every visible text lies inside the figure, no axes' decorations (tick labels, axis labels, panel
-labels) run into another axes, and the figure legends and the title stay clear of every axes.
+labels, colour bars) run into another axes, and the figure legends and the title stay clear of every
+axes. And the figures stay readable with many robots: a bounded size, a bounded legend, a colour bar
+naming the first and the last robot instead of a legend entry per robot.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from unimarch.model.unicycle import DifferentialDrive
 from unimarch.viz.figures import fig_compare_laws
 from unimarch.viz.files import RUN_FIGURES, run_figures
 from unimarch.viz.layout import place_grid
-from unimarch.viz.style import pyplot
+from unimarch.viz.style import MANY_ROBOTS, pyplot
 
 TOL = 1.0  # pixels
 
@@ -29,6 +31,14 @@ def _tree6() -> Scenario:
                          "offsets": [[-0.3, 0.1], [-0.3, -0.1], [-0.3, 0.1], [-0.3, 0.0], [-0.3, -0.1], [0.0, 0.0]]}
     data["robots"] = [{"x": -0.3 * k, "y": 0.05 * (k % 3), "xi": 0.0, "theta": 0.2 * k} for k in range(6)]
     data["simulation"].update(t_final=3.0, method="rk4")
+    return Scenario.from_dict(data)
+
+
+def _line50() -> Scenario:
+    data = load_scenario(DATA / "line16.toml").to_dict()
+    data["robots"] = [{"x": -0.3 * (49 - k) + 0.02 * (k % 2), "y": 0.03 * (k % 3 - 1), "xi": 0.0,
+                       "theta": 0.4 * (k % 5 - 2)} for k in range(50)]
+    data["simulation"]["t_final"] = 3.0
     return Scenario.from_dict(data)
 
 
@@ -50,6 +60,7 @@ RUNS = {
     "paper-4.3": lambda: load_preset("paper-4.3").with_override("simulation.t_final", 4.0),
     "tree-6": _tree6,
     "single": _single,
+    "line-50": _line50,
 }
 
 
@@ -110,6 +121,30 @@ def test_run_figures_keep_every_text_inside_and_apart(result, stem):
     fig = run_figures(result, robot)[stem]()
     try:
         assert check_layout(fig) == []
+    finally:
+        pyplot().close(fig)
+
+
+def _legend_entries(fig) -> int:
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+    return sum(len(lg.get_texts()) for lg in legends)
+
+
+def _tick_texts(fig) -> set[str]:
+    fig.canvas.draw()
+    return {t.get_text() for ax in fig.axes for t in ax.get_xticklabels() + ax.get_yticklabels()}
+
+
+@pytest.mark.parametrize("stem", list(RUN_FIGURES))
+def test_run_figures_stay_readable_with_many_robots(result, stem):
+    """Size and legend do not grow with the number of robots; above MANY_ROBOTS a colour bar names them."""
+    fig = run_figures(result, None)[stem]()
+    try:
+        width, height = fig.get_size_inches()
+        assert width <= 10.0 and height <= 12.5, (width, height)
+        assert _legend_entries(fig) <= max(MANY_ROBOTS, 4) + 6
+        if result.n > MANY_ROBOTS:
+            assert {"R1", f"R{result.n}"} <= _tick_texts(fig), "a colour bar names the first and last robot"
     finally:
         pyplot().close(fig)
 

@@ -12,6 +12,8 @@ stated on the figure) unless a geometry is given.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from ..model.formation import paper_number
@@ -20,12 +22,21 @@ from ..model.unicycle import DifferentialDrive, wheel_speeds
 from ..sim.metrics import error_norms, orientation_differences, total_error
 from ..sim.result import SimulationResult
 from .glyphs import draw_glyph, formation_links, glyph_size
-from .layout import eta4_legend, finish_layout, legend_right, panel_label, place_grid, suptitle, time_axis
-from .style import DEFAULT_ROBOT, ETA4_COLOR, pyplot, robot_colors, robot_label, set_log_scale, sub
+from .layout import (
+    colorbar_right,
+    eta4_legend,
+    finish_layout,
+    legend_right,
+    panel_label,
+    place_grid,
+    suptitle,
+    time_axis,
+)
+from .style import DEFAULT_ROBOT, ETA4_COLOR, many_robots, pyplot, robot_colors, robot_label, set_log_scale, sub
 
 __all__ = [
     "PAIRWISE_ORIENTATION_MAX",
-    "break_wraps",
+    "PANELS_PER_ROBOT_MAX",
     "fig_compare_laws",
     "fig_errors",
     "fig_inputs",
@@ -33,11 +44,15 @@ __all__ = [
     "fig_trajectories",
     "fig_wheels",
     "instant_indices",
+    "unwrapped_difference",
 ]
 
 #: Above this many robots the orientation figure shows each follower against the leader (n - 1 curves)
 #: rather than every pair (n (n - 1) / 2 curves: 28 for 8 robots).
 PAIRWISE_ORIENTATION_MAX = 4
+#: Up to this many robots the input and wheel figures have a panel per robot (the paper's Figs. 5, 10, 11);
+#: with more, one panel per quantity holds every robot's curve (a panel each would be metres tall).
+PANELS_PER_ROBOT_MAX = 6
 
 
 def _title(result: SimulationResult, what: str) -> str:
@@ -74,10 +89,17 @@ def _free_offset(anchor_pts: np.ndarray, placed: list[np.ndarray]) -> tuple[int,
     return _LABEL_OFFSETS[0]
 
 
-def fig_trajectories(result: SimulationResult, *, instants: int = 5, title: str | None = None):
+def fig_trajectories(result: SimulationResult, *, instants: int = 5, links: Sequence[tuple[int, int]] | None = None,
+                     title: str | None = None):
     """Figs. 3/8: path m(t), robot trajectories, oriented glyphs and formation links at ``instants`` times.
 
-    Artists carry ids: the path line has gid ``"path"``, robot k's trajectory gid ``"trajectory-R<k+1>"``.
+    ``links``: the ``(child, parent)`` pairs of array indices drawn between robots at those instants;
+    default the formation's own (:func:`~unimarch.viz.glyphs.formation_links`). With more than
+    :data:`~unimarch.viz.style.MANY_ROBOTS` robots the colours follow a colormap with a colour bar, only
+    the leader is drawn as a glyph (the others as dots) and the legend has no entry per robot.
+
+    Artists carry ids: the path line has gid ``"path"``, robot k's trajectory gid ``"trajectory-R<k+1>"``,
+    a link ``"link-R<child>-R<parent>"`` (with many robots one collection per instant, gid ``"links"``).
     """
     plt = pyplot()
     pts = np.concatenate([result.states[..., :2].reshape(-1, 2), result.path[:, 0]])
@@ -86,11 +108,15 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, title: str 
         figsize=(10.0, float(np.clip(6.4 * dy / dx + 1.2, 3.6, 7.5)))
     )
     colors = robot_colors(result.n)
-    _draw_paths(ax, result, colors)
+    many = many_robots(result.n)
+    _draw_paths(ax, result, colors, many)
     pts_per_m = 72.0 * 0.7 * fig.get_figwidth() / max(dx, dy / 0.6)  # rough scale of the equal-aspect axes
-    _draw_instants(ax, result, colors, instant_indices(result.states, instants), pts_per_m)
+    links = formation_links(result) if links is None else [(int(c), int(p)) for c, p in links]
+    _draw_instants(ax, result, colors, instant_indices(result.states, instants), pts_per_m, links, many)
     place_grid(fig, 1, 1)
-    legend_right(fig, *_trajectory_legend(ax))
+    legend_right(fig, *_trajectory_legend(ax, many))
+    if many:
+        colorbar_right(fig, colors, "robot (colour of its path and dots)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -99,9 +125,11 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, title: str 
     return fig
 
 
-def _draw_paths(ax, result: SimulationResult, colors: list) -> None:
-    """The marching path m(t) (dashed) and each robot's path with its start marked."""
+def _draw_paths(ax, result: SimulationResult, colors: list, many: bool) -> None:
+    """The marching path m(t) (dashed) and each robot's path with its start marked (with many robots:
+    thinner lines, one marker collection for the starts, a legend entry for the leader only)."""
     m = result.path[:, 0]
+    lead = result.formation.leader
     ax.plot(
         m[:, 0],
         m[:, 1],
@@ -114,36 +142,49 @@ def _draw_paths(ax, result: SimulationResult, colors: list) -> None:
     )
     for k in range(result.n):
         xy = result.states[:, k, :2]
-        lw = 2.0 if k == result.formation.leader else 1.4
+        lw = 2.0 if k == lead else (0.9 if many else 1.4)
         ax.plot(
             xy[:, 0],
             xy[:, 1],
             color=colors[k],
             linewidth=lw,
-            label=robot_label(result, k),
+            label=robot_label(result, k) if k == lead or not many else None,
             gid=f"trajectory-R{paper_number(k)}",
             zorder=3,
         )
-        ax.plot(
-            xy[0, 0], xy[0, 1], marker="s", markersize=4, color=colors[k], markerfacecolor="white", zorder=4
-        )
+        if not many:
+            ax.plot(
+                xy[0, 0], xy[0, 1], marker="s", markersize=4, color=colors[k], markerfacecolor="white", zorder=4
+            )
+    if many:
+        start = result.states[0, :, :2]
+        ax.scatter(start[:, 0], start[:, 1], s=9, marker="s", facecolors="white", edgecolors=colors,
+                   linewidths=0.8, zorder=4)
 
 
-def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, pts_per_m: float) -> None:
-    """At each sample of ``idx``: the formation links, every robot's glyph, the time beside the leader
-    (placed clear of the labels already drawn) and m(t)."""
+def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, pts_per_m: float,
+                   links: list[tuple[int, int]], many: bool) -> None:
+    """At each sample of ``idx``: the links, every robot's glyph (with many robots the leader's, the others
+    as dots), the time beside the leader (placed clear of the labels already drawn) and m(t)."""
     m = result.path[:, 0]
-    size = glyph_size(result.states, result.path)
+    lead = result.formation.leader
+    size = glyph_size(result.states, result.path, crowded=many)
     placed: list[np.ndarray] = []  # centres of the time labels already drawn, in points
     for i in idx:
         st = result.states[i]
-        for k, p in formation_links(result):
-            ax.plot(st[[k, p], 0], st[[k, p], 1], color="0.35", linewidth=0.9, linestyle=":", zorder=4)
-        for k in range(result.n):
-            draw_glyph(
-                ax, st[k, 0], st[k, 1], st[k, 3], size, colors[k], eta4=result.modes[i, k] == Mode.ETA4
-            )
-        lead = result.formation.leader
+        eta4 = result.modes[i] == Mode.ETA4
+        if many:
+            _draw_links_collection(ax, st, links)
+            others = np.array([k for k in range(result.n) if k != lead])
+            ax.scatter(st[others, 0], st[others, 1], s=10, c=[colors[k] for k in others], zorder=5,
+                       edgecolors=[ETA4_COLOR if eta4[k] else "none" for k in others], linewidths=1.2)
+            draw_glyph(ax, st[lead, 0], st[lead, 1], st[lead, 3], size, colors[lead], eta4=eta4[lead])
+        else:
+            for k, p in links:
+                ax.plot(st[[k, p], 0], st[[k, p], 1], color="0.35", linewidth=0.9, linestyle=":", zorder=4,
+                        gid=f"link-R{paper_number(k)}-R{paper_number(p)}")
+            for k in range(result.n):
+                draw_glyph(ax, st[k, 0], st[k, 1], st[k, 3], size, colors[k], eta4=eta4[k])
         offset = _free_offset(st[lead, :2] * pts_per_m, placed)
         ax.annotate(
             f"t = {result.t[i]:.3g} s",
@@ -160,12 +201,25 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
         ax.plot(m[i, 0], m[i, 1], marker="*", markersize=7, color="black", zorder=6)
 
 
-def _trajectory_legend(ax) -> tuple[list, list]:
-    """Handles and labels: the labelled lines (path, robots) and the keys of the drawn symbols."""
+def _draw_links_collection(ax, st: np.ndarray, links: list[tuple[int, int]]) -> None:
+    """All links at one instant as one artist (many robots: one line object per link would be slow)."""
+    from matplotlib.collections import LineCollection
+
+    if links:
+        segments = [st[[k, p], :2] for k, p in links]
+        ax.add_collection(LineCollection(segments, colors="0.35", linewidths=0.8, linestyles=":", zorder=4,
+                                         gid="links"), autolim=False)
+
+
+def _trajectory_legend(ax, many: bool) -> tuple[list, list]:
+    """Handles and labels: the labelled lines (path, robots or the leader) and the keys of the symbols."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     handles, labels = ax.get_legend_handles_labels()
+    if many:
+        handles.append(Line2D([], [], marker="o", color="0.4", linestyle="none", markersize=3.5))
+        labels.append("the other robots at the drawn instants")
     handles += [
         Line2D([], [], color="0.35", linestyle=":", linewidth=0.9),
         Line2D([], [], marker="*", color="black", linestyle="none"),
@@ -181,51 +235,91 @@ def _trajectory_legend(ax) -> tuple[list, list]:
     return handles, labels
 
 
-def break_wraps(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Insert NaN between samples where a wrapped angle jumps by more than pi (no vertical lines)."""
-    jumps = np.flatnonzero(np.abs(np.diff(y)) > np.pi) + 1
-    return np.insert(t.astype(float), jumps, np.nan), np.insert(y.astype(float), jumps, np.nan)
+def unwrapped_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a - b`` (angles over time) drawn continuously: each step changes it by the step's wrapped
+    increment, so a whole turn of one robot against the other adds 2 pi instead of a jump from pi to -pi;
+    shifted by whole turns so that it ends in (-pi, pi], where it converges when the orientations do.
+    Where the wrapped difference never jumps this is exactly the wrapped difference."""
+    d = np.unwrap(wrap_angle(a - b))
+    turns = np.round((d[-1] - wrap_angle(d[-1])) / (2 * np.pi)) if d.size else 0.0
+    return d - 2 * np.pi * turns if turns else d
+
+
+def _pi_ticks(ax) -> None:
+    """y ticks at whole multiples of pi, labelled ``−π, 0, π, 2π ..`` (for curves over several turns)."""
+    from matplotlib.ticker import FuncFormatter, MultipleLocator
+
+    def label(v, _pos):
+        k = int(round(v / np.pi))
+        return "0" if k == 0 else {1: "π", -1: "−π"}.get(k, f"{k}π".replace("-", "−"))
+
+    ax.yaxis.set_major_locator(MultipleLocator(np.pi))
+    ax.yaxis.set_major_formatter(FuncFormatter(label))
+
+
+def _turns(d: np.ndarray) -> str:
+    """`` (+2 turns)`` when a continuous difference gains whole turns over the run, else empty."""
+    k = int(np.round((d[-1] - d[0]) / (2 * np.pi))) if d.size else 0
+    return "" if k == 0 else f" ({k:+d} turn{'s' if abs(k) > 1 else ''})".replace("-", "−")
 
 
 def fig_orientation(result: SimulationResult, *, title: str | None = None):
-    """Figs. 4/9: ``theta_i - theta_j`` wrapped to (-pi, pi] for every pair; line gid ``"dtheta-Ri-Rj"``.
+    """Figs. 4/9: orientation differences ``theta_i - theta_j`` for every pair, drawn continuously
+    (:func:`unwrapped_difference`: a robot turning once more than another adds 2 pi, no jump between pi
+    and -pi; where no difference wraps, this is the difference wrapped to (-pi, pi]). Line gid
+    ``"dtheta-Ri-Rj"``.
 
-    With more than :data:`PAIRWISE_ORIENTATION_MAX` robots, each follower against the leader instead."""
+    With more than :data:`PAIRWISE_ORIENTATION_MAX` robots, each follower against the leader instead (with
+    more than :data:`~unimarch.viz.style.MANY_ROBOTS`, coloured by robot with a colour bar)."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.6, 4.2))
     place_grid(fig, 1, 1)
     styles = ["-", "--", "-.", ":"]
+    th = result.states[..., 3]
     if result.n > PAIRWISE_ORIENTATION_MAX:
         ld = result.formation.leader
-        diffs = {(k, ld): wrap_angle(result.states[:, k, 3] - result.states[:, ld, 3])
-                 for k in range(result.n) if k != ld}
+        pairs = [(k, ld) for k in range(result.n) if k != ld]
     else:
-        diffs = orientation_differences(result)
+        pairs = list(orientation_differences(result))
+    many = many_robots(result.n)
+    colors = robot_colors(result.n)
+    diffs = {(i, j): unwrapped_difference(th[:, i], th[:, j]) for i, j in pairs}
     for c, ((i, j), d) in enumerate(diffs.items()):
-        tt, dd = break_wraps(result.t, d)
         ax.plot(
-            tt,
-            dd,
-            linestyle=styles[c % 4],
-            linewidth=1.4,
-            label=f"θ{sub(paper_number(i))} − θ{sub(paper_number(j))}",
+            result.t,
+            d,
+            linestyle="-" if many else styles[c % 4],
+            linewidth=0.9 if many else 1.4,
+            color=colors[i] if many else None,
+            label=f"θ{sub(paper_number(i))} − θ{sub(paper_number(j))}{_turns(d)}",
             gid=f"dtheta-R{paper_number(i)}-R{paper_number(j)}",
         )
     ax.axhline(0.0, color="black", linewidth=0.6)
+    wrapped = [d for d in diffs.values() if np.any(np.abs(d) > np.pi)]
+    if wrapped and np.ptp(np.concatenate(wrapped)) > 2 * np.pi:
+        _pi_ticks(ax)
     if result.n < 2:
         ax.text(0.5, 0.5, "one robot: no orientation differences", transform=ax.transAxes, ha="center")
     time_axis(ax)
     ax.set_ylabel("orientation difference (rad)")
     ax.set_xlim(result.t[0], result.t[-1])
-    lead = robot_label(result, result.formation.leader)
-    if result.n > PAIRWISE_ORIENTATION_MAX:
-        handles, labels = ax.get_legend_handles_labels()
-        legend_right(fig, handles, labels, title=f"each robot against the leader {lead.split()[0]}")
-    elif result.n >= 2:
-        ax.legend(loc="best", title=f"robots R1..R{result.n}, leader {lead.split()[0]}")
-    suptitle(fig, title or _title(result, "Orientation differences, wrapped to (−π, π]"))
+    _orientation_legend(fig, ax, result, many, colors)
+    what = ("Orientation differences, continuous (a whole turn is 2π)" if wrapped
+            else "Orientation differences, wrapped to (−π, π]")
+    suptitle(fig, title or _title(result, what))
     finish_layout(fig)
     return fig
+
+
+def _orientation_legend(fig, ax, result: SimulationResult, many: bool, colors: list) -> None:
+    lead = robot_label(result, result.formation.leader).split()[0]
+    if many:
+        colorbar_right(fig, colors, f"robot i (curve θᵢ − θ{sub(paper_number(result.formation.leader))})")
+    elif result.n > PAIRWISE_ORIENTATION_MAX:
+        handles, labels = ax.get_legend_handles_labels()
+        legend_right(fig, handles, labels, title=f"each robot against the leader {lead}")
+    elif result.n >= 2:
+        ax.legend(loc="best", title=f"robots R1..R{result.n}, leader {lead}")
 
 
 def _shade_eta4(ax, result: SimulationResult, k: int) -> bool:
@@ -279,11 +373,63 @@ def _per_robot_axes(result: SimulationResult, ncols: int, height: float = 1.85):
     return fig, axes
 
 
+def _fig_overlaid(result: SimulationResult, series: list[tuple[str, str, np.ndarray, str]], title: str,
+                  extra_legend: Sequence = ()):
+    """The per-robot figures for more than :data:`PANELS_PER_ROBOT_MAX` robots: one panel per quantity
+    with every robot's curve (``series``: ``(y label, unit, values (T, n), gid prefix)``), and a panel
+    of the robots' eta4 intervals (exact switching times) instead of one shaded panel per robot."""
+    plt = pyplot()
+    n, rows = result.n, len(series)
+    strip = float(np.clip(0.03 * n, 1.0, 2.4))
+    fig, axes = plt.subplots(rows + 1, 1, figsize=(9.6, 1.4 + 2.0 * rows + strip), sharex=True, squeeze=False,
+                             gridspec_kw={"height_ratios": [2.0] * rows + [strip]})
+    axes = axes[:, 0]
+    colors = robot_colors(n)
+    for ax, (label, unit, values, gid) in zip(axes, series, strict=False):
+        for k in range(n):
+            ax.plot(result.t, values[:, k], color=colors[k], linewidth=0.8 if many_robots(n) else 1.1,
+                    gid=f"{gid}-R{paper_number(k)}", label=robot_label(result, k))
+        _robust_ylim(ax, values, unit)
+        ax.set_ylabel(f"{label} ({unit})")
+    _eta4_strip(axes[-1], result)
+    time_axis(axes[-1])
+    axes[0].set_xlim(result.t[0], result.t[-1])
+    eta4_legend(fig, extra_legend)
+    if many_robots(n):
+        colorbar_right(fig, colors, "robot (colour of its curves)")
+    else:
+        legend_right(fig, *axes[0].get_legend_handles_labels())
+    suptitle(fig, title)
+    finish_layout(fig)
+    return fig
+
+
+def _eta4_strip(ax, result: SimulationResult) -> None:
+    """One row per robot, orange where it is in eta4 (from the exact mode intervals)."""
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    for k in range(result.n):
+        spans = [(a, b - a) for a, b, mode in result.mode_intervals(k) if mode == Mode.ETA4 and b > a]
+        if spans:
+            ax.broken_barh(spans, (paper_number(k) - 0.4, 0.8), facecolors=ETA4_COLOR, linewidth=0)
+    ax.set_ylim(0.5, result.n + 0.5)
+    ax.yaxis.set_major_locator(MaxNLocator(nbins=min(result.n, 6), integer=True))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"R{int(v)}" if 1 <= v <= result.n else ""))
+    ax.grid(False, axis="y")
+    ax.set_ylabel("in η₄")
+
+
 def fig_inputs(result: SimulationResult, *, title: str | None = None):
     """Fig. 5: ``u_i`` (left column) and ``w_i`` (right column) per robot, eta4 intervals shaded.
 
-    Line gids ``"u-R<k+1>"`` and ``"w-R<k+1>"``.
+    With more than :data:`PANELS_PER_ROBOT_MAX` robots: one panel for u and one for w with every robot's
+    curve, and the robots' eta4 intervals in a third. Line gids ``"u-R<k+1>"`` and ``"w-R<k+1>"``.
     """
+    what = "Control inputs: u = dξ/dt (left), w = dθ/dt (right)"
+    if result.n > PANELS_PER_ROBOT_MAX:
+        return _fig_overlaid(result, [("uᵢ", "m/s²", result.inputs[..., 0], "u"),
+                                      ("wᵢ", "rad/s", result.inputs[..., 1], "w")],
+                             title or _title(result, "Control inputs u = dξ/dt and w = dθ/dt"))
     fig, axes = _per_robot_axes(result, 2)
     colors = robot_colors(result.n)
     for row, k in enumerate(_display_order(result)):
@@ -299,7 +445,7 @@ def fig_inputs(result: SimulationResult, *, title: str | None = None):
         time_axis(ax)
     axes[0, 0].set_xlim(result.t[0], result.t[-1])
     eta4_legend(fig)
-    suptitle(fig, title or _title(result, "Control inputs: u = dξ/dt (left), w = dθ/dt (right)"))
+    suptitle(fig, title or _title(result, what))
     finish_layout(fig)
     return fig
 
@@ -325,8 +471,9 @@ def fig_wheels(
 ):
     """Figs. 10/11: right (``side="right"``) or left wheel angular speed per robot, eta4 shaded.
 
-    ``robot`` None uses :data:`DEFAULT_ROBOT` (an assumption, stated on the figure). Line gids
-    ``"wheel-<side>-R<k+1>"``.
+    ``robot`` None uses :data:`DEFAULT_ROBOT` (an assumption, stated on the figure). With more than
+    :data:`PANELS_PER_ROBOT_MAX` robots: every robot's curve in one panel, their eta4 intervals in a
+    second. Line gids ``"wheel-<side>-R<k+1>"``.
     """
     if side not in ("right", "left"):
         from ..errors import InputError
@@ -336,9 +483,17 @@ def fig_wheels(
     geo = DEFAULT_ROBOT if robot is None else robot
     right, left = wheel_speeds(result.states[..., 2], result.inputs[..., 1], geo)
     speeds = right if side == "right" else left
+    side_sub = "ᵣ" if side == "right" else "ₗ"
+    from matplotlib.lines import Line2D
+
+    note = Line2D([], [], linestyle="none", label=_geometry_note(geo, assumed))
+    what = (f"{side.capitalize()} wheel angular speed "
+            f"ω{side_sub} = (ξ {'+' if side == 'right' else '−'} wL/2)/r")
+    if result.n > PANELS_PER_ROBOT_MAX:
+        return _fig_overlaid(result, [(f"ω{side_sub}", "rad/s", speeds, f"wheel-{side}")],
+                             title or _title(result, what), [note])
     fig, axes = _per_robot_axes(result, 1, height=1.6)
     colors = robot_colors(result.n)
-    side_sub = "ᵣ" if side == "right" else "ₗ"
     for row, k in enumerate(_display_order(result)):
         ax = axes[row, 0]
         _shade_eta4(ax, result, k)
@@ -350,18 +505,8 @@ def fig_wheels(
         panel_label(ax, robot_label(result, k))
     time_axis(axes[-1, 0])
     axes[0, 0].set_xlim(result.t[0], result.t[-1])
-    from matplotlib.lines import Line2D
-
-    eta4_legend(fig, [Line2D([], [], linestyle="none", label=_geometry_note(geo, assumed))])
-    suptitle(
-        fig,
-        title
-        or _title(
-            result,
-            f"{side.capitalize()} wheel angular speed "
-            f"ω{side_sub} = (ξ {'+' if side == 'right' else '−'} wL/2)/r",
-        )
-    )
+    eta4_legend(fig, [note])
+    suptitle(fig, title or _title(result, what))
     finish_layout(fig)
     return fig
 
@@ -374,10 +519,13 @@ def _positive(y: np.ndarray) -> np.ndarray:
 def fig_errors(result: SimulationResult, *, title: str | None = None):
     """Formation errors ``||e_i||`` per robot and ``sqrt(sum e_i^2)``: linear (top) and log (bottom) scale.
 
-    Line gids ``"error-R<k+1>"``, ``"error-total"`` (log panel: ``"log-error-..."``).
+    With more than :data:`~unimarch.viz.style.MANY_ROBOTS` robots the robots' curves are coloured along a
+    colormap with a colour bar and only the total has a legend entry. Line gids ``"error-R<k+1>"``,
+    ``"error-total"`` (log panel: ``"log-error-..."``).
     """
     plt = pyplot()
-    fig, (ax, axl) = plt.subplots(2, 1, figsize=(7.6, 6.2), sharex=True)
+    many = many_robots(result.n)
+    fig, (ax, axl) = plt.subplots(2, 1, figsize=(9.6 if many else 7.6, 6.2), sharex=True)
     place_grid(fig, 2, 1, hspace=0.25)
     colors = robot_colors(result.n)
     norms, total = error_norms(result), total_error(result)
@@ -389,9 +537,9 @@ def fig_errors(result: SimulationResult, *, title: str | None = None):
                 result.t,
                 y,
                 color=colors[k],
-                linewidth=1.2,
+                linewidth=0.8 if many else 1.2,
                 gid=f"{prefix}error-R{paper_number(k)}",
-                label=f"{robot_label(result, k)}: {what} ‖e{sub(paper_number(k))}‖",
+                label=None if many else f"{robot_label(result, k)}: {what} ‖e{sub(paper_number(k))}‖",
             )
         a.plot(
             result.t,
@@ -406,7 +554,13 @@ def fig_errors(result: SimulationResult, *, title: str | None = None):
     axl.set_ylabel("error (m), log scale")
     set_log_scale(axl)
     suptitle(fig, title or _title(result, "Formation errors eᵢ = zᵢ − zᵢ*"))
-    if result.n > 4:  # n + 1 entries would cover the curves (and run into the lower axes)
+    if many:
+        from matplotlib.lines import Line2D
+
+        handles, labels = ax.get_legend_handles_labels()
+        legend_right(fig, [Line2D([], [], color="0.5", linewidth=0.8), *handles], ["‖eᵢ‖ of each robot", *labels])
+        colorbar_right(fig, colors, "robot i (curve ‖eᵢ‖)")
+    elif result.n > 4:  # n + 1 entries would cover the curves (and run into the lower axes)
         handles, labels = ax.get_legend_handles_labels()
         legend_right(fig, handles, labels)
     else:

@@ -43,7 +43,8 @@ RUN_FIGURES = {
     "oriented unicycles at a few instants and the formation links at those instants.",
     "errors": "Formation errors ||e_i|| = ||z_i - z_i*|| per robot and sqrt(sum e_i^2) (the integrand of J), "
     "linear and log scale.",
-    "orientation": "Orientation differences theta_i - theta_j, wrapped to (-pi, pi].",
+    "orientation": "Orientation differences theta_i - theta_j, drawn continuously: a whole turn of one robot "
+    "against another adds 2 pi (no jump from pi to -pi), and each curve ends in (-pi, pi].",
     "inputs": "Control inputs u (acceleration) and w (angular velocity) per robot; shaded: the robot "
     "is in eta4.",
     "wheels_right": "Right wheel angular speed per robot; shaded: the robot is in eta4.",

@@ -53,11 +53,21 @@ def draw_glyph(ax, x, y, theta, size, color, *, eta4=False, zorder=5):
     return patch
 
 
-def glyph_size(states: np.ndarray, path: np.ndarray) -> float:
-    """Glyph size (m): 4 % of the larger side of the box holding every robot position and the path."""
+def glyph_size(states: np.ndarray, path: np.ndarray, *, crowded: bool = False) -> float:
+    """Glyph size (m): 4 % of the larger side of the box holding every robot position and the path;
+    ``crowded`` (many robots): at most 60 % of the median distance between neighbours at the end, so that a
+    glyph does not cover the robots beside it."""
     pts = np.concatenate([states[..., :2].reshape(-1, 2), path[:, 0]])
     span = float(np.max(np.ptp(pts, axis=0)))
-    return 0.04 * span if span > 0 else 0.05
+    size = 0.04 * span if span > 0 else 0.05
+    if crowded and states.shape[1] > 1:
+        end = states[-1, :, :2]
+        dist = np.linalg.norm(end[:, None] - end[None], axis=-1)
+        np.fill_diagonal(dist, np.inf)
+        spacing = float(np.median(dist.min(axis=1)))
+        if np.isfinite(spacing) and spacing > 0:
+            size = min(size, 0.6 * spacing)
+    return size
 
 
 def formation_links(result: SimulationResult) -> list[tuple[int, int]]:

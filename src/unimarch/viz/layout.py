@@ -14,9 +14,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from .style import ETA4_COLOR, ETA4_LABEL
 
 __all__ = [
+    "colorbar_right",
     "eta4_legend",
     "finish_layout",
     "legend_right",
@@ -70,8 +73,48 @@ def legend_right(fig, handles, labels, **kw):
             break
         legend.remove()
     g["right"] = max(g["right"], width + 0.3)
+    g["legend"] = legend  # for colorbar_right
     _apply_grid(fig, g)
     return legend
+
+
+_CBAR_GAP, _CBAR_THICK = 0.3, 0.13  # inches: grid to a vertical colour bar | a bar's thickness
+
+
+def colorbar_right(fig, colors: Sequence, label: str = "robot"):
+    """A colour bar of the robots' colours (one band per robot, ticked ``R1 .. Rn``) in the right margin:
+    horizontal under the figure legend at the top right when there is one (:func:`legend_right`), else
+    vertical at the top of the margin, which is widened to hold it. Call it after :func:`legend_right`
+    and before :func:`finish_layout`. Returns the colour bar."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    g = fig._unimarch_grid
+    W, H = fig.get_size_inches()
+    n = len(colors)
+    sm = ScalarMappable(norm=BoundaryNorm(np.arange(0.5, n + 1.5), n), cmap=ListedColormap(list(colors)))
+    if g.get("legend") is not None:
+        lw, lh = size_inches(fig, g["legend"])
+        width = max(lw - 0.2, 1.6)
+        g["right"] = max(g["right"], width + 0.4)
+        y0 = H - g["top"] - lh - 0.25 - _CBAR_THICK
+        box, orientation = ((W - 0.2 - width) / W, y0 / H, width / W, _CBAR_THICK / H), "horizontal"
+    else:
+        height = min(H - g["top"] - g["bottom"], 3.0)
+        g["right"] = max(g["right"], _CBAR_GAP + _CBAR_THICK + 0.95)  # bar, tick labels ("R100"), label
+        x0 = W - g["right"] + _CBAR_GAP
+        box, orientation = (x0 / W, 1 - (g["top"] + height) / H, _CBAR_THICK / W, height / H), "vertical"
+    _apply_grid(fig, g)
+    bar = fig.colorbar(sm, cax=fig.add_axes(box), orientation=orientation)
+    bins, gap = (4, n / 6) if orientation == "horizontal" else (6, n / 10)
+    inner = [v for v in MaxNLocator(nbins=bins, integer=True).tick_values(1, n) if v - 1 >= gap and n - v >= gap]
+    bar.set_ticks([1, *inner, n])  # the first and the last robot always named
+    bar.formatter = FuncFormatter(lambda v, _pos: f"R{int(round(v))}")
+    bar.update_ticks()
+    bar.minorticks_off()
+    bar.set_label(label, fontsize=8.5)
+    return bar
 
 
 def eta4_legend(fig, extra: Sequence = ()) -> None:

@@ -348,7 +348,9 @@ REPRO_FIGURES = {
             "with 20 ms sampling. The paper's figure also shows the experiment; we "
             "have only the simulation.",
         ),
-        ("fig09_orientation", "Fig. 9", "Orientation differences, Sec. 4.3."),
+        ("fig09_orientation", "Fig. 9", "Orientation differences, Sec. 4.3, drawn continuously: a whole turn "
+         "of one robot against another adds 2 pi instead of a jump from pi to -pi (the legend gives the turns "
+         "a difference gains); each ends in (-pi, pi]."),
         (
             "fig10_right_wheels",
             "Fig. 10",

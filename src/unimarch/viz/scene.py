@@ -11,7 +11,7 @@ import numpy as np
 from ..model.switching import Mode
 from ..sim.result import SimulationResult
 from .glyphs import formation_links, glyph_size, unicycle_outline
-from .style import ETA4_COLOR, pyplot, robot_colors, robot_label
+from .style import ETA4_COLOR, many_robots, pyplot, robot_colors, robot_label
 
 __all__ = ["TRAIL_SECONDS", "AnimationScene", "scene_layout"]
 
@@ -51,15 +51,19 @@ class AnimationScene:
 
     The static parts (path, axes, legend) are drawn once; :meth:`draw` updates the robots, trails, links
     and time stamp to output sample ``i`` (blitting) and returns the frame as an RGB array, ``pixels``
-    (width, height) in size. A robot's body is its colour under the marching law, orange in eta4."""
+    (width, height) in size. A robot's body is its colour under the marching law, orange in eta4.
+    ``links``: the ``(child, parent)`` pairs drawn (default the formation's). With more than
+    :data:`~unimarch.viz.style.MANY_ROBOTS` robots the colours follow a colormap, only the leader is named
+    and the legend has no entry per robot."""
 
-    def __init__(self, result: SimulationResult, title: str | None):
+    def __init__(self, result: SimulationResult, title: str | None, *, links=None):
         self.r = result
+        self.many = many_robots(result.n)
         self.colors = robot_colors(result.n)
         self.eta4_color = ETA4_COLOR
         aspect, lay = self._make_axes(title)
-        self.size = (1.3 if aspect >= 0.6 else 1.0) * glyph_size(result.states, result.path)
-        self._make_robots()
+        self.size = (1.3 if aspect >= 0.6 else 1.0) * glyph_size(result.states, result.path, crowded=self.many)
+        self._make_robots(formation_links(result) if links is None else [(int(c), int(p)) for c, p in links])
         self.star = self.ax.plot([], [], marker="*", markersize=11, color="black", linestyle="none",
                                  zorder=8)[0]
         self.stamp = self.fig.text(
@@ -108,14 +112,15 @@ class AnimationScene:
         ax.plot(m[:, 0], m[:, 1], color="0.45", linestyle="--", linewidth=1.0, zorder=1)
         return aspect, lay
 
-    def _make_robots(self) -> None:
-        """The artists each frame moves: formation links, and per robot a trail, body, wheels and name."""
+    def _make_robots(self, links: list[tuple[int, int]]) -> None:
+        """The artists each frame moves: formation links, and per robot a trail, body, wheels and name
+        (with many robots the leader's name only)."""
         from matplotlib.patches import Polygon
 
         ax = self.ax
         self.links = [
             (k, p, ax.plot([], [], color="0.3", linestyle=":", linewidth=1.0, zorder=3)[0])
-            for k, p in formation_links(self.r)
+            for k, p in links
         ]
         self.trails, self.bodies, self.wheels, self.names = [], [], [], []
         for k in range(self.r.n):
@@ -141,6 +146,7 @@ class AnimationScene:
                     color=self.colors[k],
                     fontweight="bold",
                     clip_on=True,
+                    visible=not self.many or k == self.r.formation.leader,
                 )
             )
 
@@ -148,7 +154,11 @@ class AnimationScene:
         from matplotlib.lines import Line2D
         from matplotlib.patches import Patch
 
+        shown = [self.r.formation.leader] if self.many else range(self.r.n)
+        colour_key = (f"robot colour: marching law (R1 dark .. R{self.r.n} light)" if self.many
+                      else "robot colour: marching law")
         handles = [
+            *(Line2D([], [], color=self.colors[k], linewidth=2) for k in shown),
             Line2D([], [], color="0.45", linestyle="--"),
             Line2D([], [], marker="*", color="black", linestyle="none"),
             Line2D([], [], color="0.3", linestyle=":"),
@@ -156,15 +166,13 @@ class AnimationScene:
             Patch(facecolor=ETA4_COLOR, edgecolor="0.4"),
         ]
         labels = [
+            *(robot_label(self.r, k) for k in shown),
             "path m(t)",
             "m(t) now",
             "formation link",
-            "robot colour: marching law",
+            colour_key,
             "orange: in η₄",
         ]
-        for k in range(self.r.n):
-            handles.insert(k, Line2D([], [], color=self.colors[k], linewidth=2))
-            labels.insert(k, robot_label(self.r, k))
         self.fig.legend(handles, labels, fontsize=7.5, frameon=False, **lay["legend"])
 
     def _start_blitting(self) -> None:
@@ -199,7 +207,8 @@ class AnimationScene:
             line.set_data(st[[k, p], 0], st[[k, p], 1])
         self.star.set_data([r.path[i, 0, 0]], [r.path[i, 0, 1]])
         in_eta4 = [f"R{k + 1}" for k in range(r.n) if r.modes[i, k] == Mode.ETA4]
-        self.stamp.set_text(f"t = {r.t[i]:6.2f} s\neta4: {', '.join(in_eta4) if in_eta4 else '-'}")
+        which = ", ".join(in_eta4) if len(in_eta4) <= 4 else f"{len(in_eta4)} of {r.n} robots"
+        self.stamp.set_text(f"t = {r.t[i]:6.2f} s\neta4: {which if in_eta4 else '-'}")
         canvas = self.fig.canvas
         canvas.restore_region(self.background)
         for artist in self.dynamic:

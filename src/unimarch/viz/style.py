@@ -25,6 +25,8 @@ __all__ = [
     "DPI",
     "ETA4_COLOR",
     "ETA4_LABEL",
+    "MANY_ROBOTS",
+    "many_robots",
     "pyplot",
     "robot_colors",
     "robot_label",
@@ -130,17 +132,27 @@ def robot_label(result: SimulationResult, k: int) -> str:
     return f"R{paper_number(k)}{lead}"
 
 
+_PALETTE = ("#1f77b4", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+
+#: Up to this many robots each has its own colour (tab10 without orange, which marks eta4) and its own
+#: legend entry; with more, the colours run along a colormap in robot order and a colour bar replaces the
+#: per-robot legend entries (ten default colours would repeat, and the legend would outgrow the figure).
+MANY_ROBOTS = len(_PALETTE)
+
+
+def many_robots(n: int) -> bool:
+    """More robots than :data:`MANY_ROBOTS`: colours from a colormap, a colour bar instead of a legend."""
+    return n > MANY_ROBOTS
+
+
 def robot_colors(n: int) -> list:
-    """One colour per robot (tab10, skipping orange which marks eta4)."""
-    palette = [
-        "#1f77b4",
-        "#2ca02c",
-        "#d62728",
-        "#9467bd",
-        "#8c564b",
-        "#e377c2",
-        "#7f7f7f",
-        "#bcbd22",
-        "#17becf",
-    ]
-    return [palette[k % len(palette)] for k in range(n)]
+    """One colour per robot, all different: tab10 without orange (eta4's colour) for up to
+    :data:`MANY_ROBOTS` robots, else viridis in robot order (R1 dark blue .. Rn green-yellow; its lightest
+    yellows are left out, they vanish on white)."""
+    if not many_robots(n):
+        return list(_PALETTE[:n])
+    from matplotlib import colormaps
+    from matplotlib.colors import to_hex
+
+    cmap = colormaps["viridis"]
+    return [to_hex(cmap(0.88 * k / (n - 1))) for k in range(n)]

@@ -10,7 +10,10 @@ import numpy as np
 
 from .files import atomic_savefig
 
-__all__ = ["write_sweep_figures"]
+__all__ = ["fig_histogram", "write_sweep_figures"]
+
+#: Values spanning at least this ratio (largest / smallest positive) get a log axis and log-spaced bins.
+LOG_SPAN = 100.0
 
 
 def write_sweep_figures(plan, out: Path, data: dict, rows: list[dict]) -> list[str]:
@@ -34,7 +37,7 @@ def write_sweep_figures(plan, out: Path, data: dict, rows: list[dict]) -> list[s
         written.append(f"figures/{name}")
 
     for name, label in (("J_integral", "J (integral, m s)"), ("final_error", "final formation error (m)")):
-        save(_histogram(plt, data[name], label), f"hist_{name}.png")
+        save(fig_histogram(data[name], label), f"hist_{name}.png")
     numeric = [
         v
         for v in plan.varies
@@ -48,14 +51,32 @@ def write_sweep_figures(plan, out: Path, data: dict, rows: list[dict]) -> list[s
     return written
 
 
-def _histogram(plt, values: np.ndarray, label: str):
-    """Histogram of the finite values (diverged runs are counted in the summary, not drawn)."""
-    x = values[np.isfinite(values)]
+def fig_histogram(values: np.ndarray, label: str):
+    """Histogram of the finite values (diverged runs are counted in the summary, not drawn). When the
+    positive values span two decades or more (:data:`LOG_SPAN`; final errors of converged and slow runs
+    do), the x axis is logarithmic with log-spaced bins, so the runs do not all fall into the first bin;
+    values <= 0 cannot be placed on it and the title says how many there are."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    bins = min(50, max(5, int(np.sqrt(max(x.size, 1)))))
+    pos = x[x > 0]
+    log = pos.size >= 2 and pos.max() >= LOG_SPAN * pos.min()
     fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.hist(x, bins=min(50, max(5, int(np.sqrt(max(x.size, 1))))), color="C0")
-    ax.set_xlabel(label)
+    if log:
+        ax.hist(pos, bins=np.geomspace(pos.min(), pos.max(), bins + 1), color="C0")
+        ax.set_xscale("log")
+        rest = x.size - pos.size
+        ax.set_title(f"{x.size} runs" + (f" ({rest} at or below 0, not on the log axis)" if rest else ""))
+    else:
+        ax.hist(x, bins=bins, color="C0")
+        ax.set_title(f"{x.size} runs")
+    ax.set_xlabel(label + (", log scale" if log else ""))
     ax.set_ylabel("runs")
-    ax.set_title(f"{x.size} runs")
     return fig
 
 
