@@ -192,10 +192,15 @@ def _check_a_new_environment(venv: Path, wheel: Path, tmp_path: Path) -> None:
     proc = unimarch("run", "--out", "R")  # the default command: the paper's run, figures and report
     assert proc.returncode == 0, proc.stderr
     run = tmp_path / "R"
-    for stem in RUN_FIGURES:
-        for ext in ("png", "svg"):
-            assert (run / f"{stem}.{ext}").stat().st_size > 0, (stem, ext)
+    for stem in RUN_FIGURES:  # PNG by default; SVG only on request
+        assert (run / f"{stem}.png").stat().st_size > 0, stem
+        assert not (run / f"{stem}.svg").exists(), stem
     assert "<img" in (run / "report.html").read_text(encoding="utf-8")
+
+    proc = unimarch("plot", "R", "--formats", "png,svg")
+    assert proc.returncode == 0, proc.stderr
+    for stem in RUN_FIGURES:
+        assert (run / f"{stem}.svg").stat().st_size > 0, stem
 
     proc = unimarch("animate", "R", "--duration", "1", "--fps", "4")  # MP4 through imageio-ffmpeg
     assert proc.returncode == 0, proc.stderr
