@@ -22,7 +22,7 @@ from .. import validate
 from ..errors import InputError, ScenarioError
 from ..model.avoidance import Avoidance
 from ..model.controller import GroupController
-from ..model.formation import SHAPES, Formation
+from ..model.formation import NEIGHBOUR_PATTERNS, SHAPES, Formation
 from ..model.laws import Gains, Law
 from ..model.paths import ReferencePath, path_from_spec
 from ..model.switching import ANGLE_ERRORS, ETA4_READINGS, THETA_READINGS, Commutation
@@ -54,8 +54,12 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
     },
     "formation": {
         "kind": ((str,), "chain"), "offsets": ((list,), None), "spacing": (_NUMBER, None),
-        "parents": ((list,), None),
+        "parents": ((list,), None), "edges": ((list,), None), "slots": ((list,), None),
+        "neighbours": ((str,), None), "weights": ((list,), None),
     },
+    # one [[formation.edges]] table: robot (paper number) follows neighbour with weight and offset
+    "formation.edges": {"robot": ((int,), ...), "neighbour": ((int,), ...), "weight": (_NUMBER, 1.0),
+                        "offset": ((list,), None)},
     "robot": {"wheel_radius": (_NUMBER, None), "axle_length": (_NUMBER, None), "preset": ((str,), None),
               "radius": (_NUMBER, None),
               "max_wheel_speed": (_NUMBER, None), "max_xi": (_NUMBER, None), "max_u": (_NUMBER, None)},
@@ -85,7 +89,8 @@ _CHOICES = {
     ("controller", "angle_error"): ANGLE_ERRORS,
     ("simulation", "method"): METHODS,
     ("simulation", "engine"): ENGINES,
-    ("formation", "kind"): ("chain", "tree") + SHAPES,
+    ("formation", "kind"): ("chain", "tree", "graph") + SHAPES,
+    ("formation", "neighbours"): NEIGHBOUR_PATTERNS,
     ("measurement", "compensation"): COMPENSATIONS,
     ("command", "on_loss"): ON_LOSS,
     ("robot", "preset"): tuple(sorted(ROBOT_PRESETS)),
@@ -412,20 +417,36 @@ def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dic
 
 
 def _formation(form: dict, n: int) -> Formation:
+    """The formation of a ``[formation]`` table (robots in paper numbering, the leader usually last).
+
+    ``kind = "chain"`` (``offsets`` = ``[c_21, c_32, ...]``), ``"tree"`` (``parents``, 0 for the leader, and
+    one offset per robot), a shape (``spacing``, optional ``neighbours`` and ``weights``), or ``"graph"``:
+    ``[[formation.edges]]`` tables ``robot``, ``neighbour``, ``weight`` (default 1) and ``offset``, or
+    instead of the offsets ``slots`` (one desired position per robot relative to the leader). Edges are
+    filled in (weights, offsets from slots) in ``form`` so that the saved scenario is explicit.
+    """
     kind = form["kind"]
+    allowed = {"chain": {"offsets"}, "tree": {"parents", "offsets"}, "graph": {"edges", "slots"}}
+    allowed |= {shape: {"spacing", "neighbours", "weights"} for shape in SHAPES}
+    for extra in ("offsets", "parents", "edges", "slots", "spacing", "neighbours", "weights"):
+        if extra in form and extra not in allowed[kind]:
+            goes = [k for k, keys in allowed.items() if extra in keys and k not in SHAPES[1:]]
+            raise InputError(f"formation.{extra} does not go with kind = {kind!r}; use kind = "
+                             f"{' or '.join(repr(g) for g in goes)}")
     if kind in SHAPES:
         if "spacing" not in form:
             raise InputError(f"formation.spacing is required for kind = {kind!r} (metres between robots)")
-        for extra in ("offsets", "parents"):
-            if extra in form:
-                raise InputError(f"formation.{extra} does not go with kind = {kind!r}; use kind = 'chain'")
-        return Formation.shape(kind, n, form["spacing"])
+        weights = form.get("weights", [1.0, 1.0])
+        if len(weights) != 2 or not all(isinstance(w, _NUMBER) and not isinstance(w, bool) for w in weights):
+            raise InputError(f"formation.weights must be two numbers [first, second neighbour]; got {weights!r}")
+        return Formation.shape(kind, n, form["spacing"], neighbours=form.get("neighbours", "ahead"),
+                               weights=tuple(weights))
+    if kind == "graph":
+        return _graph(form, n)
     offsets = form.get("offsets")
     if offsets is None:
         raise InputError(f"formation.offsets is required for kind = {kind!r}")
     if kind == "chain":
-        if "parents" in form:
-            raise InputError("formation.parents does not go with kind = 'chain'; use kind = 'tree'")
         if len(offsets) != n - 1:
             raise InputError(
                 f"formation.offsets has {len(offsets)} entries [c_21, c_32, ...], so the chain has "
@@ -441,6 +462,44 @@ def _formation(form: dict, n: int) -> Formation:
     if not all(isinstance(p, int) and not isinstance(p, bool) for p in parents):
         raise InputError(f"formation.parents must be whole robot numbers; got {parents!r}")
     return Formation(parents=tuple(p - 1 for p in parents), offsets=_pairs("formation.offsets", offsets))
+
+
+def _graph(form: dict, n: int) -> Formation:
+    """``kind = "graph"``: the ``[[formation.edges]]`` tables, validated one by one, then the graph."""
+    raw = form.get("edges")
+    if not raw:
+        raise InputError("formation kind = 'graph' needs [[formation.edges]] tables (robot, neighbour, weight, "
+                         "offset), one per robot-neighbour link, robots in paper numbering")
+    slots = _pairs("formation.slots", form["slots"]) if "slots" in form else None
+    if slots is not None and slots.shape[0] != n:
+        raise InputError(f"formation.slots must give one [x, y] per robot ({n}, leader included); "
+                         f"got {slots.shape[0]}")
+    edges, resolved = [], []
+    for k, table in enumerate(raw):
+        where = f"formation.edges[{k + 1}]"
+        if not isinstance(table, dict):
+            raise InputError(f"{where} must be a table with robot, neighbour, weight, offset; got {table!r}")
+        try:
+            e = _section({"formation.edges": table}, "formation.edges")
+        except InputError as exc:
+            raise InputError(str(exc).replace("formation.edges.", f"{where}.", 1)) from None
+        i, j = e["robot"], e["neighbour"]
+        for key, value in (("robot", i), ("neighbour", j)):
+            if not 1 <= value <= n:
+                raise InputError(f"{where}.{key} must be a robot number 1..{n} (paper numbering, [[robots]] "
+                                 f"order); got {value}")
+        if ("offset" in e) == (slots is not None):
+            raise InputError(f"{where} needs an offset [x, y] (desired z_robot - z_neighbour)"
+                             if slots is None else
+                             f"{where}.offset does not go with formation.slots (offsets come from the slots); "
+                             "give one of them")
+        if slots is not None:
+            e["offset"] = (slots[i - 1] - slots[j - 1]).tolist()
+        c = _pairs(f"{where}.offset", [e["offset"]])[0]
+        edges.append((i - 1, j - 1, e["weight"], c))
+        resolved.append({"robot": i, "neighbour": j, "weight": float(e["weight"]), "offset": [float(x) for x in c]})
+    form["edges"] = resolved
+    return Formation(n=n, edges=edges, kind="graph")
 
 
 def _pairs(where: str, value) -> np.ndarray:
@@ -465,7 +524,8 @@ def apply_override(data: dict, key: str, value: Any) -> dict:
         if depth == 0 and part not in node and known and part != "robots" and len(parts) == 2:
             node[part] = {}   # a known optional section not in the file yet (e.g. measurement.latency)
         if part not in node or not isinstance(node[part], dict):
-            raise _unknown("", key, [f"{s}.{k}" for s, keys in _SCHEMA.items() if s and s != "robots" for k in keys])
+            raise _unknown("", key, [f"{s}.{k}" for s, keys in _SCHEMA.items()
+                                     if s and s not in ("robots", "formation.edges") for k in keys])
         node = node[part]
     node[parts[-1]] = value
     return out

@@ -1,9 +1,23 @@
 """The group's closed-loop controller: every robot's law evaluated for a whole formation at once.
 
 :class:`GroupController` gathers, for each robot, exactly the :class:`~unimarch.laws.LocalInfo` that the
-robot would receive on a real testbed (its own state, its predecessor's signals, the path terms) and
-calls the same pure law functions a single robot would run. Under eta2 a follower needs its
-predecessor's realised acceleration, so robots are evaluated level by level from the leader outwards.
+robot would receive on a real testbed (its own state, each neighbour's signals, the path terms) and
+calls the same pure law functions a single robot would run. Under eta2 a follower needs its neighbours'
+realised accelerations, so robots are evaluated stage by stage from the leader outwards
+(:attr:`GroupController.stages`).
+
+Directed cycles under eta2
+--------------------------
+When followers follow each other in a directed cycle (``i`` follows ``j`` and ``j`` follows ``i``), the
+realised accelerations of the marching robots of the cycle depend on each other: ``a_i = sum_j W_ij a_j +
+b_i`` (eq. 8 generalised; ``b_i`` holds the rest of the law and the contributions of robots outside the
+cycle and of its robots in eta4, whose ``z''`` is their own). The controller solves this linear system,
+``(I - W_MM) a_M = b_M`` over the marching robots ``M`` of the cycle: ``I - W_MM`` is invertible because
+every robot reaches the leader (the spectral radius of ``W_MM`` is below 1). The solution is also the
+limit of the decentralised message iteration ``a_i <- sum_j W_ij a_j + b_i`` (each robot resends its
+acceleration computed from its neighbours' last messages, :meth:`RobotAgent.command`), which converges
+geometrically for the same reason; the simulation takes the limit, i.e. assumes the message rounds within
+one control period are fast enough to converge (see ``docs/graphs.md``).
 """
 
 from __future__ import annotations
@@ -15,11 +29,20 @@ import numpy as np
 from ..errors import SimulationError
 from .avoidance import Avoidance, avoidance_inputs
 from .formation import Formation, paper_number
-from .laws import Gains, Law, LocalInfo, control_from_info
-from .switching import Commutation
+from .laws import Gains, Law, LocalInfo, control_from_info, normalised_weights
+from .switching import Commutation, Mode
 from .unicycle import output_position, output_velocity
 
-__all__ = ["GroupController"]
+__all__ = ["GroupController", "Stage"]
+
+
+@dataclass(frozen=True)
+class Stage:
+    """Robots evaluated together under eta2: ``robots`` (array indices) need only accelerations of earlier
+    stages, except that the robots of a ``cycle`` need each other's (solved jointly)."""
+
+    robots: np.ndarray
+    cycle: bool
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -35,34 +58,48 @@ class GroupController:
     gains: Gains
     commutation: Commutation
     avoidance: Avoidance | None = None
-    levels: tuple[np.ndarray, ...] = field(init=False, repr=False)
+    stages: tuple[Stage, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "law", Law(self.law))
         if self.avoidance is not None:
             self.avoidance.check_formation(self.formation)
-        depth = np.zeros(self.formation.n, dtype=int)
-        for k in self.formation.order[1:]:
-            depth[k] = depth[self.formation.parents[k]] + 1
-        object.__setattr__(self, "levels", tuple(np.flatnonzero(depth == d) for d in range(depth.max() + 1)))
+        f = self.formation
+        depth = f.depth
+        stages = []
+        for d in range(int(depth.max()) + 1):
+            cycles = [np.array(c) for c in f.components if len(c) > 1 and depth[c[0]] == d]
+            single = np.array(sorted(c[0] for c in f.components if len(c) == 1 and depth[c[0]] == d), dtype=int)
+            if single.size:
+                stages.append(Stage(single, False))
+            stages += [Stage(c, True) for c in cycles]
+        object.__setattr__(self, "stages", tuple(stages))
 
     @property
     def n(self) -> int:
         return self.formation.n
 
+    @property
+    def levels(self) -> tuple[np.ndarray, ...]:
+        """The robots of each stage (for a tree: by distance from the leader)."""
+        return tuple(s.robots for s in self.stages)
+
     def local_info(self, state, m, dm, ddm, robots=None, pred_acceleration=None) -> LocalInfo:
-        """The signals robots ``robots`` (default: all) receive; ``pred_acceleration`` only for eta2."""
+        """The signals robots ``robots`` (default: all) receive; ``pred_acceleration`` (``(..., k, d, 2)``,
+        each neighbour's ``z''``) only for eta2."""
         state = np.asarray(state, dtype=float)
+        table = self.formation.table
         idx = np.arange(self.n) if robots is None else np.asarray(robots)
-        parent = self.formation.parent_index()[idx]
+        nbr = table.index[idx]
         z, zd = output_position(state), output_velocity(state)
-        nan = np.full(state.shape[:-2] + (idx.size, 2), np.nan)
+        nan = np.full(state.shape[:-2] + nbr.shape + (2,), np.nan)
         return LocalInfo(
             state=state[..., idx, :],
             is_leader=self.formation.leader_mask()[idx],
-            offset=self.formation.offsets[idx],
-            pred_position=z[..., parent, :],
-            pred_velocity=zd[..., parent, :],
+            offset=table.offset[idx],
+            weight=table.weight[idx],
+            pred_position=z[..., nbr, :],
+            pred_velocity=zd[..., nbr, :],
             pred_acceleration=nan if pred_acceleration is None else pred_acceleration,
             path_position=m, path_velocity=dm, path_acceleration=ddm,
         )
@@ -82,16 +119,42 @@ class GroupController:
             else:
                 inputs = np.empty(state.shape[:-1] + (2,))
                 accel = np.full(state.shape[:-1] + (2,), np.nan)
-                parent = self.formation.parent_index()
-                for level in self.levels:
-                    info = self.local_info(state, m, dm, ddm, level, accel[..., parent[level], :])
-                    inputs[..., level, :], accel[..., level, :] = control_from_info(
-                        self.law, info, mode[..., level], self.gains, self.commutation)
-                    _check_finite(accel[..., level, :], level)
+                nbr = self.formation.table.index
+                for stage in self.stages:
+                    robots = stage.robots
+                    if stage.cycle:
+                        accel[..., robots, :] = self._cycle_accelerations(state, mode, m, dm, ddm, robots, accel)
+                    info = self.local_info(state, m, dm, ddm, robots, accel[..., nbr[robots], :])
+                    inputs[..., robots, :], accel[..., robots, :] = control_from_info(
+                        self.law, info, mode[..., robots], self.gains, self.commutation)
+                    _check_finite(accel[..., robots, :], robots)
             if self.avoidance is not None:
                 inputs = inputs + avoidance_inputs(state, mode, self.avoidance)
         _check_finite(inputs, np.arange(self.n))
         return inputs, accel
+
+    def _cycle_accelerations(self, state, mode, m, dm, ddm, robots, accel) -> np.ndarray:
+        """Realised accelerations of a directed cycle's robots under eta2 (see the module docstring)."""
+        table = self.formation.table
+        nbr = table.index[robots]                                           # (s, d)
+        inside = np.searchsorted(robots, nbr)                               # position in the cycle, if there
+        inside = np.where((inside < robots.size) & (robots[np.minimum(inside, robots.size - 1)] == nbr),
+                          inside, -1)
+        marching = mode[..., robots] == Mode.MARCHING                       # (..., s)
+        # b: the law with the cycle's own accelerations set to 0 (the eta4 robots' come out exact)
+        known = accel[..., nbr, :].copy()
+        known[..., inside >= 0, :] = 0.0
+        info = self.local_info(state, m, dm, ddm, robots, known)
+        _, b = control_from_info(self.law, info, mode[..., robots], self.gains, self.commutation)
+        W = np.zeros((robots.size, robots.size))
+        rows, slots = np.nonzero(inside >= 0)
+        np.add.at(W, (rows, inside[rows, slots]), normalised_weights(table.weight[robots])[rows, slots])
+        # a_i - sum_j W_ij a_j = b_i for marching i (j marching; eta4 neighbours' a_j = b_j enter exactly:
+        # move them to the right-hand side); a_i = b_i for robots in eta4
+        Wm = W * marching[..., :, None]
+        rhs = b + np.einsum("...ij,...jc->...ic", Wm * ~marching[..., None, :], b)
+        system = np.eye(robots.size) - Wm * marching[..., None, :]
+        return np.linalg.solve(system, rhs)
 
 
 def _check_finite(values: np.ndarray, robots: np.ndarray) -> None:

@@ -1,31 +1,60 @@
-"""Leader-follower formations: who follows whom (a tree), and the desired offsets c.
+"""Leader-follower formations: who takes its reference from whom (a directed graph), with weights and offsets.
 
 Indexing, once for the whole package
 ------------------------------------
 The paper numbers robots ``R_1 .. R_n`` with the leader last (``R_n``) and follower ``R_i`` keeping the
 offset ``c_(i+1)i`` from ``R_(i+1)`` (eq. 5). The code keeps the paper's order and is 0-based:
 **array index ``k`` is the paper's robot ``R_(k+1)``**, so in a chain the leader is index ``n-1`` and the
-predecessor of index ``k`` is ``k+1``. Files written for people (CSV, JSON, plots) use the paper's
-1-based numbers. ``offsets[k]`` is ``c_(k+2)(k+1)``, the desired ``z_k - z_parent(k)``.
+predecessor of index ``k`` is ``k+1``. Files written for people (CSV, JSON, TOML, plots, messages) use the
+paper's 1-based numbers (:func:`paper_number`).
 
-A formation is a rooted tree: ``parents[k]`` is the index whose position robot ``k`` follows, ``-1`` for
-the leader, which tracks the path m(t) instead. The paper's open chain is the special case
-``parents = (1, 2, ..., n-1, -1)``.
+The graph
+---------
+An *edge* ``(i, j, w_ij, c_ij)`` says that follower ``i`` takes its reference from its *neighbour* ``j``
+with weight ``w_ij > 0`` and desired offset ``c_ij`` = the desired ``z_i - z_j`` (world frame, metres).
+The desired point of a follower is the weighted average over its neighbours (eq. 5 generalised)::
+
+    z*_i = sum_j w_ij (z_j + c_ij) / sum_j w_ij,        z*_leader = m(t),
+
+and ``e_i = z_i - z*_i`` (eq. 6). Weights need not be normalised. Exactly one robot, the leader, has no
+edge; every other robot must reach it by following edges. The paper's open chain is one edge
+``(k, k+1, 1, c_(k+2)(k+1))`` per follower; a *tree* is any formation with one neighbour per follower,
+and keeps :attr:`Formation.parents` and :attr:`Formation.offsets` (``offsets[k]`` = ``c`` of robot ``k``'s
+edge, ``c_(k+2)(k+1)`` in the chain). Followers may follow each other in directed cycles (``i`` follows
+``j`` and ``j`` follows ``i``); the offsets must then describe one rigid shape: around every cycle of the
+undirected graph they add up to zero within :data:`OFFSET_TOLERANCE`.
+
+In matrix form, with ``W`` the row-normalised weights (``W_ij = w_ij / sum_j w_ij``, the leader's row 0)
+and the followers ``F``, the *pinned normalised Laplacian* of the followers is ``L = I - W_FF``; it is
+invertible exactly when every follower reaches the leader (see ``docs/graphs.md``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .. import validate
 from ..errors import InputError
 
-__all__ = ["Formation", "SHAPES", "paper_number"]
+__all__ = ["Formation", "Edge", "NeighbourTable", "SHAPES", "NEIGHBOUR_PATTERNS", "OFFSET_TOLERANCE",
+           "paper_number"]
 
 SHAPES = ("line", "column", "wedge", "triangle")
+
+#: Who a follower of a named shape takes its reference from (``docs/graphs.md``): ``ahead`` the robot in
+#: front (a tree, the default); ``two-ahead`` also the second robot in front (on a V: the robot one rank
+#: ahead on the other arm, a braced V); ``ahead+leader`` also the leader (predecessor-leader following);
+#: ``both-sides`` also the robot behind (a bidirectional platoon: directed 2-cycles).
+NEIGHBOUR_PATTERNS = ("ahead", "two-ahead", "ahead+leader", "both-sides")
+
+#: Offsets around a cycle of the graph may fail to close by at most this much (metres, per component of
+#: the residual vector): rounding of decimal offsets, far below any robot's size.
+OFFSET_TOLERANCE = 1e-6
 
 
 def paper_number(index: int) -> int:
@@ -33,61 +62,125 @@ def paper_number(index: int) -> int:
     return index + 1
 
 
+def _names(robots) -> str:
+    return ", ".join(f"R{paper_number(int(k))}" for k in robots)
+
+
+class Edge(NamedTuple):
+    """Follower ``follower`` takes its reference from ``neighbour`` (array indices) with ``weight`` and the
+    desired offset ``offset`` = ``z_follower - z_neighbour``."""
+
+    follower: int
+    neighbour: int
+    weight: float
+    offset: tuple[float, float]
+
+
 @dataclass(frozen=True, kw_only=True, eq=False)
+class NeighbourTable:
+    """Every robot's neighbours as padded arrays (robot axis first), for vectorised laws.
+
+    ``index[k, d]`` is robot ``k``'s ``d``-th neighbour, ``weight[k, d]`` its raw weight and ``offset[k, d]``
+    its offset; rows are padded to the largest number of neighbours with weight 0 and the robot's own index
+    (a padded slot never contributes). The leader's row is all padding.
+    """
+
+    index: np.ndarray       # (n, d) int
+    weight: np.ndarray      # (n, d)
+    offset: np.ndarray      # (n, d, 2)
+    normalised: np.ndarray  # (n, d): W_ij = weight / sum(weight) per row (0 on padding and the leader's row)
+
+
 class Formation:
-    """A formation tree with offsets.
+    """A formation graph: one leader, and for every follower its neighbours, weights and offsets.
+
+    Build it from a tree, ``Formation(parents=..., offsets=...)``, or from edges,
+    ``Formation(n=..., edges=[(follower, neighbour, weight, offset), ...])`` (array indices), or with
+    :meth:`chain`, :meth:`shape`, :meth:`from_networkx`. Immutable; validated when built (one-line
+    :class:`~unimarch.errors.InputError` naming robots in paper numbering).
 
     Parameters
     ----------
-    parents : tuple of int
-        ``parents[k]`` is the array index robot ``k`` follows, ``-1`` for the single leader.
-    offsets : array (n, 2)
-        ``offsets[k]`` = desired ``z_k - z_parents[k]`` in the world frame (metres); the leader's row is
-        ignored and stored as zeros.
+    parents : sequence of int, optional
+        Tree form: ``parents[k]`` is the array index robot ``k`` follows, ``-1`` for the single leader.
+    offsets : array (n, 2), optional
+        Tree form: ``offsets[k]`` = desired ``z_k - z_parents[k]``; the leader's row is ignored.
+    edges : sequence of (int, int, float, pair), optional
+        Graph form: ``(follower, neighbour, weight, offset)`` per edge (array indices), see the module
+        docstring; a follower's edges keep the order given.
+    n : int, optional
+        Graph form: the number of robots.
+    kind : str
+        A label (``"chain"``, ``"tree"``, a shape name, ``"graph"``).
     """
 
-    parents: tuple[int, ...]
-    offsets: np.ndarray
-    order: tuple[int, ...] = field(init=False)
-    kind: str = "tree"
+    __slots__ = ("n", "leader", "kind", "edges", "table", "order", "components", "is_tree", "is_acyclic",
+                 "_parents", "_offsets", "_slots", "_depth")
 
-    def __post_init__(self) -> None:
-        parents = tuple(int(p) for p in self.parents)
-        n = len(parents)
-        if n < 1:
-            raise InputError("formation must have at least one robot; got 0")
-        roots = [k for k, p in enumerate(parents) if p == -1]
-        if len(roots) != 1:
-            raise InputError(
-                f"formation.parents must name exactly one leader (parent 0 in paper numbering); "
-                f"got {len(roots)} in {[p + 1 for p in parents]}"
-            )
-        for k, p in enumerate(parents):
-            if p != -1 and not 0 <= p < n or p == k:
-                raise InputError(
-                    f"formation.parents[{k + 1}] must be another robot's number 1..{n} or 0 for the leader; "
-                    f"got {p + 1}"
-                )
-        children: list[list[int]] = [[] for _ in range(n)]
-        for k, p in enumerate(parents):
-            if p >= 0:
-                children[p].append(k)
-        order, frontier = [], [roots[0]]
-        while frontier:  # breadth-first from the leader: parents come before their followers
-            order.extend(frontier)
-            frontier = [c for k in frontier for c in children[k]]
-        if len(order) != n:
-            raise InputError(
-                f"formation.parents must form a tree rooted at the leader (no cycles); got {[p + 1 for p in parents]}"
-            )
-        offsets = np.array(self.offsets, dtype=float, copy=True)
-        if offsets.shape != (n, 2) or not np.all(np.isfinite(offsets)):
-            raise InputError(f"formation.offsets must be {n} finite pairs [x, y]; got shape {offsets.shape}")
-        offsets[roots[0]] = 0.0
-        offsets.setflags(write=False)
-        object.__setattr__(self, "parents", parents)
-        object.__setattr__(self, "offsets", offsets)
-        object.__setattr__(self, "order", tuple(order))
+    def __init__(self, *, parents=None, offsets=None, edges=None, n: int | None = None,
+                 kind: str | None = None) -> None:
+        if edges is None:
+            if parents is None or offsets is None:
+                raise InputError("a Formation needs parents and offsets (a tree) or n and edges (a graph)")
+            n, edges = _tree_edges(parents, offsets)
+            kind = kind or "tree"
+        elif parents is not None or offsets is not None:
+            raise InputError("give a Formation either parents and offsets (a tree) or n and edges, not both")
+        else:
+            if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
+                raise InputError(f"formation must have at least one robot; got n = {n!r}")
+            n = int(n)
+            kind = kind or "graph"
+        follower, neighbour, weight, offset = _check_edges(edges, n)
+        _set = object.__setattr__
+        _set(self, "n", n)
+        _set(self, "kind", str(kind))
+        out_degree = np.bincount(follower, minlength=n)
+        leaders = np.flatnonzero(out_degree == 0)
+        if leaders.size != 1:
+            if leaders.size == 0:
+                raise InputError("every robot of the formation follows another one: a formation needs exactly "
+                                 "one leader (a robot with no edge, 0 in formation.parents)")
+            raise InputError(f"formation has {leaders.size} robots that follow no one ({_names(leaders)}): it needs "
+                             "exactly one leader; give every other robot an edge (formation.edges, or a parent "
+                             "in formation.parents)")
+        leader = int(leaders[0])
+        _set(self, "leader", leader)
+        _check_reach(n, leader, follower, neighbour)
+        sort = np.argsort(follower, kind="stable")
+        follower, neighbour, weight, offset = follower[sort], neighbour[sort], weight[sort], offset[sort]
+        for a in (follower, neighbour, weight, offset):
+            a.setflags(write=False)
+        _set(self, "edges", EdgeList(follower=follower, neighbour=neighbour, weight=weight, offset=offset))
+        _set(self, "table", _table(n, leader, follower, neighbour, weight, offset))
+        _set(self, "is_tree", bool(np.all(out_degree[np.arange(n) != leader] == 1)))
+        comps, depth = _components(n, leader, follower, neighbour)
+        _set(self, "components", comps)
+        _set(self, "order", tuple(k for c in comps for k in c))
+        _set(self, "_depth", depth)
+        _set(self, "is_acyclic", all(len(c) == 1 for c in comps))
+        _set(self, "_slots", _slots(n, leader, follower, neighbour, offset))
+        if self.is_tree:
+            par = np.full(n, -1, dtype=int)
+            par[follower] = neighbour
+            offs = np.zeros((n, 2))
+            offs[follower] = offset
+            offs.setflags(write=False)
+            _set(self, "_parents", tuple(int(p) for p in par))
+            _set(self, "_offsets", offs)
+        else:
+            _set(self, "_parents", None)
+            _set(self, "_offsets", None)
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"Formation is immutable; cannot set {name!r}")
+
+    def __reduce__(self):
+        return Formation.from_arrays, (self.to_arrays(),)
+
+    def __repr__(self) -> str:
+        return (f"Formation(kind={self.kind!r}, n={self.n}, leader=R{paper_number(self.leader)}, "
+                f"edges={len(self.edges)})")
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -99,58 +192,173 @@ class Formation:
         return cls(parents=parents, offsets=np.vstack([offs, [0.0, 0.0]]), kind="chain")
 
     @classmethod
-    def shape(cls, name: str, n: int, spacing: float) -> Formation:
+    def shape(cls, name: str, n: int, spacing: float, *, neighbours: str = "ahead",
+              weights=(1.0, 1.0)) -> Formation:
         """A named shape, expressed by slots relative to the leader (world frame).
 
-        ``line``: followers on the leader's left along -x, ``spacing`` apart, each following the next
-        (the paper's chain of Sec. 4.1 with ``c = [-0.3, 0]``). ``column``: the same along -y. ``wedge``: a
-        V opening to -x with 45-degree arms, robots alternating between the upper and the lower arm; each
-        arm is a chain towards the leader (the robot ``spacing`` behind on the same arm, the first ones the
-        leader itself), so neighbours on an arm are ``spacing`` apart (a tree, not a chain). ``triangle`` is
-        the same V (for n = 3 the leader with one follower on each arm).
+        ``line``: followers on the leader's left along -x, ``spacing`` apart (the paper's chain of Sec. 4.1
+        with ``c = [-0.3, 0]``). ``column``: the same along -y. ``wedge``: a V opening to -x with 45-degree
+        arms, robots alternating between the upper and the lower arm, neighbours on an arm ``spacing``
+        apart. ``triangle`` is the same V (for n = 3 the leader with one follower on each arm).
+
+        ``neighbours`` (:data:`NEIGHBOUR_PATTERNS`) says whom each follower follows: ``"ahead"`` the robot
+        in front on its line or arm (weight ``weights[0]``; a tree, the default); ``"two-ahead"`` also,
+        with weight ``weights[1]``, the second robot in front (on a V: the robot one rank ahead on the
+        other arm, a braced V); ``"ahead+leader"`` also the leader; ``"both-sides"`` also the robot behind
+        (a bidirectional platoon). A follower with no such second robot keeps one neighbour.
         """
         validate.choice("formation.kind", name, SHAPES)
+        validate.choice("formation.neighbours", neighbours, NEIGHBOUR_PATTERNS)
         if not isinstance(n, int) or n < 1:
             raise InputError(f"formation needs n >= 1 robots; got {n!r}")
         s = validate.positive("formation.spacing", spacing)
+        try:
+            w1, w2 = weights
+        except (TypeError, ValueError):
+            raise InputError(f"formation.weights must be two numbers [first, second neighbour]; got {weights!r}") \
+                from None
+        w1 = validate.positive("formation.weights[1]", w1)
+        w2 = validate.positive("formation.weights[2]", w2)
         # slots[j] = desired position of the j-th robot behind the leader (j = 0 the leader); ahead[j] the
-        # slot it follows.
+        # slot it follows, behind[j] the slot following it (-1: none), second[j] the second robot in front.
         slots = np.zeros((n, 2))
-        ahead = np.zeros(n, dtype=int)
+        ahead, behind, second = np.zeros(n, dtype=int), np.full(n, -1), np.full(n, -1)
         for j in range(1, n):
-            if name == "line":
-                slots[j], ahead[j] = (-j * s, 0.0), j - 1
-            elif name == "column":
-                slots[j], ahead[j] = (0.0, -j * s), j - 1
+            if name in ("line", "column"):
+                slots[j] = (-j * s, 0.0) if name == "line" else (0.0, -j * s)
+                ahead[j], second[j] = j - 1, j - 2
+                behind[j] = j + 1 if j + 1 < n else -1
             else:
                 rank = math.ceil(j / 2)
                 side = 1.0 if j % 2 else -1.0
-                slots[j], ahead[j] = (-rank * s / math.sqrt(2), side * rank * s / math.sqrt(2)), max(j - 2, 0)
+                slots[j] = (-rank * s / math.sqrt(2), side * rank * s / math.sqrt(2))
+                ahead[j] = max(j - 2, 0)
+                second[j] = (j - 1 if j % 2 else j - 3) if j >= 3 else -1
+                behind[j] = j + 2 if j + 2 < n else -1
         # paper order: index n-1 is the leader (slot 0), index n-1-j is slot j
         index = n - 1 - np.arange(n)
-        parents = [-1] * n
-        offsets = np.zeros((n, 2))
+        edges = []
         for j in range(1, n):
-            parents[index[j]] = int(index[ahead[j]])
-            offsets[index[j]] = slots[j] - slots[ahead[j]]
-        return cls(parents=tuple(parents), offsets=offsets, kind=name)
+            others = {"ahead": -1, "two-ahead": second[j], "ahead+leader": 0 if ahead[j] != 0 else -1,
+                      "both-sides": behind[j]}[neighbours]
+            for slot, w in ((ahead[j], w1), (others, w2)):
+                if slot >= 0:
+                    edges.append((int(index[j]), int(index[slot]), w, slots[j] - slots[slot]))
+        return cls(n=n, edges=edges, kind=name)
+
+    @classmethod
+    def from_networkx(cls, graph, *, kind: str = "graph") -> Formation:
+        """A formation from a ``networkx.DiGraph`` in paper numbering (needs ``pip install 'unimarch[graphs]'``).
+
+        Nodes are the robot numbers ``1 .. n``; an edge ``i -> j`` says ``R_i`` follows ``R_j``, with
+        attributes ``weight`` (default 1) and ``offset`` (``[x, y]`` = desired ``z_i - z_j``). Instead of
+        offsets, nodes may carry ``slot`` (the desired position relative to the leader); an edge without
+        ``offset`` then takes ``slot_i - slot_j``. The leader is the node without out-edges.
+        """
+        nx = _networkx("Formation.from_networkx")
+        if not isinstance(graph, nx.DiGraph) or graph.is_multigraph():
+            raise InputError(f"Formation.from_networkx needs a networkx.DiGraph (edge i -> j: R_i follows R_j); "
+                             f"got {type(graph).__name__}")
+        nodes = sorted(graph.nodes, key=repr)
+        n = graph.number_of_nodes()
+        if set(nodes) != set(range(1, n + 1)) or not all(isinstance(v, int) and not isinstance(v, bool)
+                                                        for v in nodes):
+            raise InputError(f"Formation.from_networkx: nodes must be the robot numbers 1..{n} (paper numbering); "
+                             f"got {nodes[:8]!r}{' ...' if n > 8 else ''}")
+        edges = []
+        for i, j, attr in graph.edges(data=True):
+            if "offset" in attr:
+                c = validate.vector2(f"edge R{i} -> R{j} offset", attr["offset"])
+            else:
+                si, sj = graph.nodes[i].get("slot"), graph.nodes[j].get("slot")
+                if si is None or sj is None:
+                    raise InputError(f"Formation.from_networkx: edge R{i} -> R{j} has no 'offset' and its robots "
+                                     "no 'slot'; give the edge offset=[x, y] or both nodes slot=[x, y]")
+                c = np.subtract(validate.vector2(f"R{i} slot", si), validate.vector2(f"R{j} slot", sj))
+            edges.append((i - 1, j - 1, attr.get("weight", 1.0), c))
+        return cls(n=n, edges=edges, kind=kind)
+
+    def to_networkx(self):
+        """The formation as a ``networkx.DiGraph`` in paper numbering (see :meth:`from_networkx`): nodes
+        ``1 .. n`` with ``slot`` and ``leader`` attributes, edges ``i -> j`` with ``weight`` and ``offset``."""
+        nx = _networkx("Formation.to_networkx")
+        g = nx.DiGraph(kind=self.kind)
+        slots = self.slots()
+        for k in range(self.n):
+            g.add_node(paper_number(k), slot=tuple(float(x) for x in slots[k]), leader=k == self.leader)
+        for e in self.edges:
+            g.add_edge(paper_number(e.follower), paper_number(e.neighbour), weight=e.weight, offset=e.offset)
+        return g
+
+    @classmethod
+    def from_arrays(cls, data) -> Formation:
+        """Inverse of :meth:`to_arrays` (also reads the ``parents``/``offsets`` arrays of a tree)."""
+        if "edge_follower" in data:
+            edges = zip(np.asarray(data["edge_follower"]).tolist(), np.asarray(data["edge_neighbour"]).tolist(),
+                        np.asarray(data["edge_weight"]).tolist(), np.asarray(data["edge_offset"]), strict=True)
+            kind = str(data["formation_kind"]) if "formation_kind" in data else "graph"
+            return cls(n=int(np.asarray(data["formation_n"])), edges=list(edges), kind=kind)
+        return cls(parents=tuple(int(p) for p in data["parents"]), offsets=data["offsets"])
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The formation as plain arrays (for ``.npz`` files): :meth:`from_arrays` rebuilds it."""
+        out = {"formation_n": np.array(self.n), "formation_kind": np.array(self.kind),
+               "edge_follower": self.edges.follower, "edge_neighbour": self.edges.neighbour,
+               "edge_weight": self.edges.weight, "edge_offset": self.edges.offset}
+        if self.is_tree:
+            out |= {"parents": np.array(self.parents), "offsets": self.offsets}
+        return out
 
     # ------------------------------------------------------------------ queries
     @property
-    def n(self) -> int:
-        return len(self.parents)
+    def parents(self) -> tuple[int, ...]:
+        """Trees only: ``parents[k]`` is the index robot ``k`` follows, ``-1`` for the leader."""
+        return self._tree_only("parents")[0]
 
     @property
-    def leader(self) -> int:
-        return self.order[0]
+    def offsets(self) -> np.ndarray:
+        """Trees only: ``offsets[k]`` = desired ``z_k - z_parents[k]`` (the leader's row zeros), ``(n, 2)``."""
+        return self._tree_only("offsets")[1]
+
+    def _tree_only(self, what: str):
+        if not self.is_tree:
+            several = [int(k) for k in range(self.n) if np.sum(self.edges.follower == k) > 1]
+            raise InputError(f"Formation.{what} exists for trees only; in this {self.kind} formation "
+                             f"{_names(several[:3])}{' ...' if len(several) > 3 else ''} follow several "
+                             "neighbours (use Formation.edges or Formation.table; the compiled engine runs trees "
+                             "only)")
+        return self._parents, self._offsets
 
     @property
     def is_chain(self) -> bool:
-        n = self.n
-        return self.parents == tuple(range(1, n)) + (-1,)
+        return self.is_tree and self.parents == tuple(range(1, self.n)) + (-1,)
+
+    @property
+    def followers(self) -> np.ndarray:
+        """Array indices of the followers, in index order."""
+        return np.flatnonzero(np.arange(self.n) != self.leader)
+
+    @property
+    def structure(self) -> tuple:
+        """Who follows whom, hashable: ``(n, ((follower, neighbour), ...))`` (weights and offsets left out)."""
+        return self.n, tuple(zip(self.edges.follower.tolist(), self.edges.neighbour.tolist(), strict=True))
+
+    @property
+    def depth(self) -> np.ndarray:
+        """Steps from the leader: 0 for the leader, else 1 + the largest depth among the robot's neighbours
+        outside its own directed cycle (members of a cycle share a depth)."""
+        return self._depth.copy()
+
+    def neighbours(self, k: int) -> tuple[Edge, ...]:
+        """Robot ``k``'s edges, in the order given."""
+        return tuple(e for e in self.edges if e.follower == k)
+
+    def links(self) -> list[tuple[int, int]]:
+        """Every edge as a ``(follower, neighbour)`` pair of array indices (what the figures draw)."""
+        return list(zip(self.edges.follower.tolist(), self.edges.neighbour.tolist(), strict=True))
 
     def parent_index(self) -> np.ndarray:
-        """Parents as an int array with the leader pointing at itself (safe for gathering)."""
+        """Trees only: parents as an int array with the leader pointing at itself (safe for gathering)."""
         idx = np.array(self.parents)
         idx[self.leader] = self.leader
         return idx
@@ -160,14 +368,38 @@ class Formation:
         mask[self.leader] = True
         return mask
 
-    def desired_positions(self, z: np.ndarray, m: np.ndarray) -> np.ndarray:
-        """Eq. (5): ``z*_k = z_parent(k) + c_k`` for followers, ``z*_leader = m(t)``.
+    def weight_matrix(self) -> np.ndarray:
+        """``W`` (n x n): ``W[i, j]`` = ``w_ij / sum_j w_ij`` for an edge ``i -> j``, 0 elsewhere (the
+        leader's row is 0); the rows of the followers sum to 1."""
+        W = np.zeros((self.n, self.n))
+        np.add.at(W, (np.arange(self.n)[:, None].repeat(self.table.index.shape[1], 1), self.table.index),
+                  self.table.normalised)
+        return W
 
-        ``z`` is ``(..., n, 2)``, ``m`` ``(..., 2)``; returns ``(..., n, 2)``.
+    def pinned_laplacian(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(followers, L)``: the followers' indices and ``L = I - W_FF``, the pinned (grounded) normalised
+        Laplacian of the followers (the leader's column removed). Its eigenvalues give the closed form of
+        the error dynamics (``docs/graphs.md``)."""
+        f = self.followers
+        return f, np.eye(f.size) - self.weight_matrix()[np.ix_(f, f)]
+
+    def desired_positions(self, z: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """Eq. (5) generalised: ``z*_k = sum_j W_kj (z_j + c_kj)`` for followers, ``z*_leader = m(t)``.
+
+        ``z`` is ``(..., n, 2)``, ``m`` ``(..., 2)``; returns ``(..., n, 2)``. For a tree this is
+        ``z_parent(k) + c_k`` exactly (the weight is 1.0).
         """
         z = np.asarray(z, dtype=float)
-        target = np.take(z, self.parent_index(), axis=-2)  # a copy; take + in-place add: ~6x fancy indexing
-        target += self.offsets
+        t = self.table
+        wn = t.normalised
+        target = np.take(z, t.index[:, 0], axis=-2)  # a copy; take + in-place ops: ~6x fancy indexing
+        target += t.offset[:, 0]
+        target *= wn[:, 0, None]
+        for d in range(1, t.index.shape[1]):
+            term = np.take(z, t.index[:, d], axis=-2)
+            term += t.offset[:, d]
+            term *= wn[:, d, None]
+            target += term
         target[..., self.leader, :] = m
         return target
 
@@ -176,14 +408,280 @@ class Formation:
         return np.asarray(z, dtype=float) - self.desired_positions(z, m)
 
     def slots(self) -> np.ndarray:
-        """Desired position of every robot relative to the leader when the formation is exact."""
-        pos = np.zeros((self.n, 2))
-        for k in self.order[1:]:
-            pos[k] = pos[self.parents[k]] + self.offsets[k]
-        return pos
+        """Desired position of every robot relative to the leader when the formation is exact, ``(n, 2)``."""
+        return self._slots.copy()
 
     def to_spec(self) -> dict:
+        """The ``[formation]`` table of a scenario file (paper numbering) that builds this formation."""
         if self.is_chain:
             return {"kind": "chain", "offsets": self.offsets[:-1].tolist()}
-        return {"kind": "tree", "parents": [p + 1 if p >= 0 else 0 for p in self.parents],
-                "offsets": self.offsets.tolist()}
+        if self.is_tree:
+            return {"kind": "tree", "parents": [p + 1 if p >= 0 else 0 for p in self.parents],
+                    "offsets": self.offsets.tolist()}
+        return {"kind": "graph", "edges": [
+            {"robot": paper_number(e.follower), "neighbour": paper_number(e.neighbour), "weight": e.weight,
+             "offset": list(e.offset)} for e in self.edges]}
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class EdgeList:
+    """The edges as arrays (sorted by follower, each follower's edges in the order given); iterating gives
+    :class:`Edge` tuples."""
+
+    follower: np.ndarray     # (E,) int
+    neighbour: np.ndarray    # (E,) int
+    weight: np.ndarray       # (E,)
+    offset: np.ndarray       # (E, 2)
+
+    def __len__(self) -> int:
+        return int(self.follower.size)
+
+    def __iter__(self):
+        for i, j, w, c in zip(self.follower.tolist(), self.neighbour.tolist(), self.weight.tolist(),
+                              self.offset.tolist(), strict=True):
+            yield Edge(i, j, w, (c[0], c[1]))
+
+
+# ---------------------------------------------------------------------------------------------- building
+def _tree_edges(parents, offsets) -> tuple[int, list]:
+    """Validate the tree form (the messages name formation.parents) and turn it into edges."""
+    parents = tuple(int(p) for p in parents)
+    n = len(parents)
+    if n < 1:
+        raise InputError("formation must have at least one robot; got 0")
+    roots = [k for k, p in enumerate(parents) if p == -1]
+    if len(roots) != 1:
+        raise InputError(
+            f"formation.parents must name exactly one leader (parent 0 in paper numbering); "
+            f"got {len(roots)} in {[p + 1 for p in parents]}"
+        )
+    for k, p in enumerate(parents):
+        if p != -1 and not 0 <= p < n or p == k:
+            raise InputError(
+                f"formation.parents[{k + 1}] must be another robot's number 1..{n} or 0 for the leader; "
+                f"got {p + 1}"
+            )
+    offs = np.array(offsets, dtype=float, copy=True)
+    if offs.shape != (n, 2) or not np.all(np.isfinite(offs)):
+        raise InputError(f"formation.offsets must be {n} finite pairs [x, y]; got shape {offs.shape}")
+    children: list[list[int]] = [[] for _ in range(n)]
+    for k, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(k)
+    seen, frontier = 1, [roots[0]]
+    while frontier:
+        frontier = [c for k in frontier for c in children[k]]
+        seen += len(frontier)
+    if seen != n:
+        raise InputError(
+            f"formation.parents must form a tree rooted at the leader (no cycles); got {[p + 1 for p in parents]}")
+    return n, [(k, p, 1.0, offs[k]) for k, p in enumerate(parents) if p >= 0]
+
+
+def _check_edges(edges, n: int):
+    """Arrays of the edges; one-line errors for a bad robot number, weight or offset, a self-loop or a repeat."""
+    edges = list(edges)
+    follower = np.empty(len(edges), dtype=np.int64)
+    neighbour = np.empty(len(edges), dtype=np.int64)
+    weight = np.empty(len(edges))
+    offset = np.empty((len(edges), 2))
+    seen: dict[tuple[int, int], int] = {}
+    for e, edge in enumerate(edges):
+        where = f"formation.edges[{e + 1}]"
+        try:
+            i, j, w, c = edge
+        except (TypeError, ValueError):
+            raise InputError(f"{where} must be (robot, neighbour, weight, offset); got {edge!r}") from None
+        for key, k in (("robot", i), ("neighbour", j)):
+            if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or not 0 <= k < n:
+                shown = k + 1 if isinstance(k, (int, np.integer)) and not isinstance(k, bool) else k
+                raise InputError(f"{where}.{key} must be a robot number 1..{n}; got {shown!r}")
+        i, j = int(i), int(j)
+        if i == j:
+            raise InputError(f"{where}: R{paper_number(i)} follows itself (a self-loop); a robot's neighbour must be "
+                             "another robot")
+        weight[e] = validate.positive(f"{where}.weight (R{paper_number(i)} -> R{paper_number(j)})", w,
+                                      "the desired point is a weighted average")
+        offset[e] = validate.vector2(f"{where}.offset", c)
+        if (i, j) in seen:
+            raise InputError(f"{where} repeats the edge R{paper_number(i)} -> R{paper_number(j)} of "
+                             f"formation.edges[{seen[(i, j)] + 1}]; give each (robot, neighbour) pair once "
+                             "(add the weights)")
+        seen[(i, j)] = e
+        follower[e], neighbour[e] = i, j
+    return follower, neighbour, weight, offset
+
+
+def _check_reach(n: int, leader: int, follower, neighbour) -> None:
+    """Every robot must reach the leader by following edges (else ``L`` is singular)."""
+    incoming: list[list[int]] = [[] for _ in range(n)]
+    for i, j in zip(follower.tolist(), neighbour.tolist(), strict=True):
+        incoming[j].append(i)
+    reached = np.zeros(n, dtype=bool)
+    reached[leader] = True
+    stack = [leader]
+    while stack:
+        for i in incoming[stack.pop()]:
+            if not reached[i]:
+                reached[i] = True
+                stack.append(i)
+    if not reached.all():
+        lost = np.flatnonzero(~reached)
+        raise InputError(f"{_names(lost)} cannot reach the leader R{paper_number(leader)} by following the "
+                         "formation's edges (they follow only each other); give one of them an edge towards "
+                         "a robot that reaches the leader")
+
+
+def _table(n, leader, follower, neighbour, weight, offset) -> NeighbourTable:
+    counts = np.bincount(follower, minlength=n)
+    d = max(int(counts.max(initial=0)), 1)
+    index = np.repeat(np.arange(n)[:, None], d, axis=1)
+    w = np.zeros((n, d))
+    off = np.zeros((n, d, 2))
+    slot = np.zeros(n, dtype=int)
+    for e, i in enumerate(follower.tolist()):
+        index[i, slot[i]], w[i, slot[i]], off[i, slot[i]] = neighbour[e], weight[e], offset[e]
+        slot[i] += 1
+    total = w.sum(axis=1, keepdims=True)
+    wn = np.where(total > 0, w / np.where(total > 0, total, 1.0), 0.0)
+    for a in (index, w, off, wn):
+        a.setflags(write=False)
+    return NeighbourTable(index=index, weight=w, offset=off, normalised=wn)
+
+
+def _components(n: int, leader: int, follower, neighbour) -> tuple[tuple[tuple[int, ...], ...], np.ndarray]:
+    """Strongly connected components of "follows", ordered so that a robot comes after every robot it
+    follows outside its own component (leader first; breadth-first, so for a tree the order is the
+    breadth-first order from the leader), and the depth of every robot."""
+    out: list[list[int]] = [[] for _ in range(n)]
+    for i, j in zip(follower.tolist(), neighbour.tolist(), strict=True):
+        out[i].append(j)
+    comp = _tarjan(n, out)
+    members: dict[int, list[int]] = {}
+    for k in range(n):
+        members.setdefault(int(comp[k]), []).append(k)
+    # Kahn's algorithm on the condensation, first-in first-out from the leader's component
+    waiting = {c: len({int(comp[j]) for k in ks for j in out[k]} - {c}) for c, ks in members.items()}
+    followers_of: dict[int, set[int]] = {c: set() for c in members}
+    for k in range(n):
+        for j in out[k]:
+            if comp[j] != comp[k]:
+                followers_of[int(comp[j])].add(int(comp[k]))
+    depth = np.zeros(n, dtype=int)
+    queue, order = deque([int(comp[leader])]), []
+    while queue:
+        c = queue.popleft()
+        ks = members[c]
+        order.append(tuple(ks))
+        outside = [depth[j] for k in ks for j in out[k] if comp[j] != c]
+        depth[ks] = 1 + max(outside) if outside else 0
+        # a tree visits children in index order of the robots, as a breadth-first search does
+        for f in sorted(followers_of[c], key=lambda x: members[x][0]):
+            waiting[f] -= 1
+            if waiting[f] == 0:
+                queue.append(f)
+    depth.setflags(write=False)
+    return tuple(order), depth
+
+
+def _tarjan(n: int, out: list[list[int]]) -> np.ndarray:
+    """Component number of every node (iterative Tarjan: chains of thousands of robots)."""
+    index = np.full(n, -1)
+    low = np.zeros(n, dtype=int)
+    on_stack = np.zeros(n, dtype=bool)
+    comp = np.full(n, -1)
+    stack: list[int] = []
+    counter = ncomp = 0
+    for root in range(n):
+        if index[root] >= 0:
+            continue
+        work = [(root, 0)]
+        while work:
+            v, i = work.pop()
+            if i == 0:
+                index[v] = low[v] = counter
+                counter += 1
+                stack.append(v)
+                on_stack[v] = True
+            recurse = False
+            for k in range(i, len(out[v])):
+                w = out[v][k]
+                if index[w] < 0:
+                    work.append((v, k + 1))
+                    work.append((w, 0))
+                    recurse = True
+                    break
+                if on_stack[w]:
+                    low[v] = min(low[v], index[w])
+            if recurse:
+                continue
+            if low[v] == index[v]:
+                while True:
+                    w = stack.pop()
+                    on_stack[w] = False
+                    comp[w] = ncomp
+                    if w == v:
+                        break
+                ncomp += 1
+            if work:
+                u = work[-1][0]
+                low[u] = min(low[u], low[v])
+    return comp
+
+
+def _slots(n, leader, follower, neighbour, offset) -> np.ndarray:
+    """Slots from a breadth-first spanning tree of the undirected graph; every other edge closes a cycle
+    whose offsets must add up to zero (else one-line error naming the cycle and its residual)."""
+    adj: list[list[tuple[int, int]]] = [[] for _ in range(n)]   # (other robot, edge number)
+    for e, (i, j) in enumerate(zip(follower.tolist(), neighbour.tolist(), strict=True)):
+        adj[j].append((i, e))
+        adj[i].append((j, e))
+    pos = np.zeros((n, 2))
+    via = np.full(n, -1)          # the tree edge that reached each robot
+    up = np.full(n, -1)           # the robot it was reached from
+    seen = np.zeros(n, dtype=bool)
+    seen[leader] = True
+    queue = deque([leader])
+    used = np.zeros(len(follower), dtype=bool)
+    while queue:
+        a = queue.popleft()
+        for b, e in adj[a]:
+            if seen[b]:
+                continue
+            seen[b], via[b], up[b], used[e] = True, e, a, True
+            # edge e is follower -> neighbour with c = z_follower - z_neighbour
+            pos[b] = pos[a] + offset[e] if follower[e] == b else pos[a] - offset[e]
+            queue.append(b)
+    for e in np.flatnonzero(~used):
+        i, j = int(follower[e]), int(neighbour[e])
+        residual = (pos[i] - pos[j]) - offset[e]
+        if np.max(np.abs(residual)) > OFFSET_TOLERANCE:
+            raise InputError(f"the offsets around the cycle {_cycle(i, j, up)} do not describe one rigid shape: "
+                             f"going round it they add up to [{residual[0]:.6g}, {residual[1]:.6g}] m instead of "
+                             f"0 (tolerance {OFFSET_TOLERANCE:g} m); correct the offset of one of its edges "
+                             f"(e.g. R{paper_number(i)} -> R{paper_number(j)})")
+    pos.setflags(write=False)
+    return pos
+
+
+def _cycle(i: int, j: int, up: np.ndarray) -> str:
+    """``R_i - ... - R_j - R_i``: the spanning-tree path from i to j closed by the edge between them."""
+    def to_root(k):
+        path = [k]
+        while up[path[-1]] >= 0:
+            path.append(int(up[path[-1]]))
+        return path
+
+    pi, pj = to_root(i), to_root(j)
+    common = set(pi) & set(pj)
+    top = next(k for k in pi if k in common)
+    path = pi[:pi.index(top) + 1] + list(reversed(pj[:pj.index(top)]))
+    return " - ".join(f"R{paper_number(k)}" for k in path + [i])
+
+
+def _networkx(what: str):
+    try:
+        import networkx
+    except ImportError:
+        raise InputError(f"{what} needs networkx: pip install 'unimarch[graphs]'") from None
+    return networkx

@@ -2,22 +2,28 @@
 
 Each law sets the output acceleration of a robot, ``z'' = a`` (the bracket of eqs. 7-9); the input that
 realises it is ``[u, w] = A^{-1}(theta, xi) a`` (:func:`unimarch.models.apply_decoupling_inverse`). The
-leader's law is the same for all three strategies::
+leader's law is the same for all three strategies. A follower ``i`` takes its reference from its
+neighbours ``j`` (one, its predecessor ``i+1``, in the paper's chain) with normalised weights
+``W_ij = w_ij / sum_j w_ij``; writing ``<x_j> = sum_j W_ij x_j`` for the weighted average over them::
 
-    leader:       a_n = m''        - c1 (z_n' - m')     - c0 e_n
-    eta1 (7):     a_i = m''        - k1 (z_i' - z_p')   - k0 e_i
-    eta2 (8):     a_i = z_p''      - k1 (z_i' - z_p')   - k0 e_i
-    eta3 (9):     a_i = m''        - k1 (z_i' - m')     - k0 e_i
+    leader:       a_n = m''        - c1 (z_n' - m')       - c0 e_n
+    eta1 (7):     a_i = m''        - k1 (z_i' - <z_j'>)   - k0 e_i
+    eta2 (8):     a_i = <z_j''>    - k1 (z_i' - <z_j'>)   - k0 e_i
+    eta3 (9):     a_i = m''        - k1 (z_i' - m')       - k0 e_i
 
-with ``p`` the robot that ``i`` follows (``i+1`` in the paper's chain) and ``e_i = z_i - z_p - c_i``.
+with ``e_i = z_i - z*_i = <z_i - z_j - c_ij>`` (eqs. 5-6 with ``z*_i = <z_j + c_ij>``); ``<z_j'>`` is
+``z*_i'`` and ``<z_j''>`` the average of the neighbours' realised accelerations. With one neighbour of
+weight 1 these are eqs. (7)-(9) exactly, in the same floating-point operations as the chain's.
 
 Information pattern
 -------------------
 What a robot's law receives is explicit: :class:`LocalInfo` carries exactly the signals of one robot
 (or of many, stacked on the robot axis), and :data:`REQUIRED_INFORMATION` says which of them each law and
-role needs, so one robot's law can run alone on that robot with only those signals. Every robot also
-needs the path's velocity and acceleration for the orientation law eta4 (eq. 17), which the paper defines
-from m(t) for all robots.
+role needs, so one robot's law can run alone on that robot with only those signals. The ``pred_*``
+signals are those of the robot's neighbours, one row per neighbour (Remark 1's decentralisation: a
+follower hears only the robots it follows, never the whole formation); the robot forms the weighted
+averages itself from its own weights and offsets. Every robot also needs the path's velocity and
+acceleration for the orientation law eta4 (eq. 17), which the paper defines from m(t) for all robots.
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ from .switching import Commutation, Mode, eta4_input, heading_reference
 from .unicycle import apply_decoupling_inverse, output_position, output_velocity
 
 __all__ = [
-    "Law", "Gains", "LocalInfo", "REQUIRED_INFORMATION", "AVOIDANCE_INFORMATION",
+    "Law", "Gains", "LocalInfo", "REQUIRED_INFORMATION", "AVOIDANCE_INFORMATION", "PARAMETERS", "normalised_weights",
     "leader_acceleration", "follower_acceleration", "marching_acceleration", "control_from_info",
 ]
 
@@ -74,18 +80,20 @@ class Gains:
             object.__setattr__(self, name, float(value))
 
 
-#: Signals each law needs, by role. ``path_*`` are m, m', m''; ``pred_*`` the predecessor's z, z', z''.
+#: Signals each law needs, by role. ``path_*`` are m, m', m''; ``pred_*`` each neighbour's z, z', z''
+#: (the robots a follower takes its reference from); ``offset`` and ``weight`` are the follower's own
+#: parameters (one per neighbour).
 REQUIRED_INFORMATION: dict[tuple[Law, str], frozenset[str]] = {
     (law, "leader"): frozenset({"state", "path_position", "path_velocity", "path_acceleration"})
     for law in Law
 } | {
     (Law.ETA1, "follower"): frozenset(
-        {"state", "offset", "pred_position", "pred_velocity", "path_velocity", "path_acceleration"}),
+        {"state", "offset", "weight", "pred_position", "pred_velocity", "path_velocity", "path_acceleration"}),
     (Law.ETA2, "follower"): frozenset(
-        {"state", "offset", "pred_position", "pred_velocity", "pred_acceleration", "path_velocity",
+        {"state", "offset", "weight", "pred_position", "pred_velocity", "pred_acceleration", "path_velocity",
          "path_acceleration"}),
     (Law.ETA3, "follower"): frozenset(
-        {"state", "offset", "pred_position", "path_velocity", "path_acceleration"}),
+        {"state", "offset", "weight", "pred_position", "path_velocity", "path_acceleration"}),
 }
 # Note: followers need path_velocity/path_acceleration for eta4 (eq. 17); eta1 uses m'' and eta3 m', m''
 # in the marching law itself, eta2's followers use the path only in eta4.
@@ -95,24 +103,46 @@ REQUIRED_INFORMATION: dict[tuple[Law, str], frozenset[str]] = {
 #: detection radius, whoever they are in the formation (sensed, not received along the formation's links).
 AVOIDANCE_INFORMATION: frozenset[str] = frozenset({"near_positions", "near_velocities"})
 
+#: The robot's own parameters in :class:`LocalInfo` (not signals it receives).
+PARAMETERS = frozenset({"state", "offset", "weight"})
+
 
 @dataclass(frozen=True, kw_only=True)
 class LocalInfo:
-    """The signals available to a set of robots (robot axis ``-2`` for vectors, ``-1`` for flags).
+    """The signals available to a set of robots (robot axis ``-3`` for neighbours' vectors, ``-2`` for own
+    vectors, ``-1`` for flags).
 
-    Fields a law does not need may be ``nan``; :func:`control_from_info` checks that the needed ones are
-    finite. ``pred_*`` rows of a leader are ignored.
+    Each robot has ``d`` neighbour slots (rows padded with weight 0 where a robot has fewer; a padded
+    slot is never used, whatever it holds). Fields a law does not need may be ``nan``;
+    :func:`control_from_info` checks that the needed ones are finite. ``pred_*`` rows of a leader are
+    ignored.
     """
 
     state: np.ndarray                 # (..., k, 4) own [x, y, xi, theta]
     is_leader: np.ndarray             # (k,) bool
-    offset: np.ndarray                # (k, 2) desired z - z_pred
-    pred_position: np.ndarray         # (..., k, 2)
-    pred_velocity: np.ndarray         # (..., k, 2)
-    pred_acceleration: np.ndarray     # (..., k, 2)
+    offset: np.ndarray                # (k, d, 2) desired z - z_neighbour, per neighbour
+    weight: np.ndarray                # (k, d) w > 0 per neighbour, 0 on padding
+    pred_position: np.ndarray         # (..., k, d, 2) each neighbour's z
+    pred_velocity: np.ndarray         # (..., k, d, 2) each neighbour's z'
+    pred_acceleration: np.ndarray     # (..., k, d, 2) each neighbour's realised z''
     path_position: np.ndarray         # (..., 2) m(t)
     path_velocity: np.ndarray         # (..., 2) m'(t)
     path_acceleration: np.ndarray     # (..., 2) m''(t)
+
+
+def normalised_weights(weight) -> np.ndarray:
+    """``W_ij = w_ij / sum_j w_ij`` per robot (``(k, d)``); rows without a positive weight give 0."""
+    weight = np.asarray(weight, dtype=float)
+    total = weight.sum(axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, weight / np.where(total > 0, total, 1.0), 0.0)
+
+
+def _average(wn: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``sum_d wn[k, d] values[..., k, d, :]``; padded slots (``wn == 0``) never contribute, even nan."""
+    if values.shape[-2] == 1:   # one neighbour: wn is 1 (0 for a leader), the same float operation
+        return wn[:, 0, None] * values[..., 0, :]
+    return np.sum(np.where(wn[..., None] > 0, wn[..., None] * values, 0.0), axis=-2)
 
 
 def leader_acceleration(z, z_dot, m, dm, ddm, gains: Gains) -> np.ndarray:
@@ -120,16 +150,25 @@ def leader_acceleration(z, z_dot, m, dm, ddm, gains: Gains) -> np.ndarray:
     return ddm - gains.c1 * (z_dot - dm) - gains.c0 * (z - m)
 
 
-def follower_acceleration(law: Law, z, z_dot, z_pred, z_pred_dot, offset, gains: Gains, *,
+def follower_acceleration(law: Law, z, z_dot, z_pred, z_pred_dot, offset, gains: Gains, *, weight=None,
                           dm=None, ddm=None, z_pred_ddot=None) -> np.ndarray:
-    """Followers' bracket of eq. (7), (8) or (9) (see the module docstring)."""
-    e = z - z_pred - offset
-    if law == Law.ETA1:
-        return ddm - gains.k1 * (z_dot - z_pred_dot) - gains.k0 * e
-    if law == Law.ETA2:
-        return z_pred_ddot - gains.k1 * (z_dot - z_pred_dot) - gains.k0 * e
+    """Followers' bracket of eq. (7), (8) or (9) over several neighbours (see the module docstring).
+
+    ``z, z_dot`` are ``(..., k, 2)``; ``z_pred, z_pred_dot, z_pred_ddot`` ``(..., k, d, 2)`` (the
+    neighbours), ``offset`` ``(k, d, 2)``, ``weight`` ``(k, d)`` (default: one neighbour of weight 1,
+    ``d = 1``). Returns ``(..., k, 2)``.
+    """
+    offset = np.asarray(offset, dtype=float)
+    wn = normalised_weights(np.ones(offset.shape[:-1]) if weight is None else weight)
+    zi = z[..., None, :]
+    e = _average(wn, zi - z_pred - offset)
     if law == Law.ETA3:
         return ddm - gains.k1 * (z_dot - dm) - gains.k0 * e
+    rel = _average(wn, z_dot[..., None, :] - z_pred_dot)            # z_i' - z*_i'
+    if law == Law.ETA1:
+        return ddm - gains.k1 * rel - gains.k0 * e
+    if law == Law.ETA2:
+        return _average(wn, z_pred_ddot) - gains.k1 * rel - gains.k0 * e
     raise InputError(f"controller.law must be one of eta1, eta2, eta3; got {law!r}")
 
 
@@ -141,7 +180,7 @@ def marching_acceleration(law: Law, info: LocalInfo, gains: Gains) -> np.ndarray
     with np.errstate(invalid="ignore"):
         lead = leader_acceleration(z, z_dot, m, dm, ddm, gains)
         follow = follower_acceleration(
-            law, z, z_dot, info.pred_position, info.pred_velocity, info.offset, gains,
+            law, z, z_dot, info.pred_position, info.pred_velocity, info.offset, gains, weight=info.weight,
             dm=dm, ddm=ddm, z_pred_ddot=info.pred_acceleration)
     return np.where(np.asarray(info.is_leader)[:, None], lead, follow)
 
@@ -149,14 +188,15 @@ def marching_acceleration(law: Law, info: LocalInfo, gains: Gains) -> np.ndarray
 def _check_required(law: Law, info: LocalInfo, marching: np.ndarray) -> None:
     """Raise if a robot running the marching law lacks (has nan for) a signal its law needs."""
     leader = np.asarray(info.is_leader)
+    used = np.asarray(info.weight) > 0             # (k, d): the neighbour slots that exist
     for role, rows in (("leader", leader), ("follower", ~leader)):
         users = marching & rows
         if not np.any(users):
             continue
-        for name in sorted(REQUIRED_INFORMATION[(law, role)] - {"state", "offset"}):
+        for name in sorted(REQUIRED_INFORMATION[(law, role)] - PARAMETERS):
             value = np.asarray(getattr(info, name), dtype=float)
             if name.startswith("pred_"):
-                missing = np.any(np.isnan(value), axis=-1) & users
+                missing = np.any(np.any(np.isnan(value), axis=-1) & used, axis=-1) & users
             else:
                 missing = np.any(np.isnan(value)) & users
             if np.any(missing):
@@ -169,7 +209,7 @@ def control_from_info(law: Law, info: LocalInfo, mode: np.ndarray, gains: Gains,
 
     ``mode`` (``(..., k)``, :class:`~unimarch.switching.Mode`) selects per robot between the marching
     law ``A^{-1} a`` and eta4. Returns ``(inputs, accel)``, each ``(..., k, 2)``; ``accel`` is what a
-    follower running eta2 receives as its predecessor's ``z''``.
+    follower running eta2 receives as its neighbour's ``z''``.
     """
     from .unicycle import apply_decoupling
 
