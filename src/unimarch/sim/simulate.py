@@ -81,7 +81,8 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         Who computes ``"rk4"`` and ``"sampled"``: the numpy reference or the compiled kernels
         (same answer to rounding). ``"auto"`` picks numba when it is installed. ``"continuous"`` always
         integrates with scipy; with numba its right-hand side is compiled (analytic paths; others use the
-        numpy one). A testbed is always simulated by the numpy testbed loop.
+        numpy one). A testbed is always simulated by the numpy testbed loop. A formation that is not a
+        tree runs on the numpy reference (``"auto"`` says so in ``notes``; ``"numba"`` raises).
 
     memory_limit : float
         A run estimated to need more memory (GB) is refused before it starts
@@ -104,6 +105,7 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     result = _dispatch(controller, path, x0, float(t_final), method=method, output_dt=output_dt, dt=dt,
                        control_period=control_period, rtol=rtol, atol=atol, max_switches=max_switches,
                        testbed=testbed, engine=engine)
+    notes += _graph_notes(controller, engine, testbed)
     if controller.avoidance is not None:
         notes += _avoidance_notes(engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
@@ -144,6 +146,16 @@ def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_p
     raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
 
 
+def _graph_notes(controller, engine: str, testbed) -> list[str]:
+    """Say that "auto" did not take the compiled engine because the formation is not a tree."""
+    import importlib.util
+
+    if (engine == "auto" and testbed is None and not controller.formation.is_tree
+            and importlib.util.find_spec("numba") is not None):
+        return ["the compiled engine runs tree formations only: this graph formation ran on the numpy reference"]
+    return []
+
+
 def _avoidance_notes(engine: str, testbed) -> list[str]:
     """Say that "auto" did not take the compiled engine because of avoidance."""
     import importlib.util
@@ -156,8 +168,9 @@ def _avoidance_notes(engine: str, testbed) -> list[str]:
 def resolve_engine(engine: str, method: str, controller: GroupController | None = None) -> str:
     """``"numpy"`` or ``"numba"``: the engine that will run ``method`` when ``engine`` is asked for.
 
-    The compiled engine has no collision avoidance: with it on (``controller.avoidance``), ``"auto"`` runs
-    on numpy and ``"numba"`` is refused.
+    The compiled engine has no collision avoidance and runs trees only: with avoidance on
+    (``controller.avoidance``) or a formation that is not a tree, ``"auto"`` runs on numpy and ``"numba"``
+    is refused.
     """
     import importlib.util
 
@@ -171,6 +184,12 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
         if engine == "numba":
             raise InputError("simulation.engine = 'numba' does not support collision avoidance ([avoidance] "
                              "enabled = true); set simulation.engine = 'auto' or 'numpy'")
+        return "numpy"
+    if controller is not None and not controller.formation.is_tree:   # the kernels take one parent per robot
+        if engine == "numba":
+            raise InputError("simulation.engine = 'numba' runs tree formations only (one neighbour per follower); "
+                             "this formation has robots with several neighbours: set simulation.engine = 'auto' "
+                             "or 'numpy'")
         return "numpy"
     has_numba = importlib.util.find_spec("numba") is not None
     if engine == "auto":

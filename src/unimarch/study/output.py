@@ -149,7 +149,7 @@ def save_result_arrays(result: SimulationResult, file: Path) -> None:
     np.savez(
         file, t=result.t, states=result.states, inputs=result.inputs, modes=result.modes, path=result.path,
         desired=result.desired, errors=result.errors, initial_modes=result.initial_modes, switches=switches,
-        parents=np.array(result.formation.parents), offsets=result.formation.offsets,
+        **result.formation.to_arrays(),
         law=np.array(result.law), method=np.array(result.method),
         **({f"samples_{k}": getattr(result.samples, k) for k in _SAMPLE_FIELDS
             if getattr(result.samples, k) is not None} if result.samples else {}),
@@ -161,7 +161,7 @@ def load_result(file: str | Path) -> SimulationResult:
     from ..model.formation import Formation
 
     with np.load(file) as data:
-        formation = Formation(parents=tuple(int(p) for p in data["parents"]), offsets=data["offsets"])
+        formation = Formation.from_arrays(data)
         switches = tuple(SwitchEvent(float(a), int(b), int(c), int(d)) for a, b, c, d in data["switches"])
         samples = (MetricSamples(**{k: data[f"samples_{k}"] for k in _SAMPLE_FIELDS if f"samples_{k}" in data.files})
                    if "samples_t" in data.files else None)

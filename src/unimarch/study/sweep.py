@@ -263,7 +263,7 @@ def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = Non
         sc = scenarios[int(g)]
         s = sc.simulation
         key = (
-            sc.controller.formation.parents,
+            sc.controller.formation.structure,
             s.method,
             s.t_final,
             s.dt,

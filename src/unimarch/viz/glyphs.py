@@ -71,5 +71,5 @@ def glyph_size(states: np.ndarray, path: np.ndarray, *, crowded: bool = False) -
 
 
 def formation_links(result: SimulationResult) -> list[tuple[int, int]]:
-    """The formation's links as ``(child, parent)`` array indices (each robot to the one it follows)."""
-    return [(k, p) for k, p in enumerate(result.formation.parents) if p >= 0]
+    """The formation's links as ``(child, parent)`` array indices (each robot to every robot it follows)."""
+    return result.formation.links()
