@@ -56,14 +56,23 @@ def render_text(rep: dict) -> str:
             k, ev = j["largest_jordan_block"], j["eigenvalue"]
             out.append(f"  repeated eigenvalue {_complex(ev)} (x{j['multiplicity']}): largest Jordan block "
                        f"{k}, so the error can decay like t^{k - 1} e^({ev[0]:.3g} t)")
+    for c in rep.get("cycles") or ():
+        eig = ", ".join(_complex(e) for e in c["eigenvalues"])
+        verdict = "Hurwitz" if c["hurwitz"] else "NOT Hurwitz"
+        out.append(f"  directed cycle {', '.join(c['robots'])} (one block of M, {verdict}): {eig}")
+    out += _render_graph(rep)
     out.append(f"spectral abscissa {rep['spectral_abscissa']:.6g} 1/s")
     out.append(f"verdict: {rep['verdict']}")
     for line in rep["offending_blocks"]:
         out.append(f"  offending: {line}")
     sg = rep["string_gain"]
     if sg is not None:
-        out.append(f"link gain (predecessor's error -> follower's error, peak over frequency): {sg['peak']:.4g} "
+        out.append(f"link gain (neighbours' errors -> follower's error, peak over frequency): {sg['peak']:.4g} "
                    f"at {sg['at_rad_s']:.3g} rad/s on {sg['link']}: {sg['meaning']}")
+    if not rep["formation"].get("is_tree", True):
+        for lk in rep["links"]:
+            out.append(f"  link {lk['parent']} -> {lk['robot']} (W = {lk['weight']:.4g}): {lk['transfer']}, "
+                       f"peak {lk['peak']:.4g} at {lk['at_rad_s']:.3g} rad/s")
     if rep["run_would_refuse"]:
         out.append(f"  note: `unimarch run` refuses these gains: {rep['run_refusal']}")
     s = rep["settling"]
@@ -87,6 +96,27 @@ def render_text(rep: dict) -> str:
     if "paper_check" in rep:
         out += _render_paper(rep["paper_check"])
     return "\n".join(out) + "\n"
+
+
+def _render_graph(rep: dict) -> list[str]:
+    """The closed form from the pinned normalised Laplacian, beside the derived spectrum."""
+    g = rep.get("graph")
+    if not g or not g["pinned_laplacian_eigenvalues"]:
+        return []
+    lam = ", ".join(_complex(x) for x in g["pinned_laplacian_eigenvalues"])
+    out = [f"closed form (docs/graphs.md): eigenvalues lambda of the pinned Laplacian L = I - W_FF: {lam}"]
+    seen = set()
+    for fac in g["factors"]:
+        label = "leader" if fac["role"] == "leader" else f"lambda = {_complex(fac['lambda'])}"
+        if (label, fac["polynomial_text"]) in seen:
+            continue
+        seen.add((label, fac["polynomial_text"]))
+        roots = ", ".join(_complex(r) for r in fac["roots"])
+        out.append(f"  {label:<24} {fac['polynomial_text']:<34} roots {roots}"
+                   f"{'' if fac['hurwitz'] else '  NOT Hurwitz'}")
+    out.append(f"  {'agrees' if g['agrees'] else 'DISAGREES'} with the derived eigenvalues (largest deviation "
+               f"{g['max_deviation_from_derived']:.2g})")
+    return out
 
 
 def _render_paper(pc: dict) -> list[str]:

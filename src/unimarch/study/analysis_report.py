@@ -245,7 +245,7 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
         predicted = settling_time(np.sqrt(np.sum(e**2, axis=(1, 2))), t)
     report = {
         "scenario": setup.scenario.name, "law": str(controller.law), "n": formation.n,
-        "formation": {"kind": formation.kind, "parents": [p + 1 if p >= 0 else 0 for p in formation.parents]},
+        "formation": _formation_info(formation),
         "gains": {"k0": g.k0, "k1": g.k1, "c0": g.c0, "c1": g.c1},
         "design": setup.design,
         "run_would_refuse": setup.refused_by_run is not None, "run_refusal": setup.refused_by_run,
@@ -269,9 +269,12 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
             "window": t_final,
         },
         "validity": "while every robot runs its marching law (|xi_i| >= delta); eta4 phases are not covered",
-        "links": [{"robot": name(lg.robot), "parent": name(lg.parent), "transfer": lg.text, "peak": lg.peak,
-                   "at_rad_s": lg.at} for lg in links],
+        "cycles": [{"robots": [name(k) for k in c.robots], "eigenvalues": _pairs(c.eigenvalues),
+                    "hurwitz": c.hurwitz} for c in spec.cycles],
+        "links": [{"robot": name(lg.robot), "parent": name(lg.parent), "weight": _weight(formation, lg),
+                   "transfer": lg.text, "peak": lg.peak, "at_rad_s": lg.at} for lg in links],
         "string_gain": _string(string_gain(dyn, links), name),
+        "graph": _graph_closed_form(controller, spec),
     }
     if simulate:
         report["settling"]["simulation"] = _simulated(setup)
@@ -281,14 +284,69 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
     return report
 
 
-def _string(link, name) -> dict | None:
-    if link is None:
+def _formation_info(formation: Formation) -> dict:
+    out = {"kind": formation.kind, "is_tree": formation.is_tree, "leader": f"R{paper_number(formation.leader)}"}
+    if formation.is_tree:
+        out["parents"] = [p + 1 if p >= 0 else 0 for p in formation.parents]
+    out["edges"] = [{"robot": f"R{paper_number(e.follower)}", "neighbour": f"R{paper_number(e.neighbour)}",
+                     "weight": e.weight, "offset": list(e.offset)} for e in formation.edges]
+    out["directed_cycles"] = [[f"R{paper_number(k)}" for k in c] for c in formation.components if len(c) > 1]
+    return out
+
+
+def _weight(formation: Formation, link) -> float:
+    """The normalised weight W_ij of the link's edge."""
+    table = formation.table
+    slot = np.flatnonzero(table.index[link.robot] == link.parent)
+    return float(table.normalised[link.robot, slot[0]]) if slot.size else 0.0
+
+
+def _graph_closed_form(controller: GroupController, spec) -> dict:
+    """The spectrum from the pinned normalised Laplacian (theory/closed_form.py) beside the derived one."""
+    from ..theory.closed_form import closed_form_eigenvalues, closed_form_factors, pinned_laplacian_eigenvalues
+
+    f, g = controller.formation, controller.gains
+    lam = pinned_laplacian_eigenvalues(f)
+    closed = closed_form_eigenvalues(controller.law, g, f)
+    derived = np.array(spec.eigenvalues)
+    # match each derived eigenvalue to the nearest closed-form one (both are multisets of 2n values)
+    deviation = _multiset_distance(derived, closed)
+    scale = 1.0 + max(abs(g.k0), abs(g.k1), abs(g.c0), abs(g.c1))
+    return {
+        "pinned_laplacian_eigenvalues": _pairs(lam),
+        "laplacian": "L = I - W_FF (followers; W the row-normalised weights)",
+        "factors": [{"role": fac.role, "lambda": None if fac.lam is None else [fac.lam.real, fac.lam.imag],
+                     "polynomial_text": fac.text, "roots": _pairs(fac.roots), "hurwitz": fac.hurwitz}
+                    for fac in closed_form_factors(controller.law, g, f)],
+        "closed_form_eigenvalues": _pairs(closed),
+        "max_deviation_from_derived": deviation,
+        "agrees": bool(deviation <= 1e-6 * scale),
+    }
+
+
+def _multiset_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest distance after pairing ``a`` and ``b`` optimally (Hungarian assignment on |a_i - b_j|)."""
+    from scipy.optimize import linear_sum_assignment
+
+    if a.size != b.size:
+        return math.inf
+    if a.size == 0:
+        return 0.0
+    cost = np.abs(a[:, None] - b[None, :])
+    rows, cols = linear_sum_assignment(cost)
+    return float(cost[rows, cols].max())
+
+
+def _string(sg, name) -> dict | None:
+    if sg is None:
         return None
-    grows = link.peak > 1.0 + 1e-9
-    return {"peak": link.peak, "at_rad_s": link.at, "link": f"{name(link.parent)} -> {name(link.robot)}",
-            "string_stable": not grows,
-            "meaning": (f"an error can grow by up to {link.peak:.3g}x per follower-to-follower link "
-                        "(string instability): long chains can lose the formation although M is Hurwitz")
+    grows = sg.peak > 1.0 + 1e-9
+    several = len(sg.neighbours) > 1
+    where = f"{', '.join(name(k) for k in sg.neighbours)} -> {name(sg.robot)}"
+    per = "per follower (summed over its follower neighbours)" if several else "per follower-to-follower link"
+    return {"peak": sg.peak, "at_rad_s": sg.at, "link": where, "string_stable": not grows,
+            "meaning": (f"an error can grow by up to {sg.peak:.3g}x {per} (string instability): long "
+                        "formations can lose their shape although M is Hurwitz")
             if grows else "errors do not grow from follower to follower (peak <= 1)"}
 
 

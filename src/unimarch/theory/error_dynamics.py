@@ -17,10 +17,14 @@ component at a time extracts the columns; because the map is affine this is exac
 finite-difference approximation). The derivation is repeated at a second path point to confirm that
 ``F, D`` do not depend on ``m`` and that ``r = 0`` (the dynamics are autonomous).
 
-Nothing here is specific to the chain: any formation object with ``n``, ``order`` (parents before
-followers), ``errors(z, m)`` (affine in ``z``) and a controller with ``control(state, mode, m, dm, ddm)``
-plugs in. For a tree the coordinates are ordered descendants first (reverse breadth-first), in which
-``M`` of eq. (12) is block upper triangular; for the chain this is the paper's order ``R_1 .. R_n``.
+Nothing here is specific to the chain: any formation with ``n``, ``order`` (neighbours before
+followers), ``components`` (its directed cycles), ``errors(z, m)`` (affine in ``z``) and a controller with
+``control(state, mode, m, dm, ddm)`` plugs in, trees and graphs alike (under eta2 the controller solves a
+directed cycle's accelerations, so its robots come out decoupled). The coordinates are ordered
+descendants first (the reverse of :attr:`Formation.order`): for a tree or an acyclic graph ``M`` of eq.
+(12) is then block upper triangular (for the chain this is the paper's order ``R_1 .. R_n``); a directed
+cycle of followers makes one diagonal block per cycle, whose eigenvalues are computed together
+(:func:`stability`). :mod:`.closed_form` gives the same spectrum from the graph's pinned Laplacian.
 
 Notes
 -----
@@ -44,7 +48,7 @@ from ..model.unicycle import apply_decoupling
 __all__ = [
     "ErrorDynamics", "DiagonalBlock", "StabilityReport", "DerivationError",
     "derive_error_dynamics", "gamma_matrix", "diagonal_blocks", "stability", "linear_error_response",
-    "block_roots", "jordan_index", "LinkGain", "link_gains", "string_gain",
+    "block_roots", "jordan_index", "LinkGain", "link_gains", "StringGain", "string_gain", "CycleBlock",
 ]
 
 #: Path points at which the derivation is evaluated: (m, m', m''). Two, to confirm independence of m.
@@ -73,7 +77,8 @@ class ErrorDynamics:
     F, D : array (n, n)
         In array-index order (index ``k`` is robot ``R_(k+1)``; for the chain the paper's order).
     order : tuple of int
-        Descendants-first order of the robots (reverse breadth-first); ``M`` is block upper triangular in it.
+        Descendants-first order of the robots (the reverse of :attr:`Formation.order`); ``M`` is block upper
+        triangular in it, with one diagonal block per robot or per directed cycle of followers.
     residual : float
         Largest ``|r|`` (the constant term) over the derivation points; 0 up to rounding for eqs. (7)-(9).
     path_dependence : float
@@ -258,13 +263,32 @@ def _signed(x: float) -> str:
 
 def diagonal_blocks(dyn: ErrorDynamics) -> tuple[DiagonalBlock, ...]:
     """The 2x2 diagonal blocks of ``M`` (eq. 12), in :attr:`ErrorDynamics.order`."""
-    leader = dyn.formation.order[0]
+    leader = dyn.formation.leader
     out = []
     for k in dyn.order:
         a, b = -float(dyn.D[k, k]), -float(dyn.F[k, k])
         out.append(DiagonalBlock(robot=k, role="leader" if k == leader else "follower", a=a + 0.0, b=b + 0.0,
                                  roots=block_roots(b, a)))
     return tuple(out)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CycleBlock:
+    """The diagonal block of ``M`` of a directed cycle of followers (``robots``, array indices): their
+    errors depend on each other, so its eigenvalues are those of the whole ``2k x 2k`` block."""
+
+    robots: tuple[int, ...]
+    eigenvalues: tuple[complex, ...]
+
+    @property
+    def hurwitz(self) -> bool:
+        return max(e.real for e in self.eigenvalues) < 0
+
+    def describe(self) -> str:
+        worst = max(self.eigenvalues, key=lambda e: e.real)
+        names = ", ".join(f"R{paper_number(k)}" for k in self.robots)
+        return (f"directed cycle {names}: eigenvalue {worst.real:.4g}{worst.imag:+.4g}j of its block of M "
+                f"(spectral abscissa {worst.real:.4g} 1/s); see the closed form s^2 + b(lambda) s + a(lambda)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -275,6 +299,7 @@ class StabilityReport:
     spectral_abscissa: float
     block_triangular: bool
     blocks: tuple[DiagonalBlock, ...]
+    cycles: tuple[CycleBlock, ...] = ()
 
     @property
     def hurwitz(self) -> bool:
@@ -282,7 +307,9 @@ class StabilityReport:
 
     @property
     def offending(self) -> tuple[DiagonalBlock, ...]:
-        return tuple(b for b in self.blocks if not b.hurwitz)
+        """Robots outside directed cycles whose own block is not Hurwitz."""
+        inside = {k for c in self.cycles for k in c.robots}
+        return tuple(b for b in self.blocks if not b.hurwitz and b.robot not in inside)
 
     @property
     def verdict(self) -> str:
@@ -293,8 +320,8 @@ class StabilityReport:
         return "not Hurwitz (unstable): an eigenvalue has positive real part, the errors diverge"
 
     def describe_offending(self) -> list[str]:
-        return [f"R{paper_number(b.robot)} ({b.role}) block {b.polynomial}: {b.reason()}"
-                for b in self.offending]
+        return ([f"R{paper_number(b.robot)} ({b.role}) block {b.polynomial}: {b.reason()}" for b in self.offending]
+                + [c.describe() for c in self.cycles if not c.hurwitz])
 
 
 def stability(dyn: ErrorDynamics) -> StabilityReport:
@@ -303,7 +330,9 @@ def stability(dyn: ErrorDynamics) -> StabilityReport:
     When ``M`` is block upper triangular in :attr:`ErrorDynamics.order` (the argument of Theorem 1's proof)
     the eigenvalues are the roots of the diagonal blocks, computed in closed form; this keeps repeated
     eigenvalues exact where a general eigen-solver would split them by ``eps^(1/m)`` (``M`` has Jordan
-    chains when followers share gains). Otherwise :func:`numpy.linalg.eigvals` of ``M`` is used.
+    chains when followers share gains). A directed cycle of followers is one diagonal block, whose
+    eigenvalues :func:`numpy.linalg.eigvals` computes; if ``M`` is not block triangular even so, the
+    eigenvalues of the whole ``M`` are used.
     """
     M = dyn.M
     n = dyn.n
@@ -311,13 +340,32 @@ def stability(dyn: ErrorDynamics) -> StabilityReport:
     below = np.kron(lower, np.ones((2, 2), dtype=bool))
     triangular = bool(np.all(M[below] == 0.0))
     blocks = diagonal_blocks(dyn)
+    cycles: list[CycleBlock] = []
     if triangular:
         eig = tuple(r for blk in blocks for r in blk.roots)
     else:
-        eig = tuple(complex(x) for x in np.linalg.eigvals(M))
+        pos = {k: p for p, k in enumerate(dyn.order)}
+        groups = [sorted(pos[k] for k in c) for c in reversed(dyn.formation.components)]
+        group_of = np.empty(n, dtype=int)
+        for g, members in enumerate(groups):
+            group_of[members] = g
+        later = np.kron(group_of[:, None] > group_of[None, :], np.ones((2, 2), dtype=bool))
+        if np.all(M[later] == 0.0):
+            eig_list: list[complex] = []
+            for members in groups:
+                if len(members) == 1:
+                    eig_list += blocks[members[0]].roots
+                    continue
+                rows = np.concatenate([[2 * p, 2 * p + 1] for p in members])
+                values = tuple(complex(x) for x in np.linalg.eigvals(M[np.ix_(rows, rows)]))
+                cycles.append(CycleBlock(robots=tuple(sorted(dyn.order[p] for p in members)), eigenvalues=values))
+                eig_list += values
+            eig = tuple(eig_list)
+        else:
+            eig = tuple(complex(x) for x in np.linalg.eigvals(M))
     abscissa = max(e.real for e in eig) + 0.0
     return StabilityReport(eigenvalues=eig, spectral_abscissa=abscissa, block_triangular=triangular,
-                           blocks=blocks)
+                           blocks=blocks, cycles=tuple(cycles))
 
 
 def jordan_index(M: np.ndarray, eigenvalues) -> list[tuple[complex, int, int]]:
@@ -378,8 +426,9 @@ def linear_error_response(dyn: ErrorDynamics, e0: np.ndarray, e0_dot: np.ndarray
 # ---------------------------------------------------------------------------------------------- string stability
 @dataclass(frozen=True)
 class LinkGain:
-    """How the error of robot ``parent`` drives the error of ``robot`` (array indices), from the row of
-    ``e_robot''`` in eq. (10): ``E_robot(s) / E_parent(s) = (b1 s + b0) / (s^2 + a1 s + a0)``.
+    """How the error of robot ``parent`` (a neighbour of ``robot``; its parent in a tree) drives the error of
+    ``robot`` (array indices), from the row of ``e_robot''`` in eq. (10):
+    ``E_robot(s) / E_parent(s) = (b1 s + b0) / (s^2 + a1 s + a0)``.
 
     ``peak`` is the largest ``|G(j w)|`` over frequency and ``at`` where it is (rad/s; 0 for the static
     gain). A peak above 1 on the links of a chain means a disturbance can grow from robot to robot by up to
@@ -394,46 +443,95 @@ class LinkGain:
     at: float
 
     @property
+    def neighbour(self) -> int:
+        return self.parent
+
+    @property
     def text(self) -> str:
         b1, b0 = self.numerator
         a1, a0 = self.denominator
         num = "0" if b1 == 0 and b0 == 0 else (f"{b1:g} s {_signed(b0)}" if b1 else f"{b0:g}")
         return f"({num}) / (s^2 {_signed(a1)} s {_signed(a0)})"
 
+    def response(self, w: np.ndarray) -> np.ndarray:
+        """``G(j w)`` on frequencies ``w`` (rad/s)."""
+        b1, b0 = self.numerator
+        a1, a0 = self.denominator
+        s = 1j * np.asarray(w, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return (b1 * s + b0) / (s * s + a1 * s + a0)
+
 
 _FREQUENCIES = np.concatenate([[0.0], np.logspace(-4, 4, 40_001)])
 
 
+def _peak(mag: np.ndarray) -> tuple[float, float]:
+    mag = np.where(np.isfinite(mag), mag, np.inf)
+    i = int(np.argmax(mag))
+    return float(mag[i]), float(_FREQUENCIES[i])
+
+
 def link_gains(dyn: ErrorDynamics) -> tuple[LinkGain, ...]:
-    """One :class:`LinkGain` per follower, in :attr:`ErrorDynamics.order`.
+    """One :class:`LinkGain` per edge from a follower to a neighbour, followers in
+    :attr:`ErrorDynamics.order`, each follower's neighbours in the order of its edges.
 
     Raises :class:`DerivationError` if a follower's error depends on errors other than its own and its
-    parent's (not the case for eqs. 7-9): the link picture would not be the whole story."""
+    neighbours' (not the case for eqs. 7-9): the link picture would not be the whole story."""
     f = dyn.formation
     out = []
     for k in dyn.order:
-        p = f.parents[k]
-        if p < 0:
+        if k == f.leader:
             continue
+        nbrs = [e.neighbour for e in f.neighbours(k)]
         coupled = np.flatnonzero((dyn.F[k] != 0) | (dyn.D[k] != 0))
-        others = [int(j) for j in coupled if j not in (k, p)]
+        others = [int(j) for j in coupled if j != k and j not in nbrs]
         if others:
-            raise DerivationError(f"the error of R{paper_number(k)} depends on robots other than its parent "
+            raise DerivationError(f"the error of R{paper_number(k)} depends on robots other than its neighbours "
                                   f"({', '.join(f'R{paper_number(j)}' for j in others)})")
-        b1, b0, a1, a0 = dyn.F[k, p], dyn.D[k, p], -dyn.F[k, k], -dyn.D[k, k]
-        s = 1j * _FREQUENCIES
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mag = np.abs((b1 * s + b0) / (s * s + a1 * s + a0))
-        mag = np.where(np.isfinite(mag), mag, np.inf)
-        i = int(np.argmax(mag))
-        out.append(LinkGain(robot=k, parent=p, parent_is_leader=f.parents[p] < 0, numerator=(b1, b0),
-                            denominator=(a1, a0), peak=float(mag[i]), at=float(_FREQUENCIES[i])))
+        for p in nbrs:
+            b1, b0, a1, a0 = dyn.F[k, p], dyn.D[k, p], -dyn.F[k, k], -dyn.D[k, k]
+            link = LinkGain(robot=k, parent=p, parent_is_leader=p == f.leader, numerator=(b1, b0),
+                            denominator=(a1, a0), peak=0.0, at=0.0)
+            peak, at = _peak(np.abs(link.response(_FREQUENCIES)))
+            out.append(LinkGain(robot=k, parent=p, parent_is_leader=p == f.leader, numerator=(b1, b0),
+                                denominator=(a1, a0), peak=peak, at=at))
     return tuple(out)
 
 
-def string_gain(dyn: ErrorDynamics, links: tuple[LinkGain, ...] | None = None) -> LinkGain | None:
-    """The link with the largest peak among followers whose parent is a follower (the links a long chain
-    repeats); None when no follower follows a follower. ``links``: :func:`link_gains` of ``dyn`` if the
-    caller has them."""
-    links = [g for g in (link_gains(dyn) if links is None else links) if not g.parent_is_leader]
-    return max(links, key=lambda g: g.peak) if links else None
+@dataclass(frozen=True)
+class StringGain:
+    """The largest amplification of errors from followers to a follower: for robot ``robot`` (array index),
+    ``peak = max_w sum_j |G_robot,j(j w)|`` over its follower neighbours ``neighbours``, at ``at`` rad/s.
+
+    It bounds how much a follower's error can exceed the largest error among its follower neighbours at
+    any frequency (``|E_i| <= sum_j |G_ij| |E_j|``): at most 1 for every follower means no error grows from
+    robot to robot, however long the formation (the induced infinity-norm of the follower-to-follower
+    transfer matrix). For a tree it is the single link's peak."""
+
+    robot: int
+    neighbours: tuple[int, ...]
+    peak: float
+    at: float
+
+    @property
+    def parent(self) -> int:
+        """The first neighbour (a tree's parent)."""
+        return self.neighbours[0]
+
+
+def string_gain(dyn: ErrorDynamics, links: tuple[LinkGain, ...] | None = None) -> StringGain | None:
+    """The follower with the largest :class:`StringGain` (errors passed on from follower neighbours); None
+    when no follower follows a follower. ``links``: :func:`link_gains` of ``dyn`` if the caller has them."""
+    inner = [g for g in (link_gains(dyn) if links is None else links) if not g.parent_is_leader]
+    rows: dict[int, list[LinkGain]] = {}
+    for g in inner:
+        rows.setdefault(g.robot, []).append(g)
+    best = None
+    for robot, gs in rows.items():
+        if len(gs) == 1:
+            peak, at = gs[0].peak, gs[0].at
+        else:
+            peak, at = _peak(sum(np.abs(g.response(_FREQUENCIES)) for g in gs))
+        if best is None or peak > best.peak:
+            best = StringGain(robot=robot, neighbours=tuple(g.parent for g in gs), peak=peak, at=at)
+    return best
