@@ -423,7 +423,8 @@ def _formation(form: dict, n: int) -> Formation:
     one offset per robot), a shape (``spacing``, optional ``neighbours`` and ``weights``), or ``"graph"``:
     ``[[formation.edges]]`` tables ``robot``, ``neighbour``, ``weight`` (default 1) and ``offset``, or
     instead of the offsets ``slots`` (one desired position per robot relative to the leader). Edges are
-    filled in (weights, offsets from slots) in ``form`` so that the saved scenario is explicit.
+    filled in (weights, offsets from the slots, which are then dropped) in ``form`` so that the saved
+    scenario is explicit.
     """
     kind = form["kind"]
     allowed = {"chain": {"offsets"}, "tree": {"parents", "offsets"}, "graph": {"edges", "slots"}}
@@ -499,6 +500,7 @@ def _graph(form: dict, n: int) -> Formation:
         edges.append((i - 1, j - 1, e["weight"], c))
         resolved.append({"robot": i, "neighbour": j, "weight": float(e["weight"]), "offset": [float(x) for x in c]})
     form["edges"] = resolved
+    form.pop("slots", None)     # written out as the edges' offsets
     return Formation(n=n, edges=edges, kind="graph")
 
 
