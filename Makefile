@@ -28,7 +28,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[cluster,live,test]'
+	$(BIN)/python -m pip install --quiet -e '.[cluster,live,graphs,test]'
 	touch $(STAMP)
 
 demo: $(STAMP)

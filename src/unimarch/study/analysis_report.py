@@ -96,7 +96,7 @@ def _resize(scenario: Scenario, n: int) -> tuple[Formation, np.ndarray]:
         raise InputError(f"--n must be a whole number of robots >= 1; got {n!r}")
     if not old.is_chain:
         raise InputError(f"--n resizes chain formations only; this formation is a {old.kind} "
-                         "(give formation.parents for every robot instead)")
+                         "(give every robot in the scenario instead: formation.parents, or formation.edges)")
     if old.kind in ("line", "column", "wedge"):
         spacing = float(scenario.data["formation"]["spacing"])
         new = Formation.shape(old.kind, n, spacing)
