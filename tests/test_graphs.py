@@ -474,7 +474,7 @@ def test_networkx_round_trip():
 
 def test_without_networkx_the_methods_name_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "networkx", None)
-    with pytest.raises(InputError, match=r"needs networkx: pip install 'unimarch\[graphs\]'"):
+    with pytest.raises(InputError, match=r"needs networkx, which is not installed: pip install 'unimarch\[graphs\]'"):
         ring().to_networkx()
     with pytest.raises(InputError, match=r"Formation.from_networkx needs networkx"):
         Formation.from_networkx(object())

@@ -25,6 +25,7 @@ OPTIONAL: dict[str, str] = {
     "rosbags": "live",
     "mcap": "live",
     "mcap_ros2": "live",
+    "networkx": "graphs",
 }
 
 _REINSTALL = "pip install --force-reinstall unimarch (from a checkout: pip install --force-reinstall .)"

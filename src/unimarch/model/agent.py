@@ -51,10 +51,10 @@ class RobotAgent:
 
     @property
     def offset(self) -> tuple[float, float]:
-        """The single neighbour's offset (a robot of a tree)."""
-        if len(self.offsets) != 1:
+        """The single neighbour's offset (a robot of a tree); ``(0, 0)`` for the leader."""
+        if len(self.offsets) > 1:
             raise AttributeError(f"robot R{self.index + 1} has {len(self.offsets)} neighbours; use offsets")
-        return self.offsets[0]
+        return self.offsets[0] if self.offsets else (0.0, 0.0)
 
     @property
     def required(self) -> frozenset[str]:

@@ -325,8 +325,8 @@ class Formation:
             several = [int(k) for k in range(self.n) if np.sum(self.edges.follower == k) > 1]
             raise InputError(f"Formation.{what} exists for trees only; in this {self.kind} formation "
                              f"{_names(several[:3])}{' ...' if len(several) > 3 else ''} follow several "
-                             "neighbours (use Formation.edges or Formation.table; the compiled engine runs trees "
-                             "only)")
+                             "neighbours (Formation.edges has them; code that needs one parent per robot, such as "
+                             "the compiled engine or unimarch live, runs trees only)")
         return self._parents, self._offsets
 
     @property
@@ -680,8 +680,6 @@ def _cycle(i: int, j: int, up: np.ndarray) -> str:
 
 
 def _networkx(what: str):
-    try:
-        import networkx
-    except ImportError:
-        raise InputError(f"{what} needs networkx: pip install 'unimarch[graphs]'") from None
-    return networkx
+    from ..extras import require
+
+    return require("networkx", what)

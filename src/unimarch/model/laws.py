@@ -113,21 +113,34 @@ class LocalInfo:
     vectors, ``-1`` for flags).
 
     Each robot has ``d`` neighbour slots (rows padded with weight 0 where a robot has fewer; a padded
-    slot is never used, whatever it holds). Fields a law does not need may be ``nan``;
-    :func:`control_from_info` checks that the needed ones are finite. ``pred_*`` rows of a leader are
-    ignored.
+    slot is never used, whatever it holds). Without ``weight`` every robot has one neighbour (a tree):
+    ``offset`` is then ``(k, 2)`` and ``pred_*`` are ``(..., k, 2)``. Fields a law does not need may be
+    ``nan``; :func:`control_from_info` checks that the needed ones are finite. ``pred_*`` rows of a leader
+    are ignored.
     """
 
     state: np.ndarray                 # (..., k, 4) own [x, y, xi, theta]
     is_leader: np.ndarray             # (k,) bool
     offset: np.ndarray                # (k, d, 2) desired z - z_neighbour, per neighbour
-    weight: np.ndarray                # (k, d) w > 0 per neighbour, 0 on padding
     pred_position: np.ndarray         # (..., k, d, 2) each neighbour's z
     pred_velocity: np.ndarray         # (..., k, d, 2) each neighbour's z'
     pred_acceleration: np.ndarray     # (..., k, d, 2) each neighbour's realised z''
     path_position: np.ndarray         # (..., 2) m(t)
     path_velocity: np.ndarray         # (..., 2) m'(t)
     path_acceleration: np.ndarray     # (..., 2) m''(t)
+    weight: np.ndarray | None = None  # (k, d) w > 0 per neighbour, 0 on padding; None: one neighbour each
+
+    def neighbour_slots(self) -> tuple[np.ndarray, ...]:
+        """``(offset, weight, pred_position, pred_velocity, pred_acceleration)`` with the neighbour axis
+        (``(k, d, 2)``, ``(k, d)``, ``(..., k, d, 2)`` x 3), added (``d = 1``, weight 1) when ``weight`` is
+        None."""
+        if self.weight is not None:
+            return (np.asarray(self.offset, float), np.asarray(self.weight, float), self.pred_position,
+                    self.pred_velocity, self.pred_acceleration)
+        offset = np.asarray(self.offset, float)[:, None, :]
+        pred = (np.asarray(a, float)[..., None, :] for a in
+                (self.pred_position, self.pred_velocity, self.pred_acceleration))
+        return (offset, np.ones(offset.shape[:-1]), *pred)
 
 
 def normalised_weights(weight) -> np.ndarray:
@@ -177,24 +190,26 @@ def marching_acceleration(law: Law, info: LocalInfo, gains: Gains) -> np.ndarray
     z, z_dot = output_position(info.state), output_velocity(info.state)
     m, dm, ddm = (np.asarray(a, float)[..., None, :] for a in
                   (info.path_position, info.path_velocity, info.path_acceleration))
+    offset, weight, pos, vel, acc = info.neighbour_slots()
     with np.errstate(invalid="ignore"):
         lead = leader_acceleration(z, z_dot, m, dm, ddm, gains)
-        follow = follower_acceleration(
-            law, z, z_dot, info.pred_position, info.pred_velocity, info.offset, gains, weight=info.weight,
-            dm=dm, ddm=ddm, z_pred_ddot=info.pred_acceleration)
+        follow = follower_acceleration(law, z, z_dot, pos, vel, offset, gains, weight=weight, dm=dm, ddm=ddm,
+                                       z_pred_ddot=acc)
     return np.where(np.asarray(info.is_leader)[:, None], lead, follow)
 
 
 def _check_required(law: Law, info: LocalInfo, marching: np.ndarray) -> None:
     """Raise if a robot running the marching law lacks (has nan for) a signal its law needs."""
     leader = np.asarray(info.is_leader)
-    used = np.asarray(info.weight) > 0             # (k, d): the neighbour slots that exist
+    _, weight, *pred = info.neighbour_slots()
+    pred = dict(zip(("pred_position", "pred_velocity", "pred_acceleration"), pred, strict=True))
+    used = weight > 0                              # (k, d): the neighbour slots that exist
     for role, rows in (("leader", leader), ("follower", ~leader)):
         users = marching & rows
         if not np.any(users):
             continue
         for name in sorted(REQUIRED_INFORMATION[(law, role)] - PARAMETERS):
-            value = np.asarray(getattr(info, name), dtype=float)
+            value = np.asarray(pred[name] if name in pred else getattr(info, name), dtype=float)
             if name.startswith("pred_"):
                 missing = np.any(np.any(np.isnan(value), axis=-1) & used, axis=-1) & users
             else:

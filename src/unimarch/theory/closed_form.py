@@ -72,11 +72,20 @@ def closed_form_matrices(law: str, gains: Gains, formation: Formation) -> tuple[
 
 
 def quadratic_roots(b: complex, a: complex) -> tuple[complex, complex]:
-    """Roots of ``s^2 + b s + a`` (complex coefficients), smaller real part first."""
-    disc = np.sqrt(complex(b) * complex(b) - 4.0 * complex(a))
-    big = -(b + disc) / 2.0 if (complex(b).conjugate() * disc).real >= 0 else -(b - disc) / 2.0
-    small = a / big if big != 0 else 0.0j
-    return tuple(sorted((complex(big), complex(small)), key=lambda s: (s.real, s.imag)))  # type: ignore[return-value]
+    """Roots of ``s^2 + b s + a`` (complex coefficients), smaller real part first.
+
+    Scaled by ``sigma = max(|b|, sqrt|a|)`` (``s = sigma t``) so that neither b^2 nor the products
+    underflow or overflow, and the larger root is taken first (no cancellation)."""
+    b, a = complex(b), complex(a)
+    sigma = max(abs(b), np.sqrt(abs(a)))
+    if sigma == 0:
+        return 0j, 0j
+    bt, at = b / sigma, a / sigma / sigma
+    disc = np.sqrt(bt * bt - 4.0 * at)
+    big = -(bt + disc) / 2.0 if (bt.conjugate() * disc).real >= 0 else -(bt - disc) / 2.0
+    small = at / big if big != 0 else 0j
+    roots = (complex(big) * sigma, complex(small) * sigma)
+    return tuple(sorted(roots, key=lambda s: (s.real, s.imag)))  # type: ignore[return-value]
 
 
 def quadratic_hurwitz(b: complex, a: complex) -> bool:
