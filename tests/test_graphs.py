@@ -60,7 +60,7 @@ class _TreeCode:
 
     def __init__(self, law, formation, gains=GAINS, commutation=COMM):
         self.law, self.formation, self.gains, self.commutation = law, formation, gains, commutation
-        self.n = formation.n
+        self.n, self.avoidance = formation.n, None
         f = formation
         self.parent = np.array(f.parents)
         self.parent[f.leader] = f.leader
