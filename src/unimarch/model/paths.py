@@ -24,11 +24,47 @@ __all__ = [
 
 @runtime_checkable
 class ReferencePath(Protocol):
+    """What a marching path provides: ``m(t)`` of eq. (5) with ``m'`` and ``m''`` (laws (7)-(9), rule (17)).
+
+    Attributes
+    ----------
+    kind : str
+        The scenario file's ``path.kind`` (a key of :data:`PATH_KINDS`).
+    """
+
     kind: str
 
-    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The desired leader position ``m(t)`` of eq. (5) and its first two time derivatives.
 
-    def to_spec(self) -> dict[str, Any]: ...
+        Parameters
+        ----------
+        t : array_like, shape (...)
+            Times (s), any shape; a scalar gives arrays of shape ``(2,)``.
+
+        Returns
+        -------
+        m, m_dot, m_ddot : ndarray, shape (..., 2)
+            Position (m), velocity (m/s) and acceleration (m/s^2). Velocities below
+            ``REST_SPEED_FRACTION * speed_scale`` are exactly zero for paths that come to rest (see
+            :func:`snap_rest`).
+
+        Raises
+        ------
+        InputError
+            An :class:`ExpressionPath` whose expressions are not finite at some ``t``.
+        """
+        ...
+
+    def to_spec(self) -> dict[str, Any]:
+        """The scenario file's ``[path]`` table of this path.
+
+        Returns
+        -------
+        dict
+            ``{"kind": ..., <field>: ...}`` with lists for pairs; :func:`path_from_spec` rebuilds an equal path.
+        """
+        ...
 
 
 #: A path moving slower than this fraction of its own speed scale is at rest (its m' is roundoff there).
@@ -41,6 +77,18 @@ def snap_rest(dm: np.ndarray, speed_scale: float) -> np.ndarray:
     Eq. (17) takes the heading at rest from ``m''`` and ``theta_d' = 0``
     (:func:`unimarch.model.switching.heading_reference`); a roundoff velocity such as ``1e-16`` at a clamped
     spline's end would instead give ``theta_d' ~ |m''| / |m'|`` of order 1e13 rad/s.
+
+    Parameters
+    ----------
+    dm : ndarray, shape (..., 2)
+        Path velocities (m/s).
+    speed_scale : float
+        The path's speed scale (m/s), e.g. its ``speed_scale`` property.
+
+    Returns
+    -------
+    ndarray, shape (..., 2)
+        ``dm`` with the rows slower than the threshold replaced by ``[0, 0]``.
     """
     speed = np.hypot(dm[..., 0], dm[..., 1])
     return np.where((speed <= REST_SPEED_FRACTION * speed_scale)[..., None], 0.0, dm)
@@ -56,6 +104,18 @@ class Parabola:
 
     The point runs back and forth along the arc ``y = x^2 / a``; its velocity vanishes at
     ``wt = pi/2 + k pi``, which is where the marching laws meet the singularity xi = 0.
+
+    Parameters
+    ----------
+    amplitude : float
+        ``a`` (m, > 0); the paper's 0.1.
+    period : float
+        ``T`` (s, > 0); the paper's 10.
+
+    Raises
+    ------
+    InputError
+        A parameter that is not a finite number > 0.
     """
 
     amplitude: float = 0.1
@@ -67,6 +127,10 @@ class Parabola:
         validate.positive("path.period", self.period)
 
     def evaluate(self, t):
+        """``m = [a sin(wt), a sin^2(wt)]``, ``m' = a w [cos(wt), sin(2wt)]``, ``m'' = a w^2 [-sin(wt), 2 cos(2wt)]``.
+
+        ``m'`` is snapped to zero at the turning points. See :meth:`ReferencePath.evaluate`.
+        """
         t = np.asarray(t, dtype=float)
         a, om = self.amplitude, 2.0 * math.pi / self.period
         s, c = np.sin(om * t), np.cos(om * t)
@@ -82,12 +146,32 @@ class Parabola:
         return self.amplitude * 2.0 * math.pi / self.period
 
     def to_spec(self):
+        """``{"kind": "parabola", "amplitude", "period"}``. See :meth:`ReferencePath.to_spec`."""
         return {"kind": self.kind, "amplitude": self.amplitude, "period": self.period}
 
 
 @dataclass(frozen=True, kw_only=True)
 class Circle:
-    """``m(t) = center + R [cos(wt + phase), sin(wt + phase)]``, counter-clockwise for ``period > 0``."""
+    """A circle: ``m(t) = center + R [cos(wt + phase), sin(wt + phase)]``, ``w = +-2 pi / T``.
+
+    Parameters
+    ----------
+    radius : float
+        ``R`` (m, > 0).
+    period : float
+        ``T`` (s, > 0), the time of one lap.
+    center : pair of float
+        Centre ``[x, y]`` (m).
+    phase : float
+        Angle of ``m(0)`` from the centre (rad).
+    clockwise : bool
+        Direction of travel: ``w = -2 pi / T`` if true, else ``+2 pi / T`` (counter-clockwise).
+
+    Raises
+    ------
+    InputError
+        A radius or period that is not a finite number > 0, a centre that is not a finite pair, a non-finite phase.
+    """
 
     radius: float = 1.0
     period: float = 20.0
@@ -103,6 +187,10 @@ class Circle:
         validate.finite("path.phase", self.phase)
 
     def evaluate(self, t):
+        """Uniform circular motion: speed ``R |w|``, acceleration ``R w^2`` toward the centre.
+
+        See :meth:`ReferencePath.evaluate`.
+        """
         t = np.asarray(t, dtype=float)
         om = (-1.0 if self.clockwise else 1.0) * 2.0 * math.pi / self.period
         ang = om * t + self.phase
@@ -114,13 +202,30 @@ class Circle:
         return m, dm, ddm
 
     def to_spec(self):
+        """``{"kind": "circle", "radius", "period", "center", "phase", "clockwise"}``.
+
+        See :meth:`ReferencePath.to_spec`.
+        """
         return {"kind": self.kind, "radius": self.radius, "period": self.period,
                 "center": list(self.center), "phase": self.phase, "clockwise": self.clockwise}
 
 
 @dataclass(frozen=True, kw_only=True)
 class StraightLine:
-    """``m(t) = start + velocity t`` (constant velocity, zero acceleration)."""
+    """A straight line: ``m(t) = start + velocity t`` (constant velocity, zero acceleration).
+
+    Parameters
+    ----------
+    start : pair of float
+        ``m(0)`` (m).
+    velocity : pair of float
+        ``m'`` (m/s); ``[0, 0]`` is a path at rest, where rule (16) keeps every robot in eta4.
+
+    Raises
+    ------
+    InputError
+        ``start`` or ``velocity`` not a finite pair.
+    """
 
     start: tuple[float, float] = (0.0, 0.0)
     velocity: tuple[float, float] = (0.1, 0.0)
@@ -131,12 +236,14 @@ class StraightLine:
         object.__setattr__(self, "velocity", validate.vector2("path.velocity", self.velocity))
 
     def evaluate(self, t):
+        """``m = start + velocity t``, ``m' = velocity``, ``m'' = 0``. See :meth:`ReferencePath.evaluate`."""
         t = np.asarray(t, dtype=float)
         m = _stack(self.start[0] + self.velocity[0] * t, self.start[1] + self.velocity[1] * t, t.shape)
         dm = _stack(self.velocity[0], self.velocity[1], t.shape)
         return m, dm, np.zeros_like(dm)
 
     def to_spec(self):
+        """``{"kind": "line", "start", "velocity"}``. See :meth:`ReferencePath.to_spec`."""
         return {"kind": self.kind, "start": list(self.start), "velocity": list(self.velocity)}
 
 
@@ -145,6 +252,20 @@ class Lemniscate:
     """Figure-eight (lemniscate of Gerono): ``m(t) = center + [a sin(wt), (a/2) sin(2wt)]``.
 
     Its speed never vanishes, so the marching laws never meet xi = 0 once the formation has converged.
+
+    Parameters
+    ----------
+    amplitude : float
+        ``a`` (m, > 0): half the width of the eight.
+    period : float
+        ``T`` (s, > 0), ``w = 2 pi / T``: the time of one full eight.
+    center : pair of float
+        Centre and crossing point ``m(0)`` (m).
+
+    Raises
+    ------
+    InputError
+        An amplitude or period that is not a finite number > 0, a centre that is not a finite pair.
     """
 
     amplitude: float = 1.0
@@ -158,6 +279,10 @@ class Lemniscate:
         object.__setattr__(self, "center", validate.vector2("path.center", self.center))
 
     def evaluate(self, t):
+        """``m = center + [a sin(wt), (a/2) sin(2wt)]`` and its analytic derivatives.
+
+        See :meth:`ReferencePath.evaluate`.
+        """
         t = np.asarray(t, dtype=float)
         a, om = self.amplitude, 2.0 * math.pi / self.period
         s, c = np.sin(om * t), np.cos(om * t)
@@ -168,6 +293,7 @@ class Lemniscate:
         return m, dm, ddm
 
     def to_spec(self):
+        """``{"kind": "lemniscate", "amplitude", "period", "center"}``. See :meth:`ReferencePath.to_spec`."""
         return {"kind": self.kind, "amplitude": self.amplitude, "period": self.period,
                 "center": list(self.center)}
 
@@ -176,9 +302,23 @@ class Lemniscate:
 class Waypoints:
     """A C^2 cubic spline through timed waypoints (``scipy.interpolate.CubicSpline``).
 
-    ``boundary`` is the spline's end condition: ``"clamped"`` (default: zero velocity at both ends, the
-    formation starts and stops at rest), ``"natural"`` or ``"not-a-knot"``. Outside ``[times[0],
-    times[-1]]`` the path holds its end point with zero velocity and acceleration (C^1 there when clamped).
+    Outside ``[times[0], times[-1]]`` the path holds its end point with zero velocity and acceleration
+    (C^1 there when clamped).
+
+    Parameters
+    ----------
+    times : sequence of float
+        Knot times (s): at least 2, finite, strictly increasing.
+    points : sequence of pairs of float
+        ``m`` at each knot time (m), one ``[x, y]`` per time.
+    boundary : {"clamped", "natural", "not-a-knot"}
+        The spline's end condition: ``"clamped"`` (default) has zero velocity at both ends, so the formation
+        starts and stops at rest.
+
+    Raises
+    ------
+    InputError
+        Times, points or boundary that break these rules.
     """
 
     times: tuple[float, ...]
@@ -208,6 +348,10 @@ class Waypoints:
         object.__setattr__(self, "_speed_scale", float(np.max(np.hypot(*spline(fine, 1).T))))
 
     def evaluate(self, t):
+        """The spline and its first two derivatives; held end points outside the knots.
+
+        See :meth:`ReferencePath.evaluate`.
+        """
         t = np.asarray(t, dtype=float)
         spline = self._spline  # type: ignore[attr-defined]
         tc = np.clip(t, self.times[0], self.times[-1])
@@ -223,6 +367,7 @@ class Waypoints:
         return self._speed_scale  # type: ignore[attr-defined]
 
     def to_spec(self):
+        """``{"kind": "waypoints", "times", "points", "boundary"}``. See :meth:`ReferencePath.to_spec`."""
         return {"kind": self.kind, "times": list(self.times), "points": [list(p) for p in self.points],
                 "boundary": self.boundary}
 
@@ -237,7 +382,22 @@ class ExpressionPath:
     The expressions are parsed by :func:`unimarch.model.expression.parse_expression`, which reads them
     without executing anything (numbers, ``t``, the ``parameters``, ``pi``, ``e``, ``+ - * / **`` and a
     list of functions such as ``sin``, ``cos``, ``exp``, ``sqrt``, ``atan2``), differentiated twice with
-    sympy and compiled with ``lambdify`` to numpy. Named constants may be given in ``parameters``.
+    sympy and compiled with ``lambdify`` to numpy.
+
+    Parameters
+    ----------
+    x : str
+        ``x(t)`` (m), an expression of ``t`` (s), twice differentiable and finite over the run.
+    y : str
+        ``y(t)`` (m), likewise.
+    parameters : sequence of (str, float) pairs
+        Named constants usable in the expressions (a table ``{name = value}`` in a scenario file).
+
+    Raises
+    ------
+    InputError
+        An expression that does not parse, uses an unknown name, is not twice differentiable (``abs``,
+        ``sign``, ``min``, ``max`` of ``t``) or is not finite on the first 100 s; a bad parameter name or value.
     """
 
     x: str
@@ -276,6 +436,10 @@ class ExpressionPath:
         return self._speed_scale  # type: ignore[attr-defined]
 
     def evaluate(self, t):
+        """The expressions and their symbolic derivatives, evaluated with numpy.
+
+        See :meth:`ReferencePath.evaluate`.
+        """
         m, dm, ddm = self._raw(t)
         return m, snap_rest(dm, self.speed_scale), ddm
 
@@ -293,6 +457,7 @@ class ExpressionPath:
         return out[0], out[1], out[2]
 
     def to_spec(self):
+        """``{"kind": "expression", "x", "y"}``, plus ``"parameters"`` if any. See :meth:`ReferencePath.to_spec`."""
         spec: dict[str, Any] = {"kind": self.kind, "x": self.x, "y": self.y}
         if self.parameters:
             spec["parameters"] = dict(self.parameters)
@@ -319,7 +484,25 @@ _PATH_FIELDS = {
 
 
 def path_from_spec(spec: dict[str, Any], *, where: str = "path") -> ReferencePath:
-    """Build a path from its scenario table, e.g. ``{"kind": "parabola", "amplitude": 0.1}``."""
+    """Build a path from its scenario table, e.g. ``{"kind": "parabola", "amplitude": 0.1}``.
+
+    Parameters
+    ----------
+    spec : dict
+        ``kind`` (a key of :data:`PATH_KINDS`) and that path's fields; missing fields take the defaults.
+    where : str
+        The table's name in error messages (``"path"`` in a scenario file).
+
+    Returns
+    -------
+    ReferencePath
+        The path (:class:`Parabola`, :class:`Circle`, ...).
+
+    Raises
+    ------
+    InputError
+        Not a table, an unknown kind or field (with a "did you mean"), a missing required field, a bad value.
+    """
     if not isinstance(spec, dict):
         raise InputError(f"{where} must be a table with a 'kind' key; got {spec!r}")
     kind = spec.get("kind")

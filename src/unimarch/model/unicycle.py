@@ -39,9 +39,19 @@ def unicycle_rhs(pose: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def extended_rhs(state: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-    """Eq. (3): ``d/dt [x, y, xi, theta] = [xi cos theta, xi sin theta, u, w]``.
+    """Eq. (3), the dynamic extension of (1): ``d/dt [x, y, xi, theta] = [xi cos theta, xi sin theta, u, w]``.
 
-    ``state`` is ``(..., n, 4)``, ``inputs`` ``(..., n, 2)``; returns ``(..., n, 4)``.
+    Parameters
+    ----------
+    state : array_like, shape (..., n, 4)
+        ``[x, y, xi, theta]`` per robot: position (m), longitudinal speed ``xi = v`` (m/s), heading (rad).
+    inputs : array_like, shape (..., n, 2)
+        ``[u, w]`` per robot: longitudinal acceleration (m/s^2) and angular velocity (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (..., n, 4)
+        The time derivative of ``state``.
     """
     state = np.asarray(state, dtype=float)
     inputs = np.asarray(inputs, dtype=float)
@@ -134,7 +144,26 @@ class DifferentialDrive:
 
 
 def wheel_speeds(v: np.ndarray, w: np.ndarray, robot: DifferentialDrive) -> tuple[np.ndarray, np.ndarray]:
-    """Right and left wheel angular speeds in rad/s: ``(v + w L/2) / r`` and ``(v - w L/2) / r``."""
+    """Right and left wheel angular speeds of the unicycle (1)'s inputs ``v, w``.
+
+    Parameters
+    ----------
+    v : array_like
+        Longitudinal speed (m/s); in the extended model (3) this is ``xi``.
+    w : array_like
+        Angular velocity (rad/s), broadcast against ``v``.
+    robot : DifferentialDrive
+        Wheel radius ``r`` and axle length ``L``.
+
+    Returns
+    -------
+    omega_right, omega_left : ndarray
+        ``(v + w L/2) / r`` and ``(v - w L/2) / r`` (rad/s), of the broadcast shape of ``v`` and ``w``.
+
+    See Also
+    --------
+    body_velocities : the inverse map.
+    """
     v = np.asarray(v, dtype=float)
     w = np.asarray(w, dtype=float)
     half = 0.5 * robot.axle_length
@@ -152,12 +181,26 @@ def body_velocities(
 
 
 def zoh_propagate(state: np.ndarray, inputs: np.ndarray, tau) -> np.ndarray:
-    """Exact solution of (3) after time ``tau`` under inputs ``[u, w]`` held constant.
+    """Exact solution of (3) after time ``tau`` under inputs ``[u, w]`` held constant (zero-order hold).
 
     ``xi`` and ``theta`` are linear in time; ``x + i y`` is the integral of ``(xi0 + u s) e^{i(theta0 + w s)}``,
     taken in closed form where ``|w tau| > 1`` and by 8-point Gauss-Legendre quadrature otherwise (exact to
     rounding there: the quadrature error is below 1e-20 relative, and the closed form would cancel).
-    ``state`` ``(..., n, 4)``, ``inputs`` ``(..., n, 2)``, ``tau`` scalar or broadcastable to ``(..., n)``.
+
+    Parameters
+    ----------
+    state : array_like, shape (..., n, 4)
+        ``[x, y, xi, theta]`` at the start of the hold (m, m, m/s, rad).
+    inputs : array_like, shape (..., n, 2)
+        ``[u, w]`` held over the interval (m/s^2, rad/s).
+    tau : float or array_like
+        Hold duration (s), a scalar or broadcastable to ``(..., n)``; the experiment's sampled loop uses the
+        control period (0.02 s in Sec. 4.3).
+
+    Returns
+    -------
+    ndarray, shape (..., n, 4)
+        The state after ``tau``; ``theta`` is not wrapped.
     """
     state = np.asarray(state, dtype=float)
     u, w = inputs[..., 0], inputs[..., 1]
