@@ -112,6 +112,29 @@ class Formation:
         Graph form: the number of robots.
     kind : str
         A label (``"chain"``, ``"tree"``, a shape name, ``"graph"``).
+
+    Attributes
+    ----------
+    n : int
+        Number of robots.
+    leader : int
+        Array index of the leader (``n - 1`` in the paper's chain).
+    edges : EdgeList
+        The edges as arrays sorted by follower; iterating gives :class:`Edge` tuples.
+    table : NeighbourTable
+        Every robot's neighbours as padded arrays (robot axis first), for the vectorised laws.
+    order : tuple of int
+        The robots, leader first, each after its neighbours outside its own directed cycle.
+    components : tuple of tuple of int
+        The strongly connected components (directed cycles) in that order; singletons for a tree.
+    is_tree, is_acyclic : bool
+        One neighbour per follower; no directed cycle.
+
+    Raises
+    ------
+    InputError
+        Both or neither form given, no leader or several, a follower that does not reach the leader, bad
+        indices, weights or offsets, offsets that do not close around a cycle (:data:`OFFSET_TOLERANCE`).
     """
 
     __slots__ = ("n", "leader", "kind", "edges", "table", "order", "components", "is_tree", "is_acyclic",
@@ -185,7 +208,19 @@ class Formation:
     # ------------------------------------------------------------------ constructors
     @classmethod
     def chain(cls, offsets) -> Formation:
-        """The paper's open chain (eq. 5): ``offsets[k] = c_(k+2)(k+1)``, i.e. ``[c_21, c_32, ...]``."""
+        """The paper's open chain (eq. 5): robot ``k`` follows ``k + 1``; the leader is index ``n - 1``.
+
+        Parameters
+        ----------
+        offsets : array_like, shape (n - 1, 2)
+            ``offsets[k] = c_(k+2)(k+1)`` = desired ``z_k - z_(k+1)`` (m), i.e. ``[c_21, c_32, ...]``; the
+            paper's Sec. 4.1 line is ``[[-0.3, 0], [-0.3, 0]]``.
+
+        Returns
+        -------
+        Formation
+            A tree of ``kind="chain"`` with ``n = len(offsets) + 1`` robots.
+        """
         offs = np.asarray(offsets, dtype=float).reshape(-1, 2)
         n = offs.shape[0] + 1
         parents = tuple(range(1, n)) + (-1,)
@@ -206,6 +241,29 @@ class Formation:
         with weight ``weights[1]``, the second robot in front (on a V: the robot one rank ahead on the
         other arm, a braced V); ``"ahead+leader"`` also the leader; ``"both-sides"`` also the robot behind
         (a bidirectional platoon). A follower with no such second robot keeps one neighbour.
+
+        Parameters
+        ----------
+        name : {"line", "column", "wedge", "triangle"}
+            The shape (:data:`SHAPES`).
+        n : int
+            Number of robots (>= 1), the leader included.
+        spacing : float
+            Distance between neighbours on a line or arm (m, > 0).
+        neighbours : {"ahead", "two-ahead", "ahead+leader", "both-sides"}
+            Whom each follower follows (:data:`NEIGHBOUR_PATTERNS`).
+        weights : pair of float
+            Weights (> 0) of the first and the second neighbour; only their ratio matters.
+
+        Returns
+        -------
+        Formation
+            The formation in paper order (the leader is index ``n - 1``), ``kind=name``.
+
+        Raises
+        ------
+        InputError
+            An unknown name or pattern, ``n < 1``, a spacing or weight that is not > 0.
         """
         validate.choice("formation.kind", name, SHAPES)
         validate.choice("formation.neighbours", neighbours, NEIGHBOUR_PATTERNS)
@@ -254,6 +312,24 @@ class Formation:
         attributes ``weight`` (default 1) and ``offset`` (``[x, y]`` = desired ``z_i - z_j``). Instead of
         offsets, nodes may carry ``slot`` (the desired position relative to the leader); an edge without
         ``offset`` then takes ``slot_i - slot_j``. The leader is the node without out-edges.
+
+        Parameters
+        ----------
+        graph : networkx.DiGraph
+            The graph, nodes ``1 .. n``.
+        kind : str
+            The formation's label.
+
+        Returns
+        -------
+        Formation
+            The formation in array indices (node ``i`` is index ``i - 1``).
+
+        Raises
+        ------
+        InputError
+            Not a ``DiGraph``, nodes other than ``1 .. n``, an edge with neither offset nor slots, or any
+            rule of :class:`Formation`; networkx not installed (the message names the ``pip install``).
         """
         nx = _networkx("Formation.from_networkx")
         if not isinstance(graph, nx.DiGraph) or graph.is_multigraph():
@@ -292,7 +368,17 @@ class Formation:
 
     @classmethod
     def from_arrays(cls, data) -> Formation:
-        """Inverse of :meth:`to_arrays` (also reads the ``parents``/``offsets`` arrays of a tree)."""
+        """Inverse of :meth:`to_arrays` (also reads the ``parents``/``offsets`` arrays of a tree).
+
+        Parameters
+        ----------
+        data : mapping of str to array
+            The arrays of :meth:`to_arrays`, e.g. an opened ``result.npz``.
+
+        Returns
+        -------
+        Formation
+        """
         if "edge_follower" in data:
             edges = zip(np.asarray(data["edge_follower"]).tolist(), np.asarray(data["edge_neighbour"]).tolist(),
                         np.asarray(data["edge_weight"]).tolist(), np.asarray(data["edge_offset"]), strict=True)
@@ -301,7 +387,14 @@ class Formation:
         return cls(parents=tuple(int(p) for p in data["parents"]), offsets=data["offsets"])
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        """The formation as plain arrays (for ``.npz`` files): :meth:`from_arrays` rebuilds it."""
+        """The formation as plain arrays (for ``.npz`` files): :meth:`from_arrays` rebuilds it.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``formation_n``, ``formation_kind``, ``edge_follower``, ``edge_neighbour``, ``edge_weight``,
+            ``edge_offset`` ``(E, 2)``; for a tree also ``parents`` ``(n,)`` and ``offsets`` ``(n, 2)``.
+        """
         out = {"formation_n": np.array(self.n), "formation_kind": np.array(self.kind),
                "edge_follower": self.edges.follower, "edge_neighbour": self.edges.neighbour,
                "edge_weight": self.edges.weight, "edge_offset": self.edges.offset}
@@ -331,6 +424,7 @@ class Formation:
 
     @property
     def is_chain(self) -> bool:
+        """Whether this is the paper's open chain: robot ``k`` follows ``k + 1``, the leader is ``n - 1``."""
         return self.is_tree and self.parents == tuple(range(1, self.n)) + (-1,)
 
     @property
@@ -350,44 +444,103 @@ class Formation:
         return self._depth.copy()
 
     def neighbours(self, k: int) -> tuple[Edge, ...]:
-        """Robot ``k``'s edges, in the order given."""
+        """Robot ``k``'s edges, in the order given.
+
+        Parameters
+        ----------
+        k : int
+            Array index of the robot.
+
+        Returns
+        -------
+        tuple of Edge
+            ``(follower, neighbour, weight, offset)`` per edge; empty for the leader.
+        """
         return tuple(e for e in self.edges if e.follower == k)
 
     def links(self) -> list[tuple[int, int]]:
-        """Every edge as a ``(follower, neighbour)`` pair of array indices (what the figures draw)."""
+        """Every edge as a ``(follower, neighbour)`` pair of array indices (what the figures draw).
+
+        Returns
+        -------
+        list of (int, int)
+        """
         return list(zip(self.edges.follower.tolist(), self.edges.neighbour.tolist(), strict=True))
 
     def parent_index(self) -> np.ndarray:
-        """Trees only: parents as an int array with the leader pointing at itself (safe for gathering)."""
+        """Trees only: parents as an int array with the leader pointing at itself (safe for gathering).
+
+        Returns
+        -------
+        ndarray of int, shape (n,)
+
+        Raises
+        ------
+        InputError
+            The formation is not a tree.
+        """
         idx = np.array(self.parents)
         idx[self.leader] = self.leader
         return idx
 
     def leader_mask(self) -> np.ndarray:
+        """Which robot is the leader (the one that tracks ``m(t)`` with ``c_0, c_1`` in (7)-(9)).
+
+        Returns
+        -------
+        ndarray of bool, shape (n,)
+            True at :attr:`leader` only.
+        """
         mask = np.zeros(self.n, dtype=bool)
         mask[self.leader] = True
         return mask
 
     def weight_matrix(self) -> np.ndarray:
-        """``W`` (n x n): ``W[i, j]`` = ``w_ij / sum_j w_ij`` for an edge ``i -> j``, 0 elsewhere (the
-        leader's row is 0); the rows of the followers sum to 1."""
+        """The row-normalised weight matrix ``W`` of the graph.
+
+        Returns
+        -------
+        ndarray, shape (n, n)
+            ``W[i, j]`` = ``w_ij / sum_j w_ij`` for an edge ``i -> j``, 0 elsewhere (the leader's row is 0);
+            the rows of the followers sum to 1.
+        """
         W = np.zeros((self.n, self.n))
         np.add.at(W, (np.arange(self.n)[:, None].repeat(self.table.index.shape[1], 1), self.table.index),
                   self.table.normalised)
         return W
 
     def pinned_laplacian(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(followers, L)``: the followers' indices and ``L = I - W_FF``, the pinned (grounded) normalised
-        Laplacian of the followers (the leader's column removed). Its eigenvalues give the closed form of
-        the error dynamics (``docs/graphs.md``)."""
+        """The pinned (grounded) normalised Laplacian of the followers, ``L = I - W_FF``.
+
+        Its eigenvalues give the closed form of the error dynamics (10) on a graph (``docs/graphs.md``).
+
+        Returns
+        -------
+        followers : ndarray of int, shape (n - 1,)
+            The followers' array indices, the order of ``L``'s rows and columns.
+        L : ndarray, shape (n - 1, n - 1)
+            ``I - W_FF`` (the leader's row and column removed); invertible since every follower reaches the
+            leader.
+        """
         f = self.followers
         return f, np.eye(f.size) - self.weight_matrix()[np.ix_(f, f)]
 
     def desired_positions(self, z: np.ndarray, m: np.ndarray) -> np.ndarray:
         """Eq. (5) generalised: ``z*_k = sum_j W_kj (z_j + c_kj)`` for followers, ``z*_leader = m(t)``.
 
-        ``z`` is ``(..., n, 2)``, ``m`` ``(..., 2)``; returns ``(..., n, 2)``. For a tree this is
-        ``z_parent(k) + c_k`` exactly (the weight is 1.0).
+        For a tree this is ``z_parent(k) + c_k`` exactly (the weight is 1.0).
+
+        Parameters
+        ----------
+        z : array_like, shape (..., n, 2)
+            Robot positions (m).
+        m : array_like, shape (..., 2)
+            The path point ``m(t)`` (m), the leader's desired position.
+
+        Returns
+        -------
+        ndarray, shape (..., n, 2)
+            ``z*`` per robot.
         """
         z = np.asarray(z, dtype=float)
         t = self.table
@@ -404,15 +557,41 @@ class Formation:
         return target
 
     def errors(self, z: np.ndarray, m: np.ndarray) -> np.ndarray:
-        """Eq. (6): ``e_k = z_k - z*_k``, ``(..., n, 2)``."""
+        """Eq. (6): ``e_k = z_k - z*_k``: formation errors of the followers, path error of the leader.
+
+        Parameters
+        ----------
+        z : array_like, shape (..., n, 2)
+            Robot positions (m).
+        m : array_like, shape (..., 2)
+            The path point ``m(t)`` (m).
+
+        Returns
+        -------
+        ndarray, shape (..., n, 2)
+            ``e`` (m), with ``z*`` of :meth:`desired_positions`.
+        """
         return np.asarray(z, dtype=float) - self.desired_positions(z, m)
 
     def slots(self) -> np.ndarray:
-        """Desired position of every robot relative to the leader when the formation is exact, ``(n, 2)``."""
+        """Desired position of every robot relative to the leader when the formation is exact.
+
+        Returns
+        -------
+        ndarray, shape (n, 2)
+            ``z_k - z_leader`` (m) at zero error; the leader's row is 0.
+        """
         return self._slots.copy()
 
     def to_spec(self) -> dict:
-        """The ``[formation]`` table of a scenario file (paper numbering) that builds this formation."""
+        """The ``[formation]`` table of a scenario file (paper numbering) that builds this formation.
+
+        Returns
+        -------
+        dict
+            ``kind = "chain"`` with ``offsets``, ``"tree"`` with ``parents`` (0 for the leader) and
+            ``offsets``, or ``"graph"`` with ``edges``; a named shape is written in one of these forms.
+        """
         if self.is_chain:
             return {"kind": "chain", "offsets": self.offsets[:-1].tolist()}
         if self.is_tree:
