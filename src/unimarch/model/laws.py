@@ -45,6 +45,13 @@ __all__ = [
 
 
 class Law(StrEnum):
+    """The marching strategy: ``"eta1"`` (7), ``"eta2"`` (8) or ``"eta3"`` (9); the leader's law is the same in all.
+
+    eta1 feeds forward the path acceleration ``m''`` and the neighbours' positions and velocities; eta2 the
+    neighbours' realised accelerations instead of ``m''``; eta3 ``m'`` and ``m''`` with only the neighbours'
+    positions (see :data:`REQUIRED_INFORMATION`).
+    """
+
     ETA1 = "eta1"
     ETA2 = "eta2"
     ETA3 = "eta3"
@@ -54,9 +61,29 @@ class Law(StrEnum):
 class Gains:
     """Design parameters of eqs. (7)-(9) and (15).
 
-    ``k0, k1`` are the followers' gains, ``c0, c1`` the leader's, ``q0`` eta4's. Theorem 1 needs
-    ``k0, k1, c0, c1 > 0`` and Theorem 2 ``q0 > 0``; non-positive values are refused unless
-    ``allow_unstable=True`` (for studying what goes wrong).
+    Theorem 1 needs ``k0, k1, c0, c1 > 0`` and Theorem 2 ``q0 > 0``; non-positive values are refused unless
+    ``allow_unstable=True``. The paper's Sec. 4.1 uses ``k0 = k1 = c1 = 5, c0 = 3, q0 = 2``; Sec. 4.3
+    ``k0 = c0 = 16, k1 = c1 = 8, q0 = 2``.
+
+    Parameters
+    ----------
+    k0 : float
+        Followers' position gain (1/s^2), on ``e_i`` in (7)-(9).
+    k1 : float
+        Followers' velocity gain (1/s), on ``z_i' - z*_i'`` in (7)-(8) and ``z_i' - m'`` in (9).
+    c0 : float
+        Leader's position gain (1/s^2), on ``e_n = z_n - m``.
+    c1 : float
+        Leader's velocity gain (1/s), on ``z_n' - m'``.
+    q0 : float
+        Gain of eta4 (15) (1/s): ``xi`` and ``theta`` converge to ``h_d`` as ``e^{-q0 t}``.
+    allow_unstable : bool
+        Accept zero, negative (finite) gains, for studying what goes wrong.
+
+    Raises
+    ------
+    InputError
+        A gain that is not finite, or not > 0 without ``allow_unstable``.
     """
 
     k0: float

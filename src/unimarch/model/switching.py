@@ -47,7 +47,7 @@ ANGLE_ERRORS = ("wrapped", "raw")
 
 
 class Mode(IntEnum):
-    """Which law drives a robot: the marching law (eta1/eta2/eta3) or the orientation law eta4."""
+    """Which law drives a robot under rule (16): ``MARCHING`` (0, eta1-eta3 (7)-(9)) or ``ETA4`` (1, eq. (15))."""
 
     MARCHING = 0
     ETA4 = 1
