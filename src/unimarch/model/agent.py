@@ -28,11 +28,30 @@ __all__ = ["RobotAgent", "agents_for"]
 
 @dataclass(frozen=True, kw_only=True)
 class RobotAgent:
-    """The controller of robot ``index`` (array index; paper robot R_(index+1)).
+    """The controller of robot ``index`` (array index; paper robot R_(index+1)): its law (7)-(9), eta4 (15)
+    and rule (16), with only its own parameters.
 
-    ``neighbours`` are the array indices it follows (none for the leader), ``weights`` and ``offsets``
-    (desired ``z_index - z_neighbour``) one per neighbour; a signal ``pred_*`` given to :meth:`command`
-    has one row ``[x, y]`` per neighbour in this order (a single neighbour may be given as one pair).
+    Parameters
+    ----------
+    index : int
+        Array index of the robot.
+    law : Law or {"eta1", "eta2", "eta3"}
+        The formation's marching strategy.
+    is_leader : bool
+        Whether this robot tracks ``m(t)`` (gains ``c0, c1``) rather than its neighbours.
+    neighbours : tuple of int
+        Array indices of the robots it follows; empty for the leader (the paper's chain: ``(index + 1,)``).
+        A signal ``pred_*`` given to :meth:`command` has one row per neighbour in this order.
+    weights : tuple of float
+        One weight ``w > 0`` per neighbour (eq. 5 generalised to a weighted average).
+    offsets : tuple of pairs of float
+        One desired offset ``z_index - z_neighbour`` (m) per neighbour (``c_(i+1)i`` of eq. 5).
+    gains : Gains
+        ``k0, k1`` (followers), ``c0, c1`` (leader), ``q0`` (eta4).
+    commutation : Commutation
+        Rule (16) and the readings of (15) and (17).
+    avoidance : Avoidance, optional
+        The repulsive field; the robot then also needs :data:`~unimarch.model.laws.AVOIDANCE_INFORMATION`.
     """
 
     index: int
@@ -47,6 +66,7 @@ class RobotAgent:
 
     @property
     def role(self) -> str:
+        """``"leader"`` or ``"follower"`` (the key of :data:`~unimarch.model.laws.REQUIRED_INFORMATION`)."""
         return "leader" if self.is_leader else "follower"
 
     @property
@@ -63,10 +83,35 @@ class RobotAgent:
         return (need | AVOIDANCE_INFORMATION) if self.avoidance is not None else need
 
     def initial_mode(self, xi: float) -> int:
+        """Rule (16) at the start, from this robot's own ``xi``.
+
+        Parameters
+        ----------
+        xi : float
+            The robot's longitudinal speed ``xi`` (m/s) at ``t = 0``.
+
+        Returns
+        -------
+        int
+            :attr:`Mode.ETA4 <unimarch.model.switching.Mode.ETA4>` if ``|xi| < delta``, else ``Mode.MARCHING``.
+        """
         return int(initial_mode(np.array([xi]), self.commutation)[0])
 
     def next_mode(self, mode: int, xi: float) -> int:
-        """Rule (16) for this robot from its own ``xi`` (the controller's integrator state)."""
+        """Rule (16) for this robot from its own ``xi`` (the controller's integrator state).
+
+        Parameters
+        ----------
+        mode : int
+            The current :class:`~unimarch.model.switching.Mode`.
+        xi : float
+            The robot's longitudinal speed ``xi`` (m/s).
+
+        Returns
+        -------
+        int
+            The next mode: enter eta4 when ``|xi| < delta``, leave it when ``|xi| >= delta_exit``, else keep.
+        """
         return int(next_mode(np.array([mode]), np.array([xi]), self.commutation)[0])
 
     def command(self, state, mode: int, *, pred_position=None, pred_velocity=None, pred_acceleration=None,
@@ -74,11 +119,44 @@ class RobotAgent:
                 near_velocities=None) -> tuple[np.ndarray, np.ndarray]:
         """Input ``[u, w]`` and output acceleration ``z''`` (what a follower under eta2 is sent).
 
-        ``pred_*``: ``(d, 2)``, one row per neighbour. Signals not given are unknown (nan); a signal the
-        law needs but does not get raises :class:`~unimarch.errors.InputError`. With avoidance,
-        ``near_positions`` and ``near_velocities`` ``(m, 2)`` are the robots this one senses (an empty list
-        when none is in range; robots beyond the detection radius may be listed, they contribute nothing);
-        the acceleration returned is then the marching law's, without the avoidance term.
+        Signals not given are unknown (nan); which ones the law needs is :attr:`required`.
+
+        Parameters
+        ----------
+        state : array_like, shape (4,)
+            The robot's own ``[x, y, xi, theta]``.
+        mode : int
+            Its :class:`~unimarch.model.switching.Mode` (from :meth:`next_mode`).
+        pred_position : array_like, shape (d, 2), optional
+            Each neighbour's ``z`` (m), one row per neighbour (a single neighbour may be one pair).
+        pred_velocity : array_like, shape (d, 2), optional
+            Each neighbour's ``z'`` (m/s); eta1 and eta2 followers.
+        pred_acceleration : array_like, shape (d, 2), optional
+            Each neighbour's realised ``z''`` (m/s^2), the acceleration its own :meth:`command` returned; eta2
+            followers.
+        path_position : array_like, shape (2,), optional
+            ``m(t)`` (m); the leader.
+        path_velocity : array_like, shape (2,), optional
+            ``m'(t)`` (m/s); every robot (eta4's reference (17)).
+        path_acceleration : array_like, shape (2,), optional
+            ``m''(t)`` (m/s^2); every robot.
+        near_positions : array_like, shape (p, 2), optional
+            With avoidance: the positions of the robots this one senses (an empty list when none is in
+            range; robots beyond the detection radius may be listed, they contribute nothing).
+        near_velocities : array_like, shape (p, 2), optional
+            With avoidance: their velocities ``z'``.
+
+        Returns
+        -------
+        inputs : ndarray, shape (2,)
+            ``[u, w]`` (m/s^2, rad/s), the avoidance term included.
+        accel : ndarray, shape (2,)
+            The realised ``z''``; with avoidance the marching law's, without its term.
+
+        Raises
+        ------
+        InputError
+            A signal the law needs is missing (nan), or avoidance is on and ``near_*`` are not given.
         """
         d = max(len(self.neighbours), 1)
 

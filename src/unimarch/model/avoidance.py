@@ -105,7 +105,19 @@ class Avoidance:
         return self.detection_radius - self.safety_distance
 
     def check_formation(self, formation: Formation) -> None:
-        """Refuse a detection radius larger than the smallest desired distance between two robots."""
+        """Refuse a detection radius larger than the smallest desired distance between two robots.
+
+        Parameters
+        ----------
+        formation : Formation
+            The formation the field will act in (its slots at zero error).
+
+        Raises
+        ------
+        InputError
+            ``detection_radius`` exceeds that distance: the field would stay active at the target and the
+            formation errors (6) could not reach zero. The message gives the largest radius that fits.
+        """
         closest = closest_desired_distance(formation)
         if closest is None or self.detection_radius <= closest[0]:
             return

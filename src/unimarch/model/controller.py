@@ -49,8 +49,35 @@ class Stage:
 class GroupController:
     """Law, gains, commutation rule and formation: everything that maps states to inputs.
 
-    ``avoidance`` (optional, :mod:`~unimarch.model.avoidance`) adds the repulsive field to the marching
-    robots' accelerations; its detection radius must not exceed the formation's smallest desired distance.
+    The closed loop is (3) with, per robot, ``[u, w] = A^{-1}(theta, xi) a`` for the marching law's
+    acceleration ``a`` ((7)-(9)) or eta4 (15), as rule (16) selects.
+
+    Parameters
+    ----------
+    law : Law or {"eta1", "eta2", "eta3"}
+        The marching strategy of the followers (eq. 7, 8 or 9).
+    formation : Formation
+        Who follows whom, with weights and offsets (eq. 5).
+    gains : Gains
+        ``k0, k1, c0, c1, q0``.
+    commutation : Commutation
+        Threshold(s) of rule (16) and the readings of (15) and (17).
+    avoidance : Avoidance, optional
+        Adds the repulsive field of :mod:`~unimarch.model.avoidance` to the marching robots' accelerations;
+        None (default): the paper's laws alone.
+
+    Attributes
+    ----------
+    stages : tuple of Stage
+        The order of evaluation under eta2: each stage needs only the accelerations of earlier ones,
+        except the robots of a directed cycle, solved jointly (see the module docstring).
+
+    Raises
+    ------
+    InputError
+        An avoidance detection radius larger than the formation's smallest desired distance.
+    ValueError
+        A ``law`` that is not one of the :class:`Law` values.
     """
 
     law: Law
@@ -77,6 +104,7 @@ class GroupController:
 
     @property
     def n(self) -> int:
+        """Number of robots (of the formation)."""
         return self.formation.n
 
     @property
@@ -85,8 +113,28 @@ class GroupController:
         return tuple(s.robots for s in self.stages)
 
     def local_info(self, state, m, dm, ddm, robots=None, pred_acceleration=None) -> LocalInfo:
-        """The signals robots ``robots`` (default: all) receive; ``pred_acceleration`` (``(..., k, d, 2)``,
-        each neighbour's ``z''``) only for eta2."""
+        """The signals the robots ``robots`` receive: their own state, their neighbours' and the path's.
+
+        Parameters
+        ----------
+        state : array_like, shape (..., n, 4)
+            Every robot's ``[x, y, xi, theta]``.
+        m : array_like, shape (..., 2)
+            The path point ``m(t)`` (m) at the same instant(s).
+        dm : array_like, shape (..., 2)
+            ``m'(t)`` (m/s).
+        ddm : array_like, shape (..., 2)
+            ``m''(t)`` (m/s^2).
+        robots : array_like of int, shape (k,), optional
+            Array indices of the robots; default all, in index order.
+        pred_acceleration : array_like, shape (..., k, d, 2), optional
+            Each neighbour's realised ``z''``, needed by eta2 only; default nan.
+
+        Returns
+        -------
+        LocalInfo
+            With ``k`` robots, ``d`` neighbour slots each (the formation's :class:`NeighbourTable` padding).
+        """
         state = np.asarray(state, dtype=float)
         table = self.formation.table
         idx = np.arange(self.n) if robots is None else np.asarray(robots)
@@ -105,10 +153,35 @@ class GroupController:
         )
 
     def control(self, state, mode, m, dm, ddm) -> tuple[np.ndarray, np.ndarray]:
-        """Inputs ``(..., n, 2)`` and the output accelerations ``(..., n, 2)`` sent to followers under eta2.
+        """Every robot's input and realised output acceleration at one instant (or a batch of them).
 
-        ``state`` is ``(..., n, 4)``, ``mode`` ``(..., n)``, the path terms ``(..., 2)``. The accelerations
-        are the realised z'' without avoidance; with it they are the marching laws' (its term excluded).
+        Parameters
+        ----------
+        state : array_like, shape (..., n, 4)
+            ``[x, y, xi, theta]`` per robot.
+        mode : array_like of int, shape (..., n)
+            :class:`~unimarch.model.switching.Mode` per robot: the marching law (7)-(9) or eta4 (15).
+        m : array_like, shape (..., 2)
+            The path point ``m(t)`` (m) at the same instant(s).
+        dm : array_like, shape (..., 2)
+            ``m'(t)`` (m/s).
+        ddm : array_like, shape (..., 2)
+            ``m''(t)`` (m/s^2).
+
+        Returns
+        -------
+        inputs : ndarray, shape (..., n, 2)
+            ``[u, w]`` (m/s^2, rad/s), the avoidance term included.
+        accel : ndarray, shape (..., n, 2)
+            The realised ``z''`` (eq. 4) that a follower under eta2 receives from its neighbour; with
+            avoidance, the marching laws' acceleration without the avoidance term.
+
+        Raises
+        ------
+        SimulationError
+            An input or acceleration that is not finite (the closed loop diverged).
+        InputError
+            A signal the law needs is nan.
         """
         state = np.asarray(state, dtype=float)
         mode = np.asarray(mode)
