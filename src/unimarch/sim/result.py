@@ -56,12 +56,26 @@ def trapezoid_weights(t: np.ndarray) -> np.ndarray:
 class MetricSamples:
     """What the method itself evaluated, whatever the output grid: the points the metrics come from.
 
-    ``t (K,)`` non-decreasing from 0 to ``t_final``; ``weight (K,)`` the quadrature weights of the method
-    (``J_integral = sum(weight * total_error)``: trapezoid over every RK4 step or sampled-data sub-step,
-    Gauss-Legendre nodes of every solver step in continuous time); ``total_error (K,)`` the integrand of
-    J, ``sqrt(sum_i |e_i|^2)`` with the errors (6); ``xi``, ``u``, ``w`` ``(K, n)`` per robot, from which
-    the peaks are taken; ``min_distance (K,)`` the smallest centre-to-centre distance between two robots
-    and ``closest (K, 2)`` which two (array indices), from :func:`unimarch.sim.proximity.closest_pairs`.
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Times (s), non-decreasing from 0 to ``t_final``.
+    weight : ndarray, shape (K,)
+        The method's quadrature weights (s): ``J_integral = sum(weight * total_error)`` (trapezoid over every
+        RK4 step or sampled-data sub-step, Gauss-Legendre nodes of every solver step in continuous time).
+    total_error : ndarray, shape (K,)
+        The integrand of J (Sec. 4.2), ``sqrt(sum_i |e_i|^2)`` (m) with the errors (6).
+    xi : ndarray, shape (K, n)
+        Every robot's ``xi`` (m/s), from which the peaks are taken.
+    u : ndarray, shape (K, n)
+        Every robot's ``u`` (m/s^2).
+    w : ndarray, shape (K, n)
+        Every robot's ``w`` (rad/s).
+    min_distance : ndarray, shape (K,), optional
+        The smallest centre-to-centre distance between two robots (m), from
+        :func:`unimarch.sim.proximity.closest_pairs`; None for a single robot or an old result.
+    closest : ndarray of int, shape (K, 2), optional
+        Which two robots (array indices) are that close.
     """
 
     t: np.ndarray
@@ -75,7 +89,27 @@ class MetricSamples:
 
     @classmethod
     def of(cls, formation: Formation, t, weight, states, inputs, m) -> MetricSamples:
-        """Samples from states ``(K, n, 4)``, inputs ``(K, n, 2)`` and the path position ``m (K, 2)``."""
+        """The samples at the method's own points.
+
+        Parameters
+        ----------
+        formation : Formation
+            Gives the errors (6).
+        t : array_like, shape (K,)
+            Times (s).
+        weight : array_like, shape (K,)
+            The method's quadrature weights at ``t`` (s).
+        states : array_like, shape (K, n, 4)
+            ``[x, y, xi, theta]`` at ``t``.
+        inputs : array_like, shape (K, n, 2)
+            ``[u, w]`` at ``t``.
+        m : array_like, shape (K, 2)
+            The path position ``m(t)`` (m).
+
+        Returns
+        -------
+        MetricSamples
+        """
         from .proximity import closest_pairs
 
         states = np.asarray(states, dtype=float)
@@ -93,7 +127,19 @@ class MetricSamples:
 
 
 class SwitchEvent(NamedTuple):
-    """Robot ``robot`` (array index) changed from mode ``old`` to ``new`` at time ``t``."""
+    """Robot ``robot`` (array index) changed from mode ``old`` to ``new`` at time ``t`` (rule (16)).
+
+    Attributes
+    ----------
+    t : float
+        Time of the switch (s); located exactly by ``"continuous"``, a step or sampling instant otherwise.
+    robot : int
+        Array index of the robot.
+    old : int
+        Its :class:`~unimarch.model.switching.Mode` before.
+    new : int
+        Its mode after.
+    """
 
     t: float
     robot: int
@@ -105,13 +151,39 @@ class SwitchEvent(NamedTuple):
 class SimulationResult:
     """Everything a simulation produced, on its output grid.
 
-    Shapes: ``t (T,)``, ``states (T, n, 4)``, ``inputs (T, n, 2)``, ``modes (T, n)`` (values of
-    :class:`~unimarch.switching.Mode`), ``path (T, 3, 2)`` = ``[m, m', m'']``, ``desired`` and ``errors``
-    ``(T, n, 2)`` (eqs. 5-6). ``initial_modes (n,)`` and ``switches`` (in time order) give the exact
-    mode history, independent of the output grid; ``samples`` (:class:`MetricSamples`) what the method
-    evaluated between the output instants, from which J and the peaks are computed (``None`` for a result
-    saved without them, whose metrics then come from the output grid); ``notes`` what the simulation
-    adjusted in the settings it was given (printed by the command line).
+    ``initial_modes`` and ``switches`` give the exact mode history, independent of the output grid.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Output times (s).
+    states : ndarray, shape (T, n, 4)
+        ``[x, y, xi, theta]`` of the extended model (3).
+    inputs : ndarray, shape (T, n, 2)
+        ``[u, w]``.
+    modes : ndarray of int8, shape (T, n)
+        :class:`~unimarch.model.switching.Mode` per robot at each output time.
+    path : ndarray, shape (T, 3, 2)
+        ``[m, m', m'']`` at ``t``.
+    desired : ndarray, shape (T, n, 2)
+        ``z*`` of eq. (5) (the leader's row is ``m``).
+    errors : ndarray, shape (T, n, 2)
+        ``e = z - z*`` of eq. (6) (m).
+    initial_modes : ndarray of int8, shape (n,)
+        Modes at ``t[0]``.
+    switches : tuple of SwitchEvent
+        Every switch of rule (16), in time order.
+    formation : Formation
+        The formation that ran.
+    law : str
+        ``"eta1"``, ``"eta2"`` or ``"eta3"``.
+    method : str
+        ``"continuous"``, ``"rk4"`` or ``"sampled"``.
+    samples : MetricSamples, optional
+        What the method evaluated between the output instants, from which J and the peaks are computed;
+        None for a result saved without them, whose metrics then come from the output grid.
+    notes : tuple of str
+        What the simulation adjusted in the settings it was given (printed by the command line).
     """
 
     t: np.ndarray
@@ -134,9 +206,35 @@ class SimulationResult:
                  path_terms=None, samples: MetricSamples | None = None) -> SimulationResult:
         """The result of recorded arrays: adds the path terms, the desired positions (5) and errors (6).
 
-        ``controller`` is the :class:`~unimarch.model.controller.GroupController` that ran, ``path`` its
-        :class:`~unimarch.model.paths.ReferencePath`; ``path_terms`` ``(T, 3, 2)`` = ``m, m', m''`` at ``t``
-        when the caller has them already (the compiled engine's path table), else evaluated here.
+        Parameters
+        ----------
+        controller : GroupController
+            The controller that ran (its formation and law are recorded).
+        path : ReferencePath
+            Its path.
+        t : ndarray, shape (T,)
+            Output times (s).
+        states : ndarray, shape (T, n, 4)
+            States at ``t``.
+        inputs : ndarray, shape (T, n, 2)
+            Inputs at ``t``.
+        modes : ndarray, shape (T, n)
+            Modes at ``t``.
+        initial_modes : ndarray, shape (n,)
+            Modes at ``t[0]``.
+        switches : iterable of SwitchEvent
+            The switching log, in time order.
+        method : str
+            The method's name.
+        path_terms : ndarray, shape (T, 3, 2), optional
+            ``m, m', m''`` at ``t`` when the caller has them already (the compiled engine's path table);
+            default: evaluated here.
+        samples : MetricSamples, optional
+            The method's own metric points.
+
+        Returns
+        -------
+        SimulationResult
         """
         if path_terms is None:
             path_terms = np.stack(path.evaluate(t), axis=1)
@@ -151,14 +249,28 @@ class SimulationResult:
 
     @property
     def n(self) -> int:
+        """Number of robots."""
         return self.states.shape[1]
 
     @property
     def t_final(self) -> float:
+        """The last output time (s)."""
         return float(self.t[-1])
 
     def mode_intervals(self, robot: int) -> list[tuple[float, float, int]]:
-        """Exact ``(start, end, mode)`` intervals of one robot over ``[t0, t_final]``."""
+        """Exact ``(start, end, mode)`` intervals of one robot over ``[t0, t_final]``.
+
+        Parameters
+        ----------
+        robot : int
+            Array index of the robot.
+
+        Returns
+        -------
+        list of (float, float, int)
+            Consecutive intervals (s) with the :class:`~unimarch.model.switching.Mode` held in each, from the
+            switching log (not the output grid).
+        """
         start, mode, out = float(self.t[0]), int(self.initial_modes[robot]), []
         for ev in self.switches:
             if ev.robot == robot:
@@ -168,9 +280,26 @@ class SimulationResult:
         return out
 
     def switch_counts(self) -> list[int]:
-        """Mode switches per robot (both directions), in array order; a measure of chattering."""
+        """Mode switches per robot (both directions), in array order; a measure of chattering.
+
+        Returns
+        -------
+        list of int
+            One count per robot.
+        """
         return [sum(1 for ev in self.switches if ev.robot == k) for k in range(self.n)]
 
     def time_in_mode(self, mode: Mode = Mode.ETA4) -> np.ndarray:
-        """Total time each robot spent in ``mode`` (s), from the exact switching log."""
+        """Total time each robot spent in ``mode`` (s), from the exact switching log.
+
+        Parameters
+        ----------
+        mode : Mode
+            Default eta4 (15).
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Seconds per robot.
+        """
         return np.array([sum(b - a for a, b, m in self.mode_intervals(k) if m == mode) for k in range(self.n)])
