@@ -50,7 +50,21 @@ def total_error(result: SimulationResult) -> np.ndarray:
 
 
 def J_integral(result: SimulationResult) -> float:
-    """``int_0^t_f sqrt(sum_i e_i^2) dt`` (J without the printed 1/t_f), from the method's own points."""
+    """J of Sec. 4.2 without the printed ``1/t_f``: ``int_0^t_f sqrt(sum_i e_i^2) dt``, from the method's own points.
+
+    The paper's printed J values (0.1627, 0.1616, 0.1456) are consistent with this reading (module docstring).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run; its :class:`~unimarch.sim.result.MetricSamples` if it has them, else its output grid
+        (trapezoid rule).
+
+    Returns
+    -------
+    float
+        The integral (m s), with ``e_i = ||z_i - z*_i||`` of eq. (6) over all robots, the leader included.
+    """
     if result.samples is not None:
         return result.samples.J_integral
     return float(np.trapezoid(total_error(result), result.t))
@@ -66,7 +80,18 @@ def _sampled(result: SimulationResult):
 
 
 def J_normalized(result: SimulationResult) -> float:
-    """J exactly as printed in Sec. 4.2: ``(1/t_f) int_0^t_f sqrt(sum_i e_i^2) dt``."""
+    """J exactly as printed in Sec. 4.2: ``(1/t_f) int_0^t_f sqrt(sum_i e_i^2) dt``.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run.
+
+    Returns
+    -------
+    float
+        :func:`J_integral` divided by the run's duration (m): a time-averaged error.
+    """
     return J_integral(result) / (result.t[-1] - result.t[0])
 
 
@@ -106,7 +131,26 @@ def proximity(result: SimulationResult, radius: float | None = None) -> dict:
 
 
 def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = None) -> dict:
-    """All metrics of a run as plain JSON-ready values (robots listed in the paper's order R1..Rn)."""
+    """All metrics of a run as plain JSON-ready values (robots listed in the paper's order R1..Rn).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run (peaks, J, maximum error and settling time from its metric samples when it has them).
+    robot : DifferentialDrive, optional
+        The robots' geometry: adds the peak wheel speeds and, with its ``radius``, the contacts.
+
+    Returns
+    -------
+    dict
+        ``law``, ``method``, ``t_final``, ``robots``, ``leader``; ``J_integral`` (m s) and ``J_normalized``
+        (m) of Sec. 4.2; ``final_formation_error``, ``max_formation_error`` (m), ``final_errors`` (m, per
+        robot, eq. 6); ``settling_time_2pct`` (s, or None); ``time_in_eta4`` (s), ``starts_in_eta4``,
+        ``mode_switches`` per robot (rule 16); ``final_orientation_spread`` (rad, the largest wrapped
+        ``|theta_i - theta_j|`` at the end, Theorem 1); ``peak_abs_u``, ``peak_abs_w``, ``peak_abs_xi`` per
+        robot; ``proximity`` (:func:`proximity`); with ``robot``, ``peak_wheel_speed_right`` and
+        ``peak_wheel_speed_left`` (rad/s).
+    """
     norms = error_norms(result)
     total = total_error(result)
     diffs = orientation_differences(result)

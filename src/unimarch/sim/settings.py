@@ -41,8 +41,10 @@ class SimulationSettings:
         RK4 step (s).
     control_period : float
         Sampling period of ``"sampled"`` (s); the paper's experiment used 0.02.
-    rtol, atol : float
-        Tolerances of the adaptive solver and of its event location.
+    rtol : float
+        Relative tolerance of the adaptive solver (``"continuous"``).
+    atol : float
+        Absolute tolerance of the adaptive solver; it also sets how closely a switch of rule (16) is located.
     seed : int, optional
         Seed of a testbed's noise and losses.
     engine : {"auto", "numpy", "numba"}

@@ -56,23 +56,36 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
              control_period: float = DEFAULTS.control_period, rtol: float = DEFAULTS.rtol,
              atol: float = DEFAULTS.atol, max_switches: int = 100_000, testbed=None,
              engine: str = DEFAULTS.engine, memory_limit: float = DEFAULTS.memory_limit) -> SimulationResult:
-    """Simulate the closed loop (3) with the controller's law from ``x0`` (``(n, 4)``) over ``[0, t_final]``.
+    """Simulate the closed loop (3) under the controller's law, (7), (8) or (9) with eta4 (15) by rule (16).
 
     Parameters
     ----------
+    controller : GroupController
+        Law, formation, gains, commutation (and optional avoidance).
+    path : ReferencePath
+        The marching path ``m(t)``, e.g. :class:`~unimarch.model.paths.Parabola`.
+    x0 : array_like, shape (n, 4)
+        Initial ``[x, y, xi, theta]`` per robot (m, m, m/s, rad), array order (the leader is the formation's
+        ``leader``, index ``n - 1`` in the paper's chain).
+    t_final : float
+        Horizon (s, > 0); the run covers ``[0, t_final]``.
     method : {"continuous", "rk4", "sampled"}
         See the module docstring.
     output_dt : float
-        Spacing of the output grid for ``"continuous"``; for ``"rk4"`` and ``"sampled"`` outputs fall on
+        Spacing of the output grid (s) for ``"continuous"``; for ``"rk4"`` and ``"sampled"`` outputs fall on
         steps (every step, or every sub-step of a control period no longer than ``output_dt``).
     dt : float
-        RK4 step.
+        RK4 step (s).
     control_period : float
-        Sampling period ``T_s`` of ``"sampled"``.
-    rtol, atol : float
-        Tolerances of the adaptive solver and of its event location.
+        Sampling period ``T_s`` of ``"sampled"`` (s).
+    rtol : float
+        Relative tolerance of the adaptive solver (``"continuous"``).
+    atol : float
+        Absolute tolerance of the adaptive solver; it also sets how closely a switching event of rule (16)
+        is located.
     max_switches : int
-        Safety limit on the number of mode switches (a Zeno-like chattering commutation raises).
+        Safety limit on the number of mode switches of ``"continuous"`` (a Zeno-like chattering commutation
+        raises).
     testbed : unimarch.sim.testbed.Testbed, optional
         Only with ``method="sampled"``: simulate a realistic testbed (camera noise, rate, latency and
         drops; packet loss; velocity-loop lag; wheel limits) with :mod:`unimarch.sim.testbed_loop`, which
@@ -83,7 +96,6 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         integrates with scipy; with numba its right-hand side is compiled (analytic paths; others use the
         numpy one). A testbed is always simulated by the numpy testbed loop. A formation that is not a
         tree runs on the numpy reference (``"auto"`` says so in ``notes``; ``"numba"`` raises).
-
     memory_limit : float
         A run estimated to need more memory (GB) is refused before it starts
         (:mod:`unimarch.sim.budget`, which also refuses steps, periods or output intervals longer than the
@@ -93,7 +105,16 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     -------
     SimulationResult
         Trajectories, inputs and modes on the output grid, the exact switching log, the metric samples
-        and ``notes`` on settings that were adjusted (e.g. a step that does not divide the horizon).
+        and ``notes`` on settings that were adjusted (e.g. a step that does not divide the horizon). With a
+        ``testbed``, a :class:`~unimarch.sim.testbed_loop.TestbedResult` (a subclass).
+
+    Raises
+    ------
+    InputError
+        A wrong ``x0`` shape or a non-finite entry, ``t_final`` not > 0, an unknown method or engine, a
+        testbed without ``"sampled"``, settings refused by :mod:`unimarch.sim.budget`.
+    SimulationError
+        The closed loop diverged, or ``"continuous"`` met more than ``max_switches`` switches (chattering).
     """
     x0 = check_initial_state(controller, x0)
     if not (isinstance(t_final, (int, float)) and math.isfinite(t_final) and t_final > 0):

@@ -186,10 +186,14 @@ class Testbed:
 
     Parameters
     ----------
-    measurement, command, limits :
-        See :class:`Measurement`, :class:`CommandPath`, :class:`RobotLimits`. Defaults are ideal.
+    measurement : Measurement
+        What the controller sees (pose noise, camera rate, latency, drops); default ideal.
+    command : CommandPath
+        What reaches the robots (packet loss, velocity-loop lag); default ideal.
     robot : DifferentialDrive or None
         Geometry, needed for ``limits.max_wheel_speed`` and for wheel-speed metrics.
+    limits : RobotLimits
+        Wheel-speed saturation and the controller's limits on ``xi`` and ``u``; default none.
     min_dwell : float
         Minimum time a robot stays in eta4 once it has entered it, seconds (>= 0): rule (16) may only
         return it to the marching law after ``min_dwell``. An anti-chattering option for noisy ``xi``
@@ -199,6 +203,12 @@ class Testbed:
         Seed of the run's random numbers (>= 0). Noise, frame drops and packet losses draw from three
         independent streams spawned from it (``numpy.random.SeedSequence(seed).spawn(3)``), so enabling
         one does not change the others; no global random state is used.
+
+    Raises
+    ------
+    InputError
+        A part of the wrong type, ``limits.max_wheel_speed`` without ``robot``, ``min_dwell < 0``, a seed that
+        is not a whole number >= 0.
     """
 
     __test__ = False  # not a pytest test class, despite the name
@@ -228,7 +238,13 @@ class Testbed:
         object.__setattr__(self, "seed", int(self.seed))
 
     def generators(self) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
-        """Independent generators for (pose noise, frame drops, packet losses)."""
+        """Independent random generators, spawned from ``seed``, one per source of randomness.
+
+        Returns
+        -------
+        noise, drops, losses : numpy.random.Generator
+            For pose noise, frame drops and packet losses; the same seed gives the same streams.
+        """
         return tuple(np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(3))
 
 
