@@ -179,8 +179,25 @@ def _kronecker_factor(J: np.ndarray, what: str, tol: float) -> np.ndarray:
 def derive_error_dynamics(controller: GroupController) -> ErrorDynamics:
     """Derive ``F``, ``D`` of eq. (10) from ``controller``'s law, gains and formation (see module docstring).
 
-    Gains of any sign are accepted (the derivation does not need stability). Raises
-    :class:`DerivationError` if the closed loop is not of the form (10).
+    The closed loop (3)-(7), (3)-(8) or (3)-(9) of Theorem 1 in the marching mode, from the controller's own
+    code (not from the printed matrices: :mod:`unimarch.theory.paper_check` compares with those).
+
+    Parameters
+    ----------
+    controller : GroupController
+        Law, gains and formation (tree or graph); gains of any sign are accepted, since the derivation does
+        not need stability. Commutation and avoidance play no part (every robot marching, no robot near another).
+
+    Returns
+    -------
+    ErrorDynamics
+        ``F``, ``D`` ``(n, n)`` in array order, the descendants-first ``order`` in which ``M`` of eq. (12) is
+        block upper triangular, and the derivation's residual and path dependence (both 0 to rounding).
+
+    Raises
+    ------
+    DerivationError
+        The closed loop is not of the form (10): the error dynamics depend on ``m`` or have a constant term.
     """
     gains = controller.gains
     scale = 1.0 + max(abs(gains.k0), abs(gains.k1), abs(gains.c0), abs(gains.c1))
@@ -293,7 +310,21 @@ class CycleBlock:
 
 @dataclass(frozen=True, kw_only=True)
 class StabilityReport:
-    """Eigenvalues of ``M``, spectral abscissa and the Hurwitz verdict of Theorem 1."""
+    """Eigenvalues of ``M`` (eq. 12), spectral abscissa and the Hurwitz verdict of Theorem 1.
+
+    Attributes
+    ----------
+    eigenvalues : tuple of complex
+        The ``2n`` eigenvalues of ``M`` (1/s).
+    spectral_abscissa : float
+        Their largest real part (1/s); < 0 exactly when the errors (6) converge.
+    block_triangular : bool
+        Whether ``M`` is block upper triangular in the robot order (always, for a tree).
+    blocks : tuple of DiagonalBlock
+        One 2x2 diagonal block per robot, in :attr:`ErrorDynamics.order`.
+    cycles : tuple of CycleBlock
+        The joint blocks of directed cycles of followers (empty for a tree).
+    """
 
     eigenvalues: tuple[complex, ...]
     spectral_abscissa: float
@@ -325,7 +356,7 @@ class StabilityReport:
 
 
 def stability(dyn: ErrorDynamics) -> StabilityReport:
-    """Eigenvalues of ``M``.
+    """Eigenvalues of ``M`` of eq. (12) and the Hurwitz verdict of Theorem 1.
 
     When ``M`` is block upper triangular in :attr:`ErrorDynamics.order` (the argument of Theorem 1's proof)
     the eigenvalues are the roots of the diagonal blocks, computed in closed form; this keeps repeated
@@ -333,6 +364,18 @@ def stability(dyn: ErrorDynamics) -> StabilityReport:
     chains when followers share gains). A directed cycle of followers is one diagonal block, whose
     eigenvalues :func:`numpy.linalg.eigvals` computes; if ``M`` is not block triangular even so, the
     eigenvalues of the whole ``M`` are used.
+
+    Parameters
+    ----------
+    dyn : ErrorDynamics
+        From :func:`derive_error_dynamics`.
+
+    Returns
+    -------
+    StabilityReport
+        Eigenvalues (1/s, each of ``M`` once; ``M (x) I_2`` repeats them for x and y), the spectral
+        abscissa, ``hurwitz`` and ``verdict``, the diagonal blocks ``s^2 + b s + a`` per robot and the blocks
+        of directed cycles; ``describe_offending()`` names the gains of the blocks that are not Hurwitz.
     """
     M = dyn.M
     n = dyn.n
