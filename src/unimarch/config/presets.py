@@ -38,7 +38,13 @@ def preset_text(name: str) -> str:
 
 
 def list_presets() -> dict[str, str]:
-    """Preset name -> its one-line description."""
+    """The shipped presets (``unimarch presets`` prints them).
+
+    Returns
+    -------
+    dict of str to str
+        Preset name -> its one-line description, sorted by name.
+    """
     return {name: tomllib.loads(file.read_text(encoding="utf-8")).get("description", "")
             for name, file in sorted(preset_files().items())}
 
@@ -51,6 +57,11 @@ def load_preset(name: str) -> Scenario:
     name : str
         A preset name as listed by :func:`list_presets` (``"paper-4.1"``: the paper's Sec. 4.1, eq. (7) with
         the printed gains and initial state; ``"paper-4.3"``: the experiment's set-up of Sec. 4.3, eq. (8)).
+
+    Returns
+    -------
+    Scenario
+        Ready to :meth:`~unimarch.config.scenario.Scenario.run` or to change with ``with_override``.
 
     Raises
     ------

@@ -106,7 +106,33 @@ class OutputSettings:
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Scenario:
-    """A validated scenario. Build it with :func:`load_scenario`, :func:`load_preset` or ``from_dict``."""
+    """A validated scenario. Build it with :func:`load_scenario`, :func:`load_preset` or ``from_dict``.
+
+    Attributes
+    ----------
+    name : str
+        The scenario's name (top-level ``name``).
+    description : str
+        One line; :meth:`with_override` appends what it changed.
+    source : str
+        Where the set-up comes from (e.g. the paper's section).
+    controller : GroupController
+        Law (7)-(9), formation (5), gains, commutation (16) and optional avoidance.
+    path : ReferencePath
+        The marching path ``m(t)``.
+    initial_state : ndarray, shape (n, 4)
+        ``[x, y, xi, theta]`` per robot from ``[[robots]]``, in the file's order (the paper's: leader last).
+    simulation : SimulationSettings
+        The ``[simulation]`` table.
+    robot : DifferentialDrive or None
+        The robots' geometry from ``[robot]`` (wheel speeds, contacts), if given.
+    data : dict
+        The fully resolved table (every default filled in), which :meth:`to_dict` returns.
+    testbed : Testbed or None
+        The testbed realism of ``[measurement]``, ``[command]`` and the robot's limits, if any.
+    output : OutputSettings
+        The ``[output]`` table (figure formats).
+    """
 
     name: str
     description: str
@@ -148,17 +174,42 @@ class Scenario:
             raise ScenarioError(f"{origin}: {exc}") from None
 
     def to_dict(self) -> dict:
-        """The fully resolved table (every default filled in): ``from_dict`` of it gives this scenario."""
+        """The fully resolved table (every default filled in): ``from_dict`` of it gives this scenario.
+
+        Returns
+        -------
+        dict
+            A deep copy, safe to change.
+        """
         return copy.deepcopy(self.data)
 
     def to_toml(self) -> str:
-        """The scenario as TOML text, re-loadable with :func:`load_scenario` (what a run saves)."""
+        """The scenario as TOML text, re-loadable with :func:`load_scenario` (what a run saves).
+
+        Returns
+        -------
+        str
+            The TOML of :meth:`to_dict`.
+        """
         import tomli_w
 
         return tomli_w.dumps(self.to_dict())
 
     def run(self):
-        """Simulate this scenario; returns a :class:`~unimarch.sim.result.SimulationResult`."""
+        """Simulate this scenario with :func:`~unimarch.sim.simulate.simulate` and its ``[simulation]`` settings.
+
+        Returns
+        -------
+        SimulationResult
+            A :class:`~unimarch.sim.testbed_loop.TestbedResult` when the scenario has a testbed.
+
+        Raises
+        ------
+        InputError
+            Settings refused before the run (see :meth:`check`).
+        SimulationError
+            The closed loop diverged or chattered.
+        """
         from ..sim.simulate import simulate
 
         s = self.simulation
@@ -167,8 +218,19 @@ class Scenario:
                         atol=s.atol, testbed=self.testbed, engine=s.engine, memory_limit=s.memory_limit)
 
     def check(self) -> list[str]:
-        """Refuse (:class:`InputError`) settings that cannot give a meaningful run or would not fit in
-        memory, before any work (:func:`unimarch.sim.budget.check_run`); returns notes on adjusted ones."""
+        """Check the run's settings before any work (:func:`unimarch.sim.budget.check_run`).
+
+        Returns
+        -------
+        list of str
+            Notes on settings that will be adjusted (e.g. a step that does not divide the horizon).
+
+        Raises
+        ------
+        InputError
+            A wrong initial state, or settings that cannot give a meaningful run (a step or period longer than
+            the horizon or beyond the method's stability bound for the gains) or would not fit in memory.
+        """
         from ..sim.budget import check_run
         from ..sim.simulate import check_initial_state
 
@@ -178,7 +240,14 @@ class Scenario:
                          control_period=s.control_period, memory_limit=s.memory_limit)
 
     def ideal(self) -> Scenario:
-        """This scenario without its testbed (the ideal loop): the reference of the realism metrics."""
+        """This scenario without its testbed (the ideal loop): the reference of the realism metrics.
+
+        Returns
+        -------
+        Scenario
+            Without ``[measurement]``, ``[command]``, ``controller.min_dwell`` and ``simulation.seed``; the
+            robot keeps its geometry only (no limits).
+        """
         data = {k: v for k, v in self.to_dict().items() if k not in ("measurement", "command")}
         data["controller"] = {k: v for k, v in data["controller"].items() if k != "min_dwell"}
         data["simulation"] = {k: v for k, v in data["simulation"].items() if k != "seed"}
@@ -208,7 +277,24 @@ class Scenario:
         return self.with_overrides([(key, value)])
 
     def with_overrides(self, items) -> Scenario:
-        """Apply all ``(dotted key, value)`` pairs, then validate once (so their order does not matter)."""
+        """Apply all ``(dotted key, value)`` pairs, then validate once (so their order does not matter).
+
+        Parameters
+        ----------
+        items : iterable of (str, object)
+            ``(key, value)`` pairs as for :meth:`with_override`.
+
+        Returns
+        -------
+        Scenario
+            A new scenario whose description lists the changes.
+
+        Raises
+        ------
+        InputError
+            An unknown key (with a "did you mean"); a :class:`~unimarch.errors.ScenarioError` (a subclass) for a
+            value the scenario's validation refuses.
+        """
         items = list(items)
         data = self.to_dict()
         for key, value in items:
@@ -557,6 +643,10 @@ def load_scenario(path: str | Path) -> Scenario:
     path : str or Path
         A TOML file with the sections described in the README (``[controller]``, ``[path]``,
         ``[formation]``, ``[simulation]``, ``[[robots]]`` ...). Reading it never executes code.
+
+    Returns
+    -------
+    Scenario
 
     Raises
     ------

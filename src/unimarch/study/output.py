@@ -157,7 +157,26 @@ def save_result_arrays(result: SimulationResult, file: Path) -> None:
 
 
 def load_result(file: str | Path) -> SimulationResult:
-    """Read back what :func:`save_result_arrays` wrote."""
+    """Read back what :func:`save_result_arrays` wrote (a run directory's ``result.npz``).
+
+    Parameters
+    ----------
+    file : str or Path
+        The ``.npz`` file.
+
+    Returns
+    -------
+    SimulationResult
+        The arrays, formation, law, method, switching log and (if saved) metric samples as written; ``notes``
+        and a testbed run's extra fields are not stored, so they come back empty / as a plain result.
+
+    Raises
+    ------
+    OSError
+        The file cannot be read.
+    KeyError
+        An ``.npz`` that :func:`save_result_arrays` did not write.
+    """
     from ..model.formation import Formation
 
     with np.load(file) as data:
