@@ -153,6 +153,24 @@ def test_the_docstring_check_finds_the_gaps_it_is_meant_to_find():
     assert _gaps(documented, *_signature(documented)) == ["no Returns section"]
 
 
+def test_a_method_may_refer_to_the_documented_method_it_implements_but_only_with_the_same_parameters():
+    def evaluate(self, t):
+        """m of this path. See :meth:`ReferencePath.evaluate`."""
+
+    def evaluate_more(self, t, extra):
+        """m of this path. See :meth:`ReferencePath.evaluate`."""
+
+    def elsewhere(self, t):
+        """m of this path. See :meth:`ReferencePath.nowhere`."""
+
+    circle = unimarch.Circle
+    assert _gaps(evaluate, *_signature(evaluate), owner=circle) == []
+    assert _gaps(evaluate_more, *_signature(evaluate_more), owner=circle) == [
+        "parameters ['t', 'extra'] differ from ReferencePath.evaluate's ['t']"]
+    assert _gaps(elsewhere, *_signature(elsewhere), owner=circle) == [
+        "refers to ReferencePath.nowhere, which does not exist"]
+
+
 def test_an_unknown_name_is_an_attribute_error():
     with pytest.raises(AttributeError, match="no attribute 'simulat'"):
         unimarch.simulat  # noqa: B018
