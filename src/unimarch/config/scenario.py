@@ -121,7 +121,7 @@ class Scenario:
     path : ReferencePath
         The marching path ``m(t)``.
     initial_state : ndarray, shape (n, 4)
-        ``[x, y, xi, theta]`` per robot from ``[[robots]]``, in the file's order (the paper's: leader last).
+        ``[x, y, xi, theta]`` per robot, one row per ``[[robots]]`` entry in order (row ``k`` is ``R_(k+1)``).
     simulation : SimulationSettings
         The ``[simulation]`` table.
     robot : DifferentialDrive or None

@@ -2,10 +2,10 @@
 
 A :class:`RobotAgent` holds only that robot's parameters (law, role, its neighbours with their weights and
 offsets, gains, commutation) and maps the signals it receives — its own state and exactly the signals
-:data:`~unimarch.laws.REQUIRED_INFORMATION` lists for its law and role, one row per neighbour — to its
+:data:`~unimarch.model.laws.REQUIRED_INFORMATION` lists for its law and role, one row per neighbour — to its
 input ``[u, w]``. It calls the same pure law functions as the simulator's
-:class:`~unimarch.controller.GroupController`, so the controller that was simulated is the one that drives
-the robots. With collision avoidance it also needs :data:`~unimarch.laws.AVOIDANCE_INFORMATION` (the
+:class:`~unimarch.model.controller.GroupController`, so the controller that was simulated is the one that drives
+the robots. With collision avoidance it also needs :data:`~unimarch.model.laws.AVOIDANCE_INFORMATION` (the
 robots it senses). On a directed cycle of followers under eta2 the robots exchange accelerations in rounds
 (each round one :meth:`RobotAgent.command` per robot from its neighbours' last messages); the rounds
 converge to what the group controller computes (``docs/graphs.md``).
@@ -190,7 +190,7 @@ class RobotAgent:
 
 
 def agents_for(controller) -> list[RobotAgent]:
-    """One :class:`RobotAgent` per robot of a :class:`~unimarch.controller.GroupController`."""
+    """One :class:`RobotAgent` per robot of a :class:`~unimarch.model.controller.GroupController`."""
     f = controller.formation
     agents = []
     for k in range(f.n):

@@ -1,6 +1,6 @@
 """The group's closed-loop controller: every robot's law evaluated for a whole formation at once.
 
-:class:`GroupController` gathers, for each robot, exactly the :class:`~unimarch.laws.LocalInfo` that the
+:class:`GroupController` gathers, for each robot, exactly the :class:`~unimarch.model.laws.LocalInfo` that the
 robot would receive on a real testbed (its own state, each neighbour's signals, the path terms) and
 calls the same pure law functions a single robot would run. Under eta2 a follower needs its neighbours'
 realised accelerations, so robots are evaluated stage by stage from the leader outwards
@@ -181,7 +181,7 @@ class GroupController:
         SimulationError
             An input or acceleration that is not finite (the closed loop diverged).
         InputError
-            A signal the law needs is nan.
+            A signal the law needs is nan (e.g. a path term).
         """
         state = np.asarray(state, dtype=float)
         mode = np.asarray(mode)

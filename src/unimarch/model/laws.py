@@ -1,7 +1,7 @@
 """The marching laws eta1, eta2, eta3 (eqs. 7-9) as pure functions over arrays, robot axis first.
 
 Each law sets the output acceleration of a robot, ``z'' = a`` (the bracket of eqs. 7-9); the input that
-realises it is ``[u, w] = A^{-1}(theta, xi) a`` (:func:`unimarch.models.apply_decoupling_inverse`). The
+realises it is ``[u, w] = A^{-1}(theta, xi) a`` (:func:`unimarch.model.unicycle.apply_decoupling_inverse`). The
 leader's law is the same for all three strategies. A follower ``i`` takes its reference from its
 neighbours ``j`` (one, its predecessor ``i+1``, in the paper's chain) with normalised weights
 ``W_ij = w_ij / sum_j w_ij``; writing ``<x_j> = sum_j W_ij x_j`` for the weighted average over them::
@@ -249,7 +249,7 @@ def control_from_info(law: Law, info: LocalInfo, mode: np.ndarray, gains: Gains,
                       commutation: Commutation) -> tuple[np.ndarray, np.ndarray]:
     """Inputs ``[u, w]`` and realised output accelerations ``z''`` for robots in ``info``.
 
-    ``mode`` (``(..., k)``, :class:`~unimarch.switching.Mode`) selects per robot between the marching
+    ``mode`` (``(..., k)``, :class:`~unimarch.model.switching.Mode`) selects per robot between the marching
     law ``A^{-1} a`` and eta4. Returns ``(inputs, accel)``, each ``(..., k, 2)``; ``accel`` is what a
     follower running eta2 receives as its neighbour's ``z''``.
     """

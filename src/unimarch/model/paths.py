@@ -219,7 +219,7 @@ class StraightLine:
     start : pair of float
         ``m(0)`` (m).
     velocity : pair of float
-        ``m'`` (m/s); ``[0, 0]`` is a path at rest, where rule (16) keeps every robot in eta4.
+        ``m'`` (m/s); ``[0, 0]`` gives a path at rest.
 
     Raises
     ------

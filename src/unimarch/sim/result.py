@@ -73,9 +73,9 @@ class MetricSamples:
         Every robot's ``w`` (rad/s).
     min_distance : ndarray, shape (K,), optional
         The smallest centre-to-centre distance between two robots (m), from
-        :func:`unimarch.sim.proximity.closest_pairs`; None for a single robot or an old result.
+        :func:`unimarch.sim.proximity.closest_pairs` (``inf`` for a single robot); None when not recorded.
     closest : ndarray of int, shape (K, 2), optional
-        Which two robots (array indices) are that close.
+        Which two robots (array indices, ``i < j``) are that close (``-1`` for a single robot).
     """
 
     t: np.ndarray

@@ -3,7 +3,7 @@
 The paper's experiment (Sec. 4.3) ran the laws at ``T_s = 20 ms`` on a control PC, from pose estimates of
 an overhead camera (64 frames/s) processed on a second PC, and sent the inputs over an RF link to YSR-A
 robots with built-in wheel-velocity loops. This module describes such a testbed as data; the loop that
-simulates it is :func:`unimarch.realistic.simulate_testbed` (``simulate(..., method="sampled",
+simulates it is :func:`unimarch.sim.testbed_loop.simulate_testbed` (``simulate(..., method="sampled",
 testbed=Testbed(...))``). Every part is optional and its zero value is the ideal sampled-data loop.
 
 Who owns which state
@@ -16,7 +16,7 @@ realises the dynamic extension exactly), and the robot realises ``v`` and ``w`` 
 loop, subject to its wheel limits. So the same law code (:meth:`GroupController.control`) runs in
 simulation and on robots; a robot that cannot follow (saturated wheels, a lost packet, a slow velocity
 loop) makes the realised ``v`` differ from the controller's ``xi``, and that mismatch is simulated and
-reported (:attr:`unimarch.realistic.TestbedResult.xi_command` against ``states[..., XI]``).
+reported (:attr:`unimarch.sim.testbed_loop.TestbedResult.xi_command` against ``states[..., XI]``).
 
 Parts
 -----
@@ -159,7 +159,7 @@ class RobotLimits:
     max_wheel_speed : float or None
         Largest wheel angular speed, rad/s (> 0). A set-point that would exceed it on either wheel is
         scaled down, both wheels by the same factor, so the curvature ``w / v`` is kept
-        (:func:`saturate_wheels`). Needs the robot's geometry (:class:`~unimarch.models.DifferentialDrive`).
+        (:func:`saturate_wheels`). Needs the robot's geometry (:class:`~unimarch.model.unicycle.DifferentialDrive`).
     max_xi : float or None
         Controller-side bound on ``|xi|``, m/s (> 0): ``u`` is limited so that the integrator lands on the
         bound at the end of the period instead of passing it (an anti-windup clamp).
@@ -253,7 +253,7 @@ def wheel_scale(v, w, robot: DifferentialDrive, max_wheel_speed: float) -> np.nd
     """Factor ``sigma in (0, 1]`` that brings both wheel speeds of ``(v, w)`` within ``max_wheel_speed``.
 
     ``sigma = min(1, max_wheel_speed / max(|omega_R|, |omega_L|))`` with the wheel speeds of
-    :func:`unimarch.models.wheel_speeds`; ``(sigma v, sigma w)`` keeps the curvature ``w / v``.
+    :func:`unimarch.model.unicycle.wheel_speeds`; ``(sigma v, sigma w)`` keeps the curvature ``w / v``.
     """
     right, left = wheel_speeds(v, w, robot)
     peak = np.maximum(np.abs(right), np.abs(left))

@@ -30,7 +30,7 @@ Notes
 -----
 Eqs. (11)-(12) are read with ``gamma = [e_1^T, e_1'^T, ..., e_n^T, e_n'^T]^T`` (``e_i`` in R^2), the only
 ordering for which ``gamma' = (M (x) I_2) gamma`` holds; per coordinate ``c`` (x or y) this is
-``[e_1c, e_1c', ..., e_nc, e_nc']' = M [...]``. See ``docs/analysis.md`` and :mod:`unimarch.paper_check`.
+``[e_1c, e_1c', ..., e_nc, e_nc']' = M [...]``. See ``docs/analysis.md`` and :mod:`unimarch.theory.paper_check`.
 """
 
 from __future__ import annotations
@@ -186,7 +186,7 @@ def derive_error_dynamics(controller: GroupController) -> ErrorDynamics:
     ----------
     controller : GroupController
         Law, gains and formation (tree or graph); gains of any sign are accepted, since the derivation does
-        not need stability. Commutation and avoidance play no part (every robot marching, no robot near another).
+        not need stability. Every robot is put in the marching mode (rule (16) plays no part).
 
     Returns
     -------
