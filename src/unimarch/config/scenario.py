@@ -273,6 +273,12 @@ class Scenario:
         Scenario
             A new scenario; its description says what was changed, so a report of the run does not
             describe the preset it started from.
+
+        Raises
+        ------
+        InputError
+            An unknown key (with a "did you mean"); a :class:`~unimarch.errors.ScenarioError` (a subclass) for a
+            value the scenario's validation refuses.
         """
         return self.with_overrides([(key, value)])
 

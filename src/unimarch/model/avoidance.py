@@ -79,6 +79,12 @@ class Avoidance:
         meeting each robot veers to its right). ``0`` leaves a purely radial field, which can deadlock.
     braking_gain : float
         ``kappa`` (>= 0, dimensionless): braking ``kappa c^2 / (rho - d)`` on the closing speed ``c``.
+
+    Raises
+    ------
+    InputError
+        A radius, distance or radial gain not > 0, ``d >= R``, a non-finite tangential gain, a negative braking
+        gain.
     """
 
     detection_radius: float

@@ -69,6 +69,11 @@ class Commutation:
         Whether eq. (15) feeds forward ``h_d'`` (default) or ``h_d`` as printed.
     angle_error : {"wrapped", "raw"}
         Whether eta4's heading error is wrapped to (-pi, pi].
+
+    Raises
+    ------
+    InputError
+        ``delta`` not > 0, ``delta_exit < delta``, an unknown reading.
     """
 
     delta: float

@@ -128,6 +128,11 @@ class DifferentialDrive:
     radius : float, optional
         Radius of the disc that holds the robot's body (m): two robots closer than ``2 radius`` (centre to
         centre, the output point z being the wheel axis' midpoint) touch. None: unknown.
+
+    Raises
+    ------
+    InputError
+        A dimension that is not a finite number > 0.
     """
 
     wheel_radius: float
