@@ -127,8 +127,10 @@ class Formation:
         The robots, leader first, each after its neighbours outside its own directed cycle.
     components : tuple of tuple of int
         The strongly connected components (directed cycles) in that order; singletons for a tree.
-    is_tree, is_acyclic : bool
-        One neighbour per follower; no directed cycle.
+    is_tree : bool
+        One neighbour per follower.
+    is_acyclic : bool
+        No directed cycle of followers.
 
     Raises
     ------
