@@ -93,13 +93,19 @@ class GroupController:
             self.avoidance.check_formation(self.formation)
         f = self.formation
         depth = f.depth
+        singles: dict[int, list[int]] = {}
+        cycles: dict[int, list[np.ndarray]] = {}
+        for c in f.components:  # one pass: a long line has as many depths as robots
+            d = int(depth[c[0]])
+            if len(c) == 1:
+                singles.setdefault(d, []).append(c[0])
+            else:
+                cycles.setdefault(d, []).append(np.array(c))
         stages = []
-        for d in range(int(depth.max()) + 1):
-            cycles = [np.array(c) for c in f.components if len(c) > 1 and depth[c[0]] == d]
-            single = np.array(sorted(c[0] for c in f.components if len(c) == 1 and depth[c[0]] == d), dtype=int)
-            if single.size:
-                stages.append(Stage(single, False))
-            stages += [Stage(c, True) for c in cycles]
+        for d in sorted(singles.keys() | cycles.keys()):
+            if d in singles:
+                stages.append(Stage(np.array(sorted(singles[d]), dtype=int), False))
+            stages += [Stage(c, True) for c in cycles.get(d, [])]
         object.__setattr__(self, "stages", tuple(stages))
 
     @property
