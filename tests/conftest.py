@@ -1,10 +1,19 @@
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from unimarch.model.controller import GroupController
 from unimarch.model.formation import Formation
 from unimarch.model.laws import Gains
 from unimarch.model.switching import Commutation
+
+# `make test` and CI draw the same random scenarios every run (a failure reproduces, a landing never depends on
+# luck); UNIMARCH_HYPOTHESIS=explore draws new ones each run, for hunting.
+settings.register_profile("repro", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("UNIMARCH_HYPOTHESIS", "repro"))
 
 PAPER_X0 = np.array([[-0.63, 0.02, 0.0, 0.0], [-0.28, -0.04, 0.0, 0.0], [0.03, 0.03, 0.0, 0.0]])
 

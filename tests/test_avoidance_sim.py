@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from unimarch import compute_metrics, load_preset
@@ -162,10 +162,14 @@ crossings = st.fixed_dictionaries({
 @pytest.mark.slow
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=crossings)
+@example(case={"n": 3, "radius": 0.4375, "base": 2.0, "jitter": [-0.0625, 0.0, 0.0, 0.0], "moving": False,
+               "law": "eta3", "thetas": [0.0, 1.5, 0.0, 0.0, 0.0]})
 def test_crossing_robots_keep_the_safety_distance_and_converge_with_the_field(case):
     without = simulate_metrics(star_crossing(**case, avoidance=None))
     assert without["contact"], "the scenario does not bring robots into contact without the field"
-    result = star_crossing(**case, avoidance=AV)
+    # the detour delays convergence (the field's guarantee is asymptotic): found by hypothesis, an eta3 star
+    # from rest is at 3.0e-3 m after 10 s and 9.8e-9 m after 20 s
+    result = star_crossing(**case, avoidance=AV, t_final=20.0)
     m = compute_metrics(result)
     assert m["proximity"]["min_distance"] > SAFETY
     assert m["final_formation_error"] < 1e-3

@@ -196,9 +196,17 @@ def follower_acceleration(law: Law, z, z_dot, z_pred, z_pred_dot, offset, gains:
 
     ``z, z_dot`` are ``(..., k, 2)``; ``z_pred, z_pred_dot, z_pred_ddot`` ``(..., k, d, 2)`` (the
     neighbours), ``offset`` ``(k, d, 2)``, ``weight`` ``(k, d)`` (default: one neighbour of weight 1,
-    ``d = 1``). Returns ``(..., k, 2)``.
+    ``d = 1``). Returns ``(..., k, 2)``. One robot with one neighbour may be given as ``(2,)`` vectors
+    (``offset`` ``(2,)``); it returns ``(2,)``.
     """
     offset = np.asarray(offset, dtype=float)
+    if offset.ndim == 1:   # one robot, one neighbour, as printed in (7)-(9): (2,) vectors
+        one = follower_acceleration(
+            law, np.asarray(z)[None], np.asarray(z_dot)[None], np.asarray(z_pred)[None, None],
+            np.asarray(z_pred_dot)[None, None], offset[None, None], gains,
+            weight=None if weight is None else np.reshape(weight, (1, 1)), dm=dm, ddm=ddm,
+            z_pred_ddot=None if z_pred_ddot is None else np.asarray(z_pred_ddot)[None, None])
+        return one[0]
     wn = normalised_weights(np.ones(offset.shape[:-1]) if weight is None else weight)
     zi = z[..., None, :]
     e = _average(wn, zi - z_pred - offset)
