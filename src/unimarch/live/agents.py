@@ -18,6 +18,16 @@ The result equals :meth:`GroupController.control` to rounding (``tests/test_live
 
 A predecessor hosted in another process is "remote": its velocity and acceleration are the latest values
 it published, as a real decentralised testbed would have them.
+
+The compiled step
+-----------------
+:meth:`HostedLaws.evaluate_compiled` runs each robot's step compiled (:mod:`unimarch.sim.kernels.agent`,
+built from the one compiled copy of each law piece in :mod:`unimarch.sim.kernels.law`), robot by robot in
+hosting order, so an eta2 follower reads its hosted predecessor's acceleration of the same tick directly:
+the same operations as :meth:`RobotAgent.command` (``tests/test_live_compiled.py``: <= 1e-12 relative). The
+path terms and eq. (17) come in as rows of :func:`path_rows` (the reference functions). :class:`CompiledAgent`
+is one robot's :meth:`RobotAgent.command` through the same step; a robot with collision avoidance (which
+the step does not have) gets the reference, with the reason in :attr:`CompiledAgent.why`.
 """
 
 from __future__ import annotations
@@ -34,7 +44,49 @@ from ..model.laws import Law, LocalInfo, control_from_info
 from ..model.switching import Mode
 from ..model.unicycle import apply_decoupling_inverse, output_velocity
 
-__all__ = ["HostedLaws", "LawOutput", "require_no_avoidance"]
+__all__ = ["HostedLaws", "LawOutput", "CompiledAgent", "require_no_avoidance", "compiled_step", "path_rows"]
+
+
+def compiled_step():
+    """The compiled step's module, or None with the reason (numba missing or failing to import)."""
+    try:
+        from ..sim.kernels import agent as kernel
+    except Exception as exc:   # numba is a core dependency; a broken install must still leave the reference
+        return None, f"the compiled step is unavailable ({type(exc).__name__}: {exc}); using the numpy laws"
+    return kernel, ""
+
+
+def path_rows(path, times, commutation) -> np.ndarray:
+    """Path-table rows (m, m', m'', eq. 17's h_d and (15)'s feed-forward) at ``times``: what the compiled step
+    reads (:func:`unimarch.sim.batch.path_table`, the reference functions)."""
+    from ..sim.batch import path_table
+
+    return path_table(path, np.atleast_1d(np.asarray(times, dtype=float)), commutation.theta_reading,
+                      commutation.eta4_reading)
+
+
+class _Instant:
+    """A path known at one instant only: the terms a robot was given."""
+
+    def __init__(self, m, dm, ddm) -> None:
+        self.terms = tuple(np.full((1, 2), np.nan) if a is None else np.asarray(a, float).reshape(1, 2)
+                           for a in (m, dm, ddm))
+
+    def evaluate(self, t):
+        return self.terms
+
+
+def _needs(agent: RobotAgent, bits: dict) -> int:
+    return sum(bits[name] for name in agent.required if name in bits)
+
+
+def _raise_missing(law, leader, missing, signals) -> None:
+    """The reference's error (:func:`unimarch.model.laws.control_from_info`) for the missing-signal bits."""
+    for role, rows in (("leader", leader), ("follower", ~leader)):
+        bits = int(np.bitwise_or.reduce(missing[rows])) if np.any(rows) else 0
+        for i, name in enumerate(signals):
+            if bits & (1 << i):
+                raise InputError(f"law {law} needs {name} for every {role} in the marching mode; it is missing (nan)")
 
 
 @dataclass(frozen=True)
@@ -89,6 +141,22 @@ class HostedLaws:
         self._mask = {name: np.array([name in r for r in need]) for name in
                       ("pred_position", "pred_velocity", "pred_acceleration")}
         self._chained = self.law == Law.ETA2
+        self.kernel, self.why_not_compiled = compiled_step()
+        if self.kernel is not None:
+            self._prepare_compiled(formation)
+
+    def _prepare_compiled(self, formation) -> None:
+        from ..sim.kernels.layout import LAW_CODES
+
+        k = self.kernel
+        self._code = LAW_CODES[self.law]
+        self._raw = self.commutation.angle_error == "raw"
+        self._gains = _gains_row(self.gains)
+        self._needs = np.array([_needs(a, k.SIGNAL_BITS) for a in self.agents], dtype=np.int64)
+        self._local = self.local_row.reshape(self.h, 1).astype(np.int64)
+        self._offset = self.offset.reshape(self.h, 1, 2).copy()
+        self._weight = np.ones((self.h, 1))
+        self._signals = np.full((self.h, 1, k.SIGNAL_COLUMNS), np.nan)
 
     def row(self, index: int) -> int:
         """Row of robot ``index`` (array index) among the hosted robots."""
@@ -149,6 +217,24 @@ class HostedLaws:
                     inputs[idx] = apply_decoupling_inverse(state[idx], accel[idx])
         return LawOutput(inputs, accel, velocity)
 
+    def evaluate_compiled(self, state, mode, active, pred_position, pred_velocity, pred_acceleration,
+                          table, row: int) -> LawOutput:
+        """:meth:`evaluate` through the compiled step (see the module docstring); the path terms are row
+        ``row`` of ``table`` (:func:`path_rows`). ``mode`` int8, ``active`` bool, the others float arrays."""
+        k = self.kernel
+        sig = self._signals
+        sig[:, 0, k.POS:k.POS + 2] = pred_position
+        sig[:, 0, k.VEL:k.VEL + 2] = pred_velocity
+        sig[:, 0, k.ACC:k.ACC + 2] = pred_acceleration
+        inputs = np.full((self.h, 2), np.nan)
+        accel = np.full((self.h, 2), np.nan)
+        velocity = np.empty((self.h, 2))
+        missing = np.empty(self.h, dtype=np.int64)
+        if k.hosted_laws(self._code, self._raw, self._gains, table, row, state, mode, active, self.is_leader,
+                         self._needs, self._local, sig, self._offset, self._weight, inputs, accel, velocity, missing):
+            _raise_missing(self.law, self.is_leader & active & (mode == Mode.MARCHING), missing, k.SIGNALS)
+        return LawOutput(inputs, accel, velocity)
+
     def evaluate_each(self, state, mode, active, pred_position, pred_velocity, pred_acceleration,
                       m, dm, ddm) -> LawOutput:
         """:meth:`evaluate` robot by robot with :meth:`RobotAgent.command` (the per-robot reference, and the
@@ -171,3 +257,63 @@ class HostedLaws:
                 inputs[i], accel[i] = agent.command(state[i], int(mode[i]), path_position=m, path_velocity=dm,
                                                     path_acceleration=ddm, **signals)
         return LawOutput(inputs, accel, velocity)
+
+
+def _gains_row(gains) -> np.ndarray:
+    from ..sim.kernels.layout import C0, C1, GAIN_COLUMNS, K0, K1, Q0
+
+    row = np.empty(GAIN_COLUMNS)
+    row[[K0, K1, C0, C1, Q0]] = gains.k0, gains.k1, gains.c0, gains.c1, gains.q0
+    return row
+
+
+class CompiledAgent:
+    """:meth:`RobotAgent.command` of ``agent`` through the compiled step (:mod:`unimarch.sim.kernels.agent`).
+
+    Same arguments and results. Where the step cannot run the agent (collision avoidance, or no numba)
+    :meth:`command` is the reference's and :attr:`why` says why (else it is empty).
+    """
+
+    def __init__(self, agent: RobotAgent) -> None:
+        self.agent = agent
+        self.kernel, self.why = compiled_step()
+        if self.kernel is not None and agent.avoidance is not None:
+            self.kernel, self.why = None, "collision avoidance is not in the compiled step; using RobotAgent.command"
+        if self.kernel is None:
+            return
+        from ..sim.kernels.layout import LAW_CODES
+
+        self._code = LAW_CODES[Law(agent.law)]
+        self._raw = agent.commutation.angle_error == "raw"
+        self._gains = _gains_row(agent.gains)
+        self._needs = _needs(agent, self.kernel.SIGNAL_BITS)
+        self.d = d = max(len(agent.neighbours), 1)
+        self._offset = np.asarray(agent.offsets, float).reshape(d, 2) if agent.offsets else np.zeros((1, 2))
+        self._weight = np.asarray(agent.weights, float).reshape(d) if agent.weights else np.zeros(1)
+
+    @property
+    def compiled(self) -> bool:
+        return self.kernel is not None
+
+    def command(self, state, mode: int, *, pred_position=None, pred_velocity=None, pred_acceleration=None,
+                path_position=None, path_velocity=None, path_acceleration=None, near_positions=None,
+                near_velocities=None) -> tuple[np.ndarray, np.ndarray]:
+        """Input ``[u, w]`` and output acceleration ``z''``, as :meth:`RobotAgent.command`."""
+        if self.kernel is None:
+            return self.agent.command(state, mode, pred_position=pred_position, pred_velocity=pred_velocity,
+                                      pred_acceleration=pred_acceleration, path_position=path_position,
+                                      path_velocity=path_velocity, path_acceleration=path_acceleration,
+                                      near_positions=near_positions, near_velocities=near_velocities)
+        k, d = self.kernel, self.d
+        sig = np.full((d, k.SIGNAL_COLUMNS), np.nan)
+        for col, value in ((k.POS, pred_position), (k.VEL, pred_velocity), (k.ACC, pred_acceleration)):
+            if value is not None:
+                sig[:, col:col + 2] = np.asarray(value, float).reshape(d, 2)
+        table = path_rows(_Instant(path_position, path_velocity, path_acceleration), 0.0, self.agent.commutation)
+        out = np.empty(4)
+        missing = k.agent_command(self._code, self.agent.is_leader, self._needs,
+                                  np.ascontiguousarray(state, dtype=float).reshape(4), int(mode), sig, self._offset,
+                                  self._weight, table, 0, self._gains, self._raw, out)
+        if missing:
+            _raise_missing(Law(self.agent.law), np.array([self.agent.is_leader]), np.array([missing]), k.SIGNALS)
+        return out[:2], out[2:]
