@@ -43,7 +43,14 @@ from .cdr import Codec, decode_bool, encode_time, read_pose, read_twist
 from .clock import ClockMap, percentiles, sleep_until
 from .process import EventLog, StopFlag, mark_ready, save_npz_atomic, say, set_realtime, wait_for_start
 
-__all__ = ["ControlPlan", "ControlCore", "TickResult", "run_controller"]
+__all__ = ["ControlPlan", "ControlCore", "TickResult", "run_controller", "LAW_PATHS"]
+
+#: how the hosted laws run (``UNIMARCH_LIVE_LAWS``): the compiled step (default), the stacked numpy laws, or
+#: one numpy ``RobotAgent.command`` per robot
+LAW_PATHS = ("compiled", "stacked", "each")
+#: path-table rows computed at once when a tick falls outside the table (the controller computes the whole
+#: run's table before the start)
+_TABLE_CHUNK = 256
 
 TWIST_STAMPED, ACCEL_STAMPED = "geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/AccelStamped"
 _MS = 1_000_000
@@ -111,9 +118,16 @@ class ControlCore:
         self.max_u = limits.max_u if limits else None
         self.max_xi = limits.max_xi if limits else None
         self.min_dwell = scenario.testbed.min_dwell if scenario.testbed is not None else 0.0
-        # the per-robot reference path (one RobotAgent.command per robot): the benchmarks' baseline
-        each = os.environ.get("UNIMARCH_LIVE_LAWS", "stacked") == "each"
-        self._evaluate = self.laws.evaluate_each if each else self.laws.evaluate
+        # the compiled step by default; the numpy laws (stacked, or one RobotAgent.command per robot: the
+        # benchmarks' baselines) on request or where the step is unavailable
+        want = os.environ.get("UNIMARCH_LIVE_LAWS", "compiled")
+        self.note = ""
+        if want == "compiled" and self.laws.kernel is None:
+            want, self.note = "stacked", self.laws.why_not_compiled
+        self.laws_path = want if want in LAW_PATHS else "compiled" if self.laws.kernel is not None else "stacked"
+        self._evaluate = {"each": self.laws.evaluate_each, "stacked": self.laws.evaluate}.get(self.laws_path)
+        self._table = np.empty((0, 10))
+        self._table_k0 = 0
 
     # ---------------------------------------------------------------------------------------- inputs
     def receive_pose(self, j: int, stamp: int, x: float, y: float, theta: float, rx: int) -> bool:
@@ -185,9 +199,41 @@ class ControlCore:
             return f"predecessor {pred_label}'s signals {old(sig)}"
         return f"predecessor {pred_label} holds"
 
+    def prepare(self, ticks: int) -> None:
+        """Compute the path table of ticks ``0 .. ticks`` and run the compiled step once (compiling it, or
+        loading it from the kernel cache), so that no tick pays either."""
+        if self.laws_path != "compiled":
+            return
+        self._path_row(0, ticks + 1)
+        h = self.h
+        state = np.zeros((h, 4))
+        state[:, XI] = 0.5
+        nan = np.full((h, 2), np.nan)
+        self.laws.evaluate_compiled(state, np.zeros(h, np.int8), np.zeros(h, bool), nan, nan, nan, self._table, 0)
+        from ..sim.kernels.agent import hosted_modes
+
+        hosted_modes(self.mode.copy(), self.xi.copy(), 1.0, 1.0, 0.0, 0.0, self.eta4_since.copy())
+
+    def _path_row(self, k: int, rows: int = _TABLE_CHUNK) -> int:
+        """Row of tick ``k`` in the path table (extended from ``k`` when it is not there)."""
+        i = k - self._table_k0
+        if 0 <= i < self._table.shape[0]:
+            return i
+        from .agents import path_rows
+
+        self._table = path_rows(self.sc.path, (k + np.arange(rows)) * self.T, self.ctrl.commutation)
+        self._table_k0 = k
+        return 0
+
     def _modes(self, k: int, t: float) -> None:
         """Rule (16) on each robot's own xi (from the second tick on), with the optional minimum dwell."""
         if k == 0:
+            return
+        if self.laws_path == "compiled":
+            from ..sim.kernels.agent import hosted_modes
+
+            c = self.ctrl.commutation
+            hosted_modes(self.mode, self.xi, c.delta, c.delta_exit, float(self.min_dwell), t, self.eta4_since)
             return
         new = next_mode(self.mode, self.xi, self.ctrl.commutation)
         if self.min_dwell > 0:
@@ -205,8 +251,13 @@ class ControlCore:
         state[:, [0, 1, 3]] = self.pose[self.own]
         state[:, XI] = self.xi
         pred_pos = np.where(self.pred[:, None] >= 0, self.pose[np.maximum(self.pred, 0), :2], np.nan)
-        m, dm, ddm = self.sc.path.evaluate(t)
-        out = self._evaluate(state, self.mode, active, pred_pos, self.sig_vel, self.sig_acc, m, dm, ddm)
+        if self.laws_path == "compiled":
+            row = self._path_row(k)
+            out = self.laws.evaluate_compiled(state, self.mode, active, pred_pos, self.sig_vel, self.sig_acc,
+                                              self._table, row)
+        else:
+            m, dm, ddm = self.sc.path.evaluate(t)
+            out = self._evaluate(state, self.mode, active, pred_pos, self.sig_vel, self.sig_acc, m, dm, ddm)
         u, w = out.inputs[:, 0].copy(), out.inputs[:, 1].copy()
         if self.max_u is not None:
             u = np.clip(u, -self.max_u, self.max_u)
@@ -409,6 +460,7 @@ class Controller:
         for _ in range(3):
             self.core.laws.evaluate(state, np.zeros(h, np.int8), np.ones(h, bool), np.zeros((h, 2)), np.zeros((h, 2)),
                                np.zeros((h, 2)), *self.sc.path.evaluate(0.0))
+        self.core.prepare(max(1, math.ceil(self.plan.t_final / self.T - 1e-9)))
         for codec in self.cmd_codecs[:1]:
             codec.encode(time.time_ns() if codec.layout.stamped else None, (0.0,) * 6)
         self.drain()
@@ -430,8 +482,10 @@ class Controller:
             return 1
         self.set_start(start)
         self.start_writer.write(encode_time(self.start_ns))
-        say(plan.name, f"hosting {', '.join(self.labels)} ({self.core.laws.law}); {K} ticks of {self.T * 1e3:g} ms "
-                       f"from t0 = {self.start_ns / 1e9:.3f}")
+        if self.core.note:
+            self.events.add("note", reason=self.core.note)
+        say(plan.name, f"hosting {', '.join(self.labels)} ({self.core.laws.law}, {self.core.laws_path} laws); "
+                       f"{K} ticks of {self.T * 1e3:g} ms from t0 = {self.start_ns / 1e9:.3f}")
         k = max(0, math.ceil((time.monotonic_ns() - self.t0_mono) / self.T_ns))
         misses = 0
         try:
