@@ -28,8 +28,8 @@ from .law import marching_acceleration, next_mode, path_point, robot_inputs, run
 from .layout import DDM_X, DDM_Y, DM_X, DM_Y, ETA3, ETA4, M_X, M_Y, MARCHING, THETA, XI, X, Y
 from .trig import sincos
 
-__all__ = ["SIGNALS", "SIGNAL_BITS", "POS", "VEL", "ACC", "SIGNAL_COLUMNS", "neighbour_terms", "agent_command",
-           "hosted_laws", "hosted_modes"]
+__all__ = ["SIGNALS", "SIGNAL_BITS", "POS", "VEL", "ACC", "SIGNAL_COLUMNS", "neighbour_terms", "entitled_only",
+           "robot_step", "agent_command", "hosted_laws", "hosted_modes"]
 
 #: the signals a robot receives, in the order the reference checks them (sorted names)
 SIGNALS = ("path_acceleration", "path_position", "path_velocity", "pred_acceleration", "pred_position",
@@ -83,7 +83,7 @@ def _missing(needs, marching, sig, weight, tab, row):
 
 
 @inline
-def _mask(needs, sig):
+def entitled_only(needs, sig):
     """Neighbour signals the robot is not entitled to become nan (in place, ``sig`` is scratch)."""
     for bit, col in ((_PRED_POS, POS), (_PRED_VEL, VEL), (_PRED_ACC, ACC)):
         if not needs & bit:
@@ -115,7 +115,7 @@ def agent_command(law, leader, needs, state, mode, signals, offset, weight, tab,
     gains row. Returns the bits of needed signals that are missing (0: none).
     """
     sig = signals.copy()
-    _mask(needs, sig)
+    entitled_only(needs, sig)
     missing = _missing(needs, mode == MARCHING, sig, weight, tab, row)
     out[0], out[1], out[2], out[3] = robot_step(law, leader, mode, state[X], state[Y], state[XI], state[THETA], sig,
                                                 offset, weight, path_point(tab, row), run_gains(gains), raw)
@@ -153,7 +153,7 @@ def hosted_laws(law, raw, gains, tab, row, state, mode, active, leader, needs, l
             if p >= 0:
                 sig[j, VEL], sig[j, VEL + 1] = velocity[p, 0], velocity[p, 1]
                 sig[j, ACC], sig[j, ACC + 1] = accel[p, 0], accel[p, 1]
-        _mask(needs[i], sig)
+        entitled_only(needs[i], sig)
         missing[i] = _missing(needs[i], mode[i] == MARCHING, sig, weight[i], tab, row)
         bad |= missing[i]
         inputs[i, 0], inputs[i, 1], accel[i, 0], accel[i, 1] = robot_step(
