@@ -3,8 +3,10 @@
     python benchmarks/live_bench.py            # all rows, writes benchmarks/live_results.json
     python benchmarks/live_bench.py --quick    # shorter runs (a smoke test of the script)
 
-Every row has a baseline measured in the same run: the per-robot reference (one ``RobotAgent.command``
-per robot and tick, the controller before this work) against the stacked laws the live controller uses.
+Every row has its baselines measured in the same run: the per-robot numpy reference (one
+``RobotAgent.command`` per robot and tick) and the stacked numpy laws, against the compiled per-robot step
+the live controller uses by default (``sim/kernels/agent.py``; ``UNIMARCH_LIVE_LAWS=stacked|each`` select
+the others). Ratios are of medians (p50); the machine's load average is recorded before and after.
 Rows that open DDS sockets run inside a private network namespace the script creates (``unshare --net``,
 ``lo`` only); without one they are skipped with the reason. The live runs use SCHED_FIFO priority 10
 (``live.realtime_priority``) when the user may, as a lab would; the machine's load is recorded beside them.
@@ -70,25 +72,23 @@ def _fifo() -> bool:
         return False
 
 
-def _compute_row(n: int, repeat: int) -> dict:
-    from unimarch.live.agents import HostedLaws
+def _core_step(sc, state, path: str, repeat: int) -> np.ndarray:
+    """One ControlCore.step per call (every robot marching, fresh poses), laws run as ``path``."""
     from unimarch.live.controller import ControlCore
     from unimarch.live.settings import live_settings
 
-    sc = scenario_of(n)
-    ctrl = sc.controller
-    rng = np.random.default_rng(1)
-    state = rng.normal(size=(n, 4))
-    state[:, 2] = 0.5
-    mode = np.zeros(n, np.int8)
-    m, dm, ddm = sc.path.evaluate(1.0)
-    laws = HostedLaws(ctrl, range(n))
-    parent = ctrl.formation.parent_index()[laws.hosted]
-    args = (state, mode, np.ones(n, bool), state[parent, :2], np.full((n, 2), np.nan), np.full((n, 2), np.nan),
-            m, dm, ddm)
-    each = _timed(lambda: laws.evaluate_each(*args), max(20, repeat // (n if n > 10 else 1)))
-    stacked = _timed(lambda: laws.evaluate(*args), repeat)
-    core = ControlCore(sc, live_settings(sc), range(n))
+    saved = os.environ.get("UNIMARCH_LIVE_LAWS")
+    os.environ["UNIMARCH_LIVE_LAWS"] = path
+    try:
+        core = ControlCore(sc, live_settings(sc), range(sc.controller.n))
+    finally:
+        if saved is None:
+            del os.environ["UNIMARCH_LIVE_LAWS"]
+        else:
+            os.environ["UNIMARCH_LIVE_LAWS"] = saved
+    assert core.laws_path == path, core.note
+    period = 10_000
+    core.prepare(period)   # what the controller does before the start: the path table, the compiled step
     stamp = 1_765_000_000 * 1_000_000_000
     for j in range(len(core.need)):
         core.receive_pose(j, stamp, *state[core.need[j], [0, 1, 3]], rx=0)
@@ -96,19 +96,55 @@ def _compute_row(n: int, repeat: int) -> dict:
 
     def step():
         core.xi[:] = 0.5    # keep every robot marching, as in a tick of a running formation
-        core.step(next(ticks), stamp, 0)
+        core.step(next(ticks) % period, stamp, 0)
 
-    steps = _timed(step, repeat)
-    return {
-        "baseline_RobotAgent_command_per_agent": {key: v / n for key, v in _stats(each).items()},
-        "stacked_laws_per_agent": {key: v / n for key, v in _stats(stacked).items()},
-        "controller_core_step_per_agent": {key: v / n for key, v in _stats(steps).items()},
+    return _timed(step, repeat)
+
+
+def _compute_row(n: int, repeat: int) -> dict:
+    from unimarch.live.agents import HostedLaws, path_rows
+
+    sc = scenario_of(n)
+    ctrl = sc.controller
+    rng = np.random.default_rng(1)
+    state = rng.normal(size=(n, 4))
+    state[:, 2] = 0.5
+    mode = np.zeros(n, np.int8)
+    table = path_rows(sc.path, [1.0], ctrl.commutation)
+    m, dm, ddm = table[0, 0:2], table[0, 2:4], table[0, 4:6]
+    laws = HostedLaws(ctrl, range(n))
+    parent = ctrl.formation.parent_index()[laws.hosted]
+    signals = (state, mode, np.ones(n, bool), state[parent, :2], np.full((n, 2), np.nan), np.full((n, 2), np.nan))
+    slow = max(20, repeat // (n if n > 10 else 1))    # the per-robot reference costs ~0.2 ms per robot
+    out = {"machine_before": _load()}
+    per_agent = {
+        "baseline_RobotAgent_command_per_agent": _timed(lambda: laws.evaluate_each(*signals, m, dm, ddm), slow),
+        "stacked_laws_per_agent": _timed(lambda: laws.evaluate(*signals, m, dm, ddm), repeat),
+        "compiled_step_per_agent": _timed(lambda: laws.evaluate_compiled(*signals, table, 0), repeat),
+        "controller_core_step_per_agent": _core_step(sc, state, "compiled", repeat),
+        "controller_core_step_stacked_per_agent": _core_step(sc, state, "stacked", repeat),
+        "controller_core_step_each_per_agent": _core_step(sc, state, "each", slow),
     }
+    for name, us in per_agent.items():
+        out[name] = {key: v / n for key, v in _stats(us).items()} | {"samples": int(us.size)}
+    p50 = {name: out[name]["p50_us"] for name in per_agent}
+    out["ratios_p50"] = {
+        "laws_RobotAgent_command_over_compiled": p50["baseline_RobotAgent_command_per_agent"]
+        / p50["compiled_step_per_agent"],
+        "laws_stacked_over_compiled": p50["stacked_laws_per_agent"] / p50["compiled_step_per_agent"],
+        "core_step_each_over_compiled": p50["controller_core_step_each_per_agent"]
+        / p50["controller_core_step_per_agent"],
+        "core_step_stacked_over_compiled": p50["controller_core_step_stacked_per_agent"]
+        / p50["controller_core_step_per_agent"],
+    }
+    out["machine_after"] = _load()
+    return out
 
 
 def bench_compute(quick: bool) -> dict:
-    """Per-agent cost of one tick's law: RobotAgent.command per robot vs the stacked laws vs the whole
-    controller core (watchdog, rule 16, law, limits, integrator). Tight loops, no DDS."""
+    """Per-agent cost of one tick's law: RobotAgent.command per robot vs the stacked numpy laws vs the compiled
+    step, and of the whole controller core (watchdog, rule 16, law, limits, integrator) with each of them.
+    Tight loops, no DDS; the compiled step's first call (its compilation or cache load) is not timed."""
     from unimarch.model.agent import agents_for
 
     repeat = 200 if quick else 2000
@@ -141,7 +177,8 @@ def bench_latency(quick: bool) -> dict:
         return {"skipped": why}
     t_final = 3.0 if quick else 10.0
     out = {}
-    for name, env in (("stacked", {}), ("baseline_RobotAgent_each", {"UNIMARCH_LIVE_LAWS": "each"})):
+    for name, env in (("compiled", {"UNIMARCH_LIVE_LAWS": "compiled"}), ("stacked", {"UNIMARCH_LIVE_LAWS": "stacked"}),
+                      ("baseline_RobotAgent_each", {"UNIMARCH_LIVE_LAWS": "each"})):
         with tempfile.TemporaryDirectory() as tmp:
             load = _load()
             cmd = [sys.executable, "-m", "unimarch", "live", "run", "--private-network", "--preset", "paper-4.3",
@@ -172,7 +209,8 @@ def bench_hundred(quick: bool) -> dict:
     if not ok:
         return {"skipped": why}
     out = {}
-    for name, env, seconds in (("stacked", {}, 5.0 if quick else 20.0),
+    for name, env, seconds in (("compiled", {"UNIMARCH_LIVE_LAWS": "compiled"}, 5.0 if quick else 20.0),
+                               ("stacked", {"UNIMARCH_LIVE_LAWS": "stacked"}, 5.0 if quick else 20.0),
                                ("baseline_RobotAgent_each", {"UNIMARCH_LIVE_LAWS": "each"}, 3.0 if quick else 5.0)):
         load = _load()
         done = run_in_private_network([sys.executable, __file__, "--inside-hundred", str(seconds)],

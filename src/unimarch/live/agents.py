@@ -226,8 +226,8 @@ class HostedLaws:
         sig[:, 0, k.POS:k.POS + 2] = pred_position
         sig[:, 0, k.VEL:k.VEL + 2] = pred_velocity
         sig[:, 0, k.ACC:k.ACC + 2] = pred_acceleration
-        inputs = np.full((self.h, 2), np.nan)
-        accel = np.full((self.h, 2), np.nan)
+        inputs = np.empty((self.h, 2))
+        accel = np.empty((self.h, 2))
         velocity = np.empty((self.h, 2))
         missing = np.empty(self.h, dtype=np.int64)
         if k.hosted_laws(self._code, self._raw, self._gains, table, row, state, mode, active, self.is_leader,

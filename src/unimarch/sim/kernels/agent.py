@@ -130,8 +130,8 @@ def hosted_laws(law, raw, gains, tab, row, state, mode, active, leader, needs, l
     ``state`` ``(h, 4)``, ``mode`` ``(h,)``, ``active``/``leader`` ``(h,)`` bool, ``needs`` ``(h,)`` signal
     bits; ``local`` ``(h, d)`` the row of a hosted neighbour (else -1), ``signals`` ``(h, d, SIGNAL_COLUMNS)``
     the neighbours' received signals (a hosted neighbour's velocity and acceleration are taken from this
-    tick's rows instead), ``offset`` ``(h, d, 2)``, ``weight`` ``(h, d)``. Writes ``inputs``, ``accel`` (rows of
-    inactive robots untouched), ``velocity`` ``z'`` of every row and ``missing`` bits; returns their OR.
+    tick's rows instead), ``offset`` ``(h, d, 2)``, ``weight`` ``(h, d)``. Writes ``inputs``, ``accel`` (nan in
+    the rows of inactive robots), ``velocity`` ``z'`` of every row and ``missing`` bits; returns their OR.
     """
     h, d = signals.shape[0], signals.shape[1]
     pt = path_point(tab, row)
@@ -145,6 +145,7 @@ def hosted_laws(law, raw, gains, tab, row, state, mode, active, leader, needs, l
     for i in range(h):
         missing[i] = 0
         if not active[i]:
+            inputs[i, 0] = inputs[i, 1] = accel[i, 0] = accel[i, 1] = np.nan
             continue
         for j in range(d):
             for col in range(sig.shape[1]):
