@@ -13,8 +13,9 @@ One tick ``k`` (deadline ``D_k = t0 + k T`` on CLOCK_MONOTONIC, ``t0`` the share
    gave a non-finite input, and for good after an e-stop. A held robot's integrator is reset to ``xi = 0``
    (the robot is stopped), so on recovery rule (16) starts it in eta4. Every change is an event with its time.
 3. **Law.** Rule (16) on each robot's own ``xi``, then the hosted robots' laws
-   (:class:`~unimarch.live.agents.HostedLaws`: eqs. 7-9 and 15, each robot from its own signals only), the
-   controller-side limits of ``[robot]`` (``max_u``, ``max_xi``) as in the simulated testbed.
+   (:class:`~unimarch.live.agents.HostedLaws`: eqs. 7-9 and 15, each robot from its own signals only;
+   compiled by default, :data:`LAW_PATHS`), the controller-side limits of ``[robot]`` (``max_u``,
+   ``max_xi``) as in the simulated testbed.
 4. **Send.** The command over ``[D_k, D_k+1)`` is ``v = xi + u T / 2`` (the mean of the dynamic extension's
    ramp ``xi + u s``, which a velocity-commanded robot cannot follow; second-order accurate), ``w``; then
    ``xi <- xi + u T``. Each active robot publishes ``z'`` (and ``z''`` under eta2) for its followers.
