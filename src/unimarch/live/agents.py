@@ -48,7 +48,15 @@ __all__ = ["HostedLaws", "LawOutput", "CompiledAgent", "require_no_avoidance", "
 
 
 def compiled_step():
-    """The compiled step's module, or None with the reason (numba missing or failing to import)."""
+    """The compiled per-robot step's module, if it imports.
+
+    Returns
+    -------
+    kernel : module or None
+        :mod:`unimarch.sim.kernels.agent`, or None where numba (a core dependency) fails to import.
+    why : str
+        Why it is None (empty otherwise).
+    """
     try:
         from ..sim.kernels import agent as kernel
     except Exception as exc:   # numba is a core dependency; a broken install must still leave the reference
@@ -57,8 +65,22 @@ def compiled_step():
 
 
 def path_rows(path, times, commutation) -> np.ndarray:
-    """Path-table rows (m, m', m'', eq. 17's h_d and (15)'s feed-forward) at ``times``: what the compiled step
-    reads (:func:`unimarch.sim.batch.path_table`, the reference functions)."""
+    """The path-table rows the compiled step reads, from the reference (:func:`unimarch.sim.batch.path_table`).
+
+    Parameters
+    ----------
+    path : ReferencePath
+        The leader's path m(t).
+    times : float or (G,) array
+        Times since the start (s).
+    commutation : Commutation
+        Its ``theta_reading`` and ``eta4_reading`` select eq. (17)'s and eq. (15)'s readings.
+
+    Returns
+    -------
+    (G, TABLE_COLUMNS) array
+        m, m', m'', eq. (17)'s ``h_d`` and (15)'s feed-forward per time (columns of :mod:`unimarch.sim.kernels.layout`).
+    """
     from ..sim.batch import path_table
 
     return path_table(path, np.atleast_1d(np.asarray(times, dtype=float)), commutation.theta_reading,
@@ -219,8 +241,33 @@ class HostedLaws:
 
     def evaluate_compiled(self, state, mode, active, pred_position, pred_velocity, pred_acceleration,
                           table, row: int) -> LawOutput:
-        """:meth:`evaluate` through the compiled step (see the module docstring); the path terms are row
-        ``row`` of ``table`` (:func:`path_rows`). ``mode`` int8, ``active`` bool, the others float arrays."""
+        """:meth:`evaluate` through the compiled step (the module docstring), robot by robot in hosting order.
+
+        Parameters
+        ----------
+        state : (h, 4)
+            As :meth:`evaluate`.
+        mode : (h,) int8
+            As :meth:`evaluate` (another dtype would compile another specialisation of the step).
+        active : (h,) bool
+            As :meth:`evaluate`.
+        pred_position : (h, 2)
+            As :meth:`evaluate`.
+        pred_velocity : (h, 2)
+            As :meth:`evaluate`.
+        pred_acceleration : (h, 2)
+            As :meth:`evaluate`.
+        table : (G, TABLE_COLUMNS) array
+            Path-table rows (:func:`path_rows`).
+        row : int
+            The row of this tick.
+
+        Returns
+        -------
+        LawOutput
+            As :meth:`evaluate`; rows of inactive robots nan. Raises :class:`~unimarch.errors.InputError` as
+            the reference does where a marching robot lacks a signal its law needs.
+        """
         k = self.kernel
         sig = self._signals
         sig[:, 0, k.POS:k.POS + 2] = pred_position
@@ -268,10 +315,17 @@ def _gains_row(gains) -> np.ndarray:
 
 
 class CompiledAgent:
-    """:meth:`RobotAgent.command` of ``agent`` through the compiled step (:mod:`unimarch.sim.kernels.agent`).
+    """One robot's :meth:`RobotAgent.command` through the compiled step (:mod:`unimarch.sim.kernels.agent`).
 
-    Same arguments and results. Where the step cannot run the agent (collision avoidance, or no numba)
-    :meth:`command` is the reference's and :attr:`why` says why (else it is empty).
+    Eqs. (7)-(9) through ``A^{-1}`` (4), or eta4 (15) with (17), over the agent's neighbours and weights.
+    Where the step cannot run the agent (collision avoidance, or no numba) :meth:`command` is the
+    reference's and :attr:`why` says why (else it is empty). Each call computes eq. (17) with the numpy
+    reference (:func:`path_rows`), which costs more than the step: the live controller precomputes it.
+
+    Parameters
+    ----------
+    agent : RobotAgent
+        The robot's controller.
     """
 
     def __init__(self, agent: RobotAgent) -> None:
@@ -293,12 +347,13 @@ class CompiledAgent:
 
     @property
     def compiled(self) -> bool:
+        """True where :meth:`command` runs the compiled step."""
         return self.kernel is not None
 
     def command(self, state, mode: int, *, pred_position=None, pred_velocity=None, pred_acceleration=None,
                 path_position=None, path_velocity=None, path_acceleration=None, near_positions=None,
                 near_velocities=None) -> tuple[np.ndarray, np.ndarray]:
-        """Input ``[u, w]`` and output acceleration ``z''``, as :meth:`RobotAgent.command`."""
+        """See :meth:`RobotAgent.command` (the same signals and results, to rounding)."""
         if self.kernel is None:
             return self.agent.command(state, mode, pred_position=pred_position, pred_velocity=pred_velocity,
                                       pred_acceleration=pred_acceleration, path_position=path_position,

@@ -202,7 +202,13 @@ class ControlCore:
 
     def prepare(self, ticks: int) -> None:
         """Compute the path table of ticks ``0 .. ticks`` and run the compiled step once (compiling it, or
-        loading it from the kernel cache), so that no tick pays either."""
+        loading it from the kernel cache), so that no tick pays either; nothing for the numpy laws.
+
+        Parameters
+        ----------
+        ticks : int
+            The run's number of ticks.
+        """
         if self.laws_path != "compiled":
             return
         self._path_row(0, ticks + 1)
