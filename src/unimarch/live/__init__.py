@@ -10,7 +10,7 @@ Modules
 * :mod:`.cdr` -- the ROS 2 messages, their classic-CDR bytes, type names and RIHS01 hashes (no dependencies)
 * :mod:`.idl`, :mod:`.transport` -- cyclonedds types, participant, QoS, raw writers and readers
 * :mod:`.settings` -- the scenario's ``[live]`` section (topic templates, types, QoS, timeouts)
-* :mod:`.agents` -- the hosted robots' laws evaluated together, each from its own signals only
+* :mod:`.agents` -- the hosted robots' laws, each from its own signals only (compiled per robot by default)
 * :mod:`.controller`, :mod:`.emulator`, :mod:`.recorder` -- the three kinds of process
 * :mod:`.session` -- ``unimarch live run``: start, supervise and stop them; fault injection
 * :mod:`.bag`, :mod:`.score` -- a recorded bag back to a :class:`~unimarch.sim.result.SimulationResult`
