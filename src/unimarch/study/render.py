@@ -176,7 +176,7 @@ def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[s
             r41, title="Fig. 5 (Sec. 4.1): control inputs u (left) and w (right), eta1"
         ),
         "fig08_trajectories": lambda: figures.fig_trajectories(
-            r43, title="Fig. 8 (Sec. 4.3 set-up, simulated): trajectories, eta2, Tₛ = 20 ms"
+            r43, robot=robot43, title="Fig. 8 (Sec. 4.3 set-up, simulated): trajectories, eta2, Tₛ = 20 ms"
         ),
         "fig09_orientation": lambda: figures.fig_orientation(
             r43, title="Fig. 9 (Sec. 4.3 set-up, simulated): orientation differences"

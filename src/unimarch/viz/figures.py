@@ -21,6 +21,7 @@ from ..model.switching import Mode, wrap_angle
 from ..model.unicycle import DifferentialDrive, wheel_speeds
 from ..sim.metrics import error_norms, orientation_differences, total_error
 from ..sim.result import SimulationResult
+from .contacts import CONTACT_COLOR, ContactMark, contact_marks, radius_source
 from .glyphs import draw_glyph, formation_links, glyph_size
 from .layout import (
     colorbar_right,
@@ -90,7 +91,7 @@ def _free_offset(anchor_pts: np.ndarray, placed: list[np.ndarray]) -> tuple[int,
 
 
 def fig_trajectories(result: SimulationResult, *, instants: int = 5, links: Sequence[tuple[int, int]] | None = None,
-                     title: str | None = None):
+                     robot: DifferentialDrive | None = None, title: str | None = None):
     """Figs. 3/8: path m(t), robot trajectories, oriented glyphs and formation links at ``instants`` times.
 
     ``links``: the ``(child, parent)`` pairs of array indices drawn between robots at those instants;
@@ -98,8 +99,16 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, links: Sequ
     :data:`~unimarch.viz.style.MANY_ROBOTS` robots the colours follow a colormap with a colour bar, only
     the leader is drawn as a glyph (the others as dots) and the legend has no entry per robot.
 
+    ``robot``: the robots' geometry; when it has a ``radius`` and two robots come closer than
+    ``2 radius`` (they touch), the first contact and the closest approach are marked
+    (:func:`~unimarch.viz.contacts.contact_marks`): the two robots' footprints (circles of the radius)
+    at the output sample nearest to that time and a labelled marker between them. Without a contact
+    nothing is added (the figure is the same as without ``robot``).
+
     Artists carry ids: the path line has gid ``"path"``, robot k's trajectory gid ``"trajectory-R<k+1>"``,
-    a link ``"link-R<child>-R<parent>"`` (with many robots one collection per instant, gid ``"links"``).
+    a link ``"link-R<child>-R<parent>"`` (with many robots one collection per instant, gid ``"links"``);
+    contact marks ``"contact-<kind>"`` (the marker), ``"contact-<kind>-label"`` and
+    ``"footprint-<kind>-R<k+1>"``, kind ``first`` or ``closest``.
     """
     plt = pyplot()
     pts = np.concatenate([result.states[..., :2].reshape(-1, 2), result.path[:, 0]])
@@ -113,8 +122,15 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, links: Sequ
     pts_per_m = 72.0 * 0.7 * fig.get_figwidth() / max(dx, dy / 0.6)  # rough scale of the equal-aspect axes
     links = formation_links(result) if links is None else [(int(c), int(p)) for c, p in links]
     _draw_instants(ax, result, colors, instant_indices(result.states, instants), pts_per_m, links, many)
+    radius = None if robot is None else robot.radius
+    marks = contact_marks(result, radius)
+    if marks:
+        _draw_contacts(ax, result, colors, marks, radius)
     place_grid(fig, 1, 1)
-    legend_right(fig, *_trajectory_legend(ax, many))
+    handles, labels = _trajectory_legend(ax, many)
+    if marks:
+        handles, labels = _contact_legend(handles, labels, robot)
+    legend_right(fig, handles, labels)
     if many:
         colorbar_right(fig, colors, "robot (colour of its path and dots)")
     ax.set_aspect("equal", adjustable="datalim")
@@ -199,6 +215,67 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
             clip_on=True,  # a label near the edge is cut at the axes rather than run under the legend
         )
         ax.plot(m[i, 0], m[i, 1], marker="*", markersize=7, color="black", zorder=6)
+
+
+#: Where a contact's label sits from its marker (points): first contact up left, closest approach down right.
+_CONTACT_LABEL_OFFSETS = {"first": (-46, 34), "closest": (46, -34), "both": (46, 34)}
+
+
+def _draw_contacts(ax, result: SimulationResult, colors: list, marks: list[ContactMark], radius: float) -> None:
+    """Each mark: the two robots' footprints (circles of ``radius`` around z, at the sample drawn), their
+    centres, and a marker between them with a label (fixed size in points, so it stays visible however
+    small the footprints are in a large scene). A first contact that is also the closest approach gets
+    one label."""
+    from matplotlib.patches import Circle
+
+    both = len(marks) == 2 and marks[0].index == marks[1].index and marks[0].pair == marks[1].pair
+    for m in marks:
+        z = result.states[m.index, list(m.pair), :2]
+        for k, c in zip(m.pair, z, strict=True):
+            ax.add_patch(Circle(tuple(c), radius, facecolor=CONTACT_COLOR, alpha=0.9, fill=False, linewidth=1.3,
+                                edgecolor=CONTACT_COLOR, linestyle="--" if m.kind == "first" else "-", zorder=8,
+                                gid=f"footprint-{m.kind}-R{paper_number(k)}"))
+            ax.plot(c[0], c[1], marker="o", markersize=3.5, color=colors[k], markeredgecolor="black",
+                    markeredgewidth=0.5, zorder=8.1)
+        mid = z.mean(axis=0)
+        ax.plot(mid[0], mid[1], marker="X" if m.kind == "closest" else "P", markersize=9, color=CONTACT_COLOR,
+                markeredgecolor="white", markeredgewidth=0.8, linestyle="none", zorder=8.2, gid=f"contact-{m.kind}")
+        if both and m.kind == "closest":
+            continue   # labelled with the first contact
+        names = "–".join(f"R{paper_number(k)}" for k in m.pair)
+        if both:
+            text = f"first contact = closest approach\n{names}, {marks[1].distance:.3g} m, t = {marks[1].t:.3g} s"
+        elif m.kind == "first":
+            text = f"first contact {names}\nt = {m.t:.3g} s"
+        else:
+            text = f"closest approach {names}\n{m.distance:.3g} m, t = {m.t:.3g} s"
+        ax.annotate(text, tuple(mid), xytext=_CONTACT_LABEL_OFFSETS["both" if both else m.kind],
+                    textcoords="offset points", fontsize=7.5, color=CONTACT_COLOR, ha="center", va="center",
+                    zorder=9, gid=f"contact-{m.kind}-label",
+                    arrowprops={"arrowstyle": "-", "color": CONTACT_COLOR, "linewidth": 0.8, "shrinkB": 5},
+                    bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": CONTACT_COLOR,
+                          "linewidth": 0.6, "alpha": 0.9})
+
+
+def _contact_legend(handles: list, labels: list, robot: DifferentialDrive) -> tuple[list, list]:
+    """The contact keys appended to the trajectory legend: the footprint (radius, assumed or not) and the
+    two markers."""
+    from matplotlib.lines import Line2D
+
+    src = radius_source(robot)
+    where = ", ASSUMED" if src.assumed else ""
+    handles = [*handles,
+               Line2D([], [], marker="o", markersize=11, markerfacecolor="none", markeredgecolor=CONTACT_COLOR,
+                      linestyle="none"),
+               Line2D([], [], marker="P", markersize=8, color=CONTACT_COLOR, markeredgecolor="white",
+                      linestyle="none"),
+               Line2D([], [], marker="X", markersize=8, color=CONTACT_COLOR, markeredgecolor="white",
+                      linestyle="none")]
+    labels = [*labels,
+              f"footprint, radius {robot.radius:g} m{where}\n(robots touch: closer than {2 * robot.radius:g} m)",
+              "first contact (footprints dashed)",
+              "closest approach (footprints solid)"]
+    return handles, labels
 
 
 def _draw_links_collection(ax, st: np.ndarray, links: list[tuple[int, int]]) -> None:

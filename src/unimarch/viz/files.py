@@ -40,7 +40,9 @@ DEFAULT_FORMATS = ("png",)
 RUN_FIGURES = {
     "trajectories": "Trajectories in the plane: the marching path m(t), each robot's path, the "
     "robots drawn as "
-    "oriented unicycles at a few instants and the formation links at those instants.",
+    "oriented unicycles at a few instants and the formation links at those instants; where robots touch "
+    "(closer than twice the robot radius), red marks at the first contact and the closest approach with the "
+    "two robots' footprints.",
     "errors": "Formation errors ||e_i|| = ||z_i - z_i*|| per robot and sqrt(sum e_i^2) (the integrand of J), "
     "linear and log scale.",
     "orientation": "Orientation differences theta_i - theta_j, drawn continuously: a whole turn of one robot "
@@ -88,7 +90,7 @@ def save_figure(fig, directory: str | Path, stem: str, formats: Sequence[str] = 
 def run_figures(result: SimulationResult, robot: DifferentialDrive | None = None) -> dict:
     """The figures of one run, ``{stem: Figure}`` in :data:`RUN_FIGURES` order (drawn lazily by callers)."""
     return {
-        "trajectories": lambda: fig_trajectories(result),
+        "trajectories": lambda: fig_trajectories(result, robot=robot),
         "errors": lambda: fig_errors(result),
         "orientation": lambda: fig_orientation(result),
         "inputs": lambda: fig_inputs(result),
