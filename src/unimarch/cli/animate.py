@@ -22,8 +22,10 @@ def animate(run_dir, fps, duration):
         defaults_of_animation,
         open_run_directory,
         read_result,
+        read_saved_scenario,
         reproduction_animations,
         reproduction_results,
+        robot_from_scenario,
     )
     from ..viz.animation import frame_count, mp4_encoder
 
@@ -33,15 +35,17 @@ def animate(run_dir, fps, duration):
     if is_repro:
         from ..viz.report import write_reproduction_report
 
-        results, _ = reproduction_results(path)
-        reproduction_animations(path, results, fps, duration, progress=True)
+        results, robot43 = reproduction_results(path)
+        reproduction_animations(path, results, fps, duration, progress=True, robot43=robot43)
         write_reproduction_report(path)
         stems = ["animation_sec_4_1", "animation_sec_4_3"]
     else:
         from ..viz.animation import write_animation
         from ..viz.report import write_run_report
 
-        write_animation(read_result(path / "result.npz"), path, fps=fps, duration=duration, progress=True)
+        robot = robot_from_scenario(read_saved_scenario(path))
+        write_animation(read_result(path / "result.npz"), path, fps=fps, duration=duration, progress=True,
+                        radius=None if robot is None else robot.radius)
         write_run_report(path)
         stems = ["animation"]
     kinds = "gif, mp4" if mp4_encoder() else "gif (no MP4 encoder available: install imageio-ffmpeg)"

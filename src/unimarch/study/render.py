@@ -141,6 +141,7 @@ def render_run(
             fps=defaults_of_animation(fps, duration)[0],
             duration=defaults_of_animation(fps, duration)[1],
             progress=progress,
+            radius=None if robot is None else robot.radius,
         )
         timing["animation"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -198,12 +199,12 @@ def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[s
                   costs=REPRODUCTION_FIGURE_COSTS)
 
 
-def reproduction_animations(directory: Path, runs: dict, fps, duration, progress: bool) -> None:
+def reproduction_animations(directory: Path, runs: dict, fps, duration, progress: bool, robot43=None) -> None:
     from ..viz.animation import write_animation
 
-    for stem, key, what in (
-        ("animation_sec_4_1", "sec_4_2_eta1", "Sec. 4.1, eta1"),
-        ("animation_sec_4_3", "sec_4_3", "Sec. 4.3 set-up, eta2, 20 ms"),
+    for stem, key, what, robot in (
+        ("animation_sec_4_1", "sec_4_2_eta1", "Sec. 4.1, eta1", None),
+        ("animation_sec_4_3", "sec_4_3", "Sec. 4.3 set-up, eta2, 20 ms", robot43),
     ):
         write_animation(
             runs[key],
@@ -213,6 +214,7 @@ def reproduction_animations(directory: Path, runs: dict, fps, duration, progress
             stem=stem,
             progress=progress,
             title=f"{what}: robots R1..R3, leader R3",
+            radius=None if robot is None else robot.radius,
         )
 
 
@@ -244,7 +246,7 @@ def render_reproduction(
         say("rendering the animations")
         t0 = time.perf_counter()
         reproduction_animations(
-            directory, results, *defaults_of_animation(fps, duration), progress
+            directory, results, *defaults_of_animation(fps, duration), progress, robot43
         )
         timing["animation"] = time.perf_counter() - t0
     t0 = time.perf_counter()

@@ -2,7 +2,8 @@
 
 Each frame shows the path m(t) (dashed) with the current point m(t) (a star), every robot as an oriented
 unicycle with a trail of its last seconds, the formation links, and a time stamp. A robot's body is filled
-with its own colour while it runs the marching law and with orange while it is in eta4.
+with its own colour while it runs the marching law and with orange while it is in eta4. Given the robot
+radius, robots that touch another (closer than twice the radius) get a red footprint and outline.
 
 The GIF is written with pillow. The MP4 is written with the ffmpeg binary shipped by the pinned
 ``imageio-ffmpeg`` package (no system-wide install assumed); when that is unavailable the MP4 is skipped
@@ -85,8 +86,13 @@ def write_animation(
     title: str | None = None,
     progress: bool = False,
     on_frame: Callable[[int, int], None] | None = None,
+    radius: float | None = None,
 ) -> dict[str, Path | None]:
     """Render the animation and write ``<stem>.gif`` and ``<stem>.mp4`` into ``directory``.
+
+    ``radius``: the robots' body radius (m, e.g. ``scenario.robot.radius``); with it, robots closer than
+    ``2 radius`` to another are marked in each frame (red footprint and outline, see
+    :class:`~unimarch.viz.scene.AnimationScene`).
 
     Returns ``{format: path}``; the MP4's value is None when no encoder is available. Files appear
     atomically (temporary file + rename). ``progress`` shows a rich progress bar on stderr.
@@ -101,7 +107,7 @@ def write_animation(
     out: dict[str, Path | None] = {}
     tmps: dict[str, Path] = {}
     writer = None
-    scene = AnimationScene(result, title)
+    scene = AnimationScene(result, title, radius=radius)
     gif_frames: list = []
     try:
         if "mp4" in formats:

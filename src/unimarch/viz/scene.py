@@ -10,6 +10,7 @@ import numpy as np
 
 from ..model.switching import Mode
 from ..sim.result import SimulationResult
+from .contacts import CONTACT_COLOR, robots_in_contact
 from .glyphs import formation_links, glyph_size, unicycle_outline
 from .style import ETA4_COLOR, many_robots, pyplot, robot_colors, robot_label
 
@@ -54,10 +55,17 @@ class AnimationScene:
     (width, height) in size. A robot's body is its colour under the marching law, orange in eta4.
     ``links``: the ``(child, parent)`` pairs drawn (default the formation's). With more than
     :data:`~unimarch.viz.style.MANY_ROBOTS` robots the colours follow a colormap, only the leader is named
-    and the legend has no entry per robot."""
+    and the legend has no entry per robot.
 
-    def __init__(self, result: SimulationResult, title: str | None, *, links=None):
+    ``radius``: the robots' body radius (m). With it, each frame marks the robots closer than ``2 radius``
+    to another (:func:`~unimarch.viz.contacts.robots_in_contact` on that frame's positions): their
+    footprints (circles of the radius around z) appear in red and their bodies get a red outline, and the
+    time stamp names them. ``contact`` holds the last drawn frame's marks (boolean per robot)."""
+
+    def __init__(self, result: SimulationResult, title: str | None, *, links=None, radius: float | None = None):
         self.r = result
+        self.radius = None if radius is None else float(radius)
+        self.contact = np.zeros(result.n, dtype=bool)
         self.many = many_robots(result.n)
         self.colors = robot_colors(result.n)
         self.eta4_color = ETA4_COLOR
@@ -122,8 +130,15 @@ class AnimationScene:
             (k, p, ax.plot([], [], color="0.3", linestyle=":", linewidth=1.0, zorder=3)[0])
             for k, p in links
         ]
-        self.trails, self.bodies, self.wheels, self.names = [], [], [], []
+        self.trails, self.bodies, self.wheels, self.names, self.footprints = [], [], [], [], []
         for k in range(self.r.n):
+            if self.radius is not None:
+                from matplotlib.patches import Circle
+
+                ring = Circle((0.0, 0.0), self.radius, fill=False, edgecolor=CONTACT_COLOR, linewidth=1.8,
+                              zorder=7.5, visible=False)
+                ax.add_patch(ring)
+                self.footprints.append(ring)
             self.trails.append(ax.plot([], [], color=self.colors[k], linewidth=1.6, alpha=0.8, zorder=2)[0])
             body = Polygon(np.zeros((5, 2)), closed=True, edgecolor=self.colors[k], linewidth=1.6, zorder=5)
             ax.add_patch(body)
@@ -173,6 +188,10 @@ class AnimationScene:
             colour_key,
             "orange: in η₄",
         ]
+        if self.radius is not None:
+            handles.append(Line2D([], [], marker="o", markersize=10, markerfacecolor="none",
+                                  markeredgecolor=CONTACT_COLOR, markeredgewidth=1.8, linestyle="none"))
+            labels.append(f"red ring: touching another\n(closer than {2 * self.radius:g} m)")
         self.fig.legend(handles, labels, fontsize=7.5, frameon=False, **lay["legend"])
 
     def _start_blitting(self) -> None:
@@ -182,6 +201,7 @@ class AnimationScene:
             *self.bodies,
             *(w for pair in self.wheels for w in pair),
             *self.names,
+            *self.footprints,
             *(line for _, _, line in self.links),
             self.star,
             self.stamp,
@@ -195,11 +215,18 @@ class AnimationScene:
         """Frame ``i`` (an output sample) as an RGB array of shape ``(height, width, 3)``."""
         r, st = self.r, self.r.states[i]
         lo = max(0, i - self.trail_samples)
+        if self.radius is not None:
+            self.contact = robots_in_contact(st[:, :2], self.radius)
         for k in range(r.n):
             self.trails[k].set_data(r.states[lo : i + 1, k, 0], r.states[lo : i + 1, k, 1])
             body, wheels = unicycle_outline(st[k, 0], st[k, 1], st[k, 3], self.size)
             self.bodies[k].set_xy(body)
             self.bodies[k].set_facecolor(self.eta4_color if r.modes[i, k] == Mode.ETA4 else self.colors[k])
+            if self.footprints:
+                touching = bool(self.contact[k])
+                self.bodies[k].set_edgecolor(CONTACT_COLOR if touching else self.colors[k])
+                self.footprints[k].set_center((st[k, 0], st[k, 1]))
+                self.footprints[k].set_visible(touching)
             for line, w in zip(self.wheels[k], wheels, strict=True):
                 line.set_data(w[:, 0], w[:, 1])
             self.names[k].set_position((st[k, 0], st[k, 1] + 0.85 * self.size))
@@ -208,7 +235,12 @@ class AnimationScene:
         self.star.set_data([r.path[i, 0, 0]], [r.path[i, 0, 1]])
         in_eta4 = [f"R{k + 1}" for k in range(r.n) if r.modes[i, k] == Mode.ETA4]
         which = ", ".join(in_eta4) if len(in_eta4) <= 4 else f"{len(in_eta4)} of {r.n} robots"
-        self.stamp.set_text(f"t = {r.t[i]:6.2f} s\neta4: {which if in_eta4 else '-'}")
+        text = f"t = {r.t[i]:6.2f} s\neta4: {which if in_eta4 else '-'}"
+        if self.radius is not None:
+            touching = [f"R{k + 1}" for k in np.flatnonzero(self.contact)]
+            named = ", ".join(touching) if len(touching) <= 4 else f"{len(touching)} of {r.n} robots"
+            text += f"\ntouch: {named if touching else '-'}"
+        self.stamp.set_text(text)
         canvas = self.fig.canvas
         canvas.restore_region(self.background)
         for artist in self.dynamic:
