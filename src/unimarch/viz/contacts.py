@@ -51,11 +51,13 @@ class RadiusSource:
     note: str = ""
 
     def describe(self) -> str:
-        """One line for people: ``"0.0375 m (ASSUMED: ...)"``, ``"0.105 m (robot preset ...)"`` or none."""
+        """One line for people: ``"0.0375 m, ASSUMED (robot preset ...)"``, ``"0.105 m (robot preset ...)"``,
+        ``"0.05 m (from the scenario's [robot] table)"`` or why there is none (the assumption itself is
+        ``note``)."""
         if self.radius is None:
             return "not given: contacts are not assessed (set robot.radius or robot.preset in the scenario)"
         if self.assumed:
-            return f"{self.radius:g} m, ASSUMED ({self.note}; robot preset '{self.preset}')"
+            return f"{self.radius:g} m, ASSUMED (robot preset '{self.preset}')"
         if self.preset:
             return f"{self.radius:g} m (robot preset '{self.preset}')"
         return f"{self.radius:g} m ({self.note or 'from the scenario'})"

@@ -244,11 +244,11 @@ def _draw_contacts(ax, result: SimulationResult, colors: list, marks: list[Conta
             continue   # labelled with the first contact
         names = "–".join(f"R{paper_number(k)}" for k in m.pair)
         if both:
-            text = f"first contact = closest approach\n{names}, {marks[1].distance:.3g} m, t = {marks[1].t:.3g} s"
+            text = f"first contact = closest approach\n{names}, {marks[1].distance:.3g} m, t = {marks[1].t:.4g} s"
         elif m.kind == "first":
-            text = f"first contact {names}\nt = {m.t:.3g} s"
+            text = f"first contact {names}\nt = {m.t:.4g} s"
         else:
-            text = f"closest approach {names}\n{m.distance:.3g} m, t = {m.t:.3g} s"
+            text = f"closest approach {names}\n{m.distance:.3g} m, t = {m.t:.4g} s"
         ax.annotate(text, tuple(mid), xytext=_CONTACT_LABEL_OFFSETS["both" if both else m.kind],
                     textcoords="offset points", fontsize=7.5, color=CONTACT_COLOR, ha="center", va="center",
                     zorder=9, gid=f"contact-{m.kind}-label",

@@ -24,6 +24,7 @@ from .atomic import write_text_atomic
 
 __all__ = [
     "METRIC_DESCRIPTIONS",
+    "contact_flag",
     "format_value",
     "metrics_table",
     "write_run_report",
@@ -54,6 +55,8 @@ METRIC_DESCRIPTIONS = {
     "peak_abs_xi": "peak |xi| (linear speed) per robot (m/s)",
     "peak_wheel_speed_right": "peak right-wheel speed per robot (rad/s)",
     "peak_wheel_speed_left": "peak left-wheel speed per robot (rad/s)",
+    "proximity": "closest approach of two robots (m, pair, time) and, with a robot radius, the contacts: time "
+                 "closer than 2 radius (s) and the first contact (see the Proximity section)",
 }
 
 _CSS = """
@@ -72,6 +75,9 @@ figcaption{font-size:.9em;color:#444;margin-top:.3em}
 pre{background:#f7f7f7;border:1px solid #e3e3e3;padding:.7em;overflow-x:auto;font-size:.85em}
 .note{background:#fff8e6;border-left:4px solid #f4a259;padding:.5em .8em;margin:.8em 0}
 .good{color:#17692b}.bad{color:#a8201a}
+.contact{background:#fde8ea;border:2px solid #c8102e;border-left-width:8px;padding:.6em .9em;margin:1em 0;
+color:#5a0010}.contact strong:first-child{color:#c8102e;font-size:1.1em;letter-spacing:.02em}
+td.touch{background:#fde8ea;color:#c8102e;font-weight:700}td.clear{color:#17692b}
 dl{display:grid;grid-template-columns:max-content auto;gap:.2em 1em}dt{font-weight:600}dd{margin:0}
 footer{margin-top:3em;color:#777;font-size:.85em}
 """
@@ -120,6 +126,8 @@ def format_value(value) -> str:
         return f"{value:.4g}"
     if isinstance(value, list):
         return ", ".join(format_value(v) for v in value)
+    if isinstance(value, dict):
+        return "; ".join(f"{k}: {format_value(v)}" for k, v in value.items())
     return str(value)
 
 
@@ -238,7 +246,7 @@ def _scenario_summary(sc: dict, metrics: dict) -> str:
         ),
     ]
     if "robot" in sc:
-        units = {"wheel_radius": " m", "axle_length": " m", "max_wheel_speed": " rad/s"}
+        units = {"wheel_radius": " m", "axle_length": " m", "radius": " m", "max_wheel_speed": " rad/s"}
         items.append(("robot", ", ".join(f"{k} = {v}{units.get(k, '')}" for k, v in sc["robot"].items())))
     else:
         from .style import DEFAULT_ROBOT as d
@@ -279,6 +287,119 @@ def _files_list(directory: Path) -> str:
     return "<p>Files in this directory: " + ", ".join(f"<code>{_esc(n)}</code>" for n in names) + ".</p>"
 
 
+# ------------------------------------------------------------------------------------------ proximity
+def _radius_source(sc: dict):
+    """Where the saved scenario's robot radius comes from (:func:`unimarch.viz.contacts.radius_source`)."""
+    from .contacts import radius_source
+
+    robot = sc.get("robot")
+    return radius_source(robot if isinstance(robot, dict) else None)
+
+
+def _pair(names) -> str:
+    return "–".join(str(n) for n in names) if names else "—"
+
+
+def _seconds(value) -> str:
+    return "—" if value is None else f"{value:.4g} s"
+
+
+def contact_flag(near: dict, where: str = "") -> str:
+    """The report's flag when robots touch (``near``: ``metrics.json``'s ``proximity``), else ``""``."""
+    if not near.get("contact"):
+        return ""
+    return (
+        f'<div class="contact" role="alert" data-contact="yes"><strong>&#9888; Robots touch{_esc(where)}.</strong> '
+        f"{_esc(' and '.join(near.get('first_contact_pair') or []))} come closer than 2&nbsp;&times;&nbsp;radius = "
+        f"{near['contact_distance']:g} m at t = {near['first_contact_t']:.4g} s; robots are closer than that for "
+        f"{near['time_in_contact']:.4g} s in all; the closest approach is {near['min_distance']:.4g} m "
+        f"({_esc(_pair(near.get('min_distance_pair')))} at t = {near['min_distance_t']:.4g} s). The marching "
+        "laws do not keep robots apart: see the <code>[avoidance]</code> options (docs/avoidance.md) or the "
+        "formation's offsets.</div>"
+    )
+
+
+def _proximity_rows(near: dict, source) -> list[tuple[str, str, str, str]]:
+    """``(label, shown, data-key, exact JSON)`` rows of a run's proximity; ``source`` its radius source."""
+    def exact(key):
+        return json.dumps(near.get(key), allow_nan=True)
+
+    has_radius = "radius" in near
+    if not near:
+        verdict = "not recorded (metrics.json written before proximity was reported: re-run)"
+    elif not has_radius:
+        verdict = "not assessed: no robot radius"
+    else:
+        verdict = "TOUCH" if near.get("contact") else "no contact"
+    rows = [
+        ("contact", verdict, "contact", exact("contact")),
+        ("closest approach (centre to centre)", format_value(near.get("min_distance")) + " m"
+         if near.get("min_distance") is not None else "—", "min_distance", exact("min_distance")),
+        ("closest pair", _pair(near.get("min_distance_pair")), "min_distance_pair", exact("min_distance_pair")),
+        ("at time", _seconds(near.get("min_distance_t")), "min_distance_t", exact("min_distance_t")),
+        ("robot radius", source.describe() if has_radius else "not given: contacts are not assessed",
+         "radius", exact("radius")),
+        ("contact distance 2 radius", f"{near['contact_distance']:g} m" if has_radius else "—",
+         "contact_distance", exact("contact_distance")),
+        ("time closer than 2 radius", _seconds(near.get("time_in_contact")) if has_radius else "—",
+         "time_in_contact", exact("time_in_contact")),
+        ("first contact", (f"{_pair(near.get('first_contact_pair'))} at t = {near['first_contact_t']:.4g} s"
+                           if near.get("contact") else ("never" if has_radius else "—")),
+         "first_contact_t", exact("first_contact_t")),
+    ]
+    return rows
+
+
+_NUMERIC_ROWS = ("min_distance", "min_distance_t", "contact_distance", "time_in_contact")
+
+
+def _proximity_html(metrics: dict, sc: dict) -> str:
+    """A run report's proximity section: the flag when robots touch, the table, where the radius is from."""
+    near = metrics.get("proximity") or {}
+    source = _radius_source(sc)
+    rows = _proximity_rows(near, source)
+    body = ['<h2 id="proximity">Proximity and contacts</h2>']   # the flag itself is at the top of the page
+    cells = []
+    for label, shown, key, exact in rows:
+        cls = "num" if key in _NUMERIC_ROWS else ""
+        if key == "contact" and near.get("contact"):
+            cls += " touch"
+        elif key == "contact" and "radius" in near:
+            cls += " clear"
+        cells.append(f'<tr><th scope="row">{_esc(label)}</th><td class="{cls}" data-key="{_esc(key)}" '
+                     f'data-value="{_esc(exact)}">{_esc(shown)}</td></tr>')
+    body.append(f'<table class="proximity" data-contact="{_contact_state(near)}"><tbody>{"".join(cells)}'
+                "</tbody></table>")
+    body.append(_proximity_note([("", near, source)]))
+    return "".join(body)
+
+
+def _contact_state(near: dict) -> str:
+    return "yes" if near.get("contact") else ("no" if "radius" in near else "unknown")
+
+
+def _proximity_note(runs: list[tuple[str, dict, object]]) -> str:
+    """What the numbers mean; for a run without a radius its closest approach against the assumed YSR-A
+    footprint, for an assumed radius the assumption. ``runs``: ``(name, proximity, radius source)``."""
+    from ..sim.testbed import ROBOT_PRESETS
+
+    text = ("Distances are between the robots' controlled points z (the wheel axis' midpoints), at the "
+            "simulation's own points; two robots touch when they are closer than twice the radius of the disc "
+            "that holds a robot's body.")
+    assumed = ROBOT_PRESETS["ysr-a-assumed"].radius
+    named = len(runs) > 1
+    for name, near, source in runs:
+        where = f" ({name})" if named else ""
+        if "radius" not in near and near.get("min_distance") is not None:
+            side = "below" if near["min_distance"] < 2 * assumed else "above"
+            text += (f" Without a radius{where}: for comparison only, the paper's YSR-A robots with the ASSUMED "
+                     f"radius {assumed:g} m would touch below {2 * assumed:g} m, and the closest approach is "
+                     f"{side} that.")
+        elif source.assumed:
+            text += f" The radius{where} is an assumption: {source.note}."
+    return f"<p>{_esc(text)}</p>"
+
+
 # ------------------------------------------------------------------------------------------ run report
 def write_run_report(directory: str | Path, *, note: str = "") -> Path:
     """Write ``directory/report.html`` from what the run directory holds; returns its path."""
@@ -295,6 +416,7 @@ def write_run_report(directory: str | Path, *, note: str = "") -> Path:
         ("J with 1/t_f (m)", metrics.get("J_normalized")),
         ("final formation error (m)", metrics.get("final_formation_error")),
         ("time in eta4 per robot (s)", metrics.get("time_in_eta4")),
+        ("closest approach (m)", (metrics.get("proximity") or {}).get("min_distance")),
     ]
     head.append(
         "<p>"
@@ -303,11 +425,13 @@ def write_run_report(directory: str | Path, *, note: str = "") -> Path:
         )
         + "</p>"
     )
+    head.append(contact_flag(metrics.get("proximity") or {}))
     if note:
         head.append(f'<div class="note">{note}</div>')
     body = "\n".join(head)
     body += "<h2>Scenario</h2>" + _scenario_summary(sc, metrics)
     body += _how_to_read(metrics)
+    body += _proximity_html(metrics, sc)
     if figs or anim:
         body += "<h2>Figures</h2>" + figs + anim
     else:
@@ -427,6 +551,7 @@ def write_reproduction_report(directory: str | Path) -> Path:
         runs[sub.name] = _read_run(sub)
     b = [
         *_reproduction_intro(rep, {k: v[0] for k, v in runs.items()}),
+        *_reproduction_proximity({k: (v[0], v[2]) for k, v in runs.items()}),
         *_sec_4_1(directory),
         *_sec_4_2(directory),
         *_sec_4_3(directory, rep),
@@ -448,8 +573,8 @@ def _reproduction_intro(rep: dict, run_metrics: dict) -> list[str]:
         "(Sec. 4.1, 4.2) and its experiment's set-up (Sec. 4.3), recomputed by <code>unimarch "
         "reproduce</code> "
         "from the printed parameters. Nothing is tuned to the printed numbers.</p>",
-        '<p>Contents: <a href="#paper-vs-ours">paper vs ours</a> &middot; <a href="#sec41">Sec. '
-        '4.1</a> &middot; '
+        '<p>Contents: <a href="#paper-vs-ours">paper vs ours</a> &middot; '
+        '<a href="#proximity">proximity</a> &middot; <a href="#sec41">Sec. 4.1</a> &middot; '
         '<a href="#sec42">Sec. 4.2</a> &middot; <a href="#sec43">Sec. 4.3</a> &middot; '
         '<a href="#readings">readings</a> &middot; <a href="#runs">runs</a></p>',
         '<h2 id="paper-vs-ours">The paper\'s values beside ours</h2>',
@@ -458,6 +583,45 @@ def _reproduction_intro(rep: dict, run_metrics: dict) -> list[str]:
         "&ldquo;converges to zero&rdquo; counts as reproduced (yes) when our value at t_f is below 0.01.</p>",
         _claims_table(rep, run_metrics),
         _how_to_read(),
+    ]
+
+
+#: Column heads of the reproduction's proximity table, in order (runs not listed follow by name).
+_RUN_TITLES = {"sec_4_2_eta1": "Sec. 4.1 (paper-4.1, η₁)", "sec_4_3": "Sec. 4.3 (paper-4.3, η₂, 20 ms)",
+               "sec_4_2_eta2": "Sec. 4.2, η₂", "sec_4_2_eta3": "Sec. 4.2, η₃"}
+
+
+def _reproduction_proximity(runs: dict) -> list[str]:
+    """Every run's closest approach and contacts side by side (Sec. 4.1 and Sec. 4.3 first), with the
+    flag for each run in which robots touch. ``runs``: ``{name: (metrics, scenario table)}``."""
+    order = [k for k in _RUN_TITLES if k in runs] + sorted(k for k in runs if k not in _RUN_TITLES)
+    if not order:
+        return []
+    cols = {name: _proximity_rows(runs[name][0].get("proximity") or {}, _radius_source(runs[name][1]))
+            for name in order}
+    head = "".join(f"<th>{_esc(_RUN_TITLES.get(n, n))}</th>" for n in order)
+    body = []
+    for r, (label, *_rest) in enumerate(cols[order[0]]):
+        cells = []
+        for name in order:
+            _label, shown, key, exact = cols[name][r]
+            near = runs[name][0].get("proximity") or {}
+            cls = ("num" if key in _NUMERIC_ROWS else "") + (" touch" if key == "contact" and near.get("contact") else
+                           " clear" if key == "contact" and "radius" in near else "")
+            cells.append(f'<td class="{cls}" data-run="{_esc(name)}" data-key="{_esc(key)}" '
+                         f'data-value="{_esc(exact)}">{_esc(shown)}</td>')
+        body.append(f'<tr><th scope="row">{_esc(label)}</th>{"".join(cells)}</tr>')
+    flags = [contact_flag(runs[n][0].get("proximity") or {}, f" in {_RUN_TITLES.get(n, n)}") for n in order]
+    return [
+        '<h2 id="proximity">Proximity: how close the robots come</h2>',
+        "<p>Nothing in the paper keeps the robots apart. Closest approach of two robots in each run and, where "
+        "the scenario gives a robot radius, the contacts (closer than twice the radius). The paper's simulations "
+        "(Sec. 4.1, 4.2) give no robot size; the Sec. 4.3 set-up uses the YSR-A's assumed footprint.</p>",
+        *[f for f in flags if f],
+        f'<table class="proximity"><thead><tr><th></th>{head}</tr></thead><tbody>{"".join(body)}</tbody></table>',
+        _proximity_note([(_RUN_TITLES.get(n, n), runs[n][0].get("proximity") or {}, _radius_source(runs[n][1]))
+                         for n in order if n in ("sec_4_2_eta1", "sec_4_3")] or
+                        [(n, runs[n][0].get("proximity") or {}, _radius_source(runs[n][1])) for n in order]),
     ]
 
 
