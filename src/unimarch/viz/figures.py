@@ -125,7 +125,7 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, links: Sequ
     radius = None if robot is None else robot.radius
     marks = contact_marks(result, radius)
     if marks:
-        _draw_contacts(ax, result, colors, marks, radius)
+        _draw_contacts(ax, result, colors, marks, radius, 0.5 * (pts.min(axis=0) + pts.max(axis=0)))
     place_grid(fig, 1, 1)
     handles, labels = _trajectory_legend(ax, many)
     if marks:
@@ -217,15 +217,20 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
         ax.plot(m[i, 0], m[i, 1], marker="*", markersize=7, color="black", zorder=6)
 
 
-#: Where a contact's label sits from its marker (points): first contact up left, closest approach down right.
-_CONTACT_LABEL_OFFSETS = {"first": (-46, 34), "closest": (46, -34), "both": (46, 34)}
+def _contact_label_offset(mid: np.ndarray, centre: np.ndarray, kind: str) -> tuple[int, int]:
+    """Where a contact's label sits from its marker (points): towards the middle of the scene (so it stays
+    inside the axes), the first contact's and the closest approach's on opposite sides vertically."""
+    dx = -46 if mid[0] > centre[0] else 46
+    dy = 34 if mid[1] < centre[1] else -34
+    return dx, (-dy if kind == "closest" else dy)
 
 
-def _draw_contacts(ax, result: SimulationResult, colors: list, marks: list[ContactMark], radius: float) -> None:
+def _draw_contacts(ax, result: SimulationResult, colors: list, marks: list[ContactMark], radius: float,
+                   centre: np.ndarray) -> None:
     """Each mark: the two robots' footprints (circles of ``radius`` around z, at the sample drawn), their
     centres, and a marker between them with a label (fixed size in points, so it stays visible however
     small the footprints are in a large scene). A first contact that is also the closest approach gets
-    one label."""
+    one label. ``centre``: the middle of the scene (labels lean towards it)."""
     from matplotlib.patches import Circle
 
     both = len(marks) == 2 and marks[0].index == marks[1].index and marks[0].pair == marks[1].pair
@@ -249,9 +254,9 @@ def _draw_contacts(ax, result: SimulationResult, colors: list, marks: list[Conta
             text = f"first contact {names}\nt = {m.t:.4g} s"
         else:
             text = f"closest approach {names}\n{m.distance:.3g} m, t = {m.t:.4g} s"
-        ax.annotate(text, tuple(mid), xytext=_CONTACT_LABEL_OFFSETS["both" if both else m.kind],
+        ax.annotate(text, tuple(mid), xytext=_contact_label_offset(mid, centre, m.kind),
                     textcoords="offset points", fontsize=7.5, color=CONTACT_COLOR, ha="center", va="center",
-                    zorder=9, gid=f"contact-{m.kind}-label",
+                    zorder=9, gid=f"contact-{m.kind}-label", clip_on=True,
                     arrowprops={"arrowstyle": "-", "color": CONTACT_COLOR, "linewidth": 0.8, "shrinkB": 5},
                     bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": CONTACT_COLOR,
                           "linewidth": 0.6, "alpha": 0.9})

@@ -1,5 +1,6 @@
-"""The figures of a sweep (:mod:`unimarch.study.sweep`): distributions of J and of the final error, J against
-a swept parameter, a heat map of J over two. matplotlib's default style (not the run figures')."""
+"""The figures of a sweep (:mod:`unimarch.study.sweep`): distributions of J and of the final error (and of
+the closest approach of two robots when the runs record it), J against a swept parameter, a heat map of J
+over two. matplotlib's default style (not the run figures')."""
 
 from __future__ import annotations
 
@@ -38,6 +39,9 @@ def write_sweep_figures(plan, out: Path, data: dict, rows: list[dict]) -> list[s
 
     for name, label in (("J_integral", "J (integral, m s)"), ("final_error", "final formation error (m)")):
         save(fig_histogram(data[name], label), f"hist_{name}.png")
+    if "min_distance" in data:   # runs.parquet written before proximity was recorded has no such column
+        save(fig_histogram(data["min_distance"], "closest approach of two robots (m)",
+                           contact_distance=_contact_distance(plan)), "hist_min_distance.png")
     numeric = [
         v
         for v in plan.varies
@@ -51,11 +55,26 @@ def write_sweep_figures(plan, out: Path, data: dict, rows: list[dict]) -> list[s
     return written
 
 
-def fig_histogram(values: np.ndarray, label: str):
+def _contact_distance(plan) -> float | None:
+    """``2 radius`` of the sweep's robots when every run has the same radius (the base scenario's, not
+    swept), else None."""
+    if any(v.key in ("robot", "robot.radius", "robot.preset") for v in plan.varies):
+        return None
+    from .contacts import radius_source
+
+    robot = plan.base.get("robot")
+    source = radius_source(robot if isinstance(robot, dict) else None)
+    return None if source.radius is None else 2.0 * source.radius
+
+
+def fig_histogram(values: np.ndarray, label: str, *, contact_distance: float | None = None):
     """Histogram of the finite values (diverged runs are counted in the summary, not drawn). When the
     positive values span two decades or more (:data:`LOG_SPAN`; final errors of converged and slow runs
     do), the x axis is logarithmic with log-spaced bins, so the runs do not all fall into the first bin;
-    values <= 0 cannot be placed on it and the title says how many there are."""
+    values <= 0 cannot be placed on it and the title says how many there are.
+
+    ``contact_distance`` (closest approaches): a red line at ``2 radius``, and the title counts the runs
+    below it (robots touch)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -75,6 +94,14 @@ def fig_histogram(values: np.ndarray, label: str):
     else:
         ax.hist(x, bins=bins, color="C0")
         ax.set_title(f"{x.size} runs")
+    if contact_distance is not None:
+        from .contacts import CONTACT_COLOR
+
+        touching = int(np.sum(x < contact_distance))
+        ax.axvline(contact_distance, color=CONTACT_COLOR, linewidth=1.5, gid="contact-distance",
+                   label=f"2 × robot radius = {contact_distance:g} m")
+        ax.legend(fontsize=8)
+        ax.set_title(f"{ax.get_title()}; robots touch in {touching}", fontsize=10)
     ax.set_xlabel(label + (", log scale" if log else ""))
     ax.set_ylabel("runs")
     return fig
