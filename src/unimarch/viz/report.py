@@ -353,6 +353,14 @@ def _proximity_rows(near: dict, source) -> list[tuple[str, str, str, str]]:
 _NUMERIC_ROWS = ("min_distance", "min_distance_t", "contact_distance", "time_in_contact")
 
 
+def _cell_class(key: str, near: dict) -> str:
+    """``num`` for numbers; the contact verdict red (``touch``) or green (``clear``)."""
+    classes = ["num"] if key in _NUMERIC_ROWS else []
+    if key == "contact" and "radius" in near:
+        classes.append("touch" if near.get("contact") else "clear")
+    return " ".join(classes)
+
+
 def _proximity_html(metrics: dict, sc: dict) -> str:
     """A run report's proximity section: the flag when robots touch, the table, where the radius is from."""
     near = metrics.get("proximity") or {}
@@ -361,13 +369,8 @@ def _proximity_html(metrics: dict, sc: dict) -> str:
     body = ['<h2 id="proximity">Proximity and contacts</h2>']   # the flag itself is at the top of the page
     cells = []
     for label, shown, key, exact in rows:
-        cls = "num" if key in _NUMERIC_ROWS else ""
-        if key == "contact" and near.get("contact"):
-            cls += " touch"
-        elif key == "contact" and "radius" in near:
-            cls += " clear"
-        cells.append(f'<tr><th scope="row">{_esc(label)}</th><td class="{cls}" data-key="{_esc(key)}" '
-                     f'data-value="{_esc(exact)}">{_esc(shown)}</td></tr>')
+        cells.append(f'<tr><th scope="row">{_esc(label)}</th><td class="{_cell_class(key, near)}" '
+                     f'data-key="{_esc(key)}" data-value="{_esc(exact)}">{_esc(shown)}</td></tr>')
     body.append(f'<table class="proximity" data-contact="{_contact_state(near)}"><tbody>{"".join(cells)}'
                 "</tbody></table>")
     body.append(_proximity_note([("", near, source)]))
@@ -605,9 +608,7 @@ def _reproduction_proximity(runs: dict) -> list[str]:
         cells = []
         for name in order:
             _label, shown, key, exact = cols[name][r]
-            near = runs[name][0].get("proximity") or {}
-            cls = ("num" if key in _NUMERIC_ROWS else "") + (" touch" if key == "contact" and near.get("contact") else
-                           " clear" if key == "contact" and "radius" in near else "")
+            cls = _cell_class(key, runs[name][0].get("proximity") or {})
             cells.append(f'<td class="{cls}" data-run="{_esc(name)}" data-key="{_esc(key)}" '
                          f'data-value="{_esc(exact)}">{_esc(shown)}</td>')
         body.append(f'<tr><th scope="row">{_esc(label)}</th>{"".join(cells)}</tr>')
