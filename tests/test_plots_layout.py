@@ -50,6 +50,17 @@ def _single() -> Scenario:
     return Scenario.from_dict(data)
 
 
+def _braced_wedge30() -> Scenario:
+    """A graph of 30 robots: a V whose followers also take the robot one rank ahead on the other arm."""
+    data = load_preset("paper-4.1").to_dict()
+    data["formation"] = {"kind": "wedge", "spacing": 0.3, "neighbours": "two-ahead"}
+    data["robots"] = [{"x": -0.2 * (29 - k), "y": 0.15 * (k % 5 - 2), "xi": 0.0, "theta": 0.3 * (k % 4 - 1)}
+                      for k in range(30)]
+    data["controller"]["law"] = "eta2"
+    data["simulation"].update(t_final=2.0, method="rk4")
+    return Scenario.from_dict(data)
+
+
 DATA = Path(__file__).parent / "data" / "layout"
 
 RUNS = {
@@ -61,6 +72,8 @@ RUNS = {
     "tree-6": _tree6,
     "single": _single,
     "line-50": _line50,
+    "graph-5": lambda: load_preset("graph-5").with_override("simulation.t_final", 4.0),
+    "graph-30": _braced_wedge30,
 }
 
 
@@ -182,5 +195,26 @@ def test_the_law_comparison_keeps_every_text_inside_and_apart():
     fig = fig_compare_laws(runs, {"eta1": 0.1627, "eta2": 0.1616, "eta3": 0.1456})
     try:
         assert check_layout(fig) == []
+    finally:
+        pyplot().close(fig)
+
+
+@pytest.mark.parametrize("name", ["graph-5", "graph-30"])
+def test_the_trajectory_figure_draws_every_link_of_a_graph(name):
+    """Each (follower, neighbour) edge at each instant: one link artist per edge with few robots, one
+    collection of len(edges) segments per instant with many."""
+    res = RUNS[name]().run()
+    edges = res.formation.links()
+    assert any(sum(1 for c, _ in edges if c == k) > 1 for k in range(res.n)), "not a graph with several neighbours"
+    fig = run_figures(res, None)["trajectories"]()
+    try:
+        ax = fig.axes[0]
+        if res.n > MANY_ROBOTS:
+            sizes = [len(c.get_segments()) for c in ax.collections if c.get_gid() == "links"]
+            assert sizes and set(sizes) == {len(edges)}
+        else:
+            gids = [ln.get_gid() for ln in ax.lines if (ln.get_gid() or "").startswith("link-")]
+            expected = {f"link-R{c + 1}-R{p + 1}" for c, p in edges}
+            assert set(gids) == expected and len(gids) % len(edges) == 0
     finally:
         pyplot().close(fig)
