@@ -23,9 +23,14 @@ from ..errors import InputError
 from ..model.switching import Mode, heading_reference
 from ..model.unicycle import XI, ZOH_QUADRATURE_NODES, ZOH_QUADRATURE_WEIGHTS
 from .kernels.layout import (
+    BODY_COLUMNS,
     C0,
     C1,
     CODE,
+    CONTACT_DISTANCE,
+    CONTACT_PAIR_I,
+    CONTACT_PAIR_J,
+    CONTACT_TIME,
     DDM_X,
     DDM_Y,
     DELTA,
@@ -37,7 +42,9 @@ from .kernels.layout import (
     FF_THETA,
     FF_XI,
     FINAL_ERROR,
+    FIRST_CONTACT_T,
     GAIN_COLUMNS,
+    HALF_AXLE,
     J_INTEGRAL,
     K0,
     K1,
@@ -47,25 +54,35 @@ from .kernels.layout import (
     LOG_LENGTH,
     M_X,
     M_Y,
+    MAX_ERROR,
+    MIN_DISTANCE,
+    MIN_DISTANCE_T,
+    MIN_PAIR_I,
+    MIN_PAIR_J,
     NONFINITE,
     OK,
     PEAK_ABS_U,
     PEAK_ABS_W,
+    PEAK_ABS_XI,
+    PEAK_WHEEL_LEFT,
+    PEAK_WHEEL_RIGHT,
     Q0,
     ROBOT_METRICS,
     RUN_METRICS,
+    SETTLING_TIME,
     STATUS_FIELDS,
     TABLE_COLUMNS,
     THETA_D,
     THRESHOLD_COLUMNS,
     TIME_IN_ETA4,
+    WHEEL_RADIUS,
     XI_D,
     Formation,
     LawParams,
     Outcome,
     RK4Grid,
 )
-from .result import SimulationResult, SwitchEvent, divergence_error
+from .result import METRIC_SUBSTEPS, MetricSamples, SimulationResult, SwitchEvent, divergence_error, trapezoid_weights
 from .settings import step_count
 
 __all__ = ["Grid", "BatchResult", "path_table", "run_batch", "simulate_engine", "compiled_rhs", "PATH_CODES",
@@ -160,7 +177,7 @@ class Grid:
 
     def table_times(self) -> np.ndarray:
         """Times of the path table's rows: RK4 ``t_k`` and ``t_k + h/2`` interleaved; sampled the sample
-        instants, ``t_final``, then the output instants."""
+        instants, ``t_final``, the output instants, then the metric points but the last (``t_final``)."""
         if self.method == "rk4":
             k = np.arange(self.steps + 1) * self.h
             t = np.empty(2 * self.steps + 1)
@@ -168,7 +185,27 @@ class Grid:
             t[1::2] = k[:-1] + self.h / 2
             return t
         samples = np.arange(self.steps) * self.h
-        return np.concatenate([samples, [self.t_final], self.output_t[:-1]])
+        return np.concatenate([samples, [self.t_final], self.output_t[:-1], self.metric_t()[:-1]])
+
+    def metric_t(self) -> np.ndarray:
+        """The metric points (:class:`~unimarch.sim.result.MetricSamples`), the same floats as the reference's:
+        RK4 every step; sampled :data:`~unimarch.sim.result.METRIC_SUBSTEPS` per period and ``t_final``."""
+        if self.method == "rk4":
+            return np.arange(self.steps + 1) * self.h
+        qfrac = np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS
+        out = []
+        for k in range(self.steps):
+            t = k * self.h
+            out.extend(t + qfrac * min(self.h, self.t_final - t))
+        out.append(self.t_final)
+        return np.array(out)
+
+    def metric_rows(self) -> np.ndarray:
+        """Rows of :meth:`table_times` that are the metric points :meth:`metric_t`."""
+        if self.method == "rk4":
+            return 2 * np.arange(self.steps + 1)
+        first = self.steps + self.output_t.size
+        return np.append(first + np.arange(self.steps * METRIC_SUBSTEPS), self.steps)
 
     def output_rows(self) -> np.ndarray:
         """Rows of :meth:`table_times` that are the output instants ``output_t`` (the same floats)."""
@@ -183,7 +220,8 @@ class Grid:
         if self.method == "rk4":
             picked = table[0:2 * self.steps + 1:2 * self.every]
             return picked if self.steps % self.every == 0 else np.concatenate([picked, table[2 * self.steps:]])
-        return np.concatenate([table[self.steps + 1:], table[self.steps:self.steps + 1]])
+        return np.concatenate([table[self.steps + 1:self.steps + self.output_t.size],
+                               table[self.steps:self.steps + 1]])
 
     def switch_time(self, step: int) -> float:
         """The time of a switch logged at ``step``."""
@@ -196,20 +234,41 @@ class Grid:
 class BatchResult:
     """Per-run outcome of :func:`run_batch` (run axis first).
 
-    ``J_integral (R,)``, ``final_error (R,)``, ``time_in_eta4``, ``peak_abs_w``, ``peak_abs_u``,
-    ``switch_counts`` ``(R, n)``, ``initial_modes (R, n)``, ``status (R,)`` (:data:`OK`, or
-    :data:`NONFINITE`: a state left the divergence bound), ``fail_step (R,)``/``fail_robot (R,)`` where it
-    did, and the recorded trajectories (``states (R, T, n, 4)``, ``inputs (R, T, n, 2)``, ``modes (R, T, n)``
-    on ``grid.output_t``) when ``record=True``, else ``None``; ``switch_log`` per run ``(k, 3)`` =
-    ``(step, robot, new mode)``.
+    The metrics come from the method's own metric points (:meth:`Grid.metric_t`, the reference's
+    :class:`~unimarch.sim.result.MetricSamples`), whatever ``output_dt``: ``J_integral (R,)`` (Sec. 4.2,
+    without 1/t_f), ``final_error (R,)``, ``max_error (R,)``, ``settling_time (R,)`` (2 %, nan where the
+    error never settles), ``time_in_eta4``, ``peak_abs_w``, ``peak_abs_u``, ``peak_abs_xi``,
+    ``peak_wheel_right``, ``peak_wheel_left`` (nan without a robot geometry), ``switch_counts`` ``(R, n)``;
+    the closest approach ``min_distance (R,)`` (centre to centre; inf for one robot), ``min_distance_t``,
+    ``min_distance_pair (R, 2)`` (array indices, -1 for one robot), and with a robot ``radius (R,)`` (nan
+    where unknown) the time closer than ``2 radius`` ``time_in_contact (R,)`` and the first contact
+    ``first_contact_t (R,)``, ``first_contact_pair (R, 2)`` (nan and -1 where none, nan without a radius);
+    ``initial_modes (R, n)``, ``status (R,)`` (:data:`OK`, or :data:`NONFINITE`: a state left the
+    divergence bound), ``fail_step (R,)``/``fail_robot (R,)`` where it did, and the recorded trajectories
+    (``states (R, T, n, 4)``, ``inputs (R, T, n, 2)``, ``modes (R, T, n)`` on ``grid.output_t``, and the
+    states and inputs at the metric points ``sample_states (R, K, n, 4)``, ``sample_inputs (R, K, n, 2)``)
+    when ``record=True``, else ``None``; ``switch_log`` per run ``(k, 3)`` = ``(step, robot, new mode)``.
+    A diverged run's metrics are those up to where it stopped.
     """
 
     grid: Grid
     J_integral: np.ndarray
     final_error: np.ndarray
+    max_error: np.ndarray
+    settling_time: np.ndarray
     time_in_eta4: np.ndarray
     peak_abs_w: np.ndarray
     peak_abs_u: np.ndarray
+    peak_abs_xi: np.ndarray
+    peak_wheel_right: np.ndarray
+    peak_wheel_left: np.ndarray
+    min_distance: np.ndarray
+    min_distance_t: np.ndarray
+    min_distance_pair: np.ndarray
+    radius: np.ndarray
+    time_in_contact: np.ndarray
+    first_contact_t: np.ndarray
+    first_contact_pair: np.ndarray
     switch_counts: np.ndarray
     initial_modes: np.ndarray
     status: np.ndarray
@@ -219,18 +278,63 @@ class BatchResult:
     states: np.ndarray | None = None
     inputs: np.ndarray | None = None
     modes: np.ndarray | None = None
+    sample_states: np.ndarray | None = None
+    sample_inputs: np.ndarray | None = None
     #: with ``record``: the first run's path table (rows of :meth:`Grid.table_times`, see :func:`path_table`)
     path_table: np.ndarray | None = None
 
+    def proximity(self, r: int) -> dict:
+        """Run ``r``'s closest approach and contacts as :func:`unimarch.sim.metrics.proximity` reports them
+        (robots by paper number; the contact entries only where the run has a robot radius)."""
+        def names(pair):
+            return [f"R{int(p) + 1}" for p in pair]
 
-def _result(grid, run_metrics, robot_metrics, counts, status, initial_modes, switch_log, **recorded):
-    """A :class:`BatchResult` of the kernels' arrays, run axis first."""
+        out: dict = {"min_distance": None, "min_distance_pair": None, "min_distance_t": None}
+        if np.isfinite(self.min_distance[r]):
+            out.update(min_distance=float(self.min_distance[r]), min_distance_pair=names(self.min_distance_pair[r]),
+                       min_distance_t=float(self.min_distance_t[r]))
+        radius = float(self.radius[r])
+        if math.isnan(radius):
+            return out
+        first = float(self.first_contact_t[r])
+        contact = not math.isnan(first)
+        out.update(radius=radius, contact_distance=2.0 * radius, time_in_contact=float(self.time_in_contact[r]),
+                   first_contact_t=first if contact else None,
+                   first_contact_pair=names(self.first_contact_pair[r]) if contact else None, contact=contact)
+        return out
+
+
+def _result(grid, run_metrics, robot_metrics, counts, status, initial_modes, switch_log, body, **recorded):
+    """A :class:`BatchResult` of the kernels' arrays, run axis first; ``body`` the runs' body rows."""
+    wheels = np.isfinite(body[:, WHEEL_RADIUS])[:, None]
+    radius = body[:, CONTACT_DISTANCE] / 2.0
+    has_radius = np.isfinite(radius)
     return BatchResult(
         grid=grid, J_integral=run_metrics[:, J_INTEGRAL], final_error=run_metrics[:, FINAL_ERROR],
+        max_error=run_metrics[:, MAX_ERROR], settling_time=run_metrics[:, SETTLING_TIME],
         time_in_eta4=robot_metrics[:, TIME_IN_ETA4], peak_abs_w=robot_metrics[:, PEAK_ABS_W],
-        peak_abs_u=robot_metrics[:, PEAK_ABS_U], switch_counts=counts, initial_modes=initial_modes,
+        peak_abs_u=robot_metrics[:, PEAK_ABS_U], peak_abs_xi=robot_metrics[:, PEAK_ABS_XI],
+        peak_wheel_right=np.where(wheels, robot_metrics[:, PEAK_WHEEL_RIGHT], np.nan),
+        peak_wheel_left=np.where(wheels, robot_metrics[:, PEAK_WHEEL_LEFT], np.nan),
+        min_distance=run_metrics[:, MIN_DISTANCE], min_distance_t=run_metrics[:, MIN_DISTANCE_T],
+        min_distance_pair=run_metrics[:, [MIN_PAIR_I, MIN_PAIR_J]].astype(np.int64), radius=radius,
+        time_in_contact=np.where(has_radius, run_metrics[:, CONTACT_TIME], np.nan),
+        first_contact_t=np.where(has_radius, run_metrics[:, FIRST_CONTACT_T], np.nan),
+        first_contact_pair=run_metrics[:, [CONTACT_PAIR_I, CONTACT_PAIR_J]].astype(np.int64),
+        switch_counts=counts, initial_modes=initial_modes,
         status=status[:, CODE].copy(), fail_step=status[:, FAIL_STEP].copy(),
         fail_robot=status[:, FAIL_ROBOT].copy(), switch_log=switch_log, **recorded)
+
+
+def body_row(robot) -> np.ndarray:
+    """A :class:`~unimarch.model.unicycle.DifferentialDrive` (or None) as the kernels' body row: wheel
+    radius, half the axle length and the contact distance ``2 radius`` (nan where unknown)."""
+    row = np.full(BODY_COLUMNS, np.nan)
+    if robot is not None:
+        row[WHEEL_RADIUS], row[HALF_AXLE] = robot.wheel_radius, 0.5 * robot.axle_length
+        if robot.radius is not None:
+            row[CONTACT_DISTANCE] = 2.0 * robot.radius
+    return row
 
 
 def gain_row(gains) -> np.ndarray:
@@ -288,7 +392,16 @@ def _tables(controllers, paths, grid):
     return tab, tab_idx
 
 
-def _runs(controllers, x0s, tab_idx):
+def _bodies(robots, R: int) -> np.ndarray:
+    """The body rows ``(R, BODY_COLUMNS)`` of ``robots``: None, one robot for all runs, or one per run."""
+    if robots is None or not isinstance(robots, (list, tuple)):
+        return np.tile(body_row(robots), (R, 1))
+    if len(robots) != R:
+        raise InputError(f"run_batch needs one robot geometry per run ({R}) or one for all; got {len(robots)}")
+    return np.array([body_row(rb) for rb in robots]).reshape(R, BODY_COLUMNS)
+
+
+def _runs(controllers, x0s, tab_idx, body):
     """What differs run to run: the scalar kernels' :class:`~unimarch.sim.kernels.scalar.Runs` and the law."""
     from .kernels.scalar import Runs
 
@@ -298,7 +411,7 @@ def _runs(controllers, x0s, tab_idx):
                     law=np.array([LAW_CODES[c.law] for c in controllers], dtype=np.int64),
                     raw=np.array([c.commutation.angle_error == "raw" for c in controllers]))
     modes = np.where(np.abs(x0s[..., XI]) < thresholds[:, DELTA, None], Mode.ETA4, Mode.MARCHING).astype(np.int8)
-    return Runs(x0=x0s, modes=modes, thresholds=thresholds, table_index=tab_idx), law
+    return Runs(x0=x0s, modes=modes, thresholds=thresholds, table_index=tab_idx, body=body), law
 
 
 def _kernel_for(kernel: str, R: int, n: int, method: str, metrics_only: bool) -> str:
@@ -319,7 +432,7 @@ def _kernel_for(kernel: str, R: int, n: int, method: str, metrics_only: bool) ->
 
 def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float = 0.001,
               output_dt: float = 0.002, control_period: float = 0.02, record: bool = False,
-              log_capacity: int = 0, kernel: str = "auto", block: int = 256) -> BatchResult:
+              log_capacity: int = 0, kernel: str = "auto", block: int = 256, robots=None) -> BatchResult:
     """Run ``R`` independent closed loops with the compiled kernels.
 
     ``controllers`` and ``paths`` are sequences of length ``R`` (:class:`GroupController`,
@@ -327,6 +440,12 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
     ``(R, n, 4)``. All controllers must share the formation's parent array (offsets, gains, law and the
     commutation may differ run to run). ``log_capacity`` is the number of switch events kept per run
     (counts are always exact); a run whose log overflowed is re-run with a larger log when recording.
+    ``robots``: the robot geometry (:class:`~unimarch.model.unicycle.DifferentialDrive`, one for all runs
+    or a sequence of one per run, None where unknown) for the peak wheel speeds and the contacts.
+
+    The metrics accumulate at the method's own points (every RK4 step; 10 points per control period of
+    the sampled-data loop), as the numpy reference's :class:`~unimarch.sim.result.MetricSamples`, so they
+    do not depend on ``output_dt``; ``output_dt`` only sets the recorded grid.
 
     ``kernel``: ``"scalar"`` runs one run per ``prange`` iteration; ``"simd"`` (RK4, metrics only) runs
     blocks of ``block`` runs in lock-step with the run axis vectorised; ``"auto"`` takes ``"simd"`` for
@@ -340,7 +459,7 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
     R, n = x0s.shape[:2]
     grid = Grid.build(method, float(t_final), dt=dt, output_dt=output_dt, control_period=control_period)
     tab, tab_idx = _tables(controllers, paths, grid)
-    runs, law = _runs(controllers, x0s, tab_idx)
+    runs, law = _runs(controllers, x0s, tab_idx, _bodies(robots, R))
     formation = kernel_formation(controllers[0].formation)
     family = _kernel_for(kernel, R, n, method, not record and log_capacity == 0)
     if family == "lanes":
@@ -350,7 +469,7 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
     result, needed = _run_scalar(grid, runs, law, formation, tab, record, max(int(log_capacity), 0))
     if result is None:  # a switch log overflowed: again with room for the longest
         return run_batch(controllers, paths, x0s, method=method, t_final=t_final, dt=dt, output_dt=output_dt,
-                         control_period=control_period, record=record, log_capacity=needed)
+                         control_period=control_period, record=record, log_capacity=needed, robots=robots)
     return result
 
 
@@ -360,8 +479,10 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
 
     R, n = runs.x0.shape[:2]
     T = grid.output_t.size if record else 0
+    K = grid.metric_t().size if record else 0
     recording = Recording(states=np.zeros((R, T, n, 4)), inputs=np.zeros((R, T, n, 2)),
-                          modes=np.zeros((R, T, n), dtype=np.int8))
+                          modes=np.zeros((R, T, n), dtype=np.int8), sample_states=np.zeros((R, K, n, 4)),
+                          sample_inputs=np.zeros((R, K, n, 2)))
     outcome = _outcome((R,), n, cap)
     initial_modes = runs.modes.copy()
     if grid.method == "rk4":
@@ -370,7 +491,8 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     else:
         batch, one = sampled_batch, sampled_run
         kernel_grid = SampledGrid(period=grid.h, t_final=grid.t_final, samples=grid.steps, sub=grid.every,
-                                  nodes=ZOH_QUADRATURE_NODES, weights=ZOH_QUADRATURE_WEIGHTS)
+                                  metric_sub=METRIC_SUBSTEPS, nodes=ZOH_QUADRATURE_NODES,
+                                  weights=ZOH_QUADRATURE_WEIGHTS)
     args = (runs, law, formation, tab, kernel_grid, recording, outcome)
     if R > 1:
         batch(*args)
@@ -386,9 +508,10 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     recorded = {}
     if record:
         recorded = {"states": recording.states, "inputs": recording.inputs, "modes": recording.modes,
+                    "sample_states": recording.sample_states, "sample_inputs": recording.sample_inputs,
                     "path_table": tab[runs.table_index[0]]}
     return _result(grid, run_metrics, outcome.robot_metrics, outcome.counts, status, initial_modes,
-                   [outcome.log[r, :kept[r]] for r in range(R)], **recorded), 0
+                   [outcome.log[r, :kept[r]] for r in range(R)], runs.body, **recorded), 0
 
 
 def _outcome(runs: tuple, n: int, log_capacity: int = 0, lanes: tuple = ()) -> Outcome:
@@ -408,11 +531,11 @@ def _run_robot_lanes(grid, runs, law, formation, tab):
     one = LawParams(offsets=np.ascontiguousarray(law.offsets[0].T), gains=law.gains[0].copy(), law=int(law.law[0]),
                     raw=bool(law.raw[0]))
     run = LaneRun(x0=np.ascontiguousarray(runs.x0[0].T), modes=runs.modes[0].astype(float), law=one,
-                  thresholds=runs.thresholds[0].copy(), table=tab[0])
+                  thresholds=runs.thresholds[0].copy(), table=tab[0], body=runs.body[0].copy())
     outcome = _outcome((), n)
     robot_lanes_rk4(run, formation, RK4Grid(h=grid.h, steps=grid.steps, every=grid.every), outcome)
     return _result(grid, outcome.run_metrics.T, outcome.robot_metrics[None], outcome.counts[None],
-                   outcome.status.T, runs.modes, [np.zeros((0, LOG_FIELDS), dtype=np.int64)])
+                   outcome.status.T, runs.modes, [np.zeros((0, LOG_FIELDS), dtype=np.int64)], runs.body)
 
 
 def _lanes_of_blocks(tab_idx, R, block):
@@ -443,7 +566,8 @@ def _run_blocks(grid, runs, law, formation, tab, block):
     lane_law = LawParams(offsets=lanes_last(law.offsets, (0, 2, 3, 1)), gains=lanes_last(law.gains, (0, 2, 1)),
                          law=np.ascontiguousarray(law.law[lanes]), raw=np.ascontiguousarray(law.raw[lanes]))
     blocks = Blocks(x0=lanes_last(runs.x0, (0, 2, 3, 1)), modes=lanes_last(runs.modes.astype(float), (0, 2, 1)),
-                    thresholds=lanes_last(runs.thresholds, (0, 2, 1)), table_index=runs.table_index[lanes[:, 0]])
+                    thresholds=lanes_last(runs.thresholds, (0, 2, 1)), table_index=runs.table_index[lanes[:, 0]],
+                    body=lanes_last(runs.body, (0, 2, 1)))
     outcome = _outcome((NB,), n, lanes=(B,))
     rk4_blocks(blocks, lane_law, formation, tab, RK4Grid(h=grid.h, steps=grid.steps, every=grid.every), outcome)
     run_metrics = np.empty((R, RUN_METRICS))
@@ -456,7 +580,7 @@ def _run_blocks(grid, runs, law, formation, tab, block):
         status[lanes[i]] = outcome.status[i].T
         counts[lanes[i]] = outcome.counts[i].T
     return _result(grid, run_metrics, robot_metrics, counts, status, runs.modes,
-                   [np.zeros((0, LOG_FIELDS), dtype=np.int64)] * R)
+                   [np.zeros((0, LOG_FIELDS), dtype=np.int64)] * R, runs.body)
 
 
 def simulate_engine(controller, path, x0, t_final: float, *, method: str, dt: float, output_dt: float,
@@ -478,9 +602,12 @@ def simulate_engine(controller, path, x0, t_final: float, *, method: str, dt: fl
         mode[robot] = new
     # m, m', m'' at output_t; a copy: the table is shared by the cache of later runs
     path_terms = grid.output_table(batch.path_table)[:, M_X:DDM_Y + 1].reshape(-1, 3, 2).copy()
+    metric_t = grid.metric_t()
+    samples = MetricSamples.of(controller.formation, metric_t, trapezoid_weights(metric_t), batch.sample_states[0],
+                               batch.sample_inputs[0], batch.path_table[grid.metric_rows()][:, M_X:M_Y + 1])
     return SimulationResult.assemble(
         controller, path, grid.output_t, batch.states[0], batch.inputs[0], batch.modes[0], init,
-        switches, method, path_terms=path_terms)
+        switches, method, path_terms=path_terms, samples=samples)
 
 
 #: path kinds with compiled path terms for the continuous solver

@@ -1,9 +1,10 @@
 """How a step is taken: the one classical RK4 loop of every family, and the exact zero-order-hold step.
 
 :func:`rk4_loop` is the loop of :func:`unimarch.sim.rk4.simulate_rk4` (rule (16) at the start of each
-step, outputs on every ``every``-th step, four stages); a kernel family supplies what differs between
-families as functions of its ``system`` record: the vector field, rule (16), what an output point records,
-and when a run stops. The stage sums work on any array layout, viewed as ``(rows, lanes)``.
+step, a metric point at every step, outputs on every ``every``-th step, four stages); a kernel family
+supplies what differs between families as functions of its ``system`` record: the vector field, rule
+(16), what a metric point accumulates, what an output point records, and when a run stops. The stage
+sums work on any array layout, viewed as ``(rows, lanes)``.
 """
 
 from __future__ import annotations
@@ -91,14 +92,16 @@ def mark_diverged(status, b, k, robot):
 
 
 @inline
-def rk4_loop(system, h, steps, every, field, rule16, record, stop):
+def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
     """Classical RK4 over ``steps`` steps of ``h``; False where ``stop`` ended the run early.
 
     ``system`` is the family's record; ``system.rk`` its :class:`Stepper`. The family's functions:
     ``field(system, state, row, stage, shift)`` writes ``system.rk.deriv`` at path-table row ``row``
     (``stage`` 0: at ``t_k``, where it also keeps the inputs; ``shift``: the stage's step from ``t_k``),
-    ``rule16(system, k)``, ``record(system, t, row, output_index)``, ``stop(system, k)`` (called when a
-    component left the bounds; True stops).
+    ``rule16(system, k)``, ``sample(system, t, row, k)`` at every step (the metric points of
+    :func:`unimarch.sim.rk4.simulate_rk4`: the state at ``t_k``, the stage-1 inputs), ``record(system, t,
+    row, output_index)`` at the output points, ``stop(system, k)`` (called when a component left the
+    bounds; True stops).
     """
     rk = system.rk
     state, stage = rk.state, rk.stage
@@ -109,6 +112,7 @@ def rk4_loop(system, h, steps, every, field, rule16, record, stop):
         if k > 0:
             rule16(system, k)
         field(system, state, 2 * k, 0, 0.0)
+        sample(system, k * h, 2 * k, k)
         if k % every == 0 or k == steps:
             record(system, k * h, 2 * k, o)
             o += 1

@@ -27,14 +27,17 @@ from .law import (
     run_gains,
 )
 from .layout import (
+    CONTACT_DISTANCE,
     DELTA,
     DELTA_EXIT,
     ETA2,
     ETA4,
-    PEAK_ABS_U,
-    PEAK_ABS_W,
+    HALF_AXLE,
+    LAST_FIELDS,
+    ROBOT_METRICS,
     THETA,
     TIME_IN_ETA4,
+    WHEEL_RADIUS,
     XI,
     Formation,
     LawParams,
@@ -42,7 +45,7 @@ from .layout import (
     X,
     Y,
 )
-from .metrics import peak, record_error, squared_error
+from .metrics import closest_pair_sorted, metric_point, robot_peaks, squared_error
 from .trig import vsincos
 
 __all__ = ["LaneRun", "robot_lanes_rk4"]
@@ -53,13 +56,15 @@ _PX, _PY, _PVX, _PVY = range(4)
 
 class LaneRun(NamedTuple):
     """One run, robots last: initial state ``(4, n)``, modes ``(n,)`` (0./1.), the law
-    (:class:`.layout.LawParams`, offsets ``(2, n)``), thresholds ``(THRESHOLD_COLUMNS,)``, path table."""
+    (:class:`.layout.LawParams`, offsets ``(2, n)``), thresholds ``(THRESHOLD_COLUMNS,)``, path table,
+    the robots' body ``(BODY_COLUMNS,)``."""
 
     x0: np.ndarray
     modes: np.ndarray
     law: LawParams
     thresholds: np.ndarray
     table: np.ndarray
+    body: np.ndarray
 
 
 class _System(NamedTuple):
@@ -71,7 +76,11 @@ class _System(NamedTuple):
     accel: np.ndarray         # eta2: realised z'' (2, n)
     cos: np.ndarray
     sin: np.ndarray
-    last: np.ndarray          # [t, f] of the last output point (2, 1)
+    last: np.ndarray          # the previous metric point's (LAST_FIELDS, 1)
+    peaks: np.ndarray         # the robot metrics as (ROBOT_METRICS, n, 1)
+    by_x: np.ndarray          # the robots sorted by x and by y (the closest pair's sweep)
+    by_y: np.ndarray
+    body: np.ndarray
     formation: Formation
     law: LawParams
     thresholds: np.ndarray
@@ -185,18 +194,22 @@ def _rule16(system, k):
 
 
 @inline
-def _record(system, t, row, o):
+def _sample(system, t, row, k):
     S, D, P, off = system.rk.state, system.rk.deriv, system.parent_terms, system.law.offsets
-    leader, last = system.formation.leader, system.last
-    run_metrics, metrics = system.out.run_metrics, system.out.robot_metrics
+    leader, body, peaks = system.formation.leader, system.body, system.peaks
     pt = path_point(system.table, row)
     f2 = 0.0
     for i in range(S.shape[1]):
         f2 += squared_error((S[X, i], S[Y, i]), leader[i], (P[_PX, i], P[_PY, i]), (off[0, i], off[1, i]), pt)
     for i in range(S.shape[1]):
-        metrics[PEAK_ABS_U, i] = peak(metrics[PEAK_ABS_U, i], D[XI, i])
-        metrics[PEAK_ABS_W, i] = peak(metrics[PEAK_ABS_W, i], D[THETA, i])
-    record_error(run_metrics, last, 0, t, f2, o == 0)
+        robot_peaks(peaks, i, 0, D[XI, i], D[THETA, i], S[XI, i], body[WHEEL_RADIUS], body[HALF_AXLE])
+    d2, a, b = closest_pair_sorted(S, system.by_x, system.by_y)
+    metric_point(system.out.run_metrics, system.last, 0, t, f2, d2, a, b, body[CONTACT_DISTANCE], k == 0)
+
+
+@inline
+def _record(system, t, row, o):
+    """Metrics only: nothing is recorded at the output points."""
 
 
 @inline
@@ -213,6 +226,8 @@ def robot_lanes_rk4(run, formation, grid, outcome):
     system = _System(
         rk=stepper(run.x0.copy(), run.modes, outcome.robot_metrics[TIME_IN_ETA4]), mode=run.modes,
         parent_terms=np.empty((4, n)), partial=np.empty((2, n)), independent=np.zeros(n, dtype=np.bool_),
-        accel=np.zeros((2, n)), cos=np.empty(n), sin=np.empty(n), last=np.zeros((2, 1)), formation=formation,
+        accel=np.zeros((2, n)), cos=np.empty(n), sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
+        peaks=outcome.robot_metrics.reshape((ROBOT_METRICS, n, 1)), by_x=np.arange(n), by_y=np.arange(n),
+        body=run.body, formation=formation,
         law=run.law, thresholds=run.thresholds, table=run.table, out=outcome)
-    rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _record, _stop)
+    rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop)

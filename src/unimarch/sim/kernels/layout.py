@@ -22,7 +22,11 @@ __all__ = [
     "M_X", "M_Y", "DM_X", "DM_Y", "DDM_X", "DDM_Y", "XI_D", "THETA_D", "FF_XI", "FF_THETA", "TABLE_COLUMNS",
     "K0", "K1", "C0", "C1", "Q0", "GAIN_COLUMNS", "DELTA", "DELTA_EXIT", "THRESHOLD_COLUMNS",
     "ETA1", "ETA2", "ETA3", "LAW_CODES", "MARCHING", "ETA4", "BOUND",
-    "J_INTEGRAL", "FINAL_ERROR", "RUN_METRICS", "TIME_IN_ETA4", "PEAK_ABS_W", "PEAK_ABS_U", "ROBOT_METRICS",
+    "J_INTEGRAL", "FINAL_ERROR", "MAX_ERROR", "SETTLING_TIME", "MIN_DISTANCE", "MIN_DISTANCE_T", "MIN_PAIR_I",
+    "MIN_PAIR_J", "CONTACT_TIME", "FIRST_CONTACT_T", "CONTACT_PAIR_I", "CONTACT_PAIR_J", "RUN_METRICS",
+    "LAST_T", "LAST_F", "LAST_TOUCH", "LAST_FIELDS", "SETTLING_FRACTION",
+    "TIME_IN_ETA4", "PEAK_ABS_W", "PEAK_ABS_U", "PEAK_ABS_XI", "PEAK_WHEEL_RIGHT", "PEAK_WHEEL_LEFT", "ROBOT_METRICS",
+    "WHEEL_RADIUS", "HALF_AXLE", "CONTACT_DISTANCE", "BODY_COLUMNS",
     "OK", "NONFINITE", "LOG_FULL", "CODE", "FAIL_STEP", "FAIL_ROBOT", "LOG_LENGTH", "STATUS_FIELDS",
     "LOG_STEP", "LOG_ROBOT", "LOG_NEW", "LOG_FIELDS", "OUTSIDE_VALUES", "Formation", "RK4Grid", "LawParams", "Outcome",
 ]
@@ -45,11 +49,25 @@ MARCHING, ETA4 = int(Mode.MARCHING), int(Mode.ETA4)
 #: a state component at or beyond this (or non-finite) is a diverged closed loop, as in the reference
 BOUND = float(DIVERGENCE_BOUND)
 
-# per-run metrics (columns) and per-robot metrics (rows, each over the robots)
-J_INTEGRAL, FINAL_ERROR = range(2)
-RUN_METRICS = 2
-TIME_IN_ETA4, PEAK_ABS_W, PEAK_ABS_U = range(3)
-ROBOT_METRICS = 3
+# per-run metrics (columns), accumulated at the method's own metric points (MetricSamples of the reference):
+# J by the trapezoidal rule, the final and the largest formation error, the 2 % settling time (nan: never),
+# the closest approach of two robots (distance, time, pair as array indices; -1 for a single robot), the
+# time closer than CONTACT_DISTANCE and the first contact (time and pair; nan / -1: none)
+(J_INTEGRAL, FINAL_ERROR, MAX_ERROR, SETTLING_TIME, MIN_DISTANCE, MIN_DISTANCE_T, MIN_PAIR_I, MIN_PAIR_J,
+ CONTACT_TIME, FIRST_CONTACT_T, CONTACT_PAIR_I, CONTACT_PAIR_J) = range(12)
+RUN_METRICS = 12
+# what the accumulation keeps of the previous metric point (per lane): its time, error f and contact flag
+LAST_T, LAST_F, LAST_TOUCH = range(3)
+LAST_FIELDS = 3
+#: the settling band, a fraction of the peak error (the reference's ``settling_time(fraction=0.02)``)
+SETTLING_FRACTION = 0.02
+# per-robot metrics (rows, each over the robots): peaks over the metric points
+TIME_IN_ETA4, PEAK_ABS_W, PEAK_ABS_U, PEAK_ABS_XI, PEAK_WHEEL_RIGHT, PEAK_WHEEL_LEFT = range(6)
+ROBOT_METRICS = 6
+# columns of a run's body row: wheel radius r and half the axle length L/2 (wheel speeds (v +- w L/2) / r),
+# the contact distance 2 x radius (nan where unknown: no contact is counted)
+WHEEL_RADIUS, HALF_AXLE, CONTACT_DISTANCE = range(3)
+BODY_COLUMNS = 3
 
 # a run's status: its code, and where it failed
 OK, NONFINITE, LOG_FULL = range(3)

@@ -1,13 +1,55 @@
-"""What the kernels accumulate at output points: the formation error (6), J (trapezoid) and peaks."""
+"""What the kernels accumulate at every metric point: the formation error (6), J, the peaks, the proximity.
+
+The metric points are the reference's :class:`~unimarch.sim.result.MetricSamples` (every RK4 step; 10
+points per control period of the sampled-data loop, the inputs held), never the output grid, so
+``output_dt`` changes what is recorded and not the metrics. Each piece is one compiled copy shared by
+every family; the families differ only in how they lay out robots and lanes.
+
+The run's figures (:func:`metric_point`) are what :func:`unimarch.sim.metrics.compute_metrics` and
+:func:`unimarch.sim.proximity.proximity_summary` compute from the samples: J by the trapezoidal rule
+(``sum(trapezoid_weights(t) * f)`` summed interval by interval), the largest and the final error, the 2 %
+settling time, the closest approach (first time of the smallest distance), the time closer than the
+contact distance (the trapezoid weights of the points in contact) and the first contact. The settling
+time needs the peak of the whole run, yet it is exact online: the peak's own point is outside the band
+``f > 0.02 peak``, so the last point outside the final band is either that point or a later one, tested
+against the final peak when it comes.
+"""
 
 from __future__ import annotations
 
 import math
 
-from .cache import inline
-from .layout import FINAL_ERROR, J_INTEGRAL
+import numpy as np
 
-__all__ = ["squared_error", "trapezoid", "peak", "record_error"]
+from .cache import inline
+from .layout import (
+    CONTACT_PAIR_I,
+    CONTACT_PAIR_J,
+    CONTACT_TIME,
+    FINAL_ERROR,
+    FIRST_CONTACT_T,
+    J_INTEGRAL,
+    LAST_F,
+    LAST_T,
+    LAST_TOUCH,
+    MAX_ERROR,
+    MIN_DISTANCE,
+    MIN_DISTANCE_T,
+    MIN_PAIR_I,
+    MIN_PAIR_J,
+    PEAK_ABS_U,
+    PEAK_ABS_W,
+    PEAK_ABS_XI,
+    PEAK_WHEEL_LEFT,
+    PEAK_WHEEL_RIGHT,
+    SETTLING_FRACTION,
+    SETTLING_TIME,
+    X,
+    Y,
+)
+
+__all__ = ["squared_error", "trapezoid", "peak", "wheel_speeds", "robot_peaks", "squared_distance", "closer",
+           "closest_pair_rows", "insertion_sort", "closest_pair_sorted", "metric_point"]
 
 
 @inline
@@ -26,17 +68,158 @@ def trapezoid(t0, f0, t1, f1):
 
 @inline
 def peak(old, value):
-    """The running maximum of ``|value|``; a nan stays (as numpy's ``max``)."""
+    """The running maximum of ``|value|``."""
     a = abs(value)
     return old if a <= old else a
 
 
 @inline
-def record_error(run_metrics, last, b, t, f2, first):
-    """Lane ``b`` at an output point ``t`` with ``f^2 = sum_i |e_i|^2 = f2``: J by the trapezoidal rule since the
-    previous point (none at the ``first``), the final error ``f``; ``last`` ``(2, lanes)`` = that point's [t, f]."""
+def wheel_speeds(xi, w, wheel_radius, half_axle):
+    """Right and left wheel speeds ``(xi +- w L/2) / r`` (:func:`unimarch.model.unicycle.wheel_speeds`)."""
+    return (xi + w * half_axle) / wheel_radius, (xi - w * half_axle) / wheel_radius
+
+
+@inline
+def robot_peaks(metrics, k, b, u, w, xi, wheel_radius, half_axle):
+    """Robot ``k``, lane ``b`` of ``metrics`` ``(ROBOT_METRICS, n, lanes)``: the peaks of |u|, |w|, |xi| and
+    of the wheel speeds."""
+    right, left = wheel_speeds(xi, w, wheel_radius, half_axle)
+    metrics[PEAK_ABS_U, k, b] = peak(metrics[PEAK_ABS_U, k, b], u)
+    metrics[PEAK_ABS_W, k, b] = peak(metrics[PEAK_ABS_W, k, b], w)
+    metrics[PEAK_ABS_XI, k, b] = peak(metrics[PEAK_ABS_XI, k, b], xi)
+    metrics[PEAK_WHEEL_RIGHT, k, b] = peak(metrics[PEAK_WHEEL_RIGHT, k, b], right)
+    metrics[PEAK_WHEEL_LEFT, k, b] = peak(metrics[PEAK_WHEEL_LEFT, k, b], left)
+
+
+@inline
+def squared_distance(xi, yi, xj, yj):
+    """``|z_i - z_j|^2`` (robot ``i`` before ``j``, as :func:`unimarch.sim.proximity.closest_pairs`)."""
+    dx = xi - xj
+    dy = yi - yj
+    return dx * dx + dy * dy
+
+
+@inline
+def closer(d2, i, j, best, bi, bj):
+    """Pair ``(i, j)``, ``i < j``, at ``d2`` beats the best so far: nearer, or as near and first in the
+    reference's pair order (``numpy.triu_indices``, whose ``argmin`` takes the first)."""
+    return d2 < best or (d2 == best and (i < bi or (i == bi and j < bj)))
+
+
+@inline
+def closest_pair_rows(s):
+    """``(d^2, i, j)`` of the closest two robots of ``s`` ``(n, 4)`` (``(inf, -1, -1)`` for one robot).
+
+    All pairs, O(n^2): the scalar family's formations are small (large ones run on the robot lanes with
+    :func:`closest_pair_sorted`); pairs in the reference's order, the first of equal ones kept.
+    """
+    best = np.inf
+    bi = -1
+    bj = -1
+    for i in range(s.shape[0]):
+        for j in range(i + 1, s.shape[0]):
+            d2 = squared_distance(s[i, X], s[i, Y], s[j, X], s[j, Y])
+            if d2 < best:
+                best = d2
+                bi = i
+                bj = j
+    return best, bi, bj
+
+
+@inline
+def insertion_sort(order, key):
+    """Sort the robot indices ``order`` by ``key[order]`` in place; O(n) for an order that is nearly sorted
+    already (the previous step's: robots move little in a step)."""
+    for a in range(1, order.shape[0]):
+        r = order[a]
+        v = key[r]
+        b = a - 1
+        while b >= 0 and key[order[b]] > v:
+            order[b + 1] = order[b]
+            b -= 1
+        order[b + 1] = r
+
+
+@inline
+def closest_pair_sorted(S, by_x, by_y):
+    """``(d^2, i, j)`` of the closest two robots of ``S`` ``(4, n)``: a sweep along the wider axis.
+
+    ``by_x``, ``by_y`` are the robots sorted by x and by y (kept sorted here step to step). Along the
+    axis of the larger spread, a robot is compared with the next ones until their gap alone exceeds the
+    best distance (``gap^2 <= d^2`` for the same floats, so no nearer pair is skipped and equal ones are
+    seen): O(n) per point for a formation spread out along either axis, O(n^2) at worst (robots bunched
+    across the sweep axis). Ties resolved as :func:`closest_pair_rows` does (:func:`closer`).
+    """
+    n = S.shape[1]
+    if n < 2:
+        return np.inf, -1, -1
+    insertion_sort(by_x, S[X])
+    insertion_sort(by_y, S[Y])
+    spread_x = S[X, by_x[n - 1]] - S[X, by_x[0]]
+    spread_y = S[Y, by_y[n - 1]] - S[Y, by_y[0]]
+    order = by_y if spread_y > spread_x else by_x
+    key = S[Y] if spread_y > spread_x else S[X]
+    best = np.inf
+    bi = n
+    bj = n
+    for a in range(n):
+        p = order[a]
+        kp = key[p]
+        for c in range(a + 1, n):
+            q = order[c]
+            gap = key[q] - kp
+            if gap * gap > best:
+                break
+            i = min(p, q)
+            j = max(p, q)
+            d2 = squared_distance(S[X, i], S[Y, i], S[X, j], S[Y, j])
+            if closer(d2, i, j, best, bi, bj):
+                best = d2
+                bi = i
+                bj = j
+    if bi == n:  # only nan distances
+        return np.nan, -1, -1
+    return best, bi, bj
+
+
+@inline
+def metric_point(run, last, b, t, f2, d2, i, j, contact, first):
+    """Lane ``b`` at a metric point ``t``: ``f2 = sum_i |e_i|^2``, the closest pair ``(i, j)`` at squared
+    distance ``d2``, robots closer than ``contact`` touch. ``run`` ``(RUN_METRICS, lanes)``, ``last``
+    ``(LAST_FIELDS, lanes)`` the previous point's (none at the ``first``)."""
     f = math.sqrt(f2)
-    run_metrics[J_INTEGRAL, b] += 0.0 if first else trapezoid(last[0, b], last[1, b], t, f)
-    run_metrics[FINAL_ERROR, b] = f
-    last[0, b] = t
-    last[1, b] = f
+    d = math.sqrt(d2)
+    touch = 1.0 if d < contact else 0.0
+    if first:
+        run[J_INTEGRAL, b] = 0.0
+        run[MAX_ERROR, b] = f
+        run[SETTLING_TIME, b] = np.nan
+        run[MIN_DISTANCE, b] = d
+        run[MIN_DISTANCE_T, b] = t
+        run[MIN_PAIR_I, b] = i
+        run[MIN_PAIR_J, b] = j
+        run[CONTACT_TIME, b] = 0.0
+        run[FIRST_CONTACT_T, b] = np.nan
+        run[CONTACT_PAIR_I, b] = -1
+        run[CONTACT_PAIR_J, b] = -1
+    else:
+        t0 = last[LAST_T, b]
+        run[J_INTEGRAL, b] += trapezoid(t0, last[LAST_F, b], t, f)
+        run[CONTACT_TIME, b] += (t - t0) / 2.0 * (last[LAST_TOUCH, b] + touch)
+        run[MAX_ERROR, b] = peak(run[MAX_ERROR, b], f)
+        if d < run[MIN_DISTANCE, b]:
+            run[MIN_DISTANCE, b] = d
+            run[MIN_DISTANCE_T, b] = t
+            run[MIN_PAIR_I, b] = i
+            run[MIN_PAIR_J, b] = j
+    settle = run[SETTLING_TIME, b]
+    outside = f > SETTLING_FRACTION * run[MAX_ERROR, b]
+    run[SETTLING_TIME, b] = np.nan if outside else (t if settle != settle else settle)
+    if touch > 0.0 and run[FIRST_CONTACT_T, b] != run[FIRST_CONTACT_T, b]:
+        run[FIRST_CONTACT_T, b] = t
+        run[CONTACT_PAIR_I, b] = i
+        run[CONTACT_PAIR_J, b] = j
+    run[FINAL_ERROR, b] = f
+    last[LAST_T, b] = t
+    last[LAST_F, b] = f
+    last[LAST_TOUCH, b] = touch

@@ -1,8 +1,10 @@
 """Scalar kernels: one run per ``prange`` iteration (or in the calling thread), RK4 or sampled-data ZOH.
 
-Every law and reading; the only kernels that record trajectories and the switch log (``log_capacity``
-events per run; the count is exact even when the log is full). The robots of a run are visited in
-breadth-first order, so eta2's followers read their parent's realised ``z''`` of the same stage.
+Every law and reading; the only kernels that record trajectories, the metric samples and the switch log
+(``log_capacity`` events per run; the count is exact even when the log is full). The robots of a run are
+visited in breadth-first order, so eta2's followers read their parent's realised ``z''`` of the same stage.
+The metrics accumulate at the reference's metric points (:mod:`.metrics`): every RK4 step, and
+``metric_sub`` points per control period of the sampled-data loop from the exact propagation.
 """
 
 from __future__ import annotations
@@ -17,17 +19,20 @@ from .integrate import Stepper, dwell, mark_diverged, rk4_loop, stepper, zoh_ste
 from .law import first_robot_out, marching_acceleration, next_mode, out_of_bound, path_point, robot_inputs, run_gains
 from .layout import (
     CODE,
+    CONTACT_DISTANCE,
     DELTA,
     DELTA_EXIT,
+    HALF_AXLE,
+    LAST_FIELDS,
     LOG_FULL,
     LOG_LENGTH,
     LOG_NEW,
     LOG_ROBOT,
     LOG_STEP,
-    PEAK_ABS_U,
-    PEAK_ABS_W,
+    ROBOT_METRICS,
     THETA,
     TIME_IN_ETA4,
+    WHEEL_RADIUS,
     XI,
     Formation,
     LawParams,
@@ -37,7 +42,7 @@ from .layout import (
     X,
     Y,
 )
-from .metrics import peak, record_error, squared_error
+from .metrics import closest_pair_rows, metric_point, robot_peaks, squared_error
 from .trig import shifted_sincos_rows, sincos_rows
 
 __all__ = ["Runs", "Recording", "SampledGrid", "closed_loop_field", "rk4_run", "rk4_batch", "sampled_run",
@@ -47,21 +52,26 @@ __all__ = ["Runs", "Recording", "SampledGrid", "closed_loop_field", "rk4_run", "
 class Runs(NamedTuple):
     """What differs from run to run of a batch besides the law (run axis first): initial state
     ``(R, n, 4)`` and modes ``(R, n)`` (int8), thresholds ``(R, THRESHOLD_COLUMNS)``, each run's path
-    table ``(R,)``. The law is a :class:`.layout.LawParams` with the run axis first (an argument of its
-    own: ``prange`` kernels take records of arrays, not records of records)."""
+    table ``(R,)``, the robots' body ``(R, BODY_COLUMNS)`` (wheel speeds and contact distance). The law
+    is a :class:`.layout.LawParams` with the run axis first (an argument of its own: ``prange`` kernels
+    take records of arrays, not records of records)."""
 
     x0: np.ndarray
     modes: np.ndarray
     thresholds: np.ndarray
     table_index: np.ndarray
+    body: np.ndarray
 
 
 class Recording(NamedTuple):
-    """Trajectories on the output grid, ``(R, T, n, 4)``, ``(R, T, n, 2)``, ``(R, T, n)``; ``T = 0``: none."""
+    """Trajectories on the output grid, ``(R, T, n, 4)``, ``(R, T, n, 2)``, ``(R, T, n)``; ``T = 0``: none.
+    The state and inputs at the metric points, ``(R, K, n, 4)``, ``(R, K, n, 2)``; ``K = 0``: none."""
 
     states: np.ndarray
     inputs: np.ndarray
     modes: np.ndarray
+    sample_states: np.ndarray
+    sample_inputs: np.ndarray
 
 
 class SampledGrid(NamedTuple):
@@ -71,6 +81,7 @@ class SampledGrid(NamedTuple):
     t_final: float
     samples: int
     sub: int        # output points per period
+    metric_sub: int  # metric points per period (unimarch.sim.result.METRIC_SUBSTEPS)
     nodes: np.ndarray    # Gauss-Legendre rule of the ZOH step (unimarch.model.unicycle)
     weights: np.ndarray
 
@@ -87,7 +98,9 @@ class _System(NamedTuple):
     sin0: np.ndarray
     cos: np.ndarray         # cos, sin at a stage
     sin: np.ndarray
-    last: np.ndarray        # [t, f] of the last output point (2, 1)
+    last: np.ndarray        # the previous metric point's (LAST_FIELDS, 1)
+    peaks: np.ndarray       # the robot metrics as (ROBOT_METRICS, n, 1)
+    body: np.ndarray        # (BODY_COLUMNS,)
     formation: Formation
     law: LawParams
     thresholds: np.ndarray
@@ -159,21 +172,34 @@ def _rule16(system, k):
 
 
 @inline
-def _record_point(system, s, t, row, o):
-    """Output point ``o`` at ``t`` of state ``s`` (if recording) and the metrics accumulated there."""
+def _sample_point(system, s, t, row, index):
+    """Metric point ``index`` at ``t`` of state ``s`` with the held ``system.inputs``: the run's figures and
+    the peaks (:mod:`.metrics`), and the state and inputs where the metric samples are recorded."""
     parent, leader = system.formation.parent, system.formation.leader
-    offsets, inputs, mode, last = system.law.offsets, system.inputs, system.mode, system.last
-    run_metrics, metrics = system.out.run_metrics, system.out.robot_metrics
+    offsets, inputs, body = system.law.offsets, system.inputs, system.body
     pt = path_point(system.table, row)
     total = 0.0
     for k in range(s.shape[0]):
         p = parent[k]
         total += squared_error((s[k, X], s[k, Y]), leader[k], (s[p, X], s[p, Y]), (offsets[k, 0], offsets[k, 1]), pt)
-        metrics[PEAK_ABS_U, k] = peak(metrics[PEAK_ABS_U, k], inputs[k, U])
-        metrics[PEAK_ABS_W, k] = peak(metrics[PEAK_ABS_W, k], inputs[k, W])
-    record_error(run_metrics, last, 0, t, total, o == 0)
-    states, recorded_inputs, modes = system.recording
+        robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
+    d2, i, j = closest_pair_rows(s)
+    metric_point(system.out.run_metrics, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
+    states, recorded_inputs = system.recording.sample_states, system.recording.sample_inputs
     if states.shape[0] > 0:
+        for k in range(s.shape[0]):
+            for c in range(s.shape[1]):
+                states[index, k, c] = s[k, c]
+            recorded_inputs[index, k, U] = inputs[k, U]
+            recorded_inputs[index, k, W] = inputs[k, W]
+
+
+@inline
+def _record_point(system, s, o):
+    """Output point ``o`` of state ``s`` where trajectories are recorded."""
+    states, recorded_inputs, modes = system.recording.states, system.recording.inputs, system.recording.modes
+    if states.shape[0] > 0:
+        inputs, mode = system.inputs, system.mode
         for k in range(s.shape[0]):
             for c in range(s.shape[1]):
                 states[o, k, c] = s[k, c]
@@ -183,8 +209,13 @@ def _record_point(system, s, t, row, o):
 
 
 @inline
+def _sample(system, t, row, k):
+    _sample_point(system, system.rk.state, t, row, k)
+
+
+@inline
 def _record(system, t, row, o):
-    _record_point(system, system.rk.state, t, row, o)
+    _record_point(system, system.rk.state, o)
 
 
 @inline
@@ -202,10 +233,12 @@ def _system(r, runs, law, formation, tables, recording, outcome):
     return _System(
         rk=stepper(runs.x0[r].copy(), mode, robot_metrics[TIME_IN_ETA4]), mode=mode, inputs=np.empty((n, 2)),
         scratch=np.empty((n, 2)), accel=np.empty((n, 2)), cos0=np.empty(n), sin0=np.empty(n), cos=np.empty(n),
-        sin=np.empty(n), last=np.zeros((2, 1)), formation=formation,
+        sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
+        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), body=runs.body[r], formation=formation,
         law=LawParams(offsets=law.offsets[r], gains=law.gains[r], law=law.law[r], raw=law.raw[r]),
         thresholds=runs.thresholds[r], table=tables[runs.table_index[r]],
-        recording=Recording(states=recording.states[r], inputs=recording.inputs[r], modes=recording.modes[r]),
+        recording=Recording(states=recording.states[r], inputs=recording.inputs[r], modes=recording.modes[r],
+                            sample_states=recording.sample_states[r], sample_inputs=recording.sample_inputs[r]),
         out=Outcome(run_metrics=outcome.run_metrics[r], robot_metrics=robot_metrics, status=outcome.status[r],
                     counts=outcome.counts[r], log=outcome.log[r]))
 
@@ -221,7 +254,7 @@ def _finish(system):
 def rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
     """RK4 of run ``r`` of a batch (the only run: in the calling thread, no thread-pool wake-up)."""
     system = _system(r, runs, law, formation, tables, recording, outcome)
-    if rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _record, _stop):
+    if rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop):
         _finish(system)
 
 
@@ -229,13 +262,18 @@ def rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
 def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
     """The sampled-data loop of :func:`unimarch.sim.sampled.simulate_sampled` for run ``r`` of a batch.
 
-    Table rows: the sample instants ``0 .. samples - 1``, then ``t_final``, then the output instants.
+    Table rows: the sample instants ``0 .. samples - 1``, then ``t_final``, then the output instants, then
+    the metric points (``metric_sub`` per period). Metric points at ``t_k + (j / metric_sub) T`` from the
+    exact propagation with the held inputs, and ``t_final`` with the final sample's inputs; output points
+    (only where recording) the same way at ``sub`` points per period.
     """
     system = _system(r, runs, law, formation, tables, recording, outcome)
-    s, inputs, moved = system.rk.state, system.inputs, system.rk.stage
+    s, moved = system.rk.state, system.rk.stage
     mode, eta4_time = system.rk.mode_flat, system.rk.eta4_time_flat
     nodes, weights = grid.nodes, grid.weights
-    samples, sub = grid.samples, grid.sub
+    samples, sub, q = grid.samples, grid.sub, grid.metric_sub
+    recorded = system.recording.states.shape[0] > 0
+    metric_rows = samples + 1 + samples * sub
     o = 0
     for k in range(samples):
         t = k * grid.period
@@ -244,12 +282,16 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
             _rule16(system, k)
         _field(system, s, k, 0, 0.0)
         dwell(mode, eta4_time, period)
-        for j in range(sub):
-            tau = (j / sub) * period
-            zoh_step(s, inputs, tau, nodes, weights, moved)
-            _record_point(system, moved, t + tau, samples + 1 + k * sub + j, o)
-            o += 1
-        zoh_step(s, inputs, period, nodes, weights, moved)
+        for j in range(q):
+            tau = (j / q) * period
+            zoh_step(s, system.inputs, tau, nodes, weights, moved)
+            _sample_point(system, moved, t + tau, metric_rows + k * q + j, k * q + j)
+        if recorded:
+            for j in range(sub):
+                zoh_step(s, system.inputs, (j / sub) * period, nodes, weights, moved)
+                _record_point(system, moved, o)
+                o += 1
+        zoh_step(s, system.inputs, period, nodes, weights, moved)
         bad = 0
         for i in range(s.shape[0]):
             for c in range(s.shape[1]):
@@ -259,7 +301,8 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
             return
     _rule16(system, samples)
     _field(system, s, samples, 0, 0.0)
-    _record_point(system, s, grid.t_final, samples, o)
+    _sample_point(system, s, grid.t_final, samples, samples * q)
+    _record_point(system, s, samples * sub)
     _finish(system)
 
 

@@ -18,14 +18,16 @@ from .integrate import Stepper, mark_diverged, rk4_loop, stepper
 from .law import first_robot_out, lane_gains, marching_acceleration, next_mode, path_point, robot_inputs
 from .layout import (
     CODE,
+    CONTACT_DISTANCE,
     DELTA,
     DELTA_EXIT,
+    HALF_AXLE,
+    LAST_FIELDS,
     OK,
-    PEAK_ABS_U,
-    PEAK_ABS_W,
     Q0,
     THETA,
     TIME_IN_ETA4,
+    WHEEL_RADIUS,
     XI,
     Formation,
     LawParams,
@@ -33,7 +35,7 @@ from .layout import (
     X,
     Y,
 )
-from .metrics import peak, record_error, squared_error
+from .metrics import metric_point, robot_peaks, squared_distance, squared_error
 from .trig import vsincos
 
 __all__ = ["Blocks", "rk4_blocks"]
@@ -41,7 +43,8 @@ __all__ = ["Blocks", "rk4_blocks"]
 
 class Blocks(NamedTuple):
     """Per block (leading axis ``NB``), lanes last: initial state ``(NB, n, 4, B)``, modes ``(NB, n, B)``
-    (0./1.), thresholds ``(NB, THRESHOLD_COLUMNS, B)``, the block's path table ``(NB,)``. The law is a
+    (0./1.), thresholds ``(NB, THRESHOLD_COLUMNS, B)``, the block's path table ``(NB,)``, the robots' body
+    ``(NB, BODY_COLUMNS, B)``. The law is a
     :class:`.layout.LawParams` of its own: offsets ``(NB, n, 2, B)``, gains ``(NB, GAIN_COLUMNS, B)``, law
     codes and raw-angle flags ``(NB, B)``."""
 
@@ -49,6 +52,7 @@ class Blocks(NamedTuple):
     modes: np.ndarray
     thresholds: np.ndarray
     table_index: np.ndarray
+    body: np.ndarray
 
 
 class _System(NamedTuple):
@@ -59,7 +63,11 @@ class _System(NamedTuple):
     cos: np.ndarray           # (n, B)
     sin: np.ndarray
     error2: np.ndarray        # sum of squared formation errors per lane
-    last: np.ndarray          # [t, f] of the last output point, per lane (2, B)
+    near2: np.ndarray         # the closest pair's squared distance per lane, and the pair (as floats: selects)
+    near_i: np.ndarray
+    near_j: np.ndarray
+    last: np.ndarray          # the previous metric point's, per lane (LAST_FIELDS, B)
+    body: np.ndarray          # (BODY_COLUMNS, B)
     formation: Formation
     law: LawParams
     thresholds: np.ndarray
@@ -120,10 +128,12 @@ def _rule16(system, k):
 
 
 @inline
-def _record(system, t, row, o):
+def _sample(system, t, row, k):
+    """A metric point of every lane: errors, peaks and the closest pair, all pairs (O(n^2) per point and
+    lane: blocks run the small formations; the pair loops outside, the lane loop inside vectorises)."""
     S, D, off, metrics = system.rk.state, system.rk.deriv, system.law.offsets, system.out.robot_metrics
-    parent, leader = system.formation.parent, system.formation.leader
-    run_metrics, last, f2 = system.out.run_metrics, system.last, system.error2
+    parent, leader, body = system.formation.parent, system.formation.leader, system.body
+    f2, near2, near_i, near_j = system.error2, system.near2, system.near_i, system.near_j
     pt = path_point(system.table, row)
     f2[:] = 0.0
     for r in range(S.shape[0]):
@@ -132,10 +142,27 @@ def _record(system, t, row, o):
         for b in range(S.shape[2]):
             f2[b] += squared_error((S[r, X, b], S[r, Y, b]), lead, (S[p, X, b], S[p, Y, b]),
                                    (off[r, 0, b], off[r, 1, b]), pt)
-            metrics[PEAK_ABS_U, r, b] = peak(metrics[PEAK_ABS_U, r, b], D[r, XI, b])
-            metrics[PEAK_ABS_W, r, b] = peak(metrics[PEAK_ABS_W, r, b], D[r, THETA, b])
+            robot_peaks(metrics, r, b, D[r, XI, b], D[r, THETA, b], S[r, XI, b], body[WHEEL_RADIUS, b],
+                        body[HALF_AXLE, b])
+    near2[:] = np.inf
+    near_i[:] = -1.0
+    near_j[:] = -1.0
+    for i in range(S.shape[0]):
+        for j in range(i + 1, S.shape[0]):
+            for b in range(S.shape[2]):
+                d2 = squared_distance(S[i, X, b], S[i, Y, b], S[j, X, b], S[j, Y, b])
+                take = d2 < near2[b]
+                near2[b] = d2 if take else near2[b]
+                near_i[b] = i if take else near_i[b]
+                near_j[b] = j if take else near_j[b]
     for b in range(S.shape[2]):
-        record_error(run_metrics, last, b, t, f2[b], o == 0)
+        metric_point(system.out.run_metrics, system.last, b, t, f2[b], near2[b], near_i[b], near_j[b],
+                     body[CONTACT_DISTANCE, b], k == 0)
+
+
+@inline
+def _record(system, t, row, o):
+    """Metrics only: nothing is recorded at the output points."""
 
 
 @inline
@@ -162,12 +189,13 @@ def _block_rk4(i, blocks, law, formation, tables, grid, outcome):
     system = _System(
         rk=stepper(blocks.x0[i].copy(), mode, metrics[TIME_IN_ETA4]), mode=mode, accel=np.zeros((n, 2, B)),
         parent_accel=np.empty((2, B)), cos=np.empty((n, B)), sin=np.empty((n, B)), error2=np.empty(B),
-        last=np.zeros((2, B)), formation=formation,
+        near2=np.empty(B), near_i=np.empty(B), near_j=np.empty(B), last=np.zeros((LAST_FIELDS, B)),
+        body=blocks.body[i], formation=formation,
         law=LawParams(offsets=law.offsets[i], gains=law.gains[i], law=law.law[i], raw=law.raw[i]),
         thresholds=blocks.thresholds[i], table=tables[blocks.table_index[i]],
         out=Outcome(run_metrics=outcome.run_metrics[i], robot_metrics=metrics, status=outcome.status[i],
                     counts=outcome.counts[i], log=outcome.log[i]))
-    rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _record, _stop)
+    rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop)
 
 
 @compiled(parallel=True)
