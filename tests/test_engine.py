@@ -166,12 +166,12 @@ def test_batch_metrics_match_the_reference_metrics(kernel):
                                                                               (5.0, "eta3"), (1.0, "eta1")]]
     x0s = np.stack([s.initial_state for s in scs])
     x0s[1, :, 3] += 0.5
-    # output at every step: the reference's metrics come from every step whatever output_dt
+    # outputs every 10 steps: both engines take the metrics from every step whatever output_dt
     batch = run_batch([s.controller for s in scs], [s.path for s in scs], x0s, method="rk4", t_final=4.0,
-                      dt=0.005, output_dt=0.005, kernel=kernel, block=3)  # block 3: two blocks, one padded
+                      dt=0.005, output_dt=0.05, kernel=kernel, block=3)  # block 3: two blocks, one padded
     for r, s in enumerate(scs):
         res = simulate(s.controller, s.path, x0s[r], 4.0, method="rk4", engine="numpy", dt=0.005,
-                       output_dt=0.005)
+                       output_dt=0.05)
         m = compute_metrics(res)
         assert batch.J_integral[r] == pytest.approx(m["J_integral"], rel=1e-10)
         assert batch.final_error[r] == pytest.approx(m["final_formation_error"], rel=1e-8, abs=1e-12)
@@ -219,12 +219,12 @@ def test_simd_blocks_run_a_tree_as_the_numpy_reference():
     assert not scs[0].controller.formation.is_chain
     x0s = np.stack([s.initial_state for s in scs])
     x0s[1::2, :, 3] += [3.0, -2.5, 0.4, 2.9, -3.1]  # turned away: the wrapped and raw heading errors differ
-    # output at every step: the reference's metrics come from every step whatever output_dt
+    # outputs every 10 steps: both engines take the metrics from every step whatever output_dt
     batch = run_batch([s.controller for s in scs], [s.path for s in scs], x0s, method="rk4", t_final=3.0,
-                      dt=0.005, output_dt=0.005, kernel="simd")
+                      dt=0.005, output_dt=0.05, kernel="simd")
     for r, s in enumerate(scs):
         m = compute_metrics(simulate(s.controller, s.path, x0s[r], 3.0, method="rk4", engine="numpy", dt=0.005,
-                                     output_dt=0.005))
+                                     output_dt=0.05))
         assert batch.J_integral[r] == pytest.approx(m["J_integral"], rel=1e-10)
         assert batch.final_error[r] == pytest.approx(m["final_formation_error"], rel=1e-8)
         np.testing.assert_allclose(batch.time_in_eta4[r], m["time_in_eta4"], atol=1e-9)
@@ -261,10 +261,10 @@ def test_robot_lane_kernel_matches_the_reference_metrics(law):
 
     sc = _tree_scenario(law)
     x0 = sc.initial_state
-    b = run_batch([sc.controller], [sc.path], x0[None], method="rk4", t_final=3.0, dt=0.005, output_dt=0.005,
+    b = run_batch([sc.controller], [sc.path], x0[None], method="rk4", t_final=3.0, dt=0.005, output_dt=0.1,
                   kernel="lanes")
     m = compute_metrics(simulate(sc.controller, sc.path, x0, 3.0, method="rk4", engine="numpy", dt=0.005,
-                                 output_dt=0.005))
+                                 output_dt=0.1))
     assert b.J_integral[0] == pytest.approx(m["J_integral"], rel=1e-10)
     assert b.final_error[0] == pytest.approx(m["final_formation_error"], rel=1e-8)
     np.testing.assert_allclose(b.time_in_eta4[0], m["time_in_eta4"], atol=1e-9)

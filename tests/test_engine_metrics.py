@@ -148,19 +148,21 @@ def test_the_random_scenarios_cover_what_they_claim():
 
 @pytest.mark.parametrize("method", ["rk4", "sampled"])
 def test_batch_metrics_do_not_change_when_only_output_dt_changes(method):
+    """Bit for bit within each kernel family (across families the sums differ in the last bit)."""
     sc = _random_scenario(3)
     step = DT if method == "rk4" else PERIOD / 10
-    runs = [_batch(sc, method, 2.0, f * step, kernel="scalar") for f in (1, 3, 20, 80)]
+    families = {"scalar": [_batch(sc, method, 2.0, f * step, kernel="scalar") for f in (1, 3, 20, 80)]}
     if method == "rk4":
-        runs += [_batch(sc, method, 2.0, f * step, kernel="simd", copies=2) for f in (1, 20)]
-        runs += [_batch(sc, method, 2.0, f * step, kernel="lanes") for f in (1, 20)]
+        families["simd"] = [_batch(sc, method, 2.0, f * step, kernel="simd", copies=2) for f in (1, 20)]
+        families["lanes"] = [_batch(sc, method, 2.0, f * step, kernel="lanes") for f in (1, 20)]
     fields = ("J_integral", "final_error", "max_error", "settling_time", "peak_abs_u", "peak_abs_w", "peak_abs_xi",
               "peak_wheel_right", "peak_wheel_left", "min_distance", "min_distance_t", "min_distance_pair",
               "time_in_contact", "first_contact_t", "first_contact_pair", "time_in_eta4", "switch_counts")
-    for b in runs[1:]:
-        for f in fields:
-            np.testing.assert_array_equal(getattr(b, f)[0], getattr(runs[0], f)[0], err_msg=f)
-    assert runs[0].grid.output_t.size > runs[3].grid.output_t.size  # the output grids did differ
+    for family, runs in families.items():
+        assert runs[0].grid.output_t.size > runs[-1].grid.output_t.size  # the output grids do differ
+        for b in runs[1:]:
+            for f in fields:
+                np.testing.assert_array_equal(getattr(b, f)[0], getattr(runs[0], f)[0], err_msg=f"{family} {f}")
 
 
 @pytest.mark.parametrize("method", ["rk4", "sampled"])

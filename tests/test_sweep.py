@@ -256,3 +256,46 @@ def test_plain_grid_runs_the_scenarios_own_initial_state(tmp_path):
             [("simulation.t_final", 3), ("controller.k0", k0), ("simulation.method", "rk4")])
         assert j == pytest.approx(J_integral(scenario.run()), rel=1e-9)
     assert json.loads((out / "sweep.json").read_text())
+
+
+@pytest.mark.parametrize("engine, method", [("numba", "rk4"), ("numba", "sampled"), ("numpy", "sampled")])
+def test_rows_carry_the_proximity_of_independent_reference_runs(tmp_path, engine, method):
+    """runs.parquet's proximity columns for the compiled batch and for the run-by-run numpy path, each row
+    against simulate(engine="numpy") + compute_metrics with the scenario's robot. paper-4.3 drives R1 and
+    R2 within 2 x radius; a larger spread of the start (k0 = 8) keeps some runs apart."""
+    base = load_preset("paper-4.3").with_override("simulation.t_final", 2.0).with_override("simulation.dt", 0.005)
+    assert base.robot is not None and base.robot.radius is not None
+    plan = SweepPlan(base=base.to_dict(), varies=(parse_vary("controller.k0=2,8"),), runs=2, seed=3,
+                     perturb={"xy": 0.03, "xi": 0.0, "theta": 0.3}, method=method, engine=engine, chunk_size=3)
+    run_sweep(plan, tmp_path / "s", progress=False, figures=False)
+    rows = _rows(tmp_path / "s" / "runs.parquet")
+    assert len(rows) == 4
+    for r in rows:
+        sc = scenario_for(plan, r["grid_index"])
+        x0, _ = perturbed_state(plan, sc.initial_state, r["run_id"])
+        s = sc.simulation
+        res = simulate(sc.controller, sc.path, x0, s.t_final, method=method, dt=s.dt, control_period=s.control_period,
+                       output_dt=s.output_dt, engine="numpy")
+        m = compute_metrics(res, sc.robot)
+        p = m["proximity"]
+        assert r["min_distance"] == pytest.approx(p["min_distance"], rel=1e-9)
+        assert r["min_distance_pair"] == "-".join(p["min_distance_pair"])
+        assert r["min_distance_t"] == pytest.approx(p["min_distance_t"], abs=1e-12)
+        assert r["time_in_contact"] == pytest.approx(p["time_in_contact"], rel=1e-9, abs=1e-12)
+        if p["contact"]:
+            assert r["first_contact_t"] == pytest.approx(p["first_contact_t"], abs=1e-12)
+            assert r["first_contact_pair"] == "-".join(p["first_contact_pair"])
+        else:
+            assert r["first_contact_t"] is None and r["first_contact_pair"] is None
+        assert r["max_formation_error"] == pytest.approx(m["max_formation_error"], rel=1e-9)
+        assert r["settling_time_2pct"] == m["settling_time_2pct"]
+    assert any(r["first_contact_t"] is not None for r in rows)
+
+
+def test_rows_without_a_robot_radius_have_null_contact_columns(tmp_path):
+    plan = _plan(runs=1)
+    assert scenario_for(plan, 0).robot is None or scenario_for(plan, 0).robot.radius is None
+    run_sweep(plan, tmp_path / "s", progress=False, figures=False)
+    for r in _rows(tmp_path / "s" / "runs.parquet"):
+        assert r["min_distance"] > 0 and r["min_distance_pair"] in ("R1-R2", "R1-R3", "R2-R3")
+        assert r["time_in_contact"] is None and r["first_contact_t"] is None and r["first_contact_pair"] is None

@@ -38,12 +38,26 @@ from ..errors import InputError
 from ..extras import require
 
 __all__ = ["check_scheduler_address", "MAX_AXIS_VALUES", "MAX_RUNS", "Vary", "SweepPlan", "parse_vary", "run_chunk",
-           "run_sweep", "summarize", "METRIC_COLUMNS"]
+           "run_sweep", "summarize", "METRIC_COLUMNS", "PROXIMITY_COLUMNS"]
 
+#: the closest approach (centre to centre, at the method's own points), its pair ("R1-R2") and time; with
+#: the scenario's ``[robot] radius`` the time closer than 2 radius and the first contact (time, pair).
+#: Null where there is none: no pair (one robot), no radius (contact columns), no contact, a diverged run.
+PROXIMITY_COLUMNS = (
+    "min_distance",
+    "min_distance_pair",
+    "min_distance_t",
+    "time_in_contact",
+    "first_contact_t",
+    "first_contact_pair",
+)
+_STRING_COLUMNS = ("status", "min_distance_pair", "first_contact_pair")
 METRIC_COLUMNS = (
     "J_integral",
     "J_normalized",
     "final_error",
+    "max_formation_error",
+    "settling_time_2pct",
     "time_in_eta4",
     "time_in_eta4_total",
     "peak_abs_w",
@@ -51,6 +65,7 @@ METRIC_COLUMNS = (
     "mode_switches",
     "converged",
     "status",
+    *PROXIMITY_COLUMNS,
 )
 PERTURB_KEYS = ("xy", "xi", "theta")
 METHODS = ("rk4", "sampled", "continuous", "scenario")
@@ -245,10 +260,15 @@ def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = Non
         rows[v.key] = [plan.grid_point(int(g))[v.key] for g in grid_of]
     metrics = {c: [None] * len(ids) for c in METRIC_COLUMNS}
 
-    def put(i, j_int, t_f, final, eta4, peak_w, peak_u, switches, ok):
+    def put(i, j_int, t_f, final, eta4, peak_w, peak_u, switches, ok, max_error=math.nan, settling=None,
+            proximity=None):
         metrics["J_integral"][i] = float(j_int) if ok else math.nan
         metrics["J_normalized"][i] = float(j_int) / t_f if ok else math.nan
         metrics["final_error"][i] = float(final) if ok else math.nan
+        metrics["max_formation_error"][i] = float(max_error) if ok else math.nan
+        metrics["settling_time_2pct"][i] = settling if ok else None
+        for column, value in _proximity_columns(proximity if ok else None).items():
+            metrics[column][i] = value
         metrics["time_in_eta4"][i] = float(np.max(eta4)) if ok else math.nan
         metrics["time_in_eta4_total"][i] = float(np.sum(eta4)) if ok else math.nan
         metrics["peak_abs_w"][i] = float(np.max(peak_w)) if ok else math.nan
@@ -292,8 +312,10 @@ def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = Non
                     dt=s.dt,
                     output_dt=s.output_dt,
                     control_period=s.control_period,
+                    robots=[c.robot for c in scs],
                 )
             for j, i in enumerate(members):
+                settle = float(b.settling_time[j])
                 put(
                     i,
                     b.J_integral[j],
@@ -304,6 +326,9 @@ def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = Non
                     b.peak_abs_u[j],
                     b.switch_counts[j],
                     b.status[j] == OK,
+                    b.max_error[j],
+                    None if math.isnan(settle) else settle,
+                    b.proximity(j),
                 )
             continue
         for j, i in enumerate(members):
@@ -343,7 +368,7 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
     except SimulationError:
         put(i, math.nan, s.t_final, math.nan, 0, 0, 0, 0, False)
         return
-    m = compute_metrics(res)
+    m = compute_metrics(res, sc.robot)
     put(
         i,
         m["J_integral"],
@@ -354,6 +379,9 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
         m["peak_abs_u"],
         m["mode_switches"],
         True,
+        m["max_formation_error"],
+        m["settling_time_2pct"],
+        m["proximity"],
     )
     if traj_dir is not None:
         target = Path(traj_dir) / f"run-{run_id:09d}.npz"
@@ -362,6 +390,19 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
             tmp, t=res.t, states=res.states, inputs=res.inputs, modes=res.modes, errors=res.errors
         )
         os.replace(tmp, target)
+
+
+def _proximity_columns(proximity: dict | None) -> dict:
+    """The :data:`PROXIMITY_COLUMNS` of a run from its proximity report (:func:`unimarch.sim.metrics.proximity`,
+    or :meth:`unimarch.sim.batch.BatchResult.proximity`, the same keys); all null for None."""
+    p = proximity or {}
+
+    def pair(names):
+        return None if names is None else "-".join(names)
+
+    return {"min_distance": p.get("min_distance"), "min_distance_pair": pair(p.get("min_distance_pair")),
+            "min_distance_t": p.get("min_distance_t"), "time_in_contact": p.get("time_in_contact"),
+            "first_contact_t": p.get("first_contact_t"), "first_contact_pair": pair(p.get("first_contact_pair"))}
 
 
 # ---------------------------------------------------------------------------------------------- driver
@@ -379,7 +420,7 @@ def _schema(plan: SweepPlan):
         typ = pa.float64() if kinds <= {int, float} else (pa.bool_() if kinds == {bool} else pa.string())
         fields.append(pa.field(v.key, typ))
     for c in METRIC_COLUMNS:
-        typ = {"converged": pa.bool_(), "status": pa.string(), "mode_switches": pa.int64()}.get(
+        typ = {"converged": pa.bool_(), "mode_switches": pa.int64(), **dict.fromkeys(_STRING_COLUMNS, pa.string())}.get(
             c, pa.float64()
         )
         fields.append(pa.field(c, typ))
@@ -394,9 +435,9 @@ def _table(plan: SweepPlan, rows: dict):
     for f in schema:
         data = rows[f.name]
         if pa.types.is_string(f.type):
-            data = [str(x) for x in data]
+            data = [None if x is None else str(x) for x in data]
         elif pa.types.is_floating(f.type):
-            data = [float(x) for x in data]
+            data = [None if x is None else float(x) for x in data]
         cols[f.name] = pa.array(data, type=f.type)
     return pa.table(cols, schema=schema)
 

@@ -185,7 +185,7 @@ def _sample_point(system, s, t, row, index):
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
     d2, i, j = closest_pair_rows(s)
     metric_point(system.out.run_metrics, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
-    states, recorded_inputs = system.recording.sample_states, system.recording.sample_inputs
+    _, _, _, states, recorded_inputs = system.recording
     if states.shape[0] > 0:
         for k in range(s.shape[0]):
             for c in range(s.shape[1]):
@@ -197,9 +197,11 @@ def _sample_point(system, s, t, row, index):
 @inline
 def _record_point(system, s, o):
     """Output point ``o`` of state ``s`` where trajectories are recorded."""
-    states, recorded_inputs, modes = system.recording.states, system.recording.inputs, system.recording.modes
+    # the arrays taken out before the branch: inside it numba keeps reference counting in the step loop,
+    # which doubled the time of a metrics-only run (measured, n = 3)
+    inputs, mode = system.inputs, system.mode
+    states, recorded_inputs, modes, _, _ = system.recording
     if states.shape[0] > 0:
-        inputs, mode = system.inputs, system.mode
         for k in range(s.shape[0]):
             for c in range(s.shape[1]):
                 states[o, k, c] = s[k, c]
