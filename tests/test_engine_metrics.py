@@ -270,7 +270,7 @@ def _sweep():
 
     @njit
     def sweep(S, by_x, by_y):
-        return closest_pair_sorted(S, by_x, by_y)
+        return closest_pair_sorted(S[0], S[1], by_x, by_y)
 
     return sweep
 
@@ -300,10 +300,14 @@ def test_the_sorted_sweep_finds_the_references_closest_pair(layout):
         assert np.all(np.diff(S[0, by_x]) >= 0) and np.all(np.diff(S[1, by_y]) >= 0)
 
 
-def test_robot_lanes_report_the_scalar_kernels_proximity_on_a_large_tree():
-    """n = 40 (lanes' sorted sweep) against the scalar kernel's all pairs, the same metric points."""
+def test_large_formations_report_the_references_proximity_with_the_sorted_sweep():
+    """n = 40 (beyond ALL_PAIRS_UP_TO: the robot lanes and the scalar kernel both take the sorted sweep)
+    against the numpy reference's all pairs, and the lanes against the scalar kernel point for point."""
+    from unimarch.sim.kernels.layout import ALL_PAIRS_UP_TO
+
     data = load_preset("paper-4.1").to_dict()
     n = 40
+    assert n > ALL_PAIRS_UP_TO
     rng = np.random.default_rng(2)
     parents = [int(rng.integers(k + 1, min(k + 4, n))) for k in range(n - 1)] + [-1]
     offsets = np.column_stack([np.full(n, -0.12), rng.uniform(-0.1, 0.1, n)])
@@ -316,11 +320,11 @@ def test_robot_lanes_report_the_scalar_kernels_proximity_on_a_large_tree():
                       for k in range(n)]
     data["robot"] = dict(ROBOT)
     sc = Scenario.from_dict(data)
-    lanes = _batch(sc, "rk4", 2.0, 0.1, kernel="lanes")
-    scalar = _batch(sc, "rk4", 2.0, 0.1, kernel="scalar")
-    assert lanes.first_contact_t[0] >= 0  # robots touch: the contact fields are exercised
-    for f in ("min_distance", "min_distance_t", "min_distance_pair", "first_contact_t", "first_contact_pair",
-              "settling_time"):
+    m = _reference(sc, "rk4", 1.5, 0.1)
+    lanes = _batch(sc, "rk4", 1.5, 0.1, kernel="lanes")
+    scalar = _batch(sc, "rk4", 1.5, 0.1, kernel="scalar")
+    assert m["proximity"]["contact"]  # robots touch: the contact fields are exercised
+    _assert_metrics(lanes, 0, m)
+    _assert_metrics(scalar, 0, m)
+    for f in ("min_distance", "min_distance_t", "min_distance_pair", "first_contact_t", "first_contact_pair"):
         np.testing.assert_array_equal(getattr(lanes, f), getattr(scalar, f), err_msg=f)
-    for f in ("J_integral", "max_error", "time_in_contact", "peak_abs_xi", "peak_wheel_right", "peak_abs_w"):
-        np.testing.assert_allclose(getattr(lanes, f), getattr(scalar, f), rtol=1e-9, err_msg=f)

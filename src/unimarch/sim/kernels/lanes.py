@@ -203,7 +203,7 @@ def _sample(system, t, row, k):
         f2 += squared_error((S[X, i], S[Y, i]), leader[i], (P[_PX, i], P[_PY, i]), (off[0, i], off[1, i]), pt)
     for i in range(S.shape[1]):
         robot_peaks(peaks, i, 0, D[XI, i], D[THETA, i], S[XI, i], body[WHEEL_RADIUS], body[HALF_AXLE])
-    d2, a, b = closest_pair_sorted(S, system.by_x, system.by_y)
+    d2, a, b = closest_pair_sorted(S[X], S[Y], system.by_x, system.by_y)
     metric_point(system.out.run_metrics, system.last, 0, t, f2, d2, a, b, body[CONTACT_DISTANCE], k == 0)
 
 

@@ -110,8 +110,9 @@ def closer(d2, i, j, best, bi, bj):
 def closest_pair_rows(s):
     """``(d^2, i, j)`` of the closest two robots of ``s`` ``(n, 4)`` (``(inf, -1, -1)`` for one robot).
 
-    All pairs, O(n^2): the scalar family's formations are small (large ones run on the robot lanes with
-    :func:`closest_pair_sorted`); pairs in the reference's order, the first of equal ones kept.
+    All pairs, O(n^2) (the scalar and SIMD kernels take it for small formations, up to
+    :data:`~.layout.ALL_PAIRS_UP_TO` robots; :func:`closest_pair_sorted` beyond); pairs in the reference's
+    order, the first of equal ones kept.
     """
     best = np.inf
     bi = -1
@@ -141,24 +142,25 @@ def insertion_sort(order, key):
 
 
 @inline
-def closest_pair_sorted(S, by_x, by_y):
-    """``(d^2, i, j)`` of the closest two robots of ``S`` ``(4, n)``: a sweep along the wider axis.
+def closest_pair_sorted(xs, ys, by_x, by_y):
+    """``(d^2, i, j)`` of the closest two robots at positions ``xs``, ``ys`` ``(n,)``: a sweep along the
+    wider axis.
 
     ``by_x``, ``by_y`` are the robots sorted by x and by y (kept sorted here step to step). Along the
     axis of the larger spread, a robot is compared with the next ones until their gap alone exceeds the
     best distance (``gap^2 <= d^2`` for the same floats, so no nearer pair is skipped and equal ones are
     seen): O(n) per point for a formation spread out along either axis, O(n^2) at worst (robots bunched
-    across the sweep axis). Ties resolved as :func:`closest_pair_rows` does (:func:`closer`).
+    across the sweep axis). Ties resolved as :func:`closest_pair_rows` does (:func:`closer`), so both give
+    the same pair.
     """
-    n = S.shape[1]
+    n = xs.shape[0]
     if n < 2:
         return np.inf, -1, -1
-    insertion_sort(by_x, S[X])
-    insertion_sort(by_y, S[Y])
-    spread_x = S[X, by_x[n - 1]] - S[X, by_x[0]]
-    spread_y = S[Y, by_y[n - 1]] - S[Y, by_y[0]]
-    order = by_y if spread_y > spread_x else by_x
-    key = S[Y] if spread_y > spread_x else S[X]
+    insertion_sort(by_x, xs)
+    insertion_sort(by_y, ys)
+    along_y = ys[by_y[n - 1]] - ys[by_y[0]] > xs[by_x[n - 1]] - xs[by_x[0]]
+    order = by_y if along_y else by_x
+    key = ys if along_y else xs
     best = np.inf
     bi = n
     bj = n
@@ -172,7 +174,7 @@ def closest_pair_sorted(S, by_x, by_y):
                 break
             i = min(p, q)
             j = max(p, q)
-            d2 = squared_distance(S[X, i], S[Y, i], S[X, j], S[Y, j])
+            d2 = squared_distance(xs[i], ys[i], xs[j], ys[j])
             if closer(d2, i, j, best, bi, bj):
                 best = d2
                 bi = i
