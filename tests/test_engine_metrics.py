@@ -301,13 +301,10 @@ def test_the_sorted_sweep_finds_the_references_closest_pair(layout):
 
 
 def test_large_formations_report_the_references_proximity_with_the_sorted_sweep():
-    """n = 40 (beyond ALL_PAIRS_UP_TO: the robot lanes and the scalar kernel both take the sorted sweep)
-    against the numpy reference's all pairs, and the lanes against the scalar kernel point for point."""
-    from unimarch.sim.kernels.layout import ALL_PAIRS_UP_TO
-
+    """n = 40 on the robot lanes (the sorted sweep) against the numpy reference and against the scalar
+    kernel's all pairs, point for point."""
     data = load_preset("paper-4.1").to_dict()
     n = 40
-    assert n > ALL_PAIRS_UP_TO
     rng = np.random.default_rng(2)
     parents = [int(rng.integers(k + 1, min(k + 4, n))) for k in range(n - 1)] + [-1]
     offsets = np.column_stack([np.full(n, -0.12), rng.uniform(-0.1, 0.1, n)])

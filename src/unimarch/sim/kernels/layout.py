@@ -26,7 +26,7 @@ __all__ = [
     "MIN_PAIR_J", "CONTACT_TIME", "FIRST_CONTACT_T", "CONTACT_PAIR_I", "CONTACT_PAIR_J", "RUN_METRICS",
     "LAST_T", "LAST_F", "LAST_TOUCH", "LAST_FIELDS", "SETTLING_FRACTION",
     "TIME_IN_ETA4", "PEAK_ABS_W", "PEAK_ABS_U", "PEAK_ABS_XI", "PEAK_WHEEL_RIGHT", "PEAK_WHEEL_LEFT", "ROBOT_METRICS",
-    "WHEEL_RADIUS", "HALF_AXLE", "CONTACT_DISTANCE", "BODY_COLUMNS", "ALL_PAIRS_UP_TO",
+    "WHEEL_RADIUS", "HALF_AXLE", "CONTACT_DISTANCE", "BODY_COLUMNS",
     "OK", "NONFINITE", "LOG_FULL", "CODE", "FAIL_STEP", "FAIL_ROBOT", "LOG_LENGTH", "STATUS_FIELDS",
     "LOG_STEP", "LOG_ROBOT", "LOG_NEW", "LOG_FIELDS", "OUTSIDE_VALUES", "Formation", "RK4Grid", "LawParams", "Outcome",
 ]
@@ -59,9 +59,6 @@ RUN_METRICS = 12
 # what the accumulation keeps of the previous metric point (per lane): its time, error f and contact flag
 LAST_T, LAST_F, LAST_TOUCH = range(3)
 LAST_FIELDS = 3
-#: up to this many robots the scalar kernels find the closest pair among all pairs (O(n^2) per metric
-#: point, cheap for the small groups they run); beyond, a sorted sweep (O(n) for spread-out formations)
-ALL_PAIRS_UP_TO = 32
 #: the settling band, a fraction of the peak error (the reference's ``settling_time(fraction=0.02)``)
 SETTLING_FRACTION = 0.02
 # per-robot metrics (rows, each over the robots): peaks over the metric points

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .cache import inline
+from .cache import compiled, inline
 from .layout import (
     CONTACT_PAIR_I,
     CONTACT_PAIR_J,
@@ -110,9 +110,9 @@ def closer(d2, i, j, best, bi, bj):
 def closest_pair_rows(s):
     """``(d^2, i, j)`` of the closest two robots of ``s`` ``(n, 4)`` (``(inf, -1, -1)`` for one robot).
 
-    All pairs, O(n^2) (the scalar and SIMD kernels take it for small formations, up to
-    :data:`~.layout.ALL_PAIRS_UP_TO` robots; :func:`closest_pair_sorted` beyond); pairs in the reference's
-    order, the first of equal ones kept.
+    All pairs, O(n^2) per point: the scalar and SIMD kernels run small formations (large ones run on the
+    robot lanes with :func:`closest_pair_sorted`; a large one recorded by the scalar kernel pays n^2 / 2
+    distances per step); pairs in the reference's order, the first of equal ones kept.
     """
     best = np.inf
     bi = -1
@@ -141,7 +141,7 @@ def insertion_sort(order, key):
         order[b + 1] = r
 
 
-@inline
+@compiled  # not inlined: its array selects would leave reference counting in the callers' step loops
 def closest_pair_sorted(xs, ys, by_x, by_y):
     """``(d^2, i, j)`` of the closest two robots at positions ``xs``, ``ys`` ``(n,)``: a sweep along the
     wider axis.

@@ -18,7 +18,6 @@ from .cache import compiled, inline
 from .integrate import Stepper, dwell, mark_diverged, rk4_loop, stepper, zoh_step
 from .law import first_robot_out, marching_acceleration, next_mode, out_of_bound, path_point, robot_inputs, run_gains
 from .layout import (
-    ALL_PAIRS_UP_TO,
     CODE,
     CONTACT_DISTANCE,
     DELTA,
@@ -43,7 +42,7 @@ from .layout import (
     X,
     Y,
 )
-from .metrics import closest_pair_rows, closest_pair_sorted, metric_point, robot_peaks, squared_error
+from .metrics import closest_pair_rows, metric_point, robot_peaks, squared_error
 from .trig import shifted_sincos_rows, sincos_rows
 
 __all__ = ["Runs", "Recording", "SampledGrid", "closed_loop_field", "rk4_run", "rk4_batch", "sampled_run",
@@ -102,8 +101,6 @@ class _System(NamedTuple):
     last: np.ndarray        # the previous metric point's (LAST_FIELDS, 1)
     peaks: np.ndarray       # the robot metrics as (ROBOT_METRICS, n, 1)
     body: np.ndarray        # (BODY_COLUMNS,)
-    by_x: np.ndarray        # the robots sorted by x and by y (the closest pair's sweep, large formations)
-    by_y: np.ndarray
     formation: Formation
     law: LawParams
     thresholds: np.ndarray
@@ -186,10 +183,7 @@ def _sample_point(system, s, t, row, index):
         p = parent[k]
         total += squared_error((s[k, X], s[k, Y]), leader[k], (s[p, X], s[p, Y]), (offsets[k, 0], offsets[k, 1]), pt)
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
-    if s.shape[0] <= ALL_PAIRS_UP_TO:
-        d2, i, j = closest_pair_rows(s)
-    else:
-        d2, i, j = closest_pair_sorted(s[:, X], s[:, Y], system.by_x, system.by_y)
+    d2, i, j = closest_pair_rows(s)
     metric_point(system.out.run_metrics, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
     _, _, _, states, recorded_inputs = system.recording
     if states.shape[0] > 0:
@@ -242,8 +236,7 @@ def _system(r, runs, law, formation, tables, recording, outcome):
         rk=stepper(runs.x0[r].copy(), mode, robot_metrics[TIME_IN_ETA4]), mode=mode, inputs=np.empty((n, 2)),
         scratch=np.empty((n, 2)), accel=np.empty((n, 2)), cos0=np.empty(n), sin0=np.empty(n), cos=np.empty(n),
         sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
-        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), body=runs.body[r], by_x=np.arange(n),
-        by_y=np.arange(n), formation=formation,
+        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), body=runs.body[r], formation=formation,
         law=LawParams(offsets=law.offsets[r], gains=law.gains[r], law=law.law[r], raw=law.raw[r]),
         thresholds=runs.thresholds[r], table=tables[runs.table_index[r]],
         recording=Recording(states=recording.states[r], inputs=recording.inputs[r], modes=recording.modes[r],
