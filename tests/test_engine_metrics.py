@@ -264,15 +264,9 @@ def _brute_closest(z):
 
 
 def _sweep():
-    from numba import njit
-
     from unimarch.sim.kernels.metrics import closest_pair_sorted
 
-    @njit
-    def sweep(S, by_x, by_y):
-        return closest_pair_sorted(S[0], S[1], by_x, by_y)
-
-    return sweep
+    return lambda S, by_x, by_y: closest_pair_sorted(S[0], S[1], by_x, by_y)
 
 
 @pytest.mark.parametrize("layout", ["scattered", "row", "column", "lattice"])
@@ -296,7 +290,8 @@ def test_the_sorted_sweep_finds_the_references_closest_pair(layout):
         S = np.ascontiguousarray(np.column_stack([z, np.zeros((n, 2))]).T)
         d2, i, j = sweep(S, by_x, by_y)
         want = _brute_closest(z)
-        assert (d2, i, j) == want
+        assert (i, j) == want[1:]
+        assert d2 == pytest.approx(want[0], rel=4e-16)  # the kernels may fuse dx*dx + dy*dy (one rounding)
         assert np.all(np.diff(S[0, by_x]) >= 0) and np.all(np.diff(S[1, by_y]) >= 0)
 
 
