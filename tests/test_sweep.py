@@ -113,6 +113,20 @@ def test_resume_refuses_a_different_sweep(tmp_path):
         run_sweep(_plan(seed=8), tmp_path / "s", progress=False, figures=False)
 
 
+def test_resume_refuses_a_sweep_of_an_older_runs_format(tmp_path):
+    """A directory whose sweep.json predates the format key (format 1: no proximity columns)."""
+    import json
+
+    plan = _plan()
+    run_sweep(plan, tmp_path / "s", progress=False, figures=False)
+    old = plan.to_json()
+    del old["runs_format"]
+    (tmp_path / "s" / "sweep.json").write_text(json.dumps(old))
+    with pytest.raises(InputError, match="runs.parquet format 1, this version writes format 2.*--force"):
+        run_sweep(plan, tmp_path / "s", progress=False, figures=False)
+    run_sweep(plan, tmp_path / "s", force=True, progress=False, figures=False)   # --force redoes it
+
+
 def test_summary_figures_and_heat_map(tmp_path):
     plan = _plan(varies=(parse_vary("controller.k0=2,8"), parse_vary("controller.k1=3:6:2")), runs=2)
     summary = run_sweep(plan, tmp_path / "s", progress=False)

@@ -70,6 +70,9 @@ METRIC_COLUMNS = (
 PERTURB_KEYS = ("xy", "xi", "theta")
 METHODS = ("rk4", "sampled", "continuous", "scenario")
 PLAN_FILE = "sweep.json"
+#: the columns of runs.parquet; a sweep directory of another format cannot be resumed (2: the proximity,
+#: max formation error and settling time columns)
+RUNS_FORMAT = 2
 
 
 #: Values on one grid axis, and runs in one sweep, beyond which a sweep is refused before it starts.
@@ -190,11 +193,13 @@ class SweepPlan:
     def to_json(self) -> dict:
         d = asdict(self)
         d["varies"] = [{"key": v.key, "values": list(v.values)} for v in self.varies]
+        d["runs_format"] = RUNS_FORMAT
         return d
 
     @classmethod
     def from_json(cls, d: dict) -> SweepPlan:
         d = dict(d)
+        d.pop("runs_format", None)
         d["varies"] = tuple(Vary(v["key"], tuple(v["values"])) for v in d["varies"])
         return cls(**d)
 
@@ -469,6 +474,12 @@ def _prepare(plan: SweepPlan, out: Path, force: bool) -> set[int]:
                 f"--out {str(out)!r} exists and holds no sweep; choose another --out or pass --force"
             )
         old = json.loads(manifest.read_text(encoding="utf-8"))
+        if old.get("runs_format", 1) != RUNS_FORMAT:
+            raise InputError(
+                f"--out {str(out)!r} holds a sweep written by another unimarch version (runs.parquet format "
+                f"{old.get('runs_format', 1)}, this version writes format {RUNS_FORMAT}); pass --force to redo it "
+                "or choose another --out"
+            )
         if old != json.loads(json.dumps(plan.to_json())):
             raise InputError(
                 f"--out {str(out)!r} holds a different sweep (scenario, --vary, --runs, --seed or "
