@@ -19,9 +19,14 @@ class ErrorReportingGroup(click.Group):
     """A click group that turns errors into one line on stderr and an exit code (``--debug``: traceback)."""
 
     def invoke(self, ctx):
+        from ..sim.kernels import compile_notice  # numba-free: numba loads only if a command compiles
+
         debug = "--debug" in sys.argv[1:] or bool(ctx.params.get("debug"))
         try:
-            return super().invoke(ctx)
+            # a kernel missing from the on-disk cache says so once before compiling (stderr, also under
+            # --json and --quiet: it explains a pause of seconds, and only the first run pays it)
+            with compile_notice(status):
+                return super().invoke(ctx)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
         except InputError as exc:

@@ -11,6 +11,12 @@ read-only installs too. Directories of other hashes not used for :data:`PRUNE_AF
 
 :func:`compiled` sets numba's ``CACHE_DIR`` only while it creates a dispatcher (numba fixes a function's
 cache location then), so other numba users in the process keep theirs.
+
+Whether a kernel is in the cache is numba's own question (its index also depends on the source files'
+stamps, the signature, the numba version and the CPU), answered when the kernel is first called: numba
+compiles only on a miss, and announces that with its ``numba:compile`` event. The listener registered
+here passes the first such event of a kernel of this package to :func:`unimarch.sim.kernels.compile_notice`,
+which prints :func:`first_compile_message`.
 """
 
 from __future__ import annotations
@@ -24,11 +30,13 @@ import time
 from pathlib import Path
 
 import numba
+from numba.core import event
 
+from . import _first_compile
 from .layout import OUTSIDE_VALUES
 
-__all__ = ["SOURCE_HASH", "CACHE_DIR", "CACHE_ENABLED", "OPTIONS", "compiled", "inline", "source_hash", "prepare",
-           "cache_root"]
+__all__ = ["SOURCE_HASH", "CACHE_DIR", "CACHE_ENABLED", "OPTIONS", "ENTRY_KERNELS", "compiled", "inline",
+           "source_hash", "prepare", "cache_root", "first_compile_message"]
 
 #: numba options of every kernel (the numpy error model: a division by zero gives inf/nan, never raises;
 #: fused multiply-adds allowed)
@@ -37,6 +45,19 @@ OPTIONS = {"error_model": "numpy", "nogil": True, "fastmath": {"contract"}}
 PRUNE_AFTER_DAYS = 30
 _PACKAGE = Path(__file__).resolve().parent
 _LOCK = threading.Lock()
+
+#: The kernels a run calls first, what each computes and about how many seconds it takes to compile into an
+#: empty cache (median wall time, 2-core shared VM, numba 0.68; docs/performance.md). A kernel's callees
+#: compile with it; a run needs one of these (a sweep: one per method and family).
+ENTRY_KERNELS = {
+    "closed_loop_rhs": ("the continuous method's right-hand side", 3),
+    "rk4_run": ("the RK4 method", 12),
+    "sampled_run": ("the sampled-data method", 9),
+    "rk4_batch": ("parallel RK4 runs", 15),
+    "sampled_batch": ("parallel sampled-data runs", 12),
+    "rk4_blocks": ("SIMD blocks of RK4 runs", 10),
+    "robot_lanes_rk4": ("RK4 runs of a large formation", 10),
+}
 
 
 def source_hash(package: Path = _PACKAGE) -> str:
@@ -103,6 +124,35 @@ def compiled(fn=None, **options):
                 numba.config.CACHE_DIR = saved
 
     return decorate if fn is None else decorate(fn)
+
+
+def first_compile_message(kernel: str, directory: Path | None = None, enabled: bool | None = None) -> str:
+    """The line said before ``kernel`` compiles: what, how long it took here, and that it happens once
+    (or, where the cache cannot be written, that it happens in every process)."""
+    directory = CACHE_DIR if directory is None else directory
+    enabled = CACHE_ENABLED if enabled is None else enabled
+    role, seconds = ENTRY_KERNELS.get(kernel, (None, None))
+    what = f"the numba kernel of {role} ({kernel})" if role else f"numba kernel {kernel}"
+    took = f"about {seconds} s" if seconds else "seconds to a minute"
+    if not enabled:
+        return (f"compiling {what}, {took}, in every run: the kernel cache {directory} cannot be written "
+                "(set NUMBA_CACHE_DIR to a writable folder)")
+    return f"first run: compiling {what}, {took}, once per installation (cached in {directory})"
+
+
+class _CompileListener(event.Listener):
+    """Passes numba's compile events of this package's kernels (cache misses) to :func:`compile_notice`."""
+
+    def on_start(self, ev):
+        fn = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
+        if fn is not None and getattr(fn, "__module__", "").startswith(__package__ + "."):
+            _first_compile(fn.__name__)
+
+    def on_end(self, ev):
+        pass
+
+
+event.register("numba:compile", _CompileListener())
 
 
 def inline(fn):
