@@ -5,6 +5,11 @@ is the median of several repeats after a warm-up (compilation and cache load exc
 reference is too slow to run the long cases in full, so it runs a shorter horizon of the same case and
 is scaled linearly in the number of steps (stated in the table as "ref scaled from ...").
 The machine may be shared with other jobs: read the numbers as indications, compare ratios.
+
+``--cli``: only the whole-process ``unimarch run`` cases with their baselines (benchmarks/cli_results.json);
+``--first-run``: only the first run with an empty kernel cache against a warm one
+(benchmarks/first_run_results.json); both flags: benchmarks/cli_first_run_results.json. ``--quick``: fewer
+repeats.
 """
 
 from __future__ import annotations
@@ -259,42 +264,116 @@ def bench_sweep_memory(results: list) -> None:
     )
 
 
+def _process(cmd, env=None) -> None:
+    subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, **(env or {})})
+
+
 def bench_cli(results: list, repeats: int = 5) -> None:
     """Whole ``unimarch run`` processes (start-up, simulation, data files, figures, report), warm caches.
 
-    The default run is the issue-6 target; next to it, measured in the same session, the same command with
-    the figures drawn serially in the main process (``UNIMARCH_FIGURE_WORKERS=0``, the behaviour before
-    the figure workers) and with ``--no-plots``, so the cost of each part can be read off."""
+    The default run is the 1.5 s target; beside it, measured in the same session and interleaved with it
+    (one repeat of every case per round, so a change of the machine's load reaches every case alike),
+    baselines that show what part of the run is what: an empty interpreter, ``import unimarch``, the imports
+    the default run cannot avoid (numpy, scipy.integrate, numba with its first cached call, matplotlib's
+    pyplot), the same command with the figures drawn serially in the main process
+    (``UNIMARCH_FIGURE_WORKERS=0``) and with ``--no-plots``. Ratios to these are what to compare between
+    sessions; the machine is shared."""
+    py = str(BIN / "python")
+    exe = str(BIN / "unimarch")
+    floor = ("import numpy, scipy.integrate, numba\n@numba.njit(cache=True)\ndef f(x):\n    return x\n"
+             "f(1)\nimport matplotlib.pyplot")
     with tempfile.TemporaryDirectory() as tmp:
         rk4 = ["--set", "simulation.method='rk4'"]
-        serial = {"UNIMARCH_FIGURE_WORKERS": "0"}
-        for label, extra, env, target in (
-            ("unimarch run (default: continuous, figures)", [], {}, 1.5),
-            ("  baseline: same, figures drawn serially", [], serial, None),
-            ("  baseline: same, --no-plots", ["--no-plots"], {}, None),
-            ("unimarch run, rk4 (figures)", rk4, {}, 1.5),
-            ("unimarch run --no-plots, rk4", [*rk4, "--no-plots"], {}, None),
-        ):
+        run = [exe, "run", "--out", f"{tmp}/r", "--force"]
+        cases = (
+            ("unimarch run (default: continuous, figures)", run, {}, 1.5),
+            ("  baseline: python -c pass", [py, "-c", "pass"], {}, None),
+            ("  baseline: python -c 'import unimarch'", [py, "-c", "import unimarch"], {}, None),
+            ("  baseline: numpy, scipy.integrate, numba call, pyplot", [py, "-c", floor],
+             {"NUMBA_CACHE_DIR": f"{tmp}/floor"}, None),
+            ("  baseline: same run, figures drawn serially", run, {"UNIMARCH_FIGURE_WORKERS": "0"}, None),
+            ("  baseline: same run, --no-plots", [*run, "--no-plots"], {}, None),
+            ("unimarch run, rk4 (figures)", [*run, *rk4], {}, 1.5),
+            ("unimarch run --no-plots, rk4", [*run, *rk4, "--no-plots"], {}, None),
+        )
+        for _, cmd, env, _ in cases:  # warm-up: caches (kernels, fonts), page cache
+            _process(cmd, env)
+        times: list[list[float]] = [[] for _ in cases]
+        for _ in range(repeats):
+            for k, (_, cmd, env, _) in enumerate(cases):
+                t0 = time.perf_counter()
+                _process(cmd, env)
+                times[k].append(time.perf_counter() - t0)
+    default = statistics.median(times[0])
+    for (label, _, _, target), all_times in zip(cases, times, strict=True):
+        t = statistics.median(all_times)
+        results.append(
+            {
+                "case": f"{label}: process, warm",
+                "seconds": t,
+                "all_seconds": all_times,
+                "default_run_over_this": default / t,
+                "target": f"<= {target} s" if target else "baseline",
+                "met": t <= target if target else None,
+            }
+        )
 
-            def once(extra=extra, env=env):
-                subprocess.run(
-                    [str(BIN / "unimarch"), "run", *extra, "--out", f"{tmp}/r", "--force"],
-                    check=True,
-                    capture_output=True,
-                    env={**os.environ, **env},
-                )
 
-            once()
-            t, times = _median_time(once, repeats)
+#: the commands of :func:`bench_first_run`: the default run and an rk4 run, figures included
+FIRST_RUN_COMMANDS = {"default": [], "rk4": ["--set", "simulation.method='rk4'"]}
+
+
+def bench_first_run(results: list, repeats: int = 3) -> None:
+    """The first run after installing: ``unimarch run`` with an empty kernel cache (``NUMBA_CACHE_DIR`` a
+    new folder each repeat), then the same command warm (the folder the cold run filled), for the default
+    command and for an rk4 run. Whole processes; matplotlib's font cache is warm (only the kernels are
+    cold). Also checks that the cold run printed the first-compile notice and the warm one did not."""
+    exe = str(BIN / "unimarch")
+    for name, extra in FIRST_RUN_COMMANDS.items():
+        cold, warm = [], []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as tmp:
+                cmd = [exe, "run", *extra, "--out", f"{tmp}/r", "--force"]
+                env = {**os.environ, "NUMBA_CACHE_DIR": f"{tmp}/numba"}
+                for times, said in ((cold, True), (warm, False)):
+                    t0 = time.perf_counter()
+                    proc = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env)
+                    times.append(time.perf_counter() - t0)
+                    if ("first run: compiling" in proc.stderr) != said:
+                        raise SystemExit(f"first-run notice {'missing' if said else 'unexpected'}: {proc.stderr}")
+        for label, times in (("cold (empty kernel cache)", cold), ("warm", warm)):
             results.append(
                 {
-                    "case": f"{label}: process, warm",
-                    "seconds": t,
+                    "case": f"first run: unimarch run, {name}, {label}",
+                    "seconds": statistics.median(times),
                     "all_seconds": times,
-                    "target": "<= 1.5 s" if target else "baseline",
-                    "met": t <= target if target else None,
+                    "target": "-",
+                    "met": None,
                 }
             )
+
+
+def _write(name: str, results: list, info: dict) -> Path:
+    target = HERE / name
+    tmp = target.with_name(target.name + ".tmp")
+    tmp.write_text(json.dumps({"info": info, "results": results}, indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, target)
+    return target
+
+
+def _info(load_before) -> dict:
+    import numba
+
+    return {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "load_average_before": load_before,
+        "load_average": os.getloadavg(),
+        "numba_threads": numba.config.NUMBA_NUM_THREADS,
+        "svml": svml_state(),
+        "note": "medians of repeats after warm-up; the machine is shared with other jobs",
+    }
 
 
 def svml_state() -> dict:
@@ -312,15 +391,24 @@ def svml_state() -> dict:
 
 
 def main() -> int:
-    import numba
-
     quick = "--quick" in sys.argv
     repeats = 2 if quick else 5
+    load_before = os.getloadavg()
     results: list[dict] = []
-    if "--cli" in sys.argv:  # only the whole-process `unimarch run` cases (printed, results.json untouched)
-        bench_cli(results, repeats)
+    # whole-process cases only, each into its own file (results.json untouched)
+    if "--cli" in sys.argv or "--first-run" in sys.argv:
+        if "--cli" in sys.argv:
+            bench_cli(results, repeats)
+        if "--first-run" in sys.argv:
+            bench_first_run(results, 2 if quick else 3)
+        name = "cli_results.json" if "--first-run" not in sys.argv else "first_run_results.json"
+        if "--cli" in sys.argv and "--first-run" in sys.argv:
+            name = "cli_first_run_results.json"
+        target = _write(name, results, _info(load_before))
         for r in results:
-            print(f"{r['case']:<62} {r['seconds']:>8.3f} s  {r['target']}")
+            ratio = f"  (default run = {r['default_run_over_this']:.2f} x this)" if "default_run_over_this" in r else ""
+            print(f"{r['case']:<72} {r['seconds']:>8.3f} s  {r['target']}{ratio}")
+        print(f"load average before {load_before}, after {os.getloadavg()}; wrote {target}")
         return 0
     bench_paper(results, repeats)
     ref_rate = 3 * 20_000 / results[0]["numpy_ref_seconds"]
@@ -329,21 +417,10 @@ def main() -> int:
     if not quick:
         bench_sweep_memory(results)
         bench_cli(results)
+        bench_first_run(results)
         bench_compile(results)
-    info = {
-        "python": platform.python_version(),
-        "machine": platform.machine(),
-        "cpus": os.cpu_count(),
-        "load_average": os.getloadavg(),
-        "numba_threads": numba.config.NUMBA_NUM_THREADS,
-        "svml": svml_state(),
-        "note": "medians of repeats after warm-up; the machine is shared with other jobs",
-    }
-    out = {"info": info, "results": results}
-    target = HERE / "results.json"
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, target)
+    info = _info(load_before)
+    target = _write("results.json", results, info)
     print(f"{'case':<62} {'median s':>10} {'robot-steps/s':>14} {'x numpy':>9}  target        met")
     for r in results:
         rate = f"{r['robot_steps_per_s']:.3g}" if r.get("robot_steps_per_s") else "-"
