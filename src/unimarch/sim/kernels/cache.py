@@ -47,16 +47,16 @@ _PACKAGE = Path(__file__).resolve().parent
 _LOCK = threading.Lock()
 
 #: The kernels a run calls first, what each computes and about how many seconds it takes to compile into an
-#: empty cache (median wall time, 2-core shared VM, numba 0.68; docs/performance.md). A kernel's callees
-#: compile with it; a run needs one of these (a sweep: one per method and family).
+#: empty cache (2-core shared VM, numba 0.68, CPU seconds of the compile, rounded; docs/performance.md). A
+#: kernel's compiled callees compile with it; a run needs one of these (a sweep: one per method and family).
 ENTRY_KERNELS = {
     "closed_loop_rhs": ("the continuous method's right-hand side", 3),
-    "rk4_run": ("the RK4 method", 12),
-    "sampled_run": ("the sampled-data method", 9),
-    "rk4_batch": ("parallel RK4 runs", 15),
-    "sampled_batch": ("parallel sampled-data runs", 12),
-    "rk4_blocks": ("SIMD blocks of RK4 runs", 10),
-    "robot_lanes_rk4": ("RK4 runs of a large formation", 10),
+    "rk4_run": ("the RK4 method", 13),
+    "sampled_run": ("the sampled-data method", 10),
+    "rk4_batch": ("parallel RK4 runs", 40),
+    "sampled_batch": ("parallel sampled-data runs", 40),
+    "rk4_blocks": ("SIMD blocks of RK4 runs", 28),
+    "robot_lanes_rk4": ("RK4 runs of a large formation", 32),
 }
 
 
