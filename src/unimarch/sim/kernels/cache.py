@@ -15,7 +15,7 @@ cache location then), so other numba users in the process keep theirs.
 Whether a kernel is in the cache is numba's own question (its index also depends on the source files'
 stamps, the signature, the numba version and the CPU), answered when the kernel is first called: numba
 compiles only on a miss, and announces that with its ``numba:compile`` event. The listener registered
-here passes the first such event of a kernel of this package to :func:`unimarch.sim.kernels.compile_notice`,
+here passes the first such event of a unimarch function to :func:`unimarch.sim.kernels.compile_notice`,
 which prints :func:`first_compile_message`.
 """
 
@@ -45,6 +45,7 @@ OPTIONS = {"error_model": "numpy", "nogil": True, "fastmath": {"contract"}}
 PRUNE_AFTER_DAYS = 30
 _PACKAGE = Path(__file__).resolve().parent
 _LOCK = threading.Lock()
+_TOP_PACKAGE = __package__.split(".")[0] + "."
 
 #: The kernels a run calls first, what each computes and about how many seconds it takes to compile into an
 #: empty cache (2-core shared VM, numba 0.68, CPU seconds of the compile, rounded; docs/performance.md). A
@@ -141,11 +142,12 @@ def first_compile_message(kernel: str, directory: Path | None = None, enabled: b
 
 
 class _CompileListener(event.Listener):
-    """Passes numba's compile events of this package's kernels (cache misses) to :func:`compile_notice`."""
+    """Passes numba's compile events (cache misses) of unimarch's functions to :func:`compile_notice`: these
+    kernels and any numba function elsewhere in the package; numba's own internal ones only compile inside them."""
 
     def on_start(self, ev):
         fn = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
-        if fn is not None and getattr(fn, "__module__", "").startswith(__package__ + "."):
+        if fn is not None and getattr(fn, "__module__", "").startswith(_TOP_PACKAGE):
             _first_compile(fn.__name__)
 
     def on_end(self, ev):
