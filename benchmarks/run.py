@@ -341,7 +341,9 @@ def bench_first_run(results: list, repeats: int = 3) -> None:
                     times.append(time.perf_counter() - t0)
                     if ("first run: compiling" in proc.stderr) != said:
                         raise SystemExit(f"first-run notice {'missing' if said else 'unexpected'}: {proc.stderr}")
-        for label, times in (("cold (empty kernel cache)", cold), ("warm", warm)):
+        extra_cost = [c - w for c, w in zip(cold, warm, strict=True)]  # paired: the load changes slowly
+        for label, times in (("cold (empty kernel cache)", cold), ("warm", warm),
+                             ("cold - warm of the same repeat", extra_cost)):
             results.append(
                 {
                     "case": f"first run: unimarch run, {name}, {label}",
