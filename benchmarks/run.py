@@ -285,11 +285,12 @@ def bench_cli(results: list, repeats: int = 5) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         rk4 = ["--set", "simulation.method='rk4'"]
         run = [exe, "run", "--out", f"{tmp}/r", "--force"]
+        Path(f"{tmp}/floor.py").write_text(floor + "\n", encoding="utf-8")  # numba caches file functions only
         cases = (
             ("unimarch run (default: continuous, figures)", run, {}, 1.5),
             ("  baseline: python -c pass", [py, "-c", "pass"], {}, None),
             ("  baseline: python -c 'import unimarch'", [py, "-c", "import unimarch"], {}, None),
-            ("  baseline: numpy, scipy.integrate, numba call, pyplot", [py, "-c", floor],
+            ("  baseline: numpy, scipy.integrate, numba call, pyplot", [py, f"{tmp}/floor.py"],
              {"NUMBA_CACHE_DIR": f"{tmp}/floor"}, None),
             ("  baseline: same run, figures drawn serially", run, {"UNIMARCH_FIGURE_WORKERS": "0"}, None),
             ("  baseline: same run, --no-plots", [*run, "--no-plots"], {}, None),
