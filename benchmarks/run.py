@@ -305,7 +305,6 @@ def bench_cli(results: list, repeats: int = 5) -> None:
                 t0 = time.perf_counter()
                 _process(cmd, env)
                 times[k].append(time.perf_counter() - t0)
-    default = statistics.median(times[0])
     for (label, _, _, target), all_times in zip(cases, times, strict=True):
         t = statistics.median(all_times)
         results.append(
@@ -313,7 +312,8 @@ def bench_cli(results: list, repeats: int = 5) -> None:
                 "case": f"{label}: process, warm",
                 "seconds": t,
                 "all_seconds": all_times,
-                "default_run_over_this": default / t,
+                # per round (the cases of a round ran within seconds of each other), then the median
+                "default_run_over_this": statistics.median(d / x for d, x in zip(times[0], all_times, strict=True)),
                 "target": f"<= {target} s" if target else "baseline",
                 "met": t <= target if target else None,
             }
