@@ -18,8 +18,7 @@ import pytest
 
 pytest.importorskip("numba")
 
-import unimarch.sim.kernels as kernels  # noqa: E402
-from unimarch.sim.kernels import cache  # noqa: E402
+from unimarch.sim.kernels import cache, compile_notice, notice  # noqa: E402
 
 NOTICE = "first run: compiling"
 SHORT = ("--no-plots", "--set", "simulation.t_final=2")
@@ -93,16 +92,17 @@ def test_a_run_that_compiles_nothing_imports_no_numba(tmp_path):
 
 
 def test_the_notice_is_said_once_per_process_and_only_inside_compile_notice(monkeypatch):
-    monkeypatch.setitem(kernels._NOTICE, "said", False)
+    monkeypatch.setattr(notice.NOTICE, "said", False)
     heard: list[str] = []
-    kernels._first_compile("rk4_run")  # no listener installed: nothing said, nothing used up
-    with kernels.compile_notice(heard.append):
-        kernels._first_compile("rk4_run")
-        kernels._first_compile("closed_loop_rhs")
+    notice.announce(lambda: "rk4_run compiles")  # no notice active: nothing said, nothing used up
+    with compile_notice(heard.append):
+        notice.announce(lambda: cache.first_compile_message("rk4_run"))
+        notice.announce(lambda: cache.first_compile_message("closed_loop_rhs"))
     assert len(heard) == 1 and "rk4_run" in heard[0] and "RK4" in heard[0]
-    with kernels.compile_notice(heard.append):
-        kernels._first_compile("sampled_run")
+    with compile_notice(heard.append):
+        notice.announce(lambda: "sampled_run compiles")
     assert len(heard) == 1
+    assert notice.NOTICE.say is None  # left as it was found
 
 
 def test_the_message_names_the_kernel_the_time_and_the_cache(tmp_path):

@@ -7,8 +7,9 @@ on states for every law, mode and reading, including runs that switch).
 
 Modules, lowest first
 ---------------------
+* :mod:`.notice` - the first-compile notice (:func:`compile_notice`; imports no numba);
 * :mod:`.cache` - the on-disk kernel cache keyed by a hash of these sources; the ``@compiled``/``@inline``
-  decorators every kernel uses; the first-compile notice (:func:`compile_notice`);
+  decorators every kernel uses; the listener that passes numba's compile events to the notice;
 * :mod:`.layout` - the name of every table column, metric slot, status field, law and mode code;
 * :mod:`.trig` - sin/cos that vectorise (Cody-Waite reduction, fdlibm polynomials);
 * :mod:`.law` - the law pieces, one compiled copy each: the leader's and followers' brackets of (7)-(9),
@@ -27,46 +28,12 @@ Path terms and eq. (17) come in as a table computed by the reference functions t
 the same numbers enter both engines. Law, readings and flags are run-time values, so each entry point
 compiles once per machine (and source version); importing a module compiles nothing.
 
-:func:`compile_notice` (defined here, so that a caller can ask for it without importing numba) has
-``say`` called once per process just before the first kernel that is not in the on-disk cache compiles.
+:func:`compile_notice` (importable from here without importing numba) has ``say`` called once per
+process just before the first kernel that is not in the on-disk cache compiles.
 """
 
 from __future__ import annotations
 
-import contextlib
-import threading
+from .notice import compile_notice
 
 __all__ = ["compile_notice"]
-
-_NOTICE = {"say": None, "said": False}
-_NOTICE_LOCK = threading.Lock()
-
-
-@contextlib.contextmanager
-def compile_notice(say):
-    """While active, ``say(message)`` is called once per process, just before a kernel compiles.
-
-    The message names the kernel, says that compiling happens once (the machine code is then cached, see
-    :mod:`.cache`) and how long it took on the reference machine. Nothing is said when every kernel a run
-    needs loads from the cache: numba compiles, and this fires, only on a cache miss. Importing this
-    package does not import numba.
-    """
-    with _NOTICE_LOCK:
-        previous, _NOTICE["say"] = _NOTICE["say"], say
-    try:
-        yield
-    finally:
-        with _NOTICE_LOCK:
-            _NOTICE["say"] = previous
-
-
-def _first_compile(kernel: str) -> None:
-    """Called by :mod:`.cache` when numba is about to compile ``kernel`` (a cache miss)."""
-    with _NOTICE_LOCK:
-        say = _NOTICE["say"]
-        if say is None or _NOTICE["said"]:
-            return
-        _NOTICE["said"] = True
-    from .cache import first_compile_message
-
-    say(first_compile_message(kernel))

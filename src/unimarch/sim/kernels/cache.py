@@ -15,8 +15,8 @@ cache location then), so other numba users in the process keep theirs.
 Whether a kernel is in the cache is numba's own question (its index also depends on the source files'
 stamps, the signature, the numba version and the CPU), answered when the kernel is first called: numba
 compiles only on a miss, and announces that with its ``numba:compile`` event. The listener registered
-here passes the first such event of a unimarch function to :func:`unimarch.sim.kernels.compile_notice`,
-which prints :func:`first_compile_message`.
+here passes the first such event of a unimarch function to :func:`.notice.announce`, which prints
+:func:`first_compile_message` where :func:`unimarch.sim.kernels.compile_notice` is active.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from pathlib import Path
 import numba
 from numba.core import event
 
-from . import _first_compile
+from . import notice
 from .layout import OUTSIDE_VALUES
 
 __all__ = ["SOURCE_HASH", "CACHE_DIR", "CACHE_ENABLED", "OPTIONS", "ENTRY_KERNELS", "compiled", "inline",
@@ -148,7 +148,7 @@ class _CompileListener(event.Listener):
     def on_start(self, ev):
         fn = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
         if fn is not None and getattr(fn, "__module__", "").startswith(_TOP_PACKAGE):
-            _first_compile(fn.__name__)
+            notice.announce(lambda: first_compile_message(fn.__name__))
 
     def on_end(self, ev):
         pass
