@@ -15,13 +15,14 @@ Modules, lowest first
 * :mod:`.law` - the law pieces, one compiled copy each: the leader's and followers' brackets of (7)-(9),
   ``A`` and ``A^{-1}`` (4), eta4 (15) with the wrapped or raw heading error, rule (16) with hysteresis, the
   divergence check;
-* :mod:`.metrics` - what an output point accumulates: the formation error (6), J, the peaks;
+* :mod:`.metrics` - what a metric point accumulates: the formation error (6), J, the peaks, settling, the closest pair and contacts;
 * :mod:`.integrate` - the one RK4 loop (the family supplies its vector field, rule (16), its output point
   and its stop as functions of its record), the time in eta4, the exact zero-order-hold step;
 * the families, each calling the pieces above: :mod:`.scalar` (one run per ``prange`` iteration, RK4 or
   sampled-data ZOH; the only kernels that record trajectories and the switch log), :mod:`.simd` (blocks
   of up to 256 metrics-only RK4 runs on the vector lanes), :mod:`.lanes` (one large formation with the
-  robots on the vector lanes), :mod:`.continuous` (the right-hand side for scipy's solver).
+  robots on the vector lanes), :mod:`.continuous` (the right-hand side for scipy's solver), :mod:`.agent`
+  (one robot's control step and the steps of the robots a live controller hosts, for ``unimarch live``).
 
 Path terms and eq. (17) come in as a table computed by the reference functions themselves
 (:func:`unimarch.sim.batch.path_table`), so every path kind and both readings of (17) are supported and

@@ -58,6 +58,10 @@ ENTRY_KERNELS = {
     "sampled_batch": ("parallel sampled-data runs", 40),
     "rk4_blocks": ("SIMD blocks of RK4 runs", 28),
     "robot_lanes_rk4": ("RK4 runs of a large formation", 32),
+    # the live controller's, compiled during its warm-up, before it reports ready (about 6 s wall for both)
+    "hosted_laws": ("the live controller's laws", 5),
+    "hosted_modes": ("the live controller's rule (16)", 1),
+    "agent_command": ("one robot's compiled control step", 5),
 }
 
 
