@@ -79,10 +79,11 @@ def _reference(sc, method, t_final, output_dt):
     return compute_metrics(res, sc.robot)
 
 
-def _batch(sc, method, t_final, output_dt, kernel="auto", copies=1):
+def _batch(sc, method, t_final, output_dt, kernel="auto", copies=1, record=False):
     kw = {"dt": DT} if method == "rk4" else {"control_period": PERIOD}
     return run_batch([sc.controller] * copies, [sc.path] * copies, np.repeat(sc.initial_state[None], copies, 0),
-                     method=method, t_final=t_final, output_dt=output_dt, kernel=kernel, robots=sc.robot, **kw)
+                     method=method, t_final=t_final, output_dt=output_dt, kernel=kernel, robots=sc.robot,
+                     record=record, **kw)
 
 
 def _assert_metrics(b, r, m):
@@ -315,8 +316,12 @@ def test_large_formations_report_the_references_proximity_with_the_sorted_sweep(
     m = _reference(sc, "rk4", 1.5, 0.1)
     lanes = _batch(sc, "rk4", 1.5, 0.1, kernel="lanes")
     scalar = _batch(sc, "rk4", 1.5, 0.1, kernel="scalar")
+    recorded = _batch(sc, "rk4", 1.5, 0.1, kernel="scalar", record=True)   # a recording kernel: the same
     assert m["proximity"]["contact"]  # robots touch: the contact fields are exercised
     _assert_metrics(lanes, 0, m)
     _assert_metrics(scalar, 0, m)
+    _assert_metrics(recorded, 0, m)
     for f in ("min_distance", "min_distance_t", "min_distance_pair", "first_contact_t", "first_contact_pair"):
         np.testing.assert_array_equal(getattr(lanes, f), getattr(scalar, f), err_msg=f)
+        np.testing.assert_allclose(getattr(recorded, f), getattr(scalar, f), rtol=1e-12, err_msg=f)
+    assert recorded.time_in_contact[0] == pytest.approx(scalar.time_in_contact[0], rel=1e-12)

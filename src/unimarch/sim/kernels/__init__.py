@@ -15,7 +15,8 @@ Modules, lowest first
 * :mod:`.law` - the law pieces, one compiled copy each: the leader's and followers' brackets of (7)-(9),
   ``A`` and ``A^{-1}`` (4), eta4 (15) with the wrapped or raw heading error, rule (16) with hysteresis, the
   divergence check;
-* :mod:`.metrics` - what a metric point accumulates: the formation error (6), J, the peaks, settling, the closest pair and contacts;
+* :mod:`.metrics` - what a metric point accumulates: the formation error (6), J, the peaks, settling, the
+  closest pair and the contacts;
 * :mod:`.integrate` - the one RK4 loop (the family supplies its vector field, rule (16), its output point
   and its stop as functions of its record), the time in eta4, the exact zero-order-hold step;
 * the families, each calling the pieces above: :mod:`.scalar` (one run per ``prange`` iteration, RK4 or
