@@ -246,7 +246,9 @@ class BatchResult:
     ``initial_modes (R, n)``, ``status (R,)`` (:data:`OK`, or :data:`NONFINITE`: a state left the
     divergence bound), ``fail_step (R,)``/``fail_robot (R,)`` where it did, and the recorded trajectories
     (``states (R, T, n, 4)``, ``inputs (R, T, n, 2)``, ``modes (R, T, n)`` on ``grid.output_t``, and the
-    states and inputs at the metric points ``sample_states (R, K, n, 4)``, ``sample_inputs (R, K, n, 2)``)
+    states and inputs at the metric points ``sample_states (R, K, n, 4)``, ``sample_inputs (R, K, n, 2)``,
+    there the formation error and the closest distance ``sample_figures (R, K, 2)`` and which two robots
+    ``sample_pairs (R, K, 2)``)
     when ``record=True``, else ``None``; ``switch_log`` per run ``(k, 3)`` = ``(step, robot, new mode)``.
     A diverged run's metrics are those up to where it stopped.
     """
@@ -280,6 +282,8 @@ class BatchResult:
     modes: np.ndarray | None = None
     sample_states: np.ndarray | None = None
     sample_inputs: np.ndarray | None = None
+    sample_figures: np.ndarray | None = None
+    sample_pairs: np.ndarray | None = None
     #: with ``record``: the first run's path table (rows of :meth:`Grid.table_times`, see :func:`path_table`)
     path_table: np.ndarray | None = None
 
@@ -482,7 +486,8 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     K = grid.metric_t().size if record else 0
     recording = Recording(states=np.zeros((R, T, n, 4)), inputs=np.zeros((R, T, n, 2)),
                           modes=np.zeros((R, T, n), dtype=np.int8), sample_states=np.zeros((R, K, n, 4)),
-                          sample_inputs=np.zeros((R, K, n, 2)))
+                          sample_inputs=np.zeros((R, K, n, 2)), sample_figures=np.zeros((R, K, 2)),
+                          sample_pairs=np.zeros((R, K, 2), dtype=np.int64))
     outcome = _outcome((R,), n, cap)
     initial_modes = runs.modes.copy()
     if grid.method == "rk4":
@@ -509,6 +514,7 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     if record:
         recorded = {"states": recording.states, "inputs": recording.inputs, "modes": recording.modes,
                     "sample_states": recording.sample_states, "sample_inputs": recording.sample_inputs,
+                    "sample_figures": recording.sample_figures, "sample_pairs": recording.sample_pairs,
                     "path_table": tab[runs.table_index[0]]}
     return _result(grid, run_metrics, outcome.robot_metrics, outcome.counts, status, initial_modes,
                    [outcome.log[r, :kept[r]] for r in range(R)], runs.body, **recorded), 0
@@ -603,8 +609,11 @@ def simulate_engine(controller, path, x0, t_final: float, *, method: str, dt: fl
     # m, m', m'' at output_t; a copy: the table is shared by the cache of later runs
     path_terms = grid.output_table(batch.path_table)[:, M_X:DDM_Y + 1].reshape(-1, 3, 2).copy()
     metric_t = grid.metric_t()
-    samples = MetricSamples.of(controller.formation, metric_t, trapezoid_weights(metric_t), batch.sample_states[0],
-                               batch.sample_inputs[0], batch.path_table[grid.metric_rows()][:, M_X:M_Y + 1])
+    # the kernel's own figures at its metric points: the same as MetricSamples.of would compute from them
+    figures, pairs, inputs = batch.sample_figures[0], batch.sample_pairs[0], batch.sample_inputs[0]
+    samples = MetricSamples(t=metric_t, weight=trapezoid_weights(metric_t), total_error=figures[:, 0],
+                            xi=batch.sample_states[0][..., XI], u=inputs[..., 0], w=inputs[..., 1],
+                            min_distance=figures[:, 1], closest=pairs)
     return SimulationResult.assemble(
         controller, path, grid.output_t, batch.states[0], batch.inputs[0], batch.modes[0], init,
         switches, method, path_terms=path_terms, samples=samples)

@@ -9,6 +9,7 @@ The metrics accumulate at the reference's metric points (:mod:`.metrics`): every
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -65,13 +66,17 @@ class Runs(NamedTuple):
 
 class Recording(NamedTuple):
     """Trajectories on the output grid, ``(R, T, n, 4)``, ``(R, T, n, 2)``, ``(R, T, n)``; ``T = 0``: none.
-    The state and inputs at the metric points, ``(R, K, n, 4)``, ``(R, K, n, 2)``; ``K = 0``: none."""
+    The state and inputs at the metric points, ``(R, K, n, 4)``, ``(R, K, n, 2)``, and there the formation
+    error ``sqrt(sum_i |e_i|^2)`` with the closest pair's distance, ``(R, K, 2)``, and robots ``(R, K, 2)``
+    (what :class:`~unimarch.sim.result.MetricSamples` holds, so it need not be computed again); ``K = 0``: none."""
 
     states: np.ndarray
     inputs: np.ndarray
     modes: np.ndarray
     sample_states: np.ndarray
     sample_inputs: np.ndarray
+    sample_figures: np.ndarray
+    sample_pairs: np.ndarray
 
 
 class SampledGrid(NamedTuple):
@@ -185,8 +190,12 @@ def _sample_point(system, s, t, row, index):
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
     d2, i, j = closest_pair_rows(s)
     metric_point(system.out.run_metrics, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
-    _, _, _, states, recorded_inputs = system.recording
+    _, _, _, states, recorded_inputs, figures, pairs = system.recording
     if states.shape[0] > 0:
+        figures[index, 0] = math.sqrt(total)
+        figures[index, 1] = math.sqrt(d2)
+        pairs[index, 0] = i
+        pairs[index, 1] = j
         for k in range(s.shape[0]):
             for c in range(s.shape[1]):
                 states[index, k, c] = s[k, c]
@@ -200,7 +209,7 @@ def _record_point(system, s, o):
     # the arrays taken out before the branch: inside it numba keeps reference counting in the step loop,
     # which doubled the time of a metrics-only run (measured, n = 3)
     inputs, mode = system.inputs, system.mode
-    states, recorded_inputs, modes, _, _ = system.recording
+    states, recorded_inputs, modes, _, _, _, _ = system.recording
     if states.shape[0] > 0:
         for k in range(s.shape[0]):
             for c in range(s.shape[1]):
@@ -240,7 +249,8 @@ def _system(r, runs, law, formation, tables, recording, outcome):
         law=LawParams(offsets=law.offsets[r], gains=law.gains[r], law=law.law[r], raw=law.raw[r]),
         thresholds=runs.thresholds[r], table=tables[runs.table_index[r]],
         recording=Recording(states=recording.states[r], inputs=recording.inputs[r], modes=recording.modes[r],
-                            sample_states=recording.sample_states[r], sample_inputs=recording.sample_inputs[r]),
+                            sample_states=recording.sample_states[r], sample_inputs=recording.sample_inputs[r],
+                            sample_figures=recording.sample_figures[r], sample_pairs=recording.sample_pairs[r]),
         out=Outcome(run_metrics=outcome.run_metrics[r], robot_metrics=robot_metrics, status=outcome.status[r],
                     counts=outcome.counts[r], log=outcome.log[r]))
 
