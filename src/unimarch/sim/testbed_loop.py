@@ -205,6 +205,265 @@ def _lag_to_state(y: np.ndarray) -> np.ndarray:
     return np.stack([y[..., 0], y[..., 1], y[..., 3], y[..., 2]], axis=-1)
 
 
+@dataclass(frozen=True)
+class _Setup:
+    """What a run holds fixed: the law, the path, the testbed, its camera and the grid of one period."""
+
+    controller: GroupController
+    path: ReferencePath
+    testbed: Testbed
+    camera: _Camera
+    loss_rng: np.random.Generator
+    frac: np.ndarray    # output sub-steps of a period, as shares of it
+    qfrac: np.ndarray   # the metric samples, whatever output_dt
+
+
+@dataclass(kw_only=True)
+class _LoopState:
+    """What carries over from one control period to the next."""
+
+    plant: np.ndarray        # true [x, y, v_realised, theta]
+    w_real: np.ndarray       # realised w (state of the velocity loop when wheel_lag > 0)
+    xi: np.ndarray           # the controller's integrator
+    hold: np.ndarray         # each robot's last set-point end values [v, w]
+    last_rx: np.ndarray      # time of each robot's last received packet
+    mode: np.ndarray
+    eta4_since: np.ndarray
+    history: list            # (t_start, period, xi_start, inputs) of past periods, for the predictor
+    switches: list[SwitchEvent]
+
+    @classmethod
+    def initial(cls, x0: np.ndarray, mode: np.ndarray) -> _LoopState:
+        """The state at ``t = 0``: robots at ``x0``, set-points at rest, in ``mode``."""
+        n = x0.shape[0]
+        return cls(plant=x0.copy(), w_real=np.zeros(n), xi=x0[:, XI].copy(),
+                   hold=np.stack([x0[:, XI], np.zeros(n)], axis=-1), last_rx=np.zeros(n), mode=mode,
+                   eta4_since=np.zeros(n), history=[], switches=[])
+
+
+@dataclass(frozen=True)
+class _Ramp:
+    """A set-point over one period: ``v(s) = v0 + a s``, ``w(s) = w``."""
+
+    v0: np.ndarray
+    a: np.ndarray
+    w: np.ndarray
+
+    def at(self, taus: np.ndarray) -> np.ndarray:
+        """``[v, w]`` at the offsets ``taus``, ``(K, n, 2)``."""
+        return np.stack([self.v0 + self.a * taus[:, None], np.broadcast_to(self.w, (taus.size, self.w.size))],
+                        axis=-1)
+
+
+@dataclass(frozen=True)
+class _Motion:
+    """The realised motion of one period at the output, metric and camera offsets and at its end."""
+
+    traj: np.ndarray             # (sub, n, 4) states at the output offsets
+    qtraj: np.ndarray            # (METRIC_SUBSTEPS, n, 4) states at the metric offsets
+    end: np.ndarray              # (n, 4) state at the period's end
+    grab: np.ndarray | None      # (F, n, 4) states at the camera frames, if any
+    real: np.ndarray             # (sub, n, 2) realised [v, w] at the output offsets
+    w_real: np.ndarray           # (n,) realised w at the period's end
+
+
+def _check_testbed_inputs(x0: np.ndarray, control_period: float, testbed: Testbed) -> None:
+    """Refuse a non-Testbed, a bad control period, or robots starting faster than ``max_xi``."""
+    if not isinstance(testbed, Testbed):
+        raise InputError(f"testbed must be a unimarch.testbed.Testbed; got {type(testbed).__name__}")
+    if not (math.isfinite(control_period) and control_period > 0):
+        raise InputError(f"simulation.control_period must be > 0 (seconds); got {control_period!r}")
+    lim = testbed.limits
+    if lim.max_xi is not None and np.any(np.abs(x0[:, XI]) > lim.max_xi):
+        raise InputError(f"robot.max_xi = {lim.max_xi} is below an initial |xi| = "
+                         f"{np.max(np.abs(x0[:, XI]))}; raise robot.max_xi or start the robots slower")
+
+
+def _perceive(setup: _Setup, history: list, t: float) -> tuple[np.ndarray, float]:
+    """Step 1: the pose the controller uses at ``t`` and its capture time (``history`` is pruned)."""
+    pose, t_pose = setup.camera.read(t)
+    while history and history[0][0] + history[0][1] <= t_pose + _EPS:
+        history.pop(0)   # periods before the newest pose are no longer needed by the predictor
+    if setup.testbed.measurement.compensation == "predict" and t_pose < t - _EPS:
+        pose = _predict(pose, t_pose, t, history)
+    return pose, t_pose
+
+
+def _decide_mode(setup: _Setup, st: _LoopState, t: float) -> np.ndarray:
+    """Step 2: rule (16) and the minimum dwell; records the switches and eta4 entry times in ``st``."""
+    mode = st.mode
+    new = next_mode(mode, st.xi, setup.controller.commutation) if t > 0 else mode
+    min_dwell = setup.testbed.min_dwell
+    if min_dwell > 0:
+        young = (mode == Mode.ETA4) & (new == Mode.MARCHING) & (t - st.eta4_since < min_dwell - _EPS)
+        new = np.where(young, mode, new).astype(np.int8)
+    st.eta4_since[(mode != Mode.ETA4) & (new == Mode.ETA4)] = t
+    st.switches.extend(switch_events(t, mode, new))
+    return new
+
+
+def _sample(setup: _Setup, st: _LoopState, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Steps 1-3 at ``t``: the new mode, the law's ``[u, w]`` (before limits), the pose used and its age."""
+    pose, t_pose = _perceive(setup, st.history, t)
+    mode = _decide_mode(setup, st, t)
+    state = np.empty((st.xi.size, 4))
+    state[:, _POSE] = pose
+    state[:, XI] = st.xi
+    m, dm, ddm = setup.path.evaluate(t)
+    inputs, _ = setup.controller.control(state, mode, m, dm, ddm)
+    return mode, inputs, pose, t - t_pose
+
+
+def _controller_limits(inputs: np.ndarray, xi: np.ndarray, period: float, lim) -> np.ndarray:
+    """Clip ``u`` in place to ``max_u`` and so that ``xi + u period`` stays within ``max_xi``."""
+    if lim.max_u is not None:
+        inputs[:, 0] = np.clip(inputs[:, 0], -lim.max_u, lim.max_u)
+    if lim.max_xi is not None:
+        inputs[:, 0] = np.clip(inputs[:, 0], (-lim.max_xi - xi) / period, (lim.max_xi - xi) / period)
+    return inputs
+
+
+def _radio_link(setup: _Setup, st: _LoopState, inputs: np.ndarray,
+                t: float) -> tuple[_Ramp, np.ndarray, np.ndarray]:
+    """Step 4: the ramp each robot follows, which packets were lost, and the new last-receive times.
+
+    A robot whose packet is lost holds its last set-point, or stops once ``stop_timeout`` has passed.
+    """
+    cmd = setup.testbed.command
+    ramp = _Ramp(st.xi.copy(), inputs[:, 0].copy(), inputs[:, 1].copy())
+    n = st.xi.size
+    lost = np.zeros(n, dtype=bool)
+    last_rx = st.last_rx
+    if cmd.loss_probability > 0:
+        lost = setup.loss_rng.random(n) < cmd.loss_probability
+        stop = lost & (cmd.on_loss == "stop") & (t - last_rx >= cmd.stop_timeout - _EPS)
+        ramp = _Ramp(np.where(lost, np.where(stop, 0.0, st.hold[:, 0]), ramp.v0), np.where(lost, 0.0, ramp.a),
+                     np.where(lost, np.where(stop, 0.0, st.hold[:, 1]), ramp.w))
+        last_rx = np.where(lost, last_rx, t)
+    return ramp, lost, last_rx
+
+
+def _wheel_saturation(setup: _Setup, ramp: _Ramp, period: float) -> tuple[np.ndarray, np.ndarray, _Ramp]:
+    """Step 5a: one curvature-preserving factor per robot for the period; returns it, ``< 1`` and the ramp driven.
+
+    The larger of the two endpoint wheel speeds bounds a linear ramp, so the endpoints decide the factor.
+    """
+    lim = setup.testbed.limits
+    scale = np.ones(ramp.v0.size)
+    if lim.max_wheel_speed is not None:
+        robot = setup.testbed.robot
+        scale = np.minimum(wheel_scale(ramp.v0, ramp.w, robot, lim.max_wheel_speed),
+                           wheel_scale(ramp.v0 + ramp.a * period, ramp.w, robot, lim.max_wheel_speed))
+    saturated = scale < 1.0
+    driven = ramp if not np.any(saturated) else _Ramp(scale * ramp.v0, scale * ramp.a, scale * ramp.w)
+    return scale, saturated, driven
+
+
+def _propagate_exact(plant: np.ndarray, ramp: _Ramp, period: float, taus: np.ndarray, qtaus: np.ndarray,
+                     frames: np.ndarray) -> _Motion:
+    """Step 5b without wheel lag: the robots realise the ramp exactly (:func:`zoh_propagate`)."""
+    s4 = plant.copy()
+    s4[:, XI] = ramp.v0
+    drive = np.stack([ramp.a, ramp.w], axis=-1)
+    traj = zoh_propagate(s4[None], drive[None], taus[:, None])
+    qtraj = zoh_propagate(s4[None], drive[None], qtaus[:, None])
+    end = zoh_propagate(s4, drive, period)
+    grab = None
+    if frames.size:   # a frame at the period's end is the end state itself
+        grab = zoh_propagate(s4[None], drive[None], frames[:, None])
+        grab[frames >= period - _EPS] = end
+    return _Motion(traj=traj, qtraj=qtraj, end=end, grab=grab, real=ramp.at(taus), w_real=ramp.w.copy())
+
+
+def _propagate_lagged(plant: np.ndarray, w_real: np.ndarray, ramp: _Ramp, lag: float, period: float,
+                      taus: np.ndarray, qtaus: np.ndarray, frames: np.ndarray) -> _Motion:
+    """Step 5b with wheel lag: the robots follow the ramp through their velocity loop (:func:`_lag_propagate`)."""
+    y0 = np.column_stack([plant[:, _POSE], plant[:, XI], w_real])
+    targets = np.unique(np.concatenate([taus, qtaus, frames, [period]]))
+    ys = _lag_propagate(y0, ramp.v0, ramp.a, ramp.w, lag, targets)
+    at_taus, at_end = ys[np.searchsorted(targets, taus)], ys[np.searchsorted(targets, period)]
+    grab = _lag_to_state(ys[np.searchsorted(targets, frames)]) if frames.size else None
+    return _Motion(traj=_lag_to_state(at_taus), qtraj=_lag_to_state(ys[np.searchsorted(targets, qtaus)]),
+                   end=_lag_to_state(at_end), grab=grab, real=at_taus[..., 3:5], w_real=at_end[:, 4].copy())
+
+
+class _Recorder:
+    """Collects the outputs (per sub-step), the metric samples and the per-period records of a run."""
+
+    def __init__(self) -> None:
+        self.rec = {k: [] for k in ("t", "s", "u", "m", "xi", "sp", "re")}
+        self.met = {k: [] for k in ("t", "s", "u")}
+        self.smp = {k: [] for k in ("t", "sat", "scale", "lost", "age", "meas")}
+
+    def period(self, t: float, taus: np.ndarray, qtaus: np.ndarray, *, inputs: np.ndarray, mode: np.ndarray,
+               xi: np.ndarray, setpoint: _Ramp, motion: _Motion, saturated: np.ndarray, scale: np.ndarray,
+               lost: np.ndarray, age: float, pose: np.ndarray) -> None:
+        """Record one period starting at ``t`` (``xi`` the controller's integrator at ``t``)."""
+        rec, met, smp = self.rec, self.met, self.smp
+        sub = taus.size
+        rec["t"].extend(t + taus), rec["s"].extend(motion.traj), rec["u"].extend([inputs] * sub)
+        rec["m"].extend([mode] * sub), rec["xi"].extend(xi + inputs[:, 0] * taus[:, None])
+        rec["sp"].extend(setpoint.at(taus))
+        rec["re"].extend(motion.real)
+        met["t"].extend(t + qtaus), met["s"].extend(motion.qtraj), met["u"].extend([inputs] * METRIC_SUBSTEPS)
+        smp["t"].append(t), smp["sat"].append(saturated), smp["scale"].append(scale), smp["lost"].append(lost)
+        smp["age"].append(age), smp["meas"].append(pose)
+
+    def final(self, t: float, st: _LoopState, inputs: np.ndarray, mode: np.ndarray) -> None:
+        """Record the last output sample, at ``t_final``."""
+        rec, met = self.rec, self.met
+        rec["t"].append(t), rec["s"].append(st.plant), rec["u"].append(inputs), rec["m"].append(mode)
+        rec["xi"].append(st.xi), rec["sp"].append(st.hold)
+        rec["re"].append(np.column_stack([st.plant[:, XI], st.w_real]))
+        met["t"].append(t), met["s"].append(st.plant), met["u"].append(inputs)
+
+    def result(self, setup: _Setup, init_modes: np.ndarray, switches: list[SwitchEvent]) -> TestbedResult:
+        """The :class:`TestbedResult` of what was recorded."""
+        rec, met, smp = self.rec, self.met, self.smp
+        controller, path = setup.controller, setup.path
+        qt = np.array(met["t"])
+        samples = MetricSamples.of(controller.formation, qt, trapezoid_weights(qt), np.array(met["s"]),
+                                   np.array(met["u"]), path.evaluate(qt)[0])
+        base = SimulationResult.assemble(
+            controller, path, np.array(rec["t"]), np.array(rec["s"]), np.array(rec["u"]),
+            np.array(rec["m"]), init_modes, switches, "sampled", samples=samples)
+        return TestbedResult(
+            **{f.name: getattr(base, f.name) for f in fields(SimulationResult)},
+            xi_command=np.array(rec["xi"]), setpoint=np.array(rec["sp"]), realised=np.array(rec["re"]),
+            sample_t=np.array(smp["t"]), saturated=np.array(smp["sat"]), scale=np.array(smp["scale"]),
+            packet_lost=np.array(smp["lost"]), pose_age=np.array(smp["age"]), measured=np.array(smp["meas"]),
+            frames_dropped=setup.camera.dropped, testbed=setup.testbed,
+        )
+
+
+def _control_period(setup: _Setup, st: _LoopState, rec: _Recorder, t: float, period: float) -> None:
+    """One control period ``[t, t + period)``, steps 1-5 of the module docstring; advances ``st``."""
+    mode, inputs, pose_used, age = _sample(setup, st, t)
+    st.mode = mode
+    inputs = _controller_limits(inputs, st.xi, period, setup.testbed.limits)
+    st.history.append((t, period, st.xi.copy(), inputs.copy()))
+    ramp, lost, st.last_rx = _radio_link(setup, st, inputs, t)
+    st.hold = np.stack([ramp.v0 + ramp.a * period, ramp.w], axis=-1)
+    scale, saturated, driven = _wheel_saturation(setup, ramp, period)
+    taus = setup.frac * period
+    qtaus = setup.qfrac * period
+    frames = setup.camera.frame_times(t, period)
+    lag = setup.testbed.command.wheel_lag
+    if lag == 0.0:
+        motion = _propagate_exact(st.plant, driven, period, taus, qtaus, frames)
+    else:
+        motion = _propagate_lagged(st.plant, st.w_real, driven, lag, period, taus, qtaus, frames)
+    if motion.grab is not None:
+        for tau, g in zip(frames, motion.grab, strict=True):
+            setup.camera.capture(t + tau, g[:, _POSE])
+    rec.period(t, taus, qtaus, inputs=inputs, mode=mode, xi=st.xi, setpoint=ramp, motion=motion,
+               saturated=saturated, scale=scale, lost=lost, age=age, pose=pose_used)
+    st.plant, st.w_real = motion.end, motion.w_real
+    st.xi = st.xi + inputs[:, 0] * period   # the controller's integrator, xi' = u (eq. 3)
+    check_bounded(t + period, st.plant)
+    check_bounded(t + period, np.column_stack([st.plant, st.xi]))
+
+
 def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.ndarray, t_final: float, *,
                      control_period: float, output_dt: float, testbed: Testbed) -> TestbedResult:
     """Simulate the closed loop on a testbed; see the module docstring for one period's steps.
@@ -224,145 +483,23 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
     -------
     TestbedResult
     """
-    if not isinstance(testbed, Testbed):
-        raise InputError(f"testbed must be a unimarch.testbed.Testbed; got {type(testbed).__name__}")
-    if not (math.isfinite(control_period) and control_period > 0):
-        raise InputError(f"simulation.control_period must be > 0 (seconds); got {control_period!r}")
-    lim, cmd, robot = testbed.limits, testbed.command, testbed.robot
-    if lim.max_xi is not None and np.any(np.abs(x0[:, XI]) > lim.max_xi):
-        raise InputError(f"robot.max_xi = {lim.max_xi} is below an initial |xi| = "
-                         f"{np.max(np.abs(x0[:, XI]))}; raise robot.max_xi or start the robots slower")
-    comm = controller.commutation
-    n = controller.n
+    _check_testbed_inputs(x0, control_period, testbed)
     noise_rng, drop_rng, loss_rng = testbed.generators()
     camera = _Camera(testbed, control_period, x0[:, _POSE], (noise_rng, drop_rng))
-    predict = testbed.measurement.compensation == "predict"
-
-    samples = step_count(t_final, control_period)
+    periods = step_count(t_final, control_period)
     sub = step_count(control_period, output_dt)
-    frac = np.arange(sub) / sub
-    qfrac = np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS   # the metric samples, whatever output_dt
-    mode = initial_mode(x0[:, XI], comm)
-    init_modes = mode.copy()
-    eta4_since = np.zeros(n)
-    switches: list[SwitchEvent] = []
-
-    plant = x0.copy()                      # true [x, y, v_realised, theta]
-    w_real = np.zeros(n)                   # realised w (state of the velocity loop when wheel_lag > 0)
-    xi = x0[:, XI].copy()                  # the controller's integrator
-    hold = np.stack([x0[:, XI], np.zeros(n)], axis=-1)   # each robot's last set-point end values [v, w]
-    last_rx = np.zeros(n)
-    history: list = []
-
-    rec = {k: [] for k in ("t", "s", "u", "m", "xi", "sp", "re")}
-    met = {k: [] for k in ("t", "s", "u")}
-    smp = {k: [] for k in ("t", "sat", "scale", "lost", "age", "meas")}
+    setup = _Setup(controller, path, testbed, camera, loss_rng, frac=np.arange(sub) / sub,
+                   qfrac=np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS)
+    st = _LoopState.initial(x0, initial_mode(x0[:, XI], controller.commutation))
+    init_modes = st.mode.copy()
+    rec = _Recorder()
     camera.start(x0[:, _POSE])
-
-    def perceive_and_decide(t, mode):
-        pose, t_pose = camera.read(t)
-        while history and history[0][0] + history[0][1] <= t_pose + _EPS:
-            history.pop(0)   # periods before the newest pose are no longer needed by the predictor
-        if predict and t_pose < t - _EPS:
-            pose = _predict(pose, t_pose, t, history)
-        new = next_mode(mode, xi, comm) if t > 0 else mode
-        if testbed.min_dwell > 0:
-            young = (mode == Mode.ETA4) & (new == Mode.MARCHING) & (t - eta4_since < testbed.min_dwell - _EPS)
-            new = np.where(young, mode, new).astype(np.int8)
-        eta4_since[(mode != Mode.ETA4) & (new == Mode.ETA4)] = t
-        switches.extend(switch_events(t, mode, new))
-        state = np.empty((n, 4))
-        state[:, _POSE] = pose
-        state[:, XI] = xi
-        m, dm, ddm = path.evaluate(t)
-        inputs, _ = controller.control(state, new, m, dm, ddm)
-        return new, inputs, pose, t - t_pose
-
-    for k in range(samples):
+    for k in range(periods):
         t = k * control_period
-        period = min(control_period, t_final - t)
-        mode, inputs, pose_used, age = perceive_and_decide(t, mode)
-        # Controller-side limits (the integrator is the controller's).
-        if lim.max_u is not None:
-            inputs[:, 0] = np.clip(inputs[:, 0], -lim.max_u, lim.max_u)
-        if lim.max_xi is not None:
-            inputs[:, 0] = np.clip(inputs[:, 0], (-lim.max_xi - xi) / period, (lim.max_xi - xi) / period)
-        history.append((t, period, xi.copy(), inputs.copy()))
-        # RF link: the ramp set-point, or the robot's fallback.
-        v0, a, w_set = xi.copy(), inputs[:, 0].copy(), inputs[:, 1].copy()
-        lost = np.zeros(n, dtype=bool)
-        if cmd.loss_probability > 0:
-            lost = loss_rng.random(n) < cmd.loss_probability
-            stop = lost & (cmd.on_loss == "stop") & (t - last_rx >= cmd.stop_timeout - _EPS)
-            v0, a, w_set = (np.where(lost, np.where(stop, 0.0, hold[:, 0]), v0), np.where(lost, 0.0, a),
-                            np.where(lost, np.where(stop, 0.0, hold[:, 1]), w_set))
-            last_rx = np.where(lost, last_rx, t)
-        hold = np.stack([v0 + a * period, w_set], axis=-1)
-        # Robot: curvature-preserving wheel saturation over the period.
-        scale = np.ones(n)
-        if lim.max_wheel_speed is not None:
-            scale = np.minimum(wheel_scale(v0, w_set, robot, lim.max_wheel_speed),
-                               wheel_scale(v0 + a * period, w_set, robot, lim.max_wheel_speed))
-        saturated = scale < 1.0
-        sv0, sa, sw = (v0, a, w_set) if not np.any(saturated) else (scale * v0, scale * a, scale * w_set)
-        taus = frac * period
-        qtaus = qfrac * period
-        frames = camera.frame_times(t, period)
-        if cmd.wheel_lag == 0.0:
-            s4 = plant.copy()
-            s4[:, XI] = sv0
-            drive = np.stack([sa, sw], axis=-1)
-            traj = zoh_propagate(s4[None], drive[None], taus[:, None])
-            qtraj = zoh_propagate(s4[None], drive[None], qtaus[:, None])
-            end = zoh_propagate(s4, drive, period)
-            grab = None
-            if frames.size:   # a frame at the period's end is the end state itself
-                grab = zoh_propagate(s4[None], drive[None], frames[:, None])
-                grab[frames >= period - _EPS] = end
-            real = np.stack([sv0 + sa * taus[:, None], np.broadcast_to(sw, (sub, n))], axis=-1)
-            w_real = sw.copy()
-        else:
-            y0 = np.column_stack([plant[:, _POSE], plant[:, XI], w_real])
-            targets = np.unique(np.concatenate([taus, qtaus, frames, [period]]))
-            ys = _lag_propagate(y0, sv0, sa, sw, cmd.wheel_lag, targets)
-            at_taus, at_end = ys[np.searchsorted(targets, taus)], ys[np.searchsorted(targets, period)]
-            traj, end = _lag_to_state(at_taus), _lag_to_state(at_end)
-            qtraj = _lag_to_state(ys[np.searchsorted(targets, qtaus)])
-            grab = _lag_to_state(ys[np.searchsorted(targets, frames)]) if frames.size else None
-            real = at_taus[..., 3:5]
-            w_real = at_end[:, 4].copy()
-        if grab is not None:
-            for tau, g in zip(frames, grab, strict=True):
-                camera.capture(t + tau, g[:, _POSE])
-        rec["t"].extend(t + taus), rec["s"].extend(traj), rec["u"].extend([inputs] * sub)
-        rec["m"].extend([mode] * sub), rec["xi"].extend(xi + inputs[:, 0] * taus[:, None])
-        rec["sp"].extend(np.stack([v0 + a * taus[:, None], np.broadcast_to(w_set, (sub, n))], axis=-1))
-        rec["re"].extend(real)
-        met["t"].extend(t + qtaus), met["s"].extend(qtraj), met["u"].extend([inputs] * METRIC_SUBSTEPS)
-        smp["t"].append(t), smp["sat"].append(saturated), smp["scale"].append(scale), smp["lost"].append(lost)
-        smp["age"].append(age), smp["meas"].append(pose_used)
-        plant = end
-        xi = xi + inputs[:, 0] * period   # the controller's integrator, xi' = u (eq. 3)
-        check_bounded(t + period, plant)
-        check_bounded(t + period, np.column_stack([plant, xi]))
-    # The final sample: the input the controller would apply at t_final.
-    mode_f, inputs, pose_used, age = perceive_and_decide(t_final, mode)
-    rec["t"].append(t_final), rec["s"].append(plant), rec["u"].append(inputs), rec["m"].append(mode_f)
-    rec["xi"].append(xi), rec["sp"].append(hold), rec["re"].append(np.column_stack([plant[:, XI], w_real]))
-    met["t"].append(t_final), met["s"].append(plant), met["u"].append(inputs)
-    qt = np.array(met["t"])
-    samples = MetricSamples.of(controller.formation, qt, trapezoid_weights(qt), np.array(met["s"]),
-                               np.array(met["u"]), path.evaluate(qt)[0])
-    base = SimulationResult.assemble(
-        controller, path, np.array(rec["t"]), np.array(rec["s"]), np.array(rec["u"]),
-        np.array(rec["m"]), init_modes, switches, "sampled", samples=samples)
-    return TestbedResult(
-        **{f.name: getattr(base, f.name) for f in fields(SimulationResult)},
-        xi_command=np.array(rec["xi"]), setpoint=np.array(rec["sp"]), realised=np.array(rec["re"]),
-        sample_t=np.array(smp["t"]), saturated=np.array(smp["sat"]), scale=np.array(smp["scale"]),
-        packet_lost=np.array(smp["lost"]), pose_age=np.array(smp["age"]), measured=np.array(smp["meas"]),
-        frames_dropped=camera.dropped, testbed=testbed,
-    )
+        _control_period(setup, st, rec, t, min(control_period, t_final - t))
+    mode_f, inputs, _, _ = _sample(setup, st, t_final)   # the input the controller would apply at t_final
+    rec.final(t_final, st, inputs, mode_f)
+    return rec.result(setup, init_modes, st.switches)
 
 
 # ---------------------------------------------------------------------------------------------- metrics
