@@ -244,17 +244,38 @@ def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = Non
 
     Pure: the result depends only on the plan and the ids (safe to run anywhere, in any order).
     """
-    from ..sim.simulate import resolve_engine
-
     plan = SweepPlan.from_json(plan_json)
     ids = np.arange(first, stop)
     grid_of = ids // plan.runs
     scenarios = {int(g): scenario_for(plan, int(g)) for g in np.unique(grid_of)}
+    x0s, seeds = _initial_states(plan, scenarios, ids, grid_of)
+    rows = _id_columns(plan, ids, grid_of, seeds)
+    metrics = _MetricColumns(len(ids), plan.converged_tol)
+    for key, members in _batch_groups(scenarios, grid_of).items():
+        scs = [scenarios[int(grid_of[i])] for i in members]
+        s = scs[0].simulation
+        # the batch kernels run the fixed-step methods; continuous runs go one by one through simulate()
+        # (scipy's solver; with numba its right-hand side is compiled)
+        if key[-1] == "numba" and s.method != "continuous" and not plan.trajectories:
+            _run_compiled(scs, members, x0s, metrics.put)
+        else:
+            _run_each(scs, members, ids, x0s, seeds, traj_dir, metrics.put)
+    rows.update(metrics.columns)
+    return rows
+
+
+def _initial_states(plan: SweepPlan, scenarios: dict, ids: np.ndarray, grid_of: np.ndarray) -> tuple[list, list]:
+    """Each run's perturbed initial state and its seed, in ``ids`` order."""
     x0s, seeds = [], []
     for rid, g in zip(ids, grid_of, strict=True):
         x, s = perturbed_state(plan, scenarios[int(g)].initial_state, int(rid))
         x0s.append(x)
         seeds.append(s)
+    return x0s, seeds
+
+
+def _id_columns(plan: SweepPlan, ids: np.ndarray, grid_of: np.ndarray, seeds: list) -> dict[str, list]:
+    """The columns that identify each run: ids, grid point, replicate, seed and the varied values."""
     rows = {
         "run_id": ids.tolist(),
         "grid_index": grid_of.tolist(),
@@ -263,10 +284,20 @@ def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = Non
     }
     for v in plan.varies:
         rows[v.key] = [plan.grid_point(int(g))[v.key] for g in grid_of]
-    metrics = {c: [None] * len(ids) for c in METRIC_COLUMNS}
+    return rows
 
-    def put(i, j_int, t_f, final, eta4, peak_w, peak_u, switches, ok, max_error=math.nan, settling=None,
-            proximity=None):
+
+class _MetricColumns:
+    """The metric columns of a chunk, filled run by run through :meth:`put`."""
+
+    def __init__(self, size: int, converged_tol: float) -> None:
+        self.columns = {c: [None] * size for c in METRIC_COLUMNS}
+        self.converged_tol = converged_tol
+
+    def put(self, i, j_int, t_f, final, eta4, peak_w, peak_u, switches, ok, max_error=math.nan, settling=None,
+            proximity=None) -> None:
+        """Row ``i`` from one run's figures (per-robot ones are reduced); a failed run (``ok`` false) gets NaN."""
+        metrics = self.columns
         metrics["J_integral"][i] = float(j_int) if ok else math.nan
         metrics["J_normalized"][i] = float(j_int) / t_f if ok else math.nan
         metrics["final_error"][i] = float(final) if ok else math.nan
@@ -279,10 +310,14 @@ def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = Non
         metrics["peak_abs_w"][i] = float(np.max(peak_w)) if ok else math.nan
         metrics["peak_abs_u"][i] = float(np.max(peak_u)) if ok else math.nan
         metrics["mode_switches"][i] = int(np.sum(switches)) if ok else -1
-        metrics["converged"][i] = bool(ok and math.isfinite(final) and final < plan.converged_tol)
+        metrics["converged"][i] = bool(ok and math.isfinite(final) and final < self.converged_tol)
         metrics["status"][i] = "ok" if ok else "diverged"
 
-    # group runs that one compiled batch can take: same structure and time grid
+
+def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]]:
+    """Row indices grouped so that one compiled batch can take a group: same structure, time grid and engine."""
+    from ..sim.simulate import resolve_engine
+
     groups: dict[tuple, list[int]] = {}
     for i, g in enumerate(grid_of):
         sc = scenarios[int(g)]
@@ -299,47 +334,49 @@ def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = Non
             else resolve_engine(s.engine, s.method, sc.controller),
         )
         groups.setdefault(key, []).append(i)
-    for key, members in groups.items():
-        scs = [scenarios[int(grid_of[i])] for i in members]
-        s = scs[0].simulation
-        # the batch kernels run the fixed-step methods; continuous runs go one by one through simulate()
-        # (scipy's solver; with numba its right-hand side is compiled)
-        if key[-1] == "numba" and s.method != "continuous" and not plan.trajectories:
-            from ..sim.batch import OK, run_batch
+    return groups
 
-            with _KERNEL_LOCK:
-                b = run_batch(
-                    [c.controller for c in scs],
-                    [c.path for c in scs],
-                    np.stack([x0s[i] for i in members]),
-                    method=s.method,
-                    t_final=s.t_final,
-                    dt=s.dt,
-                    output_dt=s.output_dt,
-                    control_period=s.control_period,
-                    robots=[c.robot for c in scs],
-                )
-            for j, i in enumerate(members):
-                settle = float(b.settling_time[j])
-                put(
-                    i,
-                    b.J_integral[j],
-                    b.grid.output_t[-1],
-                    b.final_error[j],
-                    b.time_in_eta4[j],
-                    b.peak_abs_w[j],
-                    b.peak_abs_u[j],
-                    b.switch_counts[j],
-                    b.status[j] == OK,
-                    b.max_error[j],
-                    None if math.isnan(settle) else settle,
-                    b.proximity(j),
-                )
-            continue
-        for j, i in enumerate(members):
-            _run_one(scs[j], x0s[i], int(ids[i]), traj_dir, put, i, seeds[i])
-    rows.update(metrics)
-    return rows
+
+def _run_compiled(scs: list, members: list[int], x0s: list, put) -> None:
+    """One group through the compiled batch kernels (:func:`unimarch.sim.batch.run_batch`); rows via ``put``."""
+    from ..sim.batch import OK, run_batch
+
+    s = scs[0].simulation
+    with _KERNEL_LOCK:
+        b = run_batch(
+            [c.controller for c in scs],
+            [c.path for c in scs],
+            np.stack([x0s[i] for i in members]),
+            method=s.method,
+            t_final=s.t_final,
+            dt=s.dt,
+            output_dt=s.output_dt,
+            control_period=s.control_period,
+            robots=[c.robot for c in scs],
+        )
+    for j, i in enumerate(members):
+        settle = float(b.settling_time[j])
+        put(
+            i,
+            b.J_integral[j],
+            b.grid.output_t[-1],
+            b.final_error[j],
+            b.time_in_eta4[j],
+            b.peak_abs_w[j],
+            b.peak_abs_u[j],
+            b.switch_counts[j],
+            b.status[j] == OK,
+            b.max_error[j],
+            None if math.isnan(settle) else settle,
+            b.proximity(j),
+        )
+
+
+def _run_each(scs: list, members: list[int], ids: np.ndarray, x0s: list, seeds: list, traj_dir: str | None,
+              put) -> None:
+    """One group run by run through :func:`_run_one` (the numpy engine, continuous runs, testbeds)."""
+    for j, i in enumerate(members):
+        _run_one(scs[j], x0s[i], int(ids[i]), traj_dir, put, i, seeds[i])
 
 
 def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
