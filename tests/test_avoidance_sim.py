@@ -41,9 +41,10 @@ BEFORE = {
     ("paper-4.1", "eta1"): (0.1465413149001101, 1.0437637859282289e-07, 0.2999929946433063),
     ("paper-4.1", "eta2"): (0.14074609628106383, 1.0302099893903617e-07, 0.29954897838193983),
     ("paper-4.1", "eta3"): (0.13536898945757533, 4.2859881227619954e-07, 0.2969224185915455),
-    # J: the numpy reference's (engine "numpy", unchanged); the compiled sampled kernel gave 0.8444810699056076
-    # (8.4e-8 relative off) until it took its metric points exactly as the reference does
-    ("paper-4.3", "eta2"): (0.8444809989727575, 4.2559332498961975e-05, 0.018777589958045227),
+    # J and the closest approach: the numpy reference's (engine "numpy"), which the compiled sampled kernel
+    # matches since it takes its metric points as the reference does; before, it gave J = 0.8444810699056076
+    # (8.4e-8 relative off) and 0.018777589958045227 m
+    ("paper-4.3", "eta2"): (0.8444809989727575, 4.2559332498961975e-05, 0.018785220013454437),
     ("paper-4.3-testbed", "eta2"): (1.0105129333989615, 0.002440211117059218, 0.08022502142528222),
 }
 
