@@ -49,7 +49,9 @@ def _oracle_contacts(states: np.ndarray, radius: float) -> tuple[int, tuple[int,
 
 @pytest.fixture(scope="module")
 def s43():
-    sc = load_preset("paper-4.3").with_override("simulation.t_final", 2.0)
+    # output every 2 ms = control_period / METRIC_SUBSTEPS: the output grid holds every metric point, so the
+    # oracle over the output states sees the samples the metrics (and hence the marks) come from
+    sc = load_preset("paper-4.3").with_overrides([("simulation.t_final", 2.0), ("simulation.output_dt", 0.002)])
     return sc, sc.run()
 
 
