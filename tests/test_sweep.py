@@ -306,6 +306,25 @@ def test_rows_carry_the_proximity_of_independent_reference_runs(tmp_path, engine
     assert any(r["first_contact_t"] is not None for r in rows)
 
 
+def test_the_summary_and_figures_carry_the_proximity(tmp_path):
+    """Per grid point the closest approach over its runs and the share of runs that touch, counted from the rows;
+    the closest-approach histogram; without a radius no touching share (not assessed)."""
+    base = load_preset("paper-4.3").with_override("simulation.t_final", 2.0).with_override("simulation.dt", 0.005)
+    plan = SweepPlan(base=base.to_dict(), varies=(parse_vary("controller.k0=2,8"),), runs=2, seed=3,
+                     perturb={"xy": 0.03, "xi": 0.0, "theta": 0.3}, chunk_size=3)
+    summary = run_sweep(plan, tmp_path / "s", progress=False)
+    rows = _rows(tmp_path / "s" / "runs.parquet")
+    for g, point in enumerate(summary["grid"]):
+        mine = [r for r in rows if r["grid_index"] == g]
+        assert point["min_distance_min"] == min(r["min_distance"] for r in mine)
+        assert point["touching_fraction"] == np.mean([r["first_contact_t"] is not None for r in mine])
+    assert summary["touching_runs"] == sum(r["first_contact_t"] is not None for r in rows) > 0
+    assert "figures/hist_min_distance.png" in summary["figures"]
+    plain = run_sweep(_plan(runs=1), tmp_path / "p", progress=False, figures=False)
+    assert "touching_runs" not in plain and "touching_fraction" not in plain["grid"][0]
+    assert plain["grid"][0]["min_distance_min"] > 0
+
+
 def test_rows_without_a_robot_radius_have_null_contact_columns(tmp_path):
     plan = _plan(runs=1)
     assert scenario_for(plan, 0).robot is None or scenario_for(plan, 0).robot.radius is None

@@ -148,6 +148,7 @@ def _print_summary(summary: dict) -> None:
     table = Table(
         title=f"{summary['runs']} runs, converged {100 * summary['converged_fraction']:.1f} %, "
         f"diverged {summary['diverged']}"
+        + (f", robots touch in {summary['touching_runs']}" if "touching_runs" in summary else "")
     )
     for k in keys:
         table.add_column(k, justify="right")
@@ -162,6 +163,12 @@ def _print_summary(summary: dict) -> None:
     ):
         table.add_column(c, justify="right")
     rows = summary["grid"]
+    near = "min_distance_min" in rows[0]
+    touch = "touching_fraction" in rows[0]
+    if near:
+        table.add_column("closest (min)", justify="right")
+    if touch:
+        table.add_column("touch", justify="right")
     shown = rows if len(rows) <= 40 else rows[:20] + rows[-20:]
     for r in shown:
         table.add_row(
@@ -173,6 +180,8 @@ def _print_summary(summary: dict) -> None:
             f"{r['time_in_eta4_median']:.3f}",
             f"{r['peak_abs_w_median']:.3g}",
             f"{100 * r['converged_fraction']:.0f} %",
+            *([f"{r['min_distance_min']:.3g} m"] if near else []),
+            *([f"{100 * r['touching_fraction']:.0f} %"] if touch else []),
         )
     import shutil
 
