@@ -206,3 +206,5 @@ def test_analyze_of_a_ring_names_the_cycle_and_its_verdict(tmp_path, capsys):
     assert "directed cycle R1, R2, R3 (one block of M, NOT Hurwitz)" in text
     assert "verdict: not Hurwitz (unstable)" in text and "agrees with the derived eigenvalues" in text
     assert "lambda = 0.2" in text
+    # the string-gain line does not contradict the verdict (found by a new-user review)
+    assert "string instability" in text and "although M is Hurwitz" not in text

@@ -273,7 +273,7 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
                     "hurwitz": c.hurwitz} for c in spec.cycles],
         "links": [{"robot": name(lg.robot), "parent": name(lg.parent), "weight": _weight(formation, lg),
                    "transfer": lg.text, "peak": lg.peak, "at_rad_s": lg.at} for lg in links],
-        "string_gain": _string(string_gain(dyn, links), name),
+        "string_gain": _string(string_gain(dyn, links), name, spec.hurwitz),
         "graph": _graph_closed_form(controller, spec),
     }
     if simulate:
@@ -337,7 +337,7 @@ def _multiset_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(cost[rows, cols].max())
 
 
-def _string(sg, name) -> dict | None:
+def _string(sg, name, hurwitz: bool) -> dict | None:
     if sg is None:
         return None
     grows = sg.peak > 1.0 + 1e-9
@@ -346,7 +346,7 @@ def _string(sg, name) -> dict | None:
     per = "per follower (summed over its follower neighbours)" if several else "per follower-to-follower link"
     return {"peak": sg.peak, "at_rad_s": sg.at, "link": where, "string_stable": not grows,
             "meaning": (f"an error can grow by up to {sg.peak:.3g}x {per} (string instability): long "
-                        "formations can lose their shape although M is Hurwitz")
+                        "formations can lose their shape" + (" although M is Hurwitz" if hurwitz else ""))
             if grows else "errors do not grow from follower to follower (peak <= 1)"}
 
 
