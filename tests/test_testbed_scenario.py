@@ -94,8 +94,9 @@ def test_unknown_keys_fail_with_did_you_mean(testbed_scenario, section, key, hin
     ("robot", "preset", "ysr-a-asumed", r"did you mean 'ysr-a-assumed'"),
     ("robot", "max_wheel_speed", 0, r"robot\.max_wheel_speed must be > 0"),
     ("simulation", "seed", 1.5, r"simulation\.seed must be int; got 1\.5"),
+    # the robot preset's own wheel limit is not listed: outside sampled it is not asked for
     ("simulation", "method", "continuous", r"testbed options \(\[measurement\], \[command\], "
-                                            r"robot\.max_wheel_speed.*simulation\.method = 'sampled'"),
+                                            r"simulation\.seed\).*simulation\.method = 'sampled'"),
 ])
 def test_bad_values_fail_with_one_line(testbed_scenario, section, key, value, match):
     with pytest.raises(ScenarioError, match=match) as info:
@@ -166,3 +167,21 @@ def test_override_adds_a_missing_testbed_section():
     assert sc.testbed is not None and sc.testbed.measurement.latency == 0.04
     with pytest.raises(ScenarioError, match=r"unknown key 'measurement\.latencyy'; did you mean 'latency'"):
         load_preset("paper-4.3").with_override("measurement.latencyy", 0.04)
+
+
+@pytest.mark.parametrize("method", ["rk4", "continuous"])
+def test_a_robot_preset_gives_its_geometry_and_footprint_to_every_method(method):
+    """A preset's own max_wheel_speed is the testbed's (sampled); other methods run the ideal robot with the
+    preset's wheels and radius. An explicit limit still asks for sampled (found by a new-user review)."""
+    from unimarch.sim.metrics import compute_metrics
+
+    sc = load_preset("paper-4.1").with_overrides([("robot.preset", "e-puck"), ("simulation.method", method),
+                                                  ("simulation.t_final", 1.0)])
+    assert sc.testbed is None and sc.robot.radius == ROBOT_PRESETS["e-puck"].radius
+    assert compute_metrics(sc.run(), sc.robot)["proximity"]["contact"] is False
+    with pytest.raises(ScenarioError, match=r"robot\.max_wheel_speed\) are simulated with simulation\.method = "
+                                            r"'sampled' only"):
+        sc.with_override("robot.max_wheel_speed", 5.0)
+    sampled = sc.with_override("simulation.method", "sampled")
+    assert sampled.testbed is not None
+    assert sampled.testbed.limits.max_wheel_speed == ROBOT_PRESETS["e-puck"].max_wheel_speed

@@ -491,6 +491,9 @@ def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dic
     meas = _section(raw, "measurement") if "measurement" in raw else None
     cmd = _section(raw, "command") if "command" in raw else None
     limits = {k: rb[k] for k in ("max_wheel_speed", "max_xi", "max_u") if rb and k in rb}
+    given = _section(raw, "robot") if "robot" in raw else {}
+    if sim["method"] != "sampled":   # a robot preset's own wheel limit: for its geometry and footprint, the
+        limits = {k: v for k, v in limits.items() if k in given}   # ideal robot of these methods runs unlimited
     dwell = ctrl.get("min_dwell")
     if meas is None and cmd is None and not limits and not dwell and sim.get("seed") is None:
         return None
