@@ -120,3 +120,22 @@ def test_initial_state_at_the_divergence_bound_is_input_not_failure():
     x0[1, 3] = np.inf
     with pytest.raises(InputError, match=r"robots\[2\]\.theta"):
         check_initial_state(make_controller(), x0)
+
+
+def test_one_table_where_an_array_of_tables_is_meant_says_to_double_the_brackets(tmp_path, capsys):
+    import tomli_w
+
+    from unimarch.config.presets import load_preset
+
+    data = load_preset("graph-5").to_dict()
+    data["formation"]["edges"] = data["formation"]["edges"][0]   # written as [formation.edges]: one table
+    file = tmp_path / "one.toml"
+    file.write_text(tomli_w.dumps(data))
+    assert "[formation.edges]" in file.read_text()
+    _refused(capsys, "run", str(file), "--out", str(tmp_path / "out"), target=tmp_path / "out",
+             match="(write [[formation.edges]], with double brackets, once per entry)")
+
+
+def test_analyze_n_names_why_a_graph_is_not_resized(capsys):
+    _refused(capsys, "analyze", "--preset", "graph-5", "--n", "8",
+             match="--n resizes chains and shapes whose robots follow one robot each; this formation is a graph")

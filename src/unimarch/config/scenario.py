@@ -352,7 +352,10 @@ def _typed(section: str, key: str, value, types):
         raise InputError(f"{where} must be a number; got {value!r}")
     if not isinstance(value, types):
         kind = "a number" if types == _NUMBER else ("true or false" if types == (bool,) else types[0].__name__)
-        raise InputError(f"{where} must be {kind}; got {value!r}")
+        hint = ""
+        if types[0] is list and isinstance(value, dict):   # [x] written where [[x]] (an array of tables) is meant
+            hint = f" (write [[{where}]], with double brackets, once per entry)"
+        raise InputError(f"{where} must be {kind}; got {value!r}{hint}")
     if types == _NUMBER and not math.isfinite(value):
         raise InputError(f"{where} must be a finite number; got {value!r}")
     choices = _CHOICES.get((section, key))

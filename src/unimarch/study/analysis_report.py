@@ -95,7 +95,8 @@ def _resize(scenario: Scenario, n: int) -> tuple[Formation, np.ndarray]:
     if not isinstance(n, int) or n < 1:
         raise InputError(f"--n must be a whole number of robots >= 1; got {n!r}")
     if not old.is_chain:
-        raise InputError(f"--n resizes chain formations only; this formation is a {old.kind} "
+        what = f"a {old.kind}" if old.kind in ("tree", "graph") else f"a {old.kind} whose robots follow more than one"
+        raise InputError(f"--n resizes chains and shapes whose robots follow one robot each; this formation is {what} "
                          "(give every robot in the scenario instead: formation.parents, or formation.edges)")
     if old.kind in ("line", "column", "wedge"):
         spacing = float(scenario.data["formation"]["spacing"])
