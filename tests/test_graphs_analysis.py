@@ -206,5 +206,8 @@ def test_analyze_of_a_ring_names_the_cycle_and_its_verdict(tmp_path, capsys):
     assert "directed cycle R1, R2, R3 (one block of M, NOT Hurwitz)" in text
     assert "verdict: not Hurwitz (unstable)" in text and "agrees with the derived eigenvalues" in text
     assert "lambda = 0.2" in text
-    # the string-gain line does not contradict the verdict (found by a new-user review)
+    # the string-gain line does not contradict the verdict, and a robot's own diagonal entry is not offered as
+    # a factor of the spectrum when cycles couple the robots (found by a new-user review)
     assert "string instability" in text and "although M is Hurwitz" not in text
+    assert "per-robot diagonal entries of M (eq. 12; M is NOT block triangular" in text
+    assert "diagonal blocks of M" not in text and "settles in" not in text

@@ -41,14 +41,18 @@ def render_text(rep: dict) -> str:
     out += _matrix(rep["F"])
     out.append("  D =")
     out += _matrix(rep["D"])
-    tri = ("block upper triangular" if rep["block_triangular"]
-           else "NOT block triangular: eigenvalues of the full M")
-    out.append(f"diagonal blocks of M (eq. 12, {tri}):")
-    for b in rep["blocks"]:
-        roots = ", ".join(_complex(r) for r in b["roots"])
-        extra = (f"zeta {_num(b['zeta'])}, omega_n {_num(b['omega_n'])}, settles in "
-                 f"{_num(b['settling_time_2pct'], ' s')}") if b["hurwitz"] else b["reason"]
-        out.append(f"  {b['robot']:>4} {b['role']:<8}  {b['polynomial_text']:<22} roots {roots:<28}  {extra}")
+    if rep["block_triangular"]:
+        out.append("diagonal blocks of M (eq. 12, block upper triangular):")
+        for b in rep["blocks"]:
+            roots = ", ".join(_complex(r) for r in b["roots"])
+            extra = (f"zeta {_num(b['zeta'])}, omega_n {_num(b['omega_n'])}, settles in "
+                     f"{_num(b['settling_time_2pct'], ' s')}") if b["hurwitz"] else b["reason"]
+            out.append(f"  {b['robot']:>4} {b['role']:<8}  {b['polynomial_text']:<22} roots {roots:<28}  {extra}")
+    else:   # directed cycles couple robots: a robot's own diagonal entry is not a factor of M's spectrum
+        out.append("per-robot diagonal entries of M (eq. 12; M is NOT block triangular, so these are not its "
+                   "eigenvalues: see the eigenvalues and the directed-cycle blocks below):")
+        for b in rep["blocks"]:
+            out.append(f"  {b['robot']:>4} {b['role']:<8}  {b['polynomial_text']}")
     out.append("eigenvalues of M (each double in the x/y error system): "
                + ", ".join(_complex(e) for e in rep["eigenvalues"]))
     for j in rep["jordan"] or ():
@@ -105,14 +109,18 @@ def _render_graph(rep: dict) -> list[str]:
         return []
     lam = ", ".join(_complex(x) for x in g["pinned_laplacian_eigenvalues"])
     out = [f"closed form (docs/graphs.md): eigenvalues lambda of the pinned Laplacian L = I - W_FF: {lam}"]
-    seen = set()
+    rows, seen = [], set()
     for fac in g["factors"]:
         label = "leader" if fac["role"] == "leader" else f"lambda = {_complex(fac['lambda'])}"
         if (label, fac["polynomial_text"]) in seen:
             continue
         seen.add((label, fac["polynomial_text"]))
+        rows.append((label, fac))
+    wide = max(24, *(len(label) for label, _ in rows))   # complex lambdas are longer: keep the columns aligned
+    poly = max(34, *(len(fac["polynomial_text"]) for _, fac in rows))
+    for label, fac in rows:
         roots = ", ".join(_complex(r) for r in fac["roots"])
-        out.append(f"  {label:<24} {fac['polynomial_text']:<34} roots {roots}"
+        out.append(f"  {label:<{wide}} {fac['polynomial_text']:<{poly}} roots {roots}"
                    f"{'' if fac['hurwitz'] else '  NOT Hurwitz'}")
     out.append(f"  {'agrees' if g['agrees'] else 'DISAGREES'} with the derived eigenvalues (largest deviation "
                f"{g['max_deviation_from_derived']:.2g})")
