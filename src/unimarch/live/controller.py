@@ -39,10 +39,11 @@ from ..model.formation import paper_number
 from ..model.laws import Law
 from ..model.switching import Mode, initial_mode, next_mode, wrap_angle
 from ..model.unicycle import THETA, XI
+from ..sim.kernels.layout import TABLE_COLUMNS
 from .agents import HostedLaws
 from .cdr import Codec, decode_bool, encode_time, read_pose, read_twist
 from .clock import ClockMap, percentiles, sleep_until
-from .process import EventLog, StopFlag, mark_ready, save_npz_atomic, say, set_realtime, wait_for_start
+from .process import EventLog, StopFlag, mark_ready, run_on_dds, save_npz_atomic, say, wait_for_start
 
 __all__ = ["ControlPlan", "ControlCore", "TickResult", "run_controller", "LAW_PATHS"]
 
@@ -127,7 +128,7 @@ class ControlCore:
             want, self.note = "stacked", self.laws.why_not_compiled
         self.laws_path = want if want in LAW_PATHS else "compiled" if self.laws.kernel is not None else "stacked"
         self._evaluate = {"each": self.laws.evaluate_each, "stacked": self.laws.evaluate}.get(self.laws_path)
-        self._table = np.empty((0, 10))
+        self._table = np.empty((0, TABLE_COLUMNS))
         self._table_k0 = 0
 
     # ---------------------------------------------------------------------------------------- inputs
@@ -556,11 +557,4 @@ class Controller:
 
 def run_controller(scenario, settings, plan: ControlPlan) -> int:
     """Host ``plan.hosted``'s controllers until ``t0 + t_final`` or SIGTERM/SIGINT; returns the exit code."""
-    from .transport import Participant
-
-    set_realtime(settings.realtime_priority, plan.name)   # first: DDS's threads inherit the policy
-    participant = Participant(settings.resolved_domain_id(), settings.dds_config)
-    try:
-        return Controller(scenario, settings, plan, participant).run()
-    finally:
-        participant.close()
+    return run_on_dds(Controller, scenario, settings, plan)

@@ -43,7 +43,7 @@ from ..model.unicycle import THETA, XI, X, Y, zoh_propagate
 from ..sim.testbed import Testbed, saturate_wheels
 from .cdr import ODOM_TWIST, TURTLE_POSE, Codec, encode_turtle_pose, quaternion_from_yaw, read_twist
 from .clock import ClockMap, percentiles, sleep_until
-from .process import EventLog, StopFlag, mark_ready, save_npz_atomic, say, set_realtime, wait_for_start
+from .process import EventLog, StopFlag, mark_ready, run_on_dds, save_npz_atomic, say, wait_for_start
 
 __all__ = ["RobotWorld", "EmulatorPlan", "run_emulator"]
 
@@ -361,11 +361,4 @@ class Emulator:
 
 def run_emulator(scenario, settings, plan: EmulatorPlan) -> int:
     """Emulate the scenario's robots and camera until SIGTERM/SIGINT (or ``plan.duration``)."""
-    from .transport import Participant
-
-    set_realtime(settings.realtime_priority, plan.name)   # first: DDS's threads inherit the policy
-    participant = Participant(settings.resolved_domain_id(), settings.dds_config)
-    try:
-        return Emulator(scenario, settings, plan, participant).run()
-    finally:
-        participant.close()
+    return run_on_dds(Emulator, scenario, settings, plan)

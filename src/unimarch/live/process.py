@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["StopFlag", "set_realtime", "mark_ready", "wait_for_start", "write_atomic", "save_npz_atomic", "EventLog",
-           "say"]
+__all__ = ["StopFlag", "set_realtime", "run_on_dds", "mark_ready", "wait_for_start", "write_atomic",
+           "save_npz_atomic", "EventLog", "say"]
 
 
 class StopFlag:
@@ -56,6 +56,19 @@ def set_realtime(priority: int, who: str) -> bool:
         say(who, f"cannot use SCHED_FIFO priority {priority} ({exc}); running with normal scheduling")
         return False
 
+
+
+def run_on_dds(node, scenario, settings, plan) -> int:
+    """Run ``node(scenario, settings, plan, participant).run()`` on its own DDS participant, real-time first
+    (DDS's threads inherit the policy) and the participant closed however it ends; returns the exit code."""
+    from .transport import Participant
+
+    set_realtime(settings.realtime_priority, plan.name)
+    participant = Participant(settings.resolved_domain_id(), settings.dds_config)
+    try:
+        return node(scenario, settings, plan, participant).run()
+    finally:
+        participant.close()
 
 def say(who: str, message: str) -> None:
     """One progress line on stderr, prefixed with the process's role."""

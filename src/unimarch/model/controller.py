@@ -29,7 +29,7 @@ import numpy as np
 from ..errors import SimulationError
 from .avoidance import Avoidance, avoidance_inputs
 from .formation import Formation, paper_number
-from .laws import Gains, Law, LocalInfo, control_from_info, normalised_weights
+from .laws import Gains, Law, LocalInfo, control_from_info
 from .switching import Commutation, Mode
 from .unicycle import output_position, output_velocity
 
@@ -227,7 +227,7 @@ class GroupController:
         _, b = control_from_info(self.law, info, mode[..., robots], self.gains, self.commutation)
         W = np.zeros((robots.size, robots.size))
         rows, slots = np.nonzero(inside >= 0)
-        np.add.at(W, (rows, inside[rows, slots]), normalised_weights(table.weight[robots])[rows, slots])
+        np.add.at(W, (rows, inside[rows, slots]), table.normalised[robots][rows, slots])
         # a_i - sum_j W_ij a_j = b_i for marching i (j marching; eta4 neighbours' a_j = b_j enter exactly:
         # move them to the right-hand side); a_i = b_i for robots in eta4
         Wm = W * marching[..., :, None]

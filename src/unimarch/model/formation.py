@@ -40,6 +40,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import InputError
+from .laws import normalised_weights
 
 __all__ = ["Formation", "Edge", "NeighbourTable", "SHAPES", "NEIGHBOUR_PATTERNS", "OFFSET_TOLERANCE",
            "paper_number"]
@@ -723,8 +724,7 @@ def _table(n, leader, follower, neighbour, weight, offset) -> NeighbourTable:
     for e, i in enumerate(follower.tolist()):
         index[i, slot[i]], w[i, slot[i]], off[i, slot[i]] = neighbour[e], weight[e], offset[e]
         slot[i] += 1
-    total = w.sum(axis=1, keepdims=True)
-    wn = np.where(total > 0, w / np.where(total > 0, total, 1.0), 0.0)
+    wn = normalised_weights(w)
     for a in (index, w, off, wn):
         a.setflags(write=False)
     return NeighbourTable(index=index, weight=w, offset=off, normalised=wn)

@@ -200,13 +200,6 @@ class Grid:
         out.append(self.t_final)
         return np.array(out)
 
-    def metric_rows(self) -> np.ndarray:
-        """Rows of :meth:`table_times` that are the metric points :meth:`metric_t`."""
-        if self.method == "rk4":
-            return 2 * np.arange(self.steps + 1)
-        first = self.steps + self.output_t.size
-        return np.append(first + np.arange(self.steps * METRIC_SUBSTEPS), self.steps)
-
     def output_rows(self) -> np.ndarray:
         """Rows of :meth:`table_times` that are the output instants ``output_t`` (the same floats)."""
         if self.method == "rk4":
@@ -419,9 +412,8 @@ def _runs(controllers, x0s, tab_idx, body):
 
 
 def _kernel_for(kernel: str, R: int, n: int, method: str, metrics_only: bool) -> str:
-    """The family that runs a batch: ``kernel`` or, for ``"auto"``, the fastest that can."""
-    if kernel not in KERNELS:
-        raise InputError(f"kernel must be one of {', '.join(KERNELS)}; got {kernel!r}")
+    """The family that runs a batch: ``kernel`` (checked by :func:`run_batch`) or, for ``"auto"``, the fastest
+    that can."""
     rk4_metrics = method == "rk4" and metrics_only
     if kernel in ("auto", "lanes") and R == 1 and rk4_metrics and (n >= LANES_FROM or kernel == "lanes"):
         return "lanes"

@@ -12,6 +12,7 @@ stated on the figure) unless a geometry is given.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from ..model.formation import paper_number
 from ..model.switching import Mode, wrap_angle
 from ..model.unicycle import DifferentialDrive, wheel_speeds
-from ..sim.metrics import error_norms, orientation_differences, total_error
+from ..sim.metrics import error_norms, total_error
 from ..sim.result import SimulationResult
 from .contacts import CONTACT_COLOR, ContactMark, contact_marks, radius_source
 from .glyphs import draw_glyph, formation_links, glyph_size
@@ -362,7 +363,7 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
         ld = result.formation.leader
         pairs = [(k, ld) for k in range(result.n) if k != ld]
     else:
-        pairs = list(orientation_differences(result))
+        pairs = list(itertools.combinations(range(result.n), 2))   # every i < j, as orientation_differences
     many = many_robots(result.n)
     colors = robot_colors(result.n)
     diffs = {(i, j): unwrapped_difference(th[:, i], th[:, j]) for i, j in pairs}
