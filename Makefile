@@ -52,8 +52,11 @@ browser:
 	    exit 1; \
 	fi
 
+# Both cores: pytest-xdist, one file per worker at a time (module fixtures such as a live run are shared by
+# the tests of their file). TEST_WORKERS=1 runs serially.
+TEST_WORKERS ?= 2
 test: browser $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests
