@@ -130,7 +130,7 @@ def inside_estop_from_any_publisher():
                          Participant(0))
         ctl.set_start(time.time_ns())
         if kind == "volatile":
-            reader = ctl.estop_readers[1]
+            reader = ctl.estop_readers
             assert _wait(lambda r=reader: r.matched() > 0)
             time.sleep(0.2)
             writer.write(encode_bool(True))

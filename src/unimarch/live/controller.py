@@ -307,7 +307,7 @@ class Controller:
     """One controller process: the DDS endpoints around a :class:`ControlCore` (see the module docstring)."""
 
     def __init__(self, scenario, settings, plan: ControlPlan, participant) -> None:
-        from .transport import RawReader, RawWriter, Waiter
+        from .transport import EstopReaders, RawReader, RawWriter, Waiter
 
         self.sc, self.cfg, self.plan = scenario, settings, plan
         core = self.core = ControlCore(scenario, settings, plan.hosted)
@@ -321,12 +321,7 @@ class Controller:
                                          depth=4) for i in core.remote}
         self.acc_readers = {i: RawReader(participant, settings.topics("acceleration", parents[i]), ACCEL_STAMPED,
                                          depth=4) for i in core.remote} if self.eta2 else {}
-        # A transient-local reader gets a latched e-stop published before this process started, but matches
-        # only transient-local writers; a volatile best-effort one matches any writer (`ros2 topic pub`).
-        self.estop_readers = [
-            RawReader(participant, settings.estop_topic, "std_msgs/msg/Bool", reliable=True, depth=1,
-                      transient_local=True),
-            RawReader(participant, settings.estop_topic, "std_msgs/msg/Bool", reliable=False, depth=4)]
+        self.estop_readers = EstopReaders(participant, settings.estop_topic)
         rel = settings.command_reliability == "reliable"
         self.cmd_writers = [RawWriter(participant, settings.topics("command", k), settings.command_msg,
                                       reliable=rel, depth=10) for k in self.rows]
@@ -337,7 +332,7 @@ class Controller:
         self.start_writer = RawWriter(participant, settings.start_topic, "builtin_interfaces/msg/Time", depth=1,
                                       transient_local=True)
         readers = self.pose_readers + list(self.vel_readers.values()) + list(self.acc_readers.values())
-        self.waiter = Waiter(participant, readers + self.estop_readers)
+        self.waiter = Waiter(participant, readers + self.estop_readers.readers)
         stamped = settings.command_type == "TwistStamped"
         self.cmd_codecs = [Codec(settings.command_msg, (f"{settings.robot_names[k]}/base_link",) if stamped else ())
                            for k in self.rows]
@@ -399,7 +394,7 @@ class Controller:
                     self.bad_messages += 1
                     continue
                 core.receive_acceleration(i, ax, ay, now)
-        for data in (d for reader in self.estop_readers for d in reader.take()):
+        for data in self.estop_readers.take():
             try:
                 on = decode_bool(data)
             except ValueError:
@@ -409,6 +404,7 @@ class Controller:
                 core.estop = True
                 self.send_zero()   # now, not at the next tick
                 self.events.add("estop", reason="emergency stop received; every hosted robot stops for good")
+        self.estop_readers.relay()
 
     def send_zero(self) -> None:
         stamp = time.time_ns()

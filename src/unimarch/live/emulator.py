@@ -8,7 +8,8 @@ exceeds ``[robot] max_wheel_speed`` (curvature kept, :func:`~unimarch.sim.testbe
 realised through the first-order velocity loop ``[command] wheel_lag`` if set. Between events the motion is
 integrated exactly (:func:`~unimarch.model.unicycle.zoh_propagate`; with a lag, in sub-steps of at most
 ``1 / live.physics_rate``); the loop also wakes at ``live.physics_rate`` (>= 250 Hz) to apply the command
-timeout: a robot without a command for ``live.command_timeout`` seconds stops. ``[command]
+timeout: a robot without a command for ``live.command_timeout`` seconds stops. An e-stop on
+``live.estop_topic`` stops every robot at once and for good (as a robot base's e-stop input does). ``[command]
 loss_probability`` drops received commands at random (the robot keeps its last set-point).
 
 The world starts at the shared start time ``t0`` with the scenario's ``[[robots]]`` state (``xi`` as the
@@ -41,7 +42,7 @@ import numpy as np
 from ..model.formation import paper_number
 from ..model.unicycle import THETA, XI, X, Y, zoh_propagate
 from ..sim.testbed import Testbed, saturate_wheels
-from .cdr import ODOM_TWIST, TURTLE_POSE, Codec, encode_turtle_pose, quaternion_from_yaw, read_twist
+from .cdr import ODOM_TWIST, TURTLE_POSE, Codec, decode_bool, encode_turtle_pose, quaternion_from_yaw, read_twist
 from .clock import ClockMap, percentiles, sleep_until
 from .process import EventLog, StopFlag, mark_ready, run_on_dds, save_npz_atomic, say, wait_for_start
 
@@ -135,7 +136,7 @@ class EmulatorPlan:
 
 class Emulator:
     def __init__(self, scenario, settings, plan: EmulatorPlan, participant) -> None:
-        from .transport import RawReader, RawWriter, Waiter
+        from .transport import EstopReaders, RawReader, RawWriter, Waiter
 
         self.sc, self.cfg, self.plan = scenario, settings, plan
         n = self.n = scenario.controller.n
@@ -154,7 +155,9 @@ class Emulator:
         crel = settings.command_reliability == "reliable"
         self.cmd_readers = [RawReader(participant, settings.topics("command", k), settings.command_msg,
                                       reliable=crel, depth=10) for k in range(n)]
-        self.waiter = Waiter(participant, self.cmd_readers)
+        self.estop_readers = EstopReaders(participant, settings.estop_topic)
+        self.estopped = False
+        self.waiter = Waiter(participant, self.cmd_readers + self.estop_readers.readers)
         names = settings.robot_names
         if settings.pose_msg == ODOMETRY:
             self.pose_codecs = [Codec(ODOMETRY, (settings.frame_id, f"{names[k]}/base_link")) for k in range(n)]
@@ -205,7 +208,28 @@ class Emulator:
             stamp = self.clock.to_realtime(self._mono(t))
             self.events.add("stopped" if now_stopped else "moving", self.labels[i], why, stamp_ns=stamp)
 
+    def take_estop(self) -> None:
+        """An e-stop (``std_msgs/Bool`` true) stops every robot now and for good, as a robot base's e-stop
+        input does: later commands are counted but not applied."""
+        for data in self.estop_readers.take():
+            try:
+                on = decode_bool(data)
+            except ValueError:
+                self.bad_messages += 1
+                continue
+            if on and not self.estopped:
+                now = time.monotonic_ns()
+                t = self._world_time(now)
+                self.world.advance(t)
+                self.estopped = True
+                for i in range(self.n):
+                    self._set(i, 0.0, 0.0, "e-stop", t)
+                self.events.add("estop", reason="emergency stop received; every robot stops for good",
+                                stamp_ns=self.clock.to_realtime(now))
+        self.estop_readers.relay()
+
     def take_commands(self) -> None:
+        self.take_estop()
         now = time.monotonic_ns()
         t = self._world_time(now)
         got = []
@@ -229,6 +253,8 @@ class Emulator:
                 self.cmd_latency.append(rx - stamp)
             if loss > 0 and self.loss_rng.random() < loss:
                 self.cmd_dropped[i] += 1
+                continue
+            if self.estopped:
                 continue
             self.last_rx[i] = max(t, 0.0)
             if self.timed_out[i]:

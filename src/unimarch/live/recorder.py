@@ -49,21 +49,28 @@ def recorded_streams(scenario, settings) -> list[tuple[str, str, bool, bool]]:
 
 def run_recorder(scenario, settings, plan: RecordPlan) -> int:
     """Record until SIGTERM/SIGINT (or ``plan.duration``); returns the exit code."""
-    from .transport import Participant, RawReader, Waiter
+    from .transport import EstopReaders, Participant, RawReader, Waiter
 
     stop = StopFlag()
     participant = Participant(settings.resolved_domain_id(), settings.dds_config)
     bag = BagWriter(plan.bag)
     try:
-        readers, conns = [], []
+        readers, conns, attached = [], [], []
         for topic, msg, reliable, latched in recorded_streams(scenario, settings):
-            # the start time is ours (transient local); anything else, an e-stop from `ros2 topic pub`
-            # included, is matched by a volatile best-effort reader
-            tl = topic == settings.start_topic
-            readers.append(RawReader(participant, topic, msg, reliable=tl, depth=64, transient_local=tl))
+            # the start time is ours (transient local); the e-stop is read as the controllers read it (any
+            # publisher, a one-shot `ros2 topic pub --once` included); anything else is matched by a volatile
+            # best-effort reader
+            if topic == settings.estop_topic:
+                reader = EstopReaders(participant, topic)
+                attached += reader.readers
+            else:
+                tl = topic == settings.start_topic
+                reader = RawReader(participant, topic, msg, reliable=tl, depth=64, transient_local=tl)
+                attached.append(reader)
+            readers.append(reader)
             conns.append(bag.add(topic, msg, reliable=reliable, depth=1 if latched else 10,
                                  transient_local=latched))
-        waiter = Waiter(participant, readers)
+        waiter = Waiter(participant, attached)
         stop.wakers.append(waiter.wake)
         mark_ready(plan.ready)
         say(plan.name, f"recording {len(readers)} topics into {plan.bag}")
@@ -74,6 +81,8 @@ def run_recorder(scenario, settings, plan: RecordPlan) -> int:
             for reader, conn in zip(readers, conns, strict=True):
                 for data in reader.take():
                     bag.write(conn, now, data)
+                if isinstance(reader, EstopReaders):
+                    reader.relay()
     finally:
         bag.close()
         participant.close()

@@ -29,9 +29,9 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import InputError
-from .cdr import dds_topic_name, message
+from .cdr import dds_topic_name, decode_bool, message
 
-__all__ = ["LOOPBACK_CONFIG", "cyclone_config", "Participant", "RawWriter", "RawReader", "Waiter",
+__all__ = ["LOOPBACK_CONFIG", "cyclone_config", "Participant", "RawWriter", "RawReader", "EstopReaders", "Waiter",
            "require_live"]
 
 #: The shipped Cyclone DDS configuration: loopback only, unicast discovery, no multicast.
@@ -118,19 +118,22 @@ class Participant:
             pass
 
 
-def endpoint_qos(msg_name: str, *, reliable: bool, depth: int, transient_local: bool = False):
-    """KEEP_LAST(depth) QoS like rmw_cyclonedds', with the type hash in USER_DATA."""
+def endpoint_qos(msg_name: str, *, reliable: bool, depth: int, transient_local: bool = False,
+                 ignore_local: bool = False, tag: str = ""):
+    """KEEP_LAST(depth) QoS like rmw_cyclonedds', with the type hash in USER_DATA (``ignore_local``: not
+    matched with endpoints of the same participant, a Cyclone extension that is not on the wire)."""
     from cyclonedds.core import Policy, Qos
     from cyclonedds.util import duration
 
-    return Qos(
+    extra = (Policy.IgnoreLocal.Participant,) if ignore_local else ()
+    return Qos(*extra,
         Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)) if reliable
         else Policy.Reliability.BestEffort,
         Policy.History.KeepLast(depth),
         Policy.Durability.TransientLocal if transient_local else Policy.Durability.Volatile,
         Policy.DataRepresentation(use_cdrv0_representation=True),
         Policy.WriterDataLifecycle(autodispose=False),
-        Policy.Userdata(data=f"typehash={message(msg_name).rihs01};".encode()),
+        Policy.Userdata(data=f"typehash={message(msg_name).rihs01};{tag}".encode()),
     )
 
 
@@ -138,14 +141,15 @@ class RawWriter:
     """Writes CDR bytes (with the encapsulation header) to one ROS topic."""
 
     def __init__(self, participant: Participant, ros_topic: str, msg_name: str, *, reliable: bool = True,
-                 depth: int = 10, transient_local: bool = False) -> None:
+                 depth: int = 10, transient_local: bool = False, ignore_local: bool = False, tag: str = "") -> None:
         from cyclonedds._clayer import ddspy_write
         from cyclonedds.pub import DataWriter
 
         self.topic, self.msg_name, self.participant = ros_topic, msg_name, participant   # keeps it alive
         self.writer = DataWriter(participant.participant, participant.topic(ros_topic, msg_name),
                                  qos=endpoint_qos(msg_name, reliable=reliable, depth=depth,
-                                                  transient_local=transient_local))
+                                                  transient_local=transient_local, ignore_local=ignore_local,
+                                                  tag=tag))
         self._write, self._ref = ddspy_write, self.writer._ref
         self.sent = 0
 
@@ -186,12 +190,16 @@ class RawReader:
 
     def take(self) -> list[bytes]:
         """Every sample waiting, oldest first (non-blocking)."""
+        return [data for data, _ in self.take_samples()]
+
+    def take_samples(self) -> list[tuple[bytes, object]]:
+        """Every sample waiting with its DDS ``SampleInfo`` (source time, publication handle), oldest first."""
         out = []
         while True:
             got = self._take(self._ref, self._mask, self._batch)
             if isinstance(got, int):
                 raise OSError(f"DDS take from {self.topic} failed with code {got}")
-            out.extend(data for data, info in got if info.valid_data)
+            out.extend((data, info) for data, info in got if info.valid_data)
             if len(got) < self._batch:
                 return out
 
@@ -201,6 +209,98 @@ class RawReader:
 
     def matched(self) -> int:
         return self.reader.get_subscription_matched_status().current_count
+
+
+def _is_true(data: bytes) -> bool:
+    try:
+        return decode_bool(data)
+    except ValueError:
+        return False
+
+
+#: USER_DATA mark of the writers relaying an e-stop (see :class:`EstopReaders`)
+RELAY_TAG = "unimarch_estop_relay;"
+
+
+class EstopReaders:
+    """The e-stop topic read so that any publisher a ROS 2 user would use is matched and never lost.
+
+    DDS matches a reader only with writers offering at least what it requests: a reliable reader only
+    reliable writers, a transient-local reader only transient-local writers. And a best-effort reader drops
+    what a writer sends before the reader itself has discovered that writer, which is what a one-shot
+    ``ros2 topic pub --once`` (reliable, volatile: it waits for *its* match, writes once and exits) does
+    half the time. So three readers:
+
+    * reliable + transient local: a latched e-stop published before this process started;
+    * reliable + volatile: ``ros2 topic pub --once`` and any reliable writer; the writer repeats the sample
+      until this reader has acknowledged it, so a sample written during discovery still arrives;
+    * best effort + volatile: best-effort writers (which nothing can make lossless).
+
+    A sample reaching several of them is returned once (same writer, same source time, same bytes).
+
+    And one writer, reliable + transient local, long matched with every other unimarch process: a process
+    that receives an e-stop **relays** it (:meth:`relay`). A one-shot writer waits for *one* match, so a
+    volatile sample reaches only the readers it had discovered when it wrote; the relay brings it to the
+    others (controllers, emulator, recorder) within milliseconds, and latches it for processes started
+    later. Relays carry ``unimarch_estop_relay;`` in their USER_DATA and are never relayed again.
+
+    Parameters
+    ----------
+    participant : Participant
+    topic : str
+        The ROS topic (``live.estop_topic``).
+    """
+
+    def __init__(self, participant: Participant, topic: str) -> None:
+        bool_msg = "std_msgs/msg/Bool"
+        self.readers = [RawReader(participant, topic, bool_msg, reliable=True, depth=1, transient_local=True),
+                        RawReader(participant, topic, bool_msg, reliable=True, depth=8),
+                        RawReader(participant, topic, bool_msg, reliable=False, depth=8)]
+        self.relay_writer = RawWriter(participant, topic, bool_msg, reliable=True, depth=1, transient_local=True,
+                                      ignore_local=True, tag=RELAY_TAG)
+        self._seen: dict[tuple, None] = {}
+        self._relays: dict[int, bool] = {}       # publication handle -> is a relay
+        self._to_relay: list[bytes] = []
+
+    def take(self) -> list[bytes]:
+        """Every new e-stop sample (CDR bytes), each once, oldest first (non-blocking)."""
+        out = []
+        for reader in self.readers:
+            for data, info in reader.take_samples():
+                key = (info.publication_handle, info.source_timestamp, data)
+                if key in self._seen:
+                    continue
+                self._seen[key] = None
+                out.append((info.source_timestamp, data))
+                if _is_true(data) and not self._is_relay(reader, info.publication_handle):
+                    self._to_relay.append(data)
+        while len(self._seen) > 256:   # only the newest keys can come again (another reader's copy)
+            del self._seen[next(iter(self._seen))]
+        return [data for _, data in sorted(out, key=lambda item: item[0])]
+
+    def matched(self) -> int:
+        """Writers matched by any of the readers (the largest count)."""
+        return max(reader.matched() for reader in self.readers)
+
+    def _is_relay(self, reader: RawReader, handle: int) -> bool:
+        if handle not in self._relays:
+            try:
+                pub = reader.reader.get_matched_publication_data(handle)
+                from cyclonedds.core import Policy
+
+                data = pub.qos[Policy.Userdata].data if pub is not None and Policy.Userdata in pub.qos else b""
+                self._relays[handle] = RELAY_TAG.encode() in bytes(data or b"")
+            except Exception:  # noqa: BLE001 - a writer gone already: relay its sample (harmless)
+                self._relays[handle] = False
+        return self._relays[handle]
+
+    def relay(self) -> int:
+        """Publish every e-stop taken since the last call that was not itself a relay (latched, for every
+        other e-stop reader); returns how many."""
+        pending, self._to_relay = self._to_relay, []
+        for data in pending:
+            self.relay_writer.write(data)
+        return len(pending)
 
 
 class Waiter:
