@@ -134,6 +134,9 @@ def node(role: str):
     from unimarch.live.settings import live_settings
     from unimarch.live.transport import Participant
 
+    from unimarch.live.process import set_realtime
+
+    set_realtime(10, role)   # as the docs advise for a lab (root here: the namespace is the caller's)
     sc = load_preset("paper-4.3")
     settings = live_settings(sc, overrides={"dds_config": "environment"})
     now = time.time_ns()

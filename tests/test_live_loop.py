@@ -37,7 +37,7 @@ def test_live_settings_defaults_follow_the_control_period():
     assert s.robot_names == ("robot1", "robot2", "robot3")
     assert s.topics("command", 2) == "/robot3/cmd_vel" and s.topics("pose", 0) == "/robot1/pose"
     assert s.pose_timeout == pytest.approx(0.06) and s.pose_wait == pytest.approx(0.005)
-    assert s.command_msg == "geometry_msgs/msg/TwistStamped" and s.dds_config == "loopback"
+    assert s.command_msg == "geometry_msgs/msg/TwistStamped" and s.dds_config == "ros"
 
 
 def test_live_settings_take_templates_for_a_lab():
@@ -215,14 +215,29 @@ def test_a_robot_without_poses_holds_its_followers_hold_and_both_resume_in_eta4(
     held = [k for k in range(len(ticks)) if not state(k, 1)[0]]
     assert held[0] == blackout[0] + timeout_ticks       # the pose is stale after pose_timeout
     assert held[-1] == blackout[1] - 1                   # the frame at the end of the blackout resumes it
-    for k in held:
-        assert state(k, 1)[1:3] == (0.0, 0.0)            # zero command
+    # a held robot brakes straight at live.hold_deceleration: xi_n = xi_0 - a n T down to 0, each period's
+    # command the mean of its ramp (not zero in one step: the robot was at speed)
+    a, T = live_settings(sc).hold_deceleration, sc.simulation.control_period
+    res, row = ticks[held[0]][1]
+    xi0 = float(res.xi[row])
+    assert xi0 > 0.2
+    for n, k in enumerate(held):
+        ramp = [max(xi0 - a * m * T, 0.0) for m in (n, n + 1)]
+        assert state(k, 1)[1] == pytest.approx(0.5 * sum(ramp), abs=1e-12) and state(k, 1)[2] == 0.0
         assert not state(k, 0)[0]                        # R1 follows R2: holds too
         assert state(k, 2)[0]                            # the leader is unaffected
     resumed = ticks[held[-1] + 1]
     for robot in (0, 1):
+        # both resume from where braking left them: stopped (xi = 0, rule 16 starts it in eta4), or still
+        # rolling after a short hold (then in the mode rule 16 gives that speed)
         res, row = resumed[robot]
-        assert res.active[row] and res.xi[row] == 0.0 and res.mode[row] == Mode.ETA4
+        start, _ = ticks[held[0]][robot]
+        braked = max(float(start.xi[ticks[held[0]][robot][1]]) - a * len(held) * T, 0.0)
+        assert res.active[row] and res.xi[row] == pytest.approx(braked, abs=1e-12)
+        if braked == 0.0:
+            assert res.mode[row] == Mode.ETA4
+    res, row = resumed[1]
+    assert res.xi[row] == 0.0 and res.mode[row] == Mode.ETA4
     _, _, _, mode_before = state(blackout[0], 1)
     assert mode_before in (Mode.MARCHING, Mode.ETA4)
 

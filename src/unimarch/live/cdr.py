@@ -32,7 +32,7 @@ __all__ = [
     "Layout", "Message", "MESSAGES", "Codec", "decode", "ENCAPSULATION_LE", "dds_type_name", "dds_topic_name",
     "message",
     "split_stamp", "join_stamp", "yaw_from_quaternion", "quaternion_from_yaw",
-    "encode_bool", "decode_bool", "encode_time", "decode_time", "read_pose", "read_twist",
+    "encode_bool", "decode_bool", "encode_time", "decode_time", "read_pose", "pose_frame_id", "read_twist",
     "encode_turtle_pose", "TURTLE_POSE", "TURTLE_POSE_MSG",
 ]
 
@@ -138,7 +138,10 @@ def yaw_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
 
 
 def quaternion_from_yaw(theta: float) -> tuple[float, float, float, float]:
-    return 0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta)
+    """``(x, y, z, w)`` of a rotation by ``theta`` about z, canonical (``w >= 0``) for any ``theta``
+    (a continuous heading is wrapped into ``[-pi, pi]`` first)."""
+    half = 0.5 * math.remainder(theta, 2.0 * math.pi)
+    return 0.0, 0.0, math.sin(half), math.cos(half)
 
 
 class Codec:
@@ -269,6 +272,14 @@ def read_pose(name: str, data) -> tuple[int | None, float, float, float]:
         return None, x, y, theta
     stamp, _, v = decode(name, data)
     return stamp, v[0], v[1], yaw_from_quaternion(v[3], v[4], v[5], v[6])
+
+
+def pose_frame_id(name: str, data) -> str | None:
+    """``header.frame_id`` of a PoseStamped or an Odometry; None for a turtlesim Pose (no header)."""
+    if name == TURTLE_POSE:
+        return None
+    _, strings, _ = decode(name, data)
+    return strings[0] if strings else None
 
 
 def read_twist(name: str, data) -> tuple[int | None, float, float, float]:

@@ -39,9 +39,10 @@ from ..model.formation import paper_number
 from ..model.laws import Law
 from ..model.switching import Mode, initial_mode, next_mode, wrap_angle
 from ..model.unicycle import THETA, XI
+from ..sim.testbed_loop import predict_pose
 from ..sim.kernels.layout import TABLE_COLUMNS
 from .agents import HostedLaws
-from .cdr import Codec, decode_bool, encode_time, read_pose, read_twist
+from .cdr import Codec, decode_bool, encode_time, pose_frame_id, read_pose, read_twist
 from .clock import ClockMap, percentiles, sleep_until
 from .process import EventLog, StopFlag, mark_ready, run_on_dds, save_npz_atomic, say, wait_for_start
 
@@ -106,6 +107,9 @@ class ControlCore:
         # camera interval per robot: the smallest of its recent frame spacings (a dropped frame doubles one)
         self.frame_gaps = np.full((n_need, 16), self.T_ns, dtype=np.int64)
         self.frame_dt = np.full(n_need, self.T_ns, dtype=np.int64)
+        # transport + camera latency per robot: the smallest recent (receipt - capture stamp), >= 0
+        self.lat_window = np.full((n_need, 16), -1, dtype=np.int64)
+        self.latency = np.zeros(n_need, dtype=np.int64)
         self.sig_vel = np.full((h, 2), np.nan)
         self.sig_acc = np.full((h, 2), np.nan)
         self.sig_rx = np.full(h, -1, dtype=np.int64)
@@ -117,6 +121,14 @@ class ControlCore:
         self.reasons = [""] * h
         self.estop = False
         limits = scenario.testbed.limits if scenario.testbed is not None else None
+        meas = scenario.testbed.measurement if scenario.testbed is not None else None
+        self.predict_always = meas is not None and meas.compensation == "predict"
+        # the commands each hosted robot was sent (stamp s, v, w), newest last, for predict_pose
+        self.sent = [[] for _ in range(h)]
+        self.keep_sent = max(4, math.ceil(float(settings.pose_timeout) / self.T) + 3)
+        self.hosted_need = {j: self.rows.index(k) for j, k in enumerate(self.need) if k in self.rows}
+        self.stale = np.zeros(h, dtype=np.int64)      # ticks of each robot computed on a late (bridged) frame
+        self.bridging = np.zeros(h, bool)
         self.max_u = limits.max_u if limits else None
         self.max_xi = limits.max_xi if limits else None
         self.min_dwell = scenario.testbed.min_dwell if scenario.testbed is not None else 0.0
@@ -132,8 +144,15 @@ class ControlCore:
         self._table_k0 = 0
 
     # ---------------------------------------------------------------------------------------- inputs
-    def receive_pose(self, j: int, stamp: int, x: float, y: float, theta: float, rx: int) -> bool:
-        """A pose of needed robot ``j`` (index into ``need``); False if older than the one held."""
+    def receive_pose(self, j: int, stamp: int, x: float, y: float, theta: float, rx: int,
+                     rx_rt: int | None = None) -> bool:
+        """A pose of needed robot ``j`` (index into ``need``) received at ``rx`` (monotonic) and ``rx_rt``
+        (wall clock, for the learned latency; None: ``stamp``); False if older than the one held."""
+        if rx_rt is not None:
+            lat = self.lat_window[j]
+            lat[:-1] = lat[1:]
+            lat[-1] = max(0, rx_rt - stamp)
+            self.latency[j] = lat[lat >= 0].min()
         if stamp <= self.pose_stamp[j]:
             return False
         ref = self.pose[j, 2] if self.pose_stamp[j] >= 0 else self.theta_ref[j]
@@ -152,11 +171,23 @@ class ControlCore:
     def receive_acceleration(self, i: int, ax: float, ay: float, rx: int) -> None:
         self.sig_acc[i], self.acc_rx[i] = (ax, ay), rx
 
-    def has_frames(self, deadline_rt: int) -> bool:
-        """Every needed robot has the frame of this tick: captured after ``D_k - camera interval`` (plus a
-        margin), i.e. the newest frame a camera could have taken by the deadline."""
+    def has_frames(self, deadline_rt: int, wait_end_rt: int | None = None) -> bool:
+        """No needed robot's frame of this tick can still come: every robot has the newest frame a camera
+        could have taken by ``D_k`` (captured after ``D_k - camera interval``, plus a margin), or its next
+        frame is not expected before ``wait_end_rt`` (the learned latency: a frame captured at ``D_k``
+        arrives ``latency`` later), so a tick never waits for a frame that cannot arrive in time."""
         margin = np.minimum(_MS, self.frame_dt // 4)
-        return bool(np.all(self.pose_stamp > deadline_rt - self.frame_dt + margin))
+        have = self.pose_stamp > deadline_rt - self.frame_dt + margin
+        if wait_end_rt is not None:
+            due = np.where(self.pose_stamp >= 0, self.pose_stamp + self.frame_dt, deadline_rt)
+            have |= due + self.latency > wait_end_rt
+        return bool(np.all(have))
+
+    def late_frames(self, now_rt: int) -> np.ndarray:
+        """Which needed robots' newest pose is older than a frame of normal age (latency plus one camera
+        interval, plus a margin): a frame was lost or is late."""
+        margin = np.maximum(_MS, self.frame_dt // 4)
+        return (self.pose_stamp >= 0) & (now_rt - self.pose_stamp > self.latency + self.frame_dt + margin)
 
     # ---------------------------------------------------------------------------------------- the tick
     def watchdog(self, now_rt: int, now_mono: int) -> np.ndarray:
@@ -250,15 +281,41 @@ class ControlCore:
         self.eta4_since[(self.mode != Mode.ETA4) & (new == Mode.ETA4)] = t
         self.mode = new
 
+    def poses_now(self, now_rt: int) -> np.ndarray:
+        """The needed robots' poses for a tick at ``now_rt``: as received, except that a hosted robot's pose
+        is brought up to ``now_rt`` with the commands it was sent
+        (:func:`~unimarch.sim.testbed_loop.predict_pose`) when its frame is late (a lost frame is bridged
+        until ``live.pose_timeout``) or always under ``measurement.compensation = "predict"``."""
+        pose = self.pose.copy()
+        late = self.late_frames(now_rt)
+        for j, i in self.hosted_need.items():
+            if self.pose_stamp[j] < 0 or not (late[j] or self.predict_always) or not self.sent[i]:
+                continue
+            sent = self.sent[i]
+            history = [(s0 / 1e9, ((sent[n + 1][0] if n + 1 < len(sent) else now_rt) - s0) / 1e9, v,
+                        np.array([[0.0, w]])) for n, (s0, v, w) in enumerate(sent)]
+            pose[j] = predict_pose(pose[j:j + 1], self.pose_stamp[j] / 1e9, now_rt / 1e9, history)[0]
+        own_late = late[self.own]
+        for i in np.flatnonzero(own_late & ~self.bridging & (self.stale == 0)):   # the first one; then counted
+            self.changes.append(("late frame", self.labels[i],
+                                 f"pose {(now_rt - self.pose_stamp[self.own[i]]) / 1e6:.0f} ms old; predicted with "
+                                 "the commands sent until a frame comes or live.pose_timeout (further ones counted "
+                                 "in the stats, not logged)"))
+        self.stale += own_late
+        self.bridging = own_late
+        return pose
+
     def step(self, k: int, now_rt: int, now_mono: int) -> TickResult:
         """Tick ``k`` (at ``t = k T`` on the path) from what has arrived by the given clock readings."""
         t = k * self.T
+        self.changes = []
         active = self.watchdog(now_rt, now_mono)
         self._modes(k, t)
+        pose = self.poses_now(now_rt)
         state = np.empty((self.h, 4))
-        state[:, [0, 1, 3]] = self.pose[self.own]
+        state[:, [0, 1, 3]] = pose[self.own]
         state[:, XI] = self.xi
-        pred_pos = np.where(self.pred[:, None] >= 0, self.pose[np.maximum(self.pred, 0), :2], np.nan)
+        pred_pos = np.where(self.pred[:, None] >= 0, pose[np.maximum(self.pred, 0), :2], np.nan)
         if self.laws_path == "compiled":
             row = self._path_row(k)
             out = self.laws.evaluate_compiled(state, self.mode, active, pred_pos, self.sig_vel, self.sig_acc,
@@ -275,14 +332,27 @@ class ControlCore:
         for i in np.flatnonzero(bad):
             self.reasons[i] = "the law's input is not finite (diverged)"
         active &= ~bad
-        u, w = np.where(active, u, 0.0), np.where(active, w, 0.0)
-        v = np.where(active, self.xi + 0.5 * u * self.T, 0.0)
+        # a held robot brakes straight at live.hold_deceleration (within its limits, not in one step); an
+        # e-stop or a diverged law stops it at once
+        brake = np.where(bad | self.estop, np.inf, self.cfg.hold_deceleration)
+        xi_held = np.sign(self.xi) * np.maximum(np.abs(self.xi) - brake * self.T, 0.0)
+        u, w = np.where(active, u, (xi_held - self.xi) / self.T), np.where(active, w, 0.0)
+        u = np.where(np.isfinite(u), u, 0.0)
+        v = np.where(active, self.xi + 0.5 * u * self.T, 0.5 * (self.xi + xi_held))
         xi = state[:, XI].copy()
-        self.xi = np.where(active, self.xi + u * self.T, 0.0)   # a held robot is stopped: xi = 0
-        changes = []
+        self.xi = np.where(active, self.xi + u * self.T, xi_held)
+        v_sent, w_sent = v.copy(), w.copy()
+        for i in range(self.h):
+            sent = self.sent[i]
+            sent.append((now_rt, float(v_sent[i]), float(w_sent[i])))
+            if len(sent) > self.keep_sent:
+                del sent[0]
+        changes = self.changes
         for i in np.flatnonzero(active == self.holding):
             changes.append(("resume", self.labels[i], "signals fresh again") if active[i]
-                           else ("hold", self.labels[i], self.reasons[i]))
+                           else ("hold", self.labels[i], self.reasons[i] + (
+                               "" if self.estop or bad[i] else
+                               f"; braking at {self.cfg.hold_deceleration:g} m/s^2")))
             self.holding[i] = not active[i]
         return TickResult(active=active, v=v, w=w, u=u, xi=xi, mode=self.mode.copy(), velocity=out.velocity,
                           acceleration=out.acceleration, changes=changes)
@@ -307,7 +377,7 @@ class Controller:
     """One controller process: the DDS endpoints around a :class:`ControlCore` (see the module docstring)."""
 
     def __init__(self, scenario, settings, plan: ControlPlan, participant) -> None:
-        from .transport import EstopReaders, RawReader, RawWriter, Waiter
+        from .transport import EstopReaders, MatchCheck, RawReader, RawWriter, Waiter
 
         self.sc, self.cfg, self.plan = scenario, settings, plan
         core = self.core = ControlCore(scenario, settings, plan.hosted)
@@ -324,7 +394,7 @@ class Controller:
         self.estop_readers = EstopReaders(participant, settings.estop_topic)
         rel = settings.command_reliability == "reliable"
         self.cmd_writers = [RawWriter(participant, settings.topics("command", k), settings.command_msg,
-                                      reliable=rel, depth=10) for k in self.rows]
+                                      reliable=rel, depth=settings.command_depth) for k in self.rows]
         self.vel_writers = [RawWriter(participant, settings.topics("velocity", k), TWIST_STAMPED, depth=1)
                             for k in self.rows]
         self.acc_writers = [RawWriter(participant, settings.topics("acceleration", k), ACCEL_STAMPED, depth=1)
@@ -343,8 +413,14 @@ class Controller:
         self.stop.wakers.append(self.waiter.wake)
         self.clock = ClockMap.measure()
         self.events = EventLog(plan.name)
+        self.matches = MatchCheck(
+            [(f"no subscriber on the command topic {w.topic}", w) for w in self.cmd_writers]
+            + [(f"no publisher on the pose topic {r.topic}", r) for r in self.pose_readers],
+            participant.domain_id, settings.dds_config)
         self.window = (0, -1)       # set by set_start
         self.pose_counted = [set() for _ in core.need]
+        self.frame_checked = [False] * len(core.need)
+        self.zero_stamp = settings.command_stamp == "zero"
         self.sig_counted = {i: set() for i in core.remote}
         self.sent_counted = [0] * self.h
         self.sig_sent = [0] * self.h
@@ -363,19 +439,22 @@ class Controller:
     def drain(self) -> None:
         """Take every waiting message; poses keep the newest stamp, with the time they arrived."""
         now = time.monotonic_ns()
+        now_rt = self.clock.to_realtime(now)
         core = self.core
         for j, reader in enumerate(self.pose_readers):
             for data in reader.take():
                 try:
                     stamp, x, y, theta = read_pose(self.cfg.pose_msg, data)
+                    if not self.frame_checked[j]:
+                        self._check_frame(j, data)
                 except (ValueError, struct.error):
                     self.bad_messages += 1
                     continue
                 if stamp is None:   # a pose without a header (turtlesim): its time is its arrival
-                    stamp = self.clock.to_realtime(now)
+                    stamp = now_rt
                 if self._in_window(stamp):
                     self.pose_counted[j].add(stamp)
-                core.receive_pose(j, stamp, x, y, theta, now)
+                core.receive_pose(j, stamp, x, y, theta, now, now_rt)
         for i, reader in self.vel_readers.items():
             for data in reader.take():
                 try:
@@ -406,6 +485,17 @@ class Controller:
                 self.events.add("estop", reason="emergency stop received; every hosted robot stops for good")
         self.estop_readers.relay()
 
+    def _check_frame(self, j: int, data) -> None:
+        """Warn once per pose topic whose ``header.frame_id`` is not ``live.frame_id`` (a pose in ``odom``
+        taken as ``world``)."""
+        self.frame_checked[j] = True
+        frame = pose_frame_id(self.cfg.pose_msg, data)
+        if frame is not None and frame != self.cfg.frame_id:
+            self.events.add("frame mismatch", f"R{paper_number(self.core.need[j])}",
+                            f"poses on {self.pose_readers[j].topic} are in frame {frame!r}, live.frame_id is "
+                            f"{self.cfg.frame_id!r}; used as {self.cfg.frame_id!r} (set live.frame_id or fix the "
+                            "pose source)")
+
     def send_zero(self) -> None:
         stamp = time.time_ns()
         for i in range(self.h):
@@ -413,7 +503,8 @@ class Controller:
 
     def _command(self, i: int, stamp: int, v: float, w: float) -> None:
         codec = self.cmd_codecs[i]
-        self.cmd_writers[i].write(codec.encode(stamp if codec.layout.stamped else None, (v, 0.0, 0.0, 0.0, 0.0, w)))
+        wire = None if not codec.layout.stamped else 0 if self.zero_stamp else stamp
+        self.cmd_writers[i].write(codec.encode(wire, (v, 0.0, 0.0, 0.0, 0.0, w)))
         if self._in_window(stamp):
             self.sent_counted[i] += 1
 
@@ -507,7 +598,8 @@ class Controller:
                 rec["late"][rec["n"]] = woke - deadline
                 pose_end = deadline + int(self.cfg.pose_wait * 1e9)
                 deadline_rt = self.clock.to_realtime(deadline)
-                while not self.core.has_frames(deadline_rt) and not self.stop:
+                pose_end_rt = self.clock.to_realtime(pose_end)
+                while not self.core.has_frames(deadline_rt, pose_end_rt) and not self.stop:
                     remaining = pose_end - time.monotonic_ns()
                     if remaining <= 0:
                         break
@@ -516,7 +608,12 @@ class Controller:
                 self.tick(k, deadline, rec)
                 if rec["done"][rec["n"] - 1] > deadline + self.T_ns:
                     misses += 1
+                for message in self.matches.poll():
+                    self.events.add("unmatched", reason=message)
                 k += 1
+            # the last command holds until t_f = t0 + K T; the robots stop after it, so the run's final state
+            # (what the score takes at t_f) is the formation's, not a braked one's
+            self.wait_until(self.t0_mono + K * self.T_ns)
         finally:
             self.send_zero()
             why = f"stopped by {self.stop.name}" if self.stop else "end of the run"
@@ -543,6 +640,7 @@ class Controller:
             signal_robots=np.array([self.rows[i] for i in self.core.remote], dtype=int),
             signal_parents=np.array([self.core.parents[i] for i in self.core.remote], dtype=int),
             commands_sent=np.array(self.sent_counted), signals_sent=np.array(self.sig_sent),
+            late_frame_ticks=self.core.stale.copy(),
             bad_messages=np.array(self.bad_messages),
             events=np.array(self.events.to_json()),
         )

@@ -136,7 +136,7 @@ class EmulatorPlan:
 
 class Emulator:
     def __init__(self, scenario, settings, plan: EmulatorPlan, participant) -> None:
-        from .transport import EstopReaders, RawReader, RawWriter, Waiter
+        from .transport import EstopReaders, MatchCheck, RawReader, RawWriter, Waiter
 
         self.sc, self.cfg, self.plan = scenario, settings, plan
         n = self.n = scenario.controller.n
@@ -154,7 +154,7 @@ class Emulator:
                                         depth=4) for k in range(n)]
         crel = settings.command_reliability == "reliable"
         self.cmd_readers = [RawReader(participant, settings.topics("command", k), settings.command_msg,
-                                      reliable=crel, depth=10) for k in range(n)]
+                                      reliable=crel, depth=settings.command_depth) for k in range(n)]
         self.estop_readers = EstopReaders(participant, settings.estop_topic)
         self.estopped = False
         self.waiter = Waiter(participant, self.cmd_readers + self.estop_readers.readers)
@@ -171,6 +171,10 @@ class Emulator:
         self.stop.wakers.append(self.waiter.wake)
         self.clock = ClockMap.measure()
         self.events = EventLog(plan.name)
+        self.matches = MatchCheck(
+            [(f"no publisher on the command topic {r.topic}", r) for r in self.cmd_readers]
+            + [(f"no subscriber on the pose topic {w.topic}", w) for w in self.pose_writers],
+            participant.domain_id, settings.dds_config)
         self.last_rx = np.zeros(n)                 # world time of each robot's last command
         self.timed_out = np.zeros(n, bool)
         self.window = (0, -1)       # set by set_start
@@ -364,6 +368,8 @@ class Emulator:
                     self.world.advance(t)
                     self.check_timeouts(t)
                     next_phys = now + phys_ns
+                    for message in self.matches.poll():
+                        self.events.add("unmatched", reason=message)
         finally:
             why = f"stopped by {self.stop.name}" if self.stop else "end of its duration"
             self.events.add("stop", reason=why)

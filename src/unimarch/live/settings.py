@@ -25,13 +25,21 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["LiveSettings", "live_settings", "LIVE_KEYS", "POSE_TYPES", "COMMAND_TYPES", "domain_id_from_env"]
+__all__ = ["LiveSettings", "live_settings", "LIVE_KEYS", "POSE_TYPES", "COMMAND_TYPES", "COMMAND_STAMPS",
+           "DDS_CONFIGS", "domain_id_from_env", "EstopSettings", "estop_settings"]
 
 POSE_TYPES = {"PoseStamped": "geometry_msgs/msg/PoseStamped", "Odometry": "nav_msgs/msg/Odometry",
               "turtlesim/Pose": "turtlesim/msg/Pose"}
 COMMAND_TYPES = {"TwistStamped": "geometry_msgs/msg/TwistStamped", "Twist": "geometry_msgs/msg/Twist"}
 RELIABILITY = ("best_effort", "reliable")
 POSE_AGE_FROM = ("stamp", "receipt")
+#: ``controller``: commands stamped with the controller's clock; ``zero``: stamp 0, so a robot driver that
+#: checks command age (diff_drive_controller's ``cmd_vel_timeout``) uses its own receive time
+COMMAND_STAMPS = ("controller", "zero")
+#: ``ros``: Cyclone configured as rmw_cyclonedds configures it from ROS_AUTOMATIC_DISCOVERY_RANGE,
+#: ROS_STATIC_PEERS, ROS_LOCALHOST_ONLY and CYCLONEDDS_URI; ``loopback``: the shipped file (this machine
+#: only, unicast); ``environment``: CYCLONEDDS_URI or Cyclone's defaults alone; or a file path
+DDS_CONFIGS = ("ros", "loopback", "environment")
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _FIELDS = ("robot", "number", "index")
 
@@ -50,15 +58,18 @@ LIVE_KEYS: dict[str, tuple[str, object]] = {
     "frame_id": ("name", "world"),
     "pose_reliability": (RELIABILITY, "best_effort"),
     "command_reliability": (RELIABILITY, "reliable"),
-    "pose_timeout": ("seconds", "3 T"),
+    "command_depth": ("depth", 10),
+    "command_stamp": (COMMAND_STAMPS, "controller"),
+    "pose_timeout": ("seconds", "latency + 3 max(frame, T)"),
     "signal_timeout": ("seconds", "3 T"),
     "pose_wait": ("seconds", "T / 4"),
     "pose_age_from": (POSE_AGE_FROM, "stamp"),
+    "hold_deceleration": ("deceleration", "robot.max_u, else 1.0"),
     "command_timeout": ("seconds", 0.1),
     "physics_rate": ("rate", 500.0),
     "realtime_priority": ("priority", 0),
     "domain_id": ("domain", None),
-    "dds_config": ("config", "loopback"),
+    "dds_config": ("config", "ros"),
 }
 
 
@@ -100,10 +111,13 @@ class LiveSettings:
     frame_id: str
     pose_reliability: str
     command_reliability: str
+    command_depth: int
+    command_stamp: str
     pose_timeout: float
     signal_timeout: float
     pose_wait: float
     pose_age_from: str
+    hold_deceleration: float
     command_timeout: float
     physics_rate: float
     realtime_priority: int
@@ -176,6 +190,91 @@ def _check_topic(where: str, value, per_robot: bool, n: int) -> str:
     return value
 
 
+def default_pose_timeout(scenario, period: float) -> float:
+    """``live.pose_timeout``'s default: the camera's latency plus three of its frame intervals (at least
+    three control periods), so a pose of normal age plus a lost frame or two never holds a robot.
+
+    Parameters
+    ----------
+    scenario : Scenario or None
+        Its ``[measurement]`` (``camera_rate``, ``latency``); none: a synchronous camera without latency.
+    period : float
+        The control period T, seconds.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    meas = scenario.testbed.measurement if scenario is not None and scenario.testbed is not None else None
+    frame = 1.0 / meas.camera_rate if meas is not None and meas.camera_rate else period
+    latency = meas.latency if meas is not None else 0.0
+    return latency + 3.0 * max(frame, period)
+
+
+def _check_value(key: str, kind, value, n: int, period: float, scenario=None):
+    """One ``[live]`` value checked (defaults resolved); :class:`InputError` naming the key otherwise."""
+    where = f"live.{key}"
+    if kind == "names":
+        if value is None:
+            value = [f"robot{k + 1}" for k in range(n)]
+        if (not isinstance(value, list) or len(value) != n
+                or not all(isinstance(v, str) and _NAME.match(v) for v in value)):
+            raise InputError(f"{where} must list {n} robot names (letters, digits, '_', one per [[robots]] "
+                             f"table, leader last); got {value!r}")
+        if len(set(value)) != n:
+            raise InputError(f"{where} must not repeat a name; got {value!r}")
+        value = tuple(value)
+    elif kind in ("robot_topic", "topic"):
+        value = _check_topic(where, value, kind == "robot_topic", n)
+    elif isinstance(kind, tuple):
+        if value not in kind:
+            hint = difflib.get_close_matches(str(value), kind, n=1)
+            fix = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise InputError(f"{where} must be one of {', '.join(map(repr, kind))}; got {value!r}{fix}")
+    elif kind == "name":
+        if not isinstance(value, str) or not value or not re.fullmatch(r"[A-Za-z0-9_/]+", value):
+            raise InputError(f"{where} must be a frame name such as 'world'; got {value!r}")
+    elif kind in ("seconds", "rate"):
+        if value == "3 T":
+            value = 3.0 * period
+        elif value == "T / 4":
+            value = 0.25 * period
+        elif value == "latency + 3 max(frame, T)":
+            value = default_pose_timeout(scenario, period)
+        if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+                or value < 0 or (kind == "rate" and value <= 0)):
+            unit = "Hz, > 0" if kind == "rate" else "seconds, >= 0"
+            raise InputError(f"{where} must be a number ({unit}); got {value!r}")
+        value = float(value)
+    elif kind == "priority":
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 99:
+            raise InputError(f"{where} must be a whole number 0..99 (0: normal scheduling; 1..99: SCHED_FIFO "
+                             f"priority of the controller and emulator processes); got {value!r}")
+    elif kind == "deceleration":
+        if value == "robot.max_u, else 1.0":
+            limits = scenario.testbed.limits if scenario is not None and scenario.testbed is not None else None
+            value = limits.max_u if limits is not None and limits.max_u is not None else 1.0
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value) or value <= 0:
+            raise InputError(f"{where} must be a deceleration > 0 in m/s^2 (inf: stop in one step); got {value!r}")
+        value = float(value)
+    elif kind == "depth":
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 1000:
+            raise InputError(f"{where} must be a whole number 1..1000 (KEEP_LAST depth; 1 with best_effort: "
+                             f"only the newest set-point, for lossy Wi-Fi); got {value!r}")
+    elif kind == "domain":
+        value = None if value is None else _domain(where, value)
+    elif kind == "config":
+        if not isinstance(value, str) or not value:
+            raise InputError(f"{where} must be 'ros', 'loopback', 'environment' or the path of a Cyclone DDS XML "
+                             f"file; got {value!r}")
+        if value not in DDS_CONFIGS and not Path(value).is_file():
+            raise InputError(f"{where}: no Cyclone DDS XML file {value!r}; give 'ros' (as a ROS 2 node with "
+                             "rmw_cyclonedds), 'loopback' (this machine only), 'environment' (CYCLONEDDS_URI or "
+                             "Cyclone's defaults) or a file path")
+    return value
+
+
 def live_settings(scenario, *, overrides: dict | None = None) -> LiveSettings:
     """Validate the scenario's ``[live]`` table (plus ``overrides``) into :class:`LiveSettings`.
 
@@ -190,52 +289,7 @@ def live_settings(scenario, *, overrides: dict | None = None) -> LiveSettings:
         if key not in LIVE_KEYS:
             raise _unknown(key)
     for key, (kind, default) in LIVE_KEYS.items():
-        where = f"live.{key}"
-        value = raw.get(key, default)
-        if kind == "names":
-            if value is None:
-                value = [f"robot{k + 1}" for k in range(n)]
-            if (not isinstance(value, list) or len(value) != n
-                    or not all(isinstance(v, str) and _NAME.match(v) for v in value)):
-                raise InputError(f"{where} must list {n} robot names (letters, digits, '_', one per [[robots]] "
-                                 f"table, leader last); got {value!r}")
-            if len(set(value)) != n:
-                raise InputError(f"{where} must not repeat a name; got {value!r}")
-            value = tuple(value)
-        elif kind in ("robot_topic", "topic"):
-            value = _check_topic(where, value, kind == "robot_topic", n)
-        elif isinstance(kind, tuple):
-            if value not in kind:
-                hint = difflib.get_close_matches(str(value), kind, n=1)
-                fix = f" (did you mean {hint[0]!r}?)" if hint else ""
-                raise InputError(f"{where} must be one of {', '.join(map(repr, kind))}; got {value!r}{fix}")
-        elif kind == "name":
-            if not isinstance(value, str) or not value or not re.fullmatch(r"[A-Za-z0-9_/]+", value):
-                raise InputError(f"{where} must be a frame name such as 'world'; got {value!r}")
-        elif kind in ("seconds", "rate"):
-            if value == "3 T":
-                value = 3.0 * period
-            elif value == "T / 4":
-                value = 0.25 * period
-            if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
-                    or value < 0 or (kind == "rate" and value <= 0)):
-                unit = "Hz, > 0" if kind == "rate" else "seconds, >= 0"
-                raise InputError(f"{where} must be a number ({unit}); got {value!r}")
-            value = float(value)
-        elif kind == "priority":
-            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 99:
-                raise InputError(f"{where} must be a whole number 0..99 (0: normal scheduling; 1..99: SCHED_FIFO "
-                                 f"priority of the controller and emulator processes); got {value!r}")
-        elif kind == "domain":
-            value = None if value is None else _domain(where, value)
-        elif kind == "config":
-            if not isinstance(value, str) or not value:
-                raise InputError(f"{where} must be 'loopback', 'environment' or the path of a Cyclone DDS XML "
-                                 f"file; got {value!r}")
-            if value not in ("loopback", "environment") and not Path(value).is_file():
-                raise InputError(f"{where}: no Cyclone DDS XML file {value!r}; give 'loopback' (this machine "
-                                 "only), 'environment' (CYCLONEDDS_URI or Cyclone's defaults) or a file path")
-        out[key] = value
+        out[key] = _check_value(key, kind, raw.get(key, default), n, period, scenario)
     for key in ("pose_timeout", "signal_timeout"):
         if out[key] < period:
             raise InputError(f"live.{key} must be at least one control period ({period} s), or every tick "
@@ -255,3 +309,44 @@ def live_settings(scenario, *, overrides: dict | None = None) -> LiveSettings:
                 raise InputError(f"live.{key} and live.{seen[topic]} give the same topic {topic!r}; make them differ")
             seen[topic] = key
     return LiveSettings(**out, control_period=period)
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstopSettings:
+    """What ``unimarch live estop`` needs of ``[live]``: the topic, the domain and the DDS configuration."""
+
+    estop_topic: str
+    domain_id: int | None
+    dds_config: str
+
+    def resolved_domain_id(self) -> int:
+        """``live.domain_id`` if set, else ``ROS_DOMAIN_ID``, else 0."""
+        return domain_id_from_env() if self.domain_id is None else self.domain_id
+
+
+_ESTOP_KEYS = ("estop_topic", "domain_id", "dds_config")
+
+
+def estop_settings(live: dict | None, *, overrides: dict | None = None) -> EstopSettings:
+    """The e-stop's three keys of a raw ``[live]`` table (plus ``overrides``), checked as
+    :func:`live_settings` checks them; the rest of the scenario is not read, so an e-stop neither waits for
+    nor depends on it.
+
+    Parameters
+    ----------
+    live : dict or None
+        The scenario's ``[live]`` table as read from TOML.
+    overrides : dict, optional
+        ``{key: value}`` of ``live.*`` given on the command line.
+
+    Returns
+    -------
+    EstopSettings
+    """
+    raw = dict(live or {})
+    raw.update(overrides or {})
+    for key in raw:
+        if key not in LIVE_KEYS:
+            raise _unknown(key)
+    return EstopSettings(**{key: _check_value(key, LIVE_KEYS[key][0], raw.get(key, LIVE_KEYS[key][1]), 1, 1.0)
+                            for key in _ESTOP_KEYS})

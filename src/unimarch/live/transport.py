@@ -24,14 +24,16 @@ writer that leaves produces samples without data (``valid_data`` False, skipped 
 
 from __future__ import annotations
 
+import os
 import socket
+import time
 from importlib import resources
 from pathlib import Path
 
 from ..errors import InputError
 from .cdr import dds_topic_name, decode_bool, message
 
-__all__ = ["LOOPBACK_CONFIG", "cyclone_config", "Participant", "RawWriter", "RawReader", "EstopReaders", "Waiter",
+__all__ = ["LOOPBACK_CONFIG", "cyclone_config", "ros_discovery", "describe_dds_config", "MatchCheck", "Participant", "RawWriter", "RawReader", "EstopReaders", "Waiter",
            "require_live"]
 
 #: The shipped Cyclone DDS configuration: loopback only, unicast discovery, no multicast.
@@ -58,14 +60,84 @@ def require_live() -> None:
                                 "mcap-ros2-support)")
 
 
-def cyclone_config(dds_config: str) -> str | None:
-    """The configuration handed to ``Domain``: the shipped loopback file, a user's file, or None.
+def ros_discovery(env=None) -> tuple[str, str]:
+    """Cyclone's configuration as rmw_cyclonedds (ROS 2 Jazzy) builds it from the environment.
 
-    ``"environment"`` gives None: ``CYCLONEDDS_URI`` (or Cyclone's defaults, which use the machine's
-    network interfaces) applies.
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (``SUBNET`` when unset; an unknown value means ``LOCALHOST``, as rcl
+    reads it), ``ROS_STATIC_PEERS`` (``;``-separated), the deprecated ``ROS_LOCALHOST_ONLY=1`` (``LOCALHOST``,
+    static peers ignored), then ``CYCLONEDDS_URI`` appended: ``SUBNET`` keeps Cyclone's multicast discovery
+    and adds the static peers; ``LOCALHOST`` turns multicast off and adds ``localhost`` and the static peers;
+    ``OFF`` turns multicast off and tags the domain with this process's id (nothing is discovered);
+    ``SYSTEM_DEFAULT`` changes nothing.
+
+    Parameters
+    ----------
+    env : mapping, optional
+        The environment (default ``os.environ``).
+
+    Returns
+    -------
+    (str, str)
+        The configuration string for ``Domain`` (XML fragments and URIs separated by commas; empty: Cyclone's
+        defaults) and a one-line description of it.
+    """
+    env = os.environ if env is None else env
+    peers = [p.strip() for p in env.get("ROS_STATIC_PEERS", "").split(";") if p.strip()]
+    scope = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip() or "SUBNET"
+    note = ""
+    if env.get("ROS_LOCALHOST_ONLY", "").strip() == "1":
+        scope, peers, note = "LOCALHOST", [], " (ROS_LOCALHOST_ONLY=1)"
+    elif scope not in ("OFF", "LOCALHOST", "SUBNET", "SYSTEM_DEFAULT"):
+        scope, note = "LOCALHOST", f" (unknown ROS_AUTOMATIC_DISCOVERY_RANGE={scope!r} read as LOCALHOST, as rcl does)"
+    localhost = scope == "LOCALHOST"
+    use_peers = scope in ("SUBNET", "LOCALHOST") and bool(peers)
+    no_multicast = scope in ("LOCALHOST", "OFF")
+    parts = []
+    if localhost or use_peers or no_multicast:
+        xml = "<CycloneDDS><Domain>"
+        if no_multicast:
+            xml += "<General><AllowMulticast>false</AllowMulticast></General>"
+        if scope == "OFF":
+            xml += f"<Discovery><ParticipantIndex>none</ParticipantIndex><Tag>ros_discovery_off_{os.getpid()}</Tag>"
+        else:
+            xml += "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>"
+        if localhost or use_peers:
+            xml += "<Peers>" + ('<Peer address="localhost"/>' if localhost else "")
+            xml += "".join(f'<Peer address="{p}"/>' for p in (peers if use_peers else [])) + "</Peers>"
+        parts.append(xml + "</Discovery></Domain></CycloneDDS>")
+    uri = env.get("CYCLONEDDS_URI", "").strip()
+    if uri:
+        parts.append(uri)
+    text = f"ROS_AUTOMATIC_DISCOVERY_RANGE={scope}{note}, " + (
+        f"ROS_STATIC_PEERS={';'.join(peers)}" if use_peers else "no static peers") + (
+        f", CYCLONEDDS_URI={uri}" if uri else ", CYCLONEDDS_URI unset")
+    return ",".join(parts), text
+
+
+def describe_dds_config(dds_config: str) -> str:
+    """One line naming the DDS configuration a process uses (for messages about discovery)."""
+    if dds_config == "ros":
+        return "'ros' (" + ros_discovery()[1] + ")"
+    if dds_config == "environment":
+        uri = os.environ.get("CYCLONEDDS_URI", "").strip()
+        return f"'environment' ({'CYCLONEDDS_URI=' + uri if uri else 'Cyclone defaults, CYCLONEDDS_URI unset'})"
+    if dds_config == "loopback":
+        return "'loopback' (the shipped file: this machine only, unicast, no multicast)"
+    return f"the file {dds_config}"
+
+
+def cyclone_config(dds_config: str) -> str | None:
+    """The configuration handed to ``Domain``: rmw_cyclonedds' (``"ros"``, :func:`ros_discovery`), the
+    shipped loopback file, a user's file, or None.
+
+    ``"environment"`` (and ``"ros"`` when the environment asks for nothing more) gives None:
+    ``CYCLONEDDS_URI`` (or Cyclone's defaults, which use the machine's network interfaces) applies.
     """
     if dds_config == "environment":
         return None
+    if dds_config == "ros":
+        config, _ = ros_discovery()
+        return config or None
     if dds_config == "loopback":
         path = Path(str(resources.files("unimarch.live") / LOOPBACK_CONFIG))
     else:
@@ -73,6 +145,37 @@ def cyclone_config(dds_config: str) -> str | None:
     if not path.is_file():
         raise InputError(f"live.dds_config: no Cyclone DDS XML file {str(path)!r}")
     return path.resolve().as_uri()
+
+
+class MatchCheck:
+    """Reports, once, the endpoints that have matched nobody a few seconds after they were created: a
+    command topic without a subscriber, a pose topic without a publisher (wrong names, domain or
+    discovery configuration), so that a robot that never moves says why.
+
+    Parameters
+    ----------
+    endpoints : list of (what, endpoint)
+        ``what`` describes the expected peer, e.g. ``"no subscriber on the command topic /robot1/cmd_vel"``;
+        ``endpoint`` has ``matched()``.
+    domain_id : int
+    dds_config : str
+    after : float
+        Seconds from now.
+    """
+
+    def __init__(self, endpoints, domain_id: int, dds_config: str, after: float = 3.0) -> None:
+        self.endpoints, self.domain_id, self.dds_config = list(endpoints), domain_id, dds_config
+        self.after, self.at = after, time.monotonic() + after
+        self.done = not self.endpoints
+
+    def poll(self) -> list[str]:
+        """Nothing until due; then, once, one message per endpoint that has matched nothing."""
+        if self.done or time.monotonic() < self.at:
+            return []
+        self.done = True
+        where = f"domain {self.domain_id}, DDS configuration {describe_dds_config(self.dds_config)}"
+        return [f"{what} after {self.after:g} s ({where}); check the topic name, "
+                "ROS_DOMAIN_ID and live.dds_config" for what, endpoint in self.endpoints if endpoint.matched() == 0]
 
 
 _DOMAINS: dict[int, tuple[object, str]] = {}

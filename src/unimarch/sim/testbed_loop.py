@@ -48,7 +48,7 @@ from .result import (
 from .settings import step_count
 from .testbed import Testbed, wheel_scale
 
-__all__ = ["TestbedResult", "simulate_testbed", "testbed_metrics", "switch_counts"]
+__all__ = ["TestbedResult", "simulate_testbed", "testbed_metrics", "switch_counts", "predict_pose"]
 
 _EPS = 1e-9  # seconds: tolerance of time comparisons (frame arrival, timeouts, dwell)
 _POSE = [X, Y, THETA]
@@ -142,10 +142,25 @@ class _Camera:
         return self.pose, self.t_pose
 
 
-def _predict(pose: np.ndarray, t_from: float, t_to: float, history: list) -> np.ndarray:
-    """Propagate ``pose`` from ``t_from`` to ``t_to`` with the controller's commanded ramps.
+def predict_pose(pose: np.ndarray, t_from: float, t_to: float, history) -> np.ndarray:
+    """Propagate ``pose`` from ``t_from`` to ``t_to`` with the controller's commanded ramps (the testbed's
+    ``measurement.compensation = "predict"``; the live controller's bridge over a lost frame).
 
-    ``history`` holds ``(t_start, period, xi_start, inputs)`` of past periods, oldest first.
+    Parameters
+    ----------
+    pose : (n, 3) array
+        ``[x, y, theta]`` at ``t_from``.
+    t_from, t_to : float
+        Times in seconds (``t_to >= t_from``).
+    history : iterable of (t_start, period, xi_start, inputs)
+        The commanded periods, oldest first: over ``[t_start, t_start + period)`` the speed is
+        ``xi_start + u (s - t_start)`` and the turn rate ``w``, ``inputs = [[u, w], ...]`` (``(n, 2)``).
+        Time not covered by a period is not propagated.
+
+    Returns
+    -------
+    (n, 3) array
+        The pose at ``t_to`` (exact under the held ramps, :func:`~unimarch.model.unicycle.zoh_propagate`).
     """
     state = np.empty((pose.shape[0], 4))
     state[:, _POSE] = pose
@@ -285,7 +300,7 @@ def _perceive(setup: _Setup, history: list, t: float) -> tuple[np.ndarray, float
     while history and history[0][0] + history[0][1] <= t_pose + _EPS:
         history.pop(0)   # periods before the newest pose are no longer needed by the predictor
     if setup.testbed.measurement.compensation == "predict" and t_pose < t - _EPS:
-        pose = _predict(pose, t_pose, t, history)
+        pose = predict_pose(pose, t_pose, t, history)
     return pose, t_pose
 
 
