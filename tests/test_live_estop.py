@@ -131,10 +131,9 @@ def node(role: str):
     from unimarch.config.presets import load_preset
     from unimarch.live.controller import Controller, ControlPlan
     from unimarch.live.emulator import Emulator, EmulatorPlan
+    from unimarch.live.process import set_realtime
     from unimarch.live.settings import live_settings
     from unimarch.live.transport import Participant
-
-    from unimarch.live.process import set_realtime
 
     set_realtime(10, role)   # as the docs advise for a lab (root here: the namespace is the caller's)
     sc = load_preset("paper-4.3")

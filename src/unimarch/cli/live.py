@@ -25,8 +25,9 @@ _SET = click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
                     help="Override a scenario field, e.g. --set live.command_type=Twist (repeatable).")
 _DOMAIN = click.option("--domain-id", type=int, default=None,
                        help="DDS domain (default: live.domain_id, else ROS_DOMAIN_ID, else 0).")
-_DDS = click.option("--dds-config", default=None, metavar="loopback|environment|FILE",
-                    help="Cyclone DDS configuration (default: live.dds_config, 'loopback').")
+_DDS = click.option("--dds-config", default=None, metavar="ros|loopback|environment|FILE",
+                    help="Cyclone DDS configuration (default: live.dds_config, 'ros': as a ROS 2 node with "
+                         "rmw_cyclonedds; 'loopback' under --private-network).")
 _START = click.option("--start-at", type=float, default=None, metavar="EPOCH_S",
                       help="Shared start time t0 of the path m(t), seconds since the epoch (all processes of a "
                            "run must agree on it).")
@@ -51,6 +52,38 @@ def _setup(scenario_file, preset, overrides, domain_id, dds_config):
     if dds_config is not None:
         extra["dds_config"] = dds_config
     return scenario, live_settings(scenario, overrides=extra)
+
+
+def _estop_settings(scenario_file, preset, overrides, domain_id, dds_config):
+    """The e-stop's ``[live]`` keys only (from the file or preset and ``--set live.*``): no scenario is built,
+    nothing but cyclonedds is imported, so a cold ``live estop`` is fast and works with any scenario."""
+    import tomllib
+
+    from ..config.overrides import parse_overrides
+    from ..config.presets import preset_text
+    from ..live.settings import estop_settings
+    from ..live.transport import require_live
+
+    require_live(dds_only=True)
+    if scenario_file and preset:
+        raise InputError("give either a SCENARIO file or --preset, not both")
+    live = {}
+    if scenario_file or preset:
+        try:
+            text = preset_text(preset) if preset else Path(scenario_file).read_text(encoding="utf-8")
+            live = tomllib.loads(text).get("live") or {}
+        except OSError as exc:
+            raise InputError(f"cannot read the scenario {scenario_file!r}: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"{scenario_file}: not valid TOML ({exc})") from None
+        if not isinstance(live, dict):
+            raise InputError(f"[live] must be a table; got {live!r}")
+    extra = {key.removeprefix("live."): value for key, value in parse_overrides(overrides) if key.startswith("live.")}
+    if domain_id is not None:
+        extra["domain_id"] = domain_id
+    if dds_config is not None:
+        extra["dds_config"] = dds_config
+    return estop_settings(live, overrides=extra)
 
 
 def _start_ns(start_at, start_in, start_file=None) -> int | None:
@@ -190,7 +223,7 @@ def estop(scenario_file, preset, overrides, at, duration, domain_id, dds_config,
     """Emergency stop: every controller of the scenario's loop stops its robots and stays stopped."""
     from ..live.estop import EstopPlan, run_estop
 
-    _, settings = _setup(scenario_file, preset, overrides, domain_id, dds_config)
+    settings = _estop_settings(scenario_file, preset, overrides, domain_id, dds_config)
     if after_start is not None and start_file is None:
         raise InputError("--after-start needs --start-file")
     plan = EstopPlan(at_ns=None if at is None else int(at * 1e9), after_start=after_start,
@@ -291,6 +324,11 @@ def run(ctx, scenario_file, preset, overrides, out, force, t_final, split, fault
 
     if private_network and os.environ.get(MARKER) != "1":
         _reexec_private(ctx)
+    if os.environ.get(MARKER) == "1" and dds_config is None:
+        # inside a private namespace nothing else can be reached: the shipped loopback configuration,
+        # unless the scenario names one
+        sc_live = load_scenario_option(scenario_file, preset, overrides).to_dict().get("live") or {}
+        dds_config = sc_live.get("dds_config", "loopback")
     scenario, settings = _setup(scenario_file, preset, overrides, domain_id, dds_config)
     if t_final is not None:
         if not t_final > 0:

@@ -6,10 +6,12 @@ import tomllib
 from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .. import validate
 from ..errors import InputError, ScenarioError
-from .scenario import Scenario, load_scenario
+
+if TYPE_CHECKING:   # the scenario module is imported where a scenario is built: reading a preset's text is light
+    from .scenario import Scenario
 
 __all__ = ["DEFAULT_PRESET", "preset_files", "preset_text", "list_presets", "load_preset", "load"]
 
@@ -26,6 +28,8 @@ def preset_files() -> dict[str, Traversable]:
 def _file(name: str) -> Traversable:
     files = preset_files()
     if name not in files:
+        from .. import validate
+
         hint = validate.suggest(name, files)
         fix = f"; did you mean {hint!r}?" if hint else ""
         raise ScenarioError(f"unknown preset {name!r}{fix} (see `unimarch presets`)")
@@ -68,6 +72,8 @@ def load_preset(name: str) -> Scenario:
     ScenarioError
         For an unknown name, with a "did you mean" suggestion.
     """
+    from .scenario import Scenario
+
     return Scenario.from_dict(tomllib.loads(preset_text(name)), origin=f"preset {name}")
 
 
@@ -76,5 +82,7 @@ def load(scenario_file: str | Path | None = None, preset: str | None = None) -> 
     if scenario_file and preset:
         raise InputError("give either a SCENARIO file or --preset, not both")
     if scenario_file:
+        from .scenario import load_scenario
+
         return load_scenario(scenario_file)
     return load_preset(preset or DEFAULT_PRESET)

@@ -39,8 +39,8 @@ from ..model.formation import paper_number
 from ..model.laws import Law
 from ..model.switching import Mode, initial_mode, next_mode, wrap_angle
 from ..model.unicycle import THETA, XI
-from ..sim.testbed_loop import predict_pose
 from ..sim.kernels.layout import TABLE_COLUMNS
+from ..sim.testbed_loop import predict_pose
 from .agents import HostedLaws
 from .cdr import Codec, decode_bool, encode_time, pose_frame_id, read_pose, read_twist
 from .clock import ClockMap, percentiles, sleep_until

@@ -1,5 +1,10 @@
 """``unimarch live estop``: publish the emergency stop (``std_msgs/Bool`` true on ``live.estop_topic``).
 
+Made for a cold start: it imports only cyclonedds and the Bool message's code (no numpy, no scenario
+beyond its ``[live]`` keys ``estop_topic``, ``domain_id``, ``dds_config``), and writes before discovery
+is complete (the latched sample reaches each reader as soon as it is matched). A real e-stop is still a
+process started beforehand or hardware: see docs/live.md for what a cold start costs.
+
 The topic is reliable and TRANSIENT_LOCAL: a controller that starts while this process still runs gets the
 stop too. Controllers latch it (their robots stay stopped until the controller is restarted), so this
 process may exit once its readers have acknowledged it; by default it stays until SIGINT/SIGTERM so that
@@ -13,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .cdr import encode_bool
-from .clock import ClockMap, sleep_until
 from .process import StopFlag, mark_ready, say, wait_for_start, write_atomic
 
 __all__ = ["EstopPlan", "run_estop"]
@@ -45,6 +49,8 @@ def run_estop(settings, plan: EstopPlan) -> int:
                 return 1
             at = start + int(plan.after_start * 1e9)
         if at is not None:
+            from .clock import ClockMap, sleep_until
+
             clock = ClockMap.measure()
             target = clock.to_monotonic(at)
             while not stop and time.monotonic_ns() < target:

@@ -10,8 +10,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 __all__ = ["StopFlag", "set_realtime", "run_on_dds", "mark_ready", "wait_for_start", "write_atomic",
            "save_npz_atomic", "EventLog", "say"]
 
@@ -103,6 +101,8 @@ def write_atomic(path: Path, text: str) -> None:
 
 
 def save_npz_atomic(path: Path, **arrays) -> None:
+    import numpy as np
+
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
     os.close(fd)

@@ -33,15 +33,17 @@ from pathlib import Path
 from ..errors import InputError
 from .cdr import dds_topic_name, decode_bool, message
 
-__all__ = ["LOOPBACK_CONFIG", "cyclone_config", "ros_discovery", "describe_dds_config", "MatchCheck", "Participant", "RawWriter", "RawReader", "EstopReaders", "Waiter",
+__all__ = ["LOOPBACK_CONFIG", "cyclone_config", "ros_discovery", "describe_dds_config", "MatchCheck", "Participant",
+           "RawWriter", "RawReader", "EstopReaders", "Waiter",
            "require_live"]
 
 #: The shipped Cyclone DDS configuration: loopback only, unicast discovery, no multicast.
 LOOPBACK_CONFIG = "cyclonedds-loopback.xml"
 
 
-def require_live() -> None:
-    """Import the ``[live]`` extra's packages or raise :class:`~unimarch.extras.MissingExtraError` naming it.
+def require_live(dds_only: bool = False) -> None:
+    """Import the ``[live]`` extra's packages (``dds_only``: only cyclonedds, for ``live estop``) or raise
+    :class:`~unimarch.extras.MissingExtraError` naming it.
 
     A cyclonedds wheel whose bundled C library is missing raises IndexError or a loader exception on
     import, not ImportError, so any exception counts as "not installed".
@@ -49,7 +51,9 @@ def require_live() -> None:
     from ..extras import MissingExtraError, pip_install
 
     missing = []
-    for module in ("cyclonedds.domain", "rosbags.rosbag2", "mcap.reader", "mcap_ros2.decoder"):
+    modules = ("cyclonedds.domain",) if dds_only else ("cyclonedds.domain", "rosbags.rosbag2", "mcap.reader",
+                                                        "mcap_ros2.decoder")
+    for module in modules:
         try:
             __import__(module)
         except Exception as exc:  # noqa: BLE001 - see the docstring
@@ -100,7 +104,8 @@ def ros_discovery(env=None) -> tuple[str, str]:
         if scope == "OFF":
             xml += f"<Discovery><ParticipantIndex>none</ParticipantIndex><Tag>ros_discovery_off_{os.getpid()}</Tag>"
         else:
-            xml += "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>"
+            xml += ("<Discovery><ParticipantIndex>auto</ParticipantIndex>"
+                    "<MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>")
         if localhost or use_peers:
             xml += "<Peers>" + ('<Peer address="localhost"/>' if localhost else "")
             xml += "".join(f'<Peer address="{p}"/>' for p in (peers if use_peers else [])) + "</Peers>"
