@@ -127,11 +127,13 @@ def test_the_velocity_loop_lags_by_its_time_constant():
 
 
 # ------------------------------------------------------------------------------------------ virtual time
-def virtual_run(scenario, t_final, groups=None, faults=None):
+def virtual_run(scenario, t_final, groups=None, faults=None, delay=None):
     """The controller cores and the emulated robots, ticking in virtual time with instant messages.
 
     ``groups``: robots per controller process (default: one process for all); ``faults(k, core_pose)``
-    may withhold poses. Returns (result on the control grid, per-tick results of every core).
+    may withhold poses; ``delay(k)`` (seconds, < T) delays tick ``k``'s commands, as the live loop's
+    transport and compute do. The robots have the scenario's wheel limits. Returns (result on the control
+    grid, per-tick results of every core).
     """
     settings = live_settings(scenario)
     n, T = settings.n, settings.control_period
@@ -139,7 +141,7 @@ def virtual_run(scenario, t_final, groups=None, faults=None):
     groups = groups or [list(range(n))]
     cores = [ControlCore(scenario, settings, g) for g in groups]
     by_robot = {r: (c, c.rows.index(r)) for c in cores for r in c.rows}
-    world = RobotWorld(scenario.initial_state)
+    world = RobotWorld(scenario.initial_state, scenario.testbed)
     world.t = 0.0
     K = round(t_final / T)
     ts, states, ticks = [], [], []
@@ -167,6 +169,8 @@ def virtual_run(scenario, t_final, groups=None, faults=None):
                         fc, fi = by_robot[f]
                         fc.receive_velocity(fi, *res.velocity[i], rx=stamp)
                         fc.receive_acceleration(fi, *res.acceleration[i], rx=stamp)
+        if delay is not None:
+            world.advance(k * T + min(delay(k), 0.9 * T))
         for core in cores:
             res = step[id(core)]
             for i, r in enumerate(core.rows):
@@ -196,6 +200,31 @@ def test_the_controller_core_in_virtual_time_reproduces_the_sampled_data_simulat
     sim = sampled(sc, 4.0)
     assert J_integral(virtual) == pytest.approx(J_integral(sim), rel=2.5e-4)
     assert float(total_error(virtual)[-1]) == pytest.approx(float(total_error(sim)[-1]), abs=1e-5)
+
+
+def test_with_the_robots_wheel_limit_the_live_J_does_not_depend_on_the_loop_delay():
+    """What makes the real-time tests of ``tests/test_live_run.py`` deterministic in what they assert.
+
+    Plain paper-4.3 starts at rest in eta4 and leaves it at |xi| = delta, where the law commands w of
+    300-570 rad/s for one period; a command delay of a few ms turns that into radians of heading error and
+    J into a chaotic function of the delay (here the spread over the same delay draws exceeds 10 %; 20
+    seeds of 2 ms + Exp(1 ms) gave 0.96 ... 4.0 x). With the robot's wheel limit (``paper-4.3-live``, the
+    YSR-A's assumed 40 rad/s) the spike is clipped, curvature kept, and J stays within a few per cent of
+    the sampled-data simulation of the same scenario for random delays of 0 ... 10 ms (observed
+    0.99 ... 1.02 x; with no delay 0.990 x: the robot takes a held speed where the simulation ramps it)."""
+    limited, plain = load_preset("paper-4.3-live"), preset()
+    assert limited.testbed.limits.max_wheel_speed == 40.0
+    ratios = {}
+    for name, sc in (("limited", limited), ("plain", plain)):
+        j_sim = J_integral(sampled(sc, 3.0))
+        ratios[name] = []
+        for seed in range(5):
+            rng = np.random.default_rng(seed)
+            virtual, _ = virtual_run(sc, 3.0, delay=lambda k, rng=rng: rng.uniform(0.0, 0.010))
+            ratios[name].append(J_integral(virtual) / j_sim)
+            assert float(total_error(virtual)[-1]) < 0.1
+    assert 0.97 <= min(ratios["limited"]) and max(ratios["limited"]) <= 1.05, ratios
+    assert max(ratios["plain"]) - min(ratios["plain"]) > 0.10, ratios   # the chaos the limit removes
 
 
 def test_a_robot_without_poses_holds_its_followers_hold_and_both_resume_in_eta4():

@@ -70,26 +70,26 @@ def error_at(out, t):
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("live") / "paper-4.3"
-    metrics, events = live_run(out, "--preset", "paper-4.3", "--t-final", "4")
+    metrics, events = live_run(out, "--preset", "paper-4.3-live", "--t-final", "4")
     return out, metrics, events
 
 
 # ------------------------------------------------------------------------------------------ end to end
 def test_paper_4_3_converges_live_and_its_J_is_near_the_sampled_data_simulation(paper_run):
-    """Band 0.85 ... 1.65 x the simulation's J, from timing: the robots start at rest in eta4 and leave it at
-    |xi| = delta = 0.03 m/s, where the law commands w ~ 570 rad/s for one period (the simulation does too), so
-    a command a few ms late turns a robot by radians and J depends chaotically on the loop delay. The same
-    loop in virtual time with a constant command delay of 0, 0.25, ..., 6 ms gives J = 0.78 ... 1.28, i.e.
-    -8 % ... +52 % of the undelayed 0.842 (t_f = 3 s; the transient is over by then); the live loop's delay
-    (frame transport ~1 ms, compute ~1.2 ms, command transport ~0.3 ms) varies from tick to tick within that
-    range.
-    ``test_a_moving_start_matches_the_simulation_closely`` is the tight check without the transient."""
+    """``paper-4.3-live``: paper-4.3 on robots with the YSR-A's (assumed) wheel limit. Plain paper-4.3 is
+    not a set-up a real-time test can hold to a J band: it leaves eta4 at |xi| = delta with w of several
+    hundred rad/s for one period, so J depends chaotically on the loop delay (0.8 ... 3.4 x). With the
+    limit the spike is clipped and J depends on the delay only weakly: in virtual time, random delays of
+    0 ... 10 ms give 0.99 ... 1.02 x the sampled-data simulation of the same scenario
+    (``tests/test_live_loop.py``). The band here, 0.9 ... 1.15, leaves room for what real time adds on a
+    loaded machine (a late frame, a tick late by more than a period); the formation must converge."""
     out, m, _ = paper_run
     assert m["live_source"] == "live run" and m["live_poses_from"] == "ground truth"
-    assert 0.85 <= m["J_integral"] / m["live_J_integral_simulated"] <= 1.65
-    assert m["final_formation_error"] < 0.02
+    assert 0.9 <= m["J_integral"] / m["live_J_integral_simulated"] <= 1.15
+    assert m["final_formation_error"] < 5e-3                    # simulation: 8.7e-4 m at 4 s
     assert m["final_formation_error"] < 0.05 * m["max_formation_error"]
     assert m["live_ticks"] == 200 and m["live_watchdog_events"] == 0
+    assert m["live_commands_saturated"] > 0                      # the limit is what the robots did
     for name in ("metrics.json", "report.html", "result.npz", "timeseries.csv", "scenario.toml"):
         assert (out / name).exists()
     assert 'data-key="live_deadline_misses"' in (out / "report.html").read_text(encoding="utf-8")
@@ -153,7 +153,7 @@ def test_a_moving_start_matches_the_simulation_closely(tmp_path):
 
 # ------------------------------------------------------------------------------------------ faults
 def test_a_killed_controller_stops_its_robot_by_the_timeout_and_its_follower_holds(tmp_path):
-    m, events = live_run(tmp_path / "run", "--preset", "paper-4.3", "--t-final", "2.5", "--split",
+    m, events = live_run(tmp_path / "run", "--preset", "paper-4.3-live", "--t-final", "2.5", "--split",
                          "--fault", "kill:R2@1.2")
     kill = first(events, event="fault", robot="R2")["t"]
     stop = first([e for e in events if e["t"] > kill], source="emulate", robot="R2", event="stopped")
@@ -169,7 +169,7 @@ def test_a_killed_controller_stops_its_robot_by_the_timeout_and_its_follower_hol
 
 def test_a_camera_blackout_holds_the_robot_and_its_follower_then_they_recover_and_the_estop_stops_all(tmp_path):
     out = tmp_path / "run"
-    m, events = live_run(out, "--preset", "paper-4.3", "--t-final", "5", "--fault", "blackout:R2@1.0-1.8",
+    m, events = live_run(out, "--preset", "paper-4.3-live", "--t-final", "5", "--fault", "blackout:R2@1.0-1.8",
                          "--fault", "estop@4.5")
     for robot in ("R2", "R1"):
         hold = first(events, robot=robot, event="hold")
@@ -179,7 +179,7 @@ def test_a_camera_blackout_holds_the_robot_and_its_follower_then_they_recover_an
     assert first(events, robot="R3", event="hold", reason="e-stop") is not None
     assert first([e for e in events if e["t"] < 4.5], robot="R3", event="hold") is None
     # recovery: after the resume (from rest, through eta4's transient again) the formation error falls well
-    # below its peak (virtual time: 0.33 m -> 0.018 m at 4.4 s; live runs, whose start is chaotic: ~4x lower)
+    # below its peak
     after = [error_at(out, t) for t in np.arange(1.8, 4.41, 0.1)]
     assert after[-1] < 0.5 * max(after) and after[-1] < after[0]
     estop = first(events, event="estop published")["t"]
@@ -192,7 +192,7 @@ def test_a_camera_blackout_holds_the_robot_and_its_follower_then_they_recover_an
 def test_twenty_percent_command_loss_still_converges_with_turtlesims_message_types(tmp_path):
     """Commands as geometry_msgs/Twist and poses as turtlesim/msg/Pose (no header: timed by arrival), as a
     turtlesim would speak them, with one command in five lost."""
-    m, _ = live_run(tmp_path / "run", "--preset", "paper-4.3", "--t-final", "5",
+    m, _ = live_run(tmp_path / "run", "--preset", "paper-4.3-live", "--t-final", "5",
                     "--set", "command.loss_probability=0.2", "--set", "simulation.seed=4",
                     "--set", "live.command_type=Twist", "--set", "live.pose_type=turtlesim/Pose",
                     "--set", 'live.robot_names=["turtle1", "turtle2", "turtle3"]')

@@ -232,6 +232,9 @@ def _summary(metrics: dict, target: Path) -> None:
                    f"{fmt('live_pose_to_command_p50_ms')}/{fmt('live_pose_to_command_p99_ms')} ms, "
                    f"messages lost {metrics.get('live_messages_lost', 'n/a')}, "
                    f"events {metrics['live_watchdog_events']}")
+    if metrics.get("live_commands_saturated"):
+        click.echo(f"wheel limit: {metrics['live_commands_saturated']} commands scaled down to the robots' "
+                   "max_wheel_speed (curvature kept)")
     click.echo(f"wrote {target}/")
 
 

@@ -67,6 +67,8 @@ LIVE_METRIC_DESCRIPTIONS = {
     "live_frames_dropped_emulated": "camera frames dropped on purpose ([measurement] drop_probability)",
     "live_frames_blacked_out": "camera frames withheld by a blackout fault",
     "live_commands_dropped_emulated": "commands dropped on purpose ([command] loss_probability)",
+    "live_commands_saturated": "commands the (emulated) robot scaled down to its wheel limit ([robot] "
+                               "max_wheel_speed, curvature kept), over all robots",
     "live_watchdog_events": "safety events: watchdog holds, e-stops received, robots stopped by the command timeout",
     "live_events": "the events, with their times since t0",
     "live_pose_gap_max_ms": "longest interval between two recorded poses of one robot (ms)",
@@ -287,7 +289,8 @@ def _live_stats(msgs, settings, t0, ctrl_recs, emu, gaps, use_truth, extra_event
     if emu is not None:
         out |= {"live_frames_dropped_emulated": int(emu["frames_dropped"].sum()),
                 "live_frames_blacked_out": int(emu["frames_blacked_out"].sum()),
-                "live_commands_dropped_emulated": int(emu["commands_dropped"].sum())}
+                "live_commands_dropped_emulated": int(emu["commands_dropped"].sum()),
+                "live_commands_saturated": int(emu["saturated_commands"].sum())}
     events.sort(key=lambda e: e["t"])
     notable = [e for e in events if e["event"] not in ("moving", "commands again")]
     out["live_watchdog_events"] = sum(1 for e in notable if e["event"] in ("hold", "estop")
