@@ -2,6 +2,7 @@
 
     python benchmarks/live_bench.py            # all rows, writes benchmarks/live_results.json
     python benchmarks/live_bench.py --quick    # shorter runs (a smoke test of the script)
+    python benchmarks/live_bench.py --only stops   # one row (the others are kept from the file)
 
 Every row has its baselines measured in the same run: the per-robot numpy reference (one
 ``RobotAgent.command`` per robot and tick) and the stacked numpy laws, against the compiled per-robot step
@@ -249,18 +250,100 @@ def inside_hundred(seconds: float) -> None:
     print(json.dumps(result))
 
 
+# ------------------------------------------------------------------------------------------ row 4: stops
+def bench_stops(quick: bool) -> dict:
+    """Command-to-stop of an e-stop: a cold `unimarch live estop` (process start, imports, discovery) and a
+    pre-started one (`live estop --at`, set up beforehand), against a running controller and emulator."""
+    from unimarch.live.netns import private_network_available, run_in_private_network
+
+    ok, why = private_network_available()
+    if not ok:
+        return {"skipped": why}
+    load = _load()
+    done = run_in_private_network([sys.executable, __file__, "--inside-stops", "1" if quick else "5"],
+                                  capture_output=True, text=True, timeout=1800)
+    if done.returncode != 0:
+        return {"failed": done.stderr[-3000:]}
+    return json.loads(done.stdout.strip().splitlines()[-1]) | {"machine_before": load, "machine_after": _load()}
+
+
+def _estop_trial(work: Path, cold: bool) -> dict:
+    """Emulator + controller (paper-4.3, SCHED_FIFO 10) moving; then one e-stop; times in ms."""
+    base = [sys.executable, "-m", "unimarch", "live"]
+    common = ["--preset", "paper-4.3", "--set", "live.realtime_priority=10"]
+    start = time.time_ns() + 4_000_000_000
+    procs = {}
+    for role, extra in (("emulate", []), ("control", ["--t-final", "60"])):
+        procs[role] = subprocess.Popen([*base, role, *common, "--start-at", f"{start / 1e9:.6f}", *extra,
+                                        "--stats", str(work / f"{role}.npz"), "--ready-file", str(work / role)],
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    while time.time_ns() < start + 1_500_000_000:    # moving for 1.5 s
+        time.sleep(0.01)
+    stamp_file = work / "published"
+    if cold:
+        t_cmd = time.time_ns()
+        estop = subprocess.Popen([*base, "estop", *common, "--duration", "1", "--stamp-file", str(stamp_file)],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    else:
+        at = time.time_ns() + 6_000_000_000
+        estop = subprocess.Popen([*base, "estop", *common, "--at", f"{at / 1e9:.6f}", "--duration", "1",
+                                  "--stamp-file", str(stamp_file), "--ready-file", str(work / "estop")],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        t_cmd = at
+    estop.wait(60)
+    time.sleep(0.5)
+    for proc in procs.values():
+        proc.terminate()
+    for proc in procs.values():
+        proc.wait(30)
+    published = int(stamp_file.read_text().split()[0])
+
+    def first_estop(role):
+        with np.load(work / f"{role}.npz") as d:
+            events = json.loads(str(d["events"]))
+        hits = [e["stamp_ns"] for e in events if e["event"] == "estop"]
+        return hits[0] if hits else None
+
+    out = {"command_to_published_ms": (published - t_cmd) / 1e6}
+    for role in ("control", "emulate"):
+        got = first_estop(role)
+        out[f"command_to_{role}_stop_ms"] = None if got is None else (got - t_cmd) / 1e6
+        out[f"published_to_{role}_stop_ms"] = None if got is None else (got - published) / 1e6
+    for f in work.iterdir():
+        f.unlink()
+    return out
+
+
+def inside_stops(trials: int) -> None:
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind, cold in (("cold_live_estop", True), ("prestarted_live_estop", False)):
+            got = [_estop_trial(Path(tmp), cold) for _ in range(trials)]
+            row = {"trials": trials}
+            for key in got[0]:
+                vals = [g[key] for g in got if g[key] is not None]
+                row[key] = {"p50": float(np.percentile(vals, 50)), "max": float(max(vals)),
+                            "missed": trials - len(vals)} if vals else {"missed": trials}
+            rows[kind] = row
+    print(json.dumps(rows))
+
+
 # ------------------------------------------------------------------------------------------ main
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--out", type=Path, default=RESULTS)
-    parser.add_argument("--only", choices=("compute", "latency", "hundred"), default=None)
+    parser.add_argument("--only", choices=("compute", "latency", "hundred", "stops"), default=None)
     parser.add_argument("--inside-hundred", type=float, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--inside-stops", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.inside_hundred is not None:
         inside_hundred(args.inside_hundred)
         return
-    rows = {"compute": bench_compute, "latency": bench_latency, "hundred": bench_hundred}
+    if args.inside_stops is not None:
+        inside_stops(args.inside_stops)
+        return
+    rows = {"compute": bench_compute, "latency": bench_latency, "hundred": bench_hundred, "stops": bench_stops}
     results = {"when": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "quick": args.quick, "machine": _load()}
     if args.out.exists() and args.only:
         results = json.loads(args.out.read_text()) | {"when": results["when"]}

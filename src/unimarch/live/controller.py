@@ -292,9 +292,10 @@ class ControlCore:
             if self.pose_stamp[j] < 0 or not (late[j] or self.predict_always) or not self.sent[i]:
                 continue
             sent = self.sent[i]
-            history = [(s0 / 1e9, ((sent[n + 1][0] if n + 1 < len(sent) else now_rt) - s0) / 1e9, v,
+            # times relative to now: epoch seconds in a float lose 0.2 us, radians at a high turn rate
+            history = [((s0 - now_rt) / 1e9, ((sent[n + 1][0] if n + 1 < len(sent) else now_rt) - s0) / 1e9, v,
                         np.array([[0.0, w]])) for n, (s0, v, w) in enumerate(sent)]
-            pose[j] = predict_pose(pose[j:j + 1], self.pose_stamp[j] / 1e9, now_rt / 1e9, history)[0]
+            pose[j] = predict_pose(pose[j:j + 1], (self.pose_stamp[j] - now_rt) / 1e9, 0.0, history)[0]
         own_late = late[self.own]
         for i in np.flatnonzero(own_late & ~self.bridging & (self.stale == 0)):   # the first one; then counted
             self.changes.append(("late frame", self.labels[i],
