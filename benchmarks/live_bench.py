@@ -260,37 +260,50 @@ def bench_stops(quick: bool) -> dict:
     if not ok:
         return {"skipped": why}
     load = _load()
-    done = run_in_private_network([sys.executable, __file__, "--inside-stops", "1" if quick else "5"],
+    done = run_in_private_network([sys.executable, __file__, "--inside-stops", "1" if quick else "3"],
                                   capture_output=True, text=True, timeout=1800)
     if done.returncode != 0:
         return {"failed": done.stderr[-3000:]}
     return json.loads(done.stdout.strip().splitlines()[-1]) | {"machine_before": load, "machine_after": _load()}
 
 
-def _estop_trial(work: Path, cold: bool) -> dict:
-    """Emulator + controller (paper-4.3, SCHED_FIFO 10) moving; then one e-stop; times in ms."""
+def _estop_trial(work: Path, kind: str) -> dict:
+    """Emulator + controller (paper-4.3, SCHED_FIFO 10) moving; then one e-stop; times in ms.
+
+    ``cold``: ``unimarch live estop`` started at the command time; ``cold_baseline``: the same command from
+    the main branch's sources (``/work/main/src``: the scenario loaded whole, every extra imported), the
+    baseline of the same run; ``prestarted``: a ``live estop`` set up beforehand, told to publish by a file.
+    Every process uses ``dds_config = "environment"``, which both versions know.
+    """
     base = [sys.executable, "-m", "unimarch", "live"]
-    common = ["--preset", "paper-4.3", "--set", "live.realtime_priority=10"]
+    common = ["--preset", "paper-4.3", "--set", "live.realtime_priority=10", "--dds-config", "environment"]
     start = time.time_ns() + 4_000_000_000
     procs = {}
     for role, extra in (("emulate", []), ("control", ["--t-final", "60"])):
         procs[role] = subprocess.Popen([*base, role, *common, "--start-at", f"{start / 1e9:.6f}", *extra,
                                         "--stats", str(work / f"{role}.npz"), "--ready-file", str(work / role)],
                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    while time.time_ns() < start + 1_500_000_000:    # moving for 1.5 s
-        time.sleep(0.01)
-    stamp_file = work / "published"
-    if cold:
-        t_cmd = time.time_ns()
-        estop = subprocess.Popen([*base, "estop", *common, "--duration", "1", "--stamp-file", str(stamp_file)],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    stamp_file, go = work / "published", work / "go"
+    env = dict(os.environ)
+    if kind == "cold_baseline":
+        env["PYTHONPATH"] = "/work/main/src"
+    estop = None
+    if kind == "prestarted":
+        estop = subprocess.Popen([*base, "estop", *common, "--start-file", str(go), "--after-start", "0",
+                                  "--duration", "1", "--stamp-file", str(stamp_file), "--ready-file",
+                                  str(work / "estop")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        while not (work / "estop").exists():
+            time.sleep(0.01)
+    while time.time_ns() < start + 1_500_000_000 or not all((work / r).exists() for r in procs):
+        time.sleep(0.01)                              # moving for 1.5 s
+    t_cmd = time.time_ns()
+    if kind == "prestarted":
+        (work / "go.tmp").write_text(f"{t_cmd}\n")
+        os.replace(work / "go.tmp", go)
     else:
-        at = time.time_ns() + 6_000_000_000
-        estop = subprocess.Popen([*base, "estop", *common, "--at", f"{at / 1e9:.6f}", "--duration", "1",
-                                  "--stamp-file", str(stamp_file), "--ready-file", str(work / "estop")],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        t_cmd = at
-    estop.wait(60)
+        estop = subprocess.Popen([*base, "estop", *common, "--duration", "1", "--stamp-file", str(stamp_file)],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    estop.wait(120)
     time.sleep(0.5)
     for proc in procs.values():
         proc.terminate()
@@ -302,7 +315,8 @@ def _estop_trial(work: Path, cold: bool) -> dict:
         with np.load(work / f"{role}.npz") as d:
             events = json.loads(str(d["events"]))
         hits = [e["stamp_ns"] for e in events if e["event"] == "estop"]
-        return hits[0] if hits else None
+        stops = [e["stamp_ns"] for e in events if e["event"] in ("stopped", "stop") and e["stamp_ns"] >= t_cmd]
+        return hits[0] if hits else (min(stops) if stops and role == "emulate" else None)
 
     out = {"command_to_published_ms": (published - t_cmd) / 1e6}
     for role in ("control", "emulate"):
@@ -317,14 +331,16 @@ def _estop_trial(work: Path, cold: bool) -> dict:
 def inside_stops(trials: int) -> None:
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for kind, cold in (("cold_live_estop", True), ("prestarted_live_estop", False)):
-            got = [_estop_trial(Path(tmp), cold) for _ in range(trials)]
+        for kind in ("cold", "cold_baseline", "prestarted"):
+            got = [_estop_trial(Path(tmp), kind) for _ in range(trials)]
             row = {"trials": trials}
             for key in got[0]:
                 vals = [g[key] for g in got if g[key] is not None]
                 row[key] = {"p50": float(np.percentile(vals, 50)), "max": float(max(vals)),
                             "missed": trials - len(vals)} if vals else {"missed": trials}
             rows[kind] = row
+    rows["cold_over_baseline_command_to_published_p50"] = (rows["cold"]["command_to_published_ms"]["p50"]
+                                                          / rows["cold_baseline"]["command_to_published_ms"]["p50"])
     print(json.dumps(rows))
 
 

@@ -41,6 +41,11 @@ def run_estop(settings, plan: EstopPlan) -> int:
     try:
         writer = RawWriter(participant, settings.estop_topic, "std_msgs/msg/Bool", reliable=True, depth=1,
                            transient_local=True)
+        scheduled = plan.at_ns is not None or plan.after_start is not None
+        if scheduled:   # a pre-started e-stop pays for the clock module before it says it is ready
+            from .clock import ClockMap, sleep_until
+
+            clock = ClockMap.measure()
         mark_ready(plan.ready)
         at = plan.at_ns
         if plan.after_start is not None:
@@ -48,10 +53,7 @@ def run_estop(settings, plan: EstopPlan) -> int:
             if start is None:
                 return 1
             at = start + int(plan.after_start * 1e9)
-        if at is not None:
-            from .clock import ClockMap, sleep_until
-
-            clock = ClockMap.measure()
+        if scheduled:
             target = clock.to_monotonic(at)
             while not stop and time.monotonic_ns() < target:
                 sleep_until(min(target, time.monotonic_ns() + 50_000_000))
