@@ -264,7 +264,28 @@ def bench_stops(quick: bool) -> dict:
                                   capture_output=True, text=True, timeout=1800)
     if done.returncode != 0:
         return {"failed": done.stderr[-3000:]}
-    return json.loads(done.stdout.strip().splitlines()[-1]) | {"machine_before": load, "machine_after": _load()}
+    rows = json.loads(done.stdout.strip().splitlines()[-1])
+    rows["settings_and_imports"] = _estop_imports(3 if quick else 10)
+    return rows | {"machine_before": load, "machine_after": _load()}
+
+
+def _estop_imports(trials: int) -> dict:
+    """What a cold e-stop pays before it opens DDS: a fresh interpreter resolving its settings and importing
+    what publishing needs, this branch against the main branch's sources (the baseline), interleaved."""
+    code = {"this": ("from unimarch.cli.live import _estop_settings; import unimarch.live.estop, "
+                     "unimarch.live.transport; _estop_settings(None, 'paper-4.3', (), None, None)"),
+            "baseline_main": ("from unimarch.cli.live import _setup; import unimarch.live.estop, "
+                              "unimarch.live.transport; _setup(None, 'paper-4.3', (), None, None)")}
+    paths = {"this": str(HERE.parent / "src"), "baseline_main": "/work/main/src"}
+    times = {k: [] for k in code}
+    for _ in range(trials):
+        for k in code:
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code[k]], check=True, env={**os.environ, "PYTHONPATH": paths[k]})
+            times[k].append((time.perf_counter() - t) * 1e3)
+    out = {k: {"p50_ms": float(np.median(v)), "min_ms": float(min(v))} for k, v in times.items()}
+    out["ratio_p50"] = out["this"]["p50_ms"] / out["baseline_main"]["p50_ms"]
+    return out | {"trials": trials}
 
 
 def _estop_trial(work: Path, kind: str) -> dict:
@@ -331,8 +352,13 @@ def _estop_trial(work: Path, kind: str) -> dict:
 def inside_stops(trials: int) -> None:
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for kind in ("cold", "cold_baseline", "prestarted"):
-            got = [_estop_trial(Path(tmp), kind) for _ in range(trials)]
+        kinds = ("cold", "cold_baseline", "prestarted")
+        runs = {kind: [] for kind in kinds}
+        for _ in range(trials):          # interleaved, so a changing load hits every kind alike
+            for kind in kinds:
+                runs[kind].append(_estop_trial(Path(tmp), kind))
+        for kind in kinds:
+            got = runs[kind]
             row = {"trials": trials}
             for key in got[0]:
                 vals = [g[key] for g in got if g[key] is not None]
