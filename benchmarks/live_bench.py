@@ -28,6 +28,16 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "live_results.json"
+#: the sources before issue 18's e-stop path (the main branch when it was taken up): the cold e-stop's baseline
+BASELINE_COMMIT = "310c3a5"
+
+
+def _baseline_sources(tmp: str) -> str:
+    """``src`` of :data:`BASELINE_COMMIT`, exported into ``tmp``; its path for PYTHONPATH."""
+    archive = subprocess.run(["git", "-C", str(HERE.parent), "archive", BASELINE_COMMIT, "src"], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+    return str(Path(tmp) / "src")
 
 
 # ------------------------------------------------------------------------------------------ helpers
@@ -271,29 +281,31 @@ def bench_stops(quick: bool) -> dict:
 
 def _estop_imports(trials: int) -> dict:
     """What a cold e-stop pays before it opens DDS: a fresh interpreter resolving its settings and importing
-    what publishing needs, this branch against the main branch's sources (the baseline), interleaved."""
+    what publishing needs, these sources against :data:`BASELINE_COMMIT`'s, interleaved."""
     code = {"this": ("from unimarch.cli.live import _estop_settings; import unimarch.live.estop, "
                      "unimarch.live.transport; _estop_settings(None, 'paper-4.3', (), None, None)"),
-            "baseline_main": ("from unimarch.cli.live import _setup; import unimarch.live.estop, "
+            "baseline": ("from unimarch.cli.live import _setup; import unimarch.live.estop, "
                               "unimarch.live.transport; _setup(None, 'paper-4.3', (), None, None)")}
-    paths = {"this": str(HERE.parent / "src"), "baseline_main": "/work/main/src"}
     times = {k: [] for k in code}
-    for _ in range(trials):
-        for k in code:
-            t = time.perf_counter()
-            subprocess.run([sys.executable, "-c", code[k]], check=True, env={**os.environ, "PYTHONPATH": paths[k]})
-            times[k].append((time.perf_counter() - t) * 1e3)
+    with tempfile.TemporaryDirectory() as base:
+        paths = {"this": str(HERE.parent / "src"), "baseline": _baseline_sources(base)}
+        for _ in range(trials):
+            for k in code:
+                t = time.perf_counter()
+                subprocess.run([sys.executable, "-c", code[k]], check=True,
+                               env={**os.environ, "PYTHONPATH": paths[k]})
+                times[k].append((time.perf_counter() - t) * 1e3)
     out = {k: {"p50_ms": float(np.median(v)), "min_ms": float(min(v))} for k, v in times.items()}
-    out["ratio_p50"] = out["this"]["p50_ms"] / out["baseline_main"]["p50_ms"]
+    out["ratio_p50"] = out["this"]["p50_ms"] / out["baseline"]["p50_ms"]
     return out | {"trials": trials}
 
 
-def _estop_trial(work: Path, kind: str) -> dict:
+def _estop_trial(work: Path, kind: str, baseline: str) -> dict:
     """Emulator + controller (paper-4.3, SCHED_FIFO 10) moving; then one e-stop; times in ms.
 
     ``cold``: ``unimarch live estop`` started at the command time; ``cold_baseline``: the same command from
-    the main branch's sources (``/work/main/src``: the scenario loaded whole, every extra imported), the
-    baseline of the same run; ``prestarted``: a ``live estop`` set up beforehand, told to publish by a file.
+    :data:`BASELINE_COMMIT`'s sources (the scenario loaded whole, every extra imported), the baseline of the
+    same run; ``prestarted``: a ``live estop`` set up beforehand, told to publish by a file.
     Every process uses ``dds_config = "environment"``, which both versions know.
     """
     base = [sys.executable, "-m", "unimarch", "live"]
@@ -307,7 +319,7 @@ def _estop_trial(work: Path, kind: str) -> dict:
     stamp_file, go = work / "published", work / "go"
     env = dict(os.environ)
     if kind == "cold_baseline":
-        env["PYTHONPATH"] = "/work/main/src"
+        env["PYTHONPATH"] = baseline
     estop = None
     if kind == "prestarted":
         estop = subprocess.Popen([*base, "estop", *common, "--start-file", str(go), "--after-start", "0",
@@ -351,12 +363,13 @@ def _estop_trial(work: Path, kind: str) -> dict:
 
 def inside_stops(trials: int) -> None:
     rows = {}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryDirectory() as base:
+        baseline = _baseline_sources(base)
         kinds = ("cold", "cold_baseline", "prestarted")
         runs = {kind: [] for kind in kinds}
         for _ in range(trials):          # interleaved, so a changing load hits every kind alike
             for kind in kinds:
-                runs[kind].append(_estop_trial(Path(tmp), kind))
+                runs[kind].append(_estop_trial(Path(tmp), kind, baseline))
         for kind in kinds:
             got = runs[kind]
             row = {"trials": trials}
