@@ -78,7 +78,8 @@ def run_inside(name: str, *args, env=None, timeout: float = 120.0) -> dict:
 
 
 def independent_subscriber(topic: str, seconds: str):
-    """A default-configured subscriber with its own TwistStamped definition (reliable, volatile, depth 10),
+    """A default-configured subscriber with its own TwistStamped definition (reliable, volatile, depth 500:
+    nothing is overwritten however late it takes),
     in its own process; prints ``ready``, then, when stdin closes (at most ``seconds``), the stamps of what
     it received."""
     from dataclasses import dataclass, field
@@ -118,7 +119,7 @@ def independent_subscriber(topic: str, seconds: str):
 
     participant = DomainParticipant(0)
     qos = Qos(Policy.Reliability.Reliable(max_blocking_time=0), Policy.Durability.Volatile,
-              Policy.History.KeepLast(10), Policy.DataRepresentation(use_cdrv0_representation=True))
+              Policy.History.KeepLast(500), Policy.DataRepresentation(use_cdrv0_representation=True))
     reader = DataReader(participant, Topic(participant, "rt" + topic, TwistStamped), qos=qos)
     print("ready", flush=True)
     import threading
