@@ -127,3 +127,13 @@ def test_tree_scenario(tmp_path):
     assert np.allclose(_eig(rep), expected, atol=1e-6)
     res = _invoke("analyze", file, "--paper-check", "--no-simulate")
     assert res.exit_code == 2 and "chain" in res.output
+
+
+@pytest.mark.parametrize("setting,needle", [("simulation.engine=numba", "tree formations only"),
+                                            ("simulation.memory_limit=1e-9", "simulation.memory_limit")])
+def test_the_simulated_check_runs_with_the_scenarios_engine_and_memory_limit(setting, needle):
+    # the simulated settling time is a run of the scenario: it takes every [simulation] setting (the engine and
+    # the memory limit were once dropped, so such a scenario silently ran on another engine or limit)
+    res = _invoke("analyze", "--preset", "graph-5", "--set", "simulation.t_final=0.5", "--set", setting, "--json")
+    assert res.exit_code == 2, res.output
+    assert needle in res.output and res.output.count("\n") == 1

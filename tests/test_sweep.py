@@ -332,3 +332,14 @@ def test_rows_without_a_robot_radius_have_null_contact_columns(tmp_path):
     for r in _rows(tmp_path / "s" / "runs.parquet"):
         assert r["min_distance"] > 0 and r["min_distance_pair"] in ("R1-R2", "R1-R3", "R2-R3")
         assert r["time_in_contact"] is None and r["first_contact_t"] is None and r["first_contact_pair"] is None
+
+
+def test_run_by_run_path_honours_the_scenarios_memory_limit():
+    # continuous runs go run by run through simulate(): the scenario's memory limit applies there too (it was
+    # once dropped, so a sweep ran what `unimarch run` of the same scenario refuses)
+    from unimarch.study.sweep import run_chunk
+
+    plan = _plan(method="continuous", runs=1, base=load_preset("paper-4.1").with_overrides(
+        [("simulation.t_final", 1.0), ("simulation.memory_limit", 1e-9)]).to_dict())
+    with pytest.raises(InputError, match="simulation.memory_limit"):
+        run_chunk(plan.to_json(), 0, 1)

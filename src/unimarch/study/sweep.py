@@ -405,6 +405,7 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
                 rtol=s.rtol,
                 atol=s.atol,
                 engine=s.engine,
+                memory_limit=s.memory_limit,
                 testbed=testbed,
             )
     except SimulationError:
