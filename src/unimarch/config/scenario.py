@@ -27,7 +27,8 @@ from ..model.laws import Gains, Law
 from ..model.paths import ReferencePath, path_from_spec
 from ..model.switching import ANGLE_ERRORS, ETA4_READINGS, THETA_READINGS, Commutation
 from ..model.unicycle import DifferentialDrive
-from ..sim.settings import DEFAULTS, ENGINES, METHODS, SimulationSettings
+from ..sim.methods import METHODS
+from ..sim.settings import DEFAULTS, ENGINES, SimulationSettings
 from ..sim.testbed import COMPENSATIONS, ON_LOSS, ROBOT_PRESETS, CommandPath, Measurement, RobotLimits, Testbed
 
 __all__ = ["FIGURE_FORMATS", "OutputSettings", "Scenario", "SimulationSettings", "apply_override", "check_formats",
@@ -212,10 +213,8 @@ class Scenario:
         """
         from ..sim.simulate import simulate
 
-        s = self.simulation
-        return simulate(self.controller, self.path, self.initial_state, s.t_final, method=s.method,
-                        output_dt=s.output_dt, dt=s.dt, control_period=s.control_period, rtol=s.rtol,
-                        atol=s.atol, testbed=self.testbed, engine=s.engine, memory_limit=s.memory_limit)
+        return simulate(self.controller, self.path, self.initial_state, settings=self.simulation,
+                        testbed=self.testbed)
 
     def check(self) -> list[str]:
         """Check the run's settings before any work (:func:`unimarch.sim.budget.check_run`).
@@ -235,9 +234,7 @@ class Scenario:
         from ..sim.simulate import check_initial_state
 
         check_initial_state(self.controller, self.initial_state)
-        s = self.simulation
-        return check_run(self.controller, s.t_final, method=s.method, dt=s.dt, output_dt=s.output_dt,
-                         control_period=s.control_period, memory_limit=s.memory_limit)
+        return check_run(self.controller, self.simulation)
 
     def ideal(self) -> Scenario:
         """This scenario without its testbed (the ideal loop): the reference of the realism metrics.

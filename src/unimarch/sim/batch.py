@@ -83,7 +83,7 @@ from .kernels.layout import (
     RK4Grid,
 )
 from .result import METRIC_SUBSTEPS, MetricSamples, SimulationResult, SwitchEvent, divergence_error, trapezoid_weights
-from .settings import step_count
+from .settings import SimulationSettings, step_count, with_overrides
 
 __all__ = ["Grid", "BatchResult", "path_table", "run_batch", "simulate_engine", "compiled_rhs", "PATH_CODES",
            "KERNELS", "OK", "NONFINITE"]
@@ -426,10 +426,14 @@ def _kernel_for(kernel: str, R: int, n: int, method: str, metrics_only: bool) ->
     return "scalar"
 
 
-def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float = 0.001,
-              output_dt: float = 0.002, control_period: float = 0.02, record: bool = False,
-              log_capacity: int = 0, kernel: str = "auto", block: int = 256, robots=None) -> BatchResult:
+def run_batch(controllers, paths, x0s, *, settings: SimulationSettings | None = None, record: bool = False,
+              log_capacity: int = 0, kernel: str = "auto", block: int = 256, robots=None,
+              **overrides) -> BatchResult:
     """Run ``R`` independent closed loops with the compiled kernels.
+
+    ``settings`` is the value :func:`unimarch.sim.simulate.simulate` takes (its ``method``, ``t_final``,
+    ``dt``, ``output_dt`` and ``control_period`` are used); ``overrides`` replace fields of it, e.g.
+    ``method="rk4", t_final=5.0`` (default :data:`~unimarch.sim.settings.DEFAULTS`).
 
     ``controllers`` and ``paths`` are sequences of length ``R`` (:class:`GroupController`,
     :class:`ReferencePath`; the same object may repeat, its path table is computed once), ``x0s`` is
@@ -449,11 +453,14 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
     metrics only, no switch log) puts the robots on the vector lanes, taken by ``"auto"`` from
     :data:`LANES_FROM` robots; otherwise ``"scalar"``.
     """
+    settings = with_overrides(settings, "run_batch", **overrides)
+    method = settings.method
     if kernel not in KERNELS:
         raise InputError(f"kernel must be one of {', '.join(KERNELS)}; got {kernel!r}")
     x0s = _check_batch(controllers, paths, x0s)
     R, n = x0s.shape[:2]
-    grid = Grid.build(method, float(t_final), dt=dt, output_dt=output_dt, control_period=control_period)
+    grid = Grid.build(method, float(settings.t_final), dt=settings.dt, output_dt=settings.output_dt,
+                      control_period=settings.control_period)
     tab, tab_idx = _tables(controllers, paths, grid)
     runs, law = _runs(controllers, x0s, tab_idx, _bodies(robots, R))
     formation = kernel_formation(controllers[0].formation)
@@ -464,8 +471,8 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
         return _run_blocks(grid, runs, law, formation, tab, block)
     result, needed = _run_scalar(grid, runs, law, formation, tab, record, max(int(log_capacity), 0))
     if result is None:  # a switch log overflowed: again with room for the longest
-        return run_batch(controllers, paths, x0s, method=method, t_final=t_final, dt=dt, output_dt=output_dt,
-                         control_period=control_period, record=record, log_capacity=needed, robots=robots)
+        return run_batch(controllers, paths, x0s, settings=settings, record=record, log_capacity=needed,
+                         robots=robots)
     return result
 
 
@@ -581,11 +588,13 @@ def _run_blocks(grid, runs, law, formation, tab, block):
                    [np.zeros((0, LOG_FIELDS), dtype=np.int64)] * R, runs.body)
 
 
-def simulate_engine(controller, path, x0, t_final: float, *, method: str, dt: float, output_dt: float,
-                    control_period: float) -> SimulationResult:
-    """One run with the compiled engine, returned as the same :class:`SimulationResult` as the reference."""
-    batch = run_batch([controller], [path], np.asarray(x0, dtype=float)[None], method=method,
-                      t_final=t_final, dt=dt, output_dt=output_dt, control_period=control_period,
+def simulate_engine(controller, path, x0, settings: SimulationSettings | None = None,
+                    **overrides) -> SimulationResult:
+    """One run with the compiled engine, returned as the same :class:`SimulationResult` as the reference
+    (``settings`` and ``overrides`` as :func:`run_batch` takes them)."""
+    settings = with_overrides(settings, "simulate_engine", **overrides)
+    method = settings.method
+    batch = run_batch([controller], [path], np.asarray(x0, dtype=float)[None], settings=settings,
                       record=True, log_capacity=256)
     grid = batch.grid
     if batch.status[0] == NONFINITE:

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from .settings import DEFAULT_MEMORY_LIMIT_GB, GRID_SLACK, step_count
+from .settings import DEFAULT_MEMORY_LIMIT_GB, GRID_SLACK, SimulationSettings, step_count, with_overrides
 
 __all__ = ["DEFAULT_MEMORY_LIMIT_GB", "check_run", "rk4_stable_step", "sampled_stable_period",
            "estimate_run_bytes", "format_bytes", "check_memory"]
@@ -102,9 +102,33 @@ def check_memory(estimate: float, limit_gb: float, what: str, fix: str) -> None:
                          f"{limit_gb:g} GB (simulation.memory_limit); {fix}")
 
 
-def check_run(controller, t_final: float, *, method: str, dt: float, output_dt: float, control_period: float,
-              memory_limit: float = DEFAULT_MEMORY_LIMIT_GB) -> list[str]:
-    """Refuse settings that cannot give a meaningful run; return notes on the adjusted ones."""
+def check_run(controller, settings: SimulationSettings | None = None, **overrides) -> list[str]:
+    """Refuse settings that cannot give a meaningful run; return notes on the adjusted ones.
+
+    Parameters
+    ----------
+    controller : GroupController
+        Its number of robots and gains set the memory estimate and the stability bounds.
+    settings : SimulationSettings, optional
+        The run's settings (default :data:`~unimarch.sim.settings.DEFAULTS`), the value
+        :func:`unimarch.sim.simulate.simulate` takes.
+    **overrides
+        Fields of ``settings`` to replace, e.g. ``t_final=5.0``.
+
+    Returns
+    -------
+    list of str
+        Notes on settings that will be adjusted (a step that does not divide the horizon, ...).
+
+    Raises
+    ------
+    InputError
+        Steps, periods or output intervals longer than the horizon or beyond the method's stability bound,
+        or a memory estimate above ``memory_limit``.
+    """
+    s = with_overrides(settings, "check_run", **overrides)
+    t_final, method, dt, output_dt = s.t_final, s.method, s.dt, s.output_dt
+    control_period, memory_limit = s.control_period, s.memory_limit
     notes: list[str] = []
 
     def positive(name, value):

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
-__all__ = ["METHODS", "ENGINES", "SimulationSettings", "DEFAULTS", "GRID_SLACK", "step_count",
-           "DEFAULT_MEMORY_LIMIT_GB"]
+__all__ = ["ENGINES", "SimulationSettings", "DEFAULTS", "GRID_SLACK", "step_count", "DEFAULT_MEMORY_LIMIT_GB",
+           "with_overrides"]
 
 #: Runs estimated to need more memory than this (GB) are refused; ``simulation.memory_limit`` overrides it.
 DEFAULT_MEMORY_LIMIT_GB = 4.0
@@ -20,7 +21,6 @@ def step_count(span: float, step: float) -> int:
     return max(1, math.ceil(span / step - GRID_SLACK))
 
 
-METHODS = ("continuous", "rk4", "sampled")
 ENGINES = ("auto", "numpy", "numba")
 
 
@@ -51,6 +51,9 @@ class SimulationSettings:
         Who computes the run (see :func:`unimarch.sim.simulate.simulate`).
     memory_limit : float
         Runs estimated to need more memory (GB) are refused before they start.
+    max_switches : int
+        Safety limit on the number of mode switches of ``"continuous"`` (a Zeno-like chattering commutation
+        raises); not a scenario field.
     """
 
     method: str = "continuous"
@@ -63,6 +66,47 @@ class SimulationSettings:
     seed: int | None = None
     engine: str = "auto"
     memory_limit: float = DEFAULT_MEMORY_LIMIT_GB
+    max_switches: int = 100_000
 
 
 DEFAULTS = SimulationSettings()
+
+
+def with_overrides(settings: SimulationSettings | None, where: str, t_final: float | None = None,
+                   **overrides) -> SimulationSettings:
+    """``settings`` (default :data:`DEFAULTS`) with ``t_final`` (when not None) and the named fields replaced.
+
+    Parameters
+    ----------
+    settings : SimulationSettings or None
+        The base value.
+    where : str
+        The function taking the overrides, named in the error.
+    t_final : float, optional
+        The horizon (s), replacing ``settings.t_final``.
+    **overrides
+        Fields of :class:`SimulationSettings`, e.g. ``method="rk4"``.
+
+    Returns
+    -------
+    SimulationSettings
+        ``settings`` itself when nothing is replaced.
+
+    Raises
+    ------
+    TypeError
+        A keyword that is no field (with the field it was probably meant to be).
+    """
+    from ..validate import did_you_mean
+
+    settings = DEFAULTS if settings is None else settings
+    if not isinstance(settings, SimulationSettings):
+        raise TypeError(f"{where}: settings must be a unimarch.sim.settings.SimulationSettings; "
+                        f"got {type(settings).__name__}")
+    names = [f.name for f in dataclasses.fields(SimulationSettings)]
+    for key in overrides:
+        if key not in names:
+            raise TypeError(f"{where}() got an unexpected keyword argument {key!r}{did_you_mean(key, names)}")
+    if t_final is not None:
+        overrides["t_final"] = t_final
+    return dataclasses.replace(settings, **overrides) if overrides else settings

@@ -1,13 +1,10 @@
 """``simulate``: the front door of the closed-loop simulation; it checks the input and dispatches.
 
-Each method lives in its own module:
-
-* ``"continuous"`` (default, :mod:`.continuous`): adaptive DOP853 with every switch of rule (16) located
-  as an event, so the mode is piecewise constant between located switching times.
-* ``"rk4"`` (:mod:`.rk4`): classical RK4 at a fixed step; rule (16) at the start of each step.
-* ``"sampled"`` (:mod:`.sampled`): the experiment's sampled-data loop, zero-order hold at
-  ``control_period``, the plant integrated exactly between samples; with a ``testbed``
-  (:mod:`.testbed_loop`) camera, radio link and wheel limits too.
+Each method is an entry of the one table :data:`unimarch.sim.methods.METHODS` (as SciPy's ``solve_ivp``
+keeps its methods): ``"continuous"`` (adaptive DOP853, switches of rule (16) located), ``"rk4"`` and
+``"sampled"`` (the experiment's sampled-data loop, with a ``testbed`` its camera, link and wheel limits).
+How to simulate is one value, :class:`~unimarch.sim.settings.SimulationSettings` (a scenario's
+``[simulation]`` table), passed whole; keywords replace single fields of it.
 
 The numpy implementations are the reference; the compiled engine (:mod:`.batch` driving :mod:`.kernels`,
 numba) runs ``rk4`` and ``sampled`` and supplies ``continuous`` with a compiled right-hand side.
@@ -25,11 +22,9 @@ from ..model.avoidance import encounters
 from ..model.controller import GroupController
 from ..model.paths import ReferencePath
 from .budget import check_run
-from .continuous import simulate_continuous
+from .methods import METHODS, method_named
 from .result import DIVERGENCE_BOUND, SimulationResult
-from .rk4 import simulate_rk4
-from .sampled import simulate_sampled
-from .settings import DEFAULTS, ENGINES, METHODS
+from .settings import DEFAULTS, ENGINES, SimulationSettings, with_overrides
 
 __all__ = ["simulate", "METHODS", "ENGINES", "resolve_engine", "check_initial_state"]
 
@@ -51,11 +46,8 @@ def check_initial_state(controller: GroupController, x0) -> np.ndarray:
     return x0
 
 
-def simulate(controller: GroupController, path: ReferencePath, x0, t_final: float, *,
-             method: str = DEFAULTS.method, output_dt: float = DEFAULTS.output_dt, dt: float = DEFAULTS.dt,
-             control_period: float = DEFAULTS.control_period, rtol: float = DEFAULTS.rtol,
-             atol: float = DEFAULTS.atol, max_switches: int = 100_000, testbed=None,
-             engine: str = DEFAULTS.engine, memory_limit: float = DEFAULTS.memory_limit) -> SimulationResult:
+def simulate(controller: GroupController, path: ReferencePath, x0, t_final: float | None = None, *,
+             settings: SimulationSettings = DEFAULTS, testbed=None, **overrides) -> SimulationResult:
     """Simulate the closed loop (3) under the controller's law, (7), (8) or (9) with eta4 (15) by rule (16).
 
     Parameters
@@ -67,10 +59,12 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     x0 : array_like, shape (n, 4)
         Initial ``[x, y, xi, theta]`` per robot (m, m, m/s, rad), array order (the leader is the formation's
         ``leader``, index ``n - 1`` in the paper's chain).
-    t_final : float
-        Horizon (s, > 0); the run covers ``[0, t_final]``.
+    t_final : float, optional
+        Horizon (s, > 0); the run covers ``[0, t_final]``. Default ``settings.t_final``.
+    settings : SimulationSettings
+        How to simulate (a scenario's ``simulation``); the fields are described here:
     method : {"continuous", "rk4", "sampled"}
-        See the module docstring.
+        A name of :data:`unimarch.sim.methods.METHODS`; see the module docstring.
     output_dt : float
         Spacing of the output grid (s) for ``"continuous"``; for ``"rk4"`` and ``"sampled"`` outputs fall on
         steps (every step, or every sub-step of a control period no longer than ``output_dt``).
@@ -86,10 +80,6 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     max_switches : int
         Safety limit on the number of mode switches of ``"continuous"`` (a Zeno-like chattering commutation
         raises).
-    testbed : unimarch.sim.testbed.Testbed, optional
-        Only with ``method="sampled"``: simulate a realistic testbed (camera noise, rate, latency and
-        drops; packet loss; velocity-loop lag; wheel limits) with :mod:`unimarch.sim.testbed_loop`, which
-        returns a :class:`~unimarch.sim.testbed_loop.TestbedResult`. ``None`` (default): the ideal loop.
     engine : {"auto", "numpy", "numba"}
         Who computes ``"rk4"`` and ``"sampled"``: the numpy reference or the compiled kernels
         (same answer to rounding). ``"auto"`` picks numba when it is installed. ``"continuous"`` always
@@ -100,6 +90,14 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         A run estimated to need more memory (GB) is refused before it starts
         (:mod:`unimarch.sim.budget`, which also refuses steps, periods or output intervals longer than the
         horizon or beyond the stability bound of the method for the gains).
+    testbed : unimarch.sim.testbed.Testbed, optional
+        Only with ``method="sampled"``: simulate a realistic testbed (camera noise, rate, latency and
+        drops; packet loss; velocity-loop lag; wheel limits) with :mod:`unimarch.sim.testbed_loop`, which
+        returns a :class:`~unimarch.sim.testbed_loop.TestbedResult`. ``None`` (default): the ideal loop.
+    **overrides
+        Fields of ``settings`` to replace for this run (``method``, ``output_dt``, ``dt``,
+        ``control_period``, ``rtol``, ``atol``, ``max_switches``, ``engine``, ``memory_limit``; the
+        keywords of the earlier signature).
 
     Returns
     -------
@@ -116,55 +114,28 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     SimulationError
         The closed loop diverged, or ``"continuous"`` met more than ``max_switches`` switches (chattering).
     """
+    settings = with_overrides(settings, "simulate", t_final, **overrides)
     x0 = check_initial_state(controller, x0)
+    t_final = settings.t_final
     if not (isinstance(t_final, (int, float)) and math.isfinite(t_final) and t_final > 0):
         raise InputError(f"simulation.t_final must be a finite number > 0 (seconds); got {t_final!r}")
-    if method not in METHODS:
-        raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
-    notes = check_run(controller, float(t_final), method=method, dt=dt, output_dt=output_dt,
-                      control_period=control_period, memory_limit=memory_limit)
-    result = _dispatch(controller, path, x0, float(t_final), method=method, output_dt=output_dt, dt=dt,
-                       control_period=control_period, rtol=rtol, atol=atol, max_switches=max_switches,
-                       testbed=testbed, engine=engine)
-    notes += _graph_notes(controller, engine, testbed)
+    settings = dataclasses.replace(settings, t_final=float(t_final))
+    method = method_named(settings.method)
+    notes = check_run(controller, settings)
+    if testbed is not None:   # a testbed is always simulated by the numpy testbed loop
+        if not method.testbed:
+            raise InputError(f"a testbed is simulated with simulation.method = "
+                             f"{' or '.join(repr(m.name) for m in METHODS.values() if m.testbed)} only; "
+                             f"got {method.name!r}")
+        engine = "numpy"
+    else:
+        engine = resolve_engine(settings.engine, method.name, controller)
+    result = method.run(controller, path, x0, settings, engine=engine, testbed=testbed)
+    notes += _graph_notes(controller, settings.engine, testbed)
     if controller.avoidance is not None:
-        notes += _avoidance_notes(engine, testbed) + encounters(
+        notes += _avoidance_notes(settings.engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
     return dataclasses.replace(result, notes=tuple(notes)) if notes else result
-
-
-def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_period, rtol, atol,
-              max_switches, testbed, engine) -> SimulationResult:
-    if testbed is not None:
-        if method != "sampled":
-            raise InputError(f"a testbed is simulated with simulation.method = 'sampled' only; "
-                             f"got {method!r}")
-        from .testbed_loop import simulate_testbed
-
-        return simulate_testbed(controller, path, x0, float(t_final), control_period=control_period,
-                                output_dt=output_dt, testbed=testbed)
-    chosen = resolve_engine(engine, method, controller)
-    if chosen == "numba" and method != "continuous":
-        from .batch import simulate_engine
-
-        return simulate_engine(controller, path, x0, float(t_final), method=method, dt=dt,
-                               output_dt=output_dt, control_period=control_period)
-    fast_rhs = None
-    if chosen == "numba":  # continuous: scipy's solver with the compiled right-hand side
-        from .batch import PATH_CODES, compiled_rhs
-
-        fast_rhs = compiled_rhs(controller, path)
-        if fast_rhs is None and engine == "numba":
-            raise InputError(f"simulation.engine = 'numba' with method 'continuous' needs a path of kind "
-                             f"{', '.join(PATH_CODES)}; got {path.kind!r} (use engine = 'auto' or 'numpy')")
-    if method == "continuous":
-        return simulate_continuous(controller, path, x0, float(t_final), output_dt, rtol, atol, max_switches,
-                                    fast_rhs)
-    if method == "rk4":
-        return simulate_rk4(controller, path, x0, float(t_final), dt, output_dt)
-    if method == "sampled":
-        return simulate_sampled(controller, path, x0, float(t_final), control_period, output_dt)
-    raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
 
 
 def _graph_notes(controller, engine: str, testbed) -> list[str]:
@@ -197,8 +168,7 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
 
     if engine not in ENGINES:
         raise InputError(f"simulation.engine must be one of {', '.join(ENGINES)}; got {engine!r}")
-    if method not in METHODS:
-        raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
+    entry = method_named(method)
     if engine == "numpy":
         return "numpy"
     if controller is not None and controller.avoidance is not None:
@@ -211,6 +181,11 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
             raise InputError("simulation.engine = 'numba' runs tree formations only (one neighbour per follower); "
                              "this formation has robots with several neighbours: set simulation.engine = 'auto' "
                              "or 'numpy'")
+        return "numpy"
+    if "numba" not in entry.engines:
+        if engine == "numba":
+            raise InputError(f"simulation.engine = 'numba' does not run method {method!r}; set "
+                             "simulation.engine = 'auto' or 'numpy'")
         return "numpy"
     has_numba = importlib.util.find_spec("numba") is not None
     if engine == "auto":

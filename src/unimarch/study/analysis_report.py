@@ -207,9 +207,7 @@ def _simulated(setup: AnalysisSetup) -> dict:
 
     s = setup.scenario.simulation
     try:
-        result = simulate(setup.controller, setup.scenario.path, setup.initial_state, s.t_final,
-                          method=s.method, output_dt=s.output_dt, dt=s.dt, control_period=s.control_period,
-                          rtol=s.rtol, atol=s.atol, engine=s.engine, memory_limit=s.memory_limit)
+        result = simulate(setup.controller, setup.scenario.path, setup.initial_state, settings=s)
     except SimulationError as exc:
         return {"status": "failed", "message": str(exc), "settling_time_2pct": None}
     total = total_error(result)

@@ -347,11 +347,7 @@ def _run_compiled(scs: list, members: list[int], x0s: list, put) -> None:
             [c.controller for c in scs],
             [c.path for c in scs],
             np.stack([x0s[i] for i in members]),
-            method=s.method,
-            t_final=s.t_final,
-            dt=s.dt,
-            output_dt=s.output_dt,
-            control_period=s.control_period,
+            settings=s,
             robots=[c.robot for c in scs],
         )
     for j, i in enumerate(members):
@@ -393,21 +389,7 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
         testbed = dataclasses.replace(testbed, seed=int(seed))
     try:
         with _KERNEL_LOCK:
-            res = simulate(
-                sc.controller,
-                sc.path,
-                x0,
-                s.t_final,
-                method=s.method,
-                output_dt=s.output_dt,
-                dt=s.dt,
-                control_period=s.control_period,
-                rtol=s.rtol,
-                atol=s.atol,
-                engine=s.engine,
-                memory_limit=s.memory_limit,
-                testbed=testbed,
-            )
+            res = simulate(sc.controller, sc.path, x0, settings=s, testbed=testbed)
     except SimulationError:
         put(i, math.nan, s.t_final, math.nan, 0, 0, 0, 0, False)
         return
