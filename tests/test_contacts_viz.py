@@ -309,7 +309,7 @@ def test_sweep_histogram_of_the_closest_approach_marks_two_radii(tmp_path):
     assert ax.get_title() == "6 runs; robots touch in 3"
     pyplot().close(fig)
     plan = SweepPlan(base=load_preset("paper-4.3").to_dict())
-    data = {"J_integral": np.ones(4), "final_error": np.ones(4)}
+    data = {"J_integral": np.ones(4), "final_formation_error": np.ones(4)}
     assert "figures/hist_min_distance.png" not in write_sweep_figures(plan, tmp_path, data, [])
     data["min_distance"] = np.array([0.02, 0.1, 0.2, 0.3])
     assert "figures/hist_min_distance.png" in write_sweep_figures(plan, tmp_path, data, [])

@@ -102,6 +102,20 @@ def _assert_metrics(b, r, m):
     np.testing.assert_allclose(b.peak_wheel_right[r], m["peak_wheel_speed_right"], rtol=1e-7)
     np.testing.assert_allclose(b.peak_wheel_left[r], m["peak_wheel_speed_left"], rtol=1e-7)
     _assert_proximity(b.proximity(r), m["proximity"])
+    _assert_same_vocabulary(b.metrics(r), m)
+
+
+def _assert_same_vocabulary(fast: dict, ref: dict):
+    """BatchResult.metrics gives compute_metrics' keys, shapes and values (to the engines' agreement)."""
+    assert set(fast) <= set(ref)
+    assert set(ref) - set(fast) <= {"law", "robots", "leader", "final_errors", "final_orientation_spread"}
+    for key, value in fast.items():
+        if key == "proximity":
+            _assert_proximity(value, ref[key])
+        elif isinstance(value, (str, type(None))) or key in ("mode_switches", "starts_in_eta4"):
+            assert value == ref[key], key
+        else:
+            np.testing.assert_allclose(value, ref[key], rtol=1e-7, atol=1e-9, err_msg=key)
 
 
 def _assert_proximity(fast: dict, ref: dict):

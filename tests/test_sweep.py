@@ -68,7 +68,7 @@ def test_rows_match_independent_reference_runs(tmp_path):
         res = simulate(sc.controller, sc.path, x0, 1.0, method="rk4", dt=0.01, engine="numpy")
         m = compute_metrics(res)
         assert r["J_integral"] == pytest.approx(m["J_integral"], rel=1e-9)
-        assert r["final_error"] == pytest.approx(m["final_formation_error"], rel=1e-7)
+        assert r["final_formation_error"] == pytest.approx(m["final_formation_error"], rel=1e-7)
         assert r["time_in_eta4"] == pytest.approx(max(m["time_in_eta4"]), abs=1e-9)
         assert r["peak_abs_w"] == pytest.approx(max(m["peak_abs_w"]), rel=1e-8)
         assert r["converged"] == (m["final_formation_error"] < 0.01)
@@ -113,16 +113,21 @@ def test_resume_refuses_a_different_sweep(tmp_path):
         run_sweep(_plan(seed=8), tmp_path / "s", progress=False, figures=False)
 
 
-def test_resume_refuses_a_sweep_of_an_older_runs_format(tmp_path):
-    """A directory whose sweep.json predates the format key (format 1: no proximity columns)."""
+@pytest.mark.parametrize("older", [1, 2])
+def test_resume_refuses_a_sweep_of_an_older_runs_format(tmp_path, older):
+    """A directory whose sweep.json predates the format key (format 1: no proximity columns) or holds format 2
+    (the final error's column named final_error, not final_formation_error as in metrics.json)."""
     import json
 
     plan = _plan()
     run_sweep(plan, tmp_path / "s", progress=False, figures=False)
     old = plan.to_json()
-    del old["runs_format"]
+    if older == 1:
+        del old["runs_format"]
+    else:
+        old["runs_format"] = older
     (tmp_path / "s" / "sweep.json").write_text(json.dumps(old))
-    with pytest.raises(InputError, match="runs.parquet format 1, this version writes format 2.*--force"):
+    with pytest.raises(InputError, match=f"runs.parquet format {older}, this version writes format 3.*--force"):
         run_sweep(plan, tmp_path / "s", progress=False, figures=False)
     run_sweep(plan, tmp_path / "s", force=True, progress=False, figures=False)   # --force redoes it
 
@@ -343,3 +348,22 @@ def test_run_by_run_path_honours_the_scenarios_memory_limit():
         [("simulation.t_final", 1.0), ("simulation.memory_limit", 1e-9)]).to_dict())
     with pytest.raises(InputError, match="simulation.memory_limit"):
         run_chunk(plan.to_json(), 0, 1)
+
+
+def test_columns_are_declared_reductions_of_the_metrics_vocabulary():
+    from unimarch.sim.metrics import METRIC_DESCRIPTIONS
+    from unimarch.study.sweep import METRIC_COLUMNS, SWEEP_COLUMNS
+
+    assert {c.key for c in SWEEP_COLUMNS} <= set(METRIC_DESCRIPTIONS)
+    assert set(METRIC_COLUMNS) == {c.name for c in SWEEP_COLUMNS} | {"converged", "status"}
+    metrics = {"J_integral": 2.0, "J_normalized": 0.5, "final_formation_error": 0.1, "max_formation_error": 1.0,
+               "settling_time_2pct": None, "time_in_eta4": [0.5, 1.5], "peak_abs_w": [3.0, -4.0],
+               "peak_abs_u": [1.0, 2.0], "mode_switches": [2, 3],
+               "proximity": {"min_distance": 0.3, "min_distance_pair": ["R1", "R2"], "min_distance_t": 1.0}}
+    row = {c.name: c.value(metrics) for c in SWEEP_COLUMNS}
+    assert row["time_in_eta4"] == 1.5 and row["time_in_eta4_total"] == 2.0 and row["mode_switches"] == 5
+    assert row["min_distance_pair"] == "R1-R2" and row["time_in_contact"] is None
+    assert row["final_formation_error"] == 0.1 and row["peak_abs_w"] == 3.0
+    failed = {c.name: c.value(None) for c in SWEEP_COLUMNS}
+    assert failed["mode_switches"] == -1 and failed["settling_time_2pct"] is None
+    assert np.isnan(failed["J_integral"])

@@ -201,15 +201,16 @@ def estop(scenario_file, preset, overrides, at, duration, domain_id, dds_config,
 
 def _finish(target_dir: Path, scenario, result, metrics, *, plots: bool, as_json: bool, note: str) -> None:
     from ..live.score import LIVE_METRIC_DESCRIPTIONS
+    from ..sim.metrics import METRIC_DESCRIPTIONS
     from ..study.output import save_run
     from ..study.render import render_run
-    from ..viz.report import METRIC_DESCRIPTIONS, write_run_report
+    from ..viz.report import write_run_report
     from .common import quiet, status
 
-    METRIC_DESCRIPTIONS.update(LIVE_METRIC_DESCRIPTIONS)   # the report's table describes the live_* rows too
     save_run(target_dir, scenario.to_dict(), result, metrics)
     render_run(target_dir, result, scenario.robot, plots=plots, say=quiet if as_json else status)
-    write_run_report(target_dir, note=note)
+    # the report's table describes the live_* rows too
+    write_run_report(target_dir, note=note, descriptions={**METRIC_DESCRIPTIONS, **LIVE_METRIC_DESCRIPTIONS})
 
 
 def _summary(metrics: dict, target: Path) -> None:

@@ -176,7 +176,7 @@ def _print_summary(summary: dict) -> None:
             str(r["runs"]),
             f"{r['J_integral_median']:.4f}",
             f"{r['J_integral_p05']:.4f}-{r['J_integral_p95']:.4f}",
-            f"{r['final_error_median']:.3g}",
+            f"{r['final_formation_error_median']:.3g}",
             f"{r['time_in_eta4_median']:.3f}",
             f"{r['peak_abs_w_median']:.3g}",
             f"{100 * r['converged_fraction']:.0f} %",

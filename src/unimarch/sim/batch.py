@@ -280,6 +280,42 @@ class BatchResult:
     #: with ``record``: the first run's path table (rows of :meth:`Grid.table_times`, see :func:`path_table`)
     path_table: np.ndarray | None = None
 
+    #: the keys of :func:`unimarch.sim.metrics.compute_metrics` that the kernels accumulate (what :meth:`metrics`
+    #: gives; the per-robot final errors, the orientation spread and the names of robots and law are not kept)
+    METRIC_KEYS = ("method", "t_final", "J_integral", "J_normalized", "final_formation_error", "max_formation_error",
+                   "settling_time_2pct", "time_in_eta4", "starts_in_eta4", "mode_switches", "peak_abs_u", "peak_abs_w",
+                   "peak_abs_xi", "proximity", "peak_wheel_speed_right", "peak_wheel_speed_left")
+
+    def metrics(self, r: int) -> dict:
+        """Run ``r``'s metrics under the names, units and shapes of :func:`unimarch.sim.metrics.compute_metrics`
+        (per-robot lists in array order; the wheel peaks only where the run has a robot geometry).
+
+        Parameters
+        ----------
+        r : int
+            The run (index along the run axis).
+
+        Returns
+        -------
+        dict
+            The keys of :attr:`METRIC_KEYS` (a diverged run's figures are those up to where it stopped).
+        """
+        t_final = float(self.grid.output_t[-1])
+        settle = float(self.settling_time[r])
+        out = {"method": self.grid.method, "t_final": t_final, "J_integral": float(self.J_integral[r]),
+               "J_normalized": float(self.J_integral[r]) / t_final,
+               "final_formation_error": float(self.final_error[r]), "max_formation_error": float(self.max_error[r]),
+               "settling_time_2pct": None if math.isnan(settle) else settle,
+               "time_in_eta4": self.time_in_eta4[r].tolist(),
+               "starts_in_eta4": (self.initial_modes[r] == int(Mode.ETA4)).tolist(),
+               "mode_switches": self.switch_counts[r].tolist(), "peak_abs_u": self.peak_abs_u[r].tolist(),
+               "peak_abs_w": self.peak_abs_w[r].tolist(), "peak_abs_xi": self.peak_abs_xi[r].tolist(),
+               "proximity": self.proximity(r)}
+        if np.all(np.isfinite(self.peak_wheel_right[r])):
+            out["peak_wheel_speed_right"] = self.peak_wheel_right[r].tolist()
+            out["peak_wheel_speed_left"] = self.peak_wheel_left[r].tolist()
+        return out
+
     def proximity(self, r: int) -> dict:
         """Run ``r``'s closest approach and contacts as :func:`unimarch.sim.metrics.proximity` reports them
         (robots by paper number; the contact entries only where the run has a robot radius)."""

@@ -35,8 +35,35 @@ from .result import SimulationResult
 
 __all__ = [
     "error_norms", "total_error", "J_integral", "J_normalized", "orientation_differences",
-    "settling_time", "compute_metrics",
+    "settling_time", "compute_metrics", "METRIC_DESCRIPTIONS", "proximity",
 ]
+
+#: The metrics vocabulary: every key :func:`compute_metrics` returns (and the compiled engine's
+#: :meth:`unimarch.sim.batch.BatchResult.metrics`, the sweep's columns reduce them), what it means for people.
+METRIC_DESCRIPTIONS = {
+    "law": "marching law (eta1, eta2, eta3 of Sec. 3)",
+    "method": "simulation method",
+    "t_final": "final time t_f (s)",
+    "robots": "robots, in the paper's numbering",
+    "leader": "the leader (tracks the path m(t))",
+    "J_integral": "J without 1/t_f: integral of sqrt(sum_i e_i^2) dt (m s); compared with the paper's J",
+    "J_normalized": "J as printed in Sec. 4.2, with 1/t_f (m)",
+    "final_formation_error": "sqrt(sum_i e_i^2) at t_f (m)",
+    "final_errors": "||e_i|| at t_f per robot (m)",
+    "max_formation_error": "largest sqrt(sum_i e_i^2) over the run (m)",
+    "settling_time_2pct": "time after which sqrt(sum_i e_i^2) stays below 2 % of its peak (s)",
+    "time_in_eta4": "time spent in eta4 per robot (s)",
+    "starts_in_eta4": "robot starts in eta4 (|xi| below the threshold delta)",
+    "mode_switches": "number of switches between the marching law and eta4, per robot",
+    "final_orientation_spread": "largest |theta_i - theta_j| at t_f (rad)",
+    "peak_abs_u": "peak |u| per robot (m/s^2)",
+    "peak_abs_w": "peak |w| per robot (rad/s)",
+    "peak_abs_xi": "peak |xi| (linear speed) per robot (m/s)",
+    "peak_wheel_speed_right": "peak right-wheel speed per robot (rad/s)",
+    "peak_wheel_speed_left": "peak left-wheel speed per robot (rad/s)",
+    "proximity": "closest approach of two robots (m, pair, time) and, with a robot radius, the contacts: time "
+                 "closer than 2 radius (s) and the first contact (see the Proximity section)",
+}
 
 
 def error_norms(result: SimulationResult) -> np.ndarray:

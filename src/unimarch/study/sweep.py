@@ -28,6 +28,7 @@ import re
 import shutil
 import threading
 import tomllib
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,41 +39,69 @@ from ..errors import InputError
 from ..extras import require
 
 __all__ = ["check_scheduler_address", "MAX_AXIS_VALUES", "MAX_RUNS", "Vary", "SweepPlan", "parse_vary", "run_chunk",
-           "run_sweep", "summarize", "METRIC_COLUMNS", "PROXIMITY_COLUMNS"]
+           "run_sweep", "summarize", "Column", "SWEEP_COLUMNS", "METRIC_COLUMNS", "PROXIMITY_COLUMNS"]
 
-#: the closest approach (centre to centre, at the method's own points), its pair ("R1-R2") and time; with
-#: the scenario's ``[robot] radius`` the time closer than 2 radius and the first contact (time, pair).
-#: Null where there is none: no pair (one robot), no radius (contact columns), no contact, a diverged run.
-PROXIMITY_COLUMNS = (
-    "min_distance",
-    "min_distance_pair",
-    "min_distance_t",
-    "time_in_contact",
-    "first_contact_t",
-    "first_contact_pair",
+
+
+@dataclass(frozen=True)
+class Column:
+    """A column of ``runs.parquet``: a reduction of one key of the metrics vocabulary
+    (:data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`, the keys of
+    :func:`~unimarch.sim.metrics.compute_metrics` and :meth:`unimarch.sim.batch.BatchResult.metrics`)."""
+
+    name: str
+    key: str
+    reduce: Callable[[Any], Any]
+    failed: Any = math.nan      # the value of a diverged run
+    kind: str = "float"         # "float", "int" or "string"
+
+    def value(self, metrics: dict | None):
+        """This column's value for a run's ``metrics`` (None: the run diverged)."""
+        return self.failed if metrics is None else self.reduce(metrics[self.key])
+
+
+def _pair(names) -> str | None:
+    return None if names is None else "-".join(names)
+
+
+def _proximity(field: str, reduce=lambda x: x) -> Callable[[dict], Any]:
+    return lambda p: reduce((p or {}).get(field))
+
+
+#: the metric columns, each the reduction of a metrics key over the robots (max, sum) or as it is.
+#: The proximity columns: the closest approach (centre to centre, at the method's own points), its pair
+#: ("R1-R2") and time; with the scenario's ``[robot] radius`` the time closer than 2 radius and the first
+#: contact (time, pair). Null where there is none: no pair (one robot), no radius (contact columns), no
+#: contact, a diverged run.
+SWEEP_COLUMNS = (
+    Column("J_integral", "J_integral", float),
+    Column("J_normalized", "J_normalized", float),
+    Column("final_formation_error", "final_formation_error", float),
+    Column("max_formation_error", "max_formation_error", float),
+    Column("settling_time_2pct", "settling_time_2pct", lambda x: x, None),
+    Column("time_in_eta4", "time_in_eta4", lambda x: float(np.max(x))),          # the longest of one robot
+    Column("time_in_eta4_total", "time_in_eta4", lambda x: float(np.sum(x))),
+    Column("peak_abs_w", "peak_abs_w", lambda x: float(np.max(x))),
+    Column("peak_abs_u", "peak_abs_u", lambda x: float(np.max(x))),
+    Column("mode_switches", "mode_switches", lambda x: int(np.sum(x)), -1, "int"),
+    Column("min_distance", "proximity", _proximity("min_distance"), None),
+    Column("min_distance_pair", "proximity", _proximity("min_distance_pair", _pair), None, "string"),
+    Column("min_distance_t", "proximity", _proximity("min_distance_t"), None),
+    Column("time_in_contact", "proximity", _proximity("time_in_contact"), None),
+    Column("first_contact_t", "proximity", _proximity("first_contact_t"), None),
+    Column("first_contact_pair", "proximity", _proximity("first_contact_pair", _pair), None, "string"),
 )
-_STRING_COLUMNS = ("status", "min_distance_pair", "first_contact_pair")
-METRIC_COLUMNS = (
-    "J_integral",
-    "J_normalized",
-    "final_error",
-    "max_formation_error",
-    "settling_time_2pct",
-    "time_in_eta4",
-    "time_in_eta4_total",
-    "peak_abs_w",
-    "peak_abs_u",
-    "mode_switches",
-    "converged",
-    "status",
-    *PROXIMITY_COLUMNS,
-)
+PROXIMITY_COLUMNS = tuple(c.name for c in SWEEP_COLUMNS if c.key == "proximity")
+#: every metric column in file order: the reductions, then whether the run converged and its status
+METRIC_COLUMNS = (*(c.name for c in SWEEP_COLUMNS if c.key != "proximity"), "converged", "status",
+                  *PROXIMITY_COLUMNS)
+_COLUMN_KINDS = {**{c.name: c.kind for c in SWEEP_COLUMNS}, "converged": "bool", "status": "string"}
 PERTURB_KEYS = ("xy", "xi", "theta")
 METHODS = ("rk4", "sampled", "continuous", "scenario")
 PLAN_FILE = "sweep.json"
 #: the columns of runs.parquet; a sweep directory of another format cannot be resumed (2: the proximity,
-#: max formation error and settling time columns)
-RUNS_FORMAT = 2
+#: max formation error and settling time columns; 3: final_error named final_formation_error, as in metrics.json)
+RUNS_FORMAT = 3
 
 
 #: Values on one grid axis, and runs in one sweep, beyond which a sweep is refused before it starts.
@@ -294,24 +323,14 @@ class _MetricColumns:
         self.columns = {c: [None] * size for c in METRIC_COLUMNS}
         self.converged_tol = converged_tol
 
-    def put(self, i, j_int, t_f, final, eta4, peak_w, peak_u, switches, ok, max_error=math.nan, settling=None,
-            proximity=None) -> None:
-        """Row ``i`` from one run's figures (per-robot ones are reduced); a failed run (``ok`` false) gets NaN."""
-        metrics = self.columns
-        metrics["J_integral"][i] = float(j_int) if ok else math.nan
-        metrics["J_normalized"][i] = float(j_int) / t_f if ok else math.nan
-        metrics["final_error"][i] = float(final) if ok else math.nan
-        metrics["max_formation_error"][i] = float(max_error) if ok else math.nan
-        metrics["settling_time_2pct"][i] = settling if ok else None
-        for column, value in _proximity_columns(proximity if ok else None).items():
-            metrics[column][i] = value
-        metrics["time_in_eta4"][i] = float(np.max(eta4)) if ok else math.nan
-        metrics["time_in_eta4_total"][i] = float(np.sum(eta4)) if ok else math.nan
-        metrics["peak_abs_w"][i] = float(np.max(peak_w)) if ok else math.nan
-        metrics["peak_abs_u"][i] = float(np.max(peak_u)) if ok else math.nan
-        metrics["mode_switches"][i] = int(np.sum(switches)) if ok else -1
-        metrics["converged"][i] = bool(ok and math.isfinite(final) and final < self.converged_tol)
-        metrics["status"][i] = "ok" if ok else "diverged"
+    def put(self, i: int, metrics: dict | None) -> None:
+        """Row ``i`` from one run's metrics (the :data:`SWEEP_COLUMNS` reductions); None: the run diverged."""
+        for column in SWEEP_COLUMNS:
+            self.columns[column.name][i] = column.value(metrics)
+        final = math.nan if metrics is None else float(metrics["final_formation_error"])
+        self.columns["converged"][i] = bool(metrics is not None and math.isfinite(final)
+                                            and final < self.converged_tol)
+        self.columns["status"][i] = "ok" if metrics is not None else "diverged"
 
 
 def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]]:
@@ -351,21 +370,7 @@ def _run_compiled(scs: list, members: list[int], x0s: list, put) -> None:
             robots=[c.robot for c in scs],
         )
     for j, i in enumerate(members):
-        settle = float(b.settling_time[j])
-        put(
-            i,
-            b.J_integral[j],
-            b.grid.output_t[-1],
-            b.final_error[j],
-            b.time_in_eta4[j],
-            b.peak_abs_w[j],
-            b.peak_abs_u[j],
-            b.switch_counts[j],
-            b.status[j] == OK,
-            b.max_error[j],
-            None if math.isnan(settle) else settle,
-            b.proximity(j),
-        )
+        put(i, b.metrics(j) if b.status[j] == OK else None)
 
 
 def _run_each(scs: list, members: list[int], ids: np.ndarray, x0s: list, seeds: list, traj_dir: str | None,
@@ -391,23 +396,9 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
         with _KERNEL_LOCK:
             res = simulate(sc.controller, sc.path, x0, settings=s, testbed=testbed)
     except SimulationError:
-        put(i, math.nan, s.t_final, math.nan, 0, 0, 0, 0, False)
+        put(i, None)
         return
-    m = compute_metrics(res, sc.robot)
-    put(
-        i,
-        m["J_integral"],
-        res.t_final,
-        m["final_formation_error"],
-        m["time_in_eta4"],
-        m["peak_abs_w"],
-        m["peak_abs_u"],
-        m["mode_switches"],
-        True,
-        m["max_formation_error"],
-        m["settling_time_2pct"],
-        m["proximity"],
-    )
+    put(i, compute_metrics(res, sc.robot))
     if traj_dir is not None:
         target = Path(traj_dir) / f"run-{run_id:09d}.npz"
         tmp = target.with_suffix(".tmp.npz")
@@ -415,19 +406,6 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
             tmp, t=res.t, states=res.states, inputs=res.inputs, modes=res.modes, errors=res.errors
         )
         os.replace(tmp, target)
-
-
-def _proximity_columns(proximity: dict | None) -> dict:
-    """The :data:`PROXIMITY_COLUMNS` of a run from its proximity report (:func:`unimarch.sim.metrics.proximity`,
-    or :meth:`unimarch.sim.batch.BatchResult.proximity`, the same keys); all null for None."""
-    p = proximity or {}
-
-    def pair(names):
-        return None if names is None else "-".join(names)
-
-    return {"min_distance": p.get("min_distance"), "min_distance_pair": pair(p.get("min_distance_pair")),
-            "min_distance_t": p.get("min_distance_t"), "time_in_contact": p.get("time_in_contact"),
-            "first_contact_t": p.get("first_contact_t"), "first_contact_pair": pair(p.get("first_contact_pair"))}
 
 
 # ---------------------------------------------------------------------------------------------- driver
@@ -444,11 +422,9 @@ def _schema(plan: SweepPlan):
         kinds = {type(x) for x in v.values}
         typ = pa.float64() if kinds <= {int, float} else (pa.bool_() if kinds == {bool} else pa.string())
         fields.append(pa.field(v.key, typ))
+    types = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(), "string": pa.string()}
     for c in METRIC_COLUMNS:
-        typ = {"converged": pa.bool_(), "mode_switches": pa.int64(), **dict.fromkeys(_STRING_COLUMNS, pa.string())}.get(
-            c, pa.float64()
-        )
-        fields.append(pa.field(c, typ))
+        fields.append(pa.field(c, types[_COLUMN_KINDS[c]]))
     return pa.schema(fields)
 
 
@@ -652,7 +628,7 @@ def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
     import pyarrow.parquet as pq
 
     out = Path(out)
-    cols = ["grid_index", "J_integral", "final_error", "time_in_eta4", "peak_abs_w", "converged"]
+    cols = ["grid_index", "J_integral", "final_formation_error", "time_in_eta4", "peak_abs_w", "converged"]
     names = set(pq.read_schema(out / "runs.parquet").names)
     proximity = ("min_distance", "time_in_contact", "first_contact_t")
     cols += [c for c in proximity if c in names]   # format 2 on
@@ -672,7 +648,7 @@ def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
             "runs": int(sel.sum()),
             "converged_fraction": float(np.mean(data["converged"][sel])) if sel.any() else math.nan,
         }
-        for name in ("J_integral", "final_error", "time_in_eta4", "peak_abs_w"):
+        for name in ("J_integral", "final_formation_error", "time_in_eta4", "peak_abs_w"):
             x = data[name][sel]
             x = x[np.isfinite(x)]
             row[f"{name}_median"] = float(np.median(x)) if x.size else math.nan

@@ -23,7 +23,6 @@ from ..errors import InputError
 from .atomic import write_text_atomic
 
 __all__ = [
-    "METRIC_DESCRIPTIONS",
     "contact_flag",
     "format_value",
     "metrics_table",
@@ -32,32 +31,6 @@ __all__ = [
 ]
 
 REPORT_NAME = "report.html"
-
-#: What each metric means, for people; unknown keys are shown with their name only.
-METRIC_DESCRIPTIONS = {
-    "law": "marching law (eta1, eta2, eta3 of Sec. 3)",
-    "method": "simulation method",
-    "t_final": "final time t_f (s)",
-    "robots": "robots, in the paper's numbering",
-    "leader": "the leader (tracks the path m(t))",
-    "J_integral": "J without 1/t_f: integral of sqrt(sum_i e_i^2) dt (m s); compared with the paper's J",
-    "J_normalized": "J as printed in Sec. 4.2, with 1/t_f (m)",
-    "final_formation_error": "sqrt(sum_i e_i^2) at t_f (m)",
-    "final_errors": "||e_i|| at t_f per robot (m)",
-    "max_formation_error": "largest sqrt(sum_i e_i^2) over the run (m)",
-    "settling_time_2pct": "time after which sqrt(sum_i e_i^2) stays below 2 % of its peak (s)",
-    "time_in_eta4": "time spent in eta4 per robot (s)",
-    "starts_in_eta4": "robot starts in eta4 (|xi| below the threshold delta)",
-    "mode_switches": "number of switches between the marching law and eta4, per robot",
-    "final_orientation_spread": "largest |theta_i - theta_j| at t_f (rad)",
-    "peak_abs_u": "peak |u| per robot (m/s^2)",
-    "peak_abs_w": "peak |w| per robot (rad/s)",
-    "peak_abs_xi": "peak |xi| (linear speed) per robot (m/s)",
-    "peak_wheel_speed_right": "peak right-wheel speed per robot (rad/s)",
-    "peak_wheel_speed_left": "peak left-wheel speed per robot (rad/s)",
-    "proximity": "closest approach of two robots (m, pair, time) and, with a robot radius, the contacts: time "
-                 "closer than 2 radius (s) and the first contact (see the Proximity section)",
-}
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;
@@ -164,11 +137,18 @@ def _drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
             f"<code>{_esc(files[0].name)}</code>.</p><figcaption>{caption}</figcaption></figure>")
 
 
-def metrics_table(metrics: dict, *, robots: list[str] | None = None, run: str = "") -> str:
-    """An HTML table of ``metrics``: metric, meaning, value (rounded), the exact value in ``data-value``."""
+def metrics_table(metrics: dict, *, robots: list[str] | None = None, run: str = "",
+                  descriptions: dict[str, str] | None = None) -> str:
+    """An HTML table of ``metrics``: metric, meaning, value (rounded), the exact value in ``data-value``.
+
+    ``descriptions`` maps a key to its meaning (default :data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`);
+    unknown keys are shown with their name only.
+    """
+    if descriptions is None:
+        from ..sim.metrics import METRIC_DESCRIPTIONS as descriptions
     rows = []
     for key, value in metrics.items():
-        desc = METRIC_DESCRIPTIONS.get(key, "")
+        desc = descriptions.get(key, "")
         exact = _esc(json.dumps(value, allow_nan=True))
         shown = format_value(value)
         if isinstance(value, list) and robots and len(value) == len(robots) and key != "robots":
@@ -404,8 +384,12 @@ def _proximity_note(runs: list[tuple[str, dict, object]]) -> str:
 
 
 # ------------------------------------------------------------------------------------------ run report
-def write_run_report(directory: str | Path, *, note: str = "") -> Path:
-    """Write ``directory/report.html`` from what the run directory holds; returns its path."""
+def write_run_report(directory: str | Path, *, note: str = "", descriptions: dict[str, str] | None = None) -> Path:
+    """Write ``directory/report.html`` from what the run directory holds; returns its path.
+
+    ``descriptions``: the meaning of each metric key for the metrics table (default
+    :data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`; a live run adds its ``live_*`` keys).
+    """
     directory = Path(directory)
     metrics, toml_text, sc = _read_run(directory)
     name = sc.get("name", directory.name)
@@ -442,7 +426,7 @@ def write_run_report(directory: str | Path, *, note: str = "") -> Path:
             '<h2>Figures</h2><p class="note">No figures in this directory (written with --no-plots). '
             f"Draw them with <code>unimarch plot {_esc(str(directory))}</code>.</p>"
         )
-    body += "<h2>Metrics</h2>" + metrics_table(metrics, robots=metrics.get("robots"))
+    body += "<h2>Metrics</h2>" + metrics_table(metrics, robots=metrics.get("robots"), descriptions=descriptions)
     body += "<h2>Scenario file</h2><pre>" + _esc(toml_text) + "</pre>"
     body += _files_list(directory)
     out = directory / REPORT_NAME

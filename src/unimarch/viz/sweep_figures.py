@@ -37,7 +37,7 @@ def write_sweep_figures(plan, out: Path, data: dict, rows: list[dict]) -> list[s
         plt.close(fig)
         written.append(f"figures/{name}")
 
-    for name, label in (("J_integral", "J (integral, m s)"), ("final_error", "final formation error (m)")):
+    for name, label in (("J_integral", "J (integral, m s)"), ("final_formation_error", "final formation error (m)")):
         save(fig_histogram(data[name], label), f"hist_{name}.png")
     if "min_distance" in data:   # runs.parquet written before proximity was recorded has no such column
         save(fig_histogram(data["min_distance"], "closest approach of two robots (m)",
