@@ -9,7 +9,7 @@ import click
 from ..errors import InputError, UnimarchError
 from ..extras import describe_missing
 
-__all__ = ["EXIT_OK", "EXIT_FAILURE", "EXIT_BAD_INPUT", "ErrorReportingGroup", "status", "quiet",
+__all__ = ["proximity_warning", "EXIT_OK", "EXIT_FAILURE", "EXIT_BAD_INPUT", "ErrorReportingGroup", "status", "quiet",
            "load_scenario_option"]
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
@@ -60,6 +60,16 @@ def status(message: str) -> None:
 
 def quiet(_message: str) -> None:
     """The progress callback of a silent run."""
+
+
+def proximity_warning(near: dict) -> str | None:
+    """The warning line when robots touch (closer than twice their radius), else None."""
+    if not near.get("contact"):
+        return None
+    return (f"robots touch: {'-'.join(near['first_contact_pair'])} closer than 2 x radius = "
+            f"{near['contact_distance']:g} m from t = {near['first_contact_t']:.3g} s, "
+            f"{near['time_in_contact']:.3g} s in contact, closest {near['min_distance']:.3g} m "
+            "(see the [avoidance] options in docs/avoidance.md, or the formation's offsets)")
 
 
 def load_scenario_option(scenario_file: str | None, preset: str | None, overrides=(), law: str | None = None):

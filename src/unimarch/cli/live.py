@@ -214,7 +214,7 @@ def _finish(target_dir: Path, scenario, result, metrics, *, plots: bool, as_json
 
 
 def _summary(metrics: dict, target: Path) -> None:
-    from .run import proximity_warning
+    from .common import proximity_warning
 
     contact = proximity_warning(metrics.get("proximity", {}))
     if contact:

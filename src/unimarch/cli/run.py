@@ -7,19 +7,9 @@ from pathlib import Path
 
 import click
 
-from .common import load_scenario_option, quiet, status
+from .common import load_scenario_option, proximity_warning, quiet, status
 
-__all__ = ["run", "proximity_warning"]
-
-
-def proximity_warning(near: dict) -> str | None:
-    """The warning line when robots touch (closer than twice their radius), else None."""
-    if not near.get("contact"):
-        return None
-    return (f"robots touch: {'-'.join(near['first_contact_pair'])} closer than 2 x radius = "
-            f"{near['contact_distance']:g} m from t = {near['first_contact_t']:.3g} s, "
-            f"{near['time_in_contact']:.3g} s in contact, closest {near['min_distance']:.3g} m "
-            "(see the [avoidance] options in docs/avoidance.md, or the formation's offsets)")
+__all__ = ["run"]
 
 
 @click.command()
@@ -40,9 +30,9 @@ def proximity_warning(near: dict) -> str | None:
 @click.option("--duration", type=float, default=None, help="Animation playback length in s (default 10).")
 def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, formats, animate_, fps, duration):
     """Simulate one scenario; write scenario.toml, timeseries.csv, metrics.json, figures and report.html."""
-    from ..sim.metrics import compute_metrics
     from ..study.output import atomic_directory, check_target, dumps, save_run
     from ..study.render import check_animation_options, figure_workers, parse_formats, render_run
+    from ..study.run import run_scenario
 
     scenario = load_scenario_option(scenario_file, preset, overrides, law)
     if formats is not None:  # recorded in the saved scenario.toml, so a re-run writes the same files
@@ -57,17 +47,10 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         status(f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
                 f"t_f = {scenario.simulation.t_final:g} s)")
     with figure_workers(not no_plots, formats) as workers:  # draw the figures in parallel (warm during the run)
-        result = scenario.run()
+        run_ = run_scenario(scenario)   # with a testbed, its comparison with the ideal run
+        result, metrics = run_.result, run_.metrics
         for note in result.notes:
             click.echo(f"note: {note}", err=True)
-        metrics = compute_metrics(result, scenario.robot)
-        if scenario.testbed is not None:   # compare with the ideal run
-            from ..sim.testbed_loop import testbed_metrics
-
-            metrics["testbed"] = testbed_metrics(result, scenario.ideal().run())
-            for side in ("right", "left"):   # realised wheels (compute_metrics pairs realised v, commanded w)
-                if f"peak_wheel_speed_{side}" in metrics["testbed"]:
-                    metrics[f"peak_wheel_speed_{side}"] = metrics["testbed"][f"peak_wheel_speed_{side}"]
         with atomic_directory(target, force=force) as tmp:
             if workers is not None:  # the figures are drawn while the data files are written
                 workers.start_run_figures(tmp, result, scenario.robot, formats)

@@ -11,8 +11,8 @@ from pathlib import Path
 
 from ..config.presets import load_preset
 from ..config.scenario import Scenario
-from ..sim.metrics import compute_metrics
 from .output import save_run, write_json
+from .run import run_scenario
 
 __all__ = ["PAPER_J", "READINGS", "reproduce", "write_reproduction"]
 
@@ -35,10 +35,9 @@ READINGS = {
 
 
 def _entry(scenario: Scenario, runs: dict, key: str):
-    result = scenario.run()
-    metrics = compute_metrics(result, scenario.robot)
-    runs[key] = (scenario, result, metrics)
-    return metrics
+    run = run_scenario(scenario)
+    runs[key] = (scenario, run.result, run.metrics)
+    return run.metrics
 
 
 def reproduce(progress: Callable[[str], None] | None = None) -> tuple[dict, dict]:

@@ -381,24 +381,18 @@ def _run_each(scs: list, members: list[int], ids: np.ndarray, x0s: list, seeds: 
 
 
 def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
-    """One run through :func:`unimarch.simulate.simulate`; a testbed's noise is seeded with the run seed."""
-    import dataclasses
-
+    """One run through :func:`unimarch.study.run.run_scenario`; a testbed's noise is seeded with the run seed."""
     from ..errors import SimulationError
-    from ..sim.metrics import compute_metrics
-    from ..sim.simulate import simulate
+    from .run import run_scenario
 
-    s = sc.simulation
-    testbed = getattr(sc, "testbed", None)
-    if testbed is not None:
-        testbed = dataclasses.replace(testbed, seed=int(seed))
     try:
         with _KERNEL_LOCK:
-            res = simulate(sc.controller, sc.path, x0, settings=s, testbed=testbed)
+            run = run_scenario(sc, initial_state=x0, testbed_seed=seed, compare=False)
     except SimulationError:
         put(i, None)
         return
-    put(i, compute_metrics(res, sc.robot))
+    put(i, run.metrics)
+    res = run.result
     if traj_dir is not None:
         target = Path(traj_dir) / f"run-{run_id:09d}.npz"
         tmp = target.with_suffix(".tmp.npz")
