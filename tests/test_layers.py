@@ -1,5 +1,5 @@
-"""The package's layering, checked on the source: each layer imports only from those below it, no import
-cycle (imports inside functions included), and no private name used across modules."""
+"""The package's layering, checked on the source: each layer imports only from the layers it is allowed to
+(imports inside functions included), no import cycle, and no private name used across modules."""
 
 from __future__ import annotations
 
@@ -9,10 +9,27 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "unimarch"
-#: The one rule of direction (DEVELOPERS.md): a module imports only from its own layer and those above
-#: it in this list. ``errors`` and ``validate`` are the base; the top-level package re-exports lazily.
-LAYERS = ["errors", "validate", "extras", "model", "sim", "theory", "config", "viz", "study", "live", "cli", "__main__"]
-RANK = {"errors": 0, "validate": 0, "extras": 0, **{name: i for i, name in enumerate(LAYERS)}}
+_BASE = {"errors", "validate", "extras"}
+#: What each layer may import besides itself (DEVELOPERS.md). Sets, not a rank: ``live`` runs in the real-time
+#: controller processes, so it must not load ``study`` or ``viz`` (matplotlib, pyarrow); only ``sim`` reaches
+#: the compiled kernels (``sim.kernels``), the others go through ``unimarch.sim.engine``.
+ALLOWED = {
+    "errors": set(),
+    "validate": {"errors"},
+    "extras": {"errors"},
+    "model": _BASE,
+    "sim.kernels": {"model", "sim"},
+    "sim": _BASE | {"model", "sim.kernels"},
+    "theory": _BASE | {"model", "sim"},
+    "config": _BASE | {"model", "sim", "theory"},
+    "viz": _BASE | {"model", "sim", "theory", "config"},
+    "study": _BASE | {"model", "sim", "theory", "config", "viz"},
+    "live": _BASE | {"model", "sim", "theory", "config"},
+    "cli": _BASE | {"model", "sim", "theory", "config", "viz", "study", "live"},
+    "__main__": {"cli"},
+}
+#: Packages the real-time controller processes must not load (``unimarch live control``/``emulate``).
+NOT_IN_REAL_TIME = ("matplotlib", "pyarrow", "dask", "sympy")
 
 
 def _modules() -> dict[str, Path]:
@@ -65,23 +82,57 @@ GRAPH = _imports()
 
 
 def _layer(module: str) -> str:
+    if module == "sim.kernels" or module.startswith("sim.kernels."):
+        return "sim.kernels"
     return module.split(".")[0] if module else ""
 
 
 def test_every_module_belongs_to_a_layer():
-    unknown = sorted(m for m in MODULES if m and _layer(m) not in RANK)
-    assert not unknown, f"modules outside the layers {LAYERS}: {unknown}"
+    unknown = sorted(m for m in MODULES if m and _layer(m) not in ALLOWED)
+    assert not unknown, f"modules outside the layers {sorted(ALLOWED)}: {unknown}"
 
 
-def test_each_layer_imports_only_from_the_layers_below_it():
+def test_each_layer_imports_only_from_the_layers_it_is_allowed_to():
     bad = []
     for module, edges in GRAPH.items():
         if not module:   # the top-level package re-exports from every layer, lazily
             continue
+        own = _layer(module)
         for target, _names, line in edges:
-            if target and RANK[_layer(target)] > RANK[_layer(module)]:
+            if target and _layer(target) != own and _layer(target) not in ALLOWED[own]:
                 bad.append(f"{module}:{line} imports {target}")
-    assert not bad, "imports against the direction of the layers:\n" + "\n".join(bad)
+    assert not bad, "imports a layer may not make:\n" + "\n".join(bad)
+
+
+def test_the_allowed_sets_have_no_cycle():
+    # sim.kernels reads sim.result's constants and sim drives the kernels: one layer in two parts (the module
+    # graph itself has no cycle: test_no_import_cycles)
+    edges = {a: {b for b in bs if {a, b} != {"sim", "sim.kernels"}} for a, bs in ALLOWED.items()}
+    state: dict[str, int] = {}
+
+    def visit(layer, path):
+        assert state.get(layer) != 1, f"the allowed sets form a cycle: {' -> '.join((*path, layer))}"
+        if state.get(layer) == 2:
+            return
+        state[layer] = 1
+        for target in edges[layer]:
+            visit(target, (*path, layer))
+        state[layer] = 2
+
+    for layer in edges:
+        visit(layer, ())
+
+
+def test_the_real_time_processes_load_no_study_viz_or_heavy_packages():
+    import subprocess
+    import sys
+
+    code = ("import sys, unimarch.cli.main, unimarch.live.controller, unimarch.live.emulator, unimarch.live.process; "
+            "print(sorted({m.split('.')[0] if not m.startswith('unimarch.') else '.'.join(m.split('.')[:2]) "
+            "for m in sys.modules}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    loaded = set(ast.literal_eval(out))
+    assert not loaded & {*NOT_IN_REAL_TIME, "unimarch.study", "unimarch.viz"}, sorted(loaded)
 
 
 def test_no_import_cycles():

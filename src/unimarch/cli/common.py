@@ -19,7 +19,7 @@ class ErrorReportingGroup(click.Group):
     """A click group that turns errors into one line on stderr and an exit code (``--debug``: traceback)."""
 
     def invoke(self, ctx):
-        from ..sim.kernels import compile_notice  # numba-free: numba loads only if a command compiles
+        from ..sim.engine import compile_notice  # numba-free: numba loads only if a command compiles
 
         debug = "--debug" in sys.argv[1:] or bool(ctx.params.get("debug"))
         try:

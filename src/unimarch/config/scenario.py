@@ -487,7 +487,7 @@ def _robot_section(raw: dict) -> dict:
 
 
 def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dict) -> Testbed | None:
-    """The scenario's :class:`~unimarch.testbed.Testbed`, or ``None`` when it asks for no realism."""
+    """The scenario's :class:`~unimarch.sim.testbed.Testbed`, or ``None`` when it asks for no realism."""
     meas = _section(raw, "measurement") if "measurement" in raw else None
     cmd = _section(raw, "command") if "command" in raw else None
     limits = {k: rb[k] for k in ("max_wheel_speed", "max_xi", "max_u") if rb and k in rb}

@@ -43,25 +43,9 @@ from ..model.formation import paper_number
 from ..model.laws import Law, LocalInfo, control_from_info
 from ..model.switching import Mode
 from ..model.unicycle import apply_decoupling_inverse, output_velocity
+from ..sim.engine import compiled_step, gain_row, law_code
 
 __all__ = ["HostedLaws", "LawOutput", "CompiledAgent", "require_no_avoidance", "compiled_step", "path_rows"]
-
-
-def compiled_step():
-    """The compiled per-robot step's module, if it imports.
-
-    Returns
-    -------
-    kernel : module or None
-        :mod:`unimarch.sim.kernels.agent`, or None where numba (a core dependency) fails to import.
-    why : str
-        Why it is None (empty otherwise).
-    """
-    try:
-        from ..sim.kernels import agent as kernel
-    except Exception as exc:   # numba is a core dependency; a broken install must still leave the reference
-        return None, f"the compiled step is unavailable ({type(exc).__name__}: {exc}); using the numpy laws"
-    return kernel, ""
 
 
 def path_rows(path, times, commutation) -> np.ndarray:
@@ -81,7 +65,7 @@ def path_rows(path, times, commutation) -> np.ndarray:
     (G, TABLE_COLUMNS) array
         m, m', m'', eq. (17)'s ``h_d`` and (15)'s feed-forward per time (columns of :mod:`unimarch.sim.kernels.layout`).
     """
-    from ..sim.batch import path_table
+    from ..sim.engine import path_table
 
     return path_table(path, np.atleast_1d(np.asarray(times, dtype=float)), commutation.theta_reading,
                       commutation.eta4_reading)
@@ -168,12 +152,10 @@ class HostedLaws:
             self._prepare_compiled(formation)
 
     def _prepare_compiled(self, formation) -> None:
-        from ..sim.kernels.layout import LAW_CODES
-
         k = self.kernel
-        self._code = LAW_CODES[self.law]
+        self._code = law_code(self.law)
         self._raw = self.commutation.angle_error == "raw"
-        self._gains = _gains_row(self.gains)
+        self._gains = gain_row(self.gains)
         self._needs = np.array([_needs(a, k.SIGNAL_BITS) for a in self.agents], dtype=np.int64)
         self._local = self.local_row.reshape(self.h, 1).astype(np.int64)
         self._offset = self.offset.reshape(self.h, 1, 2).copy()
@@ -306,14 +288,6 @@ class HostedLaws:
         return LawOutput(inputs, accel, velocity)
 
 
-def _gains_row(gains) -> np.ndarray:
-    from ..sim.kernels.layout import C0, C1, GAIN_COLUMNS, K0, K1, Q0
-
-    row = np.empty(GAIN_COLUMNS)
-    row[[K0, K1, C0, C1, Q0]] = gains.k0, gains.k1, gains.c0, gains.c1, gains.q0
-    return row
-
-
 class CompiledAgent:
     """One robot's :meth:`RobotAgent.command` through the compiled step (:mod:`unimarch.sim.kernels.agent`).
 
@@ -335,11 +309,9 @@ class CompiledAgent:
             self.kernel, self.why = None, "collision avoidance is not in the compiled step; using RobotAgent.command"
         if self.kernel is None:
             return
-        from ..sim.kernels.layout import LAW_CODES
-
-        self._code = LAW_CODES[Law(agent.law)]
+        self._code = law_code(Law(agent.law))
         self._raw = agent.commutation.angle_error == "raw"
-        self._gains = _gains_row(agent.gains)
+        self._gains = gain_row(agent.gains)
         self._needs = _needs(agent, self.kernel.SIGNAL_BITS)
         self.d = d = max(len(agent.neighbours), 1)
         self._offset = np.asarray(agent.offsets, float).reshape(d, 2) if agent.offsets else np.zeros((1, 2))

@@ -39,7 +39,7 @@ from ..model.formation import paper_number
 from ..model.laws import Law
 from ..model.switching import Mode, initial_mode, next_mode, wrap_angle
 from ..model.unicycle import THETA, XI
-from ..sim.kernels.layout import TABLE_COLUMNS
+from ..sim.engine import TABLE_COLUMNS
 from .agents import HostedLaws
 from .cdr import Codec, decode_bool, encode_time, read_pose, read_twist
 from .clock import ClockMap, percentiles, sleep_until
@@ -218,7 +218,7 @@ class ControlCore:
         state[:, XI] = 0.5
         nan = np.full((h, 2), np.nan)
         self.laws.evaluate_compiled(state, np.zeros(h, np.int8), np.zeros(h, bool), nan, nan, nan, self._table, 0)
-        from ..sim.kernels.agent import hosted_modes
+        from ..sim.engine import hosted_modes
 
         hosted_modes(self.mode.copy(), self.xi.copy(), 1.0, 1.0, 0.0, 0.0, self.eta4_since.copy())
 
@@ -238,7 +238,7 @@ class ControlCore:
         if k == 0:
             return
         if self.laws_path == "compiled":
-            from ..sim.kernels.agent import hosted_modes
+            from ..sim.engine import hosted_modes
 
             c = self.ctrl.commutation
             hosted_modes(self.mode, self.xi, c.delta, c.delta_exit, float(self.min_dwell), t, self.eta4_since)

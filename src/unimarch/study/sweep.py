@@ -3,7 +3,7 @@
 A sweep is a :class:`SweepPlan`: a base scenario, a grid (the Cartesian product of ``--vary`` axes over
 dotted scenario fields, e.g. ``controller.k0``), ``runs`` Monte-Carlo replicates per grid point with the
 initial state perturbed by Gaussian noise, and a seed. A scenario with a testbed (measurement noise,
-latency, ...) is run by :mod:`unimarch.realistic` with the run's seed as its noise seed. Everything
+latency, ...) is run by :mod:`unimarch.sim.testbed_loop` with the run's seed as its noise seed. Everything
 about a run is a pure function of the plan and its run id:
 
 * ``run_id = grid_index * runs + replicate`` (grid in row-major order of the ``--vary`` axes);
@@ -348,7 +348,7 @@ def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]
             s.dt,
             s.output_dt,
             s.control_period,
-            # a testbed (noise, latency, ...) is simulated run by run by unimarch.realistic
+            # a testbed (noise, latency, ...) is simulated run by run by unimarch.sim.testbed_loop
             "testbed" if getattr(sc, "testbed", None) is not None
             else resolve_engine(s.engine, s.method, sc.controller),
         )
