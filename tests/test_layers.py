@@ -9,12 +9,13 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "unimarch"
-_BASE = {"errors", "validate", "extras"}
+_BASE = {"errors", "validate", "extras", "atomic"}
 #: What each layer may import besides itself (DEVELOPERS.md). Sets, not a rank: ``live`` runs in the real-time
 #: controller processes, so it must not load ``study`` or ``viz`` (matplotlib, pyarrow); only ``sim`` reaches
 #: the compiled kernels (``sim.kernels``), the others go through ``unimarch.sim.engine``.
 ALLOWED = {
     "errors": set(),
+    "atomic": set(),
     "validate": {"errors"},
     "extras": {"errors"},
     "model": _BASE,

@@ -29,7 +29,16 @@ from ..model.switching import ANGLE_ERRORS, ETA4_READINGS, THETA_READINGS, Commu
 from ..model.unicycle import DifferentialDrive
 from ..sim.methods import METHODS
 from ..sim.settings import DEFAULTS, ENGINES, SimulationSettings
-from ..sim.testbed import COMPENSATIONS, ON_LOSS, ROBOT_PRESETS, CommandPath, Measurement, RobotLimits, Testbed
+from ..sim.testbed import (
+    COMPENSATIONS,
+    ON_LOSS,
+    ROBOT_PRESETS,
+    CommandPath,
+    Measurement,
+    RobotLimits,
+    Testbed,
+    with_preset,
+)
 
 __all__ = ["FIGURE_FORMATS", "OutputSettings", "Scenario", "SimulationSettings", "apply_override", "check_formats",
            "load_scenario", "read_scenario_data", "robot_geometry"]
@@ -474,11 +483,7 @@ def robot_geometry(data: dict) -> DifferentialDrive | None:
 
 def _robot_section(raw: dict) -> dict:
     """``[robot]``: geometry from the keys or from ``preset`` (explicit keys win), optional limits."""
-    rb = _section(raw, "robot")
-    if "preset" in rb:
-        preset = ROBOT_PRESETS[rb["preset"]]
-        for key in ("wheel_radius", "axle_length", "max_wheel_speed", "radius"):
-            rb.setdefault(key, getattr(preset, key))
+    rb = with_preset(_section(raw, "robot"))
     for key in ("wheel_radius", "axle_length"):
         if key not in rb:
             raise InputError(f"robot.{key} is required (metres), or set robot.preset to one of "

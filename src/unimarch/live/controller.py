@@ -37,9 +37,10 @@ import numpy as np
 
 from ..model.formation import paper_number
 from ..model.laws import Law
-from ..model.switching import Mode, initial_mode, next_mode, wrap_angle
+from ..model.switching import hold_min_dwell, initial_mode, next_mode, wrap_angle
 from ..model.unicycle import THETA, XI
 from ..sim.engine import TABLE_COLUMNS
+from ..sim.settings import step_count
 from .agents import HostedLaws
 from .cdr import Codec, decode_bool, encode_time, read_pose, read_twist
 from .clock import ClockMap, percentiles, sleep_until
@@ -117,8 +118,7 @@ class ControlCore:
         self.reasons = [""] * h
         self.estop = False
         limits = scenario.testbed.limits if scenario.testbed is not None else None
-        self.max_u = limits.max_u if limits else None
-        self.max_xi = limits.max_xi if limits else None
+        self.limits = limits
         self.min_dwell = scenario.testbed.min_dwell if scenario.testbed is not None else 0.0
         # the compiled step by default; the numpy laws (stacked, or one RobotAgent.command per robot: the
         # benchmarks' baselines) on request or where the step is unavailable
@@ -244,11 +244,7 @@ class ControlCore:
             hosted_modes(self.mode, self.xi, c.delta, c.delta_exit, float(self.min_dwell), t, self.eta4_since)
             return
         new = next_mode(self.mode, self.xi, self.ctrl.commutation)
-        if self.min_dwell > 0:
-            young = (self.mode == Mode.ETA4) & (new == Mode.MARCHING) & (t - self.eta4_since < self.min_dwell - 1e-9)
-            new = np.where(young, self.mode, new).astype(np.int8)
-        self.eta4_since[(self.mode != Mode.ETA4) & (new == Mode.ETA4)] = t
-        self.mode = new
+        self.mode = hold_min_dwell(self.mode, new, t, self.eta4_since, self.min_dwell)
 
     def step(self, k: int, now_rt: int, now_mono: int) -> TickResult:
         """Tick ``k`` (at ``t = k T`` on the path) from what has arrived by the given clock readings."""
@@ -267,10 +263,8 @@ class ControlCore:
             m, dm, ddm = self.sc.path.evaluate(t)
             out = self._evaluate(state, self.mode, active, pred_pos, self.sig_vel, self.sig_acc, m, dm, ddm)
         u, w = out.inputs[:, 0].copy(), out.inputs[:, 1].copy()
-        if self.max_u is not None:
-            u = np.clip(u, -self.max_u, self.max_u)
-        if self.max_xi is not None:
-            u = np.clip(u, (-self.max_xi - self.xi) / self.T, (self.max_xi - self.xi) / self.T)
+        if self.limits is not None:   # the controller-side limits, as in the simulated testbed
+            u = self.limits.clip_acceleration(u, self.xi, self.T)
         bad = active & ~(np.isfinite(u) & np.isfinite(w))
         for i in np.flatnonzero(bad):
             self.reasons[i] = "the law's input is not finite (diverged)"
@@ -468,14 +462,14 @@ class Controller:
         for _ in range(3):
             self.core.laws.evaluate(state, np.zeros(h, np.int8), np.ones(h, bool), np.zeros((h, 2)), np.zeros((h, 2)),
                                np.zeros((h, 2)), *self.sc.path.evaluate(0.0))
-        self.core.prepare(max(1, math.ceil(self.plan.t_final / self.T - 1e-9)))
+        self.core.prepare(step_count(self.plan.t_final, self.T))
         for codec in self.cmd_codecs[:1]:
             codec.encode(time.time_ns() if codec.layout.stamped else None, (0.0,) * 6)
         self.drain()
 
     def run(self) -> int:
         plan = self.plan
-        K = max(1, math.ceil(plan.t_final / self.T - 1e-9))
+        K = step_count(plan.t_final, self.T)
         shape = (K, self.h)
         rec = {"n": 0, "k": np.zeros(K, np.int64), "late": np.zeros(K, np.int64), "start": np.zeros(K, np.int64),
                "done": np.zeros(K, np.int64), "wait": np.zeros(K, np.int64), "mode": np.zeros(shape, np.int8),

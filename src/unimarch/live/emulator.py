@@ -40,6 +40,7 @@ import numpy as np
 
 from ..model.formation import paper_number
 from ..model.unicycle import THETA, XI, X, Y, zoh_propagate
+from ..sim.settings import step_count
 from ..sim.testbed import Testbed, saturate_wheels
 from .cdr import ODOM_TWIST, TURTLE_POSE, Codec, encode_turtle_pose, quaternion_from_yaw, read_twist
 from .clock import ClockMap, percentiles, sleep_until
@@ -101,7 +102,7 @@ class RobotWorld:
         if self.lag == 0.0:
             self.state = zoh_propagate(self.state, np.column_stack([np.zeros(self.n), self.w]), dt)
         else:
-            steps = max(1, math.ceil(dt / self.physics_dt - 1e-9))
+            steps = step_count(dt, self.physics_dt)
             h = dt / steps
             decay = math.exp(-h / self.lag)
             for _ in range(steps):

@@ -6,11 +6,11 @@ import json
 import os
 import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from ..atomic import save_npz_atomic
+from ..atomic import write_text_atomic as write_atomic
 
 __all__ = ["StopFlag", "set_realtime", "run_on_dds", "mark_ready", "wait_for_start", "write_atomic",
            "save_npz_atomic", "EventLog", "say"]
@@ -91,24 +91,6 @@ def wait_for_start(path: Path, stop: StopFlag, timeout: float = 120.0) -> int | 
         except (OSError, IndexError, ValueError):
             time.sleep(0.005)
     return None
-
-
-def write_atomic(path: Path, text: str) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
-def save_npz_atomic(path: Path, **arrays) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
-    os.close(fd)
-    np.savez(tmp, **arrays)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 class EventLog:

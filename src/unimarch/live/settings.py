@@ -15,7 +15,6 @@ A template may use ``{robot}`` (the robot's name), ``{number}`` (the paper's 1-b
 
 from __future__ import annotations
 
-import difflib
 import math
 import os
 import re
@@ -24,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
+from ..validate import did_you_mean, suggest
 
 __all__ = ["LiveSettings", "live_settings", "LIVE_KEYS", "POSE_TYPES", "COMMAND_TYPES", "domain_id_from_env"]
 
@@ -148,8 +148,8 @@ class LiveSettings:
 
 
 def _unknown(key: str) -> InputError:
-    hint = difflib.get_close_matches(key, LIVE_KEYS, n=1)
-    fix = f"; did you mean {hint[0]!r}?" if hint else f"; allowed keys: {', '.join(sorted(LIVE_KEYS))}"
+    hint = suggest(key, LIVE_KEYS)
+    fix = f"; did you mean {hint!r}?" if hint else f"; allowed keys: {', '.join(sorted(LIVE_KEYS))}"
     return InputError(f"unknown key 'live.{key}'{fix}")
 
 
@@ -206,9 +206,8 @@ def live_settings(scenario, *, overrides: dict | None = None) -> LiveSettings:
             value = _check_topic(where, value, kind == "robot_topic", n)
         elif isinstance(kind, tuple):
             if value not in kind:
-                hint = difflib.get_close_matches(str(value), kind, n=1)
-                fix = f" (did you mean {hint[0]!r}?)" if hint else ""
-                raise InputError(f"{where} must be one of {', '.join(map(repr, kind))}; got {value!r}{fix}")
+                raise InputError(f"{where} must be one of {', '.join(map(repr, kind))}; got {value!r}"
+                                 + did_you_mean(value, kind))
         elif kind == "name":
             if not isinstance(value, str) or not value or not re.fullmatch(r"[A-Za-z0-9_/]+", value):
                 raise InputError(f"{where} must be a frame name such as 'world'; got {value!r}")

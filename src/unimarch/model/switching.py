@@ -38,8 +38,11 @@ from .unicycle import THETA, XI
 
 __all__ = [
     "Mode", "Commutation", "HeadingReference", "heading_reference", "eta4_input",
-    "initial_mode", "next_mode", "wrap_angle",
+    "initial_mode", "next_mode", "hold_min_dwell", "DWELL_SLACK", "wrap_angle",
 ]
+
+#: Seconds of slack when a dwell is compared with the minimum dwell (a dwell of 0.1 s computed as 0.0999...).
+DWELL_SLACK = 1e-9
 
 THETA_READINGS = ("atan", "atan2")
 ETA4_READINGS = ("derivative", "printed")
@@ -165,3 +168,32 @@ def next_mode(mode: np.ndarray, xi: np.ndarray, commutation: Commutation) -> np.
     enter = (mode == Mode.MARCHING) & (speed < commutation.delta)
     leave = (mode == Mode.ETA4) & (speed >= commutation.delta_exit)
     return np.where(enter, Mode.ETA4, np.where(leave, Mode.MARCHING, mode)).astype(np.int8)
+
+
+def hold_min_dwell(mode: np.ndarray, new: np.ndarray, t: float, eta4_since: np.ndarray,
+                   min_dwell: float) -> np.ndarray:
+    """Rule (16)'s ``new`` modes with a minimum dwell in eta4 (the testbed's anti-chattering option).
+
+    Parameters
+    ----------
+    mode : (n,) array
+        The modes before this decision.
+    new : (n,) array
+        :func:`next_mode` of ``mode``.
+    t : float
+        The time of the decision (s).
+    eta4_since : (n,) array
+        When each robot last entered eta4 (s); updated in place for the robots entering it now.
+    min_dwell : float
+        A robot that entered eta4 less than this ago (s) stays there; 0: rule (16) alone.
+
+    Returns
+    -------
+    (n,) array
+        The modes after the decision.
+    """
+    if min_dwell > 0:
+        young = (mode == Mode.ETA4) & (new == Mode.MARCHING) & (t - eta4_since < min_dwell - DWELL_SLACK)
+        new = np.where(young, mode, new).astype(np.int8)
+    eta4_since[(mode != Mode.ETA4) & (new == Mode.ETA4)] = t
+    return new

@@ -42,7 +42,7 @@ from ..model.unicycle import DifferentialDrive, wheel_speeds
 
 __all__ = [
     "Measurement", "CommandPath", "RobotLimits", "Testbed", "RobotPreset", "ROBOT_PRESETS",
-    "robot_preset", "wheel_scale", "saturate_wheels", "COMPENSATIONS", "ON_LOSS",
+    "robot_preset", "with_preset", "PRESET_KEYS", "wheel_scale", "saturate_wheels", "COMPENSATIONS", "ON_LOSS",
 ]
 
 COMPENSATIONS = ("none", "predict")
@@ -171,6 +171,30 @@ class RobotLimits:
     max_xi: float | None = None
     max_u: float | None = None
 
+    def clip_acceleration(self, u: np.ndarray, xi: np.ndarray, period: float) -> np.ndarray:
+        """The controller-side limits: ``u`` clipped to ``max_u`` and so that ``xi + u period`` stays within
+        ``max_xi`` (the simulated testbed and the live controllers apply the same).
+
+        Parameters
+        ----------
+        u : (n,) array
+            The law's accelerations (m/s^2).
+        xi : (n,) array
+            The controllers' speeds (m/s).
+        period : float
+            The control period (s).
+
+        Returns
+        -------
+        (n,) array
+            The clipped accelerations (``u`` itself when neither limit is set).
+        """
+        if self.max_u is not None:
+            u = np.clip(u, -self.max_u, self.max_u)
+        if self.max_xi is not None:
+            u = np.clip(u, (-self.max_xi - xi) / period, (self.max_xi - xi) / period)
+        return u
+
     def __post_init__(self) -> None:
         object.__setattr__(self, "max_wheel_speed", _optional_positive(
             "robot.max_wheel_speed", self.max_wheel_speed, "rad/s; leave it out for unlimited wheels"))
@@ -281,6 +305,7 @@ class RobotPreset:
     assumed: tuple[str, ...] = ()
 
     def drive(self) -> DifferentialDrive:
+        """The preset's geometry as a :class:`~unimarch.model.unicycle.DifferentialDrive` (radius included)."""
         return DifferentialDrive(wheel_radius=self.wheel_radius, axle_length=self.axle_length, radius=self.radius)
 
 
@@ -324,10 +349,36 @@ ROBOT_PRESETS: dict[str, RobotPreset] = {
 
 def robot_preset(name: str) -> RobotPreset:
     """The preset ``name`` of :data:`ROBOT_PRESETS`; an unknown name fails with "did you mean"."""
-    import difflib
+    from ..validate import suggest
 
     if name not in ROBOT_PRESETS:
-        hint = difflib.get_close_matches(name, ROBOT_PRESETS, n=1)
-        fix = f"did you mean {hint[0]!r}?" if hint else f"choose one of {', '.join(sorted(ROBOT_PRESETS))}"
+        hint = suggest(name, ROBOT_PRESETS)
+        fix = f"did you mean {hint!r}?" if hint else f"choose one of {', '.join(sorted(ROBOT_PRESETS))}"
         raise InputError(f"robot.preset {name!r} is not a known robot; {fix}")
     return ROBOT_PRESETS[name]
+
+
+#: The keys of a ``[robot]`` table a named preset fills in.
+PRESET_KEYS = ("wheel_radius", "axle_length", "max_wheel_speed", "radius")
+
+
+def with_preset(table: dict) -> dict:
+    """A ``[robot]`` table with its named ``preset``'s values where the table has none (explicit keys win);
+    a table without a known preset is returned as it is (a copy).
+
+    Parameters
+    ----------
+    table : dict
+        The ``[robot]`` table (keys of the scenario schema, ``preset`` optional).
+
+    Returns
+    -------
+    dict
+        A new table.
+    """
+    out = dict(table)
+    preset = ROBOT_PRESETS.get(out.get("preset"))
+    if preset is not None:
+        for key in PRESET_KEYS:
+            out.setdefault(key, getattr(preset, key))
+    return out

@@ -34,7 +34,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.controller import GroupController
 from ..model.paths import ReferencePath
-from ..model.switching import Mode, initial_mode, next_mode
+from ..model.switching import hold_min_dwell, initial_mode, next_mode
 from ..model.unicycle import THETA, XI, ZOH_QUADRATURE_NODES, ZOH_QUADRATURE_WEIGHTS, X, Y, wheel_speeds, zoh_propagate
 from .result import (
     METRIC_SUBSTEPS,
@@ -293,11 +293,7 @@ def _decide_mode(setup: _Setup, st: _LoopState, t: float) -> np.ndarray:
     """Step 2: rule (16) and the minimum dwell; records the switches and eta4 entry times in ``st``."""
     mode = st.mode
     new = next_mode(mode, st.xi, setup.controller.commutation) if t > 0 else mode
-    min_dwell = setup.testbed.min_dwell
-    if min_dwell > 0:
-        young = (mode == Mode.ETA4) & (new == Mode.MARCHING) & (t - st.eta4_since < min_dwell - _EPS)
-        new = np.where(young, mode, new).astype(np.int8)
-    st.eta4_since[(mode != Mode.ETA4) & (new == Mode.ETA4)] = t
+    new = hold_min_dwell(mode, new, t, st.eta4_since, setup.testbed.min_dwell)
     st.switches.extend(switch_events(t, mode, new))
     return new
 
@@ -312,15 +308,6 @@ def _sample(setup: _Setup, st: _LoopState, t: float) -> tuple[np.ndarray, np.nda
     m, dm, ddm = setup.path.evaluate(t)
     inputs, _ = setup.controller.control(state, mode, m, dm, ddm)
     return mode, inputs, pose, t - t_pose
-
-
-def _controller_limits(inputs: np.ndarray, xi: np.ndarray, period: float, lim) -> np.ndarray:
-    """Clip ``u`` in place to ``max_u`` and so that ``xi + u period`` stays within ``max_xi``."""
-    if lim.max_u is not None:
-        inputs[:, 0] = np.clip(inputs[:, 0], -lim.max_u, lim.max_u)
-    if lim.max_xi is not None:
-        inputs[:, 0] = np.clip(inputs[:, 0], (-lim.max_xi - xi) / period, (lim.max_xi - xi) / period)
-    return inputs
 
 
 def _radio_link(setup: _Setup, st: _LoopState, inputs: np.ndarray,
@@ -440,7 +427,7 @@ def _control_period(setup: _Setup, st: _LoopState, rec: _Recorder, t: float, per
     """One control period ``[t, t + period)``, steps 1-5 of the module docstring; advances ``st``."""
     mode, inputs, pose_used, age = _sample(setup, st, t)
     st.mode = mode
-    inputs = _controller_limits(inputs, st.xi, period, setup.testbed.limits)
+    inputs[:, 0] = setup.testbed.limits.clip_acceleration(inputs[:, 0], st.xi, period)
     st.history.append((t, period, st.xi.copy(), inputs.copy()))
     ramp, lost, st.last_rx = _radio_link(setup, st, inputs, t)
     st.hold = np.stack([ramp.v0 + ramp.a * period, ramp.w], axis=-1)

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import shutil
 import threading
@@ -35,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_file, save_npz_atomic, write_text_atomic
 from ..errors import InputError
 from ..extras import require
 
@@ -394,12 +394,8 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
     put(i, run.metrics)
     res = run.result
     if traj_dir is not None:
-        target = Path(traj_dir) / f"run-{run_id:09d}.npz"
-        tmp = target.with_suffix(".tmp.npz")
-        np.savez_compressed(
-            tmp, t=res.t, states=res.states, inputs=res.inputs, modes=res.modes, errors=res.errors
-        )
-        os.replace(tmp, target)
+        save_npz_atomic(Path(traj_dir) / f"run-{run_id:09d}.npz", compressed=True, t=res.t, states=res.states,
+                        inputs=res.inputs, modes=res.modes, errors=res.errors)
 
 
 # ---------------------------------------------------------------------------------------------- driver
@@ -440,15 +436,8 @@ def _table(plan: SweepPlan, rows: dict):
 def _write_table_atomic(table, target: Path) -> None:
     import pyarrow.parquet as pq
 
-    tmp = target.with_name(target.name + ".tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, target)
-
-
-def _write_text_atomic(target: Path, text: str) -> None:
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, target)
+    with atomic_file(target) as tmp:
+        pq.write_table(table, tmp)
 
 
 def _prepare(plan: SweepPlan, out: Path, force: bool) -> set[int]:
@@ -476,7 +465,7 @@ def _prepare(plan: SweepPlan, out: Path, force: bool) -> set[int]:
                 "options differ); resume it with the same arguments, choose another --out, or pass --force"
             )
     (out / "parts").mkdir(parents=True, exist_ok=True)
-    _write_text_atomic(manifest, json.dumps(plan.to_json(), indent=2, sort_keys=True) + "\n")
+    write_text_atomic(manifest, json.dumps(plan.to_json(), indent=2, sort_keys=True) + "\n")
     done = set()
     for p in (out / "parts").glob("chunk-*.parquet"):
         done.add(int(p.stem.split("-")[1]))
@@ -561,11 +550,9 @@ def _run_sweep(plan: SweepPlan, out: Path, force: bool, client, progress: bool, 
     # rebuild runs.parquet in run-id order from the journal, atomically
     parts = sorted((out / "parts").glob("chunk-*.parquet"))
     if parts:
-        tmp = out / "runs.parquet.tmp"
-        with pq.ParquetWriter(tmp, schema) as w:
+        with atomic_file(final) as tmp, pq.ParquetWriter(tmp, schema) as w:
             for p in parts:
                 w.write_table(pq.read_table(p, schema=schema))
-        os.replace(tmp, final)
         shutil.rmtree(out / "parts")
         (out / "parts").mkdir()
         if partial.exists():
@@ -670,10 +657,10 @@ def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
         "varied": [v.key for v in plan.varies],
         "grid": rows,
     }
-    _write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True) + "\n")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True) + "\n")
     keys = list(rows[0].keys())
     lines = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
-    _write_text_atomic(out / "summary.csv", "\n".join(lines) + "\n")
+    write_text_atomic(out / "summary.csv", "\n".join(lines) + "\n")
     if figures:
         summary["figures"] = write_figures(plan, out, data, rows)
     return summary

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import publish, temporary_beside
 from ..errors import InputError
 from ..sim.result import SimulationResult
-from .atomic import publish, temporary_beside
 from .scene import AnimationScene
 
 __all__ = [

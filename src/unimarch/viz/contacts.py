@@ -70,16 +70,12 @@ def radius_source(robot: DifferentialDrive | dict | None) -> RadiusSource:
     table of a saved ``scenario.toml`` (keys, or ``preset = "..."``; explicit keys win, as in the
     scenario). A named preset, or a geometry (wheel radius, axle length and radius) equal to a preset's,
     is that preset's: its radius is assumed when the preset says so (``ysr-a-assumed``)."""
-    from ..sim.testbed import ROBOT_PRESETS
+    from ..sim.testbed import ROBOT_PRESETS, with_preset
 
     if robot is None:
         return RadiusSource(None)
     if isinstance(robot, dict):
-        named = robot.get("preset")
-        table = dict(robot)
-        if named in ROBOT_PRESETS:
-            for key in ("wheel_radius", "axle_length", "radius"):
-                table.setdefault(key, getattr(ROBOT_PRESETS[named], key))
+        table = with_preset(robot)
         radius = table.get("radius")
         if not isinstance(radius, int | float) or isinstance(radius, bool):
             return RadiusSource(None)

@@ -12,9 +12,9 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..atomic import atomic_file
 from ..model.unicycle import DifferentialDrive
 from ..sim.result import SimulationResult
-from .atomic import publish, temporary_beside
 from .figures import fig_errors, fig_inputs, fig_orientation, fig_trajectories, fig_wheels
 from .layout import place_grid, suptitle
 from .style import pyplot, set_log_scale
@@ -56,13 +56,8 @@ RUN_FIGURES = {
 
 def atomic_savefig(fig, file: Path, **kwargs) -> None:
     """``fig.savefig`` into a temporary file beside ``file``, then renamed to it (format: the suffix)."""
-    tmp = temporary_beside(file)
-    try:
+    with atomic_file(file) as tmp:
         fig.savefig(tmp, format=file.suffix[1:], **kwargs)
-        publish(tmp, file)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def save_figure(fig, directory: str | Path, stem: str, formats: Sequence[str] = DEFAULT_FORMATS) -> list[Path]:

@@ -19,8 +19,8 @@ import math
 import tomllib
 from pathlib import Path
 
+from ..atomic import write_text_atomic
 from ..errors import InputError
-from .atomic import write_text_atomic
 
 __all__ = [
     "contact_flag",

@@ -36,13 +36,11 @@ __all__ = [
 
 
 def _default_robot() -> DifferentialDrive:
-    try:  # the package's one assumed YSR-A geometry (testbed.ROBOT_PRESETS["ysr-a-assumed"])
-        from ..sim.testbed import ROBOT_PRESETS
+    """The package's one assumed YSR-A geometry (the robot preset), without its radius."""
+    from ..sim.testbed import robot_preset
 
-        p = ROBOT_PRESETS["ysr-a-assumed"]
-        return DifferentialDrive(wheel_radius=p.wheel_radius, axle_length=p.axle_length)
-    except (ImportError, KeyError):
-        return DifferentialDrive(wheel_radius=0.025, axle_length=0.07)
+    p = robot_preset("ysr-a-assumed")
+    return DifferentialDrive(wheel_radius=p.wheel_radius, axle_length=p.axle_length)
 
 
 #: Assumed geometry for wheel speeds when a scenario has no ``[robot]`` table (not given in the paper):
