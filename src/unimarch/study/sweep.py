@@ -17,6 +17,9 @@ group to ``DIR/runs.parquet.partial`` (a live view, valid after an interrupt); a
 with the same plan skips the journalled chunks. At the end ``DIR/runs.parquet`` is rebuilt from the
 journal in run-id order (so it does not depend on which chunk finished first), atomically, and the
 summary and figures are written. Memory is bounded by one chunk.
+
+The plan is :mod:`unimarch.study.sweep_plan`, the summary :mod:`unimarch.study.sweep_summary`; this module
+runs the chunks and keeps the journal, its columns the declared reductions :data:`SWEEP_COLUMNS`.
 """
 
 from __future__ import annotations
@@ -26,9 +29,8 @@ import math
 import re
 import shutil
 import threading
-import tomllib
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +39,18 @@ import numpy as np
 from ..atomic import atomic_file, save_npz_atomic, write_text_atomic
 from ..errors import InputError
 from ..extras import require
+from .sweep_plan import (
+    MAX_AXIS_VALUES,
+    MAX_RUNS,
+    PLAN_FILE,
+    RUNS_FORMAT,
+    SweepPlan,
+    Vary,
+    parse_vary,
+    perturbed_state,
+    scenario_for,
+)
+from .sweep_summary import summarize
 
 __all__ = ["check_scheduler_address", "MAX_AXIS_VALUES", "MAX_RUNS", "Vary", "SweepPlan", "parse_vary", "run_chunk",
            "run_sweep", "summarize", "Column", "SWEEP_COLUMNS", "METRIC_COLUMNS", "PROXIMITY_COLUMNS"]
@@ -96,17 +110,6 @@ PROXIMITY_COLUMNS = tuple(c.name for c in SWEEP_COLUMNS if c.key == "proximity")
 METRIC_COLUMNS = (*(c.name for c in SWEEP_COLUMNS if c.key != "proximity"), "converged", "status",
                   *PROXIMITY_COLUMNS)
 _COLUMN_KINDS = {**{c.name: c.kind for c in SWEEP_COLUMNS}, "converged": "bool", "status": "string"}
-PERTURB_KEYS = ("xy", "xi", "theta")
-METHODS = ("rk4", "sampled", "continuous", "scenario")
-PLAN_FILE = "sweep.json"
-#: the columns of runs.parquet; a sweep directory of another format cannot be resumed (2: the proximity,
-#: max formation error and settling time columns; 3: final_error named final_formation_error, as in metrics.json)
-RUNS_FORMAT = 3
-
-
-#: Values on one grid axis, and runs in one sweep, beyond which a sweep is refused before it starts.
-MAX_AXIS_VALUES = 100_000
-MAX_RUNS = 100_000_000
 _ADDRESS = re.compile(r"^((tcp|tls|ucx|inproc|ws|wss)://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$|^inproc://.+$")
 
 
@@ -116,153 +119,6 @@ def check_scheduler_address(address: str) -> str:
         raise InputError(f"--scheduler must be a Dask scheduler address such as tcp://host:8786 or host:8786; "
                          f"got {address!r}")
     return address.strip()
-
-
-@dataclass(frozen=True)
-class Vary:
-    """One grid axis: a dotted scenario field and its values."""
-
-    key: str
-    values: tuple
-
-
-def parse_vary(text: str) -> Vary:
-    """``KEY=START:STOP:NUM`` (linear), ``KEY=START:STOP:NUM:log`` (geometric) or ``KEY=V1,V2,...``."""
-    key, sep, spec = text.partition("=")
-    key, spec = key.strip(), spec.strip()
-    if not sep or not key or not spec:
-        raise InputError(f"--vary expects KEY=START:STOP:NUM or KEY=V1,V2,...; got {text!r}")
-    if ":" in spec:
-        parts = spec.split(":")
-        log = len(parts) == 4 and parts[3] == "log"
-        try:
-            start, stop, num = float(parts[0]), float(parts[1]), int(parts[2])
-        except (ValueError, IndexError):
-            num = None
-        if len(parts) not in (3, 4) or num is None or (len(parts) == 4 and not log) or num < 1:
-            raise InputError(
-                f"--vary {key}: range must be START:STOP:NUM with NUM >= 1 (append :log for a "
-                f"geometric range); got {spec!r}"
-            )
-        if log and (start <= 0 or stop <= 0):
-            raise InputError(f"--vary {key}: a :log range needs START, STOP > 0; got {spec!r}")
-        if num > MAX_AXIS_VALUES:
-            raise InputError(f"--vary {key}: {num} values ({num * 8 / 1e9:.3g} GB for the values alone, and one "
-                             f"run each) is more than {MAX_AXIS_VALUES}; use NUM <= {MAX_AXIS_VALUES}")
-        values = np.geomspace(start, stop, num) if log else np.linspace(start, stop, num)
-        return Vary(key, tuple(float(v) for v in values))
-    values = []
-    for item in spec.split(","):
-        item = item.strip()
-        try:
-            values.append(tomllib.loads(f"v = {item}")["v"])
-        except tomllib.TOMLDecodeError:
-            values.append(item)  # a bare word is a string, e.g. eta2
-    return Vary(key, tuple(values))
-
-
-@dataclass(frozen=True, kw_only=True)
-class SweepPlan:
-    """Everything that determines a sweep's runs; saved as ``DIR/sweep.json`` and compared on resume."""
-
-    base: dict
-    varies: tuple[Vary, ...] = ()
-    runs: int = 1
-    seed: int = 0
-    perturb: dict = field(default_factory=lambda: {"xy": 0.0, "xi": 0.0, "theta": 0.0})
-    method: str = "rk4"
-    engine: str = "auto"
-    chunk_size: int = 512
-    converged_tol: float = 0.01
-    trajectories: bool = False
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.runs, int) or self.runs < 1:
-            raise InputError(
-                f"--runs must be a whole number >= 1 (Monte-Carlo runs per grid point); got {self.runs!r}"
-            )
-        if not isinstance(self.chunk_size, int) or self.chunk_size < 1:
-            raise InputError(f"--chunk-size must be a whole number >= 1; got {self.chunk_size!r}")
-        if self.method not in METHODS:
-            raise InputError(f"--method must be one of {', '.join(METHODS)}; got {self.method!r}")
-        for k in PERTURB_KEYS:
-            v = self.perturb.get(k, 0.0)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise InputError(f"--perturb-{k} must be a finite standard deviation >= 0; got {v!r}")
-        if not (math.isfinite(self.converged_tol) and self.converged_tol > 0):
-            raise InputError(f"--converged-tol must be > 0 (metres); got {self.converged_tol!r}")
-        keys = [v.key for v in self.varies]
-        if len(set(keys)) != len(keys):
-            raise InputError(f"--vary names a field twice: {keys}; give each field once")
-        if self.total > MAX_RUNS:
-            raise InputError(f"this sweep has {self.total:.3g} runs ({self.grid_size} grid points x {self.runs}), "
-                             f"more than {MAX_RUNS:g} (runs.parquet alone would need about "
-                             f"{self.total * 100 / 1e9:.3g} GB); use fewer --vary values or --runs")
-
-    # ------------------------------------------------------------------ geometry of the sweep
-    @property
-    def grid_size(self) -> int:
-        return math.prod(len(v.values) for v in self.varies)
-
-    @property
-    def total(self) -> int:
-        return self.grid_size * self.runs
-
-    def grid_point(self, g: int) -> dict[str, Any]:
-        out, rest = {}, g
-        for v in reversed(self.varies):
-            rest, i = divmod(rest, len(v.values))
-            out[v.key] = v.values[i]
-        return {v.key: out[v.key] for v in self.varies}
-
-    def chunks(self) -> list[tuple[int, int]]:
-        size = 16 if self.trajectories else self.chunk_size
-        return [(a, min(a + size, self.total)) for a in range(0, self.total, size)]
-
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["varies"] = [{"key": v.key, "values": list(v.values)} for v in self.varies]
-        d["runs_format"] = RUNS_FORMAT
-        return d
-
-    @classmethod
-    def from_json(cls, d: dict) -> SweepPlan:
-        d = dict(d)
-        d.pop("runs_format", None)
-        d["varies"] = tuple(Vary(v["key"], tuple(v["values"])) for v in d["varies"])
-        return cls(**d)
-
-
-def scenario_for(plan: SweepPlan, g: int):
-    """The validated scenario of grid point ``g``."""
-    from ..config.scenario import Scenario, apply_override
-
-    data = plan.base
-    point = plan.grid_point(g)
-    for key, value in point.items():
-        data = apply_override(data, key, value)
-    if plan.method != "scenario":
-        data = apply_override(data, "simulation.method", plan.method)
-    data = apply_override(data, "simulation.engine", plan.engine)
-    return Scenario.from_dict(data, origin=f"sweep grid point {g} ({point})")
-
-
-def run_seed(seed: int, run_id: int) -> np.random.SeedSequence:
-    return np.random.SeedSequence(seed, spawn_key=(run_id,))
-
-
-def perturbed_state(plan: SweepPlan, x0: np.ndarray, run_id: int) -> tuple[np.ndarray, int]:
-    ss = run_seed(plan.seed, run_id)
-    rng = np.random.default_rng(ss)
-    sigma = np.array(
-        [
-            plan.perturb.get("xy", 0.0),
-            plan.perturb.get("xy", 0.0),
-            plan.perturb.get("xi", 0.0),
-            plan.perturb.get("theta", 0.0),
-        ]
-    )
-    return x0 + rng.standard_normal(x0.shape) * sigma, int(ss.generate_state(1)[0])
 
 
 _KERNEL_LOCK = threading.Lock()  # numba's default threading layer must not be entered by two threads
@@ -601,76 +457,3 @@ def _run_dask(client, plan_json: dict, pending, traj_dir, record) -> None:
         if queue:
             a, b = queue.pop(0)
             futures.add(client.submit(run_chunk, plan_json, a, b, traj_dir, pure=False))
-
-
-# ---------------------------------------------------------------------------------------------- summary
-def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
-    """Per-grid-point statistics (``summary.json``, ``summary.csv``) and the figures."""
-    import pyarrow.parquet as pq
-
-    out = Path(out)
-    cols = ["grid_index", "J_integral", "final_formation_error", "time_in_eta4", "peak_abs_w", "converged"]
-    names = set(pq.read_schema(out / "runs.parquet").names)
-    proximity = ("min_distance", "time_in_contact", "first_contact_t")
-    cols += [c for c in proximity if c in names]   # format 2 on
-    table = pq.read_table(out / "runs.parquet", columns=cols)
-    # nulls (no closest pair: one robot; no radius; no contact) as nan
-    data = {c: np.asarray(table.column(c).to_numpy(zero_copy_only=False), dtype=float if c in proximity else None)
-            for c in cols}
-    assessed = "time_in_contact" in data and bool(np.any(np.isfinite(data["time_in_contact"])))   # a radius
-    grid = data["grid_index"].astype(int)
-    rows = []
-    for g in range(plan.grid_size):
-        sel = grid == g
-        J = data["J_integral"][sel]
-        row = {
-            "grid_index": g,
-            **plan.grid_point(g),
-            "runs": int(sel.sum()),
-            "converged_fraction": float(np.mean(data["converged"][sel])) if sel.any() else math.nan,
-        }
-        for name in ("J_integral", "final_formation_error", "time_in_eta4", "peak_abs_w"):
-            x = data[name][sel]
-            x = x[np.isfinite(x)]
-            row[f"{name}_median"] = float(np.median(x)) if x.size else math.nan
-            row[f"{name}_mean"] = float(np.mean(x)) if x.size else math.nan
-        if "min_distance" in data:   # the closest two robots came over the runs, and how many runs touched
-            d = data["min_distance"][sel]
-            d = d[np.isfinite(d)]
-            row["min_distance_min"] = float(np.min(d)) if d.size else math.nan
-            row["min_distance_median"] = float(np.median(d)) if d.size else math.nan
-        if assessed:
-            row["touching_fraction"] = float(np.mean(np.isfinite(data["first_contact_t"][sel]))) if sel.any() \
-                else math.nan
-        finite = J[np.isfinite(J)]
-        row["J_integral_std"] = float(np.std(finite)) if finite.size else math.nan
-        row["J_integral_p05"] = float(np.percentile(finite, 5)) if finite.size else math.nan
-        row["J_integral_p95"] = float(np.percentile(finite, 95)) if finite.size else math.nan
-        rows.append(row)
-    summary = {
-        "runs": int(grid.size),
-        "grid_size": plan.grid_size,
-        "replicates": plan.runs,
-        "converged_fraction": float(np.mean(data["converged"])),
-        "diverged": int(np.sum(~np.isfinite(data["J_integral"]))),
-        **({"touching_runs": int(np.sum(np.isfinite(data["first_contact_t"])))} if assessed else {}),
-        "varied": [v.key for v in plan.varies],
-        "grid": rows,
-    }
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True) + "\n")
-    keys = list(rows[0].keys())
-    lines = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
-    write_text_atomic(out / "summary.csv", "\n".join(lines) + "\n")
-    if figures:
-        summary["figures"] = write_figures(plan, out, data, rows)
-    return summary
-
-
-def write_figures(plan: SweepPlan, out: Path, data: dict, rows: list[dict]) -> list[str]:
-    """Histograms, J against a swept parameter, a heat map for two; returns the file names.
-
-    Drawn by :func:`unimarch.viz.sweep_figures.write_sweep_figures` (only viz/ imports matplotlib).
-    """
-    from ..viz.sweep_figures import write_sweep_figures
-
-    return write_sweep_figures(plan, out, data, rows)
