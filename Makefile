@@ -55,7 +55,10 @@ browser:
 # Both cores: pytest-xdist, one file per worker at a time (module fixtures such as a live run are shared by
 # the tests of their file). TEST_WORKERS=1 runs serially.
 TEST_WORKERS ?= 2
+# ruff first: a lint error fails in seconds, before the suite's minutes (`ruff format --check` is not run yet:
+# the tree has not been formatted in one commit).
 test: browser $(STAMP)
+	$(BIN)/ruff check src tests
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(STAMP)
