@@ -27,8 +27,18 @@ from ..model.laws import Gains, Law
 from ..model.paths import ReferencePath, path_from_spec
 from ..model.switching import ANGLE_ERRORS, ETA4_READINGS, THETA_READINGS, Commutation
 from ..model.unicycle import DifferentialDrive
-from ..sim.settings import DEFAULTS, ENGINES, METHODS, SimulationSettings
-from ..sim.testbed import COMPENSATIONS, ON_LOSS, ROBOT_PRESETS, CommandPath, Measurement, RobotLimits, Testbed
+from ..sim.methods import METHODS
+from ..sim.settings import DEFAULTS, ENGINES, SimulationSettings
+from ..sim.testbed import (
+    COMPENSATIONS,
+    ON_LOSS,
+    ROBOT_PRESETS,
+    CommandPath,
+    Measurement,
+    RobotLimits,
+    Testbed,
+    with_preset,
+)
 
 __all__ = ["FIGURE_FORMATS", "OutputSettings", "Scenario", "SimulationSettings", "apply_override", "check_formats",
            "load_scenario", "read_scenario_data", "robot_geometry"]
@@ -212,10 +222,8 @@ class Scenario:
         """
         from ..sim.simulate import simulate
 
-        s = self.simulation
-        return simulate(self.controller, self.path, self.initial_state, s.t_final, method=s.method,
-                        output_dt=s.output_dt, dt=s.dt, control_period=s.control_period, rtol=s.rtol,
-                        atol=s.atol, testbed=self.testbed, engine=s.engine, memory_limit=s.memory_limit)
+        return simulate(self.controller, self.path, self.initial_state, settings=self.simulation,
+                        testbed=self.testbed)
 
     def check(self) -> list[str]:
         """Check the run's settings before any work (:func:`unimarch.sim.budget.check_run`).
@@ -235,9 +243,7 @@ class Scenario:
         from ..sim.simulate import check_initial_state
 
         check_initial_state(self.controller, self.initial_state)
-        s = self.simulation
-        return check_run(self.controller, s.t_final, method=s.method, dt=s.dt, output_dt=s.output_dt,
-                         control_period=s.control_period, memory_limit=s.memory_limit)
+        return check_run(self.controller, self.simulation)
 
     def ideal(self) -> Scenario:
         """This scenario without its testbed (the ideal loop): the reference of the realism metrics.
@@ -477,11 +483,7 @@ def robot_geometry(data: dict) -> DifferentialDrive | None:
 
 def _robot_section(raw: dict) -> dict:
     """``[robot]``: geometry from the keys or from ``preset`` (explicit keys win), optional limits."""
-    rb = _section(raw, "robot")
-    if "preset" in rb:
-        preset = ROBOT_PRESETS[rb["preset"]]
-        for key in ("wheel_radius", "axle_length", "max_wheel_speed", "radius"):
-            rb.setdefault(key, getattr(preset, key))
+    rb = with_preset(_section(raw, "robot"))
     for key in ("wheel_radius", "axle_length"):
         if key not in rb:
             raise InputError(f"robot.{key} is required (metres), or set robot.preset to one of "
@@ -490,7 +492,7 @@ def _robot_section(raw: dict) -> dict:
 
 
 def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dict) -> Testbed | None:
-    """The scenario's :class:`~unimarch.testbed.Testbed`, or ``None`` when it asks for no realism."""
+    """The scenario's :class:`~unimarch.sim.testbed.Testbed`, or ``None`` when it asks for no realism."""
     meas = _section(raw, "measurement") if "measurement" in raw else None
     cmd = _section(raw, "command") if "command" in raw else None
     limits = {k: rb[k] for k in ("max_wheel_speed", "max_xi", "max_u") if rb and k in rb}

@@ -15,7 +15,6 @@ A template may use ``{robot}`` (the robot's name), ``{number}`` (the paper's 1-b
 
 from __future__ import annotations
 
-import difflib
 import math
 import os
 import re
@@ -162,8 +161,11 @@ class LiveSettings:
 
 
 def _unknown(key: str) -> InputError:
-    hint = difflib.get_close_matches(key, LIVE_KEYS, n=1)
-    fix = f"; did you mean {hint[0]!r}?" if hint else f"; allowed keys: {', '.join(sorted(LIVE_KEYS))}"
+    # on the error path only: validate imports numpy, which `live estop` never loads
+    from ..validate import suggest
+
+    hint = suggest(key, LIVE_KEYS)
+    fix = f"; did you mean {hint!r}?" if hint else f"; allowed keys: {', '.join(sorted(LIVE_KEYS))}"
     return InputError(f"unknown key 'live.{key}'{fix}")
 
 
@@ -229,9 +231,10 @@ def _check_value(key: str, kind, value, n: int, period: float, scenario=None):
         value = _check_topic(where, value, kind == "robot_topic", n)
     elif isinstance(kind, tuple):
         if value not in kind:
-            hint = difflib.get_close_matches(str(value), kind, n=1)
-            fix = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise InputError(f"{where} must be one of {', '.join(map(repr, kind))}; got {value!r}{fix}")
+            from ..validate import did_you_mean
+
+            raise InputError(f"{where} must be one of {', '.join(map(repr, kind))}; got {value!r}"
+                             + did_you_mean(value, kind))
     elif kind == "name":
         if not isinstance(value, str) or not value or not re.fullmatch(r"[A-Za-z0-9_/]+", value):
             raise InputError(f"{where} must be a frame name such as 'world'; got {value!r}")
