@@ -67,15 +67,6 @@ def error_at(out, t):
     return float(total_error(result)[np.searchsorted(result.t, t - 1e-9)])
 
 
-def speed_at(out, t, robot):
-    """The emulated robot's realised speed (ground truth) at ``t``."""
-    from unimarch.model.unicycle import XI
-    from unimarch.study.output import load_result
-
-    result = load_result(out / "result.npz")
-    return float(result.states[np.searchsorted(result.t, t - 1e-9), robot, XI])
-
-
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("live") / "paper-4.3"
@@ -170,10 +161,18 @@ def test_a_killed_controller_stops_its_robot_by_the_timeout_and_its_follower_hol
     assert stop["t"] - kill <= COMMAND_TIMEOUT + T
     hold = first([e for e in events if e["t"] > kill], robot="R1", event="hold")
     assert "R2's signals" in hold["reason"] and hold["t"] - kill <= SIGNAL_TIMEOUT + 2 * T
-    # the held follower brakes straight at live.hold_deceleration (1 m/s^2 here) from its speed at the hold
+    # the held follower brakes straight at live.hold_deceleration from its speed at the hold (or is stopped
+    # by the end of the run first)
+    from unimarch.config.presets import load_preset
+    from unimarch.live.settings import live_settings
+
+    decel = live_settings(load_preset("paper-4.3-live")).hold_deceleration
     r1_stop = first([e for e in events if e["t"] >= hold["t"]], source="emulate", robot="R1", event="stopped")
-    speed = abs(speed_at(tmp_path / "run", hold["t"], 0))
-    assert r1_stop is not None and speed / 1.0 - 2 * T <= r1_stop["t"] - hold["t"] <= speed / 1.0 + 2 * T
+    with np.load(tmp_path / "run" / "live" / "controller-R1.npz") as rec:   # the integrator it brakes from
+        late = (rec["tick"] * T >= hold["t"] - T) & ~rec["active"][:, 0]
+        xi_at_hold = float(rec["xi"][np.flatnonzero(late)[0], 0])
+    braked = min(hold["t"] + abs(xi_at_hold) / decel, 2.5)
+    assert r1_stop is not None and braked - 2 * T <= r1_stop["t"] <= braked + 2 * T
     assert first([e for e in events if kill < e["t"] < 2.4], robot="R3", event="stopped") is None
     assert first([e for e in events if e["t"] > hold["t"]], robot="R1", event="resume") is None
 
