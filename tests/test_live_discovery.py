@@ -181,7 +181,9 @@ def test_the_default_configuration_reaches_a_default_configured_ros_node(config,
     commands; the loopback file (the former default, now for --private-network) does not reach it."""
     out = run_inside("inside_commands_reach_a_default_node", config)
     if reaches:
-        assert out["received"] >= out["sent"] - 10 > 50
+        # every command once matched (a few may precede the subscriber's side of discovery); how many the
+        # 2 s loop sends depends on the machine's load
+        assert out["sent"] > 20 and out["received"] >= out["sent"] - 10
     else:
         assert out["received"] == 0
     # no pose publisher at all, no subscriber on robot2's and robot3's commands (and on robot1's when it is
@@ -210,7 +212,7 @@ def test_command_stamps_on_the_wire(stamp):
     then measures the age across machines: synchronise the clocks); ``zero``: stamp 0, so a driver that
     replaces a zero stamp by its own receive time measures the age on its own clock."""
     out = run_inside("inside_commands_reach_a_default_node", "ros", stamp)
-    assert out["received"] > 50
+    assert out["received"] > 20
     if stamp == "zero":
         assert out["stamps_zero"] == out["received"]
     else:
