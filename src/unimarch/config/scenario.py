@@ -21,6 +21,14 @@ import numpy as np
 from .. import validate
 from ..errors import InputError, ScenarioError
 from ..model.avoidance import Avoidance
+from ..model.baselines import (
+    ALL_LAWS,
+    DEFAULT_LOOKAHEAD,
+    DEFAULT_VELOCITY_GAIN,
+    KANAYAMA_GAINS,
+    BaselineController,
+    BaselineLaw,
+)
 from ..model.controller import GroupController
 from ..model.formation import NEIGHBOUR_PATTERNS, SHAPES, Formation
 from ..model.laws import Gains, Law
@@ -39,8 +47,12 @@ _NUMBER = (int, float)
 _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
     "": {"name": ((str,), "unnamed"), "description": ((str,), ""), "source": ((str,), "")},
     "controller": {
-        "law": ((str,), "eta1"), "k0": (_NUMBER, ...), "k1": (_NUMBER, ...), "c0": (_NUMBER, ...),
-        "c1": (_NUMBER, ...), "q0": (_NUMBER, ...), "delta": (_NUMBER, ...),
+        # k0 .. delta are required by eta1-eta3 (checked in _build); the baselines have their own gains
+        "law": ((str,), "eta1"), "k0": (_NUMBER, None), "k1": (_NUMBER, None), "c0": (_NUMBER, None),
+        "c1": (_NUMBER, None), "q0": (_NUMBER, None), "delta": (_NUMBER, None),
+        # the baselines (unimarch.model.baselines): front point and Kanayama tracking
+        "lookahead": (_NUMBER, None), "frontpoint_k": (_NUMBER, None), "frontpoint_c": (_NUMBER, None),
+        "kx": (_NUMBER, None), "ky": (_NUMBER, None), "ktheta": (_NUMBER, None), "velocity_gain": (_NUMBER, None),
         "delta_exit": (_NUMBER, None), "theta_reading": ((str,), "atan"),
         "eta4_reading": ((str,), "derivative"), "angle_error": ((str,), "wrapped"),
         "allow_unstable": ((bool,), False),
@@ -83,7 +95,7 @@ _SECTIONS = ("controller", "path", "formation", "simulation", "robot", "robots",
 #: File formats the figures can be written in (``[output] formats``, ``--formats``).
 FIGURE_FORMATS = ("png", "svg", "pdf")
 _CHOICES = {
-    ("controller", "law"): tuple(law.value for law in Law),
+    ("controller", "law"): ALL_LAWS,
     ("controller", "theta_reading"): THETA_READINGS,
     ("controller", "eta4_reading"): ETA4_READINGS,
     ("controller", "angle_error"): ANGLE_ERRORS,
@@ -116,8 +128,9 @@ class Scenario:
         One line; :meth:`with_override` appends what it changed.
     source : str
         Where the set-up comes from (e.g. the paper's section).
-    controller : GroupController
-        Law (7)-(9), formation (5), gains, commutation (16) and optional avoidance.
+    controller : GroupController or BaselineController
+        Law (7)-(9), formation (5), gains, commutation (16) and optional avoidance; or a baseline law
+        (:mod:`unimarch.model.baselines`).
     path : ReferencePath
         The marching path ``m(t)``.
     initial_state : ndarray, shape (n, 4)
@@ -137,7 +150,7 @@ class Scenario:
     name: str
     description: str
     source: str
-    controller: GroupController
+    controller: GroupController | BaselineController
     path: ReferencePath
     initial_state: np.ndarray
     simulation: SimulationSettings
@@ -388,13 +401,19 @@ def _build(raw: dict) -> Scenario:
             raise InputError(str(exc).replace("robots.", f"robots[{k + 1}].", 1)) from None
     x0 = np.array([[r["x"], r["y"], r["xi"], r["theta"]] for r in robots], dtype=float)
     formation = _formation(form, len(robots))
-    gains = Gains(**{k: ctrl[k] for k in ("k0", "k1", "c0", "c1", "q0", "allow_unstable")})
-    commutation = Commutation(**{k: ctrl.get(k) for k in
-                                 ("delta", "delta_exit", "theta_reading", "eta4_reading", "angle_error")})
-    # delta_exit stays as given: left out it means "= delta", which must follow a later override of delta.
-    avoidance = _avoidance(raw, gains)
-    controller = GroupController(law=Law(ctrl["law"]), formation=formation, gains=gains, commutation=commutation,
-                                 avoidance=avoidance)
+    if ctrl["law"] in BaselineLaw._value2member_map_:
+        controller, avoidance = _baseline_controller(raw, ctrl, formation), None
+    else:
+        for key in ("k0", "k1", "c0", "c1", "q0", "delta"):
+            if key not in ctrl:
+                raise InputError(f"controller.{key} is required (law {ctrl['law']}, eqs. 7-9 and 15-16)")
+        gains = Gains(**{k: ctrl[k] for k in ("k0", "k1", "c0", "c1", "q0", "allow_unstable")})
+        commutation = Commutation(**{k: ctrl.get(k) for k in
+                                     ("delta", "delta_exit", "theta_reading", "eta4_reading", "angle_error")})
+        # delta_exit stays as given: left out it means "= delta", which must follow a later override of delta.
+        avoidance = _avoidance(raw, gains)
+        controller = GroupController(law=Law(ctrl["law"]), formation=formation, gains=gains,
+                                     commutation=commutation, avoidance=avoidance)
     for key in ("t_final", "output_dt", "dt", "control_period", "rtol", "atol", "memory_limit"):
         if key in sim and sim[key] <= 0:
             raise InputError(f"simulation.{key} must be > 0; got {sim[key]!r}")
@@ -434,6 +453,44 @@ def check_formats(formats, where: str, example: str = "['png', 'svg']") -> tuple
     got = list(formats) if isinstance(formats, list | tuple) else formats
     raise InputError(f"{where} must list one or more of {', '.join(map(repr, FIGURE_FORMATS))}, each once "
                      f"(e.g. {example}); got {got!r}")
+
+
+def _slowest_rate(b: float, a: float) -> float:
+    """The decay rate (1/s) of the slowest root of ``s^2 + b s + a`` (0 if not Hurwitz)."""
+    return max(0.0, float(-max(np.roots([1.0, b, a]).real)))
+
+
+def _baseline_controller(raw: dict, ctrl: dict, formation: Formation) -> BaselineController:
+    """The baseline law of ``[controller]`` (``law = "frontpoint"`` or ``"tracking"``), its defaults filled in.
+
+    The front point's gains default to the slowest decay rate of the paper's blocks ``s^2 + k1 s + k0`` and
+    ``s^2 + c1 s + c0`` (when the scenario has them), so that its errors fade at the same asymptotic rate;
+    the tracking gains to Kanayama et al.'s (10, 64, 16).
+    """
+    from ..model.frontpoint import FrontPointGains
+    from ..model.tracking import TrackingGains
+
+    avoidance = raw.get("avoidance")
+    if isinstance(avoidance, dict) and avoidance.get("enabled") is True:
+        raise InputError(f"avoidance.enabled = true goes with eta1, eta2, eta3 only; law {ctrl['law']} runs "
+                         "without it (set avoidance.enabled = false)")
+    ctrl.setdefault("velocity_gain", DEFAULT_VELOCITY_GAIN)
+    if ctrl["law"] == BaselineLaw.TRACKING:
+        for key, value in zip(("kx", "ky", "ktheta"), KANAYAMA_GAINS, strict=True):
+            ctrl.setdefault(key, value)
+        gains = TrackingGains(kx=ctrl["kx"], ky=ctrl["ky"], ktheta=ctrl["ktheta"],
+                              velocity_gain=ctrl["velocity_gain"], theta_reading=ctrl["theta_reading"])
+    else:
+        ctrl.setdefault("lookahead", DEFAULT_LOOKAHEAD)
+        for key, (b, a) in (("frontpoint_k", ("k1", "k0")), ("frontpoint_c", ("c1", "c0"))):
+            if key not in ctrl:
+                if a not in ctrl or b not in ctrl:
+                    raise InputError(f"controller.{key} is required for law frontpoint (1/s), or give "
+                                     f"controller.{a} and controller.{b} to match their slowest rate")
+                ctrl[key] = _slowest_rate(ctrl[b], ctrl[a])
+        gains = FrontPointGains(lookahead=ctrl["lookahead"], k=ctrl["frontpoint_k"], c=ctrl["frontpoint_c"],
+                                velocity_gain=ctrl["velocity_gain"])
+    return BaselineController(law=BaselineLaw(ctrl["law"]), formation=formation, gains=gains)
 
 
 def _avoidance(raw: dict, gains: Gains) -> Avoidance | None:

@@ -153,13 +153,19 @@ def eta4_input(state: np.ndarray, ref: HeadingReference, q0: float, commutation:
     return np.stack(np.broadcast_arrays(ff_xi - q0 * err_xi, ff_th - q0 * err_th), axis=-1)
 
 
-def initial_mode(xi: np.ndarray, commutation: Commutation) -> np.ndarray:
-    """Mode at the start: eta4 where ``|xi| < delta`` (rule 16), else the marching law."""
+def initial_mode(xi: np.ndarray, commutation: Commutation | None) -> np.ndarray:
+    """Mode at the start: eta4 where ``|xi| < delta`` (rule 16), else the marching law; always the marching
+    law without a commutation (``None``: a law with no eta4, such as the baselines)."""
+    if commutation is None:
+        return np.zeros(np.shape(xi), dtype=np.int8)
     return np.where(np.abs(np.asarray(xi)) < commutation.delta, Mode.ETA4, Mode.MARCHING).astype(np.int8)
 
 
-def next_mode(mode: np.ndarray, xi: np.ndarray, commutation: Commutation) -> np.ndarray:
-    """Rule (16) with optional hysteresis: enter eta4 below ``delta``, leave at or above ``delta_exit``."""
+def next_mode(mode: np.ndarray, xi: np.ndarray, commutation: Commutation | None) -> np.ndarray:
+    """Rule (16) with optional hysteresis: enter eta4 below ``delta``, leave at or above ``delta_exit``;
+    no switch without a commutation (``None``)."""
+    if commutation is None:
+        return np.asarray(mode).astype(np.int8)
     speed = np.abs(np.asarray(xi))
     mode = np.asarray(mode)
     enter = (mode == Mode.MARCHING) & (speed < commutation.delta)

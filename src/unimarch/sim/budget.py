@@ -34,6 +34,8 @@ def _rk4_amplification(z: complex) -> float:
 
 
 def _eigenvalues(gains) -> list[complex]:
+    if hasattr(gains, "eigenvalues"):   # a baseline law's own rates (unimarch.model.frontpoint, .tracking)
+        return list(gains.eigenvalues())
     lam = []
     for b, a in ((gains.k1, gains.k0), (gains.c1, gains.c0)):
         lam.extend(np.roots([1.0, b, a]).astype(complex).tolist())
@@ -64,6 +66,9 @@ def _sampled_radius(b: float, a: float, period: float) -> float:
 
 def sampled_stable_period(gains) -> float:
     """The largest control period (s) for which the linearised sampled loop is stable (bisection)."""
+    if hasattr(gains, "eigenvalues"):   # first-order rates lam with the input held: |1 + lam T| < 1
+        return min((2.0 / -lam.real for lam in gains.eigenvalues() if lam.real < 0), default=math.inf)
+
     def stable(T):
         return (all(_sampled_radius(b, a, T) < 1.0 for b, a in ((gains.k1, gains.k0), (gains.c1, gains.c0)))
                 and abs(1 - gains.q0 * T) < 1.0)
@@ -78,6 +83,8 @@ def sampled_stable_period(gains) -> float:
 
 
 def _positive_gains(gains) -> bool:
+    if hasattr(gains, "eigenvalues"):
+        return all(lam.real < 0 for lam in gains.eigenvalues())
     return min(gains.k0, gains.k1, gains.c0, gains.c1, gains.q0) > 0
 
 

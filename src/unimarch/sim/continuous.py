@@ -51,7 +51,7 @@ def output_grid(t_final: float, dt: float) -> np.ndarray:
 
 def _threshold_tolerance(comm, atol: float) -> float:
     """How close to its threshold (m/s) a located event leaves |xi|."""
-    return 100 * atol + 1e-9 * comm.delta
+    return 100 * atol + (0.0 if comm is None else 1e-9 * comm.delta)
 
 
 def _speed_rates(controller, path, t, state, mode) -> np.ndarray:
@@ -74,6 +74,8 @@ def settle_modes(controller, path, t: float, state: np.ndarray, mode: np.ndarray
     """
     comm = controller.commutation
     mode = mode.copy()
+    if comm is None:   # a law without rule (16)
+        return mode
     xi = np.abs(state[:, XI])
     flipped = np.zeros(mode.shape, dtype=int)
     for _ in range(2 * controller.n + 2):
@@ -117,6 +119,8 @@ def _check_chatter(switches, max_switches: int) -> None:
 def _check_rule_16(controller, segments, tol: float) -> None:
     """Rule (16) holds on every solver point: an error, never a result, if not."""
     comm = controller.commutation
+    if comm is None:
+        return
     for a, _b, dense, seg_mode, ts in segments:
         inner = ts[ts > a] if ts.size > 1 else ts
         if inner.size == 0:
@@ -208,8 +212,9 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
     segments, switches = [], []
     t, y = 0.0, x0.ravel()
     idle = 0   # consecutive events that switched nobody: the solver would stop at the same place again
+    watched = n if comm is not None else 0   # robots whose rule-(16) crossings are events
     while t < t_final:
-        events = [make_event(k, mode, y) for k in range(n)] + [diverged]
+        events = [make_event(k, mode, y) for k in range(watched)] + [diverged]
         sol = solve_ivp(rhs, (t, t_final), y, method="DOP853", rtol=rtol, atol=atol, events=events,
                         dense_output=True, args=(mode.copy(),))
         if sol.status == -1 or not np.all(np.isfinite(sol.y[:, -1])):
@@ -218,13 +223,13 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         segments.append((t, float(sol.t[-1]), sol.sol, mode.copy(), np.asarray(sol.t)))
         if sol.status == 0:
             break
-        if sol.t_events[n].size:
+        if sol.t_events[watched].size:
             # the divergence event stops on max|y| = bound: name the robot that got there
             robot = int(np.argmax(np.max(np.abs(sol.y[:, -1].reshape(n, 4)), axis=1)))
             raise divergence_error(float(sol.t[-1]), robot)
         t_event = float(sol.t[-1])
         y = sol.y[:, -1].copy()
-        fired = np.array([sol.t_events[k].size > 0 for k in range(n)])
+        fired = np.array([sol.t_events[k].size > 0 for k in range(watched)])
         new = settle_modes(controller, path, t_event, y.reshape(n, 4), mode, fired, tol)
         idle = 0 if np.any(new != mode) else idle + 1
         if idle > 3:

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.avoidance import encounters
+from ..model.baselines import BaselineController
 from ..model.controller import GroupController
 from ..model.paths import ReferencePath
 from .budget import check_run
@@ -126,7 +127,7 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     result = _dispatch(controller, path, x0, float(t_final), method=method, output_dt=output_dt, dt=dt,
                        control_period=control_period, rtol=rtol, atol=atol, max_switches=max_switches,
                        testbed=testbed, engine=engine)
-    notes += _graph_notes(controller, engine, testbed)
+    notes += _graph_notes(controller, engine, testbed) + _baseline_notes(controller, engine, testbed)
     if controller.avoidance is not None:
         notes += _avoidance_notes(engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
@@ -177,6 +178,16 @@ def _graph_notes(controller, engine: str, testbed) -> list[str]:
     return []
 
 
+def _baseline_notes(controller, engine: str, testbed) -> list[str]:
+    """Say that "auto" did not take the compiled engine because the law is a baseline."""
+    import importlib.util
+
+    if (engine == "auto" and testbed is None and isinstance(controller, BaselineController)
+            and importlib.util.find_spec("numba") is not None):
+        return [f"the compiled engine runs eta1-eta3 only: law {controller.law} ran on the numpy reference"]
+    return []
+
+
 def _avoidance_notes(engine: str, testbed) -> list[str]:
     """Say that "auto" did not take the compiled engine because of avoidance."""
     import importlib.util
@@ -200,6 +211,11 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
     if method not in METHODS:
         raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
     if engine == "numpy":
+        return "numpy"
+    if isinstance(controller, BaselineController):   # no kernels for the baselines: numpy only
+        if engine == "numba":
+            raise InputError(f"simulation.engine = 'numba' runs eta1-eta3 only; law {controller.law} runs on "
+                             "numpy: set simulation.engine = 'auto' or 'numpy'")
         return "numpy"
     if controller is not None and controller.avoidance is not None:
         if engine == "numba":
