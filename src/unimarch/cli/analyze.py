@@ -26,6 +26,10 @@ def _matrix(rows, indent: str = "    ") -> list[str]:
 
 def render_text(rep: dict) -> str:
     """Human-readable form of :func:`unimarch.analysis_report.analysis_report`."""
+    if rep.get("kind") == "first-order":   # the front-point baseline
+        from ..study.frontpoint_analysis import render_frontpoint
+
+        return render_frontpoint(rep)
     g = rep["gains"]
     out = [f"{rep['scenario']}: law {rep['law']}, n = {rep['n']} ({rep['formation']['kind']}), "
            f"k0 = {g['k0']:g}, k1 = {g['k1']:g}, c0 = {g['c0']:g}, c1 = {g['c1']:g}"]
@@ -154,7 +158,8 @@ def _render_paper(pc: dict) -> list[str]:
 @click.command()
 @click.argument("scenario_file", required=False, metavar="[SCENARIO.toml]")
 @click.option("--preset", help="Analyse a shipped preset (see `unimarch presets`); default paper-4.1.")
-@click.option("--law", type=click.Choice(["eta1", "eta2", "eta3"]), help="Override controller.law.")
+@click.option("--law", type=click.Choice(["eta1", "eta2", "eta3", "frontpoint", "tracking"]),
+              help="Override controller.law (frontpoint: the first-order G of the front-point baseline).")
 @click.option("--n", "n_robots", type=int, help="Resize the chain to N robots (offsets repeated).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override a field, e.g. --set controller.k0=-1 (any sign is accepted here).")

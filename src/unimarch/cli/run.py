@@ -25,7 +25,8 @@ def proximity_warning(near: dict) -> str | None:
 @click.command()
 @click.argument("scenario_file", required=False, metavar="[SCENARIO.toml]")
 @click.option("--preset", help="Run a shipped preset (see `unimarch presets`); default paper-4.1.")
-@click.option("--law", type=click.Choice(["eta1", "eta2", "eta3"]), help="Override controller.law.")
+@click.option("--law", type=click.Choice(["eta1", "eta2", "eta3", "frontpoint", "tracking"]),
+              help="Override controller.law (frontpoint, tracking: the baselines, docs/baselines.md).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override a scenario field, e.g. --set controller.k0=4 (repeatable).")
 @click.option("--out", type=click.Path(file_okay=False),

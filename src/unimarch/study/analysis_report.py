@@ -14,6 +14,7 @@ import numpy as np
 from ..config.presets import load_preset
 from ..config.scenario import Scenario, apply_override, read_scenario_data
 from ..errors import InputError, SimulationError
+from ..model.baselines import BaselineController
 from ..model.controller import GroupController
 from ..model.formation import Formation, paper_number
 from ..model.laws import Gains, Law
@@ -178,8 +179,11 @@ def load_for_analysis(scenario_file: str | None = None, preset: str | None = Non
     controller, x0 = scenario.controller, scenario.initial_state
     if n is not None and n != controller.n:
         formation, x0 = _resize(scenario, n)
-        controller = GroupController(law=controller.law, formation=formation, gains=controller.gains,
-                                     commutation=controller.commutation)
+        if isinstance(controller, BaselineController):
+            controller = BaselineController(law=controller.law, formation=formation, gains=controller.gains)
+        else:
+            controller = GroupController(law=controller.law, formation=formation, gains=controller.gains,
+                                         commutation=controller.commutation)
     return AnalysisSetup(scenario=scenario, controller=controller, initial_state=x0, refused_by_run=refusal,
                          design=design_info)
 
@@ -221,8 +225,16 @@ def _simulated(setup: AnalysisSetup) -> dict:
 
 
 def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool = False) -> dict:
-    """The full ``analyze`` report (see ``docs/analysis.md`` for every field)."""
+    """The full ``analyze`` report (see ``docs/analysis.md`` for every field; a baseline law:
+    :func:`unimarch.study.frontpoint_analysis.frontpoint_report`)."""
     controller = setup.controller
+    if isinstance(controller, BaselineController):
+        from .frontpoint_analysis import frontpoint_report
+
+        if paper:
+            raise InputError("--paper-check compares eta1-eta3 with the paper's matrices; drop it for "
+                             f"law {controller.law}")
+        return frontpoint_report(setup, simulate=simulate)
     dyn = derive_error_dynamics(controller)
     spec = stability(dyn)
     links = link_gains(dyn)
