@@ -14,6 +14,7 @@ import click
 from .analyze import analyze
 from .animate import animate
 from .common import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, ErrorReportingGroup
+from .compare import compare
 from .live import live
 from .plot import plot
 from .presets import presets
@@ -31,7 +32,7 @@ def cli(debug: bool) -> None:
     """Formation tracking of unicycle robots (Hernandez-Martinez et al., IJARS 2013)."""
 
 
-for _command in (run, reproduce, presets, analyze, plot, animate, sweep, live):
+for _command in (run, reproduce, presets, analyze, plot, animate, sweep, compare, live):
     cli.add_command(_command)
 
 

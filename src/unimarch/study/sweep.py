@@ -37,7 +37,8 @@ import numpy as np
 from ..errors import InputError
 from ..extras import require
 
-__all__ = ["check_scheduler_address", "MAX_AXIS_VALUES", "MAX_RUNS", "Vary", "SweepPlan", "parse_vary", "run_chunk",
+__all__ = ["check_scheduler_address", "connect_scheduler",
+           "MAX_AXIS_VALUES", "MAX_RUNS", "Vary", "SweepPlan", "parse_vary", "run_chunk",
            "run_sweep", "summarize", "METRIC_COLUMNS", "PROXIMITY_COLUMNS"]
 
 #: the closest approach (centre to centre, at the method's own points), its pair ("R1-R2") and time; with
@@ -550,7 +551,7 @@ def run_sweep(
     if scheduler is not None:
         scheduler = check_scheduler_address(scheduler)
     # connect before anything is written: an unreachable scheduler leaves no directory behind
-    client = _connect(scheduler) if scheduler is not None else None
+    client = connect_scheduler(scheduler) if scheduler is not None else None
     try:
         return _run_sweep(plan, out, force, client, progress, figures, on_chunk)
     finally:
@@ -633,8 +634,9 @@ def _progress(enabled: bool, total: int, finished: int):
     return prog, task
 
 
-def _connect(address: str):
-    """A client of the Dask scheduler at ``address``; raises InputError when there is none."""
+def connect_scheduler(address: str):
+    """A client of the Dask scheduler at ``address`` (``distributed.Client``); raises InputError when there is
+    none. Also used by :mod:`unimarch.study.compare`."""
     distributed = require("distributed", "--scheduler")
     try:
         return distributed.Client(address, timeout="10s")

@@ -24,6 +24,8 @@ from .atomic import write_text_atomic
 
 __all__ = [
     "METRIC_DESCRIPTIONS",
+    "drawn_figure",
+    "html_page",
     "contact_flag",
     "format_value",
     "metrics_table",
@@ -149,9 +151,9 @@ def _figure(file: Path, caption: str, alt: str) -> str:
     )
 
 
-def _drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
-    """Figure ``stem`` as it was written: its PNG embedded, else its SVG; a PDF alone is named, not shown
-    (browsers do not show PDF in an image). The caption names the figure's other files."""
+def drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
+    """Figure ``stem`` of ``directory`` as it was written: its PNG embedded, else its SVG; a PDF alone is named,
+    not shown (browsers do not show PDF in an image). The caption names the figure's other files."""
     files = [directory / f"{stem}{suffix}" for suffix in _FIGURE_SUFFIXES]
     files = [f for f in files if f.exists()]
     if not files:
@@ -184,7 +186,8 @@ def metrics_table(metrics: dict, *, robots: list[str] | None = None, run: str = 
     )
 
 
-def _page(title: str, body: str) -> str:
+def html_page(title: str, body: str) -> str:
+    """A self-contained HTML page (the reports' style and content policy) around ``body``."""
     version = _version()
     when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     return (
@@ -259,7 +262,7 @@ def _scenario_summary(sc: dict, metrics: dict) -> str:
 def _run_figures_html(directory: Path) -> str:
     from .files import RUN_FIGURES  # a dict of captions; importing files does not import matplotlib
 
-    parts = [_drawn_figure(directory, stem, _esc(cap), stem) for stem, cap in RUN_FIGURES.items()]
+    parts = [drawn_figure(directory, stem, _esc(cap), stem) for stem, cap in RUN_FIGURES.items()]
     return "".join(p for p in parts if p)
 
 
@@ -446,7 +449,7 @@ def write_run_report(directory: str | Path, *, note: str = "") -> Path:
     body += "<h2>Scenario file</h2><pre>" + _esc(toml_text) + "</pre>"
     body += _files_list(directory)
     out = directory / REPORT_NAME
-    write_text_atomic(out, _page(f"unimarch run: {name}", body))
+    write_text_atomic(out, html_page(f"unimarch run: {name}", body))
     return out
 
 
@@ -563,7 +566,7 @@ def write_reproduction_report(directory: str | Path) -> Path:
         _files_list(directory),
     ]
     out = directory / REPORT_NAME
-    write_text_atomic(out, _page("unimarch: reproduction of Section 4", "\n".join(x for x in b if x)))
+    write_text_atomic(out, html_page("unimarch: reproduction of Section 4", "\n".join(x for x in b if x)))
     return out
 
 
@@ -634,7 +637,7 @@ def _sec_4_1(directory: Path) -> list[str]:
         "w = 2&pi;/10, continuous time, t_f = 20 s (preset <code>paper-4.1</code>).</p>",
     ]
     b += [
-        _drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
+        drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
         for stem, num, cap in REPRO_FIGURES["sec_4_1"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_1.gif", "Sec. 4.1 animated. " + _ANIMATION_CAPTION))
@@ -649,7 +652,7 @@ def _sec_4_2(directory: Path) -> list[str]:
         "J values are about t_f = 20 times what its formula (with 1/t_f) gives for our runs and "
         "agree with the "
         "integral without 1/t_f, which is what we compare (see readings).</p>",
-        _drawn_figure(
+        drawn_figure(
             directory,
             "compare_laws_errors",
             "Total formation error sqrt(sum_i e_i^2) of the three laws, linear and log scale; the legend "
@@ -686,7 +689,7 @@ def _sec_4_3(directory: Path, rep: dict) -> list[str]:
             + "</p>"
         )
     b += [
-        _drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
+        drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
         for stem, num, cap in REPRO_FIGURES["sec_4_3"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_3.gif", "Sec. 4.3 animated. " + _ANIMATION_CAPTION))
