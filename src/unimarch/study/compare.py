@@ -37,7 +37,8 @@ from ..errors import InputError, SimulationError
 from ..model.baselines import ALL_LAWS, required_information
 from ..validate import did_you_mean
 
-__all__ = ["ComparePlan", "METRICS", "compare_run", "run_compare", "parse_laws", "summarise_runs"]
+__all__ = ["ComparePlan", "METRICS", "compare_run", "run_compare", "parse_laws", "summarise_runs",
+           "orientation_disagreement"]
 
 #: (key, label, better): the table's metrics in order; ``better`` is "lower" or "higher".
 METRICS = (
@@ -173,8 +174,19 @@ def _initial_state(plan: ComparePlan, scenario, replicate: int) -> tuple[np.ndar
     return perturbed_state(sweep, scenario.initial_state, replicate)
 
 
-def _disagreement(theta: np.ndarray) -> np.ndarray:
-    """``max_ij |wrap(theta_i - theta_j)|`` over time, ``(T,)`` (0 for one robot)."""
+def orientation_disagreement(theta: np.ndarray) -> np.ndarray:
+    """The orientation disagreement ``max_ij |wrap(theta_i - theta_j)|`` over time (Theorem 1's claim).
+
+    Parameters
+    ----------
+    theta : ndarray, shape (T, n)
+        Headings (rad).
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        Radians in [0, pi]; 0 for one robot.
+    """
     from ..model.switching import wrap_angle
 
     n = theta.shape[-1]
@@ -280,7 +292,7 @@ def compare_run(plan_json: dict, law: str, replicate: int) -> dict:
                                           radius=preset.radius)
     limit = _wheel_limit(sc, preset)
     m = compute_metrics(res, robot)
-    theta_gap = _disagreement(res.states[..., 3])
+    theta_gap = orientation_disagreement(res.states[..., 3])
     peak, at_limit = _wheels(res, robot, limit)
     row.update({
         "J_integral": m["J_integral"],
