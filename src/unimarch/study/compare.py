@@ -214,10 +214,13 @@ def _wheels(result, robot, limit: float | None) -> tuple[float, float | None]:
     else:
         t, xi, w = result.t, result.states[..., 2], result.inputs[..., 1]
         weight = trapezoid_weights(t)
-    right, left = wheel_speeds(xi, w, robot)
+    saturated = getattr(result, "saturated", None)
+    if saturated is not None and result.testbed.robot is not None:   # testbed: the wheels as realised
+        right, left = result.wheel_speeds()
+    else:
+        right, left = wheel_speeds(xi, w, robot)
     wheel = np.maximum(np.abs(right), np.abs(left))                     # (T, n)
     peak = float(np.max(wheel))
-    saturated = getattr(result, "saturated", None)
     if saturated is not None and limit is not None:   # testbed: periods the limit scaled the set-point down
         period = float(np.median(np.diff(result.sample_t))) if result.sample_t.size > 1 else result.t_final
         return peak, float(np.max(saturated.sum(axis=0)) * period)
