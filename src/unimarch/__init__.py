@@ -36,6 +36,8 @@ _EXPORTS = {
     "Law": "model.laws", "Gains": "model.laws",
     "Mode": "model.switching", "Commutation": "model.switching",
     "GroupController": "model.controller", "RobotAgent": "model.agent", "Avoidance": "model.avoidance",
+    # the baselines: front point ([7]) and Kanayama tracking
+    "BaselineController": "model.baselines", "FrontPointGains": "model.frontpoint", "TrackingGains": "model.tracking",
     # simulation and metrics
     "simulate": "sim.simulate", "SimulationSettings": "sim.settings",
     "SimulationResult": "sim.result", "MetricSamples": "sim.result", "SwitchEvent": "sim.result",
@@ -43,11 +45,12 @@ _EXPORTS = {
     "Testbed": "sim.testbed",
     # Theorem 1 as a tool
     "derive_error_dynamics": "theory.error_dynamics", "stability": "theory.error_dynamics",
+    "derive_frontpoint_dynamics": "theory.frontpoint_dynamics",
     # scenarios
     "Scenario": "config.scenario", "load_scenario": "config.scenario",
     "load_preset": "config.presets", "list_presets": "config.presets",
     # results on disk
-    "load_result": "study.output",
+    "load_result": "study.output", "ComparePlan": "study.compare", "run_compare": "study.compare",
 }
 
 __all__ = ["UnimarchError", "InputError", "ScenarioError", "SimulationError", "__version__", *_EXPORTS]

@@ -138,12 +138,18 @@ class BaselineController:
         Parameters
         ----------
         state : array_like, shape (..., n, 4)
-        m, dm, ddm : array_like, shape (..., 2)
-            The path and its derivatives at the same instant(s).
+            ``[x, y, xi, theta]`` per robot.
+        m : array_like, shape (..., 2)
+            The path point ``m(t)`` at the same instant(s).
+        dm : array_like, shape (..., 2)
+            ``m'(t)``.
+        ddm : array_like, shape (..., 2)
+            ``m''(t)`` (used by the tracking law's turn rate only).
 
         Returns
         -------
         v, w : ndarray, shape (..., n)
+            Commanded speed (m/s) and turn rate (rad/s).
         """
         state = np.asarray(state, dtype=float)
         f = self.formation
@@ -163,9 +169,15 @@ class BaselineController:
         Parameters
         ----------
         state : array_like, shape (..., n, 4)
+            ``[x, y, xi, theta]`` per robot.
         mode : array_like, shape (..., n)
             Unused: the baselines have no eta4.
-        m, dm, ddm : array_like, shape (..., 2)
+        m : array_like, shape (..., 2)
+            The path point.
+        dm : array_like, shape (..., 2)
+            Its velocity.
+        ddm : array_like, shape (..., 2)
+            Its acceleration.
 
         Returns
         -------

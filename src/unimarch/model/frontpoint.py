@@ -73,7 +73,13 @@ class FrontPointGains:
             object.__setattr__(self, name, validate.positive(f"controller.{key}", getattr(self, name), why))
 
     def eigenvalues(self) -> list[complex]:
-        """The closed loop's linear rates: ``-k``, ``-c`` (front-point errors) and ``-k_v`` (servo), 1/s."""
+        """The closed loop's linear rates (what the run's step-size checks use).
+
+        Returns
+        -------
+        list of complex
+            ``-k``, ``-c`` (front-point errors) and ``-k_v`` (servo), 1/s.
+        """
         return [complex(-self.k), complex(-self.c), complex(-self.velocity_gain)]
 
 

@@ -78,8 +78,14 @@ class TrackingGains:
         validate.choice("controller.theta_reading", self.theta_reading, THETA_READINGS)
 
     def eigenvalues(self) -> list[complex]:
-        """The speed-independent linear rates: ``-k_x`` (along track) and ``-k_v`` (servo), 1/s. The heading
-        block's ``s^2 + |v_r| k_theta s + v_r^2 k_y`` scales with the reference speed."""
+        """The speed-independent linear rates (what the run's step-size checks use).
+
+        Returns
+        -------
+        list of complex
+            ``-k_x`` (along track) and ``-k_v`` (servo), 1/s; the heading block ``s^2 + |v_r| k_theta s +
+            v_r^2 k_y`` scales with the reference speed and is left out.
+        """
         return [complex(-self.kx), complex(-self.velocity_gain)]
 
 

@@ -67,6 +67,7 @@ class FrontPointDynamics:
 
     @property
     def G_ordered(self) -> np.ndarray:
+        """``G`` with rows and columns in :attr:`order` (upper triangular for a tree)."""
         idx = np.array(self.order)
         return self.G[np.ix_(idx, idx)]
 
