@@ -71,7 +71,7 @@ def test_resolved_scenario_round_trips(base, tmp_path):
     (lambda d: d["controller"].update(q0=-2.0), r"controller.q0 must be > 0 \(Theorem 2 needs q0 > 0\)"),
     (lambda d: d["controller"].update(delta=0.0), r"controller.delta must be > 0"),
     (lambda d: d["controller"].update(delta=float("nan")), r"controller.delta must be a finite number; got nan"),
-    (lambda d: d["controller"].update(law="eta5"), r"controller.law must be one of 'eta1', 'eta2', 'eta3'; got 'eta5'"),
+    (lambda d: d["controller"].update(law="eta5"), r"controller.law must be one of 'eta1', 'eta2', 'eta3', 'frontpoint', 'tracking'; got 'eta5'"),
     (lambda d: d["controller"].update(theta_reading="atan3"), r"got 'atan3' \(did you mean 'atan2?'\?\)"),
     (lambda d: d["simulation"].update(t_final=0.0), r"simulation.t_final must be > 0; got 0.0"),
     (lambda d: d["simulation"].update(t_final=-5), r"simulation.t_final must be > 0"),

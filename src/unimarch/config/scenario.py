@@ -23,6 +23,7 @@ from ..errors import InputError, ScenarioError
 from ..model.avoidance import Avoidance
 from ..model.baselines import (
     ALL_LAWS,
+    BASELINE_LAWS,
     DEFAULT_LOOKAHEAD,
     DEFAULT_VELOCITY_GAIN,
     KANAYAMA_GAINS,
@@ -401,7 +402,7 @@ def _build(raw: dict) -> Scenario:
             raise InputError(str(exc).replace("robots.", f"robots[{k + 1}].", 1)) from None
     x0 = np.array([[r["x"], r["y"], r["xi"], r["theta"]] for r in robots], dtype=float)
     formation = _formation(form, len(robots))
-    if ctrl["law"] in BaselineLaw._value2member_map_:
+    if ctrl["law"] in BASELINE_LAWS:
         controller, avoidance = _baseline_controller(raw, ctrl, formation), None
     else:
         for key in ("k0", "k1", "c0", "c1", "q0", "delta"):

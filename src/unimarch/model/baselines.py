@@ -38,7 +38,7 @@ from .laws import REQUIRED_INFORMATION, Law
 from .tracking import TrackingGains, kanayama, tracking_reference
 from .unicycle import THETA, XI, apply_decoupling
 
-__all__ = ["BaselineLaw", "BASELINE_INFORMATION", "ALL_LAWS", "required_information", "velocity_servo",
+__all__ = ["BaselineLaw", "BASELINE_INFORMATION", "BASELINE_LAWS", "ALL_LAWS", "required_information", "velocity_servo",
            "BaselineController", "DEFAULT_LOOKAHEAD", "DEFAULT_VELOCITY_GAIN", "KANAYAMA_GAINS"]
 
 
@@ -49,8 +49,9 @@ class BaselineLaw(StrEnum):
     TRACKING = "tracking"
 
 
-#: Every law a scenario can name: the paper's three, then the baselines.
-ALL_LAWS: tuple[str, ...] = tuple(law.value for law in Law) + tuple(law.value for law in BaselineLaw)
+#: The baselines' names, and every law a scenario can name: the paper's three, then the baselines.
+BASELINE_LAWS: tuple[str, ...] = tuple(law.value for law in BaselineLaw)
+ALL_LAWS: tuple[str, ...] = tuple(law.value for law in Law) + BASELINE_LAWS
 
 #: Default look-ahead ``l`` (m): about the half-width of the paper's robots (a 7.5 cm cube). ASSUMED.
 DEFAULT_LOOKAHEAD = 0.05
@@ -78,9 +79,9 @@ def required_information(law: str, role: str) -> frozenset[str]:
     For eqs. (7)-(9) this is :data:`~unimarch.model.laws.REQUIRED_INFORMATION` (path terms for eta4
     included); for the baselines :data:`BASELINE_INFORMATION`.
     """
-    if law in BaselineLaw._value2member_map_:
+    if law in BASELINE_LAWS:
         return BASELINE_INFORMATION[(BaselineLaw(law), role)]
-    if law in Law._value2member_map_:
+    if law in ALL_LAWS:
         return REQUIRED_INFORMATION[(Law(law), role)]
     raise InputError(f"controller.law must be one of {', '.join(ALL_LAWS)}; got {law!r}")
 
