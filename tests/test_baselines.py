@@ -179,3 +179,10 @@ def test_bad_baseline_settings_are_refused_with_one_line():
     with pytest.raises(InputError, match=r"engine = 'numba' runs eta1-eta3 only"):
         load_preset("paper-4.1").with_overrides([("controller.law", "tracking"),
                                                  ("simulation.engine", "numba")]).run()
+
+
+def test_live_refuses_a_baseline_law_with_one_line():
+    from unimarch.live.agents import HostedLaws
+
+    with pytest.raises(InputError, match=r"unimarch live runs controller.law = eta1, eta2 or eta3; got 'tracking'"):
+        HostedLaws(tracking(), [0])

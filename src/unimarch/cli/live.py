@@ -38,13 +38,14 @@ _START_FILE = click.option("--start-file", type=click.Path(dir_okay=False), defa
 
 
 def _setup(scenario_file, preset, overrides, domain_id, dds_config):
-    from ..live.agents import require_no_avoidance
+    from ..live.agents import require_no_avoidance, require_paper_law
     from ..live.settings import live_settings
     from ..live.transport import require_live
 
     require_live()
     scenario = load_scenario_option(scenario_file, preset, overrides)
     require_no_avoidance(scenario.controller)
+    require_paper_law(scenario.controller)
     extra = {}
     if domain_id is not None:
         extra["domain_id"] = domain_id

@@ -44,7 +44,8 @@ from ..model.laws import Law, LocalInfo, control_from_info
 from ..model.switching import Mode
 from ..model.unicycle import apply_decoupling_inverse, output_velocity
 
-__all__ = ["HostedLaws", "LawOutput", "CompiledAgent", "require_no_avoidance", "compiled_step", "path_rows"]
+__all__ = ["HostedLaws", "LawOutput", "CompiledAgent", "require_no_avoidance", "require_paper_law",
+           "compiled_step", "path_rows"]
 
 
 def compiled_step():
@@ -128,6 +129,14 @@ def require_no_avoidance(controller) -> None:
                          "set avoidance.enabled = false, or simulate it with unimarch run")
 
 
+def require_paper_law(controller) -> None:
+    """Refuse a baseline law (``frontpoint``, ``tracking``): the live agents run eqs. (7)-(9) and (15) only."""
+    law = str(getattr(controller, "law", ""))
+    if law not in ("eta1", "eta2", "eta3"):
+        raise InputError(f"unimarch live runs controller.law = eta1, eta2 or eta3; got {law!r} (the baselines run in "
+                         "simulation: unimarch run or unimarch compare)")
+
+
 class HostedLaws:
     """The hosted robots' :class:`RobotAgent` laws, stacked.
 
@@ -141,6 +150,7 @@ class HostedLaws:
 
     def __init__(self, controller, hosted: Sequence[int]) -> None:
         require_no_avoidance(controller)
+        require_paper_law(controller)
         formation = controller.formation
         hosted = [int(k) for k in hosted]
         if not hosted or len(set(hosted)) != len(hosted) or not all(0 <= k < formation.n for k in hosted):
