@@ -186,3 +186,31 @@ def test_live_refuses_a_baseline_law_with_one_line():
 
     with pytest.raises(InputError, match=r"unimarch live runs controller.law = eta1, eta2 or eta3; got 'tracking'"):
         HostedLaws(tracking(), [0])
+
+
+def test_continuous_and_rk4_agree_on_a_baseline_run_without_any_mode_event():
+    """The continuous method watches no rule-(16) crossing for a law without commutation (a front point may pass
+    through xi = 0 freely); its result is RK4's to the step's accuracy and every robot stays marching."""
+    sc = load_preset("paper-4.1").with_override("controller.law", "frontpoint")
+    a = simulate(sc.controller, sc.path, sc.initial_state, 0.5, method="continuous", output_dt=0.01)
+    b = simulate(sc.controller, sc.path, sc.initial_state, 0.5, method="rk4", dt=2e-3, output_dt=0.01)
+    assert np.max(np.abs(a.states - b.states)) < 1e-7      # RK4's error at h = 2 ms on the 50/s servo: ~4e-8
+    assert not a.switches and np.all(a.modes == 0) and np.all(b.modes == 0)
+
+
+def test_analyze_gives_the_front_points_eigenvalues_and_refuses_tracking_with_one_line():
+    from click.testing import CliRunner
+
+    from unimarch.cli.main import cli
+
+    res = CliRunner().invoke(cli, ["analyze", "--law", "frontpoint", "--no-simulate", "--json"])
+    assert res.exit_code == 0, res.output
+    import json
+
+    rep = json.loads(res.output)
+    k = -max(np.roots([1, 5.0, 5.0]).real)
+    c = -max(np.roots([1, 5.0, 3.0]).real)
+    assert sorted(e[0] for e in rep["eigenvalues"]) == pytest.approx(sorted([-c, -k, -k]))
+    assert rep["heading"]["stops"] == 4                 # the parabola stops every 5 s over t_f = 20 s
+    res = CliRunner().invoke(cli, ["analyze", "--law", "tracking", "--no-simulate"])
+    assert res.exit_code == 2 and "law tracking (Kanayama) has none" in res.output
