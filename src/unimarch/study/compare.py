@@ -511,7 +511,9 @@ def run_compare(plan: ComparePlan, out, *, force: bool = False, scheduler: str |
     summary = summarise_runs(plan, rows)
     rows.sort(key=lambda r: (plan.laws.index(r["law"]), r["replicate"]))
     base = plan.scenario(plan.laws[0])
+    robot = "the scenario's [robot]" if base.robot is not None else f"{_ASSUMED_ROBOT} (ASSUMED: no [robot] given)"
     result = {"scenario": base.name, "method": base.simulation.method, "t_final": base.simulation.t_final,
+              "robot": robot,
               "plan": {k: v for k, v in plan_json.items() if k != "base"},
               "metrics": [{"key": k, "label": label, "better": b} for k, label, b in METRICS],
               **summary,

@@ -19,7 +19,8 @@ LAW_SOURCES = {
     "eta3": "ibid., eq. (9): m', m'' and the neighbour's z only; eta4 near xi = 0.",
     "frontpoint": "The front-point marching law of the paper's ref. [7] as the paper describes it: the point l ahead "
                   "of the axle follows m' - gain x error (first order, kinematic), offsets between front points; "
-                  "no eta4; the heading is not controlled. v enters through the servo u = k_v (v - xi).",
+                  "no eta4; the heading is not controlled. v enters through the servo u = k_v (v - xi). Its midpoints "
+                  "sit l behind its front points, so its errors (6) at the midpoints keep up to l per robot.",
     "tracking": "Kanayama, Kimura, Miyazaki, Noguchi, ICRA 1990: each robot tracks its own target m(t) + slot "
                 "(no communication); reference heading and turn rate from m', m'' (eq. 17); |v_r| in the heading "
                 "damping so that a reversing path stays stable. v enters through u = k_v (v - xi).",
@@ -87,7 +88,8 @@ def write_compare_report(directory: str | Path, result: dict) -> Path:
                              "orientation disagreement"))
     body.append("<h2>The laws</h2><dl>")
     body += [f"<dt>{_esc(law)}</dt><dd>{_esc(LAW_SOURCES.get(law, ''))}</dd>" for law in laws]
-    body.append("</dl><p>Definitions: orientation settling time = time after which the disagreement stays below "
+    body.append(f"</dl><p>Wheel speeds and contacts use {_esc(result.get('robot', ''))}. Definitions: orientation "
+                "settling time = time after which the disagreement stays below "
                 f"{plan['orientation_tol']:g} rad; time at the wheel limit = the longest any robot's wheel is at or "
                 "beyond its limit (testbed: the periods the limit scaled the set-point down). See docs/baselines.md."
                 "</p>")
