@@ -128,3 +128,13 @@ def test_dask_gives_the_same_rows_as_the_local_run(tmp_path):
         remote = run_compare(plan, tmp_path / "dask", figures=False, scheduler=cluster.scheduler_address)
     assert remote["runs"] == local["runs"]
     assert np.isfinite(local["laws"]["eta1"]["J_integral"]["median"])
+
+
+def test_a_diverged_run_is_counted_and_left_out_of_the_medians():
+    plan = _plan(laws=("eta1", "tracking"), runs=2, t_final=0.5)
+    rows = [{"law": law, "replicate": r, "status": "ok", **{k: float(r + 1) for k, _, _ in METRICS}}
+            for law in plan.laws for r in range(2)]
+    rows[3] = {"law": "tracking", "replicate": 1, "status": "diverged", **{k: None for k, _, _ in METRICS}}
+    s = summarise_runs(plan, rows)
+    assert s["laws"]["tracking"]["diverged"] == 1 and s["laws"]["eta1"]["diverged"] == 0
+    assert s["laws"]["tracking"]["J_integral"]["median"] == 1.0 and s["laws"]["eta1"]["J_integral"]["median"] == 1.5
