@@ -214,3 +214,13 @@ def test_analyze_gives_the_front_points_eigenvalues_and_refuses_tracking_with_on
     assert rep["heading"]["stops"] == 4                 # the parabola stops every 5 s over t_f = 20 s
     res = CliRunner().invoke(cli, ["analyze", "--law", "tracking", "--no-simulate"])
     assert res.exit_code == 2 and "law tracking (Kanayama) has none" in res.output
+
+
+def test_auto_runs_a_baseline_on_numpy_with_a_note_and_the_step_checks_know_its_rates():
+    pytest.importorskip("numba")
+    sc = load_preset("paper-4.1").with_overrides([("controller.law", "tracking"), ("simulation.method", "sampled"),
+                                                  ("simulation.t_final", 0.1)])
+    assert any("law tracking ran on the numpy reference" in n for n in sc.run().notes)
+    # the held-input loop of the servo u = k_v (v - xi) is stable for T < 2 / k_v: 0.02 s > 2 / 200
+    with pytest.raises(InputError, match=r"control_period = 0.02 s is beyond the stability bound 0.01 s"):
+        sc.with_override("controller.velocity_gain", 200.0).check()
