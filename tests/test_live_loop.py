@@ -275,3 +275,44 @@ def test_watchdog_reasons_name_what_is_stale():
     assert not res.active[0] and core.reasons[0].startswith("own pose 0.200 s old")
     core.estop = True
     assert core.watchdog(T0, T0).tolist() == [False] and core.reasons[0] == "e-stop"
+
+
+def test_a_node_compiles_before_it_turns_real_time(monkeypatch):
+    """A numba compile under SCHED_FIFO would hold a core for seconds and stall other real-time processes;
+    run_on_dds calls the node's compile_before_realtime first, then set_realtime, then opens DDS."""
+    from unimarch.live import process, transport
+
+    order = []
+
+    class Node:
+        @staticmethod
+        def compile_before_realtime(scenario, settings, plan):
+            order.append("compile")
+
+        def __init__(self, scenario, settings, plan, participant):
+            order.append("node")
+
+        def run(self):
+            return 0
+
+    class FakeParticipant:
+        def __init__(self, *args):
+            order.append("participant")
+
+        def close(self):
+            order.append("close")
+
+    monkeypatch.setattr(process, "set_realtime", lambda priority, who: order.append("realtime"))
+    monkeypatch.setattr(transport, "Participant", FakeParticipant)
+    settings = live_settings(load_preset("paper-4.3-live"))
+    assert process.run_on_dds(Node, None, settings, type("Plan", (), {"name": "x"})()) == 0
+    assert order == ["compile", "realtime", "participant", "node", "close"]
+
+
+def test_the_controller_compiles_its_law_step_before_real_time():
+    """The hook builds the hosted robots' core and calls its law step once (compiling it, if compiled)."""
+    from unimarch.live.controller import Controller, ControlPlan
+
+    sc = load_preset("paper-4.3-live")
+    Controller.compile_before_realtime(sc, live_settings(sc), ControlPlan(hosted=(0, 1, 2), start_ns=None,
+                                                                          t_final=1.0))

@@ -454,6 +454,16 @@ class Controller:
         rec["p2c"][j] = np.where(core.pose_rx[core.own] >= 0, sent - core.pose_rx[core.own], -1)
         rec["n"] = j + 1
 
+    @staticmethod
+    def compile_before_realtime(scenario, settings, plan: ControlPlan) -> None:
+        """Compile the hosted robots' law step at normal priority (see :func:`~.process.run_on_dds`)."""
+        core = ControlCore(scenario, settings, plan.hosted)
+        h = len(core.rows)
+        state = np.zeros((h, 4))
+        state[:, XI] = 0.5
+        core.laws.evaluate(state, np.zeros(h, np.int8), np.ones(h, bool), np.zeros((h, 2)), np.zeros((h, 2)),
+                           np.zeros((h, 2)), *scenario.path.evaluate(0.0))
+
     def warm_up(self) -> None:
         """First calls of numpy's and struct's paths cost milliseconds; pay them before the start."""
         h = self.h

@@ -60,9 +60,17 @@ def set_realtime(priority: int, who: str) -> bool:
 
 def run_on_dds(node, scenario, settings, plan) -> int:
     """Run ``node(scenario, settings, plan, participant).run()`` on its own DDS participant, real-time first
-    (DDS's threads inherit the policy) and the participant closed however it ends; returns the exit code."""
+    (DDS's threads inherit the policy) and the participant closed however it ends; returns the exit code.
+
+    ``node.compile_before_realtime(scenario, settings, plan)``, where the node has it, runs before the switch
+    to SCHED_FIFO: a numba compile (seconds on a cold cache) under SCHED_FIFO holds a core that long and,
+    through the kernel's real-time throttling, stalls every other real-time process on the machine (another
+    run's controllers and emulator: robots stopped by their command timeout)."""
     from .transport import Participant
 
+    compile_first = getattr(node, "compile_before_realtime", None)
+    if compile_first is not None:
+        compile_first(scenario, settings, plan)
     set_realtime(settings.realtime_priority, plan.name)
     participant = Participant(settings.resolved_domain_id(), settings.dds_config)
     try:
