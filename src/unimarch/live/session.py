@@ -11,8 +11,9 @@ Life of a run
    their times (``kill``: SIGKILL to the process group of the controller hosting a robot; ``blackout``:
    the emulator withholds a robot's frames; ``estop``: a ``live estop`` process publishes the e-stop).
 4. Then the emulator and the e-stop process get SIGTERM, and the recorder last (so it records the final
-   zero commands). A process that has not exited ``grace`` seconds after SIGTERM gets SIGKILL, group and
-   all. The same clean-up runs on any error and when the supervisor itself gets SIGINT or SIGTERM, so no
+   zero commands). A process that has not exited ``grace`` seconds (10) after SIGTERM gets SIGKILL, group
+   and all (a loaded machine can take seconds to shut an interpreter down; a killed recorder loses its
+   bag). The same clean-up runs on any error and when the supervisor itself gets SIGINT or SIGTERM, so no
    process of a run outlives it.
 """
 
@@ -164,7 +165,7 @@ class LiveSession:
     """
 
     def __init__(self, scenario_file: Path, scenario, settings, workdir: Path, *, t_final: float,
-                 split: bool = False, faults=(), cli_options=(), lead: float = 0.6, grace: float = 3.0,
+                 split: bool = False, faults=(), cli_options=(), lead: float = 0.6, grace: float = 10.0,
                  ready_timeout: float = 90.0, record: bool = True, env: dict | None = None) -> None:
         self.scenario, self.settings = scenario, settings
         self.t_final, self.faults, self.lead, self.grace = float(t_final), list(faults), lead, grace
