@@ -25,7 +25,7 @@ def _matrix(rows, indent: str = "    ") -> list[str]:
 
 
 def render_text(rep: dict) -> str:
-    """Human-readable form of :func:`unimarch.analysis_report.analysis_report`."""
+    """Human-readable form of :func:`unimarch.study.analysis_report.analysis_report`."""
     if rep.get("kind") == "first-order":   # the front-point baseline
         from ..study.frontpoint_analysis import render_frontpoint
 

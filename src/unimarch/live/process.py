@@ -6,11 +6,11 @@ import json
 import os
 import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from ..atomic import save_npz_atomic
+from ..atomic import write_text_atomic as write_atomic
 
 __all__ = ["StopFlag", "set_realtime", "run_on_dds", "mark_ready", "wait_for_start", "write_atomic",
            "save_npz_atomic", "EventLog", "say"]
@@ -60,9 +60,17 @@ def set_realtime(priority: int, who: str) -> bool:
 
 def run_on_dds(node, scenario, settings, plan) -> int:
     """Run ``node(scenario, settings, plan, participant).run()`` on its own DDS participant, real-time first
-    (DDS's threads inherit the policy) and the participant closed however it ends; returns the exit code."""
+    (DDS's threads inherit the policy) and the participant closed however it ends; returns the exit code.
+
+    ``node.compile_before_realtime(scenario, settings, plan)``, where the node has it, runs before the switch
+    to SCHED_FIFO: a numba compile (seconds on a cold cache) under SCHED_FIFO holds a core that long and,
+    through the kernel's real-time throttling, stalls every other real-time process on the machine (another
+    run's controllers and emulator: robots stopped by their command timeout)."""
     from .transport import Participant
 
+    compile_first = getattr(node, "compile_before_realtime", None)
+    if compile_first is not None:
+        compile_first(scenario, settings, plan)
     set_realtime(settings.realtime_priority, plan.name)
     participant = Participant(settings.resolved_domain_id(), settings.dds_config)
     try:
@@ -91,24 +99,6 @@ def wait_for_start(path: Path, stop: StopFlag, timeout: float = 120.0) -> int | 
         except (OSError, IndexError, ValueError):
             time.sleep(0.005)
     return None
-
-
-def write_atomic(path: Path, text: str) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
-def save_npz_atomic(path: Path, **arrays) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".npz", dir=path.parent)
-    os.close(fd)
-    np.savez(tmp, **arrays)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 class EventLog:

@@ -83,7 +83,7 @@ from .kernels.layout import (
     RK4Grid,
 )
 from .result import METRIC_SUBSTEPS, MetricSamples, SimulationResult, SwitchEvent, divergence_error, trapezoid_weights
-from .settings import step_count
+from .settings import SimulationSettings, step_count, with_overrides
 
 __all__ = ["Grid", "BatchResult", "path_table", "run_batch", "simulate_engine", "compiled_rhs", "PATH_CODES",
            "KERNELS", "OK", "NONFINITE"]
@@ -280,6 +280,42 @@ class BatchResult:
     #: with ``record``: the first run's path table (rows of :meth:`Grid.table_times`, see :func:`path_table`)
     path_table: np.ndarray | None = None
 
+    #: the keys of :func:`unimarch.sim.metrics.compute_metrics` that the kernels accumulate (what :meth:`metrics`
+    #: gives; the per-robot final errors, the orientation spread and the names of robots and law are not kept)
+    METRIC_KEYS = ("method", "t_final", "J_integral", "J_normalized", "final_formation_error", "max_formation_error",
+                   "settling_time_2pct", "time_in_eta4", "starts_in_eta4", "mode_switches", "peak_abs_u", "peak_abs_w",
+                   "peak_abs_xi", "proximity", "peak_wheel_speed_right", "peak_wheel_speed_left")
+
+    def metrics(self, r: int) -> dict:
+        """Run ``r``'s metrics under the names, units and shapes of :func:`unimarch.sim.metrics.compute_metrics`
+        (per-robot lists in array order; the wheel peaks only where the run has a robot geometry).
+
+        Parameters
+        ----------
+        r : int
+            The run (index along the run axis).
+
+        Returns
+        -------
+        dict
+            The keys of :attr:`METRIC_KEYS` (a diverged run's figures are those up to where it stopped).
+        """
+        t_final = float(self.grid.output_t[-1])
+        settle = float(self.settling_time[r])
+        out = {"method": self.grid.method, "t_final": t_final, "J_integral": float(self.J_integral[r]),
+               "J_normalized": float(self.J_integral[r]) / t_final,
+               "final_formation_error": float(self.final_error[r]), "max_formation_error": float(self.max_error[r]),
+               "settling_time_2pct": None if math.isnan(settle) else settle,
+               "time_in_eta4": self.time_in_eta4[r].tolist(),
+               "starts_in_eta4": (self.initial_modes[r] == int(Mode.ETA4)).tolist(),
+               "mode_switches": self.switch_counts[r].tolist(), "peak_abs_u": self.peak_abs_u[r].tolist(),
+               "peak_abs_w": self.peak_abs_w[r].tolist(), "peak_abs_xi": self.peak_abs_xi[r].tolist(),
+               "proximity": self.proximity(r)}
+        if np.all(np.isfinite(self.peak_wheel_right[r])):
+            out["peak_wheel_speed_right"] = self.peak_wheel_right[r].tolist()
+            out["peak_wheel_speed_left"] = self.peak_wheel_left[r].tolist()
+        return out
+
     def proximity(self, r: int) -> dict:
         """Run ``r``'s closest approach and contacts as :func:`unimarch.sim.metrics.proximity` reports them
         (robots by paper number; the contact entries only where the run has a robot radius)."""
@@ -426,10 +462,14 @@ def _kernel_for(kernel: str, R: int, n: int, method: str, metrics_only: bool) ->
     return "scalar"
 
 
-def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float = 0.001,
-              output_dt: float = 0.002, control_period: float = 0.02, record: bool = False,
-              log_capacity: int = 0, kernel: str = "auto", block: int = 256, robots=None) -> BatchResult:
+def run_batch(controllers, paths, x0s, *, settings: SimulationSettings | None = None, record: bool = False,
+              log_capacity: int = 0, kernel: str = "auto", block: int = 256, robots=None,
+              **overrides) -> BatchResult:
     """Run ``R`` independent closed loops with the compiled kernels.
+
+    ``settings`` is the value :func:`unimarch.sim.simulate.simulate` takes (its ``method``, ``t_final``,
+    ``dt``, ``output_dt`` and ``control_period`` are used); ``overrides`` replace fields of it, e.g.
+    ``method="rk4", t_final=5.0`` (default :data:`~unimarch.sim.settings.DEFAULTS`).
 
     ``controllers`` and ``paths`` are sequences of length ``R`` (:class:`GroupController`,
     :class:`ReferencePath`; the same object may repeat, its path table is computed once), ``x0s`` is
@@ -449,11 +489,14 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
     metrics only, no switch log) puts the robots on the vector lanes, taken by ``"auto"`` from
     :data:`LANES_FROM` robots; otherwise ``"scalar"``.
     """
+    settings = with_overrides(settings, "run_batch", **overrides)
+    method = settings.method
     if kernel not in KERNELS:
         raise InputError(f"kernel must be one of {', '.join(KERNELS)}; got {kernel!r}")
     x0s = _check_batch(controllers, paths, x0s)
     R, n = x0s.shape[:2]
-    grid = Grid.build(method, float(t_final), dt=dt, output_dt=output_dt, control_period=control_period)
+    grid = Grid.build(method, float(settings.t_final), dt=settings.dt, output_dt=settings.output_dt,
+                      control_period=settings.control_period)
     tab, tab_idx = _tables(controllers, paths, grid)
     runs, law = _runs(controllers, x0s, tab_idx, _bodies(robots, R))
     formation = kernel_formation(controllers[0].formation)
@@ -464,8 +507,8 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
         return _run_blocks(grid, runs, law, formation, tab, block)
     result, needed = _run_scalar(grid, runs, law, formation, tab, record, max(int(log_capacity), 0))
     if result is None:  # a switch log overflowed: again with room for the longest
-        return run_batch(controllers, paths, x0s, method=method, t_final=t_final, dt=dt, output_dt=output_dt,
-                         control_period=control_period, record=record, log_capacity=needed, robots=robots)
+        return run_batch(controllers, paths, x0s, settings=settings, record=record, log_capacity=needed,
+                         robots=robots)
     return result
 
 
@@ -581,11 +624,13 @@ def _run_blocks(grid, runs, law, formation, tab, block):
                    [np.zeros((0, LOG_FIELDS), dtype=np.int64)] * R, runs.body)
 
 
-def simulate_engine(controller, path, x0, t_final: float, *, method: str, dt: float, output_dt: float,
-                    control_period: float) -> SimulationResult:
-    """One run with the compiled engine, returned as the same :class:`SimulationResult` as the reference."""
-    batch = run_batch([controller], [path], np.asarray(x0, dtype=float)[None], method=method,
-                      t_final=t_final, dt=dt, output_dt=output_dt, control_period=control_period,
+def simulate_engine(controller, path, x0, settings: SimulationSettings | None = None,
+                    **overrides) -> SimulationResult:
+    """One run with the compiled engine, returned as the same :class:`SimulationResult` as the reference
+    (``settings`` and ``overrides`` as :func:`run_batch` takes them)."""
+    settings = with_overrides(settings, "simulate_engine", **overrides)
+    method = settings.method
+    batch = run_batch([controller], [path], np.asarray(x0, dtype=float)[None], settings=settings,
                       record=True, log_capacity=256)
     grid = batch.grid
     if batch.status[0] == NONFINITE:

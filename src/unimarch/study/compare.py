@@ -166,7 +166,7 @@ class ComparePlan:
 
 def _initial_state(plan: ComparePlan, scenario, replicate: int) -> tuple[np.ndarray, int | None]:
     """The replicate's initial state and testbed seed: the scenario's own for one run, else the sweep's draw."""
-    from .sweep import SweepPlan, perturbed_state
+    from .sweep_plan import SweepPlan, perturbed_state
 
     if plan.runs == 1:
         return scenario.initial_state, None
@@ -284,9 +284,7 @@ def compare_run(plan_json: dict, law: str, replicate: int) -> dict:
     s = sc.simulation
     row = {"law": law, "replicate": int(replicate), "status": "ok", "notes": []}
     try:
-        res = simulate(sc.controller, sc.path, x0, s.t_final, method=s.method, output_dt=s.output_dt, dt=s.dt,
-                       control_period=s.control_period, rtol=s.rtol, atol=s.atol, testbed=testbed,
-                       engine=s.engine, memory_limit=s.memory_limit)
+        res = simulate(sc.controller, sc.path, x0, settings=s, testbed=testbed)
     except SimulationError as exc:
         row.update({key: None for key, _, _ in METRICS}, status="diverged", notes=[str(exc)], series=None)
         return row

@@ -74,8 +74,7 @@ def _simulated(setup, e0) -> dict:
     sc, g = setup.scenario, setup.controller.gains
     s = sc.simulation
     try:
-        res = simulate(setup.controller, sc.path, setup.initial_state, s.t_final, method=s.method,
-                       output_dt=s.output_dt, dt=s.dt, control_period=s.control_period, rtol=s.rtol, atol=s.atol)
+        res = simulate(setup.controller, sc.path, setup.initial_state, settings=s)
     except SimulationError as exc:
         return {"status": "failed", "message": str(exc)}
     ep = setup.controller.formation.errors(front_point(res.states, g.lookahead), sc.path.evaluate(res.t)[0])
