@@ -14,10 +14,6 @@ from ..theory.frontpoint_dynamics import derive_frontpoint_dynamics, frontpoint_
 __all__ = ["frontpoint_report", "render_frontpoint"]
 
 
-def _pairs(values) -> list[list[float]]:
-    return [[float(np.real(v)), float(np.imag(v))] for v in values]
-
-
 def frontpoint_report(setup, *, simulate: bool = True) -> dict:
     """The ``analyze`` report of a scenario whose law is a baseline (``setup``: an ``AnalysisSetup``).
 
@@ -51,7 +47,7 @@ def frontpoint_report(setup, *, simulate: bool = True) -> dict:
                        "constant_term": dyn.residual, "path_dependence": dyn.path_dependence},
         "order": [name(k) for k in dyn.order],
         "G": dyn.G_ordered.tolist(),
-        "eigenvalues": _pairs(dyn.eigenvalues),
+        "eigenvalues": [[float(e.real), float(e.imag)] for e in dyn.eigenvalues],
         "velocity_servo_eigenvalue": -g.velocity_gain,
         "spectral_abscissa": sigma, "hurwitz": sigma < 0,
         "verdict": ("Hurwitz: the front-point errors converge exponentially" if sigma < 0 else
