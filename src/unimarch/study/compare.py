@@ -268,31 +268,25 @@ def compare_run(plan_json: dict, law: str, replicate: int) -> dict:
         ``law``, ``replicate``, ``status`` ("ok" or "diverged"), the :data:`METRICS` values (None where
         undefined), ``notes``, and ``series``: ``t``, ``error``, ``orientation`` lists (decimated).
     """
-    import dataclasses
-
     from ..model.unicycle import DifferentialDrive
-    from ..sim.metrics import compute_metrics, total_error
-    from ..sim.simulate import simulate
+    from ..sim.metrics import total_error
     from ..sim.testbed import ROBOT_PRESETS
+    from .run import run_scenario
 
     plan = ComparePlan.from_json(plan_json)
     sc = plan.scenario(law)
     x0, seed = _initial_state(plan, sc, replicate)
-    testbed = sc.testbed
-    if testbed is not None and seed is not None:
-        testbed = dataclasses.replace(testbed, seed=int(seed))
-    s = sc.simulation
     row = {"law": law, "replicate": int(replicate), "status": "ok", "notes": []}
-    try:
-        res = simulate(sc.controller, sc.path, x0, settings=s, testbed=testbed)
+    try:   # the study-level run; compare=False: no ideal twin of a testbed run (compare's metrics need none)
+        run = run_scenario(sc, initial_state=x0, testbed_seed=seed, compare=False)
     except SimulationError as exc:
         row.update({key: None for key, _, _ in METRICS}, status="diverged", notes=[str(exc)], series=None)
         return row
+    res, m = run.result, run.metrics
     preset = ROBOT_PRESETS[_ASSUMED_ROBOT]
     robot = sc.robot or DifferentialDrive(wheel_radius=preset.wheel_radius, axle_length=preset.axle_length,
                                           radius=preset.radius)
     limit = _wheel_limit(sc, preset)
-    m = compute_metrics(res, robot)
     theta_gap = orientation_disagreement(res.states[..., 3])
     peak, at_limit = _wheels(res, robot, limit)
     row.update({
