@@ -26,6 +26,7 @@ OPTIONAL: dict[str, str] = {
     "mcap": "live",
     "mcap_ros2": "live",
     "networkx": "graphs",
+    "mujoco": "physics",
 }
 
 _REINSTALL = "pip install --force-reinstall unimarch (from a checkout: pip install --force-reinstall .)"

@@ -27,6 +27,8 @@ from ..model.laws import Gains, Law
 from ..model.paths import ReferencePath, path_from_spec
 from ..model.switching import ANGLE_ERRORS, ETA4_READINGS, THETA_READINGS, Commutation
 from ..model.unicycle import DifferentialDrive
+from ..sim.physics.loop import PhysicsSettings
+from ..sim.physics.robot import PHYSICAL_KEYS, physical_robot
 from ..sim.settings import DEFAULTS, ENGINES, METHODS, SimulationSettings
 from ..sim.testbed import COMPENSATIONS, ON_LOSS, ROBOT_PRESETS, CommandPath, Measurement, RobotLimits, Testbed
 
@@ -51,6 +53,7 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
         "dt": (_NUMBER, DEFAULTS.dt), "control_period": (_NUMBER, DEFAULTS.control_period),
         "rtol": (_NUMBER, DEFAULTS.rtol), "atol": (_NUMBER, DEFAULTS.atol), "seed": ((int,), None),
         "engine": ((str,), DEFAULTS.engine), "memory_limit": (_NUMBER, None),
+        "physics_rate": (_NUMBER, None),   # method "physics" only (unimarch.sim.physics)
     },
     "formation": {
         "kind": ((str,), "chain"), "offsets": ((list,), None), "spacing": (_NUMBER, None),
@@ -62,7 +65,9 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
                         "offset": ((list,), None)},
     "robot": {"wheel_radius": (_NUMBER, None), "axle_length": (_NUMBER, None), "preset": ((str,), None),
               "radius": (_NUMBER, None),
-              "max_wheel_speed": (_NUMBER, None), "max_xi": (_NUMBER, None), "max_u": (_NUMBER, None)},
+              "max_wheel_speed": (_NUMBER, None), "max_xi": (_NUMBER, None), "max_u": (_NUMBER, None),
+              # the rigid-body robot of method "physics" (unimarch.sim.physics.robot); other methods ignore them
+              **{k: ((list,) if k == "body_inertia" else _NUMBER, None) for k in PHYSICAL_KEYS}},
     # testbed realism: see unimarch.sim.testbed
     "measurement": {"sigma_x": (_NUMBER, 0.0), "sigma_y": (_NUMBER, 0.0), "sigma_theta": (_NUMBER, 0.0),
                     "camera_rate": (_NUMBER, None), "latency": (_NUMBER, 0.0),
@@ -130,6 +135,8 @@ class Scenario:
         The fully resolved table (every default filled in), which :meth:`to_dict` returns.
     testbed : Testbed or None
         The testbed realism of ``[measurement]``, ``[command]`` and the robot's limits, if any.
+    physics : PhysicsSettings or None
+        With ``simulation.method = "physics"``: the rigid-body robot of ``[robot]`` and the physics rate.
     output : OutputSettings
         The ``[output]`` table (figure formats).
     """
@@ -145,6 +152,7 @@ class Scenario:
     data: dict = field(repr=False)
     testbed: Testbed | None = None
     output: OutputSettings = OutputSettings()
+    physics: PhysicsSettings | None = None
 
     @classmethod
     def from_dict(cls, raw: dict, *, origin: str = "scenario") -> Scenario:
@@ -215,7 +223,8 @@ class Scenario:
         s = self.simulation
         return simulate(self.controller, self.path, self.initial_state, s.t_final, method=s.method,
                         output_dt=s.output_dt, dt=s.dt, control_period=s.control_period, rtol=s.rtol,
-                        atol=s.atol, testbed=self.testbed, engine=s.engine, memory_limit=s.memory_limit)
+                        atol=s.atol, testbed=self.testbed, engine=s.engine, memory_limit=s.memory_limit,
+                        physics=self.physics)
 
     def check(self) -> list[str]:
         """Check the run's settings before any work (:func:`unimarch.sim.budget.check_run`).
@@ -255,6 +264,8 @@ class Scenario:
             data["robot"] = {"wheel_radius": self.robot.wheel_radius, "axle_length": self.robot.axle_length}
             if self.robot.radius is not None:
                 data["robot"]["radius"] = self.robot.radius
+            if self.physics is not None:   # the rigid bodies stay; only their limits go
+                data["robot"].update(self.physics.robot.to_table())
         return Scenario.from_dict(data, origin=f"{self.name} (ideal)")
 
     def with_override(self, key: str, value: Any) -> Scenario:
@@ -420,9 +431,15 @@ def _build(raw: dict) -> Scenario:
         if "formats" in data["output"]:
             output = OutputSettings(formats=check_formats(data["output"]["formats"], "output.formats"))
     data["robots"] = robots
+    physics = None
+    if sim["method"] == "physics":
+        if rb is None:
+            raise InputError("simulation.method = 'physics' needs a [robot] table (robot.preset = 'ysr-a-assumed', "
+                             "or the dimensions, masses, frictions and motor of docs/physics.md)")
+        physics = PhysicsSettings(robot=physical_robot(rb), rate=sim.get("physics_rate", DEFAULTS.physics_rate))
     return Scenario(name=top["name"], description=top["description"], source=top["source"],
                     controller=controller, path=path, initial_state=x0, simulation=settings, robot=robot,
-                    data=data, testbed=testbed, output=output)
+                    data=data, testbed=testbed, output=output, physics=physics)
 
 
 def check_formats(formats, where: str, example: str = "['png', 'svg']") -> tuple[str, ...]:
@@ -495,15 +512,15 @@ def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dic
     cmd = _section(raw, "command") if "command" in raw else None
     limits = {k: rb[k] for k in ("max_wheel_speed", "max_xi", "max_u") if rb and k in rb}
     given = _section(raw, "robot") if "robot" in raw else {}
-    if sim["method"] != "sampled":   # a robot preset's own wheel limit: for its geometry and footprint, the
-        limits = {k: v for k, v in limits.items() if k in given}   # ideal robot of these methods runs unlimited
+    if sim["method"] not in ("sampled", "physics"):   # a robot preset's own wheel limit: for its geometry and
+        limits = {k: v for k, v in limits.items() if k in given}   # footprint, the ideal robot runs unlimited
     dwell = ctrl.get("min_dwell")
     if meas is None and cmd is None and not limits and not dwell and sim.get("seed") is None:
         return None
     asked = [f"[{n}]" for n, v in (("measurement", meas), ("command", cmd)) if v is not None]
     asked += [f"robot.{k}" for k in limits] + (["controller.min_dwell"] if dwell else [])
     asked += ["simulation.seed"] if sim.get("seed") is not None else []
-    if sim["method"] != "sampled":
+    if sim["method"] not in ("sampled", "physics"):
         raise InputError(f"testbed options ({', '.join(asked)}) are simulated with simulation.method = "
                          f"'sampled' only; got {sim['method']!r} (set simulation.method = 'sampled')")
     if meas is not None:

@@ -139,7 +139,7 @@ def check_run(controller, t_final: float, *, method: str, dt: float, output_dt: 
             notes.append(f"simulation.output_dt = {output_dt:g} s is not a multiple of the step {h:.6g} s: "
                          f"outputs every {every} steps ({every * h:.6g} s)")
         output_points, metric_points = steps // every + 2, steps + 1
-    elif method == "sampled":
+    elif method in ("sampled", "physics"):
         positive("control_period", control_period)
         within_horizon("control_period", control_period, "not a single control period inside the run")
         samples = step_count(t_final, control_period)

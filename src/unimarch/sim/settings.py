@@ -20,7 +20,7 @@ def step_count(span: float, step: float) -> int:
     return max(1, math.ceil(span / step - GRID_SLACK))
 
 
-METHODS = ("continuous", "rk4", "sampled")
+METHODS = ("continuous", "rk4", "sampled", "physics")
 ENGINES = ("auto", "numpy", "numba")
 
 
@@ -30,9 +30,10 @@ class SimulationSettings:
 
     Parameters
     ----------
-    method : {"continuous", "rk4", "sampled"}
+    method : {"continuous", "rk4", "sampled", "physics"}
         Adaptive DOP853 with the switches of rule (16) located; fixed-step RK4; the experiment's
-        sampled-data loop (zero-order hold at ``control_period``, the plant (3) integrated exactly).
+        sampled-data loop (zero-order hold at ``control_period``, the plant (3) integrated exactly); the
+        same loop against rigid-body robots in MuJoCo (:mod:`unimarch.sim.physics`).
     t_final : float
         Horizon (s).
     output_dt : float
@@ -51,6 +52,8 @@ class SimulationSettings:
         Who computes the run (see :func:`unimarch.sim.simulate.simulate`).
     memory_limit : float
         Runs estimated to need more memory (GB) are refused before they start.
+    physics_rate : float
+        Physics steps per second of ``"physics"`` (Hz).
     """
 
     method: str = "continuous"
@@ -63,6 +66,7 @@ class SimulationSettings:
     seed: int | None = None
     engine: str = "auto"
     memory_limit: float = DEFAULT_MEMORY_LIMIT_GB
+    physics_rate: float = 500.0
 
 
 DEFAULTS = SimulationSettings()

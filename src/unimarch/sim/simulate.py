@@ -55,7 +55,8 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
              method: str = DEFAULTS.method, output_dt: float = DEFAULTS.output_dt, dt: float = DEFAULTS.dt,
              control_period: float = DEFAULTS.control_period, rtol: float = DEFAULTS.rtol,
              atol: float = DEFAULTS.atol, max_switches: int = 100_000, testbed=None,
-             engine: str = DEFAULTS.engine, memory_limit: float = DEFAULTS.memory_limit) -> SimulationResult:
+             engine: str = DEFAULTS.engine, memory_limit: float = DEFAULTS.memory_limit,
+             physics=None) -> SimulationResult:
     """Simulate the closed loop (3) under the controller's law, (7), (8) or (9) with eta4 (15) by rule (16).
 
     Parameters
@@ -96,6 +97,10 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         integrates with scipy; with numba its right-hand side is compiled (analytic paths; others use the
         numpy one). A testbed is always simulated by the numpy testbed loop. A formation that is not a
         tree runs on the numpy reference (``"auto"`` says so in ``notes``; ``"numba"`` raises).
+    physics : unimarch.sim.physics.loop.PhysicsSettings, optional
+        With ``method="physics"`` (and only then): the rigid-body robot and the physics rate; the run is
+        the sampled loop (with ``testbed``, if given) against MuJoCo robots
+        (:func:`unimarch.sim.physics.loop.simulate_physics`), a ``PhysicsResult``.
     memory_limit : float
         A run estimated to need more memory (GB) is refused before it starts
         (:mod:`unimarch.sim.budget`, which also refuses steps, periods or output intervals longer than the
@@ -125,7 +130,7 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
                       control_period=control_period, memory_limit=memory_limit)
     result = _dispatch(controller, path, x0, float(t_final), method=method, output_dt=output_dt, dt=dt,
                        control_period=control_period, rtol=rtol, atol=atol, max_switches=max_switches,
-                       testbed=testbed, engine=engine)
+                       testbed=testbed, engine=engine, physics=physics)
     notes += _graph_notes(controller, engine, testbed)
     if controller.avoidance is not None:
         notes += _avoidance_notes(engine, testbed) + encounters(
@@ -134,7 +139,15 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
 
 
 def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_period, rtol, atol,
-              max_switches, testbed, engine) -> SimulationResult:
+              max_switches, testbed, engine, physics=None) -> SimulationResult:
+    if (method == "physics") != (physics is not None):
+        raise InputError("simulation.method = 'physics' needs the robot's physical parameters ([robot]), and they "
+                         f"go with that method only; got method {method!r}")
+    if method == "physics":   # the sampled loop against MuJoCo robots (camera, link and limits as a testbed)
+        from .physics.loop import simulate_physics
+
+        return simulate_physics(controller, path, x0, float(t_final), control_period=control_period,
+                                output_dt=output_dt, testbed=testbed, physics=physics)
     if testbed is not None:
         if method != "sampled":
             raise InputError(f"a testbed is simulated with simulation.method = 'sampled' only; "

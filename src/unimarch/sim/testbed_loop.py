@@ -48,7 +48,7 @@ from .result import (
 from .settings import step_count
 from .testbed import Testbed, wheel_scale
 
-__all__ = ["TestbedResult", "simulate_testbed", "testbed_metrics", "switch_counts"]
+__all__ = ["TestbedResult", "simulate_testbed", "testbed_metrics", "switch_counts", "Ramp", "Motion"]
 
 _EPS = 1e-9  # seconds: tolerance of time comparisons (frame arrival, timeouts, dwell)
 _POSE = [X, Y, THETA]
@@ -216,6 +216,8 @@ class _Setup:
     loss_rng: np.random.Generator
     frac: np.ndarray    # output sub-steps of a period, as shares of it
     qfrac: np.ndarray   # the metric samples, whatever output_dt
+    plant: object = None      # None: the kinematic robots; else .propagate(ramp, period, taus, qtaus, frames)
+    method: str = "sampled"   # the result's method label
 
 
 @dataclass(kw_only=True)
@@ -242,8 +244,8 @@ class _LoopState:
 
 
 @dataclass(frozen=True)
-class _Ramp:
-    """A set-point over one period: ``v(s) = v0 + a s``, ``w(s) = w``."""
+class Ramp:
+    """A set-point over one period: ``v(s) = v0 + a s``, ``w(s) = w`` (what a robot is sent, per robot)."""
 
     v0: np.ndarray
     a: np.ndarray
@@ -256,8 +258,12 @@ class _Ramp:
 
 
 @dataclass(frozen=True)
-class _Motion:
-    """The realised motion of one period at the output, metric and camera offsets and at its end."""
+class Motion:
+    """The realised motion of one period at the output, metric and camera offsets and at its end.
+
+    What a plant returns for one period (the kinematic ones here, the rigid bodies of
+    :mod:`unimarch.sim.physics`); states are ``[x, y, v_realised, theta]``.
+    """
 
     traj: np.ndarray             # (sub, n, 4) states at the output offsets
     qtraj: np.ndarray            # (METRIC_SUBSTEPS, n, 4) states at the metric offsets
@@ -324,26 +330,26 @@ def _controller_limits(inputs: np.ndarray, xi: np.ndarray, period: float, lim) -
 
 
 def _radio_link(setup: _Setup, st: _LoopState, inputs: np.ndarray,
-                t: float) -> tuple[_Ramp, np.ndarray, np.ndarray]:
+                t: float) -> tuple[Ramp, np.ndarray, np.ndarray]:
     """Step 4: the ramp each robot follows, which packets were lost, and the new last-receive times.
 
     A robot whose packet is lost holds its last set-point, or stops once ``stop_timeout`` has passed.
     """
     cmd = setup.testbed.command
-    ramp = _Ramp(st.xi.copy(), inputs[:, 0].copy(), inputs[:, 1].copy())
+    ramp = Ramp(st.xi.copy(), inputs[:, 0].copy(), inputs[:, 1].copy())
     n = st.xi.size
     lost = np.zeros(n, dtype=bool)
     last_rx = st.last_rx
     if cmd.loss_probability > 0:
         lost = setup.loss_rng.random(n) < cmd.loss_probability
         stop = lost & (cmd.on_loss == "stop") & (t - last_rx >= cmd.stop_timeout - _EPS)
-        ramp = _Ramp(np.where(lost, np.where(stop, 0.0, st.hold[:, 0]), ramp.v0), np.where(lost, 0.0, ramp.a),
+        ramp = Ramp(np.where(lost, np.where(stop, 0.0, st.hold[:, 0]), ramp.v0), np.where(lost, 0.0, ramp.a),
                      np.where(lost, np.where(stop, 0.0, st.hold[:, 1]), ramp.w))
         last_rx = np.where(lost, last_rx, t)
     return ramp, lost, last_rx
 
 
-def _wheel_saturation(setup: _Setup, ramp: _Ramp, period: float) -> tuple[np.ndarray, np.ndarray, _Ramp]:
+def _wheel_saturation(setup: _Setup, ramp: Ramp, period: float) -> tuple[np.ndarray, np.ndarray, Ramp]:
     """Step 5a: one curvature-preserving factor per robot for the period; returns it, ``< 1`` and the ramp driven.
 
     The larger of the two endpoint wheel speeds bounds a linear ramp, so the endpoints decide the factor.
@@ -355,12 +361,12 @@ def _wheel_saturation(setup: _Setup, ramp: _Ramp, period: float) -> tuple[np.nda
         scale = np.minimum(wheel_scale(ramp.v0, ramp.w, robot, lim.max_wheel_speed),
                            wheel_scale(ramp.v0 + ramp.a * period, ramp.w, robot, lim.max_wheel_speed))
     saturated = scale < 1.0
-    driven = ramp if not np.any(saturated) else _Ramp(scale * ramp.v0, scale * ramp.a, scale * ramp.w)
+    driven = ramp if not np.any(saturated) else Ramp(scale * ramp.v0, scale * ramp.a, scale * ramp.w)
     return scale, saturated, driven
 
 
-def _propagate_exact(plant: np.ndarray, ramp: _Ramp, period: float, taus: np.ndarray, qtaus: np.ndarray,
-                     frames: np.ndarray) -> _Motion:
+def _propagate_exact(plant: np.ndarray, ramp: Ramp, period: float, taus: np.ndarray, qtaus: np.ndarray,
+                     frames: np.ndarray) -> Motion:
     """Step 5b without wheel lag: the robots realise the ramp exactly (:func:`zoh_propagate`)."""
     s4 = plant.copy()
     s4[:, XI] = ramp.v0
@@ -372,18 +378,18 @@ def _propagate_exact(plant: np.ndarray, ramp: _Ramp, period: float, taus: np.nda
     if frames.size:   # a frame at the period's end is the end state itself
         grab = zoh_propagate(s4[None], drive[None], frames[:, None])
         grab[frames >= period - _EPS] = end
-    return _Motion(traj=traj, qtraj=qtraj, end=end, grab=grab, real=ramp.at(taus), w_real=ramp.w.copy())
+    return Motion(traj=traj, qtraj=qtraj, end=end, grab=grab, real=ramp.at(taus), w_real=ramp.w.copy())
 
 
-def _propagate_lagged(plant: np.ndarray, w_real: np.ndarray, ramp: _Ramp, lag: float, period: float,
-                      taus: np.ndarray, qtaus: np.ndarray, frames: np.ndarray) -> _Motion:
+def _propagate_lagged(plant: np.ndarray, w_real: np.ndarray, ramp: Ramp, lag: float, period: float,
+                      taus: np.ndarray, qtaus: np.ndarray, frames: np.ndarray) -> Motion:
     """Step 5b with wheel lag: the robots follow the ramp through their velocity loop (:func:`_lag_propagate`)."""
     y0 = np.column_stack([plant[:, _POSE], plant[:, XI], w_real])
     targets = np.unique(np.concatenate([taus, qtaus, frames, [period]]))
     ys = _lag_propagate(y0, ramp.v0, ramp.a, ramp.w, lag, targets)
     at_taus, at_end = ys[np.searchsorted(targets, taus)], ys[np.searchsorted(targets, period)]
     grab = _lag_to_state(ys[np.searchsorted(targets, frames)]) if frames.size else None
-    return _Motion(traj=_lag_to_state(at_taus), qtraj=_lag_to_state(ys[np.searchsorted(targets, qtaus)]),
+    return Motion(traj=_lag_to_state(at_taus), qtraj=_lag_to_state(ys[np.searchsorted(targets, qtaus)]),
                    end=_lag_to_state(at_end), grab=grab, real=at_taus[..., 3:5], w_real=at_end[:, 4].copy())
 
 
@@ -396,7 +402,7 @@ class _Recorder:
         self.smp = {k: [] for k in ("t", "sat", "scale", "lost", "age", "meas")}
 
     def period(self, t: float, taus: np.ndarray, qtaus: np.ndarray, *, inputs: np.ndarray, mode: np.ndarray,
-               xi: np.ndarray, setpoint: _Ramp, motion: _Motion, saturated: np.ndarray, scale: np.ndarray,
+               xi: np.ndarray, setpoint: Ramp, motion: Motion, saturated: np.ndarray, scale: np.ndarray,
                lost: np.ndarray, age: float, pose: np.ndarray) -> None:
         """Record one period starting at ``t`` (``xi`` the controller's integrator at ``t``)."""
         rec, met, smp = self.rec, self.met, self.smp
@@ -426,7 +432,7 @@ class _Recorder:
                                    np.array(met["u"]), path.evaluate(qt)[0])
         base = SimulationResult.assemble(
             controller, path, np.array(rec["t"]), np.array(rec["s"]), np.array(rec["u"]),
-            np.array(rec["m"]), init_modes, switches, "sampled", samples=samples)
+            np.array(rec["m"]), init_modes, switches, setup.method, samples=samples)
         return TestbedResult(
             **{f.name: getattr(base, f.name) for f in fields(SimulationResult)},
             xi_command=np.array(rec["xi"]), setpoint=np.array(rec["sp"]), realised=np.array(rec["re"]),
@@ -449,7 +455,9 @@ def _control_period(setup: _Setup, st: _LoopState, rec: _Recorder, t: float, per
     qtaus = setup.qfrac * period
     frames = setup.camera.frame_times(t, period)
     lag = setup.testbed.command.wheel_lag
-    if lag == 0.0:
+    if setup.plant is not None:
+        motion = setup.plant.propagate(driven, period, taus, qtaus, frames)
+    elif lag == 0.0:
         motion = _propagate_exact(st.plant, driven, period, taus, qtaus, frames)
     else:
         motion = _propagate_lagged(st.plant, st.w_real, driven, lag, period, taus, qtaus, frames)
@@ -465,7 +473,8 @@ def _control_period(setup: _Setup, st: _LoopState, rec: _Recorder, t: float, per
 
 
 def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.ndarray, t_final: float, *,
-                     control_period: float, output_dt: float, testbed: Testbed) -> TestbedResult:
+                     control_period: float, output_dt: float, testbed: Testbed, plant=None,
+                     method: str = "sampled") -> TestbedResult:
     """Simulate the closed loop on a testbed; see the module docstring for one period's steps.
 
     Parameters
@@ -478,6 +487,12 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
         Outputs every sub-step of a period no longer than ``output_dt`` (as ``method="sampled"``).
     testbed : Testbed
         Measurement, command path, robot limits, minimum dwell and seed.
+    plant : object, optional
+        Who realises the set-points: None, the kinematic robots of this module (exact, or behind
+        ``command.wheel_lag``); else an object whose ``propagate(ramp, period, taus, qtaus, frames)``
+        returns the period's :class:`Motion` (the rigid bodies of :mod:`unimarch.sim.physics.plant`).
+    method : str
+        The result's ``method`` label.
 
     Returns
     -------
@@ -489,7 +504,7 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
     periods = step_count(t_final, control_period)
     sub = step_count(control_period, output_dt)
     setup = _Setup(controller, path, testbed, camera, loss_rng, frac=np.arange(sub) / sub,
-                   qfrac=np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS)
+                   qfrac=np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS, plant=plant, method=method)
     st = _LoopState.initial(x0, initial_mode(x0[:, XI], controller.commutation))
     init_modes = st.mode.copy()
     rec = _Recorder()

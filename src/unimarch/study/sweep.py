@@ -330,7 +330,7 @@ def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]
             s.output_dt,
             s.control_period,
             # a testbed (noise, latency, ...) is simulated run by run by unimarch.realistic
-            "testbed" if getattr(sc, "testbed", None) is not None
+            "testbed" if getattr(sc, "testbed", None) is not None or s.method == "physics"
             else resolve_engine(s.engine, s.method, sc.controller),
         )
         groups.setdefault(key, []).append(i)
@@ -406,6 +406,7 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
                 atol=s.atol,
                 engine=s.engine,
                 testbed=testbed,
+                physics=getattr(sc, "physics", None),
             )
     except SimulationError:
         put(i, math.nan, s.t_final, math.nan, 0, 0, 0, 0, False)

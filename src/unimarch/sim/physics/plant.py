@@ -1,0 +1,269 @@
+"""The MuJoCo plant: ``n`` rigid-body robots whose wheel servos follow the controller's set-points.
+
+:class:`PhysicsPlant` owns a compiled MuJoCo model (:func:`.mjcf.robot_mjcf`) and its data. Each physics
+step it turns the set-point ramp ``v(s) = v0 + a s``, ``w`` into wheel speeds (the inverse kinematics of
+the differential drive), runs each wheel's PI velocity loop (the robot's built-in controller, torque
+clipped to the motor's limit, integration stopped while clipped) and steps MuJoCo. It reads the pose at
+the wheel-axis midpoint, the realised ``v`` and ``w``, and keeps what only physics shows: wheel slip,
+motor torque, time at the torque limit and the chassis-chassis contacts of MuJoCo's contact list.
+
+``propagate`` has the signature of the testbed loop's plant (:func:`unimarch.sim.testbed_loop.simulate_testbed`):
+the loop's camera, radio link and recorder stay the testbed's own. States between physics steps (a camera
+frame, an output point that falls inside a step) are linear interpolations of the two neighbouring steps.
+MuJoCo is imported when a plant is built, nowhere else.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...extras import require
+from ..testbed_loop import Motion, Ramp
+from .mjcf import body_name, chassis_geom, robot_mjcf, wheel_joint
+from .robot import PhysicalRobot
+
+__all__ = ["PhysicsPlant", "PhysicsRecord", "SLIP_THRESHOLD", "TORQUE_LIMIT_SHARE"]
+
+#: A wheel slips when its surface speed and its ground speed differ by more than this (m/s).
+SLIP_THRESHOLD = 0.005
+#: A motor is at its limit when its commanded torque reaches this share of ``max_torque``.
+TORQUE_LIMIT_SHARE = 1.0 - 1e-9
+
+
+@dataclass
+class PhysicsRecord:
+    """What the plant saw, per physics step summed or maxed per robot, and the contact log.
+
+    Attributes
+    ----------
+    step : float
+        The physics step (s).
+    peak_torque : ndarray (n,)
+        Largest ``|torque|`` of either motor, N m.
+    time_at_limit : ndarray (n,)
+        Time either motor was at its torque limit, s.
+    peak_slip : ndarray (n,)
+        Largest ``|r omega - v_ground|`` of either wheel along its rolling direction, m/s.
+    time_slipping : ndarray (n,)
+        Time either wheel slipped by more than :data:`SLIP_THRESHOLD`, s.
+    peak_skid : ndarray (n,)
+        Largest sideways speed of the wheel-axis midpoint (the nonholonomic constraint's violation), m/s.
+    time_in_contact : ndarray (n,)
+        Time the chassis touched another chassis (MuJoCo's contact list), s.
+    first_contact : dict
+        ``(i, j) -> time`` of each pair's first contact, array indices ``i < j``.
+    pair_time : dict
+        ``(i, j) -> time`` the pair spent in contact, s.
+    period_torque, period_slip : list of ndarray (n,)
+        Per control period: the largest ``|torque|`` and the largest slip speed.
+    """
+
+    step: float
+    peak_torque: np.ndarray
+    time_at_limit: np.ndarray
+    peak_slip: np.ndarray
+    time_slipping: np.ndarray
+    peak_skid: np.ndarray
+    time_in_contact: np.ndarray
+    first_contact: dict = field(default_factory=dict)
+    pair_time: dict = field(default_factory=dict)
+    period_torque: list = field(default_factory=list)
+    period_slip: list = field(default_factory=list)
+
+    @classmethod
+    def empty(cls, n: int, step: float) -> PhysicsRecord:
+        """Nothing seen yet, for ``n`` robots."""
+        return cls(step=step, **{k: np.zeros(n) for k in ("peak_torque", "time_at_limit", "peak_slip",
+                                                          "time_slipping", "peak_skid", "time_in_contact")})
+
+
+class PhysicsPlant:
+    """``n`` MuJoCo robots started at ``x0``, stepped at ``rate`` Hz.
+
+    Parameters
+    ----------
+    robot : PhysicalRobot
+        Every robot's parameters.
+    x0 : ndarray (n, 4)
+        ``[x, y, v, theta]`` per robot: the wheel-axis midpoint, the forward speed (the wheels turn at
+        ``v / r``) and the heading.
+    rate : float
+        Physics steps per second (> 0).
+
+    Raises
+    ------
+    MissingExtraError
+        MuJoCo is not installed (``pip install 'unimarch[physics]'``).
+    """
+
+    def __init__(self, robot: PhysicalRobot, x0: np.ndarray, rate: float) -> None:
+        mujoco = require("mujoco", "simulation.method = 'physics'")
+        self._mj = mujoco
+        x0 = np.asarray(x0, dtype=float)
+        self.n = n = x0.shape[0]
+        self.robot = robot
+        self.h = 1.0 / float(rate)
+        self.model = mujoco.MjModel.from_xml_string(robot_mjcf(robot, n, self.h))
+        self.data = mujoco.MjData(self.model)
+        m, d = self.model, self.data
+        obj = mujoco.mjtObj
+        # robot k's free joint then its right and left hinges: qpos 9 k .. 9 k + 8, qvel 8 k .. 8 k + 7
+        free = m.body_jntadr[[mujoco.mj_name2id(m, obj.mjOBJ_BODY, body_name(k)) for k in range(n)]]
+        right = [mujoco.mj_name2id(m, obj.mjOBJ_JOINT, wheel_joint(k, "right")) for k in range(n)]
+        if not (np.array_equal(m.jnt_qposadr[free], 9 * np.arange(n))
+                and np.array_equal(m.jnt_dofadr[right], 8 * np.arange(n) + 6)):
+            raise RuntimeError("unexpected MuJoCo joint layout of the generated robots")
+        self._qpos, self._qvel = d.qpos.reshape(n, 9), d.qvel.reshape(n, 8)   # views
+        self._ctrl = d.ctrl.reshape(n, 2)
+        self._robot_of_geom = np.full(m.ngeom, -1)
+        for k in range(n):
+            self._robot_of_geom[mujoco.mj_name2id(m, obj.mjOBJ_GEOM, chassis_geom(k))] = k
+        self._set_initial(x0)
+        self.integral = np.zeros((n, 2))   # the PI loops' integrators (rad)
+        self.kp, self.ki = robot.servo_gains
+        self.record = PhysicsRecord.empty(n, self.h)
+        self.t = 0.0
+        self.theta = x0[:, 3].copy()      # the continuous heading, unwrapped step by step
+        self.pose = self._pose(self._qpos[None], self._qvel[None])[0]
+
+    # ------------------------------------------------------------------------------------------ state
+    def _set_initial(self, x0: np.ndarray) -> None:
+        r = self.robot.wheel_radius
+        th = x0[:, 3]
+        q, v = self._qpos, self._qvel
+        q[:] = 0.0
+        q[:, 0], q[:, 1], q[:, 2] = x0[:, 0], x0[:, 1], r
+        q[:, 3], q[:, 6] = np.cos(th / 2), np.sin(th / 2)
+        v[:] = 0.0
+        v[:, 0], v[:, 1] = x0[:, 2] * np.cos(th), x0[:, 2] * np.sin(th)
+        v[:, 6:8] = (x0[:, 2] / r)[:, None]
+        self._mj.mj_forward(self.model, self.data)
+
+    def _pose(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``[x, y, v, theta, w, v_lateral, pitch_rate]`` ``(S, n, 7)`` of ``qpos``/``qvel`` rows ``(S, n, 9/8)``.
+
+        The heading is unwrapped along the steps from :attr:`theta` (which it advances).
+        """
+        qw, qx, qy, qz = q[..., 3], q[..., 4], q[..., 5], q[..., 6]
+        yaw = np.arctan2(2 * (qx * qy + qw * qz), 1 - 2 * (qy * qy + qz * qz))
+        theta = np.unwrap(np.concatenate([self.theta[None], yaw]), axis=0)[1:]   # keeps the first row as is
+        self.theta = theta[-1].copy()
+        c, s = np.cos(theta), np.sin(theta)
+        # the body angular velocity (body frame) turned to the world's z: third row of the rotation
+        w = (2 * (qx * qz - qw * qy) * v[..., 3] + 2 * (qy * qz + qw * qx) * v[..., 4]
+             + (1 - 2 * (qx * qx + qy * qy)) * v[..., 5])
+        return np.stack([q[..., 0], q[..., 1], v[..., 0] * c + v[..., 1] * s, theta, w,
+                         -v[..., 0] * s + v[..., 1] * c, v[..., 4]], axis=-1)
+
+    @property
+    def state(self) -> np.ndarray:
+        """``[x, y, v, theta]`` per robot now (n, 4)."""
+        return self.pose[:, :4].copy()
+
+    # ------------------------------------------------------------------------------------------ stepping
+    def wheel_setpoints(self, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Right and left wheel speed set-points ``(..., n, 2)`` of ``(v, w)``, rad/s."""
+        r, half = self.robot.wheel_radius, self.robot.axle_length / 2
+        return np.stack([(v + w * half) / r, (v - w * half) / r], axis=-1)
+
+    def run(self, omega_ref: np.ndarray) -> np.ndarray:
+        """Physics steps with the wheels' PI loops following ``omega_ref`` ``(S, n, 2)`` (rad/s), one row a step.
+
+        Returns the poses after each step, ``(S, n, 7)`` as :meth:`_pose`; updates :attr:`record`.
+        """
+        steps = omega_ref.shape[0]
+        n, h, lim = self.n, self.model.opt.timestep, self.robot.max_torque
+        kp, ki, share = self.kp, self.ki, lim * TORQUE_LIMIT_SHARE
+        qpos, qvel, ctrl, integral = self._qpos, self._qvel, self._ctrl, self.integral
+        qs, vs, torques = np.empty((steps, n, 9)), np.empty((steps, n, 8)), np.empty((steps, n, 2))
+        contacts = []
+        step, model, data, geom_robot = self._mj.mj_step, self.model, self.data, self._robot_of_geom
+        for j in range(steps):
+            error = omega_ref[j] - qvel[:, 6:8]
+            torque = kp * error + ki * (integral + error * h)
+            free = np.abs(torque) < share
+            integral += error * (h * free)            # conditional integration: no wind-up at the limit
+            np.clip(torque, -lim, lim, out=torque)
+            ctrl[:] = torque
+            step(model, data)
+            qs[j], vs[j], torques[j] = qpos, qvel, torque
+            if data.ncon:
+                who = geom_robot[data.contact.geom]
+                touch = (who[:, 0] >= 0) & (who[:, 1] >= 0)
+                if touch.any():
+                    contacts.append((j, who[touch]))
+        poses = self._pose(qs, vs)
+        self._account(poses, vs, np.abs(torques), contacts, h)
+        self.t += steps * h
+        self.pose = poses[-1]
+        return poses
+
+    def _account(self, poses: np.ndarray, vs: np.ndarray, torque: np.ndarray, contacts: list, h: float) -> None:
+        rec = self.record
+        r, half = self.robot.wheel_radius, self.robot.axle_length / 2
+        # wheels' absolute spin = joint speed + the chassis' pitch rate; ground speed of each wheel centre
+        spin = vs[..., 6:8] + poses[..., 6:7]
+        v, w = poses[..., 2], poses[..., 4]
+        ground = np.stack([v + w * half, v - w * half], axis=-1)
+        slip = np.max(np.abs(r * spin - ground), axis=-1)                 # (S, n)
+        peak = np.max(torque, axis=-1)
+        at_limit = np.any(torque >= self.robot.max_torque * TORQUE_LIMIT_SHARE, axis=-1)
+        np.maximum(rec.peak_torque, peak.max(axis=0), out=rec.peak_torque)
+        rec.time_at_limit += h * at_limit.sum(axis=0)
+        np.maximum(rec.peak_slip, slip.max(axis=0), out=rec.peak_slip)
+        rec.time_slipping += h * (slip > SLIP_THRESHOLD).sum(axis=0)
+        np.maximum(rec.peak_skid, np.abs(poses[..., 5]).max(axis=0), out=rec.peak_skid)
+        rec.period_torque.append(peak.max(axis=0))
+        rec.period_slip.append(slip.max(axis=0))
+        for j, pairs in contacts:
+            now = {(int(a), int(b)) for a, b in np.sort(pairs, axis=1)}
+            t = self.t + (j + 1) * h
+            for pair in now:
+                rec.first_contact.setdefault(pair, t)
+                rec.pair_time[pair] = rec.pair_time.get(pair, 0.0) + h
+            rec.time_in_contact[sorted({k for pair in now for k in pair})] += h
+
+    def propagate(self, ramp: Ramp, period: float, taus: np.ndarray, qtaus: np.ndarray,
+                  frames: np.ndarray) -> Motion:
+        """Follow ``ramp`` for ``period`` seconds; the motion at the offsets the testbed loop asks for.
+
+        The period is cut into ``ceil(period / step)`` equal physics steps; the wheel set-points are the
+        ramp's at the start of each step.
+
+        Parameters
+        ----------
+        ramp : Ramp
+            The set-point ``v(s) = v0 + a s``, ``w`` per robot (after the radio link and wheel saturation).
+        period : float
+            Seconds.
+        taus, qtaus, frames : ndarray
+            Offsets in ``[0, period]`` of the output points, the metric points and the camera frames.
+
+        Returns
+        -------
+        Motion
+        """
+        steps = max(1, math.ceil(period / self.h - 1e-9))
+        h = period / steps
+        if abs(h - self.h) > 1e-12 * self.h:   # a last, shorter period: one-off steps of its own length
+            self.model.opt.timestep = h
+        offsets = np.arange(steps) * h
+        v = ramp.v0[None] + ramp.a[None] * offsets[:, None]
+        poses = np.empty((steps + 1, self.n, 5))
+        poses[0] = self.pose[:, :5]
+        poses[1:] = self.run(self.wheel_setpoints(v, np.broadcast_to(ramp.w, v.shape)))[..., :5]
+        self.model.opt.timestep = self.h
+
+        def at(offsets):
+            x = np.clip(np.asarray(offsets, dtype=float) / h, 0.0, steps)
+            lo = np.minimum(np.floor(x).astype(int), steps - 1)
+            frac = (x - lo)[:, None, None]
+            return poses[lo] * (1 - frac) + poses[lo + 1] * frac
+
+        traj = at(taus)
+        grab = at(frames)[..., :4].copy() if frames.size else None
+        return Motion(traj=traj[..., :4].copy(), qtraj=at(qtaus)[..., :4].copy(), end=poses[-1, :, :4].copy(),
+                      grab=grab, real=traj[..., [2, 4]].copy(), w_real=poses[-1, :, 4].copy())
