@@ -9,7 +9,16 @@ import click
 
 from .common import load_scenario_option, quiet, status
 
-__all__ = ["run", "proximity_warning"]
+__all__ = ["run", "proximity_warning", "physics_line"]
+
+
+def physics_line(ph: dict) -> str:
+    """The console line of a physics run: J beside the kinematic run's, torque limit, slip, body contacts."""
+    contact = (f"first body contact at t = {ph['first_body_contact_t']:.3g} s" if ph["contact"]
+               else "no body contact")
+    return (f"physics ({ph['physics_rate']:g} Hz): J_integral = {ph['J_integral']:.4f} (kinematic sampled "
+            f"{ph['kinematic_J_integral']:.4f}); at the torque limit {max(ph['time_at_torque_limit']):.2f} s, "
+            f"slipping {max(ph['time_slipping']):.2f} s (peak {max(ph['peak_wheel_slip']):.2g} m/s); {contact}")
 
 
 def proximity_warning(near: dict) -> str | None:
@@ -61,7 +70,11 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         for note in result.notes:
             click.echo(f"note: {note}", err=True)
         metrics = compute_metrics(result, scenario.robot)
-        if scenario.testbed is not None:   # compare with the ideal run
+        if scenario.physics is not None:   # what only physics shows, beside the kinematic sampled-data run
+            from ..study.physics import physics_comparison
+
+            metrics["physics"] = physics_comparison(scenario, result)
+        elif scenario.testbed is not None:   # compare with the ideal run
             from ..sim.testbed_loop import testbed_metrics
 
             metrics["testbed"] = testbed_metrics(result, scenario.ideal().run())
@@ -89,6 +102,8 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
             size = f"robot radius {near['radius']:g} m" if "radius" in near else "no robot.radius: contacts not checked"
             click.echo(f"closest approach: {near['min_distance']:.3g} m ({'-'.join(near['min_distance_pair'])} at "
                        f"t = {near['min_distance_t']:.3g} s); {size}")
+        if "physics" in metrics:
+            click.echo(physics_line(metrics["physics"]))
         if "testbed" in metrics:
             tb = metrics["testbed"]
             click.echo(f"testbed: J_integral = {tb['J_integral']:.4f} (ideal {tb['J_integral_ideal']:.4f})   "

@@ -92,6 +92,8 @@ class PhysicsPlant:
         ``v / r``) and the heading.
     rate : float
         Physics steps per second (> 0).
+    w0 : ndarray (n,), optional
+        Initial yaw rate per robot (rad/s; default 0), the wheels turning to match.
 
     Raises
     ------
@@ -99,7 +101,7 @@ class PhysicsPlant:
         MuJoCo is not installed (``pip install 'unimarch[physics]'``).
     """
 
-    def __init__(self, robot: PhysicalRobot, x0: np.ndarray, rate: float) -> None:
+    def __init__(self, robot: PhysicalRobot, x0: np.ndarray, rate: float, w0: np.ndarray | None = None) -> None:
         mujoco = require("mujoco", "simulation.method = 'physics'")
         self._mj = mujoco
         x0 = np.asarray(x0, dtype=float)
@@ -121,7 +123,7 @@ class PhysicsPlant:
         self._robot_of_geom = np.full(m.ngeom, -1)
         for k in range(n):
             self._robot_of_geom[mujoco.mj_name2id(m, obj.mjOBJ_GEOM, chassis_geom(k))] = k
-        self._set_initial(x0)
+        self._set_initial(x0, np.zeros(n) if w0 is None else np.asarray(w0, dtype=float))
         self.integral = np.zeros((n, 2))   # the PI loops' integrators (rad)
         self.kp, self.ki = robot.servo_gains
         self.record = PhysicsRecord.empty(n, self.h)
@@ -130,8 +132,8 @@ class PhysicsPlant:
         self.pose = self._pose(self._qpos[None], self._qvel[None])[0]
 
     # ------------------------------------------------------------------------------------------ state
-    def _set_initial(self, x0: np.ndarray) -> None:
-        r = self.robot.wheel_radius
+    def _set_initial(self, x0: np.ndarray, w0: np.ndarray) -> None:
+        r, half = self.robot.wheel_radius, self.robot.axle_length / 2
         th = x0[:, 3]
         q, v = self._qpos, self._qvel
         q[:] = 0.0
@@ -139,7 +141,8 @@ class PhysicsPlant:
         q[:, 3], q[:, 6] = np.cos(th / 2), np.sin(th / 2)
         v[:] = 0.0
         v[:, 0], v[:, 1] = x0[:, 2] * np.cos(th), x0[:, 2] * np.sin(th)
-        v[:, 6:8] = (x0[:, 2] / r)[:, None]
+        v[:, 5] = w0
+        v[:, 6], v[:, 7] = (x0[:, 2] + w0 * half) / r, (x0[:, 2] - w0 * half) / r
         self._mj.mj_forward(self.model, self.data)
 
     def _pose(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
