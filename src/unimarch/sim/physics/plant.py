@@ -22,13 +22,15 @@ import numpy as np
 
 from ...extras import require
 from ..testbed_loop import Motion, Ramp
-from .mjcf import body_name, chassis_geom, robot_mjcf, wheel_joint
+from .mjcf import QPOS_PER_ROBOT, body_name, chassis_geom, joint_names, robot_mjcf
 from .robot import PhysicalRobot
 
-__all__ = ["PhysicsPlant", "PhysicsRecord", "SLIP_THRESHOLD", "TORQUE_LIMIT_SHARE"]
+__all__ = ["PhysicsPlant", "PhysicsRecord", "SLIP_THRESHOLD", "TORQUE_LIMIT_SHARE", "SKID_CREEP"]
 
 #: A wheel slips when its surface speed and its ground speed differ by more than this (m/s).
 SLIP_THRESHOLD = 0.005
+#: Below this skid speed (m/s) its drag grows linearly from zero (Coulomb friction made continuous).
+SKID_CREEP = 1e-3
 #: A motor is at its limit when its commanded torque reaches this share of ``max_torque``.
 TORQUE_LIMIT_SHARE = 1.0 - 1e-9
 
@@ -112,23 +114,27 @@ class PhysicsPlant:
         self.data = mujoco.MjData(self.model)
         m, d = self.model, self.data
         obj = mujoco.mjtObj
-        # robot k's free joint then its right and left hinges: qpos 9 k .. 9 k + 8, qvel 8 k .. 8 k + 7
-        free = m.body_jntadr[[mujoco.mj_name2id(m, obj.mjOBJ_BODY, body_name(k)) for k in range(n)]]
-        right = [mujoco.mj_name2id(m, obj.mjOBJ_JOINT, wheel_joint(k, "right")) for k in range(n)]
-        if not (np.array_equal(m.jnt_qposadr[free], 9 * np.arange(n))
-                and np.array_equal(m.jnt_dofadr[right], 8 * np.arange(n) + 6)):
+        first = [mujoco.mj_name2id(m, obj.mjOBJ_JOINT, joint_names(k)[0]) for k in range(n)]
+        if not (np.array_equal(m.jnt_qposadr[first], QPOS_PER_ROBOT * np.arange(n))
+                and np.array_equal(m.jnt_dofadr[first], QPOS_PER_ROBOT * np.arange(n)) and m.nq == m.nv):
             raise RuntimeError("unexpected MuJoCo joint layout of the generated robots")
-        self._qpos, self._qvel = d.qpos.reshape(n, 9), d.qvel.reshape(n, 8)   # views
+        # views: robot k's [x, y, z, yaw, right, left] positions and speeds, its motors, its chassis' force
+        self._qpos, self._qvel = d.qpos.reshape(n, QPOS_PER_ROBOT), d.qvel.reshape(n, QPOS_PER_ROBOT)
         self._ctrl = d.ctrl.reshape(n, 2)
+        chassis = np.array([mujoco.mj_name2id(m, obj.mjOBJ_BODY, body_name(k)) for k in range(n)])
+        if not np.array_equal(chassis, 1 + 3 * np.arange(n)):
+            raise RuntimeError("unexpected MuJoCo body layout of the generated robots")
+        self._force = d.xfrc_applied[1:].reshape(n, 3, 6)[:, 0, :]
         self._robot_of_geom = np.full(m.ngeom, -1)
         for k in range(n):
             self._robot_of_geom[mujoco.mj_name2id(m, obj.mjOBJ_GEOM, chassis_geom(k))] = k
         self._set_initial(x0, np.zeros(n) if w0 is None else np.asarray(w0, dtype=float))
+        self._force[:, 2] = robot.skid_load            # the skid holds up its share of the weight
+        self._drag = robot.caster_friction * robot.skid_load
         self.integral = np.zeros((n, 2))   # the PI loops' integrators (rad)
         self.kp, self.ki = robot.servo_gains
         self.record = PhysicsRecord.empty(n, self.h)
         self.t = 0.0
-        self.theta = x0[:, 3].copy()      # the continuous heading, unwrapped step by step
         self.pose = self._pose(self._qpos[None], self._qvel[None])[0]
 
     # ------------------------------------------------------------------------------------------ state
@@ -137,29 +143,31 @@ class PhysicsPlant:
         th = x0[:, 3]
         q, v = self._qpos, self._qvel
         q[:] = 0.0
-        q[:, 0], q[:, 1], q[:, 2] = x0[:, 0], x0[:, 1], r
-        q[:, 3], q[:, 6] = np.cos(th / 2), np.sin(th / 2)
+        q[:, 0], q[:, 1], q[:, 3] = x0[:, 0], x0[:, 1], th
         v[:] = 0.0
-        v[:, 0], v[:, 1] = x0[:, 2] * np.cos(th), x0[:, 2] * np.sin(th)
-        v[:, 5] = w0
-        v[:, 6], v[:, 7] = (x0[:, 2] + w0 * half) / r, (x0[:, 2] - w0 * half) / r
+        v[:, 0], v[:, 1], v[:, 3] = x0[:, 2] * np.cos(th), x0[:, 2] * np.sin(th), w0
+        v[:, 4], v[:, 5] = (x0[:, 2] + w0 * half) / r, (x0[:, 2] - w0 * half) / r
         self._mj.mj_forward(self.model, self.data)
 
-    def _pose(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``[x, y, v, theta, w, v_lateral, pitch_rate]`` ``(S, n, 7)`` of ``qpos``/``qvel`` rows ``(S, n, 9/8)``.
-
-        The heading is unwrapped along the steps from :attr:`theta` (which it advances).
-        """
-        qw, qx, qy, qz = q[..., 3], q[..., 4], q[..., 5], q[..., 6]
-        yaw = np.arctan2(2 * (qx * qy + qw * qz), 1 - 2 * (qy * qy + qz * qz))
-        theta = np.unwrap(np.concatenate([self.theta[None], yaw]), axis=0)[1:]   # keeps the first row as is
-        self.theta = theta[-1].copy()
+    @staticmethod
+    def _pose(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``[x, y, v, theta, w, v_lateral]`` ``(S, n, 6)`` of ``qpos``/``qvel`` rows ``(S, n, 6)``."""
+        theta = q[..., 3]
         c, s = np.cos(theta), np.sin(theta)
-        # the body angular velocity (body frame) turned to the world's z: third row of the rotation
-        w = (2 * (qx * qz - qw * qy) * v[..., 3] + 2 * (qy * qz + qw * qx) * v[..., 4]
-             + (1 - 2 * (qx * qx + qy * qy)) * v[..., 5])
-        return np.stack([q[..., 0], q[..., 1], v[..., 0] * c + v[..., 1] * s, theta, w,
-                         -v[..., 0] * s + v[..., 1] * c, v[..., 4]], axis=-1)
+        return np.stack([q[..., 0], q[..., 1], v[..., 0] * c + v[..., 1] * s, theta, v[..., 3],
+                         -v[..., 0] * s + v[..., 1] * c], axis=-1)
+
+    def _skid_drag(self) -> None:
+        """Coulomb drag of each skid at its point (linear below :data:`SKID_CREEP`), as a force and a yaw torque."""
+        q, v = self._qpos, self._qvel
+        c, s = np.cos(q[:, 3]), np.sin(q[:, 3])
+        xs, xo = self.robot.skid_distance, self.robot.com_offset
+        vx, vy = v[:, 0] + v[:, 3] * xs * s, v[:, 1] - v[:, 3] * xs * c     # the skid point's velocity
+        scale = self._drag / np.maximum(np.hypot(vx, vy), SKID_CREEP)
+        fx, fy = -scale * vx, -scale * vy
+        lever = xs - xo                                                       # skid behind the centre of mass
+        self._force[:, 0], self._force[:, 1] = fx, fy
+        self._force[:, 5] = -lever * c * fy + lever * s * fx
 
     @property
     def state(self) -> np.ndarray:
@@ -175,22 +183,26 @@ class PhysicsPlant:
     def run(self, omega_ref: np.ndarray) -> np.ndarray:
         """Physics steps with the wheels' PI loops following ``omega_ref`` ``(S, n, 2)`` (rad/s), one row a step.
 
-        Returns the poses after each step, ``(S, n, 7)`` as :meth:`_pose`; updates :attr:`record`.
+        Returns the poses after each step, ``(S, n, 6)`` as :meth:`_pose`; updates :attr:`record`.
         """
         steps = omega_ref.shape[0]
         n, h, lim = self.n, self.model.opt.timestep, self.robot.max_torque
         kp, ki, share = self.kp, self.ki, lim * TORQUE_LIMIT_SHARE
         qpos, qvel, ctrl, integral = self._qpos, self._qvel, self._ctrl, self.integral
-        qs, vs, torques = np.empty((steps, n, 9)), np.empty((steps, n, 8)), np.empty((steps, n, 2))
+        qs, vs = np.empty((steps, n, QPOS_PER_ROBOT)), np.empty((steps, n, QPOS_PER_ROBOT))
+        torques = np.empty((steps, n, 2))
+        drag = self._skid_drag if self._drag > 0 else None
         contacts = []
         step, model, data, geom_robot = self._mj.mj_step, self.model, self.data, self._robot_of_geom
         for j in range(steps):
-            error = omega_ref[j] - qvel[:, 6:8]
+            error = omega_ref[j] - qvel[:, 4:6]
             torque = kp * error + ki * (integral + error * h)
             free = np.abs(torque) < share
             integral += error * (h * free)            # conditional integration: no wind-up at the limit
             np.clip(torque, -lim, lim, out=torque)
             ctrl[:] = torque
+            if drag is not None:
+                drag()
             step(model, data)
             qs[j], vs[j], torques[j] = qpos, qvel, torque
             if data.ncon:
@@ -207,8 +219,8 @@ class PhysicsPlant:
     def _account(self, poses: np.ndarray, vs: np.ndarray, torque: np.ndarray, contacts: list, h: float) -> None:
         rec = self.record
         r, half = self.robot.wheel_radius, self.robot.axle_length / 2
-        # wheels' absolute spin = joint speed + the chassis' pitch rate; ground speed of each wheel centre
-        spin = vs[..., 6:8] + poses[..., 6:7]
+        spin = vs[..., 4:6]                                               # the chassis does not pitch
+        # the ground speed of each wheel centre along its rolling direction
         v, w = poses[..., 2], poses[..., 4]
         ground = np.stack([v + w * half, v - w * half], axis=-1)
         slip = np.max(np.abs(r * spin - ground), axis=-1)                 # (S, n)

@@ -11,8 +11,14 @@ The body frame
 The body's origin is the midpoint of the wheel axis (the paper's output point ``z``), at wheel-axis height;
 ``x`` points forward, ``y`` to the left; the right wheel sits at ``y = -L/2``. The footprint is a vertical
 cylinder of ``radius`` centred on that origin, so two bodies touch exactly when the proximity report's
-centre distance reaches ``2 radius``. Two skids (front and back, on the centre line) keep the body level
-when it pitches; they hang ``CASTER_GAP`` above the floor at rest, so the wheels carry the weight.
+centre distance reaches ``2 radius``.
+
+The chassis stays level: pitch and roll are not modelled (the skids hold it), so the motors' reaction
+torque does not tilt it and transfers no weight. Its centre of mass sits ``com_offset`` behind the axle,
+so the rear skid, ``CASTER_POSITION_SHARE x radius`` behind it, carries the share ``com_offset / x_skid`` of
+the chassis' weight (:attr:`PhysicalRobot.skid_load`) and drags with Coulomb friction ``caster_friction``
+at its point; the wheels carry the rest. (A free chassis on stiff skid contacts rocks and hops under full
+torque at these sizes: MuJoCo then shows contact chatter rather than the robot.)
 """
 
 from __future__ import annotations
@@ -23,15 +29,13 @@ from ... import validate
 from ...errors import InputError
 from ...model.unicycle import DifferentialDrive
 
-__all__ = ["PhysicalRobot", "PHYSICAL_PRESETS", "PHYSICAL_KEYS", "physical_robot", "CASTER_GAP",
-           "CASTER_RADIUS_SHARE", "CASTER_POSITION_SHARE"]
+__all__ = ["PhysicalRobot", "PHYSICAL_PRESETS", "PHYSICAL_KEYS", "physical_robot", "CASTER_POSITION_SHARE",
+           "GRAVITY"]
 
-#: Gap between a skid and the floor with the body level (m): the wheels carry the weight at rest.
-CASTER_GAP = 0.0005
-#: A skid's sphere radius as a share of the wheel radius, and its distance from the axle as a share of
-#: the footprint radius (it must stay inside the footprint).
-CASTER_RADIUS_SHARE = 0.2
+#: The skid's distance behind the axle as a share of the footprint radius (it stays inside the footprint).
 CASTER_POSITION_SHARE = 0.8
+#: m/s^2, as MuJoCo's default.
+GRAVITY = 9.81
 
 #: ``[robot]`` keys of the physics plant (beyond wheel_radius, axle_length, radius) and what each means.
 PHYSICAL_KEYS: dict[str, str] = {
@@ -39,7 +43,7 @@ PHYSICAL_KEYS: dict[str, str] = {
     "wheel_mass": "kg, one wheel with its hub (> 0)",
     "body_height": "m, height of the footprint cylinder (> 0)",
     "wheel_width": "m, so that L/2 + width/2 <= radius (> 0)",
-    "com_height": "m, height of the chassis' centre of mass above the floor (> 0)",
+    "com_offset": "m, the chassis' centre of mass behind the axle (>= 0, short of the skid at 0.8 radius)",
     "body_inertia": "kg m^2, [Ixx, Iyy, Izz] about the chassis' centre of mass (each > 0); "
                     "default a solid cylinder of the footprint",
     "wheel_inertia": "kg m^2, one wheel about its axle, rotor and gear included (> 0); default a solid disc",
@@ -60,8 +64,10 @@ class PhysicalRobot:
         ``r``, ``L`` (between the wheels' mid-planes) and the footprint radius, metres (> 0).
     body_mass, wheel_mass : float
         Chassis mass and one wheel's mass, kg (> 0).
-    body_height, wheel_width, com_height : float
-        Chassis height, wheel width, height of the chassis' centre of mass, metres (> 0).
+    body_height, wheel_width : float
+        Chassis height and wheel width, metres (> 0).
+    com_offset : float
+        The chassis' centre of mass behind the axle, metres (>= 0, in front of the skid): the skid's load.
     body_inertia : tuple of 3 floats or None
         Chassis principal inertia ``[Ixx, Iyy, Izz]`` about its centre of mass, kg m^2; None: a solid
         cylinder of ``radius`` and ``body_height`` with ``body_mass``.
@@ -80,8 +86,8 @@ class PhysicalRobot:
     ------
     InputError
         One line naming the field, the value and the fix, for any physically impossible value (a mass or
-        a dimension <= 0, a friction < 0, a wheel that sticks out of the footprint, a centre of mass above
-        the chassis, an inertia that violates the triangle inequality ...).
+        a dimension <= 0, a friction < 0, a wheel that sticks out of the footprint, a centre of mass behind
+        the skid, an inertia that violates the triangle inequality ...).
     """
 
     wheel_radius: float
@@ -91,7 +97,7 @@ class PhysicalRobot:
     wheel_mass: float
     body_height: float
     wheel_width: float
-    com_height: float
+    com_offset: float = 0.0
     body_inertia: tuple[float, float, float] | None = None
     wheel_inertia: float | None = None
     wheel_friction: float = 1.0
@@ -101,10 +107,10 @@ class PhysicalRobot:
 
     def __post_init__(self) -> None:
         for name in ("wheel_radius", "axle_length", "radius", "body_mass", "wheel_mass", "body_height",
-                     "wheel_width", "com_height", "max_torque", "servo_bandwidth"):
+                     "wheel_width", "max_torque", "servo_bandwidth"):
             object.__setattr__(self, name, validate.positive(f"robot.{name}", getattr(self, name),
                                                              PHYSICAL_KEYS.get(name, "metres")))
-        for name in ("wheel_friction", "caster_friction"):
+        for name in ("wheel_friction", "caster_friction", "com_offset"):
             object.__setattr__(self, name, validate.non_negative(f"robot.{name}", getattr(self, name)))
         edge = self.axle_length / 2 + self.wheel_width / 2
         if edge > self.radius * (1 + 1e-12):
@@ -114,9 +120,10 @@ class PhysicalRobot:
         if self.wheel_radius >= self.radius:
             raise InputError(f"robot.wheel_radius = {self.wheel_radius:g} m is not inside the footprint "
                              f"robot.radius = {self.radius:g} m; choose a wheel radius below the body's")
-        if self.com_height >= self.body_height:
-            raise InputError(f"robot.com_height = {self.com_height:g} m is not inside the chassis of "
-                             f"robot.body_height = {self.body_height:g} m; choose com_height < body_height")
+        if self.com_offset >= self.skid_distance:
+            raise InputError(f"robot.com_offset = {self.com_offset:g} m puts the centre of mass behind the skid at "
+                             f"{self.skid_distance:g} m (the robot would tip over); choose com_offset < "
+                             f"{self.skid_distance:g}")
         if self.body_inertia is not None:
             inertia = self.body_inertia
             if not isinstance(inertia, (list, tuple)) or len(inertia) != 3:
@@ -137,6 +144,16 @@ class PhysicalRobot:
     def mass(self) -> float:
         """Total mass, kg: chassis and both wheels."""
         return self.body_mass + 2 * self.wheel_mass
+
+    @property
+    def skid_distance(self) -> float:
+        """The rear skid's distance behind the axle, m."""
+        return CASTER_POSITION_SHARE * self.radius
+
+    @property
+    def skid_load(self) -> float:
+        """The skid's share of the weight, N: ``m_body g com_offset / x_skid`` (moments about the axle)."""
+        return self.body_mass * GRAVITY * self.com_offset / self.skid_distance
 
     @property
     def chassis_inertia(self) -> tuple[float, float, float]:
@@ -204,13 +221,15 @@ _YSR_A: dict[str, _Assumed] = {
                                    "with L = 70 mm"),
     "body_mass": _Assumed(0.45, "MiroSot robots weigh some 0.4-0.6 kg; motors, batteries and board"),
     "wheel_mass": _Assumed(0.02, "a 50 mm plastic wheel with rubber tyre and hub"),
-    "com_height": _Assumed(0.02, "batteries low in the chassis, just below the 25 mm axle (a hanging body)"),
+    "com_offset": _Assumed(0.005, "5 mm behind the axle, so the rear skid carries a sixth of the chassis' "
+                                  "weight (0.74 N)"),
     "wheel_inertia": _Assumed(1.4e-5, "disc 0.02 kg x (25 mm)^2 / 2 = 6.3e-6 plus a rotor of ~1.2e-7 kg m^2 "
                                       "through an assumed 8:1 gear (x 64 = 7.7e-6)"),
     "wheel_friction": _Assumed(0.8, "rubber tyre on the field's painted wood or felt"),
     "caster_friction": _Assumed(0.1, "a polished plastic skid"),
-    "max_torque": _Assumed(0.04, "0.04 N m per wheel: 6.1 m/s^2 straight-line, below the traction limit "
-                                 "0.8 g = 7.8 m/s^2 (a motor of a few watts through the assumed gear)"),
+    "max_torque": _Assumed(0.03, "0.03 N m per wheel: 4.5 m/s^2 straight-line, within the tyres' grip "
+                                 "0.8 x 4.1 N on the wheels = 6.7 m/s^2 (a motor of a few watts through the "
+                                 "assumed gear)"),
     "servo_bandwidth": _Assumed(100.0, "100 rad/s: the built-in velocity loop settles within about two "
                                        "20 ms control periods"),
 }
@@ -250,7 +269,7 @@ def physical_robot(table: dict) -> PhysicalRobot:
         values.update(PHYSICAL_PRESETS[name][0])
     keys = ("wheel_radius", "axle_length", "radius", *PHYSICAL_KEYS)
     values.update({k: table[k] for k in keys if table.get(k) is not None})
-    missing = [k for k in ("radius", "body_mass", "wheel_mass", "body_height", "wheel_width", "com_height")
+    missing = [k for k in ("radius", "body_mass", "wheel_mass", "body_height", "wheel_width")
                if k not in values]
     if missing:
         known = ", ".join(sorted(PHYSICAL_PRESETS))
