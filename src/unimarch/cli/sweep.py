@@ -45,7 +45,7 @@ __all__ = ["sweep"]
 )
 @click.option(
     "--method",
-    type=click.Choice(["rk4", "sampled", "continuous", "scenario"]),
+    type=click.Choice(["rk4", "sampled", "continuous", "physics", "scenario"]),
     default="rk4",
     show_default=True,
     help="Simulation method for every run; 'scenario' keeps the file's.",

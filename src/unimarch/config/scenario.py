@@ -245,6 +245,10 @@ class Scenario:
 
         check_initial_state(self.controller, self.initial_state)
         s = self.simulation
+        if self.physics is not None:   # before any work: the extra is there
+            from ..extras import require
+
+            require("mujoco", "simulation.method = 'physics'")
         return check_run(self.controller, s.t_final, method=s.method, dt=s.dt, output_dt=s.output_dt,
                          control_period=s.control_period, memory_limit=s.memory_limit)
 

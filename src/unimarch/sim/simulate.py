@@ -135,7 +135,7 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     if controller.avoidance is not None:
         notes += _avoidance_notes(engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
-    return dataclasses.replace(result, notes=tuple(notes)) if notes else result
+    return dataclasses.replace(result, notes=result.notes + tuple(notes)) if notes else result
 
 
 def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_period, rtol, atol,

@@ -68,7 +68,7 @@ METRIC_COLUMNS = (
     *PROXIMITY_COLUMNS,
 )
 PERTURB_KEYS = ("xy", "xi", "theta")
-METHODS = ("rk4", "sampled", "continuous", "scenario")
+METHODS = ("rk4", "sampled", "continuous", "physics", "scenario")
 PLAN_FILE = "sweep.json"
 #: the columns of runs.parquet; a sweep directory of another format cannot be resumed (2: the proximity,
 #: max formation error and settling time columns)

@@ -4,8 +4,8 @@ The loop is the testbed's (:func:`unimarch.sim.testbed_loop.simulate_testbed`): 
 (noise, rate, latency, drops of ``[measurement]``), the same law code and control period, the same radio
 link (``[command]``: losses, hold or stop) and wheel-speed saturation; only the robots differ: instead of
 realising the set-point ramp exactly, rigid bodies (:class:`.plant.PhysicsPlant`) follow it through their
-wheel servos, motors, tyres and skids. ``command.wheel_lag`` has no meaning here (the servo's bandwidth
-is ``robot.servo_bandwidth``) and is refused.
+wheel servos, motors, tyres and skids. ``command.wheel_lag``, the kinematic loop's stand-in for the
+robots' velocity loop, is not used (the servos are that loop, ``robot.servo_bandwidth``; a note says so).
 
 The result is a :class:`PhysicsResult`: a :class:`~unimarch.sim.testbed_loop.TestbedResult` (so metrics,
 figures, ``report.html`` and ``result.npz`` treat it as any run) with what only physics shows.
@@ -108,7 +108,8 @@ def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, contro
     Raises
     ------
     InputError
-        ``command.wheel_lag`` set (the servo stands for it), a testbed robot other than the physical one.
+        A testbed robot other than the physical one (``command.wheel_lag`` is not used: the servos stand
+        for it, and a note says so).
     MissingExtraError
         MuJoCo is not installed.
     """
@@ -118,9 +119,12 @@ def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, contro
         raise InputError("simulation.method = 'physics' needs the robot's physical parameters ([robot])")
     drive = physics.robot.drive()
     testbed = testbed if testbed is not None else Testbed()
-    if testbed.command.wheel_lag:
-        raise InputError(f"command.wheel_lag = {testbed.command.wheel_lag:g} s does not go with simulation.method "
-                         "= 'physics' (robot.servo_bandwidth sets the wheels' response); leave command.wheel_lag out")
+    notes = []
+    if testbed.command.wheel_lag:   # the kinematic stand-in for the velocity loop; the servos are the real one
+        notes.append(f"command.wheel_lag = {testbed.command.wheel_lag:g} s is not used by simulation.method = "
+                     f"'physics': the wheel servos (robot.servo_bandwidth = {physics.robot.servo_bandwidth:g} rad/s) "
+                     "are the robots' velocity loop")
+        testbed = dataclasses.replace(testbed, command=dataclasses.replace(testbed.command, wheel_lag=0.0))
     if testbed.robot is not None and testbed.robot != drive:
         raise InputError("the testbed's robot geometry differs from the physical robot's; give one [robot]")
     testbed = dataclasses.replace(testbed, robot=drive)
@@ -130,11 +134,11 @@ def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, contro
     rec = plant.record
     contacts = tuple((pair, rec.first_contact[pair], rec.pair_time[pair]) for pair in sorted(rec.first_contact))
     return PhysicsResult(
-        **{f.name: getattr(base, f.name) for f in fields(TestbedResult)}, physics=physics,
+        **{f.name: getattr(base, f.name) for f in fields(TestbedResult) if f.name != "notes"}, physics=physics,
         peak_torque=rec.peak_torque.copy(), time_at_limit=rec.time_at_limit.copy(), peak_slip=rec.peak_slip.copy(),
         time_slipping=rec.time_slipping.copy(), peak_skid=rec.peak_skid.copy(),
         time_in_contact=rec.time_in_contact.copy(), period_torque=np.array(rec.period_torque),
-        period_slip=np.array(rec.period_slip), contacts=contacts)
+        period_slip=np.array(rec.period_slip), contacts=contacts, notes=tuple(notes))
 
 
 def physics_metrics(result: PhysicsResult) -> dict:

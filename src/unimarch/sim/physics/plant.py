@@ -235,7 +235,7 @@ class PhysicsPlant:
         rec.period_slip.append(slip.max(axis=0))
         for j, pairs in contacts:
             now = {(int(a), int(b)) for a, b in np.sort(pairs, axis=1)}
-            t = self.t + (j + 1) * h
+            t = self.t + j * h   # mj_step detects contacts of the state it starts from
             for pair in now:
                 rec.first_contact.setdefault(pair, t)
                 rec.pair_time[pair] = rec.pair_time.get(pair, 0.0) + h
