@@ -154,3 +154,19 @@ def test_run_writes_the_physics_metrics(tmp_path, capsys):
                 "kinematic_J_integral", "J_ratio"):
         assert key in ph
     assert "physics (500 Hz)" in capsys.readouterr().out
+
+
+def test_fig8_labels_the_physics_run_as_what_it_is():
+    pytest.importorskip("matplotlib")
+    from unimarch.viz.physics_figures import PHYSICS_LABEL, fig_simulation_vs_physics
+
+    sc = physics("paper-4.3", ("simulation.t_final", 0.4))
+    ph = sc.run()
+    kin = sc.with_override("simulation.method", "sampled").run()
+    fig = fig_simulation_vs_physics(kin, ph, radius=sc.robot.radius, contacts=(((0, 1), 0.2, 0.01),))
+    ax = fig.axes[0]
+    gids = {line.get_gid() for line in ax.get_lines()}
+    assert {"simulation-R1", "physics-R3", "physics-contact"} <= gids
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any(PHYSICS_LABEL in text and "not the paper's experiment" in text for text in labels)
+    assert not any("experiment" in text and "not" not in text for text in labels)

@@ -18,7 +18,10 @@ __all__ = ["reproduce"]
 @click.option("--no-plots", is_flag=True, help="Skip figures and animations (report.html is still written).")
 @click.option("--no-animate", is_flag=True, help="Skip the animations.")
 @click.option("--formats", metavar="png,svg,pdf", help="Figure file formats, comma-separated (default png).")
-def reproduce(out, force, as_json, no_plots, no_animate, formats):
+@click.option("--physics", is_flag=True,
+              help="Also run Sec. 4.3 on MuJoCo robots with assumed YSR-A parameters: Fig. 8 'simulation vs "
+                   "physics simulation' (needs unimarch[physics]).")
+def reproduce(out, force, as_json, no_plots, no_animate, formats, physics):
     """Reproduce the paper's Section 4 (4.1-4.3): reproduction.json, REPORT.md, the paper's figures, report.html."""
     from ..study.output import atomic_directory, check_target, dumps
     from ..study.render import parse_formats, render_reproduction
@@ -28,7 +31,11 @@ def reproduce(out, force, as_json, no_plots, no_animate, formats):
     formats = parse_formats(formats) or ("png",)
     target = Path(out)
     check_target(target, force)
-    rep, runs = run_reproduction(progress=quiet if as_json else status)
+    if physics:   # before any work: the extra is there
+        from ..extras import require
+
+        require("mujoco", "unimarch reproduce --physics")
+    rep, runs = run_reproduction(progress=quiet if as_json else status, physics=physics)
     with atomic_directory(target, force=force) as tmp:
         write_reproduction(tmp, rep, runs)
         render_reproduction(tmp, {k: v[1] for k, v in runs.items()}, runs["sec_4_3"][0].robot,
@@ -44,4 +51,9 @@ def reproduce(out, force, as_json, no_plots, no_animate, formats):
     e = rep["sec_4_3"]
     click.echo(f"Sec. 4.3 (eta2, 20 ms): J_integral = {e['J_integral']:.4f}, final error = "
                f"{e['final_formation_error']:.3g} m")
+    if "sec_4_3_physics" in rep:
+        p = rep["sec_4_3_physics"]
+        click.echo(f"Sec. 4.3 on MuJoCo robots (assumed YSR-A parameters, not the paper's experiment): J_integral = "
+                   f"{p['J_integral']:.4f} (kinematic {p['kinematic_J_integral']:.4f}), final error = "
+                   f"{p['final_formation_error']:.3g} m")
     click.echo(f"wrote {target}/reproduction.json, {target}/REPORT.md and {target}/report.html")

@@ -195,8 +195,17 @@ def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[s
             {law: runs[f"sec_4_2_{law}"] for law in PAPER_J if f"sec_4_2_{law}" in runs}, PAPER_J
         ),
     }
-    write_figures(directory, {stem: figs[stem] for stem in REPRODUCTION_FIGURES}, formats,
-                  costs=REPRODUCTION_FIGURE_COSTS)
+    stems = list(REPRODUCTION_FIGURES)
+    if "sec_4_3_physics" in runs:   # `reproduce --physics`: Fig. 8 with the physics run as the "experiment"
+        from ..viz.physics_figures import PHYSICS_LABEL, fig_simulation_vs_physics
+
+        phys = runs["sec_4_3_physics"]
+        figs["fig08_simulation_vs_physics"] = lambda: fig_simulation_vs_physics(
+            r43, phys, radius=None if robot43 is None else robot43.radius, contacts=getattr(phys, "contacts", ()),
+            title=f"Fig. 8 (Sec. 4.3 set-up): kinematic simulation vs {PHYSICS_LABEL}")
+        stems.append("fig08_simulation_vs_physics")
+    write_figures(directory, {stem: figs[stem] for stem in stems}, formats,
+                  costs={**REPRODUCTION_FIGURE_COSTS, "fig08_simulation_vs_physics": 0.15})
 
 
 def reproduction_animations(directory: Path, runs: dict, fps, duration, progress: bool, robot43=None) -> None:

@@ -14,7 +14,7 @@ from ..config.scenario import Scenario
 from ..sim.metrics import compute_metrics
 from .output import save_run, write_json
 
-__all__ = ["PAPER_J", "READINGS", "reproduce", "write_reproduction"]
+__all__ = ["PAPER_J", "READINGS", "PHYSICS_RUN_LABEL", "reproduce", "write_reproduction"]
 
 #: Sec. 4.2, "J(e(t_f))" for t_f = 20 s, as printed.
 PAPER_J = {"eta1": 0.1627, "eta2": 0.1616, "eta3": 0.1456}
@@ -41,9 +41,10 @@ def _entry(scenario: Scenario, runs: dict, key: str):
     return metrics
 
 
-def reproduce(progress: Callable[[str], None] | None = None) -> tuple[dict, dict]:
+def reproduce(progress: Callable[[str], None] | None = None, *, physics: bool = False) -> tuple[dict, dict]:
     """Run Sec. 4.2 (three laws) and Sec. 4.3. Returns ``(reproduction, runs)``; runs maps names to
-    ``(scenario, result, metrics)``."""
+    ``(scenario, result, metrics)``. With ``physics``, also Sec. 4.3 on MuJoCo robots with the assumed
+    YSR-A parameters (run ``sec_4_3_physics``): Fig. 8's "experiment" side, labelled as what it is."""
     say = progress or (lambda _msg: None)
     runs: dict = {}
     base = load_preset("paper-4.1")
@@ -63,10 +64,30 @@ def reproduce(progress: Callable[[str], None] | None = None) -> tuple[dict, dict
              "J_normalized": m["J_normalized"], "time_in_eta4": m["time_in_eta4"],
              "final_formation_error": m["final_formation_error"], "mode_switches": m["mode_switches"],
              "peak_abs_w": m["peak_abs_w"]}
+    extra = {"sec_4_3_physics": _physics_entry(s43, runs, say)} if physics else {}
     order_ours = sorted(PAPER_J, key=lambda k: sec42[k]["J_integral"])
     order_paper = sorted(PAPER_J, key=PAPER_J.get)
     summary = {"ranking_ours": order_ours, "ranking_paper": order_paper, "same_ranking": order_ours == order_paper}
-    return {"sec_4_2": sec42, "sec_4_3": sec43, "summary": summary, "readings": READINGS}, runs
+    return {"sec_4_2": sec42, "sec_4_3": sec43, **extra, "summary": summary, "readings": READINGS}, runs
+
+
+#: What the physics run of the reproduction is, in its report, figure and JSON.
+PHYSICS_RUN_LABEL = ("Sec. 4.3 on rigid-body robots: a physics simulation (MuJoCo) with assumed YSR-A parameters "
+                     "(robot preset ysr-a-assumed, docs/physics.md), in the place of the paper's experiment; it "
+                     "is not the paper's data")
+
+
+def _physics_entry(s43: Scenario, runs: dict, say) -> dict:
+    """Sec. 4.3 with ``simulation.method = "physics"`` and the assumed YSR-A; what it shows beside the rest."""
+    from .physics import physics_comparison
+
+    say("Sec. 4.3 on MuJoCo robots (assumed YSR-A parameters)")
+    sc = s43.with_overrides([("simulation.method", "physics"), ("robot.preset", "ysr-a-assumed")])
+    result = sc.run()
+    metrics = compute_metrics(result, sc.robot)
+    metrics["physics"] = physics_comparison(sc, result)
+    runs["sec_4_3_physics"] = (sc, result, metrics)
+    return {"label": PHYSICS_RUN_LABEL, **metrics["physics"]}
 
 
 def _report(rep: dict) -> str:
@@ -92,6 +113,19 @@ def _report(rep: dict) -> str:
               "(w grows like 1/xi near the commutation threshold)", "",
               "## Readings of the paper used here", ""]
     lines += [f"- **{k}**: {v}" for k, v in rep["readings"].items()]
+    if "sec_4_3_physics" in rep:
+        p = rep["sec_4_3_physics"]
+        lines += ["", "## Fig. 8 with a physics simulation in the experiment's place (--physics)", "",
+                  f"{p['label']}.", "",
+                  f"- J_integral = {p['J_integral']:.4f} (the kinematic sampled run of the same robots: "
+                  f"{p['kinematic_J_integral']:.4f})",
+                  f"- final formation error: {p['final_formation_error']:.3g} m"
+                  + (f" ({p['why_not_converged']})" if p["why_not_converged"] else ""),
+                  f"- time at the torque limit per robot: {', '.join(f'{x:.2f} s' for x in p['time_at_torque_limit'])}"
+                  f"; wheels slipping: {', '.join(f'{x:.2f} s' for x in p['time_slipping'])}",
+                  "- body contacts (MuJoCo): "
+                  + (", ".join(f"{'-'.join(c['robots'])} from t = {c['first_t']:.3f} s for {c['time']:.3f} s"
+                               for c in p["body_contacts"]) or "none")]
     lines += ["", "## What differs from the paper and why", "",
               "- Our J_integral is within about 15 % of the printed values and ranks the laws the same way; the "
               "paper does not state its solver, step, switching implementation or how e_i was sampled, and its "

@@ -690,7 +690,26 @@ def _sec_4_3(directory: Path, rep: dict) -> list[str]:
         for stem, num, cap in REPRO_FIGURES["sec_4_3"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_3.gif", "Sec. 4.3 animated. " + _ANIMATION_CAPTION))
-    return b
+    return b + _sec_4_3_physics(directory, rep)
+
+
+def _sec_4_3_physics(directory: Path, rep: dict) -> list[str]:
+    """Fig. 8's "simulation vs experiment" with a physics run in the experiment's place (``--physics``)."""
+    e = rep.get("sec_4_3_physics")
+    if not e:
+        return []
+    keys = ("J_integral", "kinematic_J_integral", "final_formation_error", "time_at_torque_limit",
+            "time_slipping", "first_body_contact_t", "why_not_converged")
+    return [
+        '<h3 id="sec43-physics">Fig. 8, simulation vs a physics simulation (assumed parameters)</h3>',
+        f"<p><strong>Not the paper's experiment.</strong> {_esc(e['label'])}.</p>",
+        "<p>" + " &middot; ".join(f"<strong>{_esc(k)}</strong>: {_esc(format_value(e.get(k)))}"
+                                  for k in keys if k in e) + "</p>",
+        _drawn_figure(directory, "fig08_simulation_vs_physics",
+                      "<strong>Fig. 8 (our version).</strong> Kinematic simulation (solid) against the physics "
+                      "simulation with assumed robot parameters (dashed), standing where the paper has its "
+                      "experiment.", "Fig. 8 physics"),
+    ]
 
 
 def _readings(rep: dict) -> list[str]:
