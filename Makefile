@@ -28,7 +28,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[cluster,live,graphs,test]'
+	$(BIN)/python -m pip install --quiet -e '.[cluster,live,graphs,physics,test]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -64,6 +64,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/live_bench.py
+	$(BIN)/python benchmarks/physics_bench.py
 
 clean:
 	rm -rf $(VENV) results build *.egg-info src/*.egg-info
