@@ -11,6 +11,8 @@ from unimarch.model.switching import Commutation
 
 # `make test` and CI draw the same random scenarios every run (a failure reproduces, a landing never depends on
 # luck); UNIMARCH_HYPOTHESIS=explore draws new ones each run, for hunting.
+# MuJoCo picks its OpenGL back-end when first imported: headless EGL for `animate --view 3d` (test_physics_animate3d)
+os.environ.setdefault("MUJOCO_GL", "egl")
 settings.register_profile("repro", derandomize=True, print_blob=True)
 settings.register_profile("explore", derandomize=False, print_blob=True)
 settings.load_profile(os.environ.get("UNIMARCH_HYPOTHESIS", "repro"))

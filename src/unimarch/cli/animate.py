@@ -16,7 +16,10 @@ __all__ = ["animate"]
     default=None,
     help="Playback length in seconds; the whole run is shown in this time (default 10).",
 )
-def animate(run_dir, fps, duration):
+@click.option("--view", type=click.Choice(["2d", "3d"]), default="2d", show_default=True,
+              help="3d: animation_3d.gif of the robots as MuJoCo bodies (needs unimarch[physics] and a headless "
+                   "OpenGL: EGL or OSMesa).")
+def animate(run_dir, fps, duration, view):
     """Write animation.gif (and animation.mp4) of RUN_DIR from its result.npz and update report.html."""
     from ..study.render import (
         defaults_of_animation,
@@ -32,6 +35,9 @@ def animate(run_dir, fps, duration):
     path, is_repro = open_run_directory(run_dir)
     fps, duration = defaults_of_animation(fps, duration)
     frames = frame_count(fps, duration)
+    if view == "3d":
+        _animate_3d(path, is_repro, fps, duration, frames)
+        return
     if is_repro:
         from ..viz.report import write_reproduction_report
 
@@ -53,3 +59,17 @@ def animate(run_dir, fps, duration):
         f"wrote {', '.join(f'{path}/{s}' for s in stems)} ({kinds}; {frames} frames at {fps:g} fps) "
         f"and {path}/report.html"
     )
+
+
+def _animate_3d(path, is_repro: bool, fps: float, duration: float, frames: int) -> None:
+    """``--view 3d``: the run's robots as MuJoCo bodies, rendered off-screen into animation_3d.gif."""
+    from ..errors import InputError
+    from ..study.render import read_result, read_saved_scenario
+    from ..viz.animation3d import display_robot, write_animation_3d
+
+    if is_repro:
+        raise InputError(f"--view 3d draws one run; give one of the reproduction's run directories, e.g. "
+                         f"{path / 'sec_4_3'}")
+    robot, source = display_robot(read_saved_scenario(path))
+    out = write_animation_3d(read_result(path / "result.npz"), path, robot, fps=fps, duration=duration)
+    click.echo(f"wrote {out} ({frames} frames at {fps:g} fps; {source})")
