@@ -34,12 +34,22 @@ RESULTS = HERE / "physics_results.json"
 PHYSICS = [("simulation.method", "physics"), ("robot.preset", "ysr-a-assumed"), ("simulation.physics_rate", 500)]
 
 
+CPU = {}   # the median CPU seconds of the last _median_wall, by function
+
+
 def _median_wall(fn, repeats: int) -> float:
-    times = []
+    """Median wall seconds of ``fn``; its median CPU seconds (this process) go to ``CPU[fn]``.
+
+    On this shared 2-core machine the load average is often far above 2: then the wall time is mostly
+    waiting, and the CPU time is the better measure of the work (both are reported).
+    """
+    times, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    CPU[fn] = statistics.median(cpu)
     return statistics.median(times)
 
 
@@ -72,12 +82,16 @@ def bench_paper_43(rows: list, t_final: float, repeats: int) -> None:
     kinematic = sc.with_override("simulation.method", "sampled")
     sc.run()   # warm-up: imports, MuJoCo's first model
     wall = _median_wall(sc.run, repeats)
+    cpu = CPU[sc.run]
     wall_kin = _median_wall(kinematic.run, repeats)
+    cpu_kin = CPU[kinematic.run]
     plant = _plant_share(sc)
     rows.append({"row": "paper-4.3 physics (3 robots, 500 Hz)", "simulated_s": t_final, "wall_s": wall,
-                 "x_real_time": t_final / wall, "plant_wall_s": plant, "plant_x_real_time": t_final / plant,
+                 "x_real_time": t_final / wall, "cpu_s": cpu, "x_real_time_cpu": t_final / cpu,
+                 "plant_wall_s": plant, "plant_x_real_time": t_final / plant,
                  "baseline": "kinematic sampled run of the same scenario", "baseline_wall_s": wall_kin,
-                 "ratio_to_baseline": wall / wall_kin})
+                 "baseline_cpu_s": cpu_kin, "ratio_to_baseline": wall / wall_kin,
+                 "cpu_ratio_to_baseline": cpu / cpu_kin})
 
 
 def bench_hundred(rows: list, t_final: float, repeats: int) -> None:
@@ -91,11 +105,15 @@ def bench_hundred(rows: list, t_final: float, repeats: int) -> None:
     sc = _scenario(n).with_overrides([*PHYSICS, ("simulation.t_final", t_final)])
     sc.run()
     wall = _median_wall(sc.run, repeats)
+    cpu = CPU[sc.run]
     kinematic = sc.with_override("simulation.method", "sampled")
     wall_kin = _median_wall(kinematic.run, repeats)
+    cpu_kin = CPU[kinematic.run]
     rows.append({"row": "100 robots physics, whole loop (500 Hz)", "simulated_s": t_final, "wall_s": wall,
-                 "x_real_time": t_final / wall, "baseline": "kinematic sampled run of the same scenario",
-                 "baseline_wall_s": wall_kin, "ratio_to_baseline": wall / wall_kin})
+                 "x_real_time": t_final / wall, "cpu_s": cpu, "x_real_time_cpu": t_final / cpu,
+                 "baseline": "kinematic sampled run of the same scenario", "baseline_wall_s": wall_kin,
+                 "baseline_cpu_s": cpu_kin, "ratio_to_baseline": wall / wall_kin,
+                 "cpu_ratio_to_baseline": cpu / cpu_kin})
 
     robot = physical_robot({"preset": "ysr-a-assumed"})
     x0 = sc.initial_state.copy()
@@ -109,7 +127,8 @@ def bench_hundred(rows: list, t_final: float, repeats: int) -> None:
 
     wall_plant = _median_wall(plant_only, repeats)
     rows.append({"row": "100 robots, the plant alone (500 Hz, constant set-points)", "simulated_s": t_final,
-                 "wall_s": wall_plant, "x_real_time": t_final / wall_plant})
+                 "wall_s": wall_plant, "x_real_time": t_final / wall_plant, "cpu_s": CPU[plant_only],
+                 "x_real_time_cpu": t_final / CPU[plant_only]})
 
 
 def main(argv=None) -> int:
@@ -131,7 +150,8 @@ def main(argv=None) -> int:
     tmp.replace(target)
     for r in rows:
         extra = f", {r['ratio_to_baseline']:.2f}x the kinematic run's wall time" if "ratio_to_baseline" in r else ""
-        print(f"{r['row']}: {r['wall_s']:.3f} s for {r['simulated_s']:g} s = {r['x_real_time']:.1f}x real time{extra}")
+        print(f"{r['row']}: {r['wall_s']:.3f} s for {r['simulated_s']:g} s = {r['x_real_time']:.1f}x real time "
+              f"(CPU {r['cpu_s']:.3f} s = {r['x_real_time_cpu']:.1f}x){extra}")
     print(f"load average before {load_before}, after {out['load_average_after']}; wrote {target}")
     return 0
 

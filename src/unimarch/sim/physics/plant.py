@@ -194,22 +194,24 @@ class PhysicsPlant:
         drag = self._skid_drag if self._drag > 0 else None
         contacts = []
         step, model, data, geom_robot = self._mj.mj_step, self.model, self.data, self._robot_of_geom
+        wheels = 2 * n   # contacts when every wheel is on the floor and no chassis touches another
         for j in range(steps):
             error = omega_ref[j] - qvel[:, 4:6]
             torque = kp * error + ki * (integral + error * h)
-            free = np.abs(torque) < share
-            integral += error * (h * free)            # conditional integration: no wind-up at the limit
-            np.clip(torque, -lim, lim, out=torque)
-            ctrl[:] = torque
+            integral += error * (h * (np.abs(torque) < share))   # conditional integration: no wind-up at the limit
+            ctrl[:] = torque                                      # MuJoCo clamps it to ctrlrange (= the limit)
             if drag is not None:
                 drag()
             step(model, data)
             qs[j], vs[j], torques[j] = qpos, qvel, torque
-            if data.ncon:
+            # level chassis on spheres: each wheel has its one floor contact, so more contacts mean a chassis
+            # contact; the list is read in full also when fewer (a wheel off the floor)
+            if data.ncon != wheels:
                 who = geom_robot[data.contact.geom]
                 touch = (who[:, 0] >= 0) & (who[:, 1] >= 0)
                 if touch.any():
                     contacts.append((j, who[touch]))
+        np.clip(torques, -lim, lim, out=torques)
         poses = self._pose(qs, vs)
         self._account(poses, vs, np.abs(torques), contacts, h)
         self.t += steps * h
