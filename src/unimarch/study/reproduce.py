@@ -11,8 +11,8 @@ from pathlib import Path
 
 from ..config.presets import load_preset
 from ..config.scenario import Scenario
-from ..sim.metrics import compute_metrics
 from .output import save_run, write_json
+from .run import run_scenario
 
 __all__ = ["PAPER_J", "READINGS", "PHYSICS_RUN_LABEL", "reproduce", "write_reproduction"]
 
@@ -35,10 +35,9 @@ READINGS = {
 
 
 def _entry(scenario: Scenario, runs: dict, key: str):
-    result = scenario.run()
-    metrics = compute_metrics(result, scenario.robot)
-    runs[key] = (scenario, result, metrics)
-    return metrics
+    run = run_scenario(scenario)
+    runs[key] = (scenario, run.result, run.metrics)
+    return run.metrics
 
 
 def reproduce(progress: Callable[[str], None] | None = None, *, physics: bool = False) -> tuple[dict, dict]:
@@ -79,14 +78,9 @@ PHYSICS_RUN_LABEL = ("Sec. 4.3 on rigid-body robots: a physics simulation (MuJoC
 
 def _physics_entry(s43: Scenario, runs: dict, say) -> dict:
     """Sec. 4.3 with ``simulation.method = "physics"`` and the assumed YSR-A; what it shows beside the rest."""
-    from .physics import physics_comparison
-
     say("Sec. 4.3 on MuJoCo robots (assumed YSR-A parameters)")
     sc = s43.with_overrides([("simulation.method", "physics"), ("robot.preset", "ysr-a-assumed")])
-    result = sc.run()
-    metrics = compute_metrics(result, sc.robot)
-    metrics["physics"] = physics_comparison(sc, result)
-    runs["sec_4_3_physics"] = (sc, result, metrics)
+    metrics = _entry(sc, runs, "sec_4_3_physics")   # run_scenario adds the physics comparison
     return {"label": PHYSICS_RUN_LABEL, **metrics["physics"]}
 
 
