@@ -2,7 +2,8 @@
 
 Each method is an entry of the one table :data:`unimarch.sim.methods.METHODS` (as SciPy's ``solve_ivp``
 keeps its methods): ``"continuous"`` (adaptive DOP853, switches of rule (16) located), ``"rk4"`` and
-``"sampled"`` (the experiment's sampled-data loop, with a ``testbed`` its camera, link and wheel limits).
+``"sampled"`` (the experiment's sampled-data loop, with a ``testbed`` its camera, link and wheel limits),
+``"physics"`` (that loop against MuJoCo robots, :mod:`.physics`).
 How to simulate is one value, :class:`~unimarch.sim.settings.SimulationSettings` (a scenario's
 ``[simulation]`` table), passed whole; keywords replace single fields of it.
 
@@ -64,8 +65,12 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         Horizon (s, > 0); the run covers ``[0, t_final]``. Default ``settings.t_final``.
     settings : SimulationSettings
         How to simulate (a scenario's ``simulation``); the fields are described here:
-    method : {"continuous", "rk4", "sampled"}
-        A name of :data:`unimarch.sim.methods.METHODS`; see the module docstring.
+    method : {"continuous", "rk4", "sampled", "physics"}
+        A name of :data:`unimarch.sim.methods.METHODS`; see the module docstring. ``"physics"``: the
+        sampled loop (with ``testbed``, if given) against MuJoCo robots, which needs ``physics``
+        (:func:`unimarch.sim.physics.loop.simulate_physics`; a ``PhysicsResult``).
+    physics : unimarch.sim.physics.loop.PhysicsSettings
+        The rigid-body robot and the physics rate of ``"physics"``.
     output_dt : float
         Spacing of the output grid (s) for ``"continuous"``; for ``"rk4"`` and ``"sampled"`` outputs fall on
         steps (every step, or every sub-step of a control period no longer than ``output_dt``).
@@ -136,7 +141,7 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     if controller.avoidance is not None:
         notes += _avoidance_notes(settings.engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
-    return dataclasses.replace(result, notes=tuple(notes)) if notes else result
+    return dataclasses.replace(result, notes=result.notes + tuple(notes)) if notes else result
 
 
 def _graph_notes(controller, engine: str, testbed) -> list[str]:

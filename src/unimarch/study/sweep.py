@@ -206,7 +206,7 @@ def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]
             s.output_dt,
             s.control_period,
             # a testbed (noise, latency, ...) is simulated run by run by unimarch.sim.testbed_loop
-            "testbed" if getattr(sc, "testbed", None) is not None
+            "testbed" if getattr(sc, "testbed", None) is not None or s.method == "physics"
             else resolve_engine(s.engine, s.method, sc.controller),
         )
         groups.setdefault(key, []).append(i)
