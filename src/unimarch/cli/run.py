@@ -9,13 +9,23 @@ import click
 
 from .common import load_scenario_option, proximity_warning, quiet, status
 
-__all__ = ["run"]
+__all__ = ["run", "physics_line"]
+
+
+def physics_line(ph: dict) -> str:
+    """The console line of a physics run: J beside the kinematic run's, torque limit, slip, body contacts."""
+    contact = (f"first body contact at t = {ph['first_body_contact_t']:.3g} s" if ph["contact"]
+               else "no body contact")
+    return (f"physics ({ph['physics_rate']:g} Hz): J_integral = {ph['J_integral']:.4f} (kinematic sampled "
+            f"{ph['kinematic_J_integral']:.4f}); at the torque limit {max(ph['time_at_torque_limit']):.2f} s, "
+            f"slipping {max(ph['time_slipping']):.2f} s (peak {max(ph['peak_wheel_slip']):.2g} m/s); {contact}")
 
 
 @click.command()
 @click.argument("scenario_file", required=False, metavar="[SCENARIO.toml]")
 @click.option("--preset", help="Run a shipped preset (see `unimarch presets`); default paper-4.1.")
-@click.option("--law", type=click.Choice(["eta1", "eta2", "eta3"]), help="Override controller.law.")
+@click.option("--law", type=click.Choice(["eta1", "eta2", "eta3", "frontpoint", "tracking"]),
+              help="Override controller.law (frontpoint, tracking: the baselines, docs/baselines.md).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override a scenario field, e.g. --set controller.k0=4 (repeatable).")
 @click.option("--out", type=click.Path(file_okay=False),
@@ -72,6 +82,8 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
             size = f"robot radius {near['radius']:g} m" if "radius" in near else "no robot.radius: contacts not checked"
             click.echo(f"closest approach: {near['min_distance']:.3g} m ({'-'.join(near['min_distance_pair'])} at "
                        f"t = {near['min_distance_t']:.3g} s); {size}")
+        if "physics" in metrics:
+            click.echo(physics_line(metrics["physics"]))
         if "testbed" in metrics:
             tb = metrics["testbed"]
             click.echo(f"testbed: J_integral = {tb['J_integral']:.4f} (ideal {tb['J_integral_ideal']:.4f})   "

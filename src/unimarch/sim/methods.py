@@ -11,6 +11,7 @@ the scenario schema takes its ``simulation.method`` choices from the same table,
 * ``"sampled"`` (:mod:`.sampled`): the experiment's sampled-data loop, zero-order hold at
   ``control_period``, the plant integrated exactly between samples; with a ``testbed``
   (:mod:`.testbed_loop`) camera, radio link and wheel limits too.
+* ``"physics"`` (:mod:`.physics`): that loop against rigid-body robots in MuJoCo (``settings.physics``).
 """
 
 from __future__ import annotations
@@ -127,6 +128,20 @@ def _run_sampled(controller, path, x0: np.ndarray, settings: SimulationSettings,
     return simulate_sampled(controller, path, x0, float(s.t_final), s.control_period, s.output_dt)
 
 
+def _run_physics(controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str,
+                 testbed=None) -> SimulationResult:
+    """The sampled loop against MuJoCo robots (:mod:`.physics.loop`; MuJoCo imported by the plant only)."""
+    from .physics.loop import simulate_physics
+
+    if settings.physics is None:
+        raise InputError("simulation.method = 'physics' needs the robots' physical parameters: a [robot] table "
+                         "(robot.preset = 'ysr-a-assumed', or docs/physics.md), or simulate(..., physics=...)")
+    s = settings
+    return simulate_physics(controller, path, x0, float(s.t_final), control_period=s.control_period,
+                            output_dt=s.output_dt, testbed=testbed, physics=s.physics)
+
+
 register_method(Method("continuous", _run_continuous, engines=("numpy", "numba")))
 register_method(Method("rk4", _run_rk4, engines=("numpy", "numba")))
 register_method(Method("sampled", _run_sampled, engines=("numpy", "numba"), testbed=True))
+register_method(Method("physics", _run_physics, testbed=True))

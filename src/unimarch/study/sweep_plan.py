@@ -20,7 +20,7 @@ __all__ = ["MAX_AXIS_VALUES", "MAX_RUNS", "METHODS", "PERTURB_KEYS", "PLAN_FILE"
            "parse_vary", "scenario_for", "run_seed", "perturbed_state"]
 
 PERTURB_KEYS = ("xy", "xi", "theta")
-METHODS = ("rk4", "sampled", "continuous", "scenario")
+METHODS = ("rk4", "sampled", "continuous", "physics", "scenario")
 PLAN_FILE = "sweep.json"
 #: the columns of runs.parquet; a sweep directory of another format cannot be resumed (2: the proximity,
 #: max formation error and settling time columns; 3: final_error named final_formation_error, as in metrics.json)
