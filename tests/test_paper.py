@@ -17,7 +17,7 @@ from unimarch.study.reproduce import PAPER_J
 
 
 @pytest.fixture(scope="module")
-def reproduction(tmp_path_factory):
+def reproduction_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep") / "reproduction"
     proc = subprocess.run([sys.executable, "-m", "unimarch", "reproduce", "--out", str(out), "--json"],
                           capture_output=True, text=True, timeout=600)
@@ -25,7 +25,12 @@ def reproduction(tmp_path_factory):
     on_disk = json.loads((out / "reproduction.json").read_text())
     assert json.loads(proc.stdout) == on_disk
     assert (out / "REPORT.md").exists()
-    return on_disk
+    return out
+
+
+@pytest.fixture(scope="module")
+def reproduction(reproduction_dir):
+    return json.loads((reproduction_dir / "reproduction.json").read_text())
 
 
 def test_structure(reproduction):
@@ -71,3 +76,42 @@ def test_readme_table_is_what_the_code_prints(reproduction):
         assert float(row.group(1)) == round(e["J_integral"], 4)
         assert float(row.group(2)) == e["J_paper"]
         assert float(row.group(3).replace("−", "-")) == round(100 * e["relative_deviation"], 1)
+
+
+def test_control_period_table_converges_to_rk4_and_is_reported(reproduction):
+    """Issue 19 item 4: J against the control period beside rk4, in reproduction.json, REPORT.md and a figure."""
+    import pathlib
+
+    sens = reproduction["sec_4_3"]["control_period"]
+    rows = {r["control_period"]: r for r in sens["rows"]}
+    assert sorted(rows) == [0.001, 0.002, 0.005, 0.01, 0.02]
+    j_rk4 = sens["rk4"]["J_integral"]
+    assert reproduction["sec_4_3"]["J_integral"] == rows[0.02]["J_integral"]   # the preset's own run
+    # a zero-order hold converges to the continuous loop as T -> 0 (rk4 at 1 ms is its independent estimate)
+    assert abs(rows[0.001]["relative_to_rk4"]) < 0.03
+    assert abs(rows[0.001]["relative_to_rk4"]) < abs(rows[0.002]["relative_to_rk4"]) < abs(rows[0.02]["relative_to_rk4"])
+    for r in rows.values():
+        assert r["relative_to_rk4"] == pytest.approx((r["J_integral"] - j_rk4) / j_rk4)
+        assert r["peak_rotation_per_period"] > 0
+    # the held rotation is |w| T: it halves with the period while the peak |w| stays put (within 10 %)
+    peak_w = [rows[T]["peak_rotation_per_period"] / T for T in sorted(rows)]
+    assert max(peak_w) / min(peak_w) < 1.1
+    assert reproduction["sec_4_3"]["warnings"] and "R1" in reproduction["sec_4_3"]["warnings"][0]
+
+
+def test_report_md_and_docs_quote_the_measured_control_period_numbers(reproduction_dir, reproduction):
+    import pathlib
+
+    root = pathlib.Path(__file__).parents[1]
+    sens = reproduction["sec_4_3"]["control_period"]
+    report = (reproduction_dir / "REPORT.md").read_text(encoding="utf-8")
+    for r in sens["rows"]:
+        assert f"| sampled | {r['control_period'] * 1e3:g} ms | {r['J_integral']:.4f} |" in report
+    assert f"| rk4 | (dt 1 ms) | {sens['rk4']['J_integral']:.4f} | reference |" in report
+    assert f"against rk4's {sens['rk4']['J_integral']:.4f}" in report     # where J was printed bare
+    assert (reproduction_dir / "sec43_control_period.png").stat().st_size > 10_000
+    analysis = (root / "docs" / "analysis.md").read_text(encoding="utf-8")
+    assert "hardly changes" not in analysis
+    for r in sens["rows"]:
+        assert f"{r['J_integral']:.4f}" in analysis
+    assert f"{sens['rk4']['J_integral']:.4f}" in analysis

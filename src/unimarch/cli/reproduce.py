@@ -42,6 +42,12 @@ def reproduce(out, force, as_json, no_plots, no_animate, formats):
         click.echo(f"  {law}                             {e['J_integral']:.4f}          {e['J_paper']:.4f}   "
                    f"{100 * e['relative_deviation']:+.1f} %")
     e = rep["sec_4_3"]
-    click.echo(f"Sec. 4.3 (eta2, 20 ms): J_integral = {e['J_integral']:.4f}, final error = "
-               f"{e['final_formation_error']:.3g} m")
+    above = 100 * (e["J_integral"] / e["J_rk4"] - 1)
+    click.echo(f"Sec. 4.3 (eta2, 20 ms): J_integral = {e['J_integral']:.4f} ({above:+.0f} % "
+               f"against rk4's {e['J_rk4']:.4f}), final error = {e['final_formation_error']:.3g} m")
+    click.echo("  J against the control period: " + ", ".join(
+        f"{r['control_period'] * 1e3:g} ms {r['J_integral']:.4f}" for r in e["control_period"]["rows"])
+        + f"; rk4 {e['J_rk4']:.4f} (REPORT.md)")
+    for line in e.get("warnings", []):
+        click.echo(f"warning: Sec. 4.3: {line}", err=True)
     click.echo(f"wrote {target}/reproduction.json, {target}/REPORT.md and {target}/report.html")

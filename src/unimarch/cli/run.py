@@ -41,7 +41,7 @@ def proximity_warning(near: dict) -> str | None:
 def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, formats, animate_, fps, duration):
     """Simulate one scenario; write scenario.toml, timeseries.csv, metrics.json, figures and report.html."""
     from ..sim.metrics import compute_metrics
-    from ..study.output import atomic_directory, check_target, dumps, save_run
+    from ..study.output import atomic_directory, check_target, dumps, large_output_note, save_run
     from ..study.render import check_animation_options, figure_workers, parse_formats, render_run
 
     scenario = load_scenario_option(scenario_file, preset, overrides, law)
@@ -53,6 +53,9 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
     check_target(target, force)
     scenario.check()
     check_animation_options(fps, duration)
+    big = large_output_note(scenario)
+    if big:
+        click.echo(f"note: {big}", err=True)
     if not as_json:
         status(f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
                 f"t_f = {scenario.simulation.t_final:g} s)")
@@ -60,6 +63,8 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         result = scenario.run()
         for note in result.notes:
             click.echo(f"note: {note}", err=True)
+        for line in result.warnings:
+            click.echo(f"warning: {line}", err=True)
         metrics = compute_metrics(result, scenario.robot)
         if scenario.testbed is not None:   # compare with the ideal run
             from ..sim.testbed_loop import testbed_metrics

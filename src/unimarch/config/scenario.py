@@ -232,12 +232,13 @@ class Scenario:
             the horizon or beyond the method's stability bound for the gains) or would not fit in memory.
         """
         from ..sim.budget import check_run
-        from ..sim.simulate import check_initial_state
+        from ..sim.simulate import check_initial_state, resolve_engine
 
         check_initial_state(self.controller, self.initial_state)
         s = self.simulation
+        compiled = self.testbed is None and resolve_engine(s.engine, s.method, self.controller) == "numba"
         return check_run(self.controller, s.t_final, method=s.method, dt=s.dt, output_dt=s.output_dt,
-                         control_period=s.control_period, memory_limit=s.memory_limit)
+                         control_period=s.control_period, memory_limit=s.memory_limit, compiled=compiled)
 
     def ideal(self) -> Scenario:
         """This scenario without its testbed (the ideal loop): the reference of the realism metrics.

@@ -135,6 +135,15 @@ def _cached_table(path, grid, times, theta_reading, eta4_reading) -> np.ndarray:
     return tab
 
 
+def _sub_points(period: float, t_final: float, samples: int, sub: int) -> np.ndarray:
+    """``t_k + (j / sub) min(T, t_final - t_k)`` for every sample ``k`` and ``j < sub``, then ``t_final``:
+    the same floats as the reference's loop (:mod:`unimarch.sim.sampled`), without a Python loop."""
+    t = np.arange(samples) * period
+    span = np.minimum(period, t_final - t)
+    frac = np.arange(sub) / sub
+    return np.append((t[:, None] + frac[None, :] * span[:, None]).reshape(-1), t_final)
+
+
 @dataclass(frozen=True)
 class Grid:
     """The fixed time grid of a method: steps, output spacing and the times the path table needs."""
@@ -165,13 +174,8 @@ class Grid:
                 raise InputError(f"simulation.control_period must be > 0 (seconds); got {control_period!r}")
             samples = step_count(t_final, control_period)
             sub = step_count(control_period, output_dt)
-            frac = np.arange(sub) / sub
-            out = []
-            for k in range(samples):
-                t = k * control_period
-                out.extend(t + frac * min(control_period, t_final - t))
-            out.append(t_final)
-            return cls(method, t_final, control_period, samples, sub, np.array(out))
+            out = _sub_points(control_period, t_final, samples, sub)
+            return cls(method, t_final, control_period, samples, sub, out)
         raise InputError(f"the compiled engine runs simulation.method = 'rk4' or 'sampled'; got {method!r} "
                          "(set simulation.engine = 'numpy' for the continuous solver)")
 
@@ -192,13 +196,7 @@ class Grid:
         RK4 every step; sampled :data:`~unimarch.sim.result.METRIC_SUBSTEPS` per period and ``t_final``."""
         if self.method == "rk4":
             return np.arange(self.steps + 1) * self.h
-        qfrac = np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS
-        out = []
-        for k in range(self.steps):
-            t = k * self.h
-            out.extend(t + qfrac * min(self.h, self.t_final - t))
-        out.append(self.t_final)
-        return np.array(out)
+        return _sub_points(self.h, self.t_final, self.steps, METRIC_SUBSTEPS)
 
     def output_rows(self) -> np.ndarray:
         """Rows of :meth:`table_times` that are the output instants ``output_t`` (the same floats)."""

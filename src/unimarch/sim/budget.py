@@ -9,6 +9,14 @@
   eta4's ``s + q0`` of Theorem 2);
 * an estimate of the memory a run needs above :data:`DEFAULT_MEMORY_LIMIT_GB` (``simulation.memory_limit``).
 
+The memory estimate (:func:`estimate_run_bytes`) is of the peak resident size of the whole process that
+simulates a run, computes its metrics and writes its data files: the interpreter with the libraries the
+engine loads (numba's compiler on a first run included), the kernels' recording (states and inputs at every
+output and metric point), the result's desired positions and errors, the metric samples, the metrics'
+temporaries and the rows of ``timeseries.csv`` being formatted. Its coefficients were measured (peak RSS,
+n = 3 ... 1000 robots, ``tests/test_budget_memory.py`` holds the estimate above the measurement and within
+2x of it). :func:`estimate_output_bytes` is what the data files will take on disk.
+
 It returns notes for settings that were adjusted (a step that does not divide the horizon or the output
 interval), which the command line prints.
 """
@@ -22,11 +30,25 @@ import numpy as np
 from ..errors import InputError
 from .settings import DEFAULT_MEMORY_LIMIT_GB, GRID_SLACK, step_count
 
-__all__ = ["DEFAULT_MEMORY_LIMIT_GB", "check_run", "rk4_stable_step", "sampled_stable_period",
-           "estimate_run_bytes", "format_bytes", "check_memory"]
+__all__ = ["DEFAULT_MEMORY_LIMIT_GB", "check_run", "rk4_stable_step", "sampled_stable_period", "run_points",
+           "estimate_run_bytes", "estimate_output_bytes", "format_bytes", "check_memory"]
 
-_BYTES_PER_ROBOT_SAMPLE = 8 * 10 + 1      # states 4 + inputs 2 + desired 2 + errors 2 floats, a mode byte
-_BYTES_PER_METRIC_SAMPLE = 8 * 3          # xi, u, w per robot
+# Peak resident bytes, measured (see the module docstring), with about 10 % margin:
+#: the interpreter with numpy, scipy, numba and the package, plus numba's compiler on a cache miss (~150 MB)
+_BASE_COMPILED = 380e6
+#: the interpreter with numpy and scipy only (the numpy engine)
+_BASE_NUMPY = 70e6
+#: per robot and output point: states 4 + inputs 2 + desired 2 + errors 2 floats and a mode byte (81), the
+#: desired positions' temporaries; the numpy engine also holds the per-step arrays it stacks
+_BYTES_PER_OUTPUT = {"compiled": 100, "numpy": 160}
+#: per robot and metric point: the compiled engine records states and inputs (48) and the metrics take
+#: |u| and the two wheel speeds (24); the numpy engine stacks its per-step lists and forms the errors (6)
+_BYTES_PER_METRIC = {"compiled": 85, "numpy": 320}
+#: rows of timeseries.csv formatted at a time (study.output.CSV_CHUNK_ROWS) and their Python objects
+_CSV_ROWS, _BYTES_PER_CSV_ROW = 50_000, 700
+#: on disk: a timeseries.csv row (11 columns, floats with 12 digits) and result.npz per robot
+_CSV_ROW_BYTES = 150
+_NPZ_BYTES_PER_OUTPUT, _NPZ_BYTES_PER_METRIC = 81, 24
 
 
 def _rk4_amplification(z: complex) -> float:
@@ -88,11 +110,56 @@ def format_bytes(n: float) -> str:
     return f"{n / 1e3:.3g} kB"
 
 
-def estimate_run_bytes(n: int, output_points: int, metric_points: int) -> float:
-    """Memory (bytes) of a run's result: the output arrays and the metric samples, with a factor 2 for
-    the copies made while assembling them."""
-    return 2.0 * (output_points * (n * _BYTES_PER_ROBOT_SAMPLE + 6 * 8)
-                  + metric_points * (n * _BYTES_PER_METRIC_SAMPLE + 3 * 8))
+def estimate_run_bytes(n: int, output_points: int, metric_points: int, *, compiled: bool = True) -> float:
+    """Peak resident memory (bytes) of a process that simulates a run, computes its metrics and writes its
+    data files (module docstring).
+
+    Parameters
+    ----------
+    n : int
+        Robots.
+    output_points : int
+        Points of the output grid.
+    metric_points : int
+        The method's own metric points (:class:`~unimarch.sim.result.MetricSamples`).
+    compiled : bool
+        The compiled engine (numba loaded) rather than the numpy reference.
+
+    Returns
+    -------
+    float
+        Bytes.
+    """
+    kind = "compiled" if compiled else "numpy"
+    rows = min(output_points * n, _CSV_ROWS)
+    return ((_BASE_COMPILED if compiled else _BASE_NUMPY) + rows * _BYTES_PER_CSV_ROW
+            + output_points * (n * _BYTES_PER_OUTPUT[kind] + 6 * 8)
+            + metric_points * (n * _BYTES_PER_METRIC[kind] + 6 * 8))
+
+
+def estimate_output_bytes(n: int, output_points: int, metric_points: int) -> dict[str, float]:
+    """What a run's data files take on disk (bytes): ``timeseries.csv`` (one row per robot and output point)
+    and ``result.npz`` (the output arrays and the metric samples)."""
+    return {"timeseries.csv": float(output_points * n * _CSV_ROW_BYTES),
+            "result.npz": float(output_points * (n * _NPZ_BYTES_PER_OUTPUT + 6 * 8)
+                                + metric_points * (n * _NPZ_BYTES_PER_METRIC + 4 * 8))}
+
+
+def run_points(method: str, t_final: float, *, dt: float, output_dt: float, control_period: float) -> tuple[int, int]:
+    """``(output points, metric points)`` of a run with valid settings (as the methods lay them out).
+
+    For ``"continuous"`` the metric points are an estimate (5 Gauss-Legendre nodes per solver step, steps
+    rarely shorter than ~1 ms on average).
+    """
+    if method == "rk4":
+        steps = step_count(t_final, dt)
+        h = t_final / steps
+        every = max(1, int(round(output_dt / h))) if output_dt >= h else 1
+        return steps // every + 2, steps + 1
+    if method == "sampled":
+        samples = step_count(t_final, control_period)
+        return samples * step_count(control_period, output_dt) + 1, samples * 10 + 1
+    return step_count(t_final, output_dt) + 1, int(5 * t_final / 1e-3) + 1
 
 
 def check_memory(estimate: float, limit_gb: float, what: str, fix: str) -> None:
@@ -103,8 +170,10 @@ def check_memory(estimate: float, limit_gb: float, what: str, fix: str) -> None:
 
 
 def check_run(controller, t_final: float, *, method: str, dt: float, output_dt: float, control_period: float,
-              memory_limit: float = DEFAULT_MEMORY_LIMIT_GB) -> list[str]:
-    """Refuse settings that cannot give a meaningful run; return notes on the adjusted ones."""
+              memory_limit: float = DEFAULT_MEMORY_LIMIT_GB, compiled: bool = True) -> list[str]:
+    """Refuse settings that cannot give a meaningful run; return notes on the adjusted ones.
+
+    ``compiled``: the run takes the compiled engine (the memory estimate's interpreter then loads numba)."""
     notes: list[str] = []
 
     def positive(name, value):
@@ -138,11 +207,9 @@ def check_run(controller, t_final: float, *, method: str, dt: float, output_dt: 
         if output_dt >= h and abs(every * h - output_dt) > 1e-6 * output_dt:
             notes.append(f"simulation.output_dt = {output_dt:g} s is not a multiple of the step {h:.6g} s: "
                          f"outputs every {every} steps ({every * h:.6g} s)")
-        output_points, metric_points = steps // every + 2, steps + 1
     elif method == "sampled":
         positive("control_period", control_period)
         within_horizon("control_period", control_period, "not a single control period inside the run")
-        samples = step_count(t_final, control_period)
         if _positive_gains(gains):
             t_max = sampled_stable_period(gains)
             if control_period > t_max:
@@ -154,11 +221,9 @@ def check_run(controller, t_final: float, *, method: str, dt: float, output_dt: 
         if abs(control_period / sub - output_dt) > 1e-6 * output_dt and output_dt < control_period:
             notes.append(f"simulation.output_dt = {output_dt:g} s does not divide the control period "
                          f"{control_period:g} s: outputs every {control_period / sub:.6g} s ({sub} per period)")
-        output_points, metric_points = samples * sub + 1, samples * 10 + 1
-    else:
-        output_points = step_count(t_final, output_dt) + 1
-        metric_points = int(5 * t_final / 1e-3) + 1   # solver steps are rarely shorter than ~1 ms on average
-    estimate = estimate_run_bytes(n, output_points, metric_points)
+    output_points, metric_points = run_points(method, t_final, dt=dt, output_dt=output_dt,
+                                              control_period=control_period)
+    estimate = estimate_run_bytes(n, output_points, metric_points, compiled=compiled)
     check_memory(estimate, memory_limit, f"this run ({n} robots, {output_points} output points)",
                  "raise simulation.output_dt, shorten simulation.t_final or raise simulation.memory_limit")
     return notes

@@ -35,7 +35,7 @@ from .result import SimulationResult
 
 __all__ = [
     "error_norms", "total_error", "J_integral", "J_normalized", "orientation_differences",
-    "settling_time", "compute_metrics",
+    "orientation_spread", "settling_time", "compute_metrics",
 ]
 
 
@@ -96,9 +96,47 @@ def J_normalized(result: SimulationResult) -> float:
 
 
 def orientation_differences(result: SimulationResult) -> dict[tuple[int, int], np.ndarray]:
-    """``theta_i - theta_j`` wrapped to (-pi, pi] for each pair ``i < j`` (array indices), ``(T,)`` each."""
+    """``theta_i - theta_j`` wrapped to (-pi, pi] for each pair ``i < j`` (array indices), ``(T,)`` each.
+
+    ``n (n - 1) / 2`` arrays over the whole output grid (4 GB for 300 robots and 10^4 points): for the
+    largest difference at one instant use :func:`orientation_spread`, which needs ``O(n)`` memory."""
     th = result.states[..., 3]
     return {(i, j): wrap_angle(th[:, i] - th[:, j]) for i, j in itertools.combinations(range(result.n), 2)}
+
+
+def orientation_spread(theta) -> float:
+    """The largest wrapped ``|theta_i - theta_j|`` over all pairs of robots at one instant (Theorem 1's
+    consensus of headings), in ``O(n log n)`` time and ``O(n)`` memory.
+
+    On the circle the robot farthest from robot ``i`` is the one nearest to ``i``'s antipode
+    ``theta_i + pi``, and among the sorted angles that is one of the two neighbours of where the antipode
+    falls; so only ``2 n`` candidate pairs are wrapped (with :func:`~unimarch.model.switching.wrap_angle`,
+    as every pair would be).
+
+    Parameters
+    ----------
+    theta : array_like, shape (n,)
+        Headings (rad), any range.
+
+    Returns
+    -------
+    float
+        ``max_{i<j} |wrap(theta_i - theta_j)|`` in ``[0, pi]`` (rad); 0 for fewer than two robots.
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    n = theta.size
+    if n < 2:
+        return 0.0
+    if not np.all(np.isfinite(theta)):
+        return float("nan")
+    circle = np.sort(np.mod(theta, 2.0 * np.pi))   # positions on [0, 2 pi), sorted
+    order = np.argsort(np.mod(theta, 2.0 * np.pi), kind="stable")
+    at = np.searchsorted(circle, np.mod(circle + np.pi, 2.0 * np.pi))
+    best = 0.0
+    for shift in (-1, 0):   # the sorted neighbours of each antipode, circularly
+        j = order[(at + shift) % n]
+        best = max(best, float(np.max(np.abs(wrap_angle(theta[order] - theta[j])))))
+    return best
 
 
 def settling_time(signal: np.ndarray, t: np.ndarray, *, fraction: float = 0.02) -> float | None:
@@ -151,9 +189,7 @@ def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = 
         robot; ``proximity`` (:func:`proximity`); with ``robot``, ``peak_wheel_speed_right`` and
         ``peak_wheel_speed_left`` (rad/s).
     """
-    norms = error_norms(result)
-    total = total_error(result)
-    diffs = orientation_differences(result)
+    final_norms = np.linalg.norm(result.errors[-1], axis=-1)   # the last instant only: O(n) memory
     t_s, total_s, xi_s, u_s, w_s = _sampled(result)
     metrics = {
         "law": result.law,
@@ -163,14 +199,14 @@ def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = 
         "leader": f"R{paper_number(result.formation.leader)}",
         "J_integral": J_integral(result),
         "J_normalized": J_normalized(result),
-        "final_formation_error": float(total[-1]),
-        "final_errors": norms[-1].tolist(),
+        "final_formation_error": float(np.sqrt(np.sum(final_norms ** 2))),
+        "final_errors": final_norms.tolist(),
         "max_formation_error": float(np.max(total_s)),
         "settling_time_2pct": settling_time(total_s, t_s),
         "time_in_eta4": result.time_in_mode(Mode.ETA4).tolist(),
         "starts_in_eta4": (result.initial_modes == Mode.ETA4).tolist(),
         "mode_switches": result.switch_counts(),
-        "final_orientation_spread": float(max((abs(d[-1]) for d in diffs.values()), default=0.0)),
+        "final_orientation_spread": orientation_spread(result.states[-1, :, 3]),
         "peak_abs_u": np.max(np.abs(u_s), axis=0).tolist(),
         "peak_abs_w": np.max(np.abs(w_s), axis=0).tolist(),
         "peak_abs_xi": np.max(np.abs(xi_s), axis=0).tolist(),

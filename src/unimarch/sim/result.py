@@ -184,6 +184,9 @@ class SimulationResult:
         None for a result saved without them, whose metrics then come from the output grid.
     notes : tuple of str
         What the simulation adjusted in the settings it was given (printed by the command line).
+    warnings : tuple of str
+        What makes the run's numbers doubtful (e.g. a held input that turns a robot more than a radian per
+        control period, :mod:`unimarch.sim.held_input`), each said once (printed as a warning).
     """
 
     t: np.ndarray
@@ -200,6 +203,7 @@ class SimulationResult:
     method: str
     samples: MetricSamples | None = None
     notes: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     @classmethod
     def assemble(cls, controller, path, t, states, inputs, modes, initial_modes, switches, method: str, *,

@@ -106,7 +106,9 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     SimulationResult
         Trajectories, inputs and modes on the output grid, the exact switching log, the metric samples
         and ``notes`` on settings that were adjusted (e.g. a step that does not divide the horizon). With a
-        ``testbed``, a :class:`~unimarch.sim.testbed_loop.TestbedResult` (a subclass).
+        ``testbed``, a :class:`~unimarch.sim.testbed_loop.TestbedResult` (a subclass). A sampled run whose
+        held input turns a robot more than a radian in one period says so in ``warnings``
+        (:mod:`unimarch.sim.held_input`).
 
     Raises
     ------
@@ -121,8 +123,9 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         raise InputError(f"simulation.t_final must be a finite number > 0 (seconds); got {t_final!r}")
     if method not in METHODS:
         raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
+    compiled = testbed is None and resolve_engine(engine, method, controller) == "numba"
     notes = check_run(controller, float(t_final), method=method, dt=dt, output_dt=output_dt,
-                      control_period=control_period, memory_limit=memory_limit)
+                      control_period=control_period, memory_limit=memory_limit, compiled=compiled)
     result = _dispatch(controller, path, x0, float(t_final), method=method, output_dt=output_dt, dt=dt,
                        control_period=control_period, rtol=rtol, atol=atol, max_switches=max_switches,
                        testbed=testbed, engine=engine)
@@ -130,7 +133,14 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     if controller.avoidance is not None:
         notes += _avoidance_notes(engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
-    return dataclasses.replace(result, notes=tuple(notes)) if notes else result
+    warnings = []
+    if method == "sampled":
+        from .held_input import held_rotation_warning
+
+        warnings = [w for w in [held_rotation_warning(result, control_period)] if w]
+    if notes or warnings:
+        result = dataclasses.replace(result, notes=tuple(notes), warnings=result.warnings + tuple(warnings))
+    return result
 
 
 def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_period, rtol, atol,

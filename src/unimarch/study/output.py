@@ -24,10 +24,29 @@ from ..model.switching import Mode
 from ..sim.result import MetricSamples, SimulationResult, SwitchEvent
 
 __all__ = ["atomic_directory", "check_target", "remove_stale_temporaries", "write_json", "write_timeseries_csv",
-           "save_run", "load_result"]
+           "save_run", "load_result", "LARGE_OUTPUT_BYTES", "large_output_note"]
+
+#: data files above this many bytes in all are announced before the run starts
+LARGE_OUTPUT_BYTES = 100e6
 
 _SAMPLE_FIELDS = ("t", "weight", "total_error", "xi", "u", "w", "min_distance", "closest")
 CSV_COLUMNS = ("t", "robot", "x", "y", "xi", "theta", "u", "w", "mode", "ex", "ey")
+
+
+def large_output_note(scenario) -> str | None:
+    """The line a run prints before it starts when its data files will take more than
+    :data:`LARGE_OUTPUT_BYTES` (``timeseries.csv`` and ``result.npz``, estimated), else None."""
+    from ..sim.budget import estimate_output_bytes, format_bytes, run_points
+
+    s = scenario.simulation
+    points = run_points(s.method, s.t_final, dt=s.dt, output_dt=s.output_dt, control_period=s.control_period)
+    sizes = estimate_output_bytes(scenario.controller.n, *points)
+    total = sum(sizes.values())
+    if total <= LARGE_OUTPUT_BYTES:
+        return None
+    parts = ", ".join(f"{name} {format_bytes(size)}" for name, size in sizes.items())
+    return (f"this run will write about {format_bytes(total)} of data ({parts}; {scenario.controller.n} robots x "
+            f"{points[0]} output points); raise simulation.output_dt to write less")
 
 
 def check_target(path: Path, force: bool) -> None:
@@ -117,15 +136,21 @@ def write_json(obj, file: Path) -> None:
     file.write_text(dumps(obj), encoding="utf-8")
 
 
-def write_timeseries_csv(result: SimulationResult, file: Path, *, chunk: int = 20_000) -> None:
+#: rows of timeseries.csv formatted at a time (Python objects of ~0.4 kB per row while formatting)
+CSV_CHUNK_ROWS = 50_000
+
+
+def write_timeseries_csv(result: SimulationResult, file: Path, *, chunk: int = CSV_CHUNK_ROWS) -> None:
     """One row per time sample and robot: t, robot (paper number), x, y, xi, theta, u, w, mode, ex, ey.
 
-    Written ``chunk`` time samples at a time, so that memory stays bounded for long outputs."""
+    Written about ``chunk`` rows (whole time samples) at a time, so that memory stays bounded for long
+    outputs and large groups alike."""
     T, n = result.modes.shape
+    step = max(1, chunk // max(n, 1))
     with file.open("w", encoding="utf-8", newline="\n") as fh:
         fh.write(",".join(CSV_COLUMNS) + "\n")
-        for a in range(0, T, chunk):
-            b = min(T, a + chunk)
+        for a in range(0, T, step):
+            b = min(T, a + step)
             names = np.where(result.modes[a:b] == Mode.ETA4, "eta4", result.law).reshape(-1)
             robot = np.tile(np.arange(1, n + 1), b - a)
             t = np.repeat(result.t[a:b], n)

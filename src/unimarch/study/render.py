@@ -154,7 +154,8 @@ def render_run(
 #: shared out among the drawing processes.
 REPRODUCTION_FIGURE_COSTS = {"fig03_trajectories": 0.13, "fig04_orientation": 0.08, "fig05_inputs": 0.19,
                              "fig08_trajectories": 0.15, "fig09_orientation": 0.08, "fig10_right_wheels": 0.12,
-                             "fig11_left_wheels": 0.12, "sec43_errors": 0.11, "compare_laws_errors": 0.12}
+                             "fig11_left_wheels": 0.12, "sec43_errors": 0.11, "compare_laws_errors": 0.12,
+                             "sec43_control_period": 0.08}
 #: File stems of the reproduction's figures.
 REPRODUCTION_FIGURES = tuple(REPRODUCTION_FIGURE_COSTS)
 
@@ -195,8 +196,24 @@ def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[s
             {law: runs[f"sec_4_2_{law}"] for law in PAPER_J if f"sec_4_2_{law}" in runs}, PAPER_J
         ),
     }
-    write_figures(directory, {stem: figs[stem] for stem in REPRODUCTION_FIGURES}, formats,
+    sensitivity = _control_period_sensitivity(directory)
+    if sensitivity is not None:
+        from ..viz.sampling import fig_control_period
+
+        figs["sec43_control_period"] = lambda: fig_control_period(sensitivity)
+    write_figures(directory, {stem: figs[stem] for stem in REPRODUCTION_FIGURES if stem in figs}, formats,
                   costs=REPRODUCTION_FIGURE_COSTS)
+
+
+def _control_period_sensitivity(directory: Path) -> dict | None:
+    """The Sec. 4.3 study of J against the control period from ``reproduction.json`` (None in older ones)."""
+    import json
+
+    try:
+        rep = json.loads((directory / "reproduction.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return rep.get("sec_4_3", {}).get("control_period")
 
 
 def reproduction_animations(directory: Path, runs: dict, fps, duration, progress: bool, robot43=None) -> None:

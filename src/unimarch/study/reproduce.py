@@ -14,7 +14,8 @@ from ..config.scenario import Scenario
 from ..sim.metrics import compute_metrics
 from .output import save_run, write_json
 
-__all__ = ["PAPER_J", "READINGS", "reproduce", "write_reproduction"]
+__all__ = ["PAPER_J", "READINGS", "CONTROL_PERIODS", "control_period_sensitivity", "reproduce",
+           "write_reproduction"]
 
 #: Sec. 4.2, "J(e(t_f))" for t_f = 20 s, as printed.
 PAPER_J = {"eta1": 0.1627, "eta2": 0.1616, "eta3": 0.1456}
@@ -32,6 +33,46 @@ READINGS = {
                       "camera, latency and noise are not part of preset paper-4.3 (preset paper-4.3-testbed "
                       "adds them, with assumed values); t_f = 20 s (not stated in the paper).",
 }
+
+
+#: The control periods (s) at which Sec. 4.3 is run again, against rk4 (the paper's experiment: 20 ms).
+CONTROL_PERIODS = (0.02, 0.01, 0.005, 0.002, 0.001)
+
+
+def control_period_sensitivity(scenario: Scenario, periods=CONTROL_PERIODS) -> dict:
+    """J of a scenario's sampled-data loop against the control period, beside an rk4 run of the same closed loop.
+
+    Near the commutation threshold ``w ~ 1/xi`` is large, and held for a period it turns a robot by ``|w| T``
+    (:mod:`unimarch.sim.held_input`); where that is more than about a radian, the sampled loop is another
+    closed loop and its J differs from the continuous design's (rk4).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The run (its ``simulation.control_period`` is replaced; the compiled engine where available).
+    periods : sequence of float
+        Control periods (s).
+
+    Returns
+    -------
+    dict
+        ``rk4``: ``J_integral``, ``dt``, ``mode_switches``; ``rows``: per period ``control_period``,
+        ``J_integral``, ``relative_to_rk4`` ((J - J_rk4) / J_rk4), ``peak_rotation_per_period`` (rad, the
+        largest ``|w| T``), ``mode_switches`` (all robots).
+    """
+    from ..sim.held_input import peak_held_rotation
+
+    ref = scenario.with_override("simulation.method", "rk4").run()
+    j_rk4 = ref.samples.J_integral
+    rows = []
+    for T in periods:
+        r = scenario.with_overrides([("simulation.method", "sampled"), ("simulation.control_period", float(T))]).run()
+        rows.append({"control_period": float(T), "J_integral": r.samples.J_integral,
+                     "relative_to_rk4": (r.samples.J_integral - j_rk4) / j_rk4,
+                     "peak_rotation_per_period": peak_held_rotation(r, T)[0],
+                     "mode_switches": int(sum(r.switch_counts()))})
+    return {"rk4": {"J_integral": j_rk4, "dt": scenario.simulation.dt, "mode_switches": int(sum(ref.switch_counts()))},
+            "rows": rows}
 
 
 def _entry(scenario: Scenario, runs: dict, key: str):
@@ -62,7 +103,10 @@ def reproduce(progress: Callable[[str], None] | None = None) -> tuple[dict, dict
     sec43 = {"law": str(s43.controller.law), "method": m["method"], "J_integral": m["J_integral"],
              "J_normalized": m["J_normalized"], "time_in_eta4": m["time_in_eta4"],
              "final_formation_error": m["final_formation_error"], "mode_switches": m["mode_switches"],
-             "peak_abs_w": m["peak_abs_w"]}
+             "peak_abs_w": m["peak_abs_w"], "warnings": list(runs["sec_4_3"][1].warnings)}
+    say("Sec. 4.3 against the control period (20 ms ... 1 ms and rk4)")
+    sec43["control_period"] = control_period_sensitivity(s43)
+    sec43["J_rk4"] = sec43["control_period"]["rk4"]["J_integral"]
     order_ours = sorted(PAPER_J, key=lambda k: sec42[k]["J_integral"])
     order_paper = sorted(PAPER_J, key=PAPER_J.get)
     summary = {"ranking_ours": order_ours, "ranking_paper": order_paper, "same_ranking": order_ours == order_paper}
@@ -84,13 +128,18 @@ def _report(rep: dict) -> str:
               f"({'the same' if s['same_ranking'] else 'different'}).", "",
               "## Sec. 4.3: the experiment's set-up (paper-4.3, eta2, sampled data at 20 ms)", ""]
     e = rep["sec_4_3"]
-    lines += [f"- J_integral = {e['J_integral']:.4f} (the paper prints no J for Sec. 4.3)",
+    rk4 = e["control_period"]["rk4"]
+    above = 100 * (e["J_integral"] / rk4["J_integral"] - 1)
+    lines += [f"- J_integral = {e['J_integral']:.4f} with the 20 ms loop, {above:+.0f} % "
+              f"against rk4's {rk4['J_integral']:.4f} (the same closed loop without the hold; the paper prints no J "
+              "for Sec. 4.3): see *J against the control period* below",
               f"- time in eta4 per robot R1..R3: {', '.join(f'{x:.2f} s' for x in e['time_in_eta4'])}",
               f"- mode switches per robot: {', '.join(map(str, e['mode_switches']))}",
               f"- final formation error: {e['final_formation_error']:.3g} m",
               f"- peak |w| per robot: {', '.join(f'{x:.0f} rad/s' for x in e['peak_abs_w'])} "
-              "(w grows like 1/xi near the commutation threshold)", "",
-              "## Readings of the paper used here", ""]
+              "(w grows like 1/xi near the commutation threshold)", ""]
+    lines += _period_table(e["control_period"])
+    lines += ["## Readings of the paper used here", ""]
     lines += [f"- **{k}**: {v}" for k, v in rep["readings"].items()]
     lines += ["", "## What differs from the paper and why", "",
               "- Our J_integral is within about 15 % of the printed values and ranks the laws the same way; the "
@@ -99,6 +148,24 @@ def _report(rep: dict) -> str:
               "- J as printed (with 1/t_f) would be about 20 times smaller than the printed values; we report both.",
               ""]
     return "\n".join(lines)
+
+
+def _period_table(sens: dict) -> list[str]:
+    rk4 = sens["rk4"]
+    lines = ["### J against the control period (paper-4.3, eta2)", "",
+             "The same closed loop sampled at shorter periods, and integrated by rk4 (dt = "
+             f"{rk4['dt'] * 1e3:g} ms) without the hold. Near the commutation threshold w ~ 1/xi is large; held for "
+             "a period it turns a robot by |w| T, and beyond about a radian per period the sampled loop is another "
+             "closed loop (a run warns). Figure: `sec43_control_period.png`.", "",
+             "| method | control period | J_integral | against rk4 | peak abs(w) T (rad) | mode switches |",
+             "|---|---|---|---|---|---|"]
+    for row in sens["rows"]:
+        lines.append(f"| sampled | {row['control_period'] * 1e3:g} ms | {row['J_integral']:.4f} | "
+                     f"{100 * row['relative_to_rk4']:+.1f} % | {row['peak_rotation_per_period']:.3g} | "
+                     f"{row['mode_switches']} |")
+    lines += [f"| rk4 | (dt {rk4['dt'] * 1e3:g} ms) | {rk4['J_integral']:.4f} | reference | | "
+              f"{rk4['mode_switches']} |", ""]
+    return lines
 
 
 def write_reproduction(directory: Path, rep: dict, runs: dict) -> None:

@@ -490,6 +490,9 @@ REPRO_FIGURES = {
             "(new)",
             "Formation errors of the Sec. 4.3 run, linear and log scale (not in the paper).",
         ),
+        ("sec43_control_period", "(new)", "J of the Sec. 4.3 set-up against the control period, beside rk4: "
+         "near the commutation threshold w ~ 1/xi is large, and held for a period it turns a robot by |w| T; "
+         "beyond about a radian per period the sampled loop is another closed loop (not in the paper)."),
     ],
 }
 
@@ -685,12 +688,31 @@ def _sec_4_3(directory: Path, rep: dict) -> list[str]:
             )
             + "</p>"
         )
+    b.append(_period_table_html(e.get("control_period")))
     b += [
         _drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
         for stem, num, cap in REPRO_FIGURES["sec_4_3"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_3.gif", "Sec. 4.3 animated. " + _ANIMATION_CAPTION))
     return b
+
+
+def _period_table_html(sens: dict | None) -> str:
+    """The table of J against the control period (reproduction.json's ``sec_4_3.control_period``)."""
+    if not sens:
+        return ""
+    rk4 = sens["rk4"]
+    rows = "".join(
+        f'<tr><td>sampled</td><td class="num">{r["control_period"] * 1e3:g} ms</td>'
+        f'<td class="num">{r["J_integral"]:.4f}</td><td class="num">{100 * r["relative_to_rk4"]:+.1f} %</td>'
+        f'<td class="num">{r["peak_rotation_per_period"]:.3g}</td><td class="num">{r["mode_switches"]}</td></tr>'
+        for r in sens["rows"])
+    rows += (f'<tr><td>rk4</td><td class="num">dt {rk4["dt"] * 1e3:g} ms</td><td class="num">{rk4["J_integral"]:.4f}'
+             f'</td><td>reference</td><td></td><td class="num">{rk4["mode_switches"]}</td></tr>')
+    return ("<p>J against the control period: the same closed loop sampled faster, and integrated by rk4 without "
+            "the hold. |w| T is the largest rotation a held input commands in one period.</p>"
+            "<table><thead><tr><th>method</th><th>period</th><th>J_integral</th><th>against rk4</th>"
+            f"<th>peak |w| T (rad)</th><th>mode switches</th></tr></thead><tbody>{rows}</tbody></table>")
 
 
 def _readings(rep: dict) -> list[str]:

@@ -1,0 +1,125 @@
+"""The memory estimate against the measured peak RSS of a run, its metrics and its data files (issue 19,
+item 2), and the pieces that used to grow as n^2 or with the whole output: the final orientation spread and
+the rows of timeseries.csv being formatted."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import sys
+import tracemalloc
+
+import numpy as np
+import pytest
+from hypothesis import example, given
+from hypothesis import strategies as st
+
+from unimarch.config.presets import load_preset
+from unimarch.config.scenario import Scenario
+from unimarch.model.switching import wrap_angle
+from unimarch.sim.budget import estimate_run_bytes, run_points
+from unimarch.sim.metrics import compute_metrics, orientation_spread
+from unimarch.study.output import large_output_note, write_timeseries_csv
+
+
+def _line(n: int, **simulation) -> Scenario:
+    """A line of n robots, 0.3 m apart, from rest with small noise, on the paper's parabola (paper-4.1 gains)."""
+    data = load_preset("paper-4.1").to_dict()
+    if n != 3:
+        data["formation"] = {"kind": "line", "spacing": 0.3}
+        rng = np.random.default_rng(0)
+        data["robots"] = [{"x": -0.3 * (n - 1 - k) + float(rng.normal(0, 0.02)), "y": float(rng.normal(0, 0.02)),
+                           "xi": 0.0, "theta": 0.0} for k in range(n)]
+    data["simulation"].update(simulation)
+    return Scenario.from_dict(data)
+
+
+def _brute_spread(theta) -> float:
+    return max((abs(float(wrap_angle(a - b))) for a, b in itertools.combinations(theta, 2)), default=0.0)
+
+
+@given(st.lists(st.floats(-20.0, 20.0), min_size=0, max_size=40))
+@example([0.0, np.pi])
+@example([-np.pi, np.pi, 0.0])
+@example([1.0, 1.0, 1.0])
+@example([0.1, 0.1 + 2 * np.pi])
+def test_orientation_spread_is_the_largest_wrapped_pairwise_difference(theta):
+    assert orientation_spread(theta) == pytest.approx(_brute_spread(theta), abs=1e-12)
+
+
+def test_compute_metrics_holds_no_array_per_pair_of_robots():
+    """Before: one wrapped difference per pair over the output grid (n^2 T / 2 floats, 40 MB here)."""
+    sc = _line(200, method="rk4", t_final=0.5, engine="numba")
+    result = sc.run()
+    T, n = result.modes.shape
+    tracemalloc.start()
+    compute_metrics(result, sc.robot)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    per_robot_sample = 8 * (T + result.samples.t.size)
+    assert peak < 6 * n * per_robot_sample + 2e6, peak   # a few (K, n) temporaries; pairs would be ~n/2 times more
+
+
+def test_timeseries_csv_formats_a_bounded_number_of_rows_at_a_time(tmp_path):
+    """Before: ``chunk`` counted time samples, so 1000 robots formatted 1000 x chunk rows at once."""
+    sc = _line(1000, method="rk4", t_final=0.05, dt=0.001, output_dt=0.001, engine="numba")
+    result = sc.run()
+    tracemalloc.start()
+    write_timeseries_csv(result, tmp_path / "ts.csv", chunk=5_000)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rows = result.modes.size
+    assert rows == 51_000
+    assert peak < 8e6, peak     # 5000 rows of Python objects (~0.5 kB each); all 51000 rows were ~25 MB
+    with (tmp_path / "ts.csv").open() as fh:
+        assert sum(1 for _ in fh) == rows + 1
+
+
+_MEASURE = r"""
+import json, resource, sys, tempfile
+from pathlib import Path
+import numpy as np
+from unimarch.config.presets import load_preset
+from unimarch.config.scenario import Scenario
+{line}
+from unimarch.sim.metrics import compute_metrics
+from unimarch.study.output import save_run
+sc = _line({n}, **{sim!r})
+r = sc.run()
+m = compute_metrics(r, sc.robot)
+with tempfile.TemporaryDirectory() as d:
+    save_run(Path(d), sc.to_dict(), r, m)
+print(json.dumps({{"T": int(r.t.size), "K": int(r.samples.t.size),
+                  "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}}))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n, sim", [
+    (3, {"method": "rk4", "t_final": 2.0, "engine": "numba"}),
+    (100, {"method": "rk4", "t_final": 1.0, "engine": "numba"}),
+    (300, {"method": "sampled", "t_final": 1.0, "engine": "numba", "output_dt": 0.002}),
+    (1000, {"method": "rk4", "t_final": 0.3, "engine": "numba"}),
+    (300, {"method": "rk4", "t_final": 0.4, "engine": "numpy"}),
+], ids=["3-rk4", "100-rk4", "300-sampled", "1000-rk4", "300-rk4-numpy"])
+def test_memory_estimate_covers_the_measured_peak_within_2x(n, sim):
+    """A run, its metrics and its data files in a fresh process: peak RSS <= estimate <= 2 x peak."""
+    import inspect
+
+    code = _MEASURE.format(line=inspect.getsource(_line), n=n, sim=sim)   # no pytest or hypothesis loaded
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    got = json.loads(done.stdout.strip().splitlines()[-1])
+    s = _line(n, **sim).simulation
+    points = run_points(s.method, s.t_final, dt=s.dt, output_dt=s.output_dt, control_period=s.control_period)
+    assert (got["T"], got["K"]) == (points[0] - (s.method == "rk4"), points[1]) or got["T"] <= points[0]
+    estimate = estimate_run_bytes(n, *points, compiled=sim["engine"] == "numba")
+    print(f"n = {n}, {sim}: peak {got['peak'] / 1e6:.0f} MB, estimate {estimate / 1e6:.0f} MB")
+    assert got["peak"] <= estimate <= 2 * got["peak"], (got, estimate)
+
+
+def test_a_run_that_writes_hundreds_of_megabytes_says_so_before_it_starts():
+    big = large_output_note(_line(300, method="rk4", t_final=20.0))
+    assert big is not None and "timeseries.csv" in big and "result.npz" in big and "MB" in big
+    assert large_output_note(load_preset("paper-4.1")) is None
