@@ -80,8 +80,6 @@ def test_readme_table_is_what_the_code_prints(reproduction):
 
 def test_control_period_table_converges_to_rk4_and_is_reported(reproduction):
     """Issue 19 item 4: J against the control period beside rk4, in reproduction.json, REPORT.md and a figure."""
-    import pathlib
-
     sens = reproduction["sec_4_3"]["control_period"]
     rows = {r["control_period"]: r for r in sens["rows"]}
     assert sorted(rows) == [0.001, 0.002, 0.005, 0.01, 0.02]
@@ -89,7 +87,8 @@ def test_control_period_table_converges_to_rk4_and_is_reported(reproduction):
     assert reproduction["sec_4_3"]["J_integral"] == rows[0.02]["J_integral"]   # the preset's own run
     # a zero-order hold converges to the continuous loop as T -> 0 (rk4 at 1 ms is its independent estimate)
     assert abs(rows[0.001]["relative_to_rk4"]) < 0.03
-    assert abs(rows[0.001]["relative_to_rk4"]) < abs(rows[0.002]["relative_to_rk4"]) < abs(rows[0.02]["relative_to_rk4"])
+    gap = {T: abs(r["relative_to_rk4"]) for T, r in rows.items()}
+    assert gap[0.001] < gap[0.002] < gap[0.02]
     for r in rows.values():
         assert r["relative_to_rk4"] == pytest.approx((r["J_integral"] - j_rk4) / j_rk4)
         assert r["peak_rotation_per_period"] > 0

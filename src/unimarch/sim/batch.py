@@ -78,6 +78,7 @@ from .kernels.layout import (
     WHEEL_RADIUS,
     XI_D,
     Formation,
+    GraphFormation,
     LawParams,
     Outcome,
     RK4Grid,
@@ -86,7 +87,7 @@ from .result import METRIC_SUBSTEPS, MetricSamples, SimulationResult, SwitchEven
 from .settings import step_count
 
 __all__ = ["Grid", "BatchResult", "path_table", "run_batch", "simulate_engine", "compiled_rhs", "PATH_CODES",
-           "KERNELS", "OK", "NONFINITE"]
+           "KERNELS", "OK", "NONFINITE", "graph_formation", "compiled_graph"]
 
 #: what ``run_batch(kernel=...)`` accepts
 KERNELS = ("auto", "scalar", "simd", "lanes")
@@ -355,6 +356,23 @@ def kernel_formation(formation) -> Formation:
                      leader=leader)
 
 
+def graph_formation(formation) -> GraphFormation:
+    """A formation graph as the kernels' record (:class:`~unimarch.sim.kernels.layout.GraphFormation`)."""
+    t = formation.table
+    return GraphFormation(order=np.array(formation.order, dtype=np.uint64), leader=formation.leader_mask().copy(),
+                          index=np.ascontiguousarray(t.index, dtype=np.uint64),
+                          weight=np.ascontiguousarray(t.weight, dtype=float),
+                          normalised=np.ascontiguousarray(t.normalised, dtype=float),
+                          offset=np.ascontiguousarray(t.offset, dtype=float))
+
+
+def compiled_graph(controller) -> bool:
+    """Whether the compiled engine runs this controller's formation graph: every law on an acyclic graph,
+    eta1 and eta3 on any graph (eta2's accelerations around a directed cycle depend on each other; the numpy
+    reference solves them, :class:`~unimarch.model.controller.GroupController`)."""
+    return controller.formation.is_acyclic or str(controller.law) != "eta2"
+
+
 def _check_batch(controllers, paths, x0s) -> np.ndarray:
     x0s = np.ascontiguousarray(x0s, dtype=float)
     R = x0s.shape[0]
@@ -367,9 +385,12 @@ def _check_batch(controllers, paths, x0s) -> np.ndarray:
     if x0s.shape != (R, first.n, 4):
         raise InputError(f"initial states must have shape ({R}, {first.n}, 4); got {x0s.shape}")
     for c in controllers:
-        if c.formation.parents != first.parents:
-            raise InputError("run_batch: every run in a batch must have the same formation.parents; "
-                             "split the batch by formation")
+        if c.formation.is_tree != first.is_tree or c.formation.structure != first.structure:
+            raise InputError("run_batch: every run in a batch must have the same formation structure "
+                             "(formation.parents of a tree, the neighbours of a graph); split the batch by formation")
+        if not first.is_tree and not compiled_graph(c):
+            raise InputError("run_batch: eta2 on a formation graph with a directed cycle runs on the numpy "
+                             "reference only (simulation.engine = 'numpy')")
     return x0s
 
 
@@ -401,7 +422,8 @@ def _runs(controllers, x0s, tab_idx, body):
     from .kernels.scalar import Runs
 
     thresholds = np.array([threshold_row(c.commutation) for c in controllers])
-    law = LawParams(offsets=np.ascontiguousarray(np.stack([c.formation.offsets for c in controllers])),
+    offsets = [c.formation.offsets if c.formation.is_tree else np.zeros((c.n, 2)) for c in controllers]  # graph:
+    law = LawParams(offsets=np.ascontiguousarray(np.stack(offsets)),   # each edge's offset is in its record
                     gains=np.array([gain_row(c.gains) for c in controllers]),
                     law=np.array([LAW_CODES[c.law] for c in controllers], dtype=np.int64),
                     raw=np.array([c.commutation.angle_error == "raw" for c in controllers]))
@@ -454,6 +476,15 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
     grid = Grid.build(method, float(t_final), dt=dt, output_dt=output_dt, control_period=control_period)
     tab, tab_idx = _tables(controllers, paths, grid)
     runs, law = _runs(controllers, x0s, tab_idx, _bodies(robots, R))
+    if not controllers[0].formation.is_tree:
+        if kernel not in ("auto", "scalar"):
+            raise InputError(f"kernel = {kernel!r} runs tree formations; a formation graph runs on kernel = 'scalar'")
+        result, needed = _run_scalar(grid, runs, law, [graph_formation(c.formation) for c in controllers], tab,
+                                     record, max(int(log_capacity), 0))
+        if result is None:
+            return run_batch(controllers, paths, x0s, method=method, t_final=t_final, dt=dt, output_dt=output_dt,
+                             control_period=control_period, record=record, log_capacity=needed, robots=robots)
+        return result
     formation = kernel_formation(controllers[0].formation)
     family = _kernel_for(kernel, R, n, method, not record and log_capacity == 0)
     if family == "lanes":
@@ -468,8 +499,19 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
 
 
 def _run_scalar(grid, runs, law, formation, tab, record, cap):
-    """The scalar kernels: ``(result, 0)``, or ``(None, capacity needed)`` where a switch log overflowed."""
-    from .kernels.scalar import Recording, SampledGrid, rk4_batch, rk4_run, sampled_batch, sampled_run
+    """The scalar kernels: ``(result, 0)``, or ``(None, capacity needed)`` where a switch log overflowed.
+
+    ``formation``: the tree's record, or a list of each run's graph record (graphs run one run at a time)."""
+    from .kernels.scalar import (
+        Recording,
+        SampledGrid,
+        graph_rk4_run,
+        graph_sampled_run,
+        rk4_batch,
+        rk4_run,
+        sampled_batch,
+        sampled_run,
+    )
 
     R, n = runs.x0.shape[:2]
     T = grid.output_t.size if record else 0
@@ -488,11 +530,14 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
         kernel_grid = SampledGrid(period=grid.h, t_final=grid.t_final, samples=grid.steps, sub=grid.every,
                                   metric_sub=METRIC_SUBSTEPS, nodes=ZOH_QUADRATURE_NODES,
                                   weights=ZOH_QUADRATURE_WEIGHTS)
-    args = (runs, law, formation, tab, kernel_grid, recording, outcome)
-    if R > 1:
-        batch(*args)
+    if isinstance(formation, list):   # graphs: each run its own record, in the calling thread
+        one = graph_rk4_run if grid.method == "rk4" else graph_sampled_run
+        for r, graph in enumerate(formation):
+            one(r, runs, law, graph, tab, kernel_grid, recording, outcome)
+    elif R > 1:
+        batch(runs, law, formation, tab, kernel_grid, recording, outcome)
     else:  # in the calling thread: no thread-pool wake-up (milliseconds on a busy machine)
-        one(0, *args)
+        one(0, runs, law, formation, tab, kernel_grid, recording, outcome)
     run_metrics, status = outcome.run_metrics[..., 0], outcome.status[..., 0]
     full = status[:, CODE] == LOG_FULL
     if np.any(full) and cap > 0:

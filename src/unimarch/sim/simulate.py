@@ -129,7 +129,7 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     result = _dispatch(controller, path, x0, float(t_final), method=method, output_dt=output_dt, dt=dt,
                        control_period=control_period, rtol=rtol, atol=atol, max_switches=max_switches,
                        testbed=testbed, engine=engine)
-    notes += _graph_notes(controller, engine, testbed)
+    notes += _graph_notes(controller, engine, testbed, method)
     if controller.avoidance is not None:
         notes += _avoidance_notes(engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
@@ -177,13 +177,26 @@ def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_p
     raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
 
 
-def _graph_notes(controller, engine: str, testbed) -> list[str]:
-    """Say that "auto" did not take the compiled engine because the formation is not a tree."""
+def _graph_compiled(controller, method: str) -> bool:
+    """Whether the compiled engine can run this formation with ``method``: trees always; graphs with rk4 and
+    sampled (:func:`unimarch.sim.batch.compiled_graph`: eta2 without a directed cycle)."""
+    if controller.formation.is_tree:
+        return True
+    from .batch import compiled_graph
+
+    return method != "continuous" and compiled_graph(controller)
+
+
+def _graph_notes(controller, engine: str, testbed, method: str) -> list[str]:
+    """Say that "auto" did not take the compiled engine for this formation graph, and why."""
     import importlib.util
 
-    if (engine == "auto" and testbed is None and not controller.formation.is_tree
+    if (engine == "auto" and testbed is None and not _graph_compiled(controller, method)
             and importlib.util.find_spec("numba") is not None):
-        return ["the compiled engine runs tree formations only: this graph formation ran on the numpy reference"]
+        why = ("the continuous method's compiled right-hand side runs trees only" if method == "continuous" else
+               "eta2's accelerations around a directed cycle are solved by the numpy reference only")
+        return [f"this formation graph ran on the numpy reference ({why}); rk4 and sampled runs of graphs "
+                "without that take the compiled engine"]
     return []
 
 
@@ -216,11 +229,10 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
             raise InputError("simulation.engine = 'numba' does not support collision avoidance ([avoidance] "
                              "enabled = true); set simulation.engine = 'auto' or 'numpy'")
         return "numpy"
-    if controller is not None and not controller.formation.is_tree:   # the kernels take one parent per robot
+    if controller is not None and not _graph_compiled(controller, method):
         if engine == "numba":
-            raise InputError("simulation.engine = 'numba' runs tree formations only (one neighbour per follower); "
-                             "this formation has robots with several neighbours: set simulation.engine = 'auto' "
-                             "or 'numpy'")
+            raise InputError("simulation.engine = 'numba' runs formation graphs with method 'rk4' or 'sampled', and "
+                             "eta2 only without a directed cycle; set simulation.engine = 'auto' or 'numpy'")
         return "numpy"
     has_numba = importlib.util.find_spec("numba") is not None
     if engine == "auto":

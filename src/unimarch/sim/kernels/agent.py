@@ -7,8 +7,8 @@ forms them in the reference's operations and order; the follower then enters :fu
 (a one-parent piece) as a robot whose one parent sits at the origin with no offset and whose own position
 and velocity are those averages: ``z - z_p - c = e`` and ``z' - z_p' = <z' - z_j'>`` exactly (subtracting
 zero), so the brackets of (7)-(9) are the reference's expressions. Under eta3 the bracket uses the robot's
-own velocity against m', which it keeps. ``neighbour_terms`` is the one piece :mod:`.law` lacks (its
-kernels run trees); it belongs there once another kernel needs it.
+own velocity against m', which it keeps. ``neighbour_terms`` lives in :mod:`.law`, shared with the scalar
+kernels' graph formations.
 
 Eq. (17) and the feed-forward of (15) come in as a path-table row (:mod:`.layout` columns) computed by the
 reference functions (:func:`unimarch.sim.batch.path_table`), as in every kernel family.
@@ -24,7 +24,18 @@ from __future__ import annotations
 import numpy as np
 
 from .cache import compiled, inline
-from .law import marching_acceleration, next_mode, path_point, robot_inputs, run_gains
+from .law import (
+    ACC,
+    POS,
+    SIGNAL_COLUMNS,
+    VEL,
+    marching_acceleration,
+    neighbour_terms,
+    next_mode,
+    path_point,
+    robot_inputs,
+    run_gains,
+)
 from .layout import DDM_X, DDM_Y, DM_X, DM_Y, ETA3, ETA4, M_X, M_Y, MARCHING, THETA, XI, X, Y
 from .trig import sincos
 
@@ -36,33 +47,6 @@ SIGNALS = ("path_acceleration", "path_position", "path_velocity", "pred_accelera
            "pred_velocity")
 SIGNAL_BITS = {name: 1 << i for i, name in enumerate(SIGNALS)}
 _PATH_ACC, _PATH_POS, _PATH_VEL, _PRED_ACC, _PRED_POS, _PRED_VEL = (1 << i for i in range(6))
-#: columns of a neighbour's signal row: position, velocity, realised acceleration
-POS, VEL, ACC = 0, 2, 4
-SIGNAL_COLUMNS = 6
-
-
-@inline
-def neighbour_terms(z, v, sig, offset, weight):
-    """``(<z - z_j - c_j>, <z' - z_j'>, <z_j''>)`` over the ``d`` rows of ``sig`` (``(d, SIGNAL_COLUMNS)``).
-
-    ``offset`` ``(d, 2)``, ``weight`` ``(d,)``; ``W_j = w_j / sum w`` and slots with ``W_j = 0`` skipped (even
-    nan), as :func:`unimarch.model.laws.normalised_weights` and ``_average`` (one neighbour: ``W z``, no skip).
-    """
-    d = weight.shape[0]
-    total = 0.0
-    for j in range(d):
-        total += weight[j]
-    ex = ey = rx = ry = ax = ay = 0.0
-    for j in range(d):
-        wn = weight[j] / total if total > 0.0 else 0.0
-        if d == 1 or wn > 0.0:
-            ex += wn * ((z[0] - sig[j, POS]) - offset[j, 0])
-            ey += wn * ((z[1] - sig[j, POS + 1]) - offset[j, 1])
-            rx += wn * (v[0] - sig[j, VEL])
-            ry += wn * (v[1] - sig[j, VEL + 1])
-            ax += wn * sig[j, ACC]
-            ay += wn * sig[j, ACC + 1]
-    return (ex, ey), (rx, ry), (ax, ay)
 
 
 @inline

@@ -38,7 +38,8 @@ from .layout import (
     XI_D,
 )
 
-__all__ = ["PathPoint", "LawGains", "path_point", "run_gains", "lane_gains", "wrap_angle", "decoupling",
+__all__ = ["POS", "VEL", "ACC", "SIGNAL_COLUMNS", "neighbour_terms",
+           "PathPoint", "LawGains", "path_point", "run_gains", "lane_gains", "wrap_angle", "decoupling",
            "decoupling_inverse", "marching_acceleration", "eta4_inputs", "robot_inputs", "next_mode",
            "out_of_bound", "first_robot_out"]
 
@@ -47,6 +48,35 @@ _TWO_PI = 2.0 * math.pi
 # q * _TWO_PI_LO) are exact for whole numbers |q| < 2**26
 _TWO_PI_HI = 6.283185243606567
 _TWO_PI_LO = _TWO_PI - _TWO_PI_HI
+
+
+#: columns of a neighbour's signal row: position, velocity, realised acceleration
+POS, VEL, ACC = 0, 2, 4
+SIGNAL_COLUMNS = 6
+
+
+@inline
+def neighbour_terms(z, v, sig, offset, weight):
+    """``(<z - z_j - c_j>, <z' - z_j'>, <z_j''>)`` over the ``d`` rows of ``sig`` (``(d, SIGNAL_COLUMNS)``).
+
+    ``offset`` ``(d, 2)``, ``weight`` ``(d,)``; ``W_j = w_j / sum w`` and slots with ``W_j = 0`` skipped (even
+    nan), as :func:`unimarch.model.laws.normalised_weights` and ``_average`` (one neighbour: ``W z``, no skip).
+    """
+    d = weight.shape[0]
+    total = 0.0
+    for j in range(d):
+        total += weight[j]
+    ex = ey = rx = ry = ax = ay = 0.0
+    for j in range(d):
+        wn = weight[j] / total if total > 0.0 else 0.0
+        if d == 1 or wn > 0.0:
+            ex += wn * ((z[0] - sig[j, POS]) - offset[j, 0])
+            ey += wn * ((z[1] - sig[j, POS + 1]) - offset[j, 1])
+            rx += wn * (v[0] - sig[j, VEL])
+            ry += wn * (v[1] - sig[j, VEL + 1])
+            ax += wn * sig[j, ACC]
+            ay += wn * sig[j, ACC + 1]
+    return (ex, ey), (rx, ry), (ax, ay)
 
 
 class PathPoint(NamedTuple):

@@ -28,7 +28,8 @@ __all__ = [
     "TIME_IN_ETA4", "PEAK_ABS_W", "PEAK_ABS_U", "PEAK_ABS_XI", "PEAK_WHEEL_RIGHT", "PEAK_WHEEL_LEFT", "ROBOT_METRICS",
     "WHEEL_RADIUS", "HALF_AXLE", "CONTACT_DISTANCE", "BODY_COLUMNS",
     "OK", "NONFINITE", "LOG_FULL", "CODE", "FAIL_STEP", "FAIL_ROBOT", "LOG_LENGTH", "STATUS_FIELDS",
-    "LOG_STEP", "LOG_ROBOT", "LOG_NEW", "LOG_FIELDS", "OUTSIDE_VALUES", "Formation", "RK4Grid", "LawParams", "Outcome",
+    "LOG_STEP", "LOG_ROBOT", "LOG_NEW", "LOG_FIELDS", "OUTSIDE_VALUES", "Formation", "GraphFormation", "RK4Grid",
+    "LawParams", "Outcome",
 ]
 
 # columns of a path-table row: m, m', m'' (eq. 17's inputs), h_d = [xi_d, theta_d] of (17) and the
@@ -92,6 +93,21 @@ class Formation(NamedTuple):
     order: np.ndarray
     parent: np.ndarray
     leader: np.ndarray
+
+
+class GraphFormation(NamedTuple):
+    """A formation graph shared by a batch (followers with several neighbours, weighted): ``order`` the
+    robots so that a robot comes after every robot it follows outside its directed cycle (the leader first),
+    ``leader`` (bool), and per robot its ``d`` neighbour slots (padded with weight 0 and the robot's own
+    index, as :class:`unimarch.model.formation.NeighbourTable`): ``index (n, d)`` (unsigned), raw ``weight``
+    and ``normalised`` weights ``(n, d)``, ``offset (n, d, 2)``."""
+
+    order: np.ndarray
+    leader: np.ndarray
+    index: np.ndarray
+    weight: np.ndarray
+    normalised: np.ndarray
+    offset: np.ndarray
 
 
 class RK4Grid(NamedTuple):

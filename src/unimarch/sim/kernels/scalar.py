@@ -3,6 +3,12 @@
 Every law and reading; the only kernels that record trajectories, the metric samples and the switch log
 (``log_capacity`` events per run; the count is exact even when the log is full). The robots of a run are
 visited in breadth-first order, so eta2's followers read their parent's realised ``z''`` of the same stage.
+
+Formation graphs (followers with several weighted neighbours, :class:`.layout.GraphFormation`) run in
+``graph_rk4_run`` / ``graph_sampled_run``: the same loops with the neighbour averages of
+:func:`.law.neighbour_terms` in the field and the weighted desired positions in the error (6). Robots are
+visited in the formation's order (a robot after every robot it follows), so eta2 needs no directed cycle
+(its accelerations would depend on each other: those graphs run on the numpy reference, which solves them).
 The metrics accumulate at the reference's metric points (:mod:`.metrics`): every RK4 step, and
 ``metric_sub`` points per control period of the sampled-data loop from the exact propagation.
 """
@@ -17,12 +23,26 @@ from numba import prange
 
 from .cache import compiled, inline
 from .integrate import Stepper, dwell, mark_diverged, rk4_loop, stepper, zoh_step
-from .law import first_robot_out, marching_acceleration, next_mode, out_of_bound, path_point, robot_inputs, run_gains
+from .law import (
+    ACC,
+    POS,
+    SIGNAL_COLUMNS,
+    VEL,
+    first_robot_out,
+    marching_acceleration,
+    neighbour_terms,
+    next_mode,
+    out_of_bound,
+    path_point,
+    robot_inputs,
+    run_gains,
+)
 from .layout import (
     CODE,
     CONTACT_DISTANCE,
     DELTA,
     DELTA_EXIT,
+    ETA3,
     HALF_AXLE,
     LAST_FIELDS,
     LOG_FULL,
@@ -46,8 +66,8 @@ from .layout import (
 from .metrics import closest_pair_rows, metric_point, robot_peaks, squared_error
 from .trig import shifted_sincos_rows, sincos_rows
 
-__all__ = ["Runs", "Recording", "SampledGrid", "closed_loop_field", "rk4_run", "rk4_batch", "sampled_run",
-           "sampled_batch"]
+__all__ = ["Runs", "Recording", "SampledGrid", "closed_loop_field", "graph_field", "rk4_run", "rk4_batch",
+           "sampled_run", "sampled_batch", "graph_rk4_run", "graph_sampled_run"]
 
 
 class Runs(NamedTuple):
@@ -145,6 +165,63 @@ def closed_loop_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
 
 
 @inline
+def graph_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
+    """:func:`closed_loop_field` for a :class:`.layout.GraphFormation`: a follower's law takes the weighted
+    averages over its neighbours (:func:`.law.neighbour_terms`, the reference's operations), entered as a
+    robot whose one parent sits at the origin with no offset (as :func:`.agent.robot_step`)."""
+    g = run_gains(law.gains)
+    order, leader, index = formation.order, formation.leader, formation.index
+    code, raw = law.law, law.raw
+    d = index.shape[1]
+    sig = np.empty((d, SIGNAL_COLUMNS))
+    for j in range(s.shape[0]):
+        k = order[j]
+        xi = s[k, XI]
+        c = cs[k]
+        si = sn[k]
+        v = (xi * c, xi * si)
+        z = (s[k, X], s[k, Y])
+        if leader[k]:
+            a = marching_acceleration(code, True, z, v, z, v, v, (0.0, 0.0), pt, g)
+        else:
+            for q in range(d):
+                p = index[k, q]
+                sig[q, POS] = s[p, X]
+                sig[q, POS + 1] = s[p, Y]
+                sig[q, VEL] = s[p, XI] * cs[p]
+                sig[q, VEL + 1] = s[p, XI] * sn[p]
+                sig[q, ACC] = acc[p, 0]
+                sig[q, ACC + 1] = acc[p, 1]
+            e, rel, mean_acc = neighbour_terms(z, v, sig, formation.offset[k], formation.weight[k])
+            own = v if code == ETA3 else rel
+            a = marching_acceleration(code, False, e, own, (0.0, 0.0), (0.0, 0.0), mean_acc, (0.0, 0.0), pt, g)
+        u, w, acc[k, 0], acc[k, 1] = robot_inputs(mode[k], c, si, xi, s[k, THETA], a, pt, g.q0, raw)
+        inp[k, U] = u
+        inp[k, W] = w
+        ds[k, X] = v[0]
+        ds[k, Y] = v[1]
+        ds[k, XI] = u
+        ds[k, THETA] = w
+
+
+@inline
+def _stage_angles(system, s, stage, shift):
+    """cos, sin of every heading at a stage and where the stage's inputs go (stage 0: the recorded ones)."""
+    if stage == 0:
+        sincos_rows(s, system.cos0, system.sin0)
+        return system.cos0, system.sin0, system.inputs
+    shifted_sincos_rows(s, system.cos0, system.sin0, system.rk.deriv, shift, system.cos, system.sin)
+    return system.cos, system.sin, system.scratch
+
+
+@inline
+def _graph_field(system, s, row, stage, shift):
+    cs, sn, inp = _stage_angles(system, s, stage, shift)
+    graph_field(s, system.mode, system.formation, system.law, path_point(system.table, row), cs, sn, system.rk.deriv,
+                inp, system.accel)
+
+
+@inline
 def _field(system, s, row, stage, shift):
     deriv = system.rk.deriv
     if stage == 0:
@@ -181,12 +258,45 @@ def _sample_point(system, s, t, row, index):
     """Metric point ``index`` at ``t`` of state ``s`` with the held ``system.inputs``: the run's figures and
     the peaks (:mod:`.metrics`), and the state and inputs where the metric samples are recorded."""
     parent, leader = system.formation.parent, system.formation.leader
-    offsets, inputs, body = system.law.offsets, system.inputs, system.body
+    offsets = system.law.offsets
     pt = path_point(system.table, row)
     total = 0.0
     for k in range(s.shape[0]):
         p = parent[k]
         total += squared_error((s[k, X], s[k, Y]), leader[k], (s[p, X], s[p, Y]), (offsets[k, 0], offsets[k, 1]), pt)
+    _sample_rest(system, s, t, index, total)
+
+
+@inline
+def _graph_sample_point(system, s, t, row, index):
+    """:func:`_sample_point` of a graph: the error (6) against ``z*_k = sum_j W_kj (z_j + c_kj)`` (the
+    reference's :meth:`~unimarch.model.formation.Formation.desired_positions`, slot by slot)."""
+    f = system.formation
+    index_, wn, off, leader = f.index, f.normalised, f.offset, f.leader
+    pt = path_point(system.table, row)
+    total = 0.0
+    for k in range(s.shape[0]):
+        if leader[k]:
+            tx, ty = pt.m_x, pt.m_y
+        else:
+            p = index_[k, 0]
+            tx = (s[p, X] + off[k, 0, 0]) * wn[k, 0]
+            ty = (s[p, Y] + off[k, 0, 1]) * wn[k, 0]
+            for q in range(1, index_.shape[1]):
+                p = index_[k, q]
+                tx += (s[p, X] + off[k, q, 0]) * wn[k, q]
+                ty += (s[p, Y] + off[k, q, 1]) * wn[k, q]
+        ex = s[k, X] - tx
+        ey = s[k, Y] - ty
+        total += ex * ex + ey * ey
+    _sample_rest(system, s, t, index, total)
+
+
+@inline
+def _sample_rest(system, s, t, index, total):
+    """What every metric point accumulates besides the error: the peaks, the proximity, the recording."""
+    inputs, body = system.inputs, system.body
+    for k in range(s.shape[0]):
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
     d2, i, j = closest_pair_rows(s)
     metric_point(system.out.run_metrics, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
@@ -222,6 +332,11 @@ def _record_point(system, s, o):
 @inline
 def _sample(system, t, row, k):
     _sample_point(system, system.rk.state, t, row, k)
+
+
+@inline
+def _graph_sample(system, t, row, k):
+    _graph_sample_point(system, system.rk.state, t, row, k)
 
 
 @inline
@@ -270,16 +385,16 @@ def rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
         _finish(system)
 
 
-@compiled
-def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
-    """The sampled-data loop of :func:`unimarch.sim.sampled.simulate_sampled` for run ``r`` of a batch.
+@inline
+def _sampled_loop(system, grid, field, sample_point):
+    """The sampled-data loop of :func:`unimarch.sim.sampled.simulate_sampled` for one run's ``system``.
 
     Table rows: the sample instants ``0 .. samples - 1``, then ``t_final``, then the output instants, then
     the metric points (``metric_sub`` per period). Metric points at ``t_k + (j / metric_sub) T`` from the
     exact propagation with the held inputs, and ``t_final`` with the final sample's inputs; output points
-    (only where recording) the same way at ``sub`` points per period.
+    (only where recording) the same way at ``sub`` points per period. ``field`` and ``sample_point`` are the
+    formation's (tree or graph).
     """
-    system = _system(r, runs, law, formation, tables, recording, outcome)
     s, moved = system.rk.state, system.rk.stage
     mode, eta4_time = system.rk.mode_flat, system.rk.eta4_time_flat
     nodes, weights = grid.nodes, grid.weights
@@ -292,12 +407,12 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
         period = min(grid.period, grid.t_final - t)
         if k > 0:
             _rule16(system, k)
-        _field(system, s, k, 0, 0.0)
+        field(system, s, k, 0, 0.0)
         dwell(mode, eta4_time, period)
         for j in range(q):
             tau = (j / q) * period
             zoh_step(s, system.inputs, tau, nodes, weights, moved)
-            _sample_point(system, moved, t + tau, metric_rows + k * q + j, k * q + j)
+            sample_point(system, moved, t + tau, metric_rows + k * q + j, k * q + j)
         if recorded:
             for j in range(sub):
                 zoh_step(s, system.inputs, (j / sub) * period, nodes, weights, moved)
@@ -312,10 +427,31 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
         if bad and _stop(system, k + 1):
             return
     _rule16(system, samples)
-    _field(system, s, samples, 0, 0.0)
-    _sample_point(system, s, grid.t_final, samples, samples * q)
+    field(system, s, samples, 0, 0.0)
+    sample_point(system, s, grid.t_final, samples, samples * q)
     _record_point(system, s, samples * sub)
     _finish(system)
+
+
+@compiled
+def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
+    """The sampled-data loop (:func:`_sampled_loop`) for run ``r`` of a batch."""
+    _sampled_loop(_system(r, runs, law, formation, tables, recording, outcome), grid, _field, _sample_point)
+
+
+@compiled
+def graph_rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
+    """:func:`rk4_run` of a formation graph (``formation`` a :class:`.layout.GraphFormation`)."""
+    system = _system(r, runs, law, formation, tables, recording, outcome)
+    if rk4_loop(system, grid.h, grid.steps, grid.every, _graph_field, _rule16, _graph_sample, _record, _stop):
+        _finish(system)
+
+
+@compiled
+def graph_sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
+    """:func:`sampled_run` of a formation graph (``formation`` a :class:`.layout.GraphFormation`)."""
+    _sampled_loop(_system(r, runs, law, formation, tables, recording, outcome), grid, _graph_field,
+                  _graph_sample_point)
 
 
 @compiled(parallel=True)
