@@ -457,3 +457,88 @@ def test_continuous_runs_agree_with_the_numpy_reference(law):
     assert abs(J_integral(ref) - J_integral(fast)) <= 1e-8 * J_integral(ref)
     np.testing.assert_array_equal(ref.modes, fast.modes)
     assert np.max(np.abs(ref.states - fast.states)) <= 1e-7
+
+
+# ------------------------------------------------------------------------------------------ formation graphs
+def _ring_controller(law: str, w: float = 1.0):
+    """Leader R4; R1..R3 each follow the leader and the next one round a directed cycle (weight w)."""
+    from unimarch.model.controller import GroupController
+    from unimarch.model.formation import Formation
+    from unimarch.model.laws import Gains
+    from unimarch.model.switching import Commutation
+
+    ang = np.deg2rad([150.0, 210.0, 270.0])
+    slots = np.vstack([np.c_[0.3 * np.cos(ang), 0.3 * np.sin(ang)], [0.0, 0.0]])
+    edges = [(i, 3, 1.0, slots[i] - slots[3]) for i in range(3)]
+    edges += [(i, (i + 1) % 3, w, slots[i] - slots[(i + 1) % 3]) for i in range(3)]
+    return GroupController(law=law, formation=Formation(n=4, edges=edges),
+                           gains=Gains(k0=5.0, k1=5.0, c0=3.0, c1=5.0, q0=2.0), commutation=Commutation(delta=0.017))
+
+
+def _ring_start():
+    """At rest near the slots (all start in eta4 and switch out), headings spread."""
+    from unimarch.model.paths import Parabola
+
+    m = Parabola(amplitude=0.1, period=10.0).evaluate(0.0)[0]
+    z = m + _ring_controller("eta1").formation.slots() + np.array([[0.05, -0.02], [-0.03, 0.04], [0.02, 0.03],
+                                                                    [0.01, -0.01]])
+    return np.column_stack([z, [0.0, 0.02, 0.0, 0.0], [0.4, -0.3, 1.2, 0.0]])
+
+
+@pytest.mark.parametrize("method", ["rk4", "sampled"])
+@pytest.mark.parametrize("law", ["eta1", "eta2", "eta3"])
+def test_engines_agree_on_a_formation_graph(law, method):
+    """graph-5 (two followers with two weighted neighbours each), from rest: a switching run."""
+    sc = load_preset("graph-5").with_override("controller.law", law)
+    ref, fast = _both(sc, method, 1.0, **METHOD_KW[method])
+    assert len(ref.switches) >= 3 and fast.notes == ()
+    _assert_same(ref, fast)
+    m_ref, m_fast = compute_metrics(ref, sc.robot), compute_metrics(fast, sc.robot)
+    assert m_fast["J_integral"] == pytest.approx(m_ref["J_integral"], rel=1e-10)
+    np.testing.assert_allclose(m_fast["peak_abs_w"], m_ref["peak_abs_w"], rtol=1e-8)
+    np.testing.assert_allclose(m_fast["time_in_eta4"], m_ref["time_in_eta4"], atol=1e-9)
+    np.testing.assert_allclose(fast.samples.total_error, ref.samples.total_error, rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("method", ["rk4", "sampled"])
+@pytest.mark.parametrize("law", ["eta1", "eta3"])
+def test_engines_agree_on_a_graph_with_a_directed_cycle(law, method):
+    """eta1 and eta3 read no neighbour acceleration, so a directed cycle needs no joint solve."""
+    from unimarch.model.paths import Parabola
+
+    c, p = _ring_controller(law), Parabola(amplitude=0.1, period=10.0)
+    ref, fast = (simulate(c, p, _ring_start(), 1.0, method=method, engine=e, **METHOD_KW[method])
+                 for e in ("numpy", "numba"))
+    assert len(ref.switches) >= 3
+    _assert_same(ref, fast)
+
+
+def test_a_batch_of_graphs_with_different_weights_matches_each_reference_run():
+    """Sweeps batch runs of one structure; a graph's weights and offsets may differ from run to run."""
+    from unimarch.model.paths import Parabola
+    from unimarch.sim.batch import run_batch
+
+    p = Parabola(amplitude=0.1, period=10.0)
+    cs = [_ring_controller("eta1", 1.0), _ring_controller("eta3", 2.5)]
+    x0 = _ring_start()
+    b = run_batch(cs, [p, p], np.stack([x0, x0]), method="rk4", t_final=1.0, dt=0.005, output_dt=0.01)
+    for r, c in enumerate(cs):
+        m = compute_metrics(simulate(c, p, x0, 1.0, method="rk4", engine="numpy", dt=0.005, output_dt=0.01))
+        assert b.J_integral[r] == pytest.approx(m["J_integral"], rel=1e-10)
+        assert b.final_error[r] == pytest.approx(m["final_formation_error"], rel=1e-8, abs=1e-12)
+        np.testing.assert_allclose(b.peak_abs_w[r], m["peak_abs_w"], rtol=1e-8)
+        assert list(b.switch_counts[r]) == m["mode_switches"]
+    with pytest.raises(InputError, match="kernel = 'simd' runs tree formations"):
+        run_batch(cs, [p, p], np.stack([x0, x0]), method="rk4", t_final=1.0, kernel="simd")
+
+
+def test_a_diverging_graph_run_raises_the_same_error_in_both_engines():
+    sc = load_preset("graph-5").with_overrides([("controller.allow_unstable", True), ("controller.k0", -400.0),
+                                                ("controller.k1", -40.0)])
+    errors = []
+    for engine in ("numpy", "numba"):
+        with pytest.raises(SimulationError, match="diverged at t = .* robot R") as info:
+            with np.errstate(all="ignore"):
+                simulate(sc.controller, sc.path, sc.initial_state, 5.0, method="rk4", engine=engine, dt=0.005)
+        errors.append(str(info.value))
+    assert errors[0] == errors[1]

@@ -417,15 +417,18 @@ def test_parents_of_a_graph_is_refused_with_the_fix():
 
 
 # ---------------------------------------------------------------------------------------------- engines, files
-def test_the_compiled_engine_refuses_graphs_and_auto_runs_the_reference():
+def test_the_compiled_engine_refuses_eta2_on_a_cycle_and_auto_runs_the_reference():
+    """Graphs without a directed cycle (any law) and eta1/eta3 on any graph run compiled (tests/test_engine.py);
+    eta2 around a directed cycle needs the reference's joint solve."""
     pytest.importorskip("numba")
-    sc = load_preset("graph-5").with_overrides([("simulation.method", "rk4"), ("simulation.t_final", 1.0)])
-    c, p, x0 = sc.controller, sc.path, sc.initial_state
-    with pytest.raises(InputError, match="simulation.engine = 'numba' runs tree formations only.*'auto' or 'numpy'"):
-        simulate(c, p, x0, 1.0, method="rk4", engine="numba")
-    auto = simulate(c, p, x0, 1.0, method="rk4", engine="auto")
-    ref = simulate(c, p, x0, 1.0, method="rk4", engine="numpy")
-    assert any("numpy reference" in note for note in auto.notes)
+    c = ctrl("eta2", ring())
+    p = Parabola(amplitude=0.1, period=10.0)
+    x0 = moving_start(c.formation, p, np.random.default_rng(3))
+    with pytest.raises(InputError, match="simulation.engine = 'numba' runs formation graphs .*directed cycle.*'auto'"):
+        simulate(c, p, x0, 0.2, method="rk4", engine="numba", dt=0.01)
+    auto = simulate(c, p, x0, 0.2, method="rk4", engine="auto", dt=0.01)
+    ref = simulate(c, p, x0, 0.2, method="rk4", engine="numpy", dt=0.01)
+    assert any("numpy reference" in note and "directed cycle" in note for note in auto.notes)
     np.testing.assert_array_equal(auto.states, ref.states)
 
 
