@@ -20,12 +20,14 @@ class ErrorReportingGroup(click.Group):
 
     def invoke(self, ctx):
         from ..sim.kernels import compile_notice  # numba-free: numba loads only if a command compiles
+        from ..sim.progress import run_progress
 
         debug = "--debug" in sys.argv[1:] or bool(ctx.params.get("debug"))
         try:
             # a kernel missing from the on-disk cache says so once before compiling (stderr, also under
             # --json and --quiet: it explains a pause of seconds, and only the first run pays it)
-            with compile_notice(status):
+            # a long run on the numpy reference says how far it is every few seconds (stderr, any log)
+            with compile_notice(status), run_progress(status):
                 return super().invoke(ctx)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise

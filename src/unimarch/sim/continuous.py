@@ -23,6 +23,7 @@ from ..model.formation import paper_number
 from ..model.switching import Mode, initial_mode
 from ..model.unicycle import XI, extended_rhs
 from .closed_loop import control_at
+from .progress import RunProgress
 from .result import (
     DIVERGENCE_BOUND,
     MetricSamples,
@@ -174,7 +175,10 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
     comm = controller.commutation
     tol = _threshold_tolerance(comm, atol)
 
+    progress = RunProgress("continuous on the numpy right-hand side", t_final)
+
     def rhs(t, y, mode):
+        progress(t)
         s = y.reshape(n, 4)
         m, dm, ddm = path.evaluate(t)
         inputs, _ = control_at(controller, t, s, mode, m, dm, ddm)

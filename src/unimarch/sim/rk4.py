@@ -10,6 +10,7 @@ from ..errors import InputError
 from ..model.switching import initial_mode, next_mode
 from ..model.unicycle import XI, extended_rhs
 from .closed_loop import control_at
+from .progress import RunProgress
 from .result import MetricSamples, SimulationResult, SwitchEvent, check_bounded, switch_events, trapezoid_weights
 from .settings import step_count
 
@@ -35,8 +36,10 @@ def simulate_rk4(controller, path, x0, t_final, dt, output_dt):
     s = x0.copy()
     ts, ss, us, ms = [], [], [], []
     all_s, all_u = [], []   # every step: the metric samples
+    progress = RunProgress("rk4 on the numpy reference", t_final)
     for k in range(steps + 1):
         t = k * h
+        progress(t)
         new = next_mode(mode, s[:, XI], comm) if k else mode
         switches.extend(switch_events(t, mode, new))
         mode = new

@@ -15,6 +15,7 @@ from ..errors import InputError
 from ..model.switching import initial_mode, next_mode
 from ..model.unicycle import XI, zoh_propagate
 from .closed_loop import control_at
+from .progress import RunProgress
 from .result import (
     METRIC_SUBSTEPS,
     MetricSamples,
@@ -43,8 +44,10 @@ def simulate_sampled(controller, path, x0, t_final, control_period, output_dt):
     frac = np.arange(sub) / sub
     qfrac = np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS
     qt, qs, qu = [], [], []   # the metric samples: METRIC_SUBSTEPS points per period, whatever output_dt
+    progress = RunProgress("sampled on the numpy reference", t_final)
     for k in range(samples):
         t = k * control_period
+        progress(t)
         period = min(control_period, t_final - t)
         new = next_mode(mode, s[:, XI], comm) if k else mode
         switches.extend(switch_events(t, mode, new))
