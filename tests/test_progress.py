@@ -49,7 +49,7 @@ def test_a_numpy_run_logs_progress_lines_to_a_pipe(tmp_path):
     done = subprocess.run([sys.executable, "-c", _LOG.format(out=str(tmp_path / "o"))], capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr
-    lines = re.findall(r"rk4 on the numpy reference: t = ([0-9.]+) of 1\.5 s \((\d+) %\), .* so far, about .* left",
+    lines = re.findall(r"rk4 on the numpy reference: t = ([0-9.]+) of 0.6 s \((\d+) %\), .* so far, about .* left",
                        done.stderr)
     assert lines, done.stderr
     times = [float(t) for t, _ in lines]
