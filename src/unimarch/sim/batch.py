@@ -453,8 +453,10 @@ def run_batch(controllers, paths, x0s, *, method: str, t_final: float, dt: float
 
     ``controllers`` and ``paths`` are sequences of length ``R`` (:class:`GroupController`,
     :class:`ReferencePath`; the same object may repeat, its path table is computed once), ``x0s`` is
-    ``(R, n, 4)``. All controllers must share the formation's parent array (offsets, gains, law and the
-    commutation may differ run to run). ``log_capacity`` is the number of switch events kept per run
+    ``(R, n, 4)``. All controllers must share the formation's structure (a tree's parent array, a
+    graph's neighbours; offsets, weights, gains, law and the commutation may differ run to run). Formation
+    graphs run one run at a time on the scalar graph kernels (not under eta2 around a directed cycle).
+    ``log_capacity`` is the number of switch events kept per run
     (counts are always exact); a run whose log overflowed is re-run with a larger log when recording.
     ``robots``: the robot geometry (:class:`~unimarch.model.unicycle.DifferentialDrive`, one for all runs
     or a sequence of one per run, None where unknown) for the peak wheel speeds and the contacts.

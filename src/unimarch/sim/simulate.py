@@ -94,8 +94,11 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         Who computes ``"rk4"`` and ``"sampled"``: the numpy reference or the compiled kernels
         (same answer to rounding). ``"auto"`` picks numba when it is installed. ``"continuous"`` always
         integrates with scipy; with numba its right-hand side is compiled (analytic paths; others use the
-        numpy one). A testbed is always simulated by the numpy testbed loop. A formation that is not a
-        tree runs on the numpy reference (``"auto"`` says so in ``notes``; ``"numba"`` raises).
+        numpy one). A testbed is always simulated by the numpy testbed loop. A formation graph runs
+        compiled with ``"rk4"`` and ``"sampled"``; under ``"continuous"``, and with eta2 around a directed
+        cycle, it runs on the numpy reference (``"auto"`` says so in ``notes``; ``"numba"`` raises), as
+        does collision avoidance. A numpy-reference run reports its progress through
+        :func:`unimarch.sim.progress.run_progress` when a caller listens.
     memory_limit : float
         A run estimated to need more memory (GB) is refused before it starts
         (:mod:`unimarch.sim.budget`, which also refuses steps, periods or output intervals longer than the
@@ -212,9 +215,9 @@ def _avoidance_notes(engine: str, testbed) -> list[str]:
 def resolve_engine(engine: str, method: str, controller: GroupController | None = None) -> str:
     """``"numpy"`` or ``"numba"``: the engine that will run ``method`` when ``engine`` is asked for.
 
-    The compiled engine has no collision avoidance and runs trees only: with avoidance on
-    (``controller.avoidance``) or a formation that is not a tree, ``"auto"`` runs on numpy and ``"numba"``
-    is refused.
+    The compiled engine has no collision avoidance, and runs a formation graph with ``"rk4"`` and
+    ``"sampled"`` unless eta2 runs around a directed cycle: otherwise (avoidance on, or such a graph)
+    ``"auto"`` runs on numpy and ``"numba"`` is refused.
     """
     import importlib.util
 
