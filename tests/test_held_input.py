@@ -53,4 +53,13 @@ def test_the_cli_prints_the_warning_once(tmp_path):
                            str(tmp_path / "o")], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stderr.count("one control period") == 1
-    assert "warning: R1 is commanded to turn 11.4 rad" in done.stderr
+    assert "warning: R1's held input turns it 11.4 rad" in done.stderr
+
+
+def test_a_testbed_with_wheel_limits_is_judged_by_the_rotation_it_realises():
+    """paper-4.3-live: the YSR-A's wheel limit bounds the realised |w| (the commanded one still peaks)."""
+    r = load_preset("paper-4.3-live").run()
+    rotation = peak_held_rotation(r, 0.02)[0]
+    assert rotation == pytest.approx(float(np.max(np.abs(r.realised[..., 1]))) * 0.02)
+    assert rotation < float(np.max(np.abs(r.inputs[..., 1]))) * 0.02
+    assert (rotation > HELD_ROTATION_LIMIT) == bool(r.warnings)

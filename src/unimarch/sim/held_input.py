@@ -25,7 +25,8 @@ def peak_held_rotation(result, control_period: float) -> tuple[float, int, float
     Parameters
     ----------
     result : SimulationResult
-        A sampled-data run (its metric samples hold every period's held input; without them, the outputs).
+        A sampled-data run (its metric samples hold every period's held input; without them, the outputs;
+        a testbed run's realised ``w``, after the wheel limits).
     control_period : float
         ``T`` (s).
 
@@ -40,6 +41,9 @@ def peak_held_rotation(result, control_period: float) -> tuple[float, int, float
     """
     s = result.samples
     t, w = (s.t, s.w) if s is not None else (result.t, result.inputs[..., 1])
+    realised = getattr(result, "realised", None)   # a testbed run: what the robot does after its wheel limits
+    if realised is not None:
+        t, w = result.t, realised[..., 1]
     if w.size == 0:
         return 0.0, 0, 0.0
     flat = int(np.nanargmax(np.abs(w))) if np.any(np.isfinite(w)) else 0
@@ -67,7 +71,7 @@ def held_rotation_warning(result, control_period: float, limit: float = HELD_ROT
     rotation, robot, t = peak_held_rotation(result, control_period)
     if not rotation > limit:
         return None
-    return (f"R{paper_number(robot)} is commanded to turn {rotation:.3g} rad in one control period at "
+    return (f"R{paper_number(robot)}'s held input turns it {rotation:.3g} rad in one control period at "
             f"t = {t:.4g} s (|w| = {rotation / control_period:.4g} rad/s held {control_period * 1e3:g} ms; more than "
             f"{limit:g} rad per period): the sampled loop is far from the continuous design and J can differ a lot "
             "from an rk4 run's (unimarch reproduce tabulates J against the period); use a smaller "

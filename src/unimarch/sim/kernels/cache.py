@@ -58,6 +58,10 @@ ENTRY_KERNELS = {
     "sampled_batch": ("parallel sampled-data runs", 40),
     "rk4_blocks": ("SIMD blocks of RK4 runs", 28),
     "robot_lanes_rk4": ("RK4 runs of a large formation", 32),
+    # graph_rk4_run measured on a heavily loaded machine (load ~30 on 2 cores, CPU seconds; likely less when
+    # quiet); graph_sampled_run not measured, taken alike
+    "graph_rk4_run": ("the RK4 method on a formation graph", 40),
+    "graph_sampled_run": ("the sampled-data method on a formation graph", 40),
     # the live controller's, compiled during its warm-up, before it reports ready (about 6 s wall for both)
     "hosted_laws": ("the live controller's laws", 5),
     "hosted_modes": ("the live controller's rule (16)", 1),
