@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from .settings import DEFAULT_MEMORY_LIMIT_GB, GRID_SLACK, step_count
+from .settings import DEFAULT_MEMORY_LIMIT_GB, GRID_SLACK, SimulationSettings, step_count, with_overrides
 
 __all__ = ["DEFAULT_MEMORY_LIMIT_GB", "check_run", "rk4_stable_step", "sampled_stable_period", "run_points",
            "estimate_run_bytes", "estimate_output_bytes", "format_bytes", "check_memory"]
@@ -56,6 +56,8 @@ def _rk4_amplification(z: complex) -> float:
 
 
 def _eigenvalues(gains) -> list[complex]:
+    if hasattr(gains, "eigenvalues"):   # a baseline law's own rates (unimarch.model.frontpoint, .tracking)
+        return list(gains.eigenvalues())
     lam = []
     for b, a in ((gains.k1, gains.k0), (gains.c1, gains.c0)):
         lam.extend(np.roots([1.0, b, a]).astype(complex).tolist())
@@ -86,6 +88,9 @@ def _sampled_radius(b: float, a: float, period: float) -> float:
 
 def sampled_stable_period(gains) -> float:
     """The largest control period (s) for which the linearised sampled loop is stable (bisection)."""
+    if hasattr(gains, "eigenvalues"):   # first-order rates lam with the input held: |1 + lam T| < 1
+        return min((2.0 / -lam.real for lam in gains.eigenvalues() if lam.real < 0), default=math.inf)
+
     def stable(T):
         return (all(_sampled_radius(b, a, T) < 1.0 for b, a in ((gains.k1, gains.k0), (gains.c1, gains.c0)))
                 and abs(1 - gains.q0 * T) < 1.0)
@@ -100,6 +105,8 @@ def sampled_stable_period(gains) -> float:
 
 
 def _positive_gains(gains) -> bool:
+    if hasattr(gains, "eigenvalues"):
+        return all(lam.real < 0 for lam in gains.eigenvalues())
     return min(gains.k0, gains.k1, gains.c0, gains.c1, gains.q0) > 0
 
 
@@ -156,7 +163,7 @@ def run_points(method: str, t_final: float, *, dt: float, output_dt: float, cont
         h = t_final / steps
         every = max(1, int(round(output_dt / h))) if output_dt >= h else 1
         return steps // every + 2, steps + 1
-    if method == "sampled":
+    if method in ("sampled", "physics"):
         samples = step_count(t_final, control_period)
         return samples * step_count(control_period, output_dt) + 1, samples * 10 + 1
     return step_count(t_final, output_dt) + 1, int(5 * t_final / 1e-3) + 1
@@ -169,11 +176,36 @@ def check_memory(estimate: float, limit_gb: float, what: str, fix: str) -> None:
                          f"{limit_gb:g} GB (simulation.memory_limit); {fix}")
 
 
-def check_run(controller, t_final: float, *, method: str, dt: float, output_dt: float, control_period: float,
-              memory_limit: float = DEFAULT_MEMORY_LIMIT_GB, compiled: bool = True) -> list[str]:
+def check_run(controller, settings: SimulationSettings | None = None, *, compiled: bool = True,
+              **overrides) -> list[str]:
     """Refuse settings that cannot give a meaningful run; return notes on the adjusted ones.
 
-    ``compiled``: the run takes the compiled engine (the memory estimate's interpreter then loads numba)."""
+    Parameters
+    ----------
+    controller : GroupController
+        Its number of robots and gains set the memory estimate and the stability bounds.
+    settings : SimulationSettings, optional
+        The run's settings (default :data:`~unimarch.sim.settings.DEFAULTS`), the value
+        :func:`unimarch.sim.simulate.simulate` takes.
+    compiled : bool
+        The run takes the compiled engine (the memory estimate's interpreter then loads numba).
+    **overrides
+        Fields of ``settings`` to replace, e.g. ``t_final=5.0``.
+
+    Returns
+    -------
+    list of str
+        Notes on settings that will be adjusted (a step that does not divide the horizon, ...).
+
+    Raises
+    ------
+    InputError
+        Steps, periods or output intervals longer than the horizon or beyond the method's stability bound,
+        or a memory estimate above ``memory_limit``.
+    """
+    s = with_overrides(settings, "check_run", **overrides)
+    t_final, method, dt, output_dt = s.t_final, s.method, s.dt, s.output_dt
+    control_period, memory_limit = s.control_period, s.memory_limit
     notes: list[str] = []
 
     def positive(name, value):
@@ -207,7 +239,7 @@ def check_run(controller, t_final: float, *, method: str, dt: float, output_dt: 
         if output_dt >= h and abs(every * h - output_dt) > 1e-6 * output_dt:
             notes.append(f"simulation.output_dt = {output_dt:g} s is not a multiple of the step {h:.6g} s: "
                          f"outputs every {every} steps ({every * h:.6g} s)")
-    elif method == "sampled":
+    elif method in ("sampled", "physics"):
         positive("control_period", control_period)
         within_horizon("control_period", control_period, "not a single control period inside the run")
         if _positive_gains(gains):

@@ -196,13 +196,23 @@ def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[s
             {law: runs[f"sec_4_2_{law}"] for law in PAPER_J if f"sec_4_2_{law}" in runs}, PAPER_J
         ),
     }
+    stems = [stem for stem in REPRODUCTION_FIGURES if stem != "sec43_control_period"]
     sensitivity = _control_period_sensitivity(directory)
     if sensitivity is not None:
         from ..viz.sampling import fig_control_period
 
         figs["sec43_control_period"] = lambda: fig_control_period(sensitivity)
-    write_figures(directory, {stem: figs[stem] for stem in REPRODUCTION_FIGURES if stem in figs}, formats,
-                  costs=REPRODUCTION_FIGURE_COSTS)
+        stems.append("sec43_control_period")
+    if "sec_4_3_physics" in runs:   # `reproduce --physics`: Fig. 8 with the physics run as the "experiment"
+        from ..viz.physics_figures import PHYSICS_LABEL, fig_simulation_vs_physics
+
+        phys = runs["sec_4_3_physics"]
+        figs["fig08_simulation_vs_physics"] = lambda: fig_simulation_vs_physics(
+            r43, phys, radius=None if robot43 is None else robot43.radius, contacts=getattr(phys, "contacts", ()),
+            title=f"Fig. 8 (Sec. 4.3 set-up): kinematic simulation vs {PHYSICS_LABEL}")
+        stems.append("fig08_simulation_vs_physics")
+    write_figures(directory, {stem: figs[stem] for stem in stems}, formats,
+                  costs={**REPRODUCTION_FIGURE_COSTS, "fig08_simulation_vs_physics": 0.15})
 
 
 def _control_period_sensitivity(directory: Path) -> dict | None:

@@ -11,10 +11,10 @@ from pathlib import Path
 
 from ..config.presets import load_preset
 from ..config.scenario import Scenario
-from ..sim.metrics import compute_metrics
 from .output import save_run, write_json
+from .run import run_scenario
 
-__all__ = ["PAPER_J", "READINGS", "CONTROL_PERIODS", "control_period_sensitivity", "reproduce",
+__all__ = ["PAPER_J", "READINGS", "PHYSICS_RUN_LABEL", "CONTROL_PERIODS", "control_period_sensitivity", "reproduce",
            "write_reproduction"]
 
 #: Sec. 4.2, "J(e(t_f))" for t_f = 20 s, as printed.
@@ -76,15 +76,15 @@ def control_period_sensitivity(scenario: Scenario, periods=CONTROL_PERIODS) -> d
 
 
 def _entry(scenario: Scenario, runs: dict, key: str):
-    result = scenario.run()
-    metrics = compute_metrics(result, scenario.robot)
-    runs[key] = (scenario, result, metrics)
-    return metrics
+    run = run_scenario(scenario)
+    runs[key] = (scenario, run.result, run.metrics)
+    return run.metrics
 
 
-def reproduce(progress: Callable[[str], None] | None = None) -> tuple[dict, dict]:
+def reproduce(progress: Callable[[str], None] | None = None, *, physics: bool = False) -> tuple[dict, dict]:
     """Run Sec. 4.2 (three laws) and Sec. 4.3. Returns ``(reproduction, runs)``; runs maps names to
-    ``(scenario, result, metrics)``."""
+    ``(scenario, result, metrics)``. With ``physics``, also Sec. 4.3 on MuJoCo robots with the assumed
+    YSR-A parameters (run ``sec_4_3_physics``): Fig. 8's "experiment" side, labelled as what it is."""
     say = progress or (lambda _msg: None)
     runs: dict = {}
     base = load_preset("paper-4.1")
@@ -107,10 +107,25 @@ def reproduce(progress: Callable[[str], None] | None = None) -> tuple[dict, dict
     say("Sec. 4.3 against the control period (20 ms ... 1 ms and rk4)")
     sec43["control_period"] = control_period_sensitivity(s43)
     sec43["J_rk4"] = sec43["control_period"]["rk4"]["J_integral"]
+    extra = {"sec_4_3_physics": _physics_entry(s43, runs, say)} if physics else {}
     order_ours = sorted(PAPER_J, key=lambda k: sec42[k]["J_integral"])
     order_paper = sorted(PAPER_J, key=PAPER_J.get)
     summary = {"ranking_ours": order_ours, "ranking_paper": order_paper, "same_ranking": order_ours == order_paper}
-    return {"sec_4_2": sec42, "sec_4_3": sec43, "summary": summary, "readings": READINGS}, runs
+    return {"sec_4_2": sec42, "sec_4_3": sec43, **extra, "summary": summary, "readings": READINGS}, runs
+
+
+#: What the physics run of the reproduction is, in its report, figure and JSON.
+PHYSICS_RUN_LABEL = ("Sec. 4.3 on rigid-body robots: a physics simulation (MuJoCo) with assumed YSR-A parameters "
+                     "(robot preset ysr-a-assumed, docs/physics.md), in the place of the paper's experiment; it "
+                     "is not the paper's data")
+
+
+def _physics_entry(s43: Scenario, runs: dict, say) -> dict:
+    """Sec. 4.3 with ``simulation.method = "physics"`` and the assumed YSR-A; what it shows beside the rest."""
+    say("Sec. 4.3 on MuJoCo robots (assumed YSR-A parameters)")
+    sc = s43.with_overrides([("simulation.method", "physics"), ("robot.preset", "ysr-a-assumed")])
+    metrics = _entry(sc, runs, "sec_4_3_physics")   # run_scenario adds the physics comparison
+    return {"label": PHYSICS_RUN_LABEL, **metrics["physics"]}
 
 
 def _report(rep: dict) -> str:
@@ -141,6 +156,19 @@ def _report(rep: dict) -> str:
     lines += _period_table(e["control_period"])
     lines += ["## Readings of the paper used here", ""]
     lines += [f"- **{k}**: {v}" for k, v in rep["readings"].items()]
+    if "sec_4_3_physics" in rep:
+        p = rep["sec_4_3_physics"]
+        lines += ["", "## Fig. 8 with a physics simulation in the experiment's place (--physics)", "",
+                  f"{p['label']}.", "",
+                  f"- J_integral = {p['J_integral']:.4f} (the kinematic sampled run of the same robots: "
+                  f"{p['kinematic_J_integral']:.4f})",
+                  f"- final formation error: {p['final_formation_error']:.3g} m"
+                  + (f" ({p['why_not_converged']})" if p["why_not_converged"] else ""),
+                  f"- time at the torque limit per robot: {', '.join(f'{x:.2f} s' for x in p['time_at_torque_limit'])}"
+                  f"; wheels slipping: {', '.join(f'{x:.2f} s' for x in p['time_slipping'])}",
+                  "- body contacts (MuJoCo): "
+                  + (", ".join(f"{'-'.join(c['robots'])} from t = {c['first_t']:.3f} s for {c['time']:.3f} s"
+                               for c in p["body_contacts"]) or "none")]
     lines += ["", "## What differs from the paper and why", "",
               "- Our J_integral is within about 15 % of the printed values and ranks the laws the same way; the "
               "paper does not state its solver, step, switching implementation or how e_i was sampled, and its "
