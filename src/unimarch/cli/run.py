@@ -40,7 +40,7 @@ def physics_line(ph: dict) -> str:
 @click.option("--duration", type=float, default=None, help="Animation playback length in s (default 10).")
 def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, formats, animate_, fps, duration):
     """Simulate one scenario; write scenario.toml, timeseries.csv, metrics.json, figures and report.html."""
-    from ..study.output import atomic_directory, check_target, dumps, save_run
+    from ..study.output import atomic_directory, check_target, dumps, large_output_note, save_run
     from ..study.render import check_animation_options, figure_workers, parse_formats, render_run
     from ..study.run import run_scenario
 
@@ -53,6 +53,9 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
     check_target(target, force)
     scenario.check()
     check_animation_options(fps, duration)
+    big = large_output_note(scenario)
+    if big:
+        click.echo(f"note: {big}", err=True)
     if not as_json:
         status(f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
                 f"t_f = {scenario.simulation.t_final:g} s)")
@@ -61,6 +64,8 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         result, metrics = run_.result, run_.metrics
         for note in result.notes:
             click.echo(f"note: {note}", err=True)
+        for line in result.warnings:
+            click.echo(f"warning: {line}", err=True)
         with atomic_directory(target, force=force) as tmp:
             if workers is not None:  # the figures are drawn while the data files are written
                 workers.start_run_figures(tmp, result, scenario.robot, formats)

@@ -263,14 +263,17 @@ class Scenario:
             the horizon or beyond the method's stability bound for the gains) or would not fit in memory.
         """
         from ..sim.budget import check_run
-        from ..sim.simulate import check_initial_state
+        from ..sim.simulate import check_initial_state, resolve_engine
 
         check_initial_state(self.controller, self.initial_state)
         if self.physics is not None:   # before any work: the extra is there
             from ..extras import require
 
             require("mujoco", "simulation.method = 'physics'")
-        return check_run(self.controller, self.simulation)
+        s = self.simulation
+        compiled = (self.testbed is None and self.physics is None
+                    and resolve_engine(s.engine, s.method, self.controller) == "numba")
+        return check_run(self.controller, self.simulation, compiled=compiled)
 
     def ideal(self) -> Scenario:
         """This scenario without its testbed (the ideal loop): the reference of the realism metrics.

@@ -90,8 +90,11 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         Who computes ``"rk4"`` and ``"sampled"``: the numpy reference or the compiled kernels
         (same answer to rounding). ``"auto"`` picks numba when it is installed. ``"continuous"`` always
         integrates with scipy; with numba its right-hand side is compiled (analytic paths; others use the
-        numpy one). A testbed is always simulated by the numpy testbed loop. A formation that is not a
-        tree runs on the numpy reference (``"auto"`` says so in ``notes``; ``"numba"`` raises).
+        numpy one). A testbed is always simulated by the numpy testbed loop. A formation graph runs
+        compiled with ``"rk4"`` and ``"sampled"``; under ``"continuous"``, and with eta2 around a directed
+        cycle, it runs on the numpy reference (``"auto"`` says so in ``notes``; ``"numba"`` raises), as
+        does collision avoidance. A numpy-reference run reports its progress through
+        :func:`unimarch.sim.progress.run_progress` when a caller listens.
     memory_limit : float
         A run estimated to need more memory (GB) is refused before it starts
         (:mod:`unimarch.sim.budget`, which also refuses steps, periods or output intervals longer than the
@@ -110,7 +113,9 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     SimulationResult
         Trajectories, inputs and modes on the output grid, the exact switching log, the metric samples
         and ``notes`` on settings that were adjusted (e.g. a step that does not divide the horizon). With a
-        ``testbed``, a :class:`~unimarch.sim.testbed_loop.TestbedResult` (a subclass).
+        ``testbed``, a :class:`~unimarch.sim.testbed_loop.TestbedResult` (a subclass). A sampled run whose
+        held input turns a robot more than a radian in one period says so in ``warnings``
+        (:mod:`unimarch.sim.held_input`).
 
     Raises
     ------
@@ -127,7 +132,6 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         raise InputError(f"simulation.t_final must be a finite number > 0 (seconds); got {t_final!r}")
     settings = dataclasses.replace(settings, t_final=float(t_final))
     method = method_named(settings.method)
-    notes = check_run(controller, settings)
     if testbed is not None:   # a testbed is always simulated by the numpy testbed loop
         if not method.testbed:
             raise InputError(f"a testbed is simulated with simulation.method = "
@@ -136,21 +140,44 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         engine = "numpy"
     else:
         engine = resolve_engine(settings.engine, method.name, controller)
+    notes = check_run(controller, settings, compiled=engine == "numba")
     result = method.run(controller, path, x0, settings, engine=engine, testbed=testbed)
-    notes += _graph_notes(controller, settings.engine, testbed) + _baseline_notes(controller, settings.engine, testbed)
+    notes += (_graph_notes(controller, settings.engine, testbed, method.name)
+              + _baseline_notes(controller, settings.engine, testbed))
     if controller.avoidance is not None:
         notes += _avoidance_notes(settings.engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
-    return dataclasses.replace(result, notes=result.notes + tuple(notes)) if notes else result
+    warnings = []
+    if method.name == "sampled":
+        from .held_input import held_rotation_warning
+
+        warnings = [w for w in [held_rotation_warning(result, settings.control_period)] if w]
+    if notes or warnings:
+        result = dataclasses.replace(result, notes=result.notes + tuple(notes),
+                                     warnings=result.warnings + tuple(warnings))
+    return result
 
 
-def _graph_notes(controller, engine: str, testbed) -> list[str]:
-    """Say that "auto" did not take the compiled engine because the formation is not a tree."""
+def _graph_compiled(controller, method: str) -> bool:
+    """Whether the compiled engine can run this formation with ``method``: trees always; graphs with rk4 and
+    sampled (:func:`unimarch.sim.batch.compiled_graph`: eta2 without a directed cycle)."""
+    if controller.formation.is_tree:
+        return True
+    from .batch import compiled_graph
+
+    return method != "continuous" and compiled_graph(controller)
+
+
+def _graph_notes(controller, engine: str, testbed, method: str) -> list[str]:
+    """Say that "auto" did not take the compiled engine for this formation graph, and why."""
     import importlib.util
 
-    if (engine == "auto" and testbed is None and not controller.formation.is_tree
+    if (engine == "auto" and testbed is None and not _graph_compiled(controller, method)
             and importlib.util.find_spec("numba") is not None):
-        return ["the compiled engine runs tree formations only: this graph formation ran on the numpy reference"]
+        why = ("the continuous method's compiled right-hand side runs trees only" if method == "continuous" else
+               "eta2's accelerations around a directed cycle are solved by the numpy reference only")
+        return [f"this formation graph ran on the numpy reference ({why}); rk4 and sampled runs of graphs "
+                "without that take the compiled engine"]
     return []
 
 
@@ -176,9 +203,9 @@ def _avoidance_notes(engine: str, testbed) -> list[str]:
 def resolve_engine(engine: str, method: str, controller: GroupController | None = None) -> str:
     """``"numpy"`` or ``"numba"``: the engine that will run ``method`` when ``engine`` is asked for.
 
-    The compiled engine has no collision avoidance and runs trees only: with avoidance on
-    (``controller.avoidance``) or a formation that is not a tree, ``"auto"`` runs on numpy and ``"numba"``
-    is refused.
+    The compiled engine has no collision avoidance, and runs a formation graph with ``"rk4"`` and
+    ``"sampled"`` unless eta2 runs around a directed cycle: otherwise (avoidance on, or such a graph)
+    ``"auto"`` runs on numpy and ``"numba"`` is refused.
     """
     import importlib.util
 
@@ -197,11 +224,10 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
             raise InputError("simulation.engine = 'numba' does not support collision avoidance ([avoidance] "
                              "enabled = true); set simulation.engine = 'auto' or 'numpy'")
         return "numpy"
-    if controller is not None and not controller.formation.is_tree:   # the kernels take one parent per robot
+    if controller is not None and not _graph_compiled(controller, method):
         if engine == "numba":
-            raise InputError("simulation.engine = 'numba' runs tree formations only (one neighbour per follower); "
-                             "this formation has robots with several neighbours: set simulation.engine = 'auto' "
-                             "or 'numpy'")
+            raise InputError("simulation.engine = 'numba' runs formation graphs with method 'rk4' or 'sampled', and "
+                             "eta2 only without a directed cycle; set simulation.engine = 'auto' or 'numpy'")
         return "numpy"
     if "numba" not in entry.engines:
         if engine == "numba":
