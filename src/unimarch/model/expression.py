@@ -79,8 +79,20 @@ def parse_expression(text: object, symbols: dict, *, where: str):
     Raises :class:`~unimarch.errors.InputError` with one line naming the offending token and its
     1-based position; never executes any part of ``text``.
     """
-    import sympy
+    text, tree = _syntax_tree(text, where)
+    builder = _Builder(text, symbols, where)
+    try:
+        return builder.sym(builder.build(tree.body, 0))
+    except InputError:
+        raise
+    except RecursionError:
+        raise InputError(f"{where} is nested too deeply") from None
+    except (OverflowError, ZeroDivisionError, ValueError, TypeError) as exc:
+        raise InputError(f"{where} cannot be used as an expression of t: {text[:60]!r} ({exc})") from None
 
+
+def _syntax_tree(text: object, where: str) -> tuple[str, ast.Expression]:
+    """``text`` stripped and its syntax tree (parsed by :mod:`ast`, never compiled or run)."""
     if not isinstance(text, str) or not text.strip():
         raise InputError(f"{where} must be an expression of t (a string); got {text!r}")
     if len(text) > MAX_LENGTH:
@@ -95,82 +107,94 @@ def parse_expression(text: object, symbols: dict, *, where: str):
         raise InputError(f"{where} is not a valid expression{pos}: {text!r} ({exc.msg})") from None
     except (ValueError, RecursionError, MemoryError):
         raise InputError(f"{where} is not a valid expression: {text[:60]!r}") from None
+    return text, tree
+
+
+class _Builder:
+    """The sympy expression of a whitelisted syntax tree; constant subtrees are folded as floats."""
+
     constants = {"pi": math.pi, "e": math.e}
 
-    def sym(value):
+    def __init__(self, text: str, symbols: dict, where: str) -> None:
+        import sympy
+
+        self.sympy, self.text, self.symbols, self.where = sympy, text, symbols, where
+
+    def sym(self, value):
         """A folded constant as sympy: exact integers stay integers (cleaner derivatives)."""
         if isinstance(value, float):
-            return sympy.Integer(int(value)) if value.is_integer() and abs(value) < 2**53 else sympy.Float(value)
+            if value.is_integer() and abs(value) < 2**53:
+                return self.sympy.Integer(int(value))
+            return self.sympy.Float(value)
         return value
 
-    def fold(node, fn, *args):
+    def fold(self, node, fn, *args) -> float:
         try:
             value = float(fn(*args))
         except (OverflowError, ZeroDivisionError, ValueError) as exc:
-            raise InputError(f"{where}: the constant {ast.get_source_segment(text, node)!r} at position "
+            raise InputError(f"{self.where}: the constant {ast.get_source_segment(self.text, node)!r} at position "
                              f"{node.col_offset + 1} cannot be evaluated ({exc})") from None
         if not math.isfinite(value):
-            raise InputError(f"{where}: the constant {ast.get_source_segment(text, node)!r} at position "
+            raise InputError(f"{self.where}: the constant {ast.get_source_segment(self.text, node)!r} at position "
                              f"{node.col_offset + 1} is not finite")
         return value
 
-    def build(node: ast.AST, depth: int):
+    def build(self, node: ast.AST, depth: int):
+        where, text = self.where, self.text
         if depth > _MAX_DEPTH:
             raise InputError(f"{where} is nested more than {_MAX_DEPTH} levels deep")
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
                 raise _refuse(where, text, node, "the literal")
-            return fold(node, float, node.value)
+            return self.fold(node, float, node.value)
         if isinstance(node, ast.Name):
-            if node.id in symbols:
-                return symbols[node.id]
-            if node.id in constants:
-                return constants[node.id]
+            if node.id in self.symbols:
+                return self.symbols[node.id]
+            if node.id in self.constants:
+                return self.constants[node.id]
             raise _refuse(where, text, node, "the unknown name" if node.id not in FUNCTIONS else "the function")
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-            inner = build(node.operand, depth + 1)
+            inner = self.build(node.operand, depth + 1)
             return -inner if isinstance(node.op, ast.USub) else inner
         if isinstance(node, ast.BinOp):
-            op = type(node.op)
-            if op not in _OPS:
-                raise InputError(f"{where}: the operator {_OP_TEXT.get(op, '?')!r} is not allowed in an "
-                                 f"expression (near position {node.left.end_col_offset + 1}); allowed: {_ALLOWED}")
-            a, b = build(node.left, depth + 1), build(node.right, depth + 1)
-            if isinstance(a, float) and isinstance(b, float):
-                return fold(node, _FLOAT_OPS[op], a, b)
-            a, b = sym(a), sym(b)
-            if op is ast.Add:
-                return a + b
-            if op is ast.Sub:
-                return a - b
-            if op is ast.Mult:
-                return a * b
-            if op is ast.Div:
-                return a / b
-            return sympy.Pow(a, b)
+            return self.binary(node, depth)
         if isinstance(node, ast.Call):
-            if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
-                raise _refuse(where, text, node.func, "the call of")
-            if node.keywords:
-                raise _refuse(where, text, node.keywords[0], "the keyword argument")
-            name, arity = FUNCTIONS[node.func.id]
-            if len(node.args) != arity or any(isinstance(a, ast.Starred) for a in node.args):
-                raise InputError(f"{where}: {node.func.id}() takes {arity} argument(s) at position "
-                                 f"{node.col_offset + 1}; got {len(node.args)}")
-            args = [build(a, depth + 1) for a in node.args]
-            if all(isinstance(a, float) for a in args):
-                return fold(node, _FLOAT_FUNCTIONS[node.func.id], *args)
-            return getattr(sympy, name)(*(sym(a) for a in args))
+            return self.call(node, depth)
         raise _refuse(where, text, node, _describe(node))
 
-    try:
-        return sym(build(tree.body, 0))
-    except InputError:
-        raise
-    except RecursionError:
-        raise InputError(f"{where} is nested too deeply") from None
-    except (OverflowError, ZeroDivisionError, ValueError, TypeError) as exc:
-        raise InputError(f"{where} cannot be used as an expression of t: {text[:60]!r} ({exc})") from None
+    def binary(self, node: ast.BinOp, depth: int):
+        op = type(node.op)
+        if op not in _OPS:
+            raise InputError(f"{self.where}: the operator {_OP_TEXT.get(op, '?')!r} is not allowed in an "
+                             f"expression (near position {node.left.end_col_offset + 1}); allowed: {_ALLOWED}")
+        a, b = self.build(node.left, depth + 1), self.build(node.right, depth + 1)
+        if isinstance(a, float) and isinstance(b, float):
+            return self.fold(node, _FLOAT_OPS[op], a, b)
+        a, b = self.sym(a), self.sym(b)
+        if op is ast.Add:
+            return a + b
+        if op is ast.Sub:
+            return a - b
+        if op is ast.Mult:
+            return a * b
+        if op is ast.Div:
+            return a / b
+        return self.sympy.Pow(a, b)
+
+    def call(self, node: ast.Call, depth: int):
+        where, text = self.where, self.text
+        if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
+            raise _refuse(where, text, node.func, "the call of")
+        if node.keywords:
+            raise _refuse(where, text, node.keywords[0], "the keyword argument")
+        name, arity = FUNCTIONS[node.func.id]
+        if len(node.args) != arity or any(isinstance(a, ast.Starred) for a in node.args):
+            raise InputError(f"{where}: {node.func.id}() takes {arity} argument(s) at position "
+                             f"{node.col_offset + 1}; got {len(node.args)}")
+        args = [self.build(a, depth + 1) for a in node.args]
+        if all(isinstance(a, float) for a in args):
+            return self.fold(node, _FLOAT_FUNCTIONS[node.func.id], *args)
+        return getattr(self.sympy, name)(*(self.sym(a) for a in args))
 
 
 def _describe(node: ast.AST) -> str:

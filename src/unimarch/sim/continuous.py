@@ -164,15 +164,9 @@ def _samples(controller, path, segments, t_final: float) -> MetricSamples:
     return MetricSamples.of(controller.formation, t, np.concatenate(weights), state, inputs, m)
 
 
-def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None):
-    """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
-    field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
-    are the same either way."""
-    from scipy.integrate import solve_ivp
-
+def _reference_rhs(controller, path):
+    """The closed loop's vector field with the numpy laws: ``rhs(t, y, mode)`` for ``solve_ivp``."""
     n = controller.n
-    comm = controller.commutation
-    tol = _threshold_tolerance(comm, atol)
 
     def rhs(t, y, mode):
         s = y.reshape(n, 4)
@@ -180,28 +174,41 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         inputs, _ = control_at(controller, t, s, mode, m, dm, ddm)
         return extended_rhs(s, inputs).ravel()
 
-    if fast_rhs is not None:
-        rhs = fast_rhs  # noqa: F811 - the reference above documents what it computes
+    return rhs
 
-    def make_event(k, mode, y0):
-        marching = mode[k] == Mode.MARCHING
-        level = comm.delta if marching else comm.delta_exit
-        # A marching robot's xi keeps its sign until |xi| = delta: follow that sign, since a swing through 0
-        # within one solver step leaves |xi| - delta positive at both ends and the switch unseen.
-        sign = 1.0 if y0[4 * k + XI] >= 0 else -1.0
 
-        def event(t, y, _mode):
-            xi = y[4 * k + XI]
-            return (sign * xi if marching else abs(xi)) - level
+def _switch_event(comm, k: int, mode: np.ndarray, y0: np.ndarray):
+    """The event of robot ``k``'s next switch of rule (16): |xi| falls to delta (marching) or rises to
+    delta_exit (eta4)."""
+    marching = mode[k] == Mode.MARCHING
+    level = comm.delta if marching else comm.delta_exit
+    # A marching robot's xi keeps its sign until |xi| = delta: follow that sign, since a swing through 0
+    # within one solver step leaves |xi| - delta positive at both ends and the switch unseen.
+    sign = 1.0 if y0[4 * k + XI] >= 0 else -1.0
 
-        event.terminal = True
-        event.direction = -1.0 if marching else 1.0
-        return event
+    def event(t, y, _mode):
+        xi = y[4 * k + XI]
+        return (sign * xi if marching else abs(xi)) - level
 
-    def diverged(t, y, _mode):
-        return DIVERGENCE_BOUND - np.max(np.abs(y))
+    event.terminal = True
+    event.direction = -1.0 if marching else 1.0
+    return event
 
-    diverged.terminal = True
+
+def _diverged(t, y, _mode):
+    return DIVERGENCE_BOUND - np.max(np.abs(y))
+
+
+_diverged.terminal = True
+
+
+def _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol):
+    """Integrate from switch to switch: ``(segments, switches, initial modes)``, a segment
+    ``(t_start, t_end, dense solution, mode, solver times)``."""
+    from scipy.integrate import solve_ivp
+
+    n = controller.n
+    comm = controller.commutation
     mode = initial_mode(x0[:, XI], comm)
     mode = settle_modes(controller, path, 0.0, x0, mode, np.zeros(n, dtype=bool), tol)
     init_modes = mode.copy()
@@ -209,7 +216,7 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
     t, y = 0.0, x0.ravel()
     idle = 0   # consecutive events that switched nobody: the solver would stop at the same place again
     while t < t_final:
-        events = [make_event(k, mode, y) for k in range(n)] + [diverged]
+        events = [_switch_event(comm, k, mode, y) for k in range(n)] + [_diverged]
         sol = solve_ivp(rhs, (t, t_final), y, method="DOP853", rtol=rtol, atol=atol, events=events,
                         dense_output=True, args=(mode.copy(),))
         if sol.status == -1 or not np.all(np.isfinite(sol.y[:, -1])):
@@ -235,8 +242,11 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         if switches:
             _check_chatter(switches, max_switches)
         t = t_event
-    _check_rule_16(controller, segments, tol)
-    grid = output_grid(t_final, output_dt)
+    return segments, switches, init_modes
+
+
+def _on_grid(segments, grid: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """States and modes at the output times, each from the segment that covers it."""
     states = np.empty((grid.size, n, 4))
     modes = np.empty((grid.size, n), dtype=np.int8)
     starts = np.array([s[0] for s in segments])
@@ -246,6 +256,19 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         if np.any(sel):
             states[sel] = dense(grid[sel]).T.reshape(-1, n, 4)
             modes[sel] = seg_mode
+    return states, modes
+
+
+def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None):
+    """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
+    field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
+    are the same either way."""
+    rhs = _reference_rhs(controller, path) if fast_rhs is None else fast_rhs
+    tol = _threshold_tolerance(controller.commutation, atol)
+    segments, switches, init_modes = _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol)
+    _check_rule_16(controller, segments, tol)
+    grid = output_grid(t_final, output_dt)
+    states, modes = _on_grid(segments, grid, controller.n)
     m, dm, ddm = path.evaluate(grid)
     inputs, _ = controller.control(states, modes, m, dm, ddm)
     return SimulationResult.assemble(controller, path, grid, states, inputs, modes, init_modes, switches,
