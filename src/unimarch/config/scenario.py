@@ -10,6 +10,7 @@ scenario re-runs as is.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -21,6 +22,15 @@ import numpy as np
 from .. import validate
 from ..errors import InputError, ScenarioError
 from ..model.avoidance import Avoidance
+from ..model.baselines import (
+    ALL_LAWS,
+    BASELINE_LAWS,
+    DEFAULT_LOOKAHEAD,
+    DEFAULT_VELOCITY_GAIN,
+    KANAYAMA_GAINS,
+    BaselineController,
+    BaselineLaw,
+)
 from ..model.controller import GroupController
 from ..model.formation import NEIGHBOUR_PATTERNS, SHAPES, Formation
 from ..model.laws import Gains, Law
@@ -28,6 +38,8 @@ from ..model.paths import ReferencePath, path_from_spec
 from ..model.switching import ANGLE_ERRORS, ETA4_READINGS, THETA_READINGS, Commutation
 from ..model.unicycle import DifferentialDrive
 from ..sim.methods import METHODS
+from ..sim.physics.loop import PhysicsSettings
+from ..sim.physics.robot import PHYSICAL_KEYS, physical_robot
 from ..sim.settings import DEFAULTS, ENGINES, SimulationSettings
 from ..sim.testbed import (
     COMPENSATIONS,
@@ -49,8 +61,12 @@ _NUMBER = (int, float)
 _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
     "": {"name": ((str,), "unnamed"), "description": ((str,), ""), "source": ((str,), "")},
     "controller": {
-        "law": ((str,), "eta1"), "k0": (_NUMBER, ...), "k1": (_NUMBER, ...), "c0": (_NUMBER, ...),
-        "c1": (_NUMBER, ...), "q0": (_NUMBER, ...), "delta": (_NUMBER, ...),
+        # k0 .. delta are required by eta1-eta3 (checked in _build); the baselines have their own gains
+        "law": ((str,), "eta1"), "k0": (_NUMBER, None), "k1": (_NUMBER, None), "c0": (_NUMBER, None),
+        "c1": (_NUMBER, None), "q0": (_NUMBER, None), "delta": (_NUMBER, None),
+        # the baselines (unimarch.model.baselines): front point and Kanayama tracking
+        "lookahead": (_NUMBER, None), "frontpoint_k": (_NUMBER, None), "frontpoint_c": (_NUMBER, None),
+        "kx": (_NUMBER, None), "ky": (_NUMBER, None), "ktheta": (_NUMBER, None), "velocity_gain": (_NUMBER, None),
         "delta_exit": (_NUMBER, None), "theta_reading": ((str,), "atan"),
         "eta4_reading": ((str,), "derivative"), "angle_error": ((str,), "wrapped"),
         "allow_unstable": ((bool,), False),
@@ -61,6 +77,7 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
         "dt": (_NUMBER, DEFAULTS.dt), "control_period": (_NUMBER, DEFAULTS.control_period),
         "rtol": (_NUMBER, DEFAULTS.rtol), "atol": (_NUMBER, DEFAULTS.atol), "seed": ((int,), None),
         "engine": ((str,), DEFAULTS.engine), "memory_limit": (_NUMBER, None),
+        "physics_rate": (_NUMBER, None),   # method "physics" only (unimarch.sim.physics)
     },
     "formation": {
         "kind": ((str,), "chain"), "offsets": ((list,), None), "spacing": (_NUMBER, None),
@@ -72,7 +89,9 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
                         "offset": ((list,), None)},
     "robot": {"wheel_radius": (_NUMBER, None), "axle_length": (_NUMBER, None), "preset": ((str,), None),
               "radius": (_NUMBER, None),
-              "max_wheel_speed": (_NUMBER, None), "max_xi": (_NUMBER, None), "max_u": (_NUMBER, None)},
+              "max_wheel_speed": (_NUMBER, None), "max_xi": (_NUMBER, None), "max_u": (_NUMBER, None),
+              # the rigid-body robot of method "physics" (unimarch.sim.physics.robot); other methods ignore them
+              **{k: ((list,) if k == "body_inertia" else _NUMBER, None) for k in PHYSICAL_KEYS}},
     # testbed realism: see unimarch.sim.testbed
     "measurement": {"sigma_x": (_NUMBER, 0.0), "sigma_y": (_NUMBER, 0.0), "sigma_theta": (_NUMBER, 0.0),
                     "camera_rate": (_NUMBER, None), "latency": (_NUMBER, 0.0),
@@ -93,7 +112,7 @@ _SECTIONS = ("controller", "path", "formation", "simulation", "robot", "robots",
 #: File formats the figures can be written in (``[output] formats``, ``--formats``).
 FIGURE_FORMATS = ("png", "svg", "pdf")
 _CHOICES = {
-    ("controller", "law"): tuple(law.value for law in Law),
+    ("controller", "law"): ALL_LAWS,
     ("controller", "theta_reading"): THETA_READINGS,
     ("controller", "eta4_reading"): ETA4_READINGS,
     ("controller", "angle_error"): ANGLE_ERRORS,
@@ -126,8 +145,9 @@ class Scenario:
         One line; :meth:`with_override` appends what it changed.
     source : str
         Where the set-up comes from (e.g. the paper's section).
-    controller : GroupController
-        Law (7)-(9), formation (5), gains, commutation (16) and optional avoidance.
+    controller : GroupController or BaselineController
+        Law (7)-(9), formation (5), gains, commutation (16) and optional avoidance; or a baseline law
+        (:mod:`unimarch.model.baselines`).
     path : ReferencePath
         The marching path ``m(t)``.
     initial_state : ndarray, shape (n, 4)
@@ -140,6 +160,8 @@ class Scenario:
         The fully resolved table (every default filled in), which :meth:`to_dict` returns.
     testbed : Testbed or None
         The testbed realism of ``[measurement]``, ``[command]`` and the robot's limits, if any.
+    physics : PhysicsSettings or None
+        With ``simulation.method = "physics"``: the rigid-body robot of ``[robot]`` and the physics rate.
     output : OutputSettings
         The ``[output]`` table (figure formats).
     """
@@ -147,7 +169,7 @@ class Scenario:
     name: str
     description: str
     source: str
-    controller: GroupController
+    controller: GroupController | BaselineController
     path: ReferencePath
     initial_state: np.ndarray
     simulation: SimulationSettings
@@ -155,6 +177,7 @@ class Scenario:
     data: dict = field(repr=False)
     testbed: Testbed | None = None
     output: OutputSettings = OutputSettings()
+    physics: PhysicsSettings | None = None
 
     @classmethod
     def from_dict(cls, raw: dict, *, origin: str = "scenario") -> Scenario:
@@ -243,6 +266,10 @@ class Scenario:
         from ..sim.simulate import check_initial_state
 
         check_initial_state(self.controller, self.initial_state)
+        if self.physics is not None:   # before any work: the extra is there
+            from ..extras import require
+
+            require("mujoco", "simulation.method = 'physics'")
         return check_run(self.controller, self.simulation)
 
     def ideal(self) -> Scenario:
@@ -261,6 +288,8 @@ class Scenario:
             data["robot"] = {"wheel_radius": self.robot.wheel_radius, "axle_length": self.robot.axle_length}
             if self.robot.radius is not None:
                 data["robot"]["radius"] = self.robot.radius
+            if self.physics is not None:   # the rigid bodies stay; only their limits go
+                data["robot"].update(self.physics.robot.to_table())
         return Scenario.from_dict(data, origin=f"{self.name} (ideal)")
 
     def with_override(self, key: str, value: Any) -> Scenario:
@@ -394,13 +423,19 @@ def _build(raw: dict) -> Scenario:
             raise InputError(str(exc).replace("robots.", f"robots[{k + 1}].", 1)) from None
     x0 = np.array([[r["x"], r["y"], r["xi"], r["theta"]] for r in robots], dtype=float)
     formation = _formation(form, len(robots))
-    gains = Gains(**{k: ctrl[k] for k in ("k0", "k1", "c0", "c1", "q0", "allow_unstable")})
-    commutation = Commutation(**{k: ctrl.get(k) for k in
-                                 ("delta", "delta_exit", "theta_reading", "eta4_reading", "angle_error")})
-    # delta_exit stays as given: left out it means "= delta", which must follow a later override of delta.
-    avoidance = _avoidance(raw, gains)
-    controller = GroupController(law=Law(ctrl["law"]), formation=formation, gains=gains, commutation=commutation,
-                                 avoidance=avoidance)
+    if ctrl["law"] in BASELINE_LAWS:
+        controller, avoidance = _baseline_controller(raw, ctrl, formation), None
+    else:
+        for key in ("k0", "k1", "c0", "c1", "q0", "delta"):
+            if key not in ctrl:
+                raise InputError(f"controller.{key} is required (law {ctrl['law']}, eqs. 7-9 and 15-16)")
+        gains = Gains(**{k: ctrl[k] for k in ("k0", "k1", "c0", "c1", "q0", "allow_unstable")})
+        commutation = Commutation(**{k: ctrl.get(k) for k in
+                                     ("delta", "delta_exit", "theta_reading", "eta4_reading", "angle_error")})
+        # delta_exit stays as given: left out it means "= delta", which must follow a later override of delta.
+        avoidance = _avoidance(raw, gains)
+        controller = GroupController(law=Law(ctrl["law"]), formation=formation, gains=gains,
+                                     commutation=commutation, avoidance=avoidance)
     for key in ("t_final", "output_dt", "dt", "control_period", "rtol", "atol", "memory_limit"):
         if key in sim and sim[key] <= 0:
             raise InputError(f"simulation.{key} must be > 0; got {sim[key]!r}")
@@ -426,9 +461,16 @@ def _build(raw: dict) -> Scenario:
         if "formats" in data["output"]:
             output = OutputSettings(formats=check_formats(data["output"]["formats"], "output.formats"))
     data["robots"] = robots
+    physics = None
+    if sim["method"] == "physics":
+        if rb is None:
+            raise InputError("simulation.method = 'physics' needs a [robot] table (robot.preset = 'ysr-a-assumed', "
+                             "or the dimensions, masses, frictions and motor of docs/physics.md)")
+        physics = PhysicsSettings(robot=physical_robot(rb), rate=sim.get("physics_rate", DEFAULTS.physics_rate))
+        settings = dataclasses.replace(settings, physics=physics)   # what the method "physics" runs with
     return Scenario(name=top["name"], description=top["description"], source=top["source"],
                     controller=controller, path=path, initial_state=x0, simulation=settings, robot=robot,
-                    data=data, testbed=testbed, output=output)
+                    data=data, testbed=testbed, output=output, physics=physics)
 
 
 def check_formats(formats, where: str, example: str = "['png', 'svg']") -> tuple[str, ...]:
@@ -440,6 +482,44 @@ def check_formats(formats, where: str, example: str = "['png', 'svg']") -> tuple
     got = list(formats) if isinstance(formats, list | tuple) else formats
     raise InputError(f"{where} must list one or more of {', '.join(map(repr, FIGURE_FORMATS))}, each once "
                      f"(e.g. {example}); got {got!r}")
+
+
+def _slowest_rate(b: float, a: float) -> float:
+    """The decay rate (1/s) of the slowest root of ``s^2 + b s + a`` (0 if not Hurwitz)."""
+    return max(0.0, float(-max(np.roots([1.0, b, a]).real)))
+
+
+def _baseline_controller(raw: dict, ctrl: dict, formation: Formation) -> BaselineController:
+    """The baseline law of ``[controller]`` (``law = "frontpoint"`` or ``"tracking"``), its defaults filled in.
+
+    The front point's gains default to the slowest decay rate of the paper's blocks ``s^2 + k1 s + k0`` and
+    ``s^2 + c1 s + c0`` (when the scenario has them), so that its errors fade at the same asymptotic rate;
+    the tracking gains to Kanayama et al.'s (10, 64, 16).
+    """
+    from ..model.frontpoint import FrontPointGains
+    from ..model.tracking import TrackingGains
+
+    avoidance = raw.get("avoidance")
+    if isinstance(avoidance, dict) and avoidance.get("enabled") is True:
+        raise InputError(f"avoidance.enabled = true goes with eta1, eta2, eta3 only; law {ctrl['law']} runs "
+                         "without it (set avoidance.enabled = false)")
+    ctrl.setdefault("velocity_gain", DEFAULT_VELOCITY_GAIN)
+    if ctrl["law"] == BaselineLaw.TRACKING:
+        for key, value in zip(("kx", "ky", "ktheta"), KANAYAMA_GAINS, strict=True):
+            ctrl.setdefault(key, value)
+        gains = TrackingGains(kx=ctrl["kx"], ky=ctrl["ky"], ktheta=ctrl["ktheta"],
+                              velocity_gain=ctrl["velocity_gain"], theta_reading=ctrl["theta_reading"])
+    else:
+        ctrl.setdefault("lookahead", DEFAULT_LOOKAHEAD)
+        for key, (b, a) in (("frontpoint_k", ("k1", "k0")), ("frontpoint_c", ("c1", "c0"))):
+            if key not in ctrl:
+                if a not in ctrl or b not in ctrl:
+                    raise InputError(f"controller.{key} is required for law frontpoint (1/s), or give "
+                                     f"controller.{a} and controller.{b} to match their slowest rate")
+                ctrl[key] = _slowest_rate(ctrl[b], ctrl[a])
+        gains = FrontPointGains(lookahead=ctrl["lookahead"], k=ctrl["frontpoint_k"], c=ctrl["frontpoint_c"],
+                                velocity_gain=ctrl["velocity_gain"])
+    return BaselineController(law=BaselineLaw(ctrl["law"]), formation=formation, gains=gains)
 
 
 def _avoidance(raw: dict, gains: Gains) -> Avoidance | None:
@@ -497,15 +577,15 @@ def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dic
     cmd = _section(raw, "command") if "command" in raw else None
     limits = {k: rb[k] for k in ("max_wheel_speed", "max_xi", "max_u") if rb and k in rb}
     given = _section(raw, "robot") if "robot" in raw else {}
-    if sim["method"] != "sampled":   # a robot preset's own wheel limit: for its geometry and footprint, the
-        limits = {k: v for k, v in limits.items() if k in given}   # ideal robot of these methods runs unlimited
+    if sim["method"] not in ("sampled", "physics"):   # a robot preset's own wheel limit: for its geometry and
+        limits = {k: v for k, v in limits.items() if k in given}   # footprint, the ideal robot runs unlimited
     dwell = ctrl.get("min_dwell")
     if meas is None and cmd is None and not limits and not dwell and sim.get("seed") is None:
         return None
     asked = [f"[{n}]" for n, v in (("measurement", meas), ("command", cmd)) if v is not None]
     asked += [f"robot.{k}" for k in limits] + (["controller.min_dwell"] if dwell else [])
     asked += ["simulation.seed"] if sim.get("seed") is not None else []
-    if sim["method"] != "sampled":
+    if sim["method"] not in ("sampled", "physics"):
         raise InputError(f"testbed options ({', '.join(asked)}) are simulated with simulation.method = "
                          f"'sampled' only; got {sim['method']!r} (set simulation.method = 'sampled')")
     if meas is not None:

@@ -30,9 +30,10 @@ class SimulationSettings:
 
     Parameters
     ----------
-    method : {"continuous", "rk4", "sampled"}
+    method : {"continuous", "rk4", "sampled", "physics"}
         Adaptive DOP853 with the switches of rule (16) located; fixed-step RK4; the experiment's
-        sampled-data loop (zero-order hold at ``control_period``, the plant (3) integrated exactly).
+        sampled-data loop (zero-order hold at ``control_period``, the plant (3) integrated exactly); the
+        same loop against rigid-body robots in MuJoCo (:mod:`unimarch.sim.physics`).
     t_final : float
         Horizon (s).
     output_dt : float
@@ -54,6 +55,11 @@ class SimulationSettings:
     max_switches : int
         Safety limit on the number of mode switches of ``"continuous"`` (a Zeno-like chattering commutation
         raises); not a scenario field.
+    physics_rate : float
+        Physics steps per second of ``"physics"`` (Hz).
+    physics : unimarch.sim.physics.loop.PhysicsSettings or None
+        The rigid-body robot (and rate) of ``"physics"``, which needs it; not a scenario field (a scenario
+        builds it from ``[robot]`` and ``physics_rate``).
     """
 
     method: str = "continuous"
@@ -67,6 +73,8 @@ class SimulationSettings:
     engine: str = "auto"
     memory_limit: float = DEFAULT_MEMORY_LIMIT_GB
     max_switches: int = 100_000
+    physics_rate: float = 500.0
+    physics: object = None
 
 
 DEFAULTS = SimulationSettings()

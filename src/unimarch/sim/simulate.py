@@ -2,7 +2,8 @@
 
 Each method is an entry of the one table :data:`unimarch.sim.methods.METHODS` (as SciPy's ``solve_ivp``
 keeps its methods): ``"continuous"`` (adaptive DOP853, switches of rule (16) located), ``"rk4"`` and
-``"sampled"`` (the experiment's sampled-data loop, with a ``testbed`` its camera, link and wheel limits).
+``"sampled"`` (the experiment's sampled-data loop, with a ``testbed`` its camera, link and wheel limits),
+``"physics"`` (that loop against MuJoCo robots, :mod:`.physics`).
 How to simulate is one value, :class:`~unimarch.sim.settings.SimulationSettings` (a scenario's
 ``[simulation]`` table), passed whole; keywords replace single fields of it.
 
@@ -19,6 +20,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.avoidance import encounters
+from ..model.baselines import BaselineController
 from ..model.controller import GroupController
 from ..model.paths import ReferencePath
 from .budget import check_run
@@ -63,8 +65,12 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         Horizon (s, > 0); the run covers ``[0, t_final]``. Default ``settings.t_final``.
     settings : SimulationSettings
         How to simulate (a scenario's ``simulation``); the fields are described here:
-    method : {"continuous", "rk4", "sampled"}
-        A name of :data:`unimarch.sim.methods.METHODS`; see the module docstring.
+    method : {"continuous", "rk4", "sampled", "physics"}
+        A name of :data:`unimarch.sim.methods.METHODS`; see the module docstring. ``"physics"``: the
+        sampled loop (with ``testbed``, if given) against MuJoCo robots, which needs ``physics``
+        (:func:`unimarch.sim.physics.loop.simulate_physics`; a ``PhysicsResult``).
+    physics : unimarch.sim.physics.loop.PhysicsSettings
+        The rigid-body robot and the physics rate of ``"physics"``.
     output_dt : float
         Spacing of the output grid (s) for ``"continuous"``; for ``"rk4"`` and ``"sampled"`` outputs fall on
         steps (every step, or every sub-step of a control period no longer than ``output_dt``).
@@ -131,11 +137,11 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     else:
         engine = resolve_engine(settings.engine, method.name, controller)
     result = method.run(controller, path, x0, settings, engine=engine, testbed=testbed)
-    notes += _graph_notes(controller, settings.engine, testbed)
+    notes += _graph_notes(controller, settings.engine, testbed) + _baseline_notes(controller, settings.engine, testbed)
     if controller.avoidance is not None:
         notes += _avoidance_notes(settings.engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
-    return dataclasses.replace(result, notes=tuple(notes)) if notes else result
+    return dataclasses.replace(result, notes=result.notes + tuple(notes)) if notes else result
 
 
 def _graph_notes(controller, engine: str, testbed) -> list[str]:
@@ -145,6 +151,16 @@ def _graph_notes(controller, engine: str, testbed) -> list[str]:
     if (engine == "auto" and testbed is None and not controller.formation.is_tree
             and importlib.util.find_spec("numba") is not None):
         return ["the compiled engine runs tree formations only: this graph formation ran on the numpy reference"]
+    return []
+
+
+def _baseline_notes(controller, engine: str, testbed) -> list[str]:
+    """Say that "auto" did not take the compiled engine because the law is a baseline."""
+    import importlib.util
+
+    if (engine == "auto" and testbed is None and isinstance(controller, BaselineController)
+            and importlib.util.find_spec("numba") is not None):
+        return [f"the compiled engine runs eta1-eta3 only: law {controller.law} ran on the numpy reference"]
     return []
 
 
@@ -170,6 +186,11 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
         raise InputError(f"simulation.engine must be one of {', '.join(ENGINES)}; got {engine!r}")
     entry = method_named(method)
     if engine == "numpy":
+        return "numpy"
+    if isinstance(controller, BaselineController):   # no kernels for the baselines: numpy only
+        if engine == "numba":
+            raise InputError(f"simulation.engine = 'numba' runs eta1-eta3 only; law {controller.law} runs on "
+                             "numpy: set simulation.engine = 'auto' or 'numpy'")
         return "numpy"
     if controller is not None and controller.avoidance is not None:
         if engine == "numba":
