@@ -6,6 +6,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from unimarch.errors import InputError
 from unimarch.model.unicycle import zoh_propagate
@@ -138,3 +140,14 @@ def test_two_robots_driven_head_on_touch_when_their_footprints_meet():
     # closing at 0.2 m/s from 0.2 m apart, the 75 mm footprints meet at (0.2 - 0.075) / 0.2 s
     assert geometric == pytest.approx((gap - 2 * YSR.radius) / 0.2, abs=0.02)
     assert plant.record.time_in_contact[0] > 0.1
+
+
+@settings(max_examples=6, deadline=None)
+@given(v=st.floats(-0.15, 0.15), w=st.floats(-1.0, 1.0), theta=st.floats(-3.0, 3.0))
+def test_gentle_commands_follow_the_arc_for_any_speed_and_turn(v, w, theta):
+    x0 = np.array([[0.0, 0.0, v, theta]])
+    plant = PhysicsPlant(YSR, x0, 500, w0=np.array([w]))
+    drive(plant, v, w, 2.0)
+    exact = zoh_propagate(x0, np.array([[0.0, w]]), 2.0)[0]
+    assert np.hypot(*(plant.state[0, :2] - exact[:2])) < 1e-3
+    assert abs(plant.state[0, 3] - exact[3]) < 0.01
