@@ -142,7 +142,12 @@ class Emulator:
         n = self.n = scenario.controller.n
         tb = scenario.testbed or Testbed()
         self.tb = tb
-        self.world = RobotWorld(scenario.initial_state, tb, 1.0 / settings.physics_rate)
+        if getattr(scenario, "physics", None) is not None:   # simulation.method = "physics": MuJoCo bodies
+            from .physics_world import PhysicsWorld
+
+            self.world = PhysicsWorld(scenario.initial_state, tb, scenario.physics)
+        else:
+            self.world = RobotWorld(scenario.initial_state, tb, 1.0 / settings.physics_rate)
         meas = tb.measurement
         self.frame_dt = 1.0 / meas.camera_rate if meas.camera_rate else settings.control_period
         self.noise_rng, self.drop_rng, self.loss_rng = tb.generators()

@@ -1,0 +1,50 @@
+"""The live emulator's MuJoCo robots (`PhysicsWorld`) against its exact unicycles (`RobotWorld`)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from unimarch.config.presets import load_preset  # noqa: E402
+from unimarch.live.emulator import RobotWorld  # noqa: E402
+from unimarch.live.physics_world import PhysicsWorld  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_preset("paper-4.3").with_overrides([("simulation.method", "physics"),
+                                                    ("robot.preset", "ysr-a-assumed")])
+
+
+def test_gentle_commands_move_the_bodies_as_the_unicycles(scenario):
+    x0 = scenario.initial_state.copy()
+    x0[:, 2] = 0.1
+    bodies, unicycles = PhysicsWorld(x0, scenario.testbed, scenario.physics), RobotWorld(x0, scenario.testbed)
+    for world in (bodies, unicycles):
+        for i in range(3):
+            world.command(i, 0.1, 0.0)
+    for t in np.arange(1, 151) * 0.02:   # the emulator's wake-ups, 3 s
+        bodies.advance(t)
+        unicycles.advance(t)
+    assert bodies.plant.t == pytest.approx(3.0)
+    assert np.max(np.linalg.norm(bodies.pose()[:, :2] - unicycles.pose()[:, :2], axis=1)) < 1e-3
+    assert np.allclose(bodies.state[:, 2], 0.1, atol=1e-3)
+
+
+def test_time_advances_in_whole_steps_and_never_back(scenario):
+    world = PhysicsWorld(scenario.initial_state, scenario.testbed, scenario.physics)
+    world.advance(0.0031)
+    assert world.plant.t == pytest.approx(0.002)   # one 2 ms step; the pose is that step's
+    world.advance(0.001)
+    assert world.t == 0.0031 and world.plant.t == pytest.approx(0.002)
+
+
+def test_the_wheel_limit_applies_and_a_large_turn_meets_the_torque_limit(scenario):
+    world = PhysicsWorld(scenario.initial_state, scenario.testbed, scenario.physics)
+    world.command(0, 0.0, 500.0)    # eta4-like turn rate: far beyond what the wheels and motors give
+    world.advance(0.2)
+    assert world.saturated[0] == 1
+    assert world.plant.record.time_at_limit[0] > 0.02
+    assert abs(world.w[0]) < 40.0 * 0.025 / 0.035 + 1e-6   # the limited set-point: r * 40 rad/s / (L/2)
