@@ -28,23 +28,30 @@ def test_gentle_commands_move_the_bodies_as_the_unicycles(scenario):
     for t in np.arange(1, 151) * 0.02:   # the emulator's wake-ups, 3 s
         bodies.advance(t)
         unicycles.advance(t)
-    assert bodies.plant.t == pytest.approx(3.0)
     assert np.max(np.linalg.norm(bodies.pose()[:, :2] - unicycles.pose()[:, :2], axis=1)) < 1e-3
+    assert bodies.plant.t == pytest.approx(3.0)
     assert np.allclose(bodies.state[:, 2], 0.1, atol=1e-3)
 
 
 def test_time_advances_in_whole_steps_and_never_back(scenario):
     world = PhysicsWorld(scenario.initial_state, scenario.testbed, scenario.physics)
     world.advance(0.0031)
+    world.pose()
     assert world.plant.t == pytest.approx(0.002)   # one 2 ms step; the pose is that step's
     world.advance(0.001)
+    world.pose()
     assert world.t == 0.0031 and world.plant.t == pytest.approx(0.002)
+    world.advance(0.05)                            # batched: nothing stepped until read or commanded
+    assert world.plant.t == pytest.approx(0.002)
+    world.command(0, 0.1, 0.0)
+    assert world.plant.t == pytest.approx(0.05)
 
 
 def test_the_wheel_limit_applies_and_a_large_turn_meets_the_torque_limit(scenario):
     world = PhysicsWorld(scenario.initial_state, scenario.testbed, scenario.physics)
     world.command(0, 0.0, 500.0)    # eta4-like turn rate: far beyond what the wheels and motors give
     world.advance(0.2)
+    w = world.w[0]
     assert world.saturated[0] == 1
     assert world.plant.record.time_at_limit[0] > 0.02
-    assert abs(world.w[0]) < 40.0 * 0.025 / 0.035 + 1e-6   # the limited set-point: r * 40 rad/s / (L/2)
+    assert abs(w) < 40.0 * 0.025 / 0.035 + 1e-6   # the limited set-point: r * 40 rad/s / (L/2)

@@ -44,6 +44,7 @@ class PhysicsWorld:
 
     def command(self, i: int, v: float, w: float) -> None:
         """New set-point of robot ``i`` (from the next physics step on), after the wheel limit."""
+        self._catch_up()   # the old set-points up to now
         if self.max_wheel is not None:
             sv, sw, scale = saturate_wheels(np.array([v]), np.array([w]), self.robot, self.max_wheel)
             self.saturated[i] += int(scale[0] < 1.0)
@@ -51,11 +52,17 @@ class PhysicsWorld:
         self.set_v[i], self.set_w[i] = v, w
 
     def advance(self, t: float) -> None:
-        """Step the bodies up to time ``t`` (whole physics steps; robots stand still before 0)."""
-        if t <= self.t:
-            return
-        self.t = t
-        steps = int(np.floor((t - self.plant.t) / self.plant.h + 1e-9))
+        """Move the world's time to ``t`` (never back); the bodies catch up when they are read or commanded.
+
+        The emulator wakes at ``live.physics_rate`` for its timeouts; stepping MuJoCo there, one step per
+        call, would cost a call's overhead each time, so the steps are taken in batches.
+        """
+        if t > self.t:
+            self.t = t
+
+    def _catch_up(self) -> None:
+        """Whole physics steps up to :attr:`t` with the current set-points."""
+        steps = int(np.floor((self.t - self.plant.t) / self.plant.h + 1e-9))
         if steps > 0:
             ref = self.plant.wheel_setpoints(self.set_v, self.set_w)
             self.plant.run(np.broadcast_to(ref, (steps, *ref.shape)))
@@ -63,14 +70,17 @@ class PhysicsWorld:
     @property
     def state(self) -> np.ndarray:
         """``(n, 4)`` true ``[x, y, v_realised, theta]`` of the last physics step."""
+        self._catch_up()
         return self.plant.state
 
     @property
     def w(self) -> np.ndarray:
         """``(n,)`` realised yaw rates of the last physics step."""
+        self._catch_up()
         return self.plant.pose[:, 4].copy()
 
     def pose(self) -> np.ndarray:
         """``(n, 3)`` true ``[x, y, theta]`` (theta continuous)."""
+        self._catch_up()
         return self.plant.state[:, [0, 1, 3]]
 
