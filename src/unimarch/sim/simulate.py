@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.avoidance import encounters
+from ..model.baselines import BaselineController
 from ..model.controller import GroupController
 from ..model.paths import ReferencePath
 from .budget import check_run
@@ -136,7 +137,7 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
     else:
         engine = resolve_engine(settings.engine, method.name, controller)
     result = method.run(controller, path, x0, settings, engine=engine, testbed=testbed)
-    notes += _graph_notes(controller, settings.engine, testbed)
+    notes += _graph_notes(controller, settings.engine, testbed) + _baseline_notes(controller, settings.engine, testbed)
     if controller.avoidance is not None:
         notes += _avoidance_notes(settings.engine, testbed) + encounters(
             result.t, result.states[..., :2], result.modes, controller.avoidance)
@@ -150,6 +151,16 @@ def _graph_notes(controller, engine: str, testbed) -> list[str]:
     if (engine == "auto" and testbed is None and not controller.formation.is_tree
             and importlib.util.find_spec("numba") is not None):
         return ["the compiled engine runs tree formations only: this graph formation ran on the numpy reference"]
+    return []
+
+
+def _baseline_notes(controller, engine: str, testbed) -> list[str]:
+    """Say that "auto" did not take the compiled engine because the law is a baseline."""
+    import importlib.util
+
+    if (engine == "auto" and testbed is None and isinstance(controller, BaselineController)
+            and importlib.util.find_spec("numba") is not None):
+        return [f"the compiled engine runs eta1-eta3 only: law {controller.law} ran on the numpy reference"]
     return []
 
 
@@ -175,6 +186,11 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
         raise InputError(f"simulation.engine must be one of {', '.join(ENGINES)}; got {engine!r}")
     entry = method_named(method)
     if engine == "numpy":
+        return "numpy"
+    if isinstance(controller, BaselineController):   # no kernels for the baselines: numpy only
+        if engine == "numba":
+            raise InputError(f"simulation.engine = 'numba' runs eta1-eta3 only; law {controller.law} runs on "
+                             "numpy: set simulation.engine = 'auto' or 'numpy'")
         return "numpy"
     if controller is not None and controller.avoidance is not None:
         if engine == "numba":
