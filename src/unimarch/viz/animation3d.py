@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import publish, temporary_beside
 from ..errors import InputError
 from ..extras import require
 from ..sim.physics.mjcf import chassis_geom, robot_mjcf
 from ..sim.physics.robot import PHYSICAL_PRESETS, PhysicalRobot, physical_robot
 from ..sim.result import SimulationResult
-from ..atomic import publish, temporary_beside
 
 __all__ = ["write_animation_3d", "display_robot", "RENDERER_HELP"]
 

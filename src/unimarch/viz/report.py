@@ -692,7 +692,7 @@ def _sec_4_3_physics(directory: Path, rep: dict) -> list[str]:
         f"<p><strong>Not the paper's experiment.</strong> {_esc(e['label'])}.</p>",
         "<p>" + " &middot; ".join(f"<strong>{_esc(k)}</strong>: {_esc(format_value(e.get(k)))}"
                                   for k in keys if k in e) + "</p>",
-        _drawn_figure(directory, "fig08_simulation_vs_physics",
+        drawn_figure(directory, "fig08_simulation_vs_physics",
                       "<strong>Fig. 8 (our version).</strong> Kinematic simulation (solid) against the physics "
                       "simulation with assumed robot parameters (dashed), standing where the paper has its "
                       "experiment.", "Fig. 8 physics"),
