@@ -138,3 +138,15 @@ def test_a_diverged_run_is_counted_and_left_out_of_the_medians():
     s = summarise_runs(plan, rows)
     assert s["laws"]["tracking"]["diverged"] == 1 and s["laws"]["eta1"]["diverged"] == 0
     assert s["laws"]["tracking"]["J_integral"]["median"] == 1.0 and s["laws"]["eta1"]["J_integral"]["median"] == 1.5
+
+
+@pytest.mark.slow
+def test_compare_runs_on_the_physics_plant():
+    pytest.importorskip("mujoco")
+    sc = load_preset("paper-4.1").with_overrides([("simulation.method", "physics"), ("simulation.t_final", 1.0),
+                                                  ("robot", {"preset": "ysr-a-assumed"})])
+    plan = ComparePlan(base=sc.to_dict(), laws=("eta1", "frontpoint", "tracking"))
+    for law in plan.laws:
+        row = compare_run(plan.to_json(), law, 0)
+        assert row["status"] == "ok" and np.isfinite(row["J_integral"]) and row["peak_wheel_speed"] <= 40.0 + 1e-9
+        assert row["time_at_wheel_limit"] is not None
