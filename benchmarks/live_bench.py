@@ -2,6 +2,7 @@
 
     python benchmarks/live_bench.py            # all rows, writes benchmarks/live_results.json
     python benchmarks/live_bench.py --quick    # shorter runs (a smoke test of the script)
+    python benchmarks/live_bench.py --only stops   # one row (the others are kept from the file)
 
 Every row has its baselines measured in the same run: the per-robot numpy reference (one
 ``RobotAgent.command`` per robot and tick) and the stacked numpy laws, against the compiled per-robot step
@@ -27,6 +28,16 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "live_results.json"
+#: the sources before issue 18's e-stop path (the main branch when it was taken up): the cold e-stop's baseline
+BASELINE_COMMIT = "310c3a5"
+
+
+def _baseline_sources(tmp: str) -> str:
+    """``src`` of :data:`BASELINE_COMMIT`, exported into ``tmp``; its path for PYTHONPATH."""
+    archive = subprocess.run(["git", "-C", str(HERE.parent), "archive", BASELINE_COMMIT, "src"], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+    return str(Path(tmp) / "src")
 
 
 # ------------------------------------------------------------------------------------------ helpers
@@ -249,18 +260,145 @@ def inside_hundred(seconds: float) -> None:
     print(json.dumps(result))
 
 
+# ------------------------------------------------------------------------------------------ row 4: stops
+def bench_stops(quick: bool) -> dict:
+    """Command-to-stop of an e-stop: a cold `unimarch live estop` (process start, imports, discovery) and a
+    pre-started one (`live estop --at`, set up beforehand), against a running controller and emulator."""
+    from unimarch.live.netns import private_network_available, run_in_private_network
+
+    ok, why = private_network_available()
+    if not ok:
+        return {"skipped": why}
+    load = _load()
+    done = run_in_private_network([sys.executable, __file__, "--inside-stops", "1" if quick else "3"],
+                                  capture_output=True, text=True, timeout=1800)
+    if done.returncode != 0:
+        return {"failed": done.stderr[-3000:]}
+    rows = json.loads(done.stdout.strip().splitlines()[-1])
+    rows["settings_and_imports"] = _estop_imports(3 if quick else 10)
+    return rows | {"machine_before": load, "machine_after": _load()}
+
+
+def _estop_imports(trials: int) -> dict:
+    """What a cold e-stop pays before it opens DDS: a fresh interpreter resolving its settings and importing
+    what publishing needs, these sources against :data:`BASELINE_COMMIT`'s, interleaved."""
+    code = {"this": ("from unimarch.cli.live import _estop_settings; import unimarch.live.estop, "
+                     "unimarch.live.transport; _estop_settings(None, 'paper-4.3', (), None, None)"),
+            "baseline": ("from unimarch.cli.live import _setup; import unimarch.live.estop, "
+                              "unimarch.live.transport; _setup(None, 'paper-4.3', (), None, None)")}
+    times = {k: [] for k in code}
+    with tempfile.TemporaryDirectory() as base:
+        paths = {"this": str(HERE.parent / "src"), "baseline": _baseline_sources(base)}
+        for _ in range(trials):
+            for k in code:
+                t = time.perf_counter()
+                subprocess.run([sys.executable, "-c", code[k]], check=True,
+                               env={**os.environ, "PYTHONPATH": paths[k]})
+                times[k].append((time.perf_counter() - t) * 1e3)
+    out = {k: {"p50_ms": float(np.median(v)), "min_ms": float(min(v))} for k, v in times.items()}
+    out["ratio_p50"] = out["this"]["p50_ms"] / out["baseline"]["p50_ms"]
+    return out | {"trials": trials}
+
+
+def _estop_trial(work: Path, kind: str, baseline: str) -> dict:
+    """Emulator + controller (paper-4.3, SCHED_FIFO 10) moving; then one e-stop; times in ms.
+
+    ``cold``: ``unimarch live estop`` started at the command time; ``cold_baseline``: the same command from
+    :data:`BASELINE_COMMIT`'s sources (the scenario loaded whole, every extra imported), the baseline of the
+    same run; ``prestarted``: a ``live estop`` set up beforehand, told to publish by a file.
+    Every process uses ``dds_config = "environment"``, which both versions know.
+    """
+    base = [sys.executable, "-m", "unimarch", "live"]
+    common = ["--preset", "paper-4.3", "--set", "live.realtime_priority=10", "--dds-config", "environment"]
+    start = time.time_ns() + 4_000_000_000
+    procs = {}
+    for role, extra in (("emulate", []), ("control", ["--t-final", "60"])):
+        procs[role] = subprocess.Popen([*base, role, *common, "--start-at", f"{start / 1e9:.6f}", *extra,
+                                        "--stats", str(work / f"{role}.npz"), "--ready-file", str(work / role)],
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    stamp_file, go = work / "published", work / "go"
+    env = dict(os.environ)
+    if kind == "cold_baseline":
+        env["PYTHONPATH"] = baseline
+    estop = None
+    if kind == "prestarted":
+        estop = subprocess.Popen([*base, "estop", *common, "--start-file", str(go), "--after-start", "0",
+                                  "--duration", "1", "--stamp-file", str(stamp_file), "--ready-file",
+                                  str(work / "estop")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        while not (work / "estop").exists():
+            time.sleep(0.01)
+    while time.time_ns() < start + 1_500_000_000 or not all((work / r).exists() for r in procs):
+        time.sleep(0.01)                              # moving for 1.5 s
+    t_cmd = time.time_ns()
+    if kind == "prestarted":
+        (work / "go.tmp").write_text(f"{t_cmd}\n")
+        os.replace(work / "go.tmp", go)
+    else:
+        estop = subprocess.Popen([*base, "estop", *common, "--duration", "1", "--stamp-file", str(stamp_file)],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    estop.wait(120)
+    time.sleep(0.5)
+    for proc in procs.values():
+        proc.terminate()
+    for proc in procs.values():
+        proc.wait(30)
+    published = int(stamp_file.read_text().split()[0])
+
+    def first_estop(role):
+        with np.load(work / f"{role}.npz") as d:
+            events = json.loads(str(d["events"]))
+        hits = [e["stamp_ns"] for e in events if e["event"] == "estop"]
+        stops = [e["stamp_ns"] for e in events if e["event"] in ("stopped", "stop") and e["stamp_ns"] >= t_cmd]
+        return hits[0] if hits else (min(stops) if stops and role == "emulate" else None)
+
+    out = {"command_to_published_ms": (published - t_cmd) / 1e6}
+    for role in ("control", "emulate"):
+        got = first_estop(role)
+        out[f"command_to_{role}_stop_ms"] = None if got is None else (got - t_cmd) / 1e6
+        out[f"published_to_{role}_stop_ms"] = None if got is None else (got - published) / 1e6
+    for f in work.iterdir():
+        f.unlink()
+    return out
+
+
+def inside_stops(trials: int) -> None:
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryDirectory() as base:
+        baseline = _baseline_sources(base)
+        kinds = ("cold", "cold_baseline", "prestarted")
+        runs = {kind: [] for kind in kinds}
+        for _ in range(trials):          # interleaved, so a changing load hits every kind alike
+            for kind in kinds:
+                runs[kind].append(_estop_trial(Path(tmp), kind, baseline))
+        for kind in kinds:
+            got = runs[kind]
+            row = {"trials": trials}
+            for key in got[0]:
+                vals = [g[key] for g in got if g[key] is not None]
+                row[key] = {"p50": float(np.percentile(vals, 50)), "max": float(max(vals)),
+                            "missed": trials - len(vals)} if vals else {"missed": trials}
+            rows[kind] = row
+    rows["cold_over_baseline_command_to_published_p50"] = (rows["cold"]["command_to_published_ms"]["p50"]
+                                                          / rows["cold_baseline"]["command_to_published_ms"]["p50"])
+    print(json.dumps(rows))
+
+
 # ------------------------------------------------------------------------------------------ main
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--out", type=Path, default=RESULTS)
-    parser.add_argument("--only", choices=("compute", "latency", "hundred"), default=None)
+    parser.add_argument("--only", choices=("compute", "latency", "hundred", "stops"), default=None)
     parser.add_argument("--inside-hundred", type=float, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--inside-stops", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.inside_hundred is not None:
         inside_hundred(args.inside_hundred)
         return
-    rows = {"compute": bench_compute, "latency": bench_latency, "hundred": bench_hundred}
+    if args.inside_stops is not None:
+        inside_stops(args.inside_stops)
+        return
+    rows = {"compute": bench_compute, "latency": bench_latency, "hundred": bench_hundred, "stops": bench_stops}
     results = {"when": time.strftime("%Y-%m-%d %H:%M:%S %Z"), "quick": args.quick, "machine": _load()}
     if args.out.exists() and args.only:
         results = json.loads(args.out.read_text()) | {"when": results["when"]}

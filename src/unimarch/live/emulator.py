@@ -8,7 +8,8 @@ exceeds ``[robot] max_wheel_speed`` (curvature kept, :func:`~unimarch.sim.testbe
 realised through the first-order velocity loop ``[command] wheel_lag`` if set. Between events the motion is
 integrated exactly (:func:`~unimarch.model.unicycle.zoh_propagate`; with a lag, in sub-steps of at most
 ``1 / live.physics_rate``); the loop also wakes at ``live.physics_rate`` (>= 250 Hz) to apply the command
-timeout: a robot without a command for ``live.command_timeout`` seconds stops. ``[command]
+timeout: a robot without a command for ``live.command_timeout`` seconds stops. An e-stop on
+``live.estop_topic`` stops every robot at once and for good (as a robot base's e-stop input does). ``[command]
 loss_probability`` drops received commands at random (the robot keeps its last set-point).
 
 The world starts at the shared start time ``t0`` with the scenario's ``[[robots]]`` state (``xi`` as the
@@ -42,7 +43,7 @@ from ..model.formation import paper_number
 from ..model.unicycle import THETA, XI, X, Y, zoh_propagate
 from ..sim.settings import step_count
 from ..sim.testbed import Testbed, saturate_wheels
-from .cdr import ODOM_TWIST, TURTLE_POSE, Codec, encode_turtle_pose, quaternion_from_yaw, read_twist
+from .cdr import ODOM_TWIST, TURTLE_POSE, Codec, decode_bool, encode_turtle_pose, quaternion_from_yaw, read_twist
 from .clock import ClockMap, percentiles, sleep_until
 from .process import EventLog, StopFlag, mark_ready, run_on_dds, save_npz_atomic, say, wait_for_start
 
@@ -136,13 +137,18 @@ class EmulatorPlan:
 
 class Emulator:
     def __init__(self, scenario, settings, plan: EmulatorPlan, participant) -> None:
-        from .transport import RawReader, RawWriter, Waiter
+        from .transport import EstopReaders, MatchCheck, RawReader, RawWriter, Waiter
 
         self.sc, self.cfg, self.plan = scenario, settings, plan
         n = self.n = scenario.controller.n
         tb = scenario.testbed or Testbed()
         self.tb = tb
-        self.world = RobotWorld(scenario.initial_state, tb, 1.0 / settings.physics_rate)
+        if getattr(scenario, "physics", None) is not None:   # simulation.method = "physics": MuJoCo bodies
+            from .physics_world import PhysicsWorld
+
+            self.world = PhysicsWorld(scenario.initial_state, tb, scenario.physics)
+        else:
+            self.world = RobotWorld(scenario.initial_state, tb, 1.0 / settings.physics_rate)
         meas = tb.measurement
         self.frame_dt = 1.0 / meas.camera_rate if meas.camera_rate else settings.control_period
         self.noise_rng, self.drop_rng, self.loss_rng = tb.generators()
@@ -154,8 +160,10 @@ class Emulator:
                                         depth=4) for k in range(n)]
         crel = settings.command_reliability == "reliable"
         self.cmd_readers = [RawReader(participant, settings.topics("command", k), settings.command_msg,
-                                      reliable=crel, depth=10) for k in range(n)]
-        self.waiter = Waiter(participant, self.cmd_readers)
+                                      reliable=crel, depth=settings.command_depth) for k in range(n)]
+        self.estop_readers = EstopReaders(participant, settings.estop_topic)
+        self.estopped = False
+        self.waiter = Waiter(participant, self.cmd_readers + self.estop_readers.readers)
         names = settings.robot_names
         if settings.pose_msg == ODOMETRY:
             self.pose_codecs = [Codec(ODOMETRY, (settings.frame_id, f"{names[k]}/base_link")) for k in range(n)]
@@ -169,6 +177,10 @@ class Emulator:
         self.stop.wakers.append(self.waiter.wake)
         self.clock = ClockMap.measure()
         self.events = EventLog(plan.name)
+        self.matches = MatchCheck(
+            [(f"no publisher on the command topic {r.topic}", r) for r in self.cmd_readers]
+            + [(f"no subscriber on the pose topic {w.topic}", w) for w in self.pose_writers],
+            participant.domain_id, settings.dds_config)
         self.last_rx = np.zeros(n)                 # world time of each robot's last command
         self.timed_out = np.zeros(n, bool)
         self.window = (0, -1)       # set by set_start
@@ -206,7 +218,28 @@ class Emulator:
             stamp = self.clock.to_realtime(self._mono(t))
             self.events.add("stopped" if now_stopped else "moving", self.labels[i], why, stamp_ns=stamp)
 
+    def take_estop(self) -> None:
+        """An e-stop (``std_msgs/Bool`` true) stops every robot now and for good, as a robot base's e-stop
+        input does: later commands are counted but not applied."""
+        for data in self.estop_readers.take():
+            try:
+                on = decode_bool(data)
+            except ValueError:
+                self.bad_messages += 1
+                continue
+            if on and not self.estopped:
+                now = time.monotonic_ns()
+                t = self._world_time(now)
+                self.world.advance(t)
+                self.estopped = True
+                for i in range(self.n):
+                    self._set(i, 0.0, 0.0, "e-stop", t)
+                self.events.add("estop", reason="emergency stop received; every robot stops for good",
+                                stamp_ns=self.clock.to_realtime(now))
+        self.estop_readers.relay()
+
     def take_commands(self) -> None:
+        self.take_estop()
         now = time.monotonic_ns()
         t = self._world_time(now)
         got = []
@@ -230,6 +263,8 @@ class Emulator:
                 self.cmd_latency.append(rx - stamp)
             if loss > 0 and self.loss_rng.random() < loss:
                 self.cmd_dropped[i] += 1
+                continue
+            if self.estopped:
                 continue
             self.last_rx[i] = max(t, 0.0)
             if self.timed_out[i]:
@@ -339,6 +374,8 @@ class Emulator:
                     self.world.advance(t)
                     self.check_timeouts(t)
                     next_phys = now + phys_ns
+                    for message in self.matches.poll():
+                        self.events.add("unmatched", reason=message)
         finally:
             why = f"stopped by {self.stop.name}" if self.stop else "end of its duration"
             self.events.add("stop", reason=why)

@@ -24,22 +24,26 @@ writer that leaves produces samples without data (``valid_data`` False, skipped 
 
 from __future__ import annotations
 
+import os
 import socket
+import time
 from importlib import resources
 from pathlib import Path
 
 from ..errors import InputError
-from .cdr import dds_topic_name, message
+from .cdr import dds_topic_name, decode_bool, message
 
-__all__ = ["LOOPBACK_CONFIG", "cyclone_config", "Participant", "RawWriter", "RawReader", "Waiter",
+__all__ = ["LOOPBACK_CONFIG", "cyclone_config", "ros_discovery", "describe_dds_config", "MatchCheck", "Participant",
+           "RawWriter", "RawReader", "EstopReaders", "Waiter",
            "require_live"]
 
 #: The shipped Cyclone DDS configuration: loopback only, unicast discovery, no multicast.
 LOOPBACK_CONFIG = "cyclonedds-loopback.xml"
 
 
-def require_live() -> None:
-    """Import the ``[live]`` extra's packages or raise :class:`~unimarch.extras.MissingExtraError` naming it.
+def require_live(dds_only: bool = False) -> None:
+    """Import the ``[live]`` extra's packages (``dds_only``: only cyclonedds, for ``live estop``) or raise
+    :class:`~unimarch.extras.MissingExtraError` naming it.
 
     A cyclonedds wheel whose bundled C library is missing raises IndexError or a loader exception on
     import, not ImportError, so any exception counts as "not installed".
@@ -47,7 +51,9 @@ def require_live() -> None:
     from ..extras import MissingExtraError, pip_install
 
     missing = []
-    for module in ("cyclonedds.domain", "rosbags.rosbag2", "mcap.reader", "mcap_ros2.decoder"):
+    modules = ("cyclonedds.domain",) if dds_only else ("cyclonedds.domain", "rosbags.rosbag2", "mcap.reader",
+                                                        "mcap_ros2.decoder")
+    for module in modules:
         try:
             __import__(module)
         except Exception as exc:  # noqa: BLE001 - see the docstring
@@ -58,14 +64,85 @@ def require_live() -> None:
                                 "mcap-ros2-support)")
 
 
-def cyclone_config(dds_config: str) -> str | None:
-    """The configuration handed to ``Domain``: the shipped loopback file, a user's file, or None.
+def ros_discovery(env=None) -> tuple[str, str]:
+    """Cyclone's configuration as rmw_cyclonedds (ROS 2 Jazzy) builds it from the environment.
 
-    ``"environment"`` gives None: ``CYCLONEDDS_URI`` (or Cyclone's defaults, which use the machine's
-    network interfaces) applies.
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (``SUBNET`` when unset; an unknown value means ``LOCALHOST``, as rcl
+    reads it), ``ROS_STATIC_PEERS`` (``;``-separated), the deprecated ``ROS_LOCALHOST_ONLY=1`` (``LOCALHOST``,
+    static peers ignored), then ``CYCLONEDDS_URI`` appended: ``SUBNET`` keeps Cyclone's multicast discovery
+    and adds the static peers; ``LOCALHOST`` turns multicast off and adds ``localhost`` and the static peers;
+    ``OFF`` turns multicast off and tags the domain with this process's id (nothing is discovered);
+    ``SYSTEM_DEFAULT`` changes nothing.
+
+    Parameters
+    ----------
+    env : mapping, optional
+        The environment (default ``os.environ``).
+
+    Returns
+    -------
+    (str, str)
+        The configuration string for ``Domain`` (XML fragments and URIs separated by commas; empty: Cyclone's
+        defaults) and a one-line description of it.
+    """
+    env = os.environ if env is None else env
+    peers = [p.strip() for p in env.get("ROS_STATIC_PEERS", "").split(";") if p.strip()]
+    scope = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip() or "SUBNET"
+    note = ""
+    if env.get("ROS_LOCALHOST_ONLY", "").strip() == "1":
+        scope, peers, note = "LOCALHOST", [], " (ROS_LOCALHOST_ONLY=1)"
+    elif scope not in ("OFF", "LOCALHOST", "SUBNET", "SYSTEM_DEFAULT"):
+        scope, note = "LOCALHOST", f" (unknown ROS_AUTOMATIC_DISCOVERY_RANGE={scope!r} read as LOCALHOST, as rcl does)"
+    localhost = scope == "LOCALHOST"
+    use_peers = scope in ("SUBNET", "LOCALHOST") and bool(peers)
+    no_multicast = scope in ("LOCALHOST", "OFF")
+    parts = []
+    if localhost or use_peers or no_multicast:
+        xml = "<CycloneDDS><Domain>"
+        if no_multicast:
+            xml += "<General><AllowMulticast>false</AllowMulticast></General>"
+        if scope == "OFF":
+            xml += f"<Discovery><ParticipantIndex>none</ParticipantIndex><Tag>ros_discovery_off_{os.getpid()}</Tag>"
+        else:
+            xml += ("<Discovery><ParticipantIndex>auto</ParticipantIndex>"
+                    "<MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>")
+        if localhost or use_peers:
+            xml += "<Peers>" + ('<Peer address="localhost"/>' if localhost else "")
+            xml += "".join(f'<Peer address="{p}"/>' for p in (peers if use_peers else [])) + "</Peers>"
+        parts.append(xml + "</Discovery></Domain></CycloneDDS>")
+    uri = env.get("CYCLONEDDS_URI", "").strip()
+    if uri:
+        parts.append(uri)
+    text = f"ROS_AUTOMATIC_DISCOVERY_RANGE={scope}{note}, " + (
+        f"ROS_STATIC_PEERS={';'.join(peers)}" if use_peers else "no static peers") + (
+        f", CYCLONEDDS_URI={uri}" if uri else ", CYCLONEDDS_URI unset")
+    return ",".join(parts), text
+
+
+def describe_dds_config(dds_config: str) -> str:
+    """One line naming the DDS configuration a process uses (for messages about discovery)."""
+    if dds_config == "ros":
+        return "'ros' (" + ros_discovery()[1] + ")"
+    if dds_config == "environment":
+        uri = os.environ.get("CYCLONEDDS_URI", "").strip()
+        return f"'environment' ({'CYCLONEDDS_URI=' + uri if uri else 'Cyclone defaults, CYCLONEDDS_URI unset'})"
+    if dds_config == "loopback":
+        return "'loopback' (the shipped file: this machine only, unicast, no multicast)"
+    return f"the file {dds_config}"
+
+
+def cyclone_config(dds_config: str) -> str | None:
+    """The configuration handed to ``Domain``: rmw_cyclonedds' (``"ros"``, :func:`ros_discovery`), the
+    shipped loopback file, a user's file, or None.
+
+    ``"environment"`` (and ``"ros"`` when the environment asks for nothing more) gives None:
+    ``CYCLONEDDS_URI`` (or Cyclone's defaults, which use the machine's network interfaces) applies.
     """
     if dds_config == "environment":
         return None
+    if dds_config == "ros":
+        config, _ = ros_discovery()
+        return config or None
     if dds_config == "loopback":
         path = Path(str(resources.files("unimarch.live") / LOOPBACK_CONFIG))
     else:
@@ -73,6 +150,37 @@ def cyclone_config(dds_config: str) -> str | None:
     if not path.is_file():
         raise InputError(f"live.dds_config: no Cyclone DDS XML file {str(path)!r}")
     return path.resolve().as_uri()
+
+
+class MatchCheck:
+    """Reports, once, the endpoints that have matched nobody a few seconds after they were created: a
+    command topic without a subscriber, a pose topic without a publisher (wrong names, domain or
+    discovery configuration), so that a robot that never moves says why.
+
+    Parameters
+    ----------
+    endpoints : list of (what, endpoint)
+        ``what`` describes the expected peer, e.g. ``"no subscriber on the command topic /robot1/cmd_vel"``;
+        ``endpoint`` has ``matched()``.
+    domain_id : int
+    dds_config : str
+    after : float
+        Seconds from now.
+    """
+
+    def __init__(self, endpoints, domain_id: int, dds_config: str, after: float = 3.0) -> None:
+        self.endpoints, self.domain_id, self.dds_config = list(endpoints), domain_id, dds_config
+        self.after, self.at = after, time.monotonic() + after
+        self.done = not self.endpoints
+
+    def poll(self) -> list[str]:
+        """Nothing until due; then, once, one message per endpoint that has matched nothing."""
+        if self.done or time.monotonic() < self.at:
+            return []
+        self.done = True
+        where = f"domain {self.domain_id}, DDS configuration {describe_dds_config(self.dds_config)}"
+        return [f"{what} after {self.after:g} s ({where}); check the topic name, "
+                "ROS_DOMAIN_ID and live.dds_config" for what, endpoint in self.endpoints if endpoint.matched() == 0]
 
 
 _DOMAINS: dict[int, tuple[object, str]] = {}
@@ -118,19 +226,22 @@ class Participant:
             pass
 
 
-def endpoint_qos(msg_name: str, *, reliable: bool, depth: int, transient_local: bool = False):
-    """KEEP_LAST(depth) QoS like rmw_cyclonedds', with the type hash in USER_DATA."""
+def endpoint_qos(msg_name: str, *, reliable: bool, depth: int, transient_local: bool = False,
+                 ignore_local: bool = False, tag: str = ""):
+    """KEEP_LAST(depth) QoS like rmw_cyclonedds', with the type hash in USER_DATA (``ignore_local``: not
+    matched with endpoints of the same participant, a Cyclone extension that is not on the wire)."""
     from cyclonedds.core import Policy, Qos
     from cyclonedds.util import duration
 
-    return Qos(
+    extra = (Policy.IgnoreLocal.Participant,) if ignore_local else ()
+    return Qos(*extra,
         Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)) if reliable
         else Policy.Reliability.BestEffort,
         Policy.History.KeepLast(depth),
         Policy.Durability.TransientLocal if transient_local else Policy.Durability.Volatile,
         Policy.DataRepresentation(use_cdrv0_representation=True),
         Policy.WriterDataLifecycle(autodispose=False),
-        Policy.Userdata(data=f"typehash={message(msg_name).rihs01};".encode()),
+        Policy.Userdata(data=f"typehash={message(msg_name).rihs01};{tag}".encode()),
     )
 
 
@@ -138,14 +249,15 @@ class RawWriter:
     """Writes CDR bytes (with the encapsulation header) to one ROS topic."""
 
     def __init__(self, participant: Participant, ros_topic: str, msg_name: str, *, reliable: bool = True,
-                 depth: int = 10, transient_local: bool = False) -> None:
+                 depth: int = 10, transient_local: bool = False, ignore_local: bool = False, tag: str = "") -> None:
         from cyclonedds._clayer import ddspy_write
         from cyclonedds.pub import DataWriter
 
         self.topic, self.msg_name, self.participant = ros_topic, msg_name, participant   # keeps it alive
         self.writer = DataWriter(participant.participant, participant.topic(ros_topic, msg_name),
                                  qos=endpoint_qos(msg_name, reliable=reliable, depth=depth,
-                                                  transient_local=transient_local))
+                                                  transient_local=transient_local, ignore_local=ignore_local,
+                                                  tag=tag))
         self._write, self._ref = ddspy_write, self.writer._ref
         self.sent = 0
 
@@ -186,12 +298,16 @@ class RawReader:
 
     def take(self) -> list[bytes]:
         """Every sample waiting, oldest first (non-blocking)."""
+        return [data for data, _ in self.take_samples()]
+
+    def take_samples(self) -> list[tuple[bytes, object]]:
+        """Every sample waiting with its DDS ``SampleInfo`` (source time, publication handle), oldest first."""
         out = []
         while True:
             got = self._take(self._ref, self._mask, self._batch)
             if isinstance(got, int):
                 raise OSError(f"DDS take from {self.topic} failed with code {got}")
-            out.extend(data for data, info in got if info.valid_data)
+            out.extend((data, info) for data, info in got if info.valid_data)
             if len(got) < self._batch:
                 return out
 
@@ -201,6 +317,98 @@ class RawReader:
 
     def matched(self) -> int:
         return self.reader.get_subscription_matched_status().current_count
+
+
+def _is_true(data: bytes) -> bool:
+    try:
+        return decode_bool(data)
+    except ValueError:
+        return False
+
+
+#: USER_DATA mark of the writers relaying an e-stop (see :class:`EstopReaders`)
+RELAY_TAG = "unimarch_estop_relay;"
+
+
+class EstopReaders:
+    """The e-stop topic read so that any publisher a ROS 2 user would use is matched and never lost.
+
+    DDS matches a reader only with writers offering at least what it requests: a reliable reader only
+    reliable writers, a transient-local reader only transient-local writers. And a best-effort reader drops
+    what a writer sends before the reader itself has discovered that writer, which is what a one-shot
+    ``ros2 topic pub --once`` (reliable, volatile: it waits for *its* match, writes once and exits) does
+    half the time. So three readers:
+
+    * reliable + transient local: a latched e-stop published before this process started;
+    * reliable + volatile: ``ros2 topic pub --once`` and any reliable writer; the writer repeats the sample
+      until this reader has acknowledged it, so a sample written during discovery still arrives;
+    * best effort + volatile: best-effort writers (which nothing can make lossless).
+
+    A sample reaching several of them is returned once (same writer, same source time, same bytes).
+
+    And one writer, reliable + transient local, long matched with every other unimarch process: a process
+    that receives an e-stop **relays** it (:meth:`relay`). A one-shot writer waits for *one* match, so a
+    volatile sample reaches only the readers it had discovered when it wrote; the relay brings it to the
+    others (controllers, emulator, recorder) within milliseconds, and latches it for processes started
+    later. Relays carry ``unimarch_estop_relay;`` in their USER_DATA and are never relayed again.
+
+    Parameters
+    ----------
+    participant : Participant
+    topic : str
+        The ROS topic (``live.estop_topic``).
+    """
+
+    def __init__(self, participant: Participant, topic: str) -> None:
+        bool_msg = "std_msgs/msg/Bool"
+        self.readers = [RawReader(participant, topic, bool_msg, reliable=True, depth=1, transient_local=True),
+                        RawReader(participant, topic, bool_msg, reliable=True, depth=8),
+                        RawReader(participant, topic, bool_msg, reliable=False, depth=8)]
+        self.relay_writer = RawWriter(participant, topic, bool_msg, reliable=True, depth=1, transient_local=True,
+                                      ignore_local=True, tag=RELAY_TAG)
+        self._seen: dict[tuple, None] = {}
+        self._relays: dict[int, bool] = {}       # publication handle -> is a relay
+        self._to_relay: list[bytes] = []
+
+    def take(self) -> list[bytes]:
+        """Every new e-stop sample (CDR bytes), each once, oldest first (non-blocking)."""
+        out = []
+        for reader in self.readers:
+            for data, info in reader.take_samples():
+                key = (info.publication_handle, info.source_timestamp, data)
+                if key in self._seen:
+                    continue
+                self._seen[key] = None
+                out.append((info.source_timestamp, data))
+                if _is_true(data) and not self._is_relay(reader, info.publication_handle):
+                    self._to_relay.append(data)
+        while len(self._seen) > 256:   # only the newest keys can come again (another reader's copy)
+            del self._seen[next(iter(self._seen))]
+        return [data for _, data in sorted(out, key=lambda item: item[0])]
+
+    def matched(self) -> int:
+        """Writers matched by any of the readers (the largest count)."""
+        return max(reader.matched() for reader in self.readers)
+
+    def _is_relay(self, reader: RawReader, handle: int) -> bool:
+        if handle not in self._relays:
+            try:
+                pub = reader.reader.get_matched_publication_data(handle)
+                from cyclonedds.core import Policy
+
+                data = pub.qos[Policy.Userdata].data if pub is not None and Policy.Userdata in pub.qos else b""
+                self._relays[handle] = RELAY_TAG.encode() in bytes(data or b"")
+            except Exception:  # noqa: BLE001 - a writer gone already: relay its sample (harmless)
+                self._relays[handle] = False
+        return self._relays[handle]
+
+    def relay(self) -> int:
+        """Publish every e-stop taken since the last call that was not itself a relay (latched, for every
+        other e-stop reader); returns how many."""
+        pending, self._to_relay = self._to_relay, []
+        for data in pending:
+            self.relay_writer.write(data)
+        return len(pending)
 
 
 class Waiter:
