@@ -170,8 +170,8 @@ def _samples(controller, path, segments, t_final: float) -> MetricSamples:
 
 
 def _reference_rhs(controller, path, t_final: float):
-    """The closed loop's vector field with the numpy laws: ``rhs(t, y, mode)`` for ``solve_ivp``, reporting its
-    progress towards ``t_final`` (:class:`~unimarch.sim.progress.RunProgress`)."""
+    """The closed loop's vector field with the numpy laws: ``rhs(t, y, mode)`` for ``solve_ivp`` (it reports the
+    run's progress towards ``t_final``)."""
     n = controller.n
 
     progress = RunProgress("continuous on the numpy right-hand side", t_final)
