@@ -90,8 +90,11 @@ r = sc.run()
 m = compute_metrics(r, sc.robot)
 with tempfile.TemporaryDirectory() as d:
     save_run(Path(d), sc.to_dict(), r, m)
-print(json.dumps({{"T": int(r.t.size), "K": int(r.samples.t.size),
-                  "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}}))
+# VmHWM, the high-water mark of this process's own memory: ru_maxrss would also count the parent's pages,
+# since Linux carries the maximum across the fork and exec that started this interpreter
+hwm = [line for line in Path("/proc/self/status").read_text().splitlines() if line.startswith("VmHWM:")]
+peak = int(hwm[0].split()[1]) * 1024 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+print(json.dumps({{"T": int(r.t.size), "K": int(r.samples.t.size), "peak": peak}}))
 """
 
 
