@@ -169,10 +169,10 @@ def _samples(controller, path, segments, t_final: float) -> MetricSamples:
     return MetricSamples.of(controller.formation, t, np.concatenate(weights), state, inputs, m)
 
 
-def _reference_rhs(controller, path):
-    """The closed loop's vector field with the numpy laws: ``rhs(t, y, mode)`` for ``solve_ivp``."""
+def _reference_rhs(controller, path, t_final: float):
+    """The closed loop's vector field with the numpy laws: ``rhs(t, y, mode)`` for ``solve_ivp``; it reports
+    the run's progress (:mod:`.progress`) up to ``t_final``."""
     n = controller.n
-
     progress = RunProgress("continuous on the numpy right-hand side", t_final)
 
     def rhs(t, y, mode):
@@ -272,7 +272,7 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
     """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
     field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
     are the same either way."""
-    rhs = _reference_rhs(controller, path) if fast_rhs is None else fast_rhs
+    rhs = _reference_rhs(controller, path, t_final) if fast_rhs is None else fast_rhs
     tol = _threshold_tolerance(controller.commutation, atol)
     segments, switches, init_modes = _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol)
     _check_rule_16(controller, segments, tol)
