@@ -287,7 +287,7 @@ def run(ctx, scenario_file, preset, overrides, out, force, t_final, split, fault
     from ..live.netns import MARKER
     from ..live.score import score_run
     from ..live.session import LiveSession, parse_fault
-    from ..study.output import atomic_directory, check_target, dumps
+    from ..study.output import atomic_directory, check_target, default_directory, dumps
 
     if private_network and os.environ.get(MARKER) != "1":
         _reexec_private(ctx)
@@ -298,7 +298,7 @@ def run(ctx, scenario_file, preset, overrides, out, force, t_final, split, fault
         scenario = scenario.with_override("simulation.t_final", t_final)
     t_final = scenario.simulation.t_final
     fault_list = [parse_fault(f, settings) for f in faults]
-    target = Path(out) if out else Path("results") / f"live-{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    target = Path(out) if out else default_directory(f"live-{scenario.name}")
     check_target(target, force)
     options = []
     if domain_id is not None:
@@ -329,8 +329,8 @@ def run(ctx, scenario_file, preset, overrides, out, force, t_final, split, fault
             extra_events=extra)
         (tmp / "live" / "events.json").write_text(json.dumps(events, indent=1) + "\n", encoding="utf-8")
         note = ("A live run over DDS (ROS 2's wire protocol) in real time: emulated robots and camera, the laws in "
-                "controller processes. The trajectories are the emulator's ground truth from <code>bag/</code>; "
-                "the <code>live_*</code> metrics are the run's timing and message statistics.")
+                "controller processes. The trajectories are the emulator's ground truth from `bag/`; "
+                "the `live_*` metrics are the run's timing and message statistics.")
         _finish(tmp, scenario, result, metrics, plots=not no_plots, as_json=as_json, note=note)
     if as_json:
         click.echo(dumps(metrics), nl=False)
@@ -386,7 +386,7 @@ def score(bag_dir, scenario_file, preset, overrides, start_at, t_final, out, for
                                 simulate=not no_simulation)
     with atomic_directory(target, force=force) as tmp:
         _finish(tmp, scenario, result, metrics, plots=not no_plots, as_json=as_json,
-                note=f"Scored from the bag <code>{bag}</code>; the <code>live_*</code> metrics describe the recording.")
+                note=f"Scored from the bag `{bag}`; the `live_*` metrics describe the recording.")
     if as_json:
         click.echo(dumps(metrics), nl=False)
     else:

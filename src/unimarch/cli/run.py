@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import click
@@ -41,7 +40,7 @@ def proximity_warning(near: dict) -> str | None:
 def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, formats, animate_, fps, duration):
     """Simulate one scenario; write scenario.toml, timeseries.csv, metrics.json, figures and report.html."""
     from ..sim.metrics import compute_metrics
-    from ..study.output import atomic_directory, check_target, dumps, save_run
+    from ..study.output import atomic_directory, check_target, default_directory, dumps, save_run
     from ..study.render import check_animation_options, figure_workers, parse_formats, render_run
 
     scenario = load_scenario_option(scenario_file, preset, overrides, law)
@@ -49,7 +48,7 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         scenario = scenario.with_override("output.formats", list(parse_formats(formats)))
     formats = scenario.output.formats
     law_name = str(scenario.controller.law)
-    target = Path(out) if out else Path("results") / f"{scenario.name}-{law_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    target = Path(out) if out else default_directory(scenario.name, law_name)
     check_target(target, force)
     scenario.check()
     check_animation_options(fps, duration)

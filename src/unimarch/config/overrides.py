@@ -19,6 +19,8 @@ def parse_override(item: str) -> tuple[str, object]:
         value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         value = text  # a bare word is a string
+    except RecursionError:
+        raise InputError(f"--set {key.strip()}: the value is nested too deeply to read; flatten it") from None
     return key.strip(), value
 
 

@@ -31,7 +31,7 @@ from ..sim.settings import DEFAULTS, ENGINES, METHODS, SimulationSettings
 from ..sim.testbed import COMPENSATIONS, ON_LOSS, ROBOT_PRESETS, CommandPath, Measurement, RobotLimits, Testbed
 
 __all__ = ["FIGURE_FORMATS", "OutputSettings", "Scenario", "SimulationSettings", "apply_override", "check_formats",
-           "load_scenario", "read_scenario_data", "robot_geometry"]
+           "load_scenario", "parse_toml", "read_scenario_data", "robot_geometry"]
 
 _NUMBER = (int, float)
 
@@ -76,6 +76,10 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
     "robots": {"x": (_NUMBER, ...), "y": (_NUMBER, ...), "xi": (_NUMBER, 0.0), "theta": (_NUMBER, 0.0)},
     "output": {"formats": ((list, str), None)},   # a string is refused by check_formats, with the fix
 }
+#: The scenario's text fields: the most characters each may hold and whether it may span lines. A name is
+#: a label (a heading, the slug of the default output directory), never a path.
+MAX_SCENARIO_BYTES = 4_000_000   # 1000 robots and 10000 waypoints take well under 1 MB
+TEXT_LIMITS = {"name": (200, False), "description": (20_000, True), "source": (1_000, False)}
 #: Sections validated by the layer that owns them (``[live]``: unimarch.live.settings), kept here as given.
 _OWNED_ELSEWHERE = ("live",)
 _SECTIONS = ("controller", "path", "formation", "simulation", "robot", "robots", "measurement", "command",
@@ -369,6 +373,8 @@ def _build(raw: dict) -> Scenario:
     if not isinstance(raw, dict):
         raise InputError("a scenario must be a TOML table")
     top = _section(raw, "")
+    for key, (limit, multiline) in TEXT_LIMITS.items():
+        validate.text(key, top[key], limit=limit, multiline=multiline)
     ctrl = _section(raw, "controller")
     sim = _section(raw, "simulation")
     form = _section(raw, "formation")
@@ -635,16 +641,47 @@ def read_scenario_data(path: str | Path) -> dict:
     """The raw table of a scenario file (TOML, not validated); raises :class:`ScenarioError` if unreadable."""
     path = Path(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_SCENARIO_BYTES and path.is_file():
+            raise ScenarioError(f"{str(path)!r} is {size / 1e6:.1f} MB; a scenario is at most "
+                                f"{MAX_SCENARIO_BYTES // 1_000_000} MB of TOML (a few kB usually)")
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from None
     except UnicodeDecodeError:
         raise ScenarioError(f"{str(path)!r} is not a text file (a scenario is TOML text, UTF-8); "
                             "give a .toml scenario such as `unimarch presets --show paper-4.1` prints") from None
+    return parse_toml(text, str(path))
+
+
+def parse_toml(text: str, where: str) -> dict:
+    """``tomllib.loads(text)`` with its failures as one-line :class:`ScenarioError` naming ``where``: invalid
+    TOML, and arrays or tables nested too deeply for the parser (which recurses once per level).
+
+    Parameters
+    ----------
+    text : str
+        TOML text.
+    where : str
+        What the text is (a file name, ``--set x``), named first in the error.
+
+    Returns
+    -------
+    dict
+        The parsed table.
+
+    Raises
+    ------
+    ScenarioError
+        Not valid TOML, or nested more deeply than the parser can follow.
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        raise ScenarioError(f"{where}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{where}: arrays or tables nested too deeply to read (a scenario nests a few "
+                            "levels); flatten the value") from None
 
 
 def load_scenario(path: str | Path) -> Scenario:

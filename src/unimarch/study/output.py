@@ -23,11 +23,49 @@ from ..model.formation import paper_number
 from ..model.switching import Mode
 from ..sim.result import MetricSamples, SimulationResult, SwitchEvent
 
-__all__ = ["atomic_directory", "check_target", "remove_stale_temporaries", "write_json", "write_timeseries_csv",
+__all__ = ["RESULTS", "default_directory", "atomic_directory", "check_target",
+           "remove_stale_temporaries", "write_json", "write_timeseries_csv",
            "save_run", "load_result"]
 
 _SAMPLE_FIELDS = ("t", "weight", "total_error", "xi", "u", "w", "min_distance", "closest")
 CSV_COLUMNS = ("t", "robot", "x", "y", "xi", "theta", "u", "w", "mode", "ex", "ey")
+
+
+#: Where a command writes when given no ``--out`` (relative to the working directory).
+RESULTS = Path("results")
+
+
+def default_directory(label: str, *parts: str, when: float | None = None) -> Path:
+    """``results/<slug of label>-<parts>-<time>``: the default output directory of a run.
+
+    ``label`` is text from a scenario (its name), so it only names: :func:`unimarch.validate.slug` keeps
+    letters, digits, ``-``, ``_`` and ``.``, so the directory always lies directly inside ``results/``,
+    whatever the name says (``../x``, ``/etc/x``, empty, thousands of characters).
+
+    Parameters
+    ----------
+    label : str
+        The scenario's name.
+    *parts : str
+        What follows the name (a law), also slugged.
+    when : float, optional
+        The time stamp's epoch seconds (default: now).
+
+    Returns
+    -------
+    Path
+        A relative path, one level below :data:`RESULTS`.
+    """
+    import time
+
+    from ..validate import slug
+
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(when))
+    name = "-".join([slug(label), *(slug(p, fallback="x") for p in parts), stamp])
+    target = RESULTS / name
+    if target.parent != RESULTS or name.startswith(("-", ".")):  # the slug's promise, checked where it matters
+        raise AssertionError(f"default output directory {str(target)!r} is not directly inside {RESULTS}/")
+    return target
 
 
 def check_target(path: Path, force: bool) -> None:

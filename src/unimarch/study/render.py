@@ -252,7 +252,7 @@ def render_reproduction(
     t0 = time.perf_counter()
     note = (
         "Part of a reproduction: the figures of this run are in the reproduction's "
-        "<code>../report.html</code>; <code>unimarch plot</code> on this directory draws its own."
+        "`../report.html`; `unimarch plot` on this directory draws its own."
     )
     for name in results:
         if (directory / name / "metrics.json").exists():

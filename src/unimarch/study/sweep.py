@@ -21,6 +21,8 @@ summary and figures are written. Memory is bounded by one chunk.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
 import os
@@ -719,8 +721,11 @@ def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
     }
     _write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True) + "\n")
     keys = list(rows[0].keys())
-    lines = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
-    _write_text_atomic(out / "summary.csv", "\n".join(lines) + "\n")
+    buffer = io.StringIO()   # csv quotes a swept string value holding a comma, a quote or a newline
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(keys)
+    writer.writerows([r[k] for k in keys] for r in rows)
+    _write_text_atomic(out / "summary.csv", buffer.getvalue())
     if figures:
         summary["figures"] = write_figures(plan, out, data, rows)
     return summary

@@ -112,6 +112,12 @@ def _esc(text) -> str:
     return html.escape(str(text), quote=True)
 
 
+def _code_spans(text: str) -> str:
+    """Plain ``text`` as HTML: everything escaped, each `span` in backticks shown as ``<code>``."""
+    parts = str(text).split("`")
+    return "".join(_esc(p) if i % 2 == 0 else f"<code>{_esc(p)}</code>" for i, p in enumerate(parts))
+
+
 def format_value(value) -> str:
     """How a metric value is shown: 4 significant digits for floats, lists joined per robot."""
     if value is None:
@@ -405,7 +411,10 @@ def _proximity_note(runs: list[tuple[str, dict, object]]) -> str:
 
 # ------------------------------------------------------------------------------------------ run report
 def write_run_report(directory: str | Path, *, note: str = "") -> Path:
-    """Write ``directory/report.html`` from what the run directory holds; returns its path."""
+    """Write ``directory/report.html`` from what the run directory holds; returns its path.
+
+    ``note`` is plain text shown above the scenario (escaped; a span in backticks is shown as code), so a
+    path or a name in it can never become markup."""
     directory = Path(directory)
     metrics, toml_text, sc = _read_run(directory)
     name = sc.get("name", directory.name)
@@ -430,7 +439,7 @@ def write_run_report(directory: str | Path, *, note: str = "") -> Path:
     )
     head.append(contact_flag(metrics.get("proximity") or {}))
     if note:
-        head.append(f'<div class="note">{note}</div>')
+        head.append(f'<div class="note">{_code_spans(note)}</div>')
     body = "\n".join(head)
     body += "<h2>Scenario</h2>" + _scenario_summary(sc, metrics)
     body += _how_to_read(metrics)

@@ -28,6 +28,8 @@ def write_sweep_figures(plan, out: Path, data: dict, rows: list[dict]) -> list[s
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..validate import slug  # a swept key names a file: never a path, whatever the plan says
+
     fig_dir = out / "figures"
     fig_dir.mkdir(exist_ok=True)
     written = []
@@ -48,10 +50,10 @@ def write_sweep_figures(plan, out: Path, data: dict, rows: list[dict]) -> list[s
         if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v.values)
     ]
     if plan.varies and numeric:
-        save(_j_against(plt, plan, numeric[0], rows), f"J_vs_{numeric[0].key}.png")
+        save(_j_against(plt, plan, numeric[0], rows), f"J_vs_{slug(numeric[0].key)}.png")
     if len(numeric) >= 2 and len(plan.varies) == 2:
         a, b = plan.varies
-        save(_heatmap(plt, a, b, rows), f"heatmap_J_{a.key}_{b.key}.png")
+        save(_heatmap(plt, a, b, rows), f"heatmap_J_{slug(a.key)}_{slug(b.key)}.png")
     return written
 
 
