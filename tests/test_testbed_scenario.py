@@ -171,17 +171,16 @@ def test_override_adds_a_missing_testbed_section():
 
 @pytest.mark.parametrize("method", ["rk4", "continuous"])
 def test_a_robot_preset_gives_its_geometry_and_footprint_to_every_method(method):
-    """A preset's own max_wheel_speed is the testbed's (sampled); other methods run the ideal robot with the
-    preset's wheels and radius. An explicit limit still asks for sampled (found by a new-user review)."""
+    """A preset's own max_wheel_speed is the testbed's (sampled) and the same saturation under rk4 and
+    continuous (tests/test_wheel_limit.py); its wheels and radius reach every method (new-user reviews)."""
     from unimarch.sim.metrics import compute_metrics
 
     sc = load_preset("paper-4.1").with_overrides([("robot.preset", "e-puck"), ("simulation.method", method),
                                                   ("simulation.t_final", 1.0)])
     assert sc.testbed is None and sc.robot.radius == ROBOT_PRESETS["e-puck"].radius
+    assert sc.wheel_limit.max_wheel_speed == ROBOT_PRESETS["e-puck"].max_wheel_speed
     assert compute_metrics(sc.run(), sc.robot)["proximity"]["contact"] is False
-    with pytest.raises(ScenarioError, match=r"robot\.max_wheel_speed\) are simulated with simulation\.method = "
-                                            r"'sampled' only"):
-        sc.with_override("robot.max_wheel_speed", 5.0)
+    assert sc.with_override("robot.max_wheel_speed", 5.0).wheel_limit.max_wheel_speed == 5.0
     sampled = sc.with_override("simulation.method", "sampled")
     assert sampled.testbed is not None
     assert sampled.testbed.limits.max_wheel_speed == ROBOT_PRESETS["e-puck"].max_wheel_speed

@@ -28,7 +28,16 @@ from ..model.paths import ReferencePath, path_from_spec
 from ..model.switching import ANGLE_ERRORS, ETA4_READINGS, THETA_READINGS, Commutation
 from ..model.unicycle import DifferentialDrive
 from ..sim.settings import DEFAULTS, ENGINES, METHODS, SimulationSettings
-from ..sim.testbed import COMPENSATIONS, ON_LOSS, ROBOT_PRESETS, CommandPath, Measurement, RobotLimits, Testbed
+from ..sim.testbed import (
+    COMPENSATIONS,
+    ON_LOSS,
+    ROBOT_PRESETS,
+    CommandPath,
+    Measurement,
+    RobotLimits,
+    Testbed,
+    WheelLimit,
+)
 
 __all__ = ["FIGURE_FORMATS", "OutputSettings", "Scenario", "SimulationSettings", "apply_override", "check_formats",
            "load_scenario", "parse_toml", "read_scenario_data", "robot_geometry"]
@@ -136,6 +145,10 @@ class Scenario:
         The testbed realism of ``[measurement]``, ``[command]`` and the robot's limits, if any.
     output : OutputSettings
         The ``[output]`` table (figure formats).
+    wheel_limit : WheelLimit or None
+        The robots' wheel limit (``robot.max_wheel_speed`` or a robot preset's) under ``rk4`` and
+        ``continuous``, which integrate the same saturation as the sampled testbed (there it is part of
+        ``testbed``).
     """
 
     name: str
@@ -149,6 +162,7 @@ class Scenario:
     data: dict = field(repr=False)
     testbed: Testbed | None = None
     output: OutputSettings = OutputSettings()
+    wheel_limit: WheelLimit | None = None
 
     @classmethod
     def from_dict(cls, raw: dict, *, origin: str = "scenario") -> Scenario:
@@ -219,7 +233,8 @@ class Scenario:
         s = self.simulation
         return simulate(self.controller, self.path, self.initial_state, s.t_final, method=s.method,
                         output_dt=s.output_dt, dt=s.dt, control_period=s.control_period, rtol=s.rtol,
-                        atol=s.atol, testbed=self.testbed, engine=s.engine, memory_limit=s.memory_limit)
+                        atol=s.atol, testbed=self.testbed, engine=s.engine, memory_limit=s.memory_limit,
+                        wheel_limit=self.wheel_limit)
 
     def check(self) -> list[str]:
         """Check the run's settings before any work (:func:`unimarch.sim.budget.check_run`).
@@ -415,6 +430,9 @@ def _build(raw: dict) -> Scenario:
         data["avoidance"] = _section(raw, "avoidance")   # as given: derived gains follow later overrides
         _check_clearance(avoidance, robot)
     testbed = _testbed(raw, ctrl, sim, rb, robot, data)
+    wheel_limit = None   # rk4 and continuous: the same saturation as the sampled testbed's
+    if sim["method"] != "sampled" and rb is not None and rb.get("max_wheel_speed") is not None:
+        wheel_limit = WheelLimit(robot=robot, max_wheel_speed=float(rb["max_wheel_speed"]))
     for name in _OWNED_ELSEWHERE:
         if name in raw:
             if not isinstance(raw[name], dict):
@@ -428,7 +446,7 @@ def _build(raw: dict) -> Scenario:
     data["robots"] = robots
     return Scenario(name=top["name"], description=top["description"], source=top["source"],
                     controller=controller, path=path, initial_state=x0, simulation=settings, robot=robot,
-                    data=data, testbed=testbed, output=output)
+                    data=data, testbed=testbed, output=output, wheel_limit=wheel_limit)
 
 
 def check_formats(formats, where: str, example: str = "['png', 'svg']") -> tuple[str, ...]:
@@ -500,9 +518,8 @@ def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dic
     meas = _section(raw, "measurement") if "measurement" in raw else None
     cmd = _section(raw, "command") if "command" in raw else None
     limits = {k: rb[k] for k in ("max_wheel_speed", "max_xi", "max_u") if rb and k in rb}
-    given = _section(raw, "robot") if "robot" in raw else {}
-    if sim["method"] != "sampled":   # a robot preset's own wheel limit: for its geometry and footprint, the
-        limits = {k: v for k, v in limits.items() if k in given}   # ideal robot of these methods runs unlimited
+    if sim["method"] != "sampled":   # the wheel limit: rk4 and continuous integrate it (Scenario.wheel_limit);
+        limits.pop("max_wheel_speed", None)   # the controller's xi and u clamps are the sampled loop's only
     dwell = ctrl.get("min_dwell")
     if meas is None and cmd is None and not limits and not dwell and sim.get("seed") is None:
         return None

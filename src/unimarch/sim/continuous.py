@@ -22,7 +22,7 @@ from ..errors import SimulationError
 from ..model.formation import paper_number
 from ..model.switching import Mode, initial_mode
 from ..model.unicycle import XI, extended_rhs
-from .closed_loop import control_at
+from .closed_loop import control_at, limited_rhs
 from .result import (
     DIVERGENCE_BOUND,
     MetricSamples,
@@ -135,7 +135,7 @@ def _check_rule_16(controller, segments, tol: float) -> None:
             )
 
 
-def _samples(controller, path, segments, t_final: float) -> MetricSamples:
+def _samples(controller, path, segments, t_final: float, wheel_limit=None) -> MetricSamples:
     """The metric samples of :mod:`unimarch.sim.result` on the solver's own steps (see MetricSamples)."""
     n = controller.n
     times, weights, states, modes = [], [], [], []
@@ -161,25 +161,37 @@ def _samples(controller, path, segments, t_final: float) -> MetricSamples:
     mode = np.concatenate(modes)
     m, dm, ddm = path.evaluate(t)
     inputs, _ = controller.control(state, mode, m, dm, ddm)
-    return MetricSamples.of(controller.formation, t, np.concatenate(weights), state, inputs, m)
+    scale = None if wheel_limit is None else wheel_limit.scale(state[..., XI], inputs[..., 1])
+    return MetricSamples.of(controller.formation, t, np.concatenate(weights), state, inputs, m, scale=scale)
 
 
-def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None):
+def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None,
+                        wheel_limit=None):
     """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
     field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
-    are the same either way."""
+    are the same either way.
+
+    With ``wheel_limit`` (:class:`~unimarch.sim.testbed.WheelLimit`; numpy right-hand side only) each robot
+    is unsaturated or saturated, a discrete state like its mode: every crossing of the wheel limit is a
+    terminal event too, so within a segment the field is the smooth unsaturated one or the saturated one
+    (``sigma`` = the ratio itself), and the solver never steps across the limit's corner."""
     from scipy.integrate import solve_ivp
 
     n = controller.n
     comm = controller.commutation
     tol = _threshold_tolerance(comm, atol)
 
-    def rhs(t, y, mode):
+    def rhs(t, y, mode, sat=None):
         s = y.reshape(n, 4)
         m, dm, ddm = path.evaluate(t)
         inputs, _ = control_at(controller, t, s, mode, m, dm, ddm)
-        return extended_rhs(s, inputs).ravel()
+        if sat is None:
+            return extended_rhs(s, inputs).ravel()
+        sigma = np.where(sat, wheel_limit.ratio(s[:, XI], inputs[:, 1]), 1.0)
+        return limited_rhs(s, inputs, wheel_limit, sigma)[0].ravel()
 
+    if wheel_limit is not None and fast_rhs is not None:
+        raise ValueError("a wheel limit runs on the numpy right-hand side only")
     if fast_rhs is not None:
         rhs = fast_rhs  # noqa: F811 - the reference above documents what it computes
 
@@ -190,7 +202,7 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         # within one solver step leaves |xi| - delta positive at both ends and the switch unseen.
         sign = 1.0 if y0[4 * k + XI] >= 0 else -1.0
 
-        def event(t, y, _mode):
+        def event(t, y, *_args):
             xi = y[4 * k + XI]
             return (sign * xi if marching else abs(xi)) - level
 
@@ -198,20 +210,40 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         event.direction = -1.0 if marching else 1.0
         return event
 
-    def diverged(t, y, _mode):
+    def diverged(t, y, *_args):
         return DIVERGENCE_BOUND - np.max(np.abs(y))
+
+    def excess(t, y, mode):
+        s = y.reshape(n, 4)
+        m, dm, ddm = path.evaluate(t)
+        inputs, _ = control_at(controller, t, s, mode, m, dm, ddm)
+        return wheel_limit.excess(s[:, XI], inputs[:, 1])
+
+    def make_limit_event(k, saturated):
+        def event(t, y, mode, _sat):
+            return float(excess(t, y, mode)[k])
+
+        event.terminal = True
+        event.direction = -1.0 if saturated else 1.0
+        return event
 
     diverged.terminal = True
     mode = initial_mode(x0[:, XI], comm)
     mode = settle_modes(controller, path, 0.0, x0, mode, np.zeros(n, dtype=bool), tol)
     init_modes = mode.copy()
+    sat = None if wheel_limit is None else excess(0.0, x0.ravel(), mode) > 0
+    limit_flips = 0
     segments, switches = [], []
     t, y = 0.0, x0.ravel()
     idle = 0   # consecutive events that switched nobody: the solver would stop at the same place again
     while t < t_final:
         events = [make_event(k, mode, y) for k in range(n)] + [diverged]
+        args = (mode.copy(),)
+        if sat is not None:
+            events += [make_limit_event(k, bool(sat[k])) for k in range(n)]
+            args = (mode.copy(), sat.copy())
         sol = solve_ivp(rhs, (t, t_final), y, method="DOP853", rtol=rtol, atol=atol, events=events,
-                        dense_output=True, args=(mode.copy(),))
+                        dense_output=True, args=args)
         if sol.status == -1 or not np.all(np.isfinite(sol.y[:, -1])):
             check_bounded(float(sol.t[-1]), sol.y[:, -1].reshape(n, 4))
             raise SimulationError(f"the ODE solver failed at t = {sol.t[-1]:.6g} s: {sol.message}")
@@ -226,7 +258,18 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         y = sol.y[:, -1].copy()
         fired = np.array([sol.t_events[k].size > 0 for k in range(n)])
         new = settle_modes(controller, path, t_event, y.reshape(n, 4), mode, fired, tol)
-        idle = 0 if np.any(new != mode) else idle + 1
+        flipped = False
+        if sat is not None:
+            hit = np.array([sol.t_events[n + 1 + k].size > 0 for k in range(n)])
+            # a robot whose limit event fired crosses it; the others take the side they are on under the
+            # settled modes (w jumps where a robot switches mode, possibly past the limit)
+            sat = np.where(hit, ~sat, excess(t_event, y, new) > 0)
+            limit_flips += int(hit.sum())
+            flipped = bool(hit.any())
+            if limit_flips > max_switches:
+                raise SimulationError(f"more than {max_switches} crossings of the wheel limit by t = "
+                                      f"{t_event:.6g} s; simulate with simulation.method = 'rk4' or 'sampled'")
+        idle = 0 if (np.any(new != mode) or flipped) else idle + 1
         if idle > 3:
             raise SimulationError(f"internal error: the events of rule (16) stop the solver at t = {t_event:.6g} s "
                                   "without a switch; please report this scenario")
@@ -248,5 +291,10 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
             modes[sel] = seg_mode
     m, dm, ddm = path.evaluate(grid)
     inputs, _ = controller.control(states, modes, m, dm, ddm)
+    realised = None
+    if wheel_limit is not None:
+        realised = (wheel_limit.scale(states[..., XI], inputs[..., 1])[..., None]
+                    * np.stack([states[..., XI], inputs[..., 1]], axis=-1))
     return SimulationResult.assemble(controller, path, grid, states, inputs, modes, init_modes, switches,
-                                     "continuous", samples=_samples(controller, path, segments, t_final))
+                                     "continuous", samples=_samples(controller, path, segments, t_final, wheel_limit),
+                                     realised=realised)

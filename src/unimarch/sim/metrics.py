@@ -35,7 +35,7 @@ from .result import SimulationResult
 
 __all__ = [
     "error_norms", "total_error", "J_integral", "J_normalized", "orientation_differences",
-    "settling_time", "compute_metrics",
+    "settling_time", "compute_metrics", "realised_motion", "wheel_speed_peaks",
 ]
 
 
@@ -77,6 +77,55 @@ def _sampled(result: SimulationResult):
         return s.t, s.total_error, s.xi, s.u, s.w
     return (result.t, total_error(result), result.states[..., 2], result.inputs[..., 0],
             result.inputs[..., 1])
+
+
+def realised_motion(result: SimulationResult) -> tuple[np.ndarray, np.ndarray] | None:
+    """The ``(v, w)`` the robots realised, each ``(K, n)``, where a wheel limit made them differ from the
+    commanded ``(xi, w)``; None when nothing limits the wheels (realised = commanded).
+
+    At the method's own points for a wheel-limited ``rk4`` or ``continuous`` run (its samples' ``scale``),
+    on the output grid for a testbed run (its ``realised``, which holds every sub-step of a period).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run.
+
+    Returns
+    -------
+    (ndarray, ndarray) or None
+    """
+    s = result.samples
+    if s is not None and s.scale is not None:
+        return s.scale * s.xi, s.scale * s.w
+    if result.realised is not None:
+        return result.realised[..., 0], result.realised[..., 1]
+    return None
+
+
+def wheel_speed_peaks(result: SimulationResult, robot: DifferentialDrive) -> tuple[np.ndarray, np.ndarray]:
+    """The peak realised wheel speeds ``(right, left)`` per robot (rad/s): what ``metrics.json`` reports
+    and the wheel figures show.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run.
+    robot : DifferentialDrive
+        Wheel radius and axle length.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        Each of shape ``(n,)``.
+    """
+    real = realised_motion(result)
+    if real is None:
+        _t, _e, v, _u, w = _sampled(result)
+    else:
+        v, w = real
+    right, left = wheel_speeds(v, w, robot)
+    return np.max(np.abs(right), axis=0), np.max(np.abs(left), axis=0)
 
 
 def J_normalized(result: SimulationResult) -> float:
@@ -148,8 +197,11 @@ def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = 
         robot, eq. 6); ``settling_time_2pct`` (s, or None); ``time_in_eta4`` (s), ``starts_in_eta4``,
         ``mode_switches`` per robot (rule 16); ``final_orientation_spread`` (rad, the largest wrapped
         ``|theta_i - theta_j|`` at the end, Theorem 1); ``peak_abs_u``, ``peak_abs_w``, ``peak_abs_xi`` per
-        robot; ``proximity`` (:func:`proximity`); with ``robot``, ``peak_wheel_speed_right`` and
-        ``peak_wheel_speed_left`` (rad/s).
+        robot, as commanded (``xi`` is the controller's integrator); where a wheel limit acted
+        (:func:`realised_motion`) also ``peak_abs_v_realised`` and ``peak_abs_w_realised``;
+        ``proximity`` (:func:`proximity`); with ``robot``, ``peak_wheel_speed_right`` and
+        ``peak_wheel_speed_left`` (rad/s, realised), and where a limit acted ``peak_commanded_wheel_speed``
+        (the larger wheel of the commanded ``(xi, w)``).
     """
     norms = error_norms(result)
     total = total_error(result)
@@ -175,9 +227,18 @@ def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = 
         "peak_abs_w": np.max(np.abs(w_s), axis=0).tolist(),
         "peak_abs_xi": np.max(np.abs(xi_s), axis=0).tolist(),
     }
+    real = realised_motion(result)
+    if real is not None:
+        metrics["peak_abs_v_realised"] = np.max(np.abs(real[0]), axis=0).tolist()
+        metrics["peak_abs_w_realised"] = np.max(np.abs(real[1]), axis=0).tolist()
     metrics["proximity"] = proximity(result, None if robot is None else robot.radius)
     if robot is not None:
-        right, left = wheel_speeds(xi_s, w_s, robot)
-        metrics["peak_wheel_speed_right"] = np.max(np.abs(right), axis=0).tolist()
-        metrics["peak_wheel_speed_left"] = np.max(np.abs(left), axis=0).tolist()
+        right, left = wheel_speed_peaks(result, robot)
+        metrics["peak_wheel_speed_right"] = right.tolist()
+        metrics["peak_wheel_speed_left"] = left.tolist()
+        if real is not None:   # a testbed's commanded set-point is its own record (its xi column is realised)
+            setpoint = getattr(result, "setpoint", None)
+            cv, cw = (xi_s, w_s) if setpoint is None else (setpoint[..., 0], setpoint[..., 1])
+            cr, cl = wheel_speeds(cv, cw, robot)
+            metrics["peak_commanded_wheel_speed"] = np.max(np.maximum(np.abs(cr), np.abs(cl)), axis=0).tolist()
     return metrics

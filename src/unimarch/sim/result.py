@@ -76,6 +76,10 @@ class MetricSamples:
         :func:`unimarch.sim.proximity.closest_pairs` (``inf`` for a single robot); None when not recorded.
     closest : ndarray of int, shape (K, 2), optional
         Which two robots (array indices, ``i < j``) are that close (``-1`` for a single robot).
+    scale : ndarray, shape (K, n), optional
+        A wheel-limited ``rk4`` or ``continuous`` run's saturation factor
+        (:class:`~unimarch.sim.testbed.WheelLimit`): the robots realise ``scale * xi`` and ``scale * w``;
+        None when nothing limits the wheels (realised = commanded).
     """
 
     t: np.ndarray
@@ -86,9 +90,10 @@ class MetricSamples:
     w: np.ndarray
     min_distance: np.ndarray | None = None
     closest: np.ndarray | None = None
+    scale: np.ndarray | None = None
 
     @classmethod
-    def of(cls, formation: Formation, t, weight, states, inputs, m) -> MetricSamples:
+    def of(cls, formation: Formation, t, weight, states, inputs, m, scale=None) -> MetricSamples:
         """The samples at the method's own points.
 
         Parameters
@@ -105,6 +110,8 @@ class MetricSamples:
             ``[u, w]`` at ``t``.
         m : array_like, shape (K, 2)
             The path position ``m(t)`` (m).
+        scale : array_like, shape (K, n), optional
+            The wheel saturation factor at ``t`` (a wheel-limited run), else None.
 
         Returns
         -------
@@ -118,7 +125,8 @@ class MetricSamples:
         return cls(t=np.asarray(t, dtype=float), weight=np.asarray(weight, dtype=float),
                    total_error=np.sqrt(np.sum(errors * errors, axis=(-2, -1))), xi=states[..., 2].copy(),
                    u=np.asarray(inputs[..., 0], dtype=float).copy(), w=np.asarray(inputs[..., 1], dtype=float).copy(),
-                   min_distance=distance, closest=pair)
+                   min_distance=distance, closest=pair,
+                   scale=None if scale is None else np.asarray(scale, dtype=float))
 
     @property
     def J_integral(self) -> float:
@@ -184,6 +192,9 @@ class SimulationResult:
         None for a result saved without them, whose metrics then come from the output grid.
     notes : tuple of str
         What the simulation adjusted in the settings it was given (printed by the command line).
+    realised : ndarray, shape (T, n, 2), optional
+        The ``[v, w]`` the robots realise where a wheel limit scales the commanded ``[xi, w]`` (a
+        :class:`~unimarch.sim.testbed.WheelLimit` run; a testbed run's own field); None: realised = commanded.
     """
 
     t: np.ndarray
@@ -200,10 +211,12 @@ class SimulationResult:
     method: str
     samples: MetricSamples | None = None
     notes: tuple[str, ...] = ()
+    realised: np.ndarray | None = None
 
     @classmethod
     def assemble(cls, controller, path, t, states, inputs, modes, initial_modes, switches, method: str, *,
-                 path_terms=None, samples: MetricSamples | None = None) -> SimulationResult:
+                 path_terms=None, samples: MetricSamples | None = None,
+                 realised: np.ndarray | None = None) -> SimulationResult:
         """The result of recorded arrays: adds the path terms, the desired positions (5) and errors (6).
 
         Parameters
@@ -231,6 +244,8 @@ class SimulationResult:
             default: evaluated here.
         samples : MetricSamples, optional
             The method's own metric points.
+        realised : ndarray, shape (T, n, 2), optional
+            The ``[v, w]`` the robots realise at ``t`` when a wheel limit scales the commanded ``[xi, w]``.
 
         Returns
         -------
@@ -244,7 +259,7 @@ class SimulationResult:
             t=t, states=states, inputs=inputs, modes=modes.astype(np.int8, copy=False), path=path_terms,
             desired=desired, errors=states[..., :2] - desired, initial_modes=initial_modes.astype(np.int8),
             switches=tuple(switches), formation=formation, law=str(controller.law), method=method,
-            samples=samples,
+            samples=samples, realised=realised,
         )
 
     @property

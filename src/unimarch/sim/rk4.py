@@ -9,14 +9,17 @@ import numpy as np
 from ..errors import InputError
 from ..model.switching import initial_mode, next_mode
 from ..model.unicycle import XI, extended_rhs
-from .closed_loop import control_at
+from .closed_loop import control_at, limited_rhs
 from .result import MetricSamples, SimulationResult, SwitchEvent, check_bounded, switch_events, trapezoid_weights
 from .settings import step_count
 
 __all__ = ["simulate_rk4"]
 
 
-def simulate_rk4(controller, path, x0, t_final, dt, output_dt):
+def simulate_rk4(controller, path, x0, t_final, dt, output_dt, wheel_limit=None):
+    """Classical RK4 at the step ``t_final / step_count(t_final, dt)``; with ``wheel_limit``
+    (:class:`~unimarch.sim.testbed.WheelLimit`) the robots realise the saturated ``[v, w]``
+    (:func:`~unimarch.sim.closed_loop.limited_rhs`), whose right-hand side is continuous (Lipschitz)."""
     if not (math.isfinite(dt) and dt > 0):
         raise InputError(f"simulation.dt must be > 0 (seconds); got {dt!r}")
     steps = step_count(t_final, dt)
@@ -27,7 +30,9 @@ def simulate_rk4(controller, path, x0, t_final, dt, output_dt):
     def f(t, s, mode):
         m, dm, ddm = path.evaluate(t)
         inputs, _ = control_at(controller, t, s, mode, m, dm, ddm)
-        return extended_rhs(s, inputs), inputs
+        if wheel_limit is None:
+            return extended_rhs(s, inputs), inputs
+        return limited_rhs(s, inputs, wheel_limit)[0], inputs
 
     mode = initial_mode(x0[:, XI], comm)
     init_modes = mode.copy()
@@ -52,10 +57,16 @@ def simulate_rk4(controller, path, x0, t_final, dt, output_dt):
         s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         check_bounded(t + h, s)
     t_all = np.arange(steps + 1) * h
-    samples = MetricSamples.of(controller.formation, t_all, trapezoid_weights(t_all), np.array(all_s),
-                               np.array(all_u), path.evaluate(t_all)[0])
+    all_s, all_u = np.array(all_s), np.array(all_u)
+    ss, us = np.array(ss), np.array(us)
+    scale = realised = None
+    if wheel_limit is not None:
+        scale = wheel_limit.scale(all_s[..., XI], all_u[..., 1])
+        realised = wheel_limit.scale(ss[..., XI], us[..., 1])[..., None] * np.stack([ss[..., XI], us[..., 1]], -1)
+    samples = MetricSamples.of(controller.formation, t_all, trapezoid_weights(t_all), all_s,
+                               all_u, path.evaluate(t_all)[0], scale=scale)
     return SimulationResult.assemble(
-        controller, path, np.array(ts), np.array(ss), np.array(us), np.array(ms), init_modes,
-        switches, "rk4", samples=samples)
+        controller, path, np.array(ts), ss, us, np.array(ms), init_modes,
+        switches, "rk4", samples=samples, realised=realised)
 
 

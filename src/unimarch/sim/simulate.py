@@ -55,7 +55,8 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
              method: str = DEFAULTS.method, output_dt: float = DEFAULTS.output_dt, dt: float = DEFAULTS.dt,
              control_period: float = DEFAULTS.control_period, rtol: float = DEFAULTS.rtol,
              atol: float = DEFAULTS.atol, max_switches: int = 100_000, testbed=None,
-             engine: str = DEFAULTS.engine, memory_limit: float = DEFAULTS.memory_limit) -> SimulationResult:
+             engine: str = DEFAULTS.engine, memory_limit: float = DEFAULTS.memory_limit,
+             wheel_limit=None) -> SimulationResult:
     """Simulate the closed loop (3) under the controller's law, (7), (8) or (9) with eta4 (15) by rule (16).
 
     Parameters
@@ -96,6 +97,12 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         integrates with scipy; with numba its right-hand side is compiled (analytic paths; others use the
         numpy one). A testbed is always simulated by the numpy testbed loop. A formation that is not a
         tree runs on the numpy reference (``"auto"`` says so in ``notes``; ``"numba"`` raises).
+    wheel_limit : unimarch.sim.testbed.WheelLimit, optional
+        The robots' wheel limit, the same saturation under every method: ``"rk4"`` and ``"continuous"``
+        integrate the saturated model (continuous locates every crossing of the limit as an event),
+        ``"sampled"`` runs the testbed loop with this limit (the testbed's own result and metrics). The
+        compiled kernels have no saturation: ``"auto"`` runs such a run on the numpy reference (a note says
+        so), ``"numba"`` is refused. Not together with ``testbed`` (give the limit in its ``limits``).
     memory_limit : float
         A run estimated to need more memory (GB) is refused before it starts
         (:mod:`unimarch.sim.budget`, which also refuses steps, periods or output intervals longer than the
@@ -123,9 +130,21 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
     notes = check_run(controller, float(t_final), method=method, dt=dt, output_dt=output_dt,
                       control_period=control_period, memory_limit=memory_limit)
+    if wheel_limit is not None:
+        from .testbed import RobotLimits, Testbed, WheelLimit
+
+        if not isinstance(wheel_limit, WheelLimit):
+            raise InputError(f"wheel_limit must be a WheelLimit; got {wheel_limit!r}")
+        if testbed is not None:
+            raise InputError("give a testbed's wheel limit in its limits, not also as wheel_limit")
+        if method == "sampled":   # the sampled-data loop's saturation is the testbed's: one model, one code
+            testbed = Testbed(robot=wheel_limit.robot,
+                              limits=RobotLimits(max_wheel_speed=wheel_limit.max_wheel_speed))
+            wheel_limit = None
     result = _dispatch(controller, path, x0, float(t_final), method=method, output_dt=output_dt, dt=dt,
                        control_period=control_period, rtol=rtol, atol=atol, max_switches=max_switches,
-                       testbed=testbed, engine=engine)
+                       testbed=testbed, engine=engine, wheel_limit=wheel_limit)
+    notes += _limit_notes(engine, wheel_limit, controller)
     notes += _graph_notes(controller, engine, testbed)
     if controller.avoidance is not None:
         notes += _avoidance_notes(engine, testbed) + encounters(
@@ -134,7 +153,7 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
 
 
 def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_period, rtol, atol,
-              max_switches, testbed, engine) -> SimulationResult:
+              max_switches, testbed, engine, wheel_limit=None) -> SimulationResult:
     if testbed is not None:
         if method != "sampled":
             raise InputError(f"a testbed is simulated with simulation.method = 'sampled' only; "
@@ -143,7 +162,7 @@ def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_p
 
         return simulate_testbed(controller, path, x0, float(t_final), control_period=control_period,
                                 output_dt=output_dt, testbed=testbed)
-    chosen = resolve_engine(engine, method, controller)
+    chosen = resolve_engine(engine, method, controller, wheel_limit)
     if chosen == "numba" and method != "continuous":
         from .batch import simulate_engine
 
@@ -159,12 +178,23 @@ def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_p
                              f"{', '.join(PATH_CODES)}; got {path.kind!r} (use engine = 'auto' or 'numpy')")
     if method == "continuous":
         return simulate_continuous(controller, path, x0, float(t_final), output_dt, rtol, atol, max_switches,
-                                    fast_rhs)
+                                    fast_rhs, wheel_limit)
     if method == "rk4":
-        return simulate_rk4(controller, path, x0, float(t_final), dt, output_dt)
+        return simulate_rk4(controller, path, x0, float(t_final), dt, output_dt, wheel_limit)
     if method == "sampled":
         return simulate_sampled(controller, path, x0, float(t_final), control_period, output_dt)
     raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
+
+
+def _limit_notes(engine: str, wheel_limit, controller) -> list[str]:
+    """Say that "auto" did not take the compiled engine because of the wheel limit."""
+    import importlib.util
+
+    if (engine == "auto" and wheel_limit is not None and controller.avoidance is None
+            and controller.formation.is_tree and importlib.util.find_spec("numba") is not None):
+        return [f"the compiled engine has no wheel saturation: this run with a wheel limit of "
+                f"{wheel_limit.max_wheel_speed:g} rad/s ran on the numpy reference"]
+    return []
 
 
 def _graph_notes(controller, engine: str, testbed) -> list[str]:
@@ -186,12 +216,13 @@ def _avoidance_notes(engine: str, testbed) -> list[str]:
     return []
 
 
-def resolve_engine(engine: str, method: str, controller: GroupController | None = None) -> str:
+def resolve_engine(engine: str, method: str, controller: GroupController | None = None,
+                   wheel_limit=None) -> str:
     """``"numpy"`` or ``"numba"``: the engine that will run ``method`` when ``engine`` is asked for.
 
-    The compiled engine has no collision avoidance and runs trees only: with avoidance on
-    (``controller.avoidance``) or a formation that is not a tree, ``"auto"`` runs on numpy and ``"numba"``
-    is refused.
+    The compiled engine has no collision avoidance, no wheel saturation and runs trees only: with avoidance
+    on (``controller.avoidance``), a ``wheel_limit`` or a formation that is not a tree, ``"auto"`` runs on
+    numpy and ``"numba"`` is refused.
     """
     import importlib.util
 
@@ -200,6 +231,11 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
     if method not in METHODS:
         raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
     if engine == "numpy":
+        return "numpy"
+    if wheel_limit is not None:
+        if engine == "numba":
+            raise InputError("simulation.engine = 'numba' has no wheel saturation (robot.max_wheel_speed, or a "
+                             "robot preset's limit); set simulation.engine = 'auto' or 'numpy'")
         return "numpy"
     if controller is not None and controller.avoidance is not None:
         if engine == "numba":

@@ -42,7 +42,7 @@ from ..model.unicycle import DifferentialDrive, wheel_speeds
 
 __all__ = [
     "Measurement", "CommandPath", "RobotLimits", "Testbed", "RobotPreset", "ROBOT_PRESETS",
-    "robot_preset", "wheel_scale", "saturate_wheels", "COMPENSATIONS", "ON_LOSS",
+    "robot_preset", "wheel_scale", "saturate_wheels", "WheelLimit", "COMPENSATIONS", "ON_LOSS",
 ]
 
 COMPENSATIONS = ("none", "predict")
@@ -265,6 +265,87 @@ def saturate_wheels(v, w, robot: DifferentialDrive, max_wheel_speed: float):
     """Curvature-preserving saturation: returns ``(sigma v, sigma w, sigma)`` (see :func:`wheel_scale`)."""
     sigma = wheel_scale(v, w, robot, max_wheel_speed)
     return sigma * np.asarray(v, float), sigma * np.asarray(w, float), sigma
+
+
+@dataclass(frozen=True, kw_only=True)
+class WheelLimit:
+    """The wheel limit of a robot under ``rk4`` and ``continuous``: the same curvature-keeping saturation as
+    the sampled testbed's (:func:`wheel_scale`), applied at every instant.
+
+    The controller's integrator ``xi`` (3) integrates ``u`` as commanded; the robot realises
+    ``v = sigma xi`` and ``sigma w`` with ``sigma = min(1, max_wheel_speed r / (|xi| + |w| L / 2))``, so
+    ``x' = sigma xi cos(theta)``, ``y' = sigma xi sin(theta)``, ``theta' = sigma w``. This is the limit, as
+    the control period goes to 0, of what the sampled testbed loop simulates (``docs/realism.md``).
+
+    Parameters
+    ----------
+    robot : DifferentialDrive
+        Wheel radius ``r`` and axle length ``L``.
+    max_wheel_speed : float
+        Largest wheel angular speed, rad/s (> 0).
+    """
+
+    robot: DifferentialDrive
+    max_wheel_speed: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.robot, DifferentialDrive):
+            raise InputError(f"a wheel limit needs the robot's geometry (a DifferentialDrive); got {self.robot!r}")
+        object.__setattr__(self, "max_wheel_speed", validate.positive(
+            "robot.max_wheel_speed", self.max_wheel_speed, "rad/s"))
+
+    def excess(self, xi, w) -> np.ndarray:
+        """``max(|omega_R|, |omega_L|) - max_wheel_speed`` (rad/s): > 0 where the wheels saturate.
+
+        Parameters
+        ----------
+        xi : array_like
+            Commanded speed (m/s).
+        w : array_like
+            Commanded turn rate (rad/s), broadcast against ``xi``.
+
+        Returns
+        -------
+        ndarray
+        """
+        r, half = self.robot.wheel_radius, self.robot.axle_length / 2
+        return (np.abs(xi) + half * np.abs(w)) / r - self.max_wheel_speed
+
+    def ratio(self, xi, w) -> np.ndarray:
+        """``max_wheel_speed / max(|omega_R|, |omega_L|)`` (inf for a robot at rest); the scale is its
+        ``min(1, .)``, and the saturated branch's right-hand side uses the ratio itself.
+
+        Parameters
+        ----------
+        xi : array_like
+            Commanded speed (m/s).
+        w : array_like
+            Commanded turn rate (rad/s), broadcast against ``xi``.
+
+        Returns
+        -------
+        ndarray
+        """
+        r, half = self.robot.wheel_radius, self.robot.axle_length / 2
+        peak = (np.abs(xi) + half * np.abs(w)) / r
+        with np.errstate(divide="ignore"):
+            return np.where(peak > 0, self.max_wheel_speed / np.where(peak > 0, peak, 1.0), np.inf)
+
+    def scale(self, xi, w) -> np.ndarray:
+        """``sigma = min(1, ratio)``: the factor of the realised ``v`` and ``w`` (same as :func:`wheel_scale`).
+
+        Parameters
+        ----------
+        xi : array_like
+            Commanded speed (m/s).
+        w : array_like
+            Commanded turn rate (rad/s), broadcast against ``xi``.
+
+        Returns
+        -------
+        ndarray
+        """
+        return np.minimum(1.0, self.ratio(xi, w))
 
 
 # ---------------------------------------------------------------------------------------------- presets

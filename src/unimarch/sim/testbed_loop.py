@@ -428,7 +428,7 @@ class _Recorder:
             controller, path, np.array(rec["t"]), np.array(rec["s"]), np.array(rec["u"]),
             np.array(rec["m"]), init_modes, switches, "sampled", samples=samples)
         return TestbedResult(
-            **{f.name: getattr(base, f.name) for f in fields(SimulationResult)},
+            **{f.name: getattr(base, f.name) for f in fields(SimulationResult) if f.name != "realised"},
             xi_command=np.array(rec["xi"]), setpoint=np.array(rec["sp"]), realised=np.array(rec["re"]),
             sample_t=np.array(smp["t"]), saturated=np.array(smp["sat"]), scale=np.array(smp["scale"]),
             packet_lost=np.array(smp["lost"]), pose_age=np.array(smp["age"]), measured=np.array(smp["meas"]),

@@ -27,7 +27,7 @@ __all__ = ["RESULTS", "default_directory", "atomic_directory", "check_target",
            "remove_stale_temporaries", "write_json", "write_timeseries_csv",
            "save_run", "load_result"]
 
-_SAMPLE_FIELDS = ("t", "weight", "total_error", "xi", "u", "w", "min_distance", "closest")
+_SAMPLE_FIELDS = ("t", "weight", "total_error", "xi", "u", "w", "min_distance", "closest", "scale")
 CSV_COLUMNS = ("t", "robot", "x", "y", "xi", "theta", "u", "w", "mode", "ex", "ey")
 
 
@@ -189,6 +189,7 @@ def save_result_arrays(result: SimulationResult, file: Path) -> None:
         desired=result.desired, errors=result.errors, initial_modes=result.initial_modes, switches=switches,
         **result.formation.to_arrays(),
         law=np.array(result.law), method=np.array(result.method),
+        **({"realised": result.realised} if result.realised is not None else {}),
         **({f"samples_{k}": getattr(result.samples, k) for k in _SAMPLE_FIELDS
             if getattr(result.samples, k) is not None} if result.samples else {}),
     )
@@ -225,7 +226,8 @@ def load_result(file: str | Path) -> SimulationResult:
         return SimulationResult(samples=samples,
             t=data["t"], states=data["states"], inputs=data["inputs"], modes=data["modes"], path=data["path"],
             desired=data["desired"], errors=data["errors"], initial_modes=data["initial_modes"],
-            switches=switches, formation=formation, law=str(data["law"]), method=str(data["method"]))
+            switches=switches, formation=formation, law=str(data["law"]), method=str(data["method"]),
+            realised=data["realised"] if "realised" in data.files else None)
 
 
 def save_run(directory: Path, scenario_data: dict, result: SimulationResult, metrics: dict) -> None:

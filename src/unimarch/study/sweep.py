@@ -333,7 +333,7 @@ def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]
             s.control_period,
             # a testbed (noise, latency, ...) is simulated run by run by unimarch.realistic
             "testbed" if getattr(sc, "testbed", None) is not None
-            else resolve_engine(s.engine, s.method, sc.controller),
+            else resolve_engine(s.engine, s.method, sc.controller, sc.wheel_limit),
         )
         groups.setdefault(key, []).append(i)
     return groups
@@ -408,6 +408,7 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
                 atol=s.atol,
                 engine=s.engine,
                 testbed=testbed,
+                wheel_limit=sc.wheel_limit,
             )
     except SimulationError:
         put(i, math.nan, s.t_final, math.nan, 0, 0, 0, 0, False)

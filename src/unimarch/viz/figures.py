@@ -20,7 +20,7 @@ import numpy as np
 from ..model.formation import paper_number
 from ..model.switching import Mode, wrap_angle
 from ..model.unicycle import DifferentialDrive, wheel_speeds
-from ..sim.metrics import error_norms, total_error
+from ..sim.metrics import error_norms, total_error, wheel_speed_peaks
 from ..sim.result import SimulationResult
 from .contacts import CONTACT_COLOR, ContactMark, contact_marks, radius_source
 from .glyphs import draw_glyph, formation_links, glyph_size
@@ -421,13 +421,14 @@ def _shade_eta4(ax, result: SimulationResult, k: int) -> bool:
     return shaded
 
 
-def _robust_ylim(ax, y: np.ndarray, unit: str) -> None:
+def _robust_ylim(ax, y: np.ndarray, unit: str, peak: float | None = None) -> None:
     """Keep a few huge spikes (w ~ 1/xi near the commutation) from flattening the curve: clip the view
-    to the bulk of the data and say so on the axes. The line still holds every sample."""
+    to the bulk of the data and say so on the axes. The line still holds every sample. ``peak``: the
+    metric's peak (the method's own points, finer than the output grid), shown instead of the line's."""
     y = np.abs(y[np.isfinite(y)])
     if y.size == 0:
         return
-    peak, bulk = float(np.max(y)), float(np.percentile(y, 99.0))
+    peak, bulk = max(float(np.max(y)), peak or 0.0), float(np.percentile(y, 99.0))
     if bulk > 0 and peak > 4.0 * bulk:
         lim = 1.6 * bulk
         ax.set_ylim(-lim, lim)
@@ -457,7 +458,7 @@ def _per_robot_axes(result: SimulationResult, ncols: int, height: float = 1.85):
 
 
 def _fig_overlaid(result: SimulationResult, series: list[tuple[str, str, np.ndarray, str]], title: str,
-                  extra_legend: Sequence = ()):
+                  extra_legend: Sequence = (), peaks: Sequence | None = None):
     """The per-robot figures for more than :data:`PANELS_PER_ROBOT_MAX` robots: one panel per quantity
     with every robot's curve (``series``: ``(y label, unit, values (T, n), gid prefix)``), and a panel
     of the robots' eta4 intervals (exact switching times) instead of one shaded panel per robot."""
@@ -468,11 +469,11 @@ def _fig_overlaid(result: SimulationResult, series: list[tuple[str, str, np.ndar
                              gridspec_kw={"height_ratios": [2.0] * rows + [strip]})
     axes = axes[:, 0]
     colors = robot_colors(n)
-    for ax, (label, unit, values, gid) in zip(axes, series, strict=False):
+    for i, (ax, (label, unit, values, gid)) in enumerate(zip(axes, series, strict=False)):
         for k in range(n):
             ax.plot(result.t, values[:, k], color=colors[k], linewidth=0.8 if many_robots(n) else 1.1,
                     gid=f"{gid}-R{paper_number(k)}", label=robot_label(result, k))
-        _robust_ylim(ax, values, unit)
+        _robust_ylim(ax, values, unit, peak=None if peaks is None else peaks[i])
         ax.set_ylabel(f"{label} ({unit})")
     _eta4_strip(axes[-1], result)
     time_axis(axes[-1])
@@ -564,8 +565,11 @@ def fig_wheels(
         raise InputError(f"wheel side must be 'right' or 'left'; got {side!r}")
     assumed = robot is None or robot == DEFAULT_ROBOT   # the assumed YSR-A geometry, however it was given
     geo = DEFAULT_ROBOT if robot is None else robot
-    right, left = wheel_speeds(result.states[..., 2], result.inputs[..., 1], geo)
+    real = result.realised   # a wheel limit: the robots' realised (v, w), as the metrics report them
+    v, w = (result.states[..., 2], result.inputs[..., 1]) if real is None else (real[..., 0], real[..., 1])
+    right, left = wheel_speeds(v, w, geo)
     speeds = right if side == "right" else left
+    peaks = wheel_speed_peaks(result, geo)[0 if side == "right" else 1]   # metrics.json's peak_wheel_speed_*
     side_sub = "ᵣ" if side == "right" else "ₗ"
     from matplotlib.lines import Line2D
 
@@ -574,7 +578,7 @@ def fig_wheels(
             f"ω{side_sub} = (ξ {'+' if side == 'right' else '−'} wL/2)/r")
     if result.n > PANELS_PER_ROBOT_MAX:
         return _fig_overlaid(result, [(f"ω{side_sub}", "rad/s", speeds, f"wheel-{side}")],
-                             title or _title(result, what), [note])
+                             title or _title(result, what), [note], peaks=[float(np.max(peaks))])
     fig, axes = _per_robot_axes(result, 1, height=1.6)
     colors = robot_colors(result.n)
     for row, k in enumerate(_display_order(result)):
@@ -583,7 +587,7 @@ def fig_wheels(
         ax.plot(
             result.t, speeds[:, k], color=colors[k], linewidth=1.1, gid=f"wheel-{side}-R{paper_number(k)}"
         )
-        _robust_ylim(ax, speeds[:, k], "rad/s")
+        _robust_ylim(ax, speeds[:, k], "rad/s", peak=float(peaks[k]))
         ax.set_ylabel(f"ω{side_sub} (rad/s)")  # the panel label names the robot
         panel_label(ax, robot_label(result, k))
     time_axis(axes[-1, 0])

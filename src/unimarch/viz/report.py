@@ -51,10 +51,13 @@ METRIC_DESCRIPTIONS = {
     "mode_switches": "number of switches between the marching law and eta4, per robot",
     "final_orientation_spread": "largest |theta_i - theta_j| at t_f (rad)",
     "peak_abs_u": "peak |u| per robot (m/s^2)",
-    "peak_abs_w": "peak |w| per robot (rad/s)",
+    "peak_abs_w": "peak commanded |w| per robot (rad/s)",
     "peak_abs_xi": "peak |xi| (linear speed) per robot (m/s)",
-    "peak_wheel_speed_right": "peak right-wheel speed per robot (rad/s)",
-    "peak_wheel_speed_left": "peak left-wheel speed per robot (rad/s)",
+    "peak_abs_v_realised": "peak realised |v| per robot where the wheel limit scaled it (m/s)",
+    "peak_abs_w_realised": "peak realised |w| per robot where the wheel limit scaled it (rad/s)",
+    "peak_wheel_speed_right": "peak realised right-wheel speed per robot (rad/s)",
+    "peak_wheel_speed_left": "peak realised left-wheel speed per robot (rad/s)",
+    "peak_commanded_wheel_speed": "peak wheel speed the commanded (xi, w) would need, per robot (rad/s)",
     "proximity": "closest approach of two robots (m, pair, time) and, with a robot radius, the contacts: time "
                  "closer than 2 radius (s) and the first contact (see the Proximity section)",
 }
