@@ -28,6 +28,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): pyproject.toml | $(BIN)/python
+	@echo "installing unimarch and its pinned dependencies into $(VENV) (about 0.8 GB; a few minutes on a new machine) ..." >&2
 	$(BIN)/python -m pip install --quiet -e '.[cluster,live,graphs,test]'
 	touch $(STAMP)
 

@@ -8,7 +8,32 @@ import click
 
 from .common import load_scenario_option, quiet, status
 
-__all__ = ["run", "proximity_warning"]
+__all__ = ["run", "proximity_warning", "run_or_suggest"]
+
+
+def run_or_suggest(scenario, scenario_file, preset, law, overrides):
+    """``scenario.run()``; where rule (16) with one threshold has no continuous-time solution
+    (:class:`~unimarch.sim.continuous.SlidingError`) the one-line error ends with the exact commands that
+    run (the user's own arguments plus one ``--set``), so a first scenario from rest is one step from a
+    result."""
+    import shlex
+
+    from ..errors import SimulationError
+    from ..sim.continuous import SLIDING_ADVICE, SlidingError
+
+    try:
+        return scenario.run()
+    except SlidingError as exc:
+        base = ["unimarch", "run", *([scenario_file] if scenario_file else ["--preset", preset] if preset else [])]
+        base += ["--law", law] if law else []
+
+        def command(key, value):   # the user's arguments, without their own value of the key the fix sets
+            kept = [x for item in overrides if item.partition("=")[0].strip() != key for x in ("--set", item)]
+            return shlex.join([*base, *kept, "--set", f"{key}={value}"])
+
+        runs = " or ".join(f"`{command(key, value)}` ({why})" for (key, value), why in exc.fixes)
+        message = str(exc).replace(SLIDING_ADVICE, f"run {runs}; docs/readings.md says which to choose")
+        raise SimulationError(message) from None
 
 
 def proximity_warning(near: dict) -> str | None:
@@ -56,7 +81,7 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         status(f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
                 f"t_f = {scenario.simulation.t_final:g} s)")
     with figure_workers(not no_plots, formats) as workers:  # draw the figures in parallel (warm during the run)
-        result = scenario.run()
+        result = run_or_suggest(scenario, scenario_file, preset, law, overrides)
         for note in result.notes:
             click.echo(f"note: {note}", err=True)
         metrics = compute_metrics(result, scenario.robot)

@@ -33,10 +33,27 @@ from .result import (
 )
 from .settings import step_count
 
-__all__ = ["simulate_continuous", "output_grid", "settle_modes", "SLIDING_ADVICE"]
+__all__ = ["simulate_continuous", "output_grid", "settle_modes", "SLIDING_ADVICE", "SlidingError",
+           "hysteresis_fix"]
 
 SLIDING_ADVICE = ("set controller.delta_exit > controller.delta (hysteresis), or simulate with "
                   "simulation.method = 'sampled' or 'rk4'")
+
+
+def hysteresis_fix(delta: float) -> float:
+    """The exit threshold suggested where rule (16) with one threshold slides: ``2 delta`` (3 digits)."""
+    return float(f"{2.0 * delta:.3g}")
+
+
+class SlidingError(SimulationError):
+    """Rule (16) with one threshold has no continuous-time solution here (a robot slides on |xi| = delta,
+    or the commutation chatters). ``fixes`` lists the overrides that each give a run: hysteresis
+    (``controller.delta_exit``, :func:`hysteresis_fix`) or the sampled-data loop."""
+
+    def __init__(self, message: str, delta: float) -> None:
+        super().__init__(message)
+        self.fixes = ((("controller.delta_exit", hysteresis_fix(delta)), "hysteresis, still continuous time"),
+                      (("simulation.method", "sampled"), "the experiment's sampled-data loop"))
 #: Gauss-Legendre nodes on [-1, 1] of the per-step quadrature of J (exact to degree 7 on the dense output).
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(4)
 #: A robot that switches this often within CHATTER_WINDOW seconds chatters (switch times piling up).
@@ -90,27 +107,27 @@ def settle_modes(controller, path, t: float, state: np.ndarray, mode: np.ndarray
         twice = np.flatnonzero(flipped > 1)
         if twice.size:
             k = int(twice[0])
-            raise SimulationError(
+            raise SlidingError(
                 f"robot R{paper_number(k)} slides on |xi| = delta = {comm.delta:g} m/s at t = {t:.6g} s: its "
                 "marching law drives |xi| below delta and eta4 drives it back above, so rule (16) would switch "
-                f"infinitely often (it has no solution there in continuous time); {SLIDING_ADVICE}"
+                f"infinitely often (it has no solution there in continuous time); {SLIDING_ADVICE}", comm.delta
             )
         mode[flip] = np.where(mode[flip] == Mode.MARCHING, Mode.ETA4, Mode.MARCHING)
-    raise SimulationError(f"the modes of rule (16) do not settle at t = {t:.6g} s; {SLIDING_ADVICE}")
+    raise SlidingError(f"the modes of rule (16) do not settle at t = {t:.6g} s; {SLIDING_ADVICE}", comm.delta)
 
 
-def _check_chatter(switches, max_switches: int) -> None:
+def _check_chatter(switches, max_switches: int, delta: float) -> None:
     if len(switches) > max_switches:
-        raise SimulationError(
+        raise SlidingError(
             f"more than {max_switches} mode switches by t = {switches[-1].t:.6g} s; the commutation chatters; "
-            + SLIDING_ADVICE
+            + SLIDING_ADVICE, delta
         )
     last = switches[-1]
     same = [ev.t for ev in switches[-4 * CHATTER_SWITCHES:] if ev.robot == last.robot]
     if len(same) >= CHATTER_SWITCHES and same[-1] - same[-CHATTER_SWITCHES] < CHATTER_WINDOW:
-        raise SimulationError(
+        raise SlidingError(
             f"robot R{paper_number(last.robot)} switched {CHATTER_SWITCHES} times within {CHATTER_WINDOW:g} s "
-            f"by t = {last.t:.9g} s (chattering on |xi| = delta); {SLIDING_ADVICE}"
+            f"by t = {last.t:.9g} s (chattering on |xi| = delta); {SLIDING_ADVICE}", delta
         )
 
 
@@ -276,7 +293,7 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         switches.extend(switch_events(t_event, mode, new))
         mode = new
         if switches:
-            _check_chatter(switches, max_switches)
+            _check_chatter(switches, max_switches, comm.delta)
         t = t_event
     _check_rule_16(controller, segments, tol)
     grid = output_grid(t_final, output_dt)

@@ -29,9 +29,9 @@ from .continuous import simulate_continuous
 from .result import DIVERGENCE_BOUND, SimulationResult
 from .rk4 import simulate_rk4
 from .sampled import simulate_sampled
-from .settings import DEFAULTS, ENGINES, METHODS
+from .settings import DEFAULTS, ENGINES, METHODS, step_count
 
-__all__ = ["simulate", "METHODS", "ENGINES", "resolve_engine", "check_initial_state"]
+__all__ = ["simulate", "METHODS", "ENGINES", "resolve_engine", "check_initial_state", "step_rate_chatter"]
 
 
 def check_initial_state(controller: GroupController, x0) -> np.ndarray:
@@ -145,6 +145,9 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
                        control_period=control_period, rtol=rtol, atol=atol, max_switches=max_switches,
                        testbed=testbed, engine=engine, wheel_limit=wheel_limit)
     notes += _limit_notes(engine, wheel_limit, controller)
+    if method == "rk4":
+        notes += step_rate_chatter(result, float(t_final) / step_count(float(t_final), dt),
+                                   controller.commutation.delta)
     notes += _graph_notes(controller, engine, testbed)
     if controller.avoidance is not None:
         notes += _avoidance_notes(engine, testbed) + encounters(
@@ -184,6 +187,45 @@ def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_p
     if method == "sampled":
         return simulate_sampled(controller, path, x0, float(t_final), control_period, output_dt)
     raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
+
+
+#: Switches of one robot at consecutive steps that make a run "chatter at the step rate".
+CHATTER_RUN = 5
+
+
+def step_rate_chatter(result: SimulationResult, step: float, delta: float) -> list[str]:
+    """A note when robots switch rule (16) at (nearly) every step: with one threshold the rule slides there
+    and a fixed-step method approximates the sliding motion by chattering at its step.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A fixed-step run.
+    step : float
+        Its step (s).
+    delta : float
+        The commutation threshold (m/s), for the suggested ``delta_exit``.
+
+    Returns
+    -------
+    list of str
+        One note naming the robots, their switch counts and the fix, or nothing.
+    """
+    from ..model.formation import paper_number
+    from .continuous import hysteresis_fix
+
+    who = []
+    for k in range(result.n):
+        t = np.array([ev.t for ev in result.switches if ev.robot == k])
+        fast = int(np.sum(np.diff(t) <= 2.5 * step)) if t.size > 1 else 0
+        if fast >= CHATTER_RUN:
+            who.append(f"R{paper_number(k)} ({t.size} switches, {fast} within 2 steps of the previous)")
+    if not who:
+        return []
+    return [f"rule (16) chatters at the step rate ({step:g} s) for {', '.join(who)}: with one threshold it has "
+            "no continuous-time solution there (a sliding motion, docs/readings.md), which this fixed-step run "
+            "approximates; for an answer that does not depend on the step set controller.delta_exit > "
+            f"controller.delta (hysteresis, e.g. --set controller.delta_exit={hysteresis_fix(delta):g})"]
 
 
 def _limit_notes(engine: str, wheel_limit, controller) -> list[str]:
