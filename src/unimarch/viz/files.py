@@ -226,7 +226,8 @@ def warm_up(formats: Sequence[str] = DEFAULT_FORMATS) -> None:
 
 
 def die_with_parent(parent: int) -> None:
-    """Make this (forked) process end when ``parent`` does, even if the parent is killed with SIGKILL.
+    """Make this (forked) process end when ``parent`` does, even if the parent is killed with SIGKILL, and
+    leave SIGINT (Ctrl-C) to the parent.
 
     A worker blocked on its pipe would otherwise wait for good after its parent died (it holds both ends
     of the pipe itself). Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``; elsewhere a thread that watches the
@@ -234,6 +235,9 @@ def die_with_parent(parent: int) -> None:
     """
     import signal
 
+    # Ctrl-C reaches the whole process group: the caller handles it (and ends its workers); a worker that
+    # took it too would print a traceback from inside concurrent.futures
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         import ctypes
 
@@ -289,10 +293,16 @@ class FigureWorkers:
             self._warm = [self._pool.submit(warm_up, self.formats)]
         return self
 
-    def __exit__(self, *exc) -> None:
-        if self._pool is not None:
+    def __exit__(self, kind, *exc) -> None:
+        if self._pool is None:
+            return
+        if kind is not None:   # an error or Ctrl-C: the figures are not wanted, end the workers now
+            for process in list(getattr(self._pool, "_processes", {}).values()):
+                process.terminate()
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        else:
             self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        self._pool = None
 
     def start_run_figures(self, directory, result, robot=None, formats=DEFAULT_FORMATS) -> None:
         """Hand out the figures of :func:`write_run_figures` now and return; that call then waits."""
