@@ -40,9 +40,13 @@ def proximity_warning(near: dict) -> str | None:
     """The warning line when robots touch (closer than twice their radius), else None."""
     if not near.get("contact"):
         return None
-    return (f"robots touch: {'-'.join(near['first_contact_pair'])} closer than 2 x radius = "
-            f"{near['contact_distance']:g} m from t = {near['first_contact_t']:.3g} s, "
-            f"{near['time_in_contact']:.3g} s in contact, closest {near['min_distance']:.3g} m "
+    first = "-".join(near["first_contact_pair"])
+    closest = "-".join(near.get("min_distance_pair") or near["first_contact_pair"])
+    where = "" if closest == first else f" ({closest} at t = {near['min_distance_t']:.3g} s)"
+    # each distance is named with its own pair: the first pair to touch need not be the closest one
+    return (f"robots touch: {first} closer than 2 x radius = "
+            f"{near['contact_distance']:g} m from t = {near['first_contact_t']:.3g} s; robots in contact "
+            f"{near['time_in_contact']:.3g} s in all; closest approach {near['min_distance']:.3g} m{where} "
             "(see the [avoidance] options in docs/avoidance.md, or the formation's offsets)")
 
 
