@@ -11,3 +11,30 @@ def test_the_touch_warning_names_each_distance_with_its_own_pair():
     assert "closest approach 0.12 m (R1-R3 at t = 3 s)" in line
     same = proximity_warning({**near, "min_distance_pair": ["R1", "R2"]})
     assert "closest approach 0.12 m (see" in same and "R1-R3" not in same
+
+
+import tomllib  # noqa: E402
+
+import pytest  # noqa: E402
+from click.testing import CliRunner  # noqa: E402
+
+from unimarch.cli.main import cli  # noqa: E402
+
+
+@pytest.mark.parametrize("sets, used", [
+    (["simulation.method=rk4", "simulation.dt=0.003", "simulation.output_dt=0.002"], 0.003),
+    (["simulation.method=sampled", "simulation.control_period=0.02", "simulation.output_dt=0.03"], 0.02),
+])
+def test_an_output_grid_other_than_output_dt_is_noted_and_recorded(tmp_path, sets, used):
+    args = ["run", "--no-plots", "--out", str(tmp_path / "r"), "--set", "simulation.t_final=0.3"]
+    for item in sets:
+        args += ["--set", item]
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 0, res.output
+    notes = [ln for ln in res.output.splitlines() if "not simulation.output_dt" in ln]
+    assert len(notes) == 1 and f"outputs every {used:g} s" in notes[0]
+    saved = tomllib.loads((tmp_path / "r" / "scenario.toml").read_text())
+    assert saved["simulation"]["output_dt"] == used
+    again = CliRunner().invoke(cli, ["run", str(tmp_path / "r" / "scenario.toml"), "--no-plots",
+                                     "--out", str(tmp_path / "again")])
+    assert again.exit_code == 0 and "not simulation.output_dt" not in again.output

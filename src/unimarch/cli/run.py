@@ -8,7 +8,18 @@ import click
 
 from .common import load_scenario_option, quiet, status
 
-__all__ = ["run", "proximity_warning", "run_or_suggest"]
+__all__ = ["run", "proximity_warning", "run_or_suggest", "recorded_scenario"]
+
+
+def recorded_scenario(scenario, result) -> dict:
+    """The scenario table saved beside a run: as resolved, with the output spacing the method used (rk4 and
+    sampled outputs fall on their steps), so the saved file re-runs to the same grid and says what it is."""
+    from ..sim.simulate import output_spacing
+
+    data = scenario.to_dict()
+    if result.method != "continuous" and result.t.size > 1:
+        data["simulation"]["output_dt"] = float(f"{output_spacing(result):.12g}")
+    return data
 
 
 def run_or_suggest(scenario, scenario_file, preset, law, overrides):
@@ -99,7 +110,7 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         with atomic_directory(target, force=force) as tmp:
             if workers is not None:  # the figures are drawn while the data files are written
                 workers.start_run_figures(tmp, result, scenario.robot, formats)
-            save_run(tmp, scenario.to_dict(), result, metrics)
+            save_run(tmp, recorded_scenario(scenario, result), result, metrics)
             render_run(tmp, result, scenario.robot, plots=not no_plots, formats=formats, animate=animate_, fps=fps,
                        duration=duration, progress=not as_json, workers=workers,
                        say=quiet if as_json else status)

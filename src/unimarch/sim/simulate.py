@@ -31,7 +31,8 @@ from .rk4 import simulate_rk4
 from .sampled import simulate_sampled
 from .settings import DEFAULTS, ENGINES, METHODS, step_count
 
-__all__ = ["simulate", "METHODS", "ENGINES", "resolve_engine", "check_initial_state", "step_rate_chatter"]
+__all__ = ["simulate", "METHODS", "ENGINES", "resolve_engine", "check_initial_state", "step_rate_chatter",
+           "output_spacing", "output_grid_note"]
 
 
 def check_initial_state(controller: GroupController, x0) -> np.ndarray:
@@ -145,6 +146,7 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
                        control_period=control_period, rtol=rtol, atol=atol, max_switches=max_switches,
                        testbed=testbed, engine=engine, wheel_limit=wheel_limit)
     notes += _limit_notes(engine, wheel_limit, controller)
+    notes += output_grid_note(result, output_dt, notes)
     if method == "rk4":
         notes += step_rate_chatter(result, float(t_final) / step_count(float(t_final), dt),
                                    controller.commutation.delta)
@@ -187,6 +189,38 @@ def _dispatch(controller, path, x0, t_final, *, method, output_dt, dt, control_p
     if method == "sampled":
         return simulate_sampled(controller, path, x0, float(t_final), control_period, output_dt)
     raise InputError(f"simulation.method must be one of {', '.join(METHODS)}; got {method!r}")
+
+
+def output_spacing(result: SimulationResult) -> float:
+    """The spacing of a result's output grid (s): its first interval (the last may be shorter)."""
+    return float(result.t[1] - result.t[0]) if result.t.size > 1 else float(result.t_final)
+
+
+def output_grid_note(result: SimulationResult, output_dt: float, notes=()) -> list[str]:
+    """One note when the output grid is not ``output_dt`` (rk4 and sampled outputs fall on their steps or
+    sub-steps of a control period), unless an earlier note already says so.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    output_dt : float
+        The spacing asked for (s).
+    notes : sequence of str
+        The notes already made.
+
+    Returns
+    -------
+    list of str
+    """
+    used = output_spacing(result)
+    if result.method == "continuous" or abs(used - output_dt) <= 1e-6 * output_dt:
+        return []
+    if any("simulation.output_dt" in n for n in notes):
+        return []
+    where = "steps" if result.method == "rk4" else "sub-steps of the control period"
+    return [f"outputs every {used:.6g} s, not simulation.output_dt = {output_dt:g} s: {result.method} outputs fall on "
+            f"its {where} (scenario.toml records output_dt = {used:.6g})"]
 
 
 #: Switches of one robot at consecutive steps that make a run "chatter at the step rate".
