@@ -310,7 +310,8 @@ class Waypoints:
     times : sequence of float
         Knot times (s): at least 2, finite, strictly increasing.
     points : sequence of pairs of float
-        ``m`` at each knot time (m), one ``[x, y]`` per time.
+        ``m`` at each knot time (m), one ``[x, y]`` per time. A point repeated at consecutive times is a
+        stop: the path comes to rest there, holds it until the second time, and starts again from rest.
     boundary : {"clamped", "natural", "not-a-knot"}
         The spline's end condition: ``"clamped"`` (default) has zero velocity at both ends, so the formation
         starts and stops at rest.
@@ -342,10 +343,34 @@ class Waypoints:
         validate.choice("path.boundary", self.boundary, ("clamped", "natural", "not-a-knot"))
         object.__setattr__(self, "times", tuple(times.tolist()))
         object.__setattr__(self, "points", tuple(map(tuple, points.tolist())))
-        spline = CubicSpline(times, points, axis=0, bc_type=self.boundary)
-        object.__setattr__(self, "_spline", spline)
+        # a point repeated at consecutive times is a stop: the path holds it, and the pieces between stops
+        # are splines that come to rest there (clamped), so the formation does not loop through the point
+        holds = [i for i in range(times.size - 1) if np.array_equal(points[i], points[i + 1])]
+        cuts = sorted({0, times.size - 1, *holds, *(i + 1 for i in holds)})
+        pieces = []
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            if a in holds:       # [t_a, t_b] is a hold
+                continue
+            start = ((1, np.zeros(2)) if a in [i + 1 for i in holds] else self.boundary)
+            end = ((1, np.zeros(2)) if b in holds else self.boundary)
+            pieces.append((times[a], times[b], CubicSpline(times[a:b + 1], points[a:b + 1], axis=0,
+                                                           bc_type=_bc(start, end))))
+        object.__setattr__(self, "_pieces", tuple(pieces))
         fine = np.linspace(times[0], times[-1], 64 * times.size)
-        object.__setattr__(self, "_speed_scale", float(np.max(np.hypot(*spline(fine, 1).T))))
+        speed = np.hypot(*self._derivatives(fine)[1].T) if pieces else np.zeros(1)
+        object.__setattr__(self, "_speed_scale", float(np.max(speed)))
+
+    def _derivatives(self, tc):
+        """m, m', m'' at times inside ``[times[0], times[-1]]``: each piece's spline, a held point between."""
+        times, points = np.asarray(self.times), np.asarray(self.points)
+        idx = np.clip(np.searchsorted(times, tc, side="right") - 1, 0, times.size - 1)
+        m = points[idx].astype(float)
+        dm, ddm = np.zeros_like(m), np.zeros_like(m)
+        for a, b, spline in self._pieces:  # type: ignore[attr-defined]
+            sel = (tc >= a) & (tc <= b)
+            if np.any(sel):
+                m[sel], dm[sel], ddm[sel] = spline(tc[sel]), spline(tc[sel], 1), spline(tc[sel], 2)
+        return m, dm, ddm
 
     def evaluate(self, t):
         """The spline and its first two derivatives; held end points outside the knots.
@@ -353,12 +378,12 @@ class Waypoints:
         See :meth:`ReferencePath.evaluate`.
         """
         t = np.asarray(t, dtype=float)
-        spline = self._spline  # type: ignore[attr-defined]
         tc = np.clip(t, self.times[0], self.times[-1])
         inside = ((t >= self.times[0]) & (t <= self.times[-1]))[..., None]
-        m = spline(tc)
-        dm = snap_rest(np.where(inside, spline(tc, 1), 0.0), self.speed_scale)   # clamped ends: exactly 0
-        ddm = np.where(inside, spline(tc, 2), 0.0)
+        flat = tc.reshape(-1)
+        m, dm, ddm = (x.reshape(*tc.shape, 2) for x in self._derivatives(flat))
+        dm = snap_rest(np.where(inside, dm, 0.0), self.speed_scale)   # clamped ends and stops: exactly 0
+        ddm = np.where(inside, ddm, 0.0)
         return m, dm, ddm
 
     @property
@@ -370,6 +395,11 @@ class Waypoints:
         """``{"kind": "waypoints", "times", "points", "boundary"}``. See :meth:`ReferencePath.to_spec`."""
         return {"kind": self.kind, "times": list(self.times), "points": [list(p) for p in self.points],
                 "boundary": self.boundary}
+
+
+def _bc(start, end):
+    """A CubicSpline ``bc_type`` of two ends, each a named condition or ``(order, value)``."""
+    return start if isinstance(start, str) and start == end else (start, end)
 
 
 _SCALE_HORIZON = 100.0
