@@ -24,7 +24,7 @@ import warnings
 
 from ..errors import InputError
 
-__all__ = ["FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "parse_expression", "check_parameter_name"]
+__all__ = ["FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_CALL_DEPTH", "parse_expression", "check_parameter_name"]
 
 #: Function name -> (sympy attribute, number of arguments).
 FUNCTIONS: dict[str, tuple[str, int]] = {
@@ -37,6 +37,11 @@ CONSTANTS = ("pi", "e")
 #: Longer expressions are refused (a path is a formula, not a program; this also bounds parse time).
 MAX_LENGTH = 2000
 _MAX_DEPTH = 60
+#: Function calls nested deeper are refused: m'' of a composition of k functions has O(k^2) terms, and
+#: building it takes seconds from about 16 (sin(sin(...)) 58 deep took minutes).
+MAX_CALL_DEPTH = 12
+#: A chain of one family (a + b - c + ..., a * b / c * ...) is flat: its length is not nesting.
+_FAMILY = {ast.Add: "sum", ast.Sub: "sum", ast.Mult: "product", ast.Div: "product"}
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _OPS = {ast.Add: "Add", ast.Sub: "Sub", ast.Mult: "Mul", ast.Div: "Div", ast.Pow: "Pow"}
 _OP_TEXT = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**", ast.Mod: "%",
@@ -114,9 +119,13 @@ def parse_expression(text: object, symbols: dict, *, where: str):
                              f"{node.col_offset + 1} is not finite")
         return value
 
-    def build(node: ast.AST, depth: int):
+    def build(node: ast.AST, depth: int, calls: int = 0):
         if depth > _MAX_DEPTH:
             raise InputError(f"{where} is nested more than {_MAX_DEPTH} levels deep")
+        if calls > MAX_CALL_DEPTH:
+            raise InputError(f"{where} nests function calls more than {MAX_CALL_DEPTH} deep (at position "
+                             f"{node.col_offset + 1}); its second derivative would be too large to build: "
+                             "write the path with fewer nested functions")
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
                 raise _refuse(where, text, node, "the literal")
@@ -128,26 +137,23 @@ def parse_expression(text: object, symbols: dict, *, where: str):
                 return constants[node.id]
             raise _refuse(where, text, node, "the unknown name" if node.id not in FUNCTIONS else "the function")
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-            inner = build(node.operand, depth + 1)
+            inner = build(node.operand, depth + 1, calls)
             return -inner if isinstance(node.op, ast.USub) else inner
+        if isinstance(node, ast.BinOp) and type(node.op) in _FAMILY:
+            chain = [node]   # a left chain of one family, built left to right without recursing down it
+            family = _FAMILY[type(node.op)]
+            while isinstance(chain[-1].left, ast.BinOp) and _FAMILY.get(type(chain[-1].left.op)) == family:
+                chain.append(chain[-1].left)
+            value = build(chain[-1].left, depth + 1, calls)
+            for link in reversed(chain):
+                value = combine(link, value, build(link.right, depth + 1, calls))
+            return value
         if isinstance(node, ast.BinOp):
             op = type(node.op)
             if op not in _OPS:
                 raise InputError(f"{where}: the operator {_OP_TEXT.get(op, '?')!r} is not allowed in an "
                                  f"expression (near position {node.left.end_col_offset + 1}); allowed: {_ALLOWED}")
-            a, b = build(node.left, depth + 1), build(node.right, depth + 1)
-            if isinstance(a, float) and isinstance(b, float):
-                return fold(node, _FLOAT_OPS[op], a, b)
-            a, b = sym(a), sym(b)
-            if op is ast.Add:
-                return a + b
-            if op is ast.Sub:
-                return a - b
-            if op is ast.Mult:
-                return a * b
-            if op is ast.Div:
-                return a / b
-            return sympy.Pow(a, b)
+            return combine(node, build(node.left, depth + 1, calls), build(node.right, depth + 1, calls))
         if isinstance(node, ast.Call):
             if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
                 raise _refuse(where, text, node.func, "the call of")
@@ -157,11 +163,26 @@ def parse_expression(text: object, symbols: dict, *, where: str):
             if len(node.args) != arity or any(isinstance(a, ast.Starred) for a in node.args):
                 raise InputError(f"{where}: {node.func.id}() takes {arity} argument(s) at position "
                                  f"{node.col_offset + 1}; got {len(node.args)}")
-            args = [build(a, depth + 1) for a in node.args]
+            args = [build(a, depth + 1, calls + 1) for a in node.args]
             if all(isinstance(a, float) for a in args):
                 return fold(node, _FLOAT_FUNCTIONS[node.func.id], *args)
             return getattr(sympy, name)(*(sym(a) for a in args))
         raise _refuse(where, text, node, _describe(node))
+
+    def combine(node: ast.BinOp, a, b):
+        op = type(node.op)
+        if isinstance(a, float) and isinstance(b, float):
+            return fold(node, _FLOAT_OPS[op], a, b)
+        a, b = sym(a), sym(b)
+        if op is ast.Add:
+            return a + b
+        if op is ast.Sub:
+            return a - b
+        if op is ast.Mult:
+            return a * b
+        if op is ast.Div:
+            return a / b
+        return sympy.Pow(a, b)
 
     try:
         return sym(build(tree.body, 0))
