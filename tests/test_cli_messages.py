@@ -38,3 +38,17 @@ def test_an_output_grid_other_than_output_dt_is_noted_and_recorded(tmp_path, set
     again = CliRunner().invoke(cli, ["run", str(tmp_path / "r" / "scenario.toml"), "--no-plots",
                                      "--out", str(tmp_path / "again")])
     assert again.exit_code == 0 and "not simulation.output_dt" not in again.output
+
+
+def test_a_formation_error_that_grows_without_bound_is_a_warning(tmp_path):
+    """k0 < 0 (allowed with allow_unstable): the errors (10) grow exponentially but stay below the divergence
+    bound within t_f, so the run ends normally; it must not end silently."""
+    args = ["run", "--no-plots", "--set", "controller.k0=-1", "--set", "controller.allow_unstable=true",
+            "--set", "simulation.t_final=6", "--set", "simulation.method=rk4"]
+    res = CliRunner().invoke(cli, [*args, "--out", str(tmp_path / "bad")])
+    assert res.exit_code == 0, res.output
+    (line,) = [ln for ln in res.output.splitlines() if ln.startswith("warning: the formation error grows")]
+    assert "still growing" in line and "unimarch analyze" in line
+    good = CliRunner().invoke(cli, ["run", "--no-plots", "--set", "simulation.t_final=6",
+                                    "--out", str(tmp_path / "ok")])
+    assert good.exit_code == 0 and "error grows" not in good.output

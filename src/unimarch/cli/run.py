@@ -8,7 +8,30 @@ import click
 
 from .common import load_scenario_option, quiet, status
 
-__all__ = ["run", "proximity_warning", "run_or_suggest", "recorded_scenario"]
+__all__ = ["run", "proximity_warning", "run_or_suggest", "recorded_scenario",
+           "error_growth_warning"]
+
+
+def error_growth_warning(result) -> str | None:
+    """The warning line when the formation error ends well above where it started and is still growing
+    over the last third of the run (an unstable or string-unstable design runs without diverging), else
+    None."""
+    from ..model.formation import paper_number
+    from ..sim.metrics import error_norms, total_error
+
+    total = total_error(result)
+    if total.size < 3:
+        return None
+    start, end = float(total[0]), float(total[-1])
+    j = (2 * (total.size - 1)) // 3
+    late = float(total[j])
+    if not (end > 1e-3 and end >= 2.0 * max(start, 1e-9) and end >= 1.1 * late):
+        return None
+    worst = int(error_norms(result)[-1].argmax())
+    return (f"the formation error grows: {start:.3g} m at t = 0, {late:.3g} m at t = {result.t[j]:.3g} s, "
+            f"{end:.3g} m at t_f = {result.t_final:g} s (largest R{paper_number(worst)}), still growing: the "
+            "design may be unstable or string unstable; `unimarch analyze` with the same scenario checks the "
+            "error dynamics (eqs. 10-12)")
 
 
 def recorded_scenario(scenario, result) -> dict:
@@ -117,6 +140,9 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
     contact = proximity_warning(metrics.get("proximity", {}))
     if contact:
         click.echo(f"warning: {contact}", err=True)
+    growth = error_growth_warning(result)
+    if growth:
+        click.echo(f"warning: {growth}", err=True)
     if as_json:
         click.echo(dumps(metrics), nl=False)
     else:
