@@ -52,3 +52,15 @@ def test_a_formation_error_that_grows_without_bound_is_a_warning(tmp_path):
     good = CliRunner().invoke(cli, ["run", "--no-plots", "--set", "simulation.t_final=6",
                                     "--out", str(tmp_path / "ok")])
     assert good.exit_code == 0 and "error grows" not in good.output
+
+
+def test_a_robot_radius_alone_says_what_is_missing():
+    from unimarch.config.presets import load_preset
+    from unimarch.errors import InputError
+
+    with pytest.raises(InputError, match=r"robot\.radius is not a robot yet: \[robot\] needs the wheel geometry "
+                                         r"too, robot\.wheel_radius and robot\.axle_length \(metres\), or "
+                                         r"robot\.preset = one of .*e-puck"):
+        load_preset("paper-4.1").with_override("robot", {"radius": 0.05})
+    sc = load_preset("paper-4.1").with_override("robot", {"radius": 0.05, "preset": "e-puck"})
+    assert sc.robot.radius == 0.05

@@ -107,7 +107,8 @@ def test_bad_values_fail_with_one_line(testbed_scenario, section, key, value, ma
 def test_robot_needs_geometry_or_preset(testbed_scenario):
     data = testbed_scenario.to_dict()
     data["robot"] = {"axle_length": 0.07}
-    with pytest.raises(ScenarioError, match=r"robot\.wheel_radius is required .* or set robot\.preset"):
+    with pytest.raises(ScenarioError, match=r"robot\.axle_length is not a robot yet: \[robot\] needs the wheel "
+                                            r"geometry too, robot\.wheel_radius \(metres\), or robot\.preset"):
         Scenario.from_dict(data)
 
 

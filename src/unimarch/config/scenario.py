@@ -506,10 +506,12 @@ def _robot_section(raw: dict) -> dict:
         preset = ROBOT_PRESETS[rb["preset"]]
         for key in ("wheel_radius", "axle_length", "max_wheel_speed", "radius"):
             rb.setdefault(key, getattr(preset, key))
-    for key in ("wheel_radius", "axle_length"):
-        if key not in rb:
-            raise InputError(f"robot.{key} is required (metres), or set robot.preset to one of "
-                             f"{', '.join(sorted(ROBOT_PRESETS))}")
+    missing = [key for key in ("wheel_radius", "axle_length") if key not in rb]
+    if missing:
+        given = ", ".join(f"robot.{k}" for k in rb) or "an empty [robot]"
+        raise InputError(f"{given} is not a robot yet: [robot] needs the wheel geometry too, "
+                         f"{' and '.join(f'robot.{k}' for k in missing)} (metres), or robot.preset = one of "
+                         f"{', '.join(sorted(ROBOT_PRESETS))} (keys you give override the preset's)")
     return rb
 
 
