@@ -64,3 +64,19 @@ def test_a_robot_radius_alone_says_what_is_missing():
         load_preset("paper-4.1").with_override("robot", {"radius": 0.05})
     sc = load_preset("paper-4.1").with_override("robot", {"radius": 0.05, "preset": "e-puck"})
     assert sc.robot.radius == 0.05
+
+
+def test_the_sweep_table_never_cuts_a_heading_or_a_cell(capsys):
+    from unimarch.cli.sweep import _print_summary
+
+    row = {"controller.k0": 2.5, "controller.delta_exit": 0.0345, "path.amplitude": 0.125, "runs": 1000,
+           "J_integral_median": 1.23456, "J_integral_p05": 0.98765, "J_integral_p95": 12.3456,
+           "final_error_median": 0.00123, "time_in_eta4_median": 1.234, "peak_abs_w_median": 123.4,
+           "converged_fraction": 0.99, "min_distance_min": 0.0123, "touching_fraction": 0.25}
+    summary = {"runs": 2000, "converged_fraction": 0.99, "diverged": 0, "touching_runs": 3,
+               "varied": ["controller.k0", "controller.delta_exit", "path.amplitude"], "grid": [row, row]}
+    _print_summary(summary)
+    out = capsys.readouterr().out
+    for text in ("J p05-p95", "0.9877-12.3456", "|w| peak median", "final err median", "controller.delta_exit",
+                 "closest (min)", "0.0123 m"):
+        assert text in out, text

@@ -150,39 +150,30 @@ def _print_summary(summary: dict) -> None:
         f"diverged {summary['diverged']}"
         + (f", robots touch in {summary['touching_runs']}" if "touching_runs" in summary else "")
     )
-    for k in keys:
-        table.add_column(k, justify="right")
-    for c in (
-        "runs",
-        "J median",
-        "J p05-p95",
-        "final err median",
-        "t eta4 median",
-        "|w| peak median",
-        "conv.",
-    ):
-        table.add_column(c, justify="right")
+    heads = [*keys, "runs", "J median", "J p05-p95", "final err median", "t eta4 median", "|w| peak median", "conv."]
     rows = summary["grid"]
     near = "min_distance_min" in rows[0]
     touch = "touching_fraction" in rows[0]
-    if near:
-        table.add_column("closest (min)", justify="right")
-    if touch:
-        table.add_column("touch", justify="right")
+    heads += (["closest (min)"] if near else []) + (["touch"] if touch else [])
     shown = rows if len(rows) <= 40 else rows[:20] + rows[-20:]
-    for r in shown:
-        table.add_row(
-            *[f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys],
-            str(r["runs"]),
-            f"{r['J_integral_median']:.4f}",
-            f"{r['J_integral_p05']:.4f}-{r['J_integral_p95']:.4f}",
-            f"{r['final_error_median']:.3g}",
-            f"{r['time_in_eta4_median']:.3f}",
-            f"{r['peak_abs_w_median']:.3g}",
-            f"{100 * r['converged_fraction']:.0f} %",
-            *([f"{r['min_distance_min']:.3g} m"] if near else []),
-            *([f"{100 * r['touching_fraction']:.0f} %"] if touch else []),
-        )
+    cells = [[
+        *[f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys],
+        str(r["runs"]),
+        f"{r['J_integral_median']:.4f}",
+        f"{r['J_integral_p05']:.4f}-{r['J_integral_p95']:.4f}",
+        f"{r['final_error_median']:.3g}",
+        f"{r['time_in_eta4_median']:.3f}",
+        f"{r['peak_abs_w_median']:.3g}",
+        f"{100 * r['converged_fraction']:.0f} %",
+        *([f"{r['min_distance_min']:.3g} m"] if near else []),
+        *([f"{100 * r['touching_fraction']:.0f} %"] if touch else []),
+    ] for r in shown]
+    widths = [max(len(h), *(len(row[i]) for row in cells)) for i, h in enumerate(heads)]
+    for head, width in zip(heads, widths, strict=True):   # never wrapped or cut: the console widens instead
+        table.add_column(head, justify="right", no_wrap=True, min_width=width)
+    for row in cells:
+        table.add_row(*row)
     import shutil
 
-    Console(stderr=False, width=max(120, shutil.get_terminal_size().columns)).print(table)
+    needed = sum(w + 3 for w in widths) + 1
+    Console(stderr=False, width=max(120, needed, shutil.get_terminal_size().columns)).print(table)
