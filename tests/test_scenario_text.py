@@ -168,3 +168,15 @@ def test_swept_text_values_are_quoted_in_summary_csv(tmp_path):
         rows = list(csv.DictReader(fh))
     assert [r["name"] for r in rows] == list(names)
     assert all(float(r["J_integral_median"]) > 0 for r in rows)
+
+
+def test_a_finished_sweep_leaves_no_empty_parts_directory(tmp_path):
+    pytest.importorskip("pyarrow")
+    from unimarch.study.sweep import SweepPlan, Vary, run_sweep
+
+    plan = SweepPlan(base=_data(), varies=(Vary("controller.k0", (4.0, 5.0)),), runs=1, seed=0, chunk_size=1,
+                     method="rk4")
+    first = run_sweep(plan, tmp_path / "s", progress=False, figures=False)
+    assert not (tmp_path / "s" / "parts").exists() and (tmp_path / "s" / "runs.parquet").exists()
+    again = run_sweep(plan, tmp_path / "s", progress=False, figures=False)   # finished: nothing redone
+    assert not (tmp_path / "s" / "parts").exists() and again["grid"] == first["grid"]

@@ -617,9 +617,10 @@ def _run_sweep(plan: SweepPlan, out: Path, force: bool, client, progress: bool, 
                 w.write_table(pq.read_table(p, schema=schema))
         os.replace(tmp, final)
         shutil.rmtree(out / "parts")
-        (out / "parts").mkdir()
         if partial.exists():
             partial.unlink()
+    if final.exists() and (out / "parts").is_dir() and not any((out / "parts").iterdir()):
+        (out / "parts").rmdir()   # the journal of a finished sweep is runs.parquet itself
     summary = summarize(plan, out, figures=figures)
     return summary
 
