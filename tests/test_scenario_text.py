@@ -180,3 +180,21 @@ def test_a_finished_sweep_leaves_no_empty_parts_directory(tmp_path):
     assert not (tmp_path / "s" / "parts").exists() and (tmp_path / "s" / "runs.parquet").exists()
     again = run_sweep(plan, tmp_path / "s", progress=False, figures=False)   # finished: nothing redone
     assert not (tmp_path / "s" / "parts").exists() and again["grid"] == first["grid"]
+
+
+@pytest.mark.parametrize("delta_exit, shown", [(None, "delta_exit = delta (one threshold)"),
+                                               (0.035, "delta_exit = 0.035")])
+def test_the_report_scenario_summary_names_the_commutation(tmp_path, delta_exit, shown):
+    from unimarch.sim.metrics import compute_metrics
+    from unimarch.study.output import save_run
+    from unimarch.viz.report import write_run_report
+
+    data = _data()
+    if delta_exit is not None:
+        data["controller"]["delta_exit"] = delta_exit
+    scenario = Scenario.from_dict(data)
+    result = scenario.run()
+    save_run(tmp_path, scenario.to_dict(), result, compute_metrics(result, scenario.robot))
+    page = write_run_report(tmp_path).read_text()
+    summary = page[page.index("<h2>Scenario</h2>"):page.index("</dl>")]
+    assert shown in summary and "theta_reading = atan" in summary

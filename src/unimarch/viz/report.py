@@ -243,7 +243,11 @@ def _scenario_summary(sc: dict, metrics: dict) -> str:
                 f", {k} = {ctl[k]:g}"
                 for k in ("k0", "k1", "c0", "c1", "q0", "delta")
                 if isinstance(ctl.get(k), int | float)
-            ),
+            )
+            + (f", delta_exit = {ctl['delta_exit']:g}" if isinstance(ctl.get("delta_exit"), int | float)
+               else ", delta_exit = delta (one threshold)" if "delta" in ctl else "")
+            + "".join(f", {k} = {ctl[k]}" for k in ("theta_reading", "eta4_reading", "angle_error", "min_dwell")
+                      if k in ctl),
         ),
         ("path", ", ".join(f"{k} = {v}" for k, v in path.items())),
         ("formation", ", ".join(f"{k} = {v}" for k, v in form.items())),
