@@ -198,3 +198,13 @@ def test_the_report_scenario_summary_names_the_commutation(tmp_path, delta_exit,
     page = write_run_report(tmp_path).read_text()
     summary = page[page.index("<h2>Scenario</h2>"):page.index("</dl>")]
     assert shown in summary and "theta_reading = atan" in summary
+
+
+def test_the_report_subtitle_is_what_ran_after_law(tmp_path):
+    res = CliRunner().invoke(cli, ["run", "--law", "eta3", "--set", "simulation.t_final=0.2", "--no-plots",
+                                   "--out", str(tmp_path / "r")])
+    assert res.exit_code == 0, res.output
+    page = (tmp_path / "r" / "report.html").read_text()
+    lead = page[page.index('<p class="lead">'):]
+    lead = lead[:lead.index("</p>")]
+    assert "As run: eta3, continuous, t_f = 0.2 s, 3 robots" in lead and "eta1" not in lead

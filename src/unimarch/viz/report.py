@@ -427,7 +427,14 @@ def write_run_report(directory: str | Path, *, note: str = "") -> Path:
     name = sc.get("name", directory.name)
     figs = _run_figures_html(directory)
     anim = _animation_html(directory / "animation.gif", _ANIMATION_CAPTION)
-    head = [f"<h1>unimarch run: {_esc(name)}</h1>", f'<p class="lead">{_esc(sc.get("description", ""))}</p>']
+    sim = sc.get("simulation", {})
+    as_run = (f"{metrics.get('law', sc.get('controller', {}).get('law', '?'))}, "
+              f"{metrics.get('method', sim.get('method', '?'))}, t_f = {format_value(metrics.get('t_final'))} s, "
+              f"{len(metrics.get('robots', sc.get('robots', [])))} robots")
+    # the subtitle is what ran (from metrics.json); the file's description may predate --law / --set
+    head = [f"<h1>unimarch run: {_esc(name)}</h1>", f'<p class="lead">As run: {_esc(as_run)}.</p>']
+    if sc.get("description"):
+        head.append(f"<p>Description in the scenario file: {_esc(sc['description'])}</p>")
     if sc.get("source"):
         head.append(f"<p>Source: {_esc(sc['source'])}</p>")
     key = [
