@@ -80,3 +80,18 @@ def test_the_sweep_table_never_cuts_a_heading_or_a_cell(capsys):
     for text in ("J p05-p95", "0.9877-12.3456", "|w| peak median", "final err median", "controller.delta_exit",
                  "closest (min)", "0.0123 m"):
         assert text in out, text
+
+
+def test_set_robots_field_names_the_entry_number_not_another_key():
+    from unimarch.config.presets import load_preset
+    from unimarch.errors import InputError
+
+    sc = load_preset("paper-4.1")
+    with pytest.raises(InputError, match=r"robots is a list of \[\[robots\]\] tables, one per robot; give the "
+                                         r"entry's number, e.g. robots\.1\.x=") as err:
+        sc.with_override("robots.x", 1.0)
+    assert "max_u" not in str(err.value)
+    moved = sc.with_override("robots.2.x", -0.5)
+    assert moved.initial_state[1, 0] == -0.5 and moved.initial_state[0, 0] == sc.initial_state[0, 0]
+    with pytest.raises(InputError, match=r"robots has 3 entries; give one by its number 1\.\.3"):
+        sc.with_override("robots.4.x", 1.0)

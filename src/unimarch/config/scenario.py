@@ -640,14 +640,28 @@ def _pairs(where: str, value) -> np.ndarray:
 
 
 def apply_override(data: dict, key: str, value: Any) -> dict:
-    """Return a copy of scenario ``data`` with dotted ``key`` (e.g. ``controller.k0``) set to ``value``."""
+    """Return a copy of scenario ``data`` with dotted ``key`` (e.g. ``controller.k0``) set to ``value``; an
+    entry of an array of tables by its 1-based number (``robots.2.x``: robot R2's x)."""
     out = copy.deepcopy(data)
     parts = key.split(".")
     node = out
     for depth, part in enumerate(parts[:-1]):
+        if isinstance(node, list):   # an array of tables ([[robots]], [[formation.edges]]): a 1-based number
+            if not (part.isdigit() and 1 <= int(part) <= len(node)) or not isinstance(node[int(part) - 1], dict):
+                raise InputError(f"--set {key}: {'.'.join(parts[:depth])} has {len(node)} entries; give one by "
+                                 f"its number 1..{len(node)}, e.g. {'.'.join(parts[:depth])}.1.{parts[-1]}=...")
+            node = node[int(part) - 1]
+            continue
         known = part in _SCHEMA or part in _OWNED_ELSEWHERE
         if depth == 0 and part not in node and known and part != "robots" and len(parts) == 2:
             node[part] = {}   # a known optional section not in the file yet (e.g. measurement.latency)
+        if isinstance(node.get(part), list) and depth == len(parts) - 2:
+            raise InputError(f"--set {key}: {part} is a list of [[{part}]] tables, one per "
+                             f"{'robot' if part == 'robots' else 'entry'}; give the entry's number, e.g. "
+                             f"{part}.1.{parts[-1]}=... (R1 is 1), or the whole list")
+        if isinstance(node.get(part), list):
+            node = node[part]
+            continue
         if part not in node or not isinstance(node[part], dict):
             raise _unknown("", key, [f"{s}.{k}" for s, keys in _SCHEMA.items()
                                      if s and s not in ("robots", "formation.edges") for k in keys])
