@@ -187,17 +187,21 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
     lead = result.formation.leader
     size = glyph_size(result.states, result.path, crowded=many)
     placed: list[np.ndarray] = []  # centres of the time labels already drawn, in points
+    # a graph's links (several neighbours per robot) at every instant make a web across the plot: they are
+    # drawn at the last instant only, the other instants show the robots alone
+    linked = set(idx.tolist()) if result.formation.is_tree else {int(idx[-1])}
     for i in idx:
         st = result.states[i]
         eta4 = result.modes[i] == Mode.ETA4
+        shown = links if int(i) in linked else []
         if many:
-            _draw_links_collection(ax, st, links)
+            _draw_links_collection(ax, st, shown)
             others = np.array([k for k in range(result.n) if k != lead])
             ax.scatter(st[others, 0], st[others, 1], s=10, c=[colors[k] for k in others], zorder=5,
                        edgecolors=[ETA4_COLOR if eta4[k] else "none" for k in others], linewidths=1.2)
             draw_glyph(ax, st[lead, 0], st[lead, 1], st[lead, 3], size, colors[lead], eta4=eta4[lead])
         else:
-            for k, p in links:
+            for k, p in shown:
                 ax.plot(st[[k, p], 0], st[[k, p], 1], color="0.35", linewidth=0.9, linestyle=":", zorder=4,
                         gid=f"link-R{paper_number(k)}-R{paper_number(p)}")
             for k in range(result.n):
