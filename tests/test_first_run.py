@@ -91,17 +91,22 @@ def test_a_run_that_compiles_nothing_imports_no_numba(tmp_path):
     assert proc.stderr.split()[-2:] == ["0", "False"], proc.stderr
 
 
-def test_the_notice_is_said_once_per_process_and_only_inside_compile_notice(monkeypatch):
-    monkeypatch.setattr(notice.NOTICE, "said", False)
+def test_the_notice_is_said_once_per_kernel_and_process_and_only_inside_compile_notice(monkeypatch):
+    """Each entry kernel that compiles is announced, once per process (issue 19: only the first kernel of a
+    process was, so a second one compiled for seconds in silence); callees are not announced apart."""
+    monkeypatch.setattr(notice.NOTICE, "said", set())
     heard: list[str] = []
-    notice.announce(lambda: "rk4_run compiles")  # no notice active: nothing said, nothing used up
+    notice.announce(lambda: "rk4_run compiles", "rk4_run")  # no notice active: nothing said, nothing used up
     with compile_notice(heard.append):
-        notice.announce(lambda: cache.first_compile_message("rk4_run"))
-        notice.announce(lambda: cache.first_compile_message("closed_loop_rhs"))
-    assert len(heard) == 1 and "rk4_run" in heard[0] and "RK4" in heard[0]
+        notice.announce(lambda: cache.first_compile_message("rk4_run"), "rk4_run")
+        notice.announce(lambda: "a callee compiles")   # inside rk4_run's compile: not said apart
+        notice.announce(lambda: cache.first_compile_message("closed_loop_rhs"), "closed_loop_rhs")
+        notice.announce(lambda: cache.first_compile_message("rk4_run"), "rk4_run")
+    assert len(heard) == 2 and "rk4_run" in heard[0] and "RK4" in heard[0] and "closed_loop_rhs" in heard[1]
     with compile_notice(heard.append):
-        notice.announce(lambda: "sampled_run compiles")
-    assert len(heard) == 1
+        notice.announce(lambda: cache.first_compile_message("sampled_run"), "sampled_run")
+        notice.announce(lambda: "closed_loop_rhs again", "closed_loop_rhs")
+    assert len(heard) == 3 and "sampled_run" in heard[2]
     assert notice.NOTICE.say is None  # left as it was found
 
 

@@ -15,7 +15,8 @@ cache location then), so other numba users in the process keep theirs.
 Whether a kernel is in the cache is numba's own question (its index also depends on the source files'
 stamps, the signature, the numba version and the CPU), answered when the kernel is first called: numba
 compiles only on a miss, and announces that with its ``numba:compile`` event. The listener registered
-here passes the first such event of a unimarch function to :func:`.notice.announce`, which prints
+here passes each entry kernel's first such event (and the first of any other unimarch function) to
+:func:`.notice.announce`, which prints
 :func:`first_compile_message` where :func:`unimarch.sim.kernels.compile_notice` is active.
 """
 
@@ -152,7 +153,8 @@ class _CompileListener(event.Listener):
     def on_start(self, ev):
         fn = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
         if fn is not None and getattr(fn, "__module__", "").startswith(_TOP_PACKAGE):
-            notice.announce(lambda: first_compile_message(fn.__name__))
+            name = fn.__name__   # each entry kernel once; its compiled callees compile within its notice
+            notice.announce(lambda: first_compile_message(name), name if name in ENTRY_KERNELS else None)
 
     def on_end(self, ev):
         pass

@@ -1,4 +1,4 @@
-"""The first-compile notice: one line, once per process, just before a kernel compiles (imports no numba).
+"""The first-compile notice: one line per kernel, once per process, just before it compiles (imports no numba).
 
 :func:`compile_notice` is what a caller enters (every CLI command does, with its progress printer);
 :mod:`.cache` calls :func:`announce` from its listener of numba's ``numba:compile`` event, which numba
@@ -14,11 +14,11 @@ __all__ = ["compile_notice", "announce", "NOTICE"]
 
 
 class Notice:
-    """The process's notice state: who is listening (``say``) and whether the line was said already."""
+    """The process's notice state: who is listening (``say``) and which kernels were announced already."""
 
     def __init__(self) -> None:
         self.say = None  # a function of one str, or None
-        self.said = False
+        self.said: set[str] = set()
         self.lock = threading.Lock()
 
 
@@ -41,8 +41,8 @@ class _Listening:
 
 
 def compile_notice(say) -> _Listening:
-    """A context manager: while it is active, ``say(message)`` is called once per process, just before a
-    kernel compiles.
+    """A context manager: while it is active, ``say(message)`` is called just before a kernel compiles, once
+    per kernel and process (a run that compiles a second kernel says so too).
 
     The message (:func:`unimarch.sim.kernels.cache.first_compile_message`) names the kernel, says that
     compiling happens once (the machine code is then cached) and about how long it takes. Nothing is said
@@ -51,13 +51,15 @@ def compile_notice(say) -> _Listening:
     return _Listening(say)
 
 
-def announce(message) -> None:
+def announce(message, kernel: str | None = None) -> None:
     """Say ``message()`` (a function returning the line, called only when said) through the active
-    :func:`compile_notice`, unless this process said it already (nothing is said, and nothing used up,
-    when no notice is active)."""
+    :func:`compile_notice`, unless this process announced ``kernel`` already; ``kernel`` None (a function
+    compiled inside another, or not an entry kernel) is said only when nothing was said yet. Nothing is
+    said, and nothing used up, when no notice is active."""
     with NOTICE.lock:
         say = NOTICE.say
-        if say is None or NOTICE.said:
+        key = "*" if kernel is None else kernel
+        if say is None or key in NOTICE.said or (kernel is None and NOTICE.said):
             return
-        NOTICE.said = True
+        NOTICE.said.add(key)
     say(message())
