@@ -1,6 +1,6 @@
 """One-line messages of the command line say what they mean (issue 19, item 7)."""
 
-from unimarch.cli.run import proximity_warning
+from unimarch.cli.common import proximity_warning
 
 
 def test_the_touch_warning_names_each_distance_with_its_own_pair():
@@ -71,7 +71,7 @@ def test_the_sweep_table_never_cuts_a_heading_or_a_cell(capsys):
 
     row = {"controller.k0": 2.5, "controller.delta_exit": 0.0345, "path.amplitude": 0.125, "runs": 1000,
            "J_integral_median": 1.23456, "J_integral_p05": 0.98765, "J_integral_p95": 12.3456,
-           "final_error_median": 0.00123, "time_in_eta4_median": 1.234, "peak_abs_w_median": 123.4,
+           "final_formation_error_median": 0.00123, "time_in_eta4_median": 1.234, "peak_abs_w_median": 123.4,
            "converged_fraction": 0.99, "min_distance_min": 0.0123, "touching_fraction": 0.25}
     summary = {"runs": 2000, "converged_fraction": 0.99, "diverged": 0, "touching_runs": 3,
                "varied": ["controller.k0", "controller.delta_exit", "path.amplitude"], "grid": [row, row]}

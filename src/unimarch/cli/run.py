@@ -6,10 +6,9 @@ from pathlib import Path
 
 import click
 
-from .common import load_scenario_option, quiet, status
+from .common import load_scenario_option, proximity_warning, quiet, status
 
-__all__ = ["run", "proximity_warning", "run_or_suggest", "recorded_scenario",
-           "error_growth_warning"]
+__all__ = ["run", "run_or_suggest", "recorded_scenario", "error_growth_warning"]
 
 
 def error_growth_warning(result) -> str | None:
@@ -46,7 +45,7 @@ def recorded_scenario(scenario, result) -> dict:
 
 
 def run_or_suggest(scenario, scenario_file, preset, law, overrides):
-    """``scenario.run()``; where rule (16) with one threshold has no continuous-time solution
+    """:func:`unimarch.study.run.run_scenario`; where rule (16) with one threshold has no continuous-time solution
     (:class:`~unimarch.sim.continuous.SlidingError`) the one-line error ends with the exact commands that
     run (the user's own arguments plus one ``--set``), so a first scenario from rest is one step from a
     result."""
@@ -54,9 +53,10 @@ def run_or_suggest(scenario, scenario_file, preset, law, overrides):
 
     from ..errors import SimulationError
     from ..sim.continuous import SLIDING_ADVICE, SlidingError
+    from ..study.run import run_scenario
 
     try:
-        return scenario.run()
+        return run_scenario(scenario)   # with a testbed, its comparison with the ideal run
     except SlidingError as exc:
         base = ["unimarch", "run", *([scenario_file] if scenario_file else ["--preset", preset] if preset else [])]
         base += ["--law", law] if law else []
@@ -68,20 +68,6 @@ def run_or_suggest(scenario, scenario_file, preset, law, overrides):
         runs = " or ".join(f"`{command(key, value)}` ({why})" for (key, value), why in exc.fixes)
         message = str(exc).replace(SLIDING_ADVICE, f"run {runs}; docs/readings.md says which to choose")
         raise SimulationError(message) from None
-
-
-def proximity_warning(near: dict) -> str | None:
-    """The warning line when robots touch (closer than twice their radius), else None."""
-    if not near.get("contact"):
-        return None
-    first = "-".join(near["first_contact_pair"])
-    closest = "-".join(near.get("min_distance_pair") or near["first_contact_pair"])
-    where = "" if closest == first else f" ({closest} at t = {near['min_distance_t']:.3g} s)"
-    # each distance is named with its own pair: the first pair to touch need not be the closest one
-    return (f"robots touch: {first} closer than 2 x radius = "
-            f"{near['contact_distance']:g} m from t = {near['first_contact_t']:.3g} s; robots in contact "
-            f"{near['time_in_contact']:.3g} s in all; closest approach {near['min_distance']:.3g} m{where} "
-            "(see the [avoidance] options in docs/avoidance.md, or the formation's offsets)")
 
 
 @click.command()
@@ -102,7 +88,6 @@ def proximity_warning(near: dict) -> str | None:
 @click.option("--duration", type=float, default=None, help="Animation playback length in s (default 10).")
 def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, formats, animate_, fps, duration):
     """Simulate one scenario; write scenario.toml, timeseries.csv, metrics.json, figures and report.html."""
-    from ..sim.metrics import compute_metrics
     from ..study.output import atomic_directory, check_target, default_directory, dumps, save_run
     from ..study.render import check_animation_options, figure_workers, parse_formats, render_run
 
@@ -119,17 +104,10 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         status(f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
                 f"t_f = {scenario.simulation.t_final:g} s)")
     with figure_workers(not no_plots, formats) as workers:  # draw the figures in parallel (warm during the run)
-        result = run_or_suggest(scenario, scenario_file, preset, law, overrides)
+        run_ = run_or_suggest(scenario, scenario_file, preset, law, overrides)
+        result, metrics = run_.result, run_.metrics
         for note in result.notes:
             click.echo(f"note: {note}", err=True)
-        metrics = compute_metrics(result, scenario.robot)
-        if scenario.testbed is not None:   # compare with the ideal run
-            from ..sim.testbed_loop import testbed_metrics
-
-            metrics["testbed"] = testbed_metrics(result, scenario.ideal().run())
-            for side in ("right", "left"):   # realised wheels (compute_metrics pairs realised v, commanded w)
-                if f"peak_wheel_speed_{side}" in metrics["testbed"]:
-                    metrics[f"peak_wheel_speed_{side}"] = metrics["testbed"][f"peak_wheel_speed_{side}"]
         with atomic_directory(target, force=force) as tmp:
             if workers is not None:  # the figures are drawn while the data files are written
                 workers.start_run_figures(tmp, result, scenario.robot, formats)
