@@ -29,7 +29,7 @@ $(BIN)/python:
 
 $(STAMP): pyproject.toml | $(BIN)/python
 	@echo "installing unimarch and its pinned dependencies into $(VENV) (about 0.8 GB; a few minutes on a new machine) ..." >&2
-	$(BIN)/python -m pip install --quiet -e '.[cluster,live,graphs,test]'
+	$(BIN)/python -m pip install --quiet -e '.[cluster,live,graphs,physics,test]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -68,6 +68,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/live_bench.py
+	$(BIN)/python benchmarks/physics_bench.py
 
 clean:
 	rm -rf $(VENV) results build *.egg-info src/*.egg-info

@@ -8,7 +8,7 @@ import click
 
 from .common import load_scenario_option, proximity_warning, quiet, status
 
-__all__ = ["run", "run_or_suggest", "recorded_scenario", "error_growth_warning"]
+__all__ = ["run", "physics_line", "run_or_suggest", "recorded_scenario", "error_growth_warning"]
 
 
 def error_growth_warning(result) -> str | None:
@@ -70,10 +70,20 @@ def run_or_suggest(scenario, scenario_file, preset, law, overrides):
         raise SimulationError(message) from None
 
 
+def physics_line(ph: dict) -> str:
+    """The console line of a physics run: J beside the kinematic run's, torque limit, slip, body contacts."""
+    contact = (f"first body contact at t = {ph['first_body_contact_t']:.3g} s" if ph["contact"]
+               else "no body contact")
+    return (f"physics ({ph['physics_rate']:g} Hz): J_integral = {ph['J_integral']:.4f} (kinematic sampled "
+            f"{ph['kinematic_J_integral']:.4f}); at the torque limit {max(ph['time_at_torque_limit']):.2f} s, "
+            f"slipping {max(ph['time_slipping']):.2f} s (peak {max(ph['peak_wheel_slip']):.2g} m/s); {contact}")
+
+
 @click.command()
 @click.argument("scenario_file", required=False, metavar="[SCENARIO.toml]")
 @click.option("--preset", help="Run a shipped preset (see `unimarch presets`); default paper-4.1.")
-@click.option("--law", type=click.Choice(["eta1", "eta2", "eta3"]), help="Override controller.law.")
+@click.option("--law", type=click.Choice(["eta1", "eta2", "eta3", "frontpoint", "tracking"]),
+              help="Override controller.law (frontpoint, tracking: the baselines, docs/baselines.md).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override a scenario field, e.g. --set controller.k0=4 (repeatable).")
 @click.option("--out", type=click.Path(file_okay=False),
@@ -88,7 +98,7 @@ def run_or_suggest(scenario, scenario_file, preset, law, overrides):
 @click.option("--duration", type=float, default=None, help="Animation playback length in s (default 10).")
 def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, formats, animate_, fps, duration):
     """Simulate one scenario; write scenario.toml, timeseries.csv, metrics.json, figures and report.html."""
-    from ..study.output import atomic_directory, check_target, default_directory, dumps, save_run
+    from ..study.output import atomic_directory, check_target, default_directory, dumps, large_output_note, save_run
     from ..study.render import check_animation_options, figure_workers, parse_formats, render_run
 
     scenario = load_scenario_option(scenario_file, preset, overrides, law)
@@ -100,6 +110,9 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
     check_target(target, force)
     scenario.check()
     check_animation_options(fps, duration)
+    big = large_output_note(scenario)
+    if big:
+        click.echo(f"note: {big}", err=True)
     if not as_json:
         status(f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
                 f"t_f = {scenario.simulation.t_final:g} s)")
@@ -108,6 +121,8 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         result, metrics = run_.result, run_.metrics
         for note in result.notes:
             click.echo(f"note: {note}", err=True)
+        for line in result.warnings:
+            click.echo(f"warning: {line}", err=True)
         with atomic_directory(target, force=force) as tmp:
             if workers is not None:  # the figures are drawn while the data files are written
                 workers.start_run_figures(tmp, result, scenario.robot, formats)
@@ -132,6 +147,8 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
             size = f"robot radius {near['radius']:g} m" if "radius" in near else "no robot.radius: contacts not checked"
             click.echo(f"closest approach: {near['min_distance']:.3g} m ({'-'.join(near['min_distance_pair'])} at "
                        f"t = {near['min_distance_t']:.3g} s); {size}")
+        if "physics" in metrics:
+            click.echo(physics_line(metrics["physics"]))
         if "testbed" in metrics:
             tb = metrics["testbed"]
             click.echo(f"testbed: J_integral = {tb['J_integral']:.4f} (ideal {tb['J_integral_ideal']:.4f})   "

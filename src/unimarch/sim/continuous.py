@@ -23,6 +23,7 @@ from ..model.formation import paper_number
 from ..model.switching import Mode, initial_mode
 from ..model.unicycle import XI, extended_rhs
 from .closed_loop import control_at, limited_rhs
+from .progress import RunProgress
 from .result import (
     DIVERGENCE_BOUND,
     MetricSamples,
@@ -38,6 +39,10 @@ __all__ = ["simulate_continuous", "output_grid", "settle_modes", "SLIDING_ADVICE
 
 SLIDING_ADVICE = ("set controller.delta_exit > controller.delta (hysteresis), or simulate with "
                   "simulation.method = 'sampled' or 'rk4'")
+#: Gauss-Legendre nodes on [-1, 1] of the per-step quadrature of J (exact to degree 7 on the dense output).
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(4)
+#: A robot that switches this often within CHATTER_WINDOW seconds chatters (switch times piling up).
+CHATTER_SWITCHES, CHATTER_WINDOW = 200, 0.01
 
 
 def hysteresis_fix(delta: float) -> float:
@@ -54,10 +59,6 @@ class SlidingError(SimulationError):
         super().__init__(message)
         self.fixes = ((("controller.delta_exit", hysteresis_fix(delta)), "hysteresis, still continuous time"),
                       (("simulation.method", "sampled"), "the experiment's sampled-data loop"))
-#: Gauss-Legendre nodes on [-1, 1] of the per-step quadrature of J (exact to degree 7 on the dense output).
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(4)
-#: A robot that switches this often within CHATTER_WINDOW seconds chatters (switch times piling up).
-CHATTER_SWITCHES, CHATTER_WINDOW = 200, 0.01
 
 
 def output_grid(t_final: float, dt: float) -> np.ndarray:
@@ -68,7 +69,7 @@ def output_grid(t_final: float, dt: float) -> np.ndarray:
 
 def _threshold_tolerance(comm, atol: float) -> float:
     """How close to its threshold (m/s) a located event leaves |xi|."""
-    return 100 * atol + 1e-9 * comm.delta
+    return 100 * atol + (0.0 if comm is None else 1e-9 * comm.delta)
 
 
 def _speed_rates(controller, path, t, state, mode) -> np.ndarray:
@@ -91,6 +92,8 @@ def settle_modes(controller, path, t: float, state: np.ndarray, mode: np.ndarray
     """
     comm = controller.commutation
     mode = mode.copy()
+    if comm is None:   # a law without rule (16)
+        return mode
     xi = np.abs(state[:, XI])
     flipped = np.zeros(mode.shape, dtype=int)
     for _ in range(2 * controller.n + 2):
@@ -134,6 +137,8 @@ def _check_chatter(switches, max_switches: int, delta: float) -> None:
 def _check_rule_16(controller, segments, tol: float) -> None:
     """Rule (16) holds on every solver point: an error, never a result, if not."""
     comm = controller.commutation
+    if comm is None:
+        return
     for a, _b, dense, seg_mode, ts in segments:
         inner = ts[ts > a] if ts.size > 1 else ts
         if inner.size == 0:
@@ -182,82 +187,104 @@ def _samples(controller, path, segments, t_final: float, wheel_limit=None) -> Me
     return MetricSamples.of(controller.formation, t, np.concatenate(weights), state, inputs, m, scale=scale)
 
 
-def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None,
-                        wheel_limit=None):
-    """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
-    field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
-    are the same either way.
+def _reference_rhs(controller, path, t_final: float):
+    """The closed loop's vector field with the numpy laws: ``rhs(t, y, mode)`` for ``solve_ivp``."""
+    n = controller.n
 
-    With ``wheel_limit`` (:class:`~unimarch.sim.testbed.WheelLimit`; numpy right-hand side only) each robot
-    is unsaturated or saturated, a discrete state like its mode: every crossing of the wheel limit is a
-    terminal event too, so within a segment the field is the smooth unsaturated one or the saturated one
-    (``sigma`` = the ratio itself), and the solver never steps across the limit's corner."""
+    progress = RunProgress("continuous on the numpy right-hand side", t_final)
+
+    def rhs(t, y, mode):
+        progress(t)
+        s = y.reshape(n, 4)
+        m, dm, ddm = path.evaluate(t)
+        inputs, _ = control_at(controller, t, s, mode, m, dm, ddm)
+        return extended_rhs(s, inputs).ravel()
+
+    return rhs
+
+
+def _switch_event(comm, k: int, mode: np.ndarray, y0: np.ndarray):
+    """The event of robot ``k``'s next switch of rule (16): |xi| falls to delta (marching) or rises to
+    delta_exit (eta4)."""
+    marching = mode[k] == Mode.MARCHING
+    level = comm.delta if marching else comm.delta_exit
+    # A marching robot's xi keeps its sign until |xi| = delta: follow that sign, since a swing through 0
+    # within one solver step leaves |xi| - delta positive at both ends and the switch unseen.
+    sign = 1.0 if y0[4 * k + XI] >= 0 else -1.0
+
+    def event(t, y, _mode):
+        xi = y[4 * k + XI]
+        return (sign * xi if marching else abs(xi)) - level
+
+    event.terminal = True
+    event.direction = -1.0 if marching else 1.0
+    return event
+
+
+def _diverged(t, y, *_args):
+    return DIVERGENCE_BOUND - np.max(np.abs(y))
+
+
+_diverged.terminal = True
+
+
+def _limited_rhs(controller, path, wheel_limit, t_final: float):
+    """The vector field with a wheel limit: ``rhs(t, y, mode, sat)``, robot k's ``sigma`` the ratio where
+    ``sat[k]`` (saturated), else 1; and ``excess(t, y, mode)``, the wheel speed above the limit per robot."""
+    n = controller.n
+    progress = RunProgress("continuous with a wheel limit on the numpy right-hand side", t_final)
+
+    def inputs_at(t, y, mode):
+        s = y.reshape(n, 4)
+        m, dm, ddm = path.evaluate(t)
+        return s, control_at(controller, t, s, mode, m, dm, ddm)[0]
+
+    def rhs(t, y, mode, sat):
+        progress(t)
+        s, inputs = inputs_at(t, y, mode)
+        sigma = np.where(sat, wheel_limit.ratio(s[:, XI], inputs[:, 1]), 1.0)
+        return limited_rhs(s, inputs, wheel_limit, sigma)[0].ravel()
+
+    def excess(t, y, mode):
+        s, inputs = inputs_at(t, y, mode)
+        return wheel_limit.excess(s[:, XI], inputs[:, 1])
+
+    return rhs, excess
+
+
+def _limit_event(excess, k: int, saturated: bool):
+    """The event of robot ``k``'s next crossing of the wheel limit (up when unsaturated, down when saturated)."""
+    def event(t, y, mode, _sat):
+        return float(excess(t, y, mode)[k])
+
+    event.terminal = True
+    event.direction = -1.0 if saturated else 1.0
+    return event
+
+
+def _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol, excess=None):
+    """Integrate from switch to switch: ``(segments, switches, initial modes)``, a segment
+    ``(t_start, t_end, dense solution, mode, solver times)``. With ``excess`` (a wheel limit, see
+    :func:`_limited_rhs`) each robot's saturation is a discrete state like its mode: every crossing of the
+    limit is a terminal event, so no solver step spans the limit's corner."""
     from scipy.integrate import solve_ivp
 
     n = controller.n
     comm = controller.commutation
-    tol = _threshold_tolerance(comm, atol)
-
-    def rhs(t, y, mode, sat=None):
-        s = y.reshape(n, 4)
-        m, dm, ddm = path.evaluate(t)
-        inputs, _ = control_at(controller, t, s, mode, m, dm, ddm)
-        if sat is None:
-            return extended_rhs(s, inputs).ravel()
-        sigma = np.where(sat, wheel_limit.ratio(s[:, XI], inputs[:, 1]), 1.0)
-        return limited_rhs(s, inputs, wheel_limit, sigma)[0].ravel()
-
-    if wheel_limit is not None and fast_rhs is not None:
-        raise ValueError("a wheel limit runs on the numpy right-hand side only")
-    if fast_rhs is not None:
-        rhs = fast_rhs  # noqa: F811 - the reference above documents what it computes
-
-    def make_event(k, mode, y0):
-        marching = mode[k] == Mode.MARCHING
-        level = comm.delta if marching else comm.delta_exit
-        # A marching robot's xi keeps its sign until |xi| = delta: follow that sign, since a swing through 0
-        # within one solver step leaves |xi| - delta positive at both ends and the switch unseen.
-        sign = 1.0 if y0[4 * k + XI] >= 0 else -1.0
-
-        def event(t, y, *_args):
-            xi = y[4 * k + XI]
-            return (sign * xi if marching else abs(xi)) - level
-
-        event.terminal = True
-        event.direction = -1.0 if marching else 1.0
-        return event
-
-    def diverged(t, y, *_args):
-        return DIVERGENCE_BOUND - np.max(np.abs(y))
-
-    def excess(t, y, mode):
-        s = y.reshape(n, 4)
-        m, dm, ddm = path.evaluate(t)
-        inputs, _ = control_at(controller, t, s, mode, m, dm, ddm)
-        return wheel_limit.excess(s[:, XI], inputs[:, 1])
-
-    def make_limit_event(k, saturated):
-        def event(t, y, mode, _sat):
-            return float(excess(t, y, mode)[k])
-
-        event.terminal = True
-        event.direction = -1.0 if saturated else 1.0
-        return event
-
-    diverged.terminal = True
     mode = initial_mode(x0[:, XI], comm)
     mode = settle_modes(controller, path, 0.0, x0, mode, np.zeros(n, dtype=bool), tol)
     init_modes = mode.copy()
-    sat = None if wheel_limit is None else excess(0.0, x0.ravel(), mode) > 0
+    sat = None if excess is None else excess(0.0, x0.ravel(), mode) > 0
     limit_flips = 0
     segments, switches = [], []
     t, y = 0.0, x0.ravel()
     idle = 0   # consecutive events that switched nobody: the solver would stop at the same place again
+    watched = n if comm is not None else 0   # robots whose rule-(16) crossings are events
     while t < t_final:
-        events = [make_event(k, mode, y) for k in range(n)] + [diverged]
+        events = [_switch_event(comm, k, mode, y) for k in range(watched)] + [_diverged]
         args = (mode.copy(),)
         if sat is not None:
-            events += [make_limit_event(k, bool(sat[k])) for k in range(n)]
+            events += [_limit_event(excess, k, bool(sat[k])) for k in range(n)]
             args = (mode.copy(), sat.copy())
         sol = solve_ivp(rhs, (t, t_final), y, method="DOP853", rtol=rtol, atol=atol, events=events,
                         dense_output=True, args=args)
@@ -267,17 +294,17 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         segments.append((t, float(sol.t[-1]), sol.sol, mode.copy(), np.asarray(sol.t)))
         if sol.status == 0:
             break
-        if sol.t_events[n].size:
+        if sol.t_events[watched].size:
             # the divergence event stops on max|y| = bound: name the robot that got there
             robot = int(np.argmax(np.max(np.abs(sol.y[:, -1].reshape(n, 4)), axis=1)))
             raise divergence_error(float(sol.t[-1]), robot)
         t_event = float(sol.t[-1])
         y = sol.y[:, -1].copy()
-        fired = np.array([sol.t_events[k].size > 0 for k in range(n)])
+        fired = np.array([sol.t_events[k].size > 0 for k in range(watched)])
         new = settle_modes(controller, path, t_event, y.reshape(n, 4), mode, fired, tol)
         flipped = False
         if sat is not None:
-            hit = np.array([sol.t_events[n + 1 + k].size > 0 for k in range(n)])
+            hit = np.array([sol.t_events[watched + 1 + k].size > 0 for k in range(n)])
             # a robot whose limit event fired crosses it; the others take the side they are on under the
             # settled modes (w jumps where a robot switches mode, possibly past the limit)
             sat = np.where(hit, ~sat, excess(t_event, y, new) > 0)
@@ -295,8 +322,11 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         if switches:
             _check_chatter(switches, max_switches, comm.delta)
         t = t_event
-    _check_rule_16(controller, segments, tol)
-    grid = output_grid(t_final, output_dt)
+    return segments, switches, init_modes
+
+
+def _on_grid(segments, grid: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """States and modes at the output times, each from the segment that covers it."""
     states = np.empty((grid.size, n, 4))
     modes = np.empty((grid.size, n), dtype=np.int8)
     starts = np.array([s[0] for s in segments])
@@ -306,6 +336,28 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         if np.any(sel):
             states[sel] = dense(grid[sel]).T.reshape(-1, n, 4)
             modes[sel] = seg_mode
+    return states, modes
+
+
+def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None,
+                        wheel_limit=None):
+    """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
+    field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
+    are the same either way. ``wheel_limit`` (:class:`~unimarch.sim.testbed.WheelLimit`, numpy right-hand
+    side only): the saturated model, every crossing of the limit located as an event."""
+    excess = None
+    if wheel_limit is not None:
+        if fast_rhs is not None:
+            raise ValueError("a wheel limit runs on the numpy right-hand side only")
+        rhs, excess = _limited_rhs(controller, path, wheel_limit, t_final)
+    else:
+        rhs = _reference_rhs(controller, path, t_final) if fast_rhs is None else fast_rhs
+    tol = _threshold_tolerance(controller.commutation, atol)
+    segments, switches, init_modes = _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol,
+                                               excess)
+    _check_rule_16(controller, segments, tol)
+    grid = output_grid(t_final, output_dt)
+    states, modes = _on_grid(segments, grid, controller.n)
     m, dm, ddm = path.evaluate(grid)
     inputs, _ = controller.control(states, modes, m, dm, ddm)
     realised = None

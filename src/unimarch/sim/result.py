@@ -195,6 +195,9 @@ class SimulationResult:
     realised : ndarray, shape (T, n, 2), optional
         The ``[v, w]`` the robots realise where a wheel limit scales the commanded ``[xi, w]`` (a
         :class:`~unimarch.sim.testbed.WheelLimit` run; a testbed run's own field); None: realised = commanded.
+    warnings : tuple of str
+        What makes the run's numbers doubtful (e.g. a held input that turns a robot more than a radian per
+        control period, :mod:`unimarch.sim.held_input`), each said once (printed as a warning).
     """
 
     t: np.ndarray
@@ -212,6 +215,7 @@ class SimulationResult:
     samples: MetricSamples | None = None
     notes: tuple[str, ...] = ()
     realised: np.ndarray | None = None
+    warnings: tuple[str, ...] = ()
 
     @classmethod
     def assemble(cls, controller, path, t, states, inputs, modes, initial_modes, switches, method: str, *,

@@ -50,7 +50,9 @@ def run_metrics(scenario: Scenario, result: SimulationResult, *, compare: bool =
     result : SimulationResult
         The run.
     compare : bool
-        With a testbed: simulate the ideal run (:meth:`Scenario.ideal`) and add ``testbed``
+        With ``simulation.method = "physics"``: simulate the kinematic counterpart and add ``physics``
+        (:func:`unimarch.study.physics.physics_comparison`). Else with a testbed: simulate the ideal run
+        (:meth:`Scenario.ideal`) and add ``testbed``
         (:func:`unimarch.sim.testbed_loop.testbed_metrics`); the peak wheel speeds become the realised ones
         (``compute_metrics`` pairs the realised speed with the commanded turn rate). False: the metrics
         of the run alone (a sweep, whose columns use none of it, saves the ideal run).
@@ -61,7 +63,11 @@ def run_metrics(scenario: Scenario, result: SimulationResult, *, compare: bool =
         JSON-ready metrics (see :data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`).
     """
     metrics = compute_metrics(result, scenario.robot)
-    if compare and scenario.testbed is not None:
+    if compare and scenario.physics is not None:   # what only physics shows, beside the kinematic run
+        from .physics import physics_comparison
+
+        metrics["physics"] = physics_comparison(scenario, result)
+    elif compare and scenario.testbed is not None:
         from ..sim.testbed_loop import testbed_metrics
 
         metrics["testbed"] = testbed_metrics(result, scenario.ideal().run())

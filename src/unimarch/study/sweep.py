@@ -52,7 +52,8 @@ from .sweep_plan import (
 )
 from .sweep_summary import summarize
 
-__all__ = ["check_scheduler_address", "MAX_AXIS_VALUES", "MAX_RUNS", "Vary", "SweepPlan", "parse_vary", "run_chunk",
+__all__ = ["check_scheduler_address", "connect_scheduler",
+           "MAX_AXIS_VALUES", "MAX_RUNS", "Vary", "SweepPlan", "parse_vary", "run_chunk",
            "run_sweep", "summarize", "Column", "SWEEP_COLUMNS", "METRIC_COLUMNS", "PROXIMITY_COLUMNS"]
 
 
@@ -205,7 +206,7 @@ def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]
             s.output_dt,
             s.control_period,
             # a testbed (noise, latency, ...) is simulated run by run by unimarch.sim.testbed_loop
-            "testbed" if getattr(sc, "testbed", None) is not None
+            "testbed" if getattr(sc, "testbed", None) is not None or s.method == "physics"
             else resolve_engine(s.engine, s.method, sc.controller, sc.wheel_limit),
         )
         groups.setdefault(key, []).append(i)
@@ -348,7 +349,7 @@ def run_sweep(
     if scheduler is not None:
         scheduler = check_scheduler_address(scheduler)
     # connect before anything is written: an unreachable scheduler leaves no directory behind
-    client = _connect(scheduler) if scheduler is not None else None
+    client = connect_scheduler(scheduler) if scheduler is not None else None
     try:
         return _run_sweep(plan, out, force, client, progress, figures, on_chunk)
     finally:
@@ -430,8 +431,9 @@ def _progress(enabled: bool, total: int, finished: int):
     return prog, task
 
 
-def _connect(address: str):
-    """A client of the Dask scheduler at ``address``; raises InputError when there is none."""
+def connect_scheduler(address: str):
+    """A client of the Dask scheduler at ``address`` (``distributed.Client``); raises InputError when there is
+    none. Also used by :mod:`unimarch.study.compare`."""
     distributed = require("distributed", "--scheduler")
     try:
         return distributed.Client(address, timeout="10s")
