@@ -212,7 +212,7 @@ def _switch_event(comm, k: int, mode: np.ndarray, y0: np.ndarray):
     # within one solver step leaves |xi| - delta positive at both ends and the switch unseen.
     sign = 1.0 if y0[4 * k + XI] >= 0 else -1.0
 
-    def event(t, y, _mode):
+    def event(t, y, *_args):
         xi = y[4 * k + XI]
         return (sign * xi if marching else abs(xi)) - level
 
