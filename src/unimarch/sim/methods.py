@@ -37,7 +37,8 @@ class Method:
     name : str
         The ``simulation.method`` value.
     run : callable
-        ``run(controller, path, x0, settings, *, engine, testbed) -> SimulationResult``: ``x0`` checked
+        ``run(controller, path, x0, settings, *, engine, testbed[, wheel_limit]) -> SimulationResult``
+        (``wheel_limit``, a :class:`~unimarch.sim.testbed.WheelLimit`, is passed only when given): ``x0`` checked
         ``(n, 4)``, ``settings`` a :class:`~unimarch.sim.settings.SimulationSettings` already checked by
         :func:`unimarch.sim.budget.check_run`, ``engine`` the resolved ``"numpy"`` or ``"numba"``
         (``settings.engine`` is what was asked for), ``testbed`` None unless ``testbed`` below is true.
@@ -84,7 +85,7 @@ def method_named(name: str) -> Method:
 
 
 def _run_continuous(controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str,
-                    testbed=None) -> SimulationResult:
+                    testbed=None, wheel_limit=None) -> SimulationResult:
     from .continuous import simulate_continuous
 
     fast_rhs = None
@@ -97,18 +98,19 @@ def _run_continuous(controller, path, x0: np.ndarray, settings: SimulationSettin
                              f"{', '.join(PATH_CODES)}; got {path.kind!r} (use engine = 'auto' or 'numpy')")
     s = settings
     return simulate_continuous(controller, path, x0, float(s.t_final), s.output_dt, s.rtol, s.atol,
-                               s.max_switches, fast_rhs)
+                               s.max_switches, fast_rhs, wheel_limit)
 
 
 def _run_rk4(controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str,
-             testbed=None) -> SimulationResult:
+             testbed=None, wheel_limit=None) -> SimulationResult:
     if engine == "numba":
         from .batch import simulate_engine
 
         return simulate_engine(controller, path, x0, settings)
     from .rk4 import simulate_rk4
 
-    return simulate_rk4(controller, path, x0, float(settings.t_final), settings.dt, settings.output_dt)
+    return simulate_rk4(controller, path, x0, float(settings.t_final), settings.dt, settings.output_dt,
+                        wheel_limit)
 
 
 def _run_sampled(controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str,

@@ -36,6 +36,7 @@ from .result import SimulationResult
 __all__ = [
     "error_norms", "total_error", "J_integral", "J_normalized", "orientation_differences",
     "orientation_spread", "settling_time", "compute_metrics", "METRIC_DESCRIPTIONS", "proximity",
+    "realised_motion", "wheel_speed_peaks",
 ]
 
 #: The metrics vocabulary: every key :func:`compute_metrics` returns (and the compiled engine's
@@ -57,10 +58,13 @@ METRIC_DESCRIPTIONS = {
     "mode_switches": "number of switches between the marching law and eta4, per robot",
     "final_orientation_spread": "largest |theta_i - theta_j| at t_f (rad)",
     "peak_abs_u": "peak |u| per robot (m/s^2)",
-    "peak_abs_w": "peak |w| per robot (rad/s)",
+    "peak_abs_w": "peak commanded |w| per robot (rad/s)",
     "peak_abs_xi": "peak |xi| (linear speed) per robot (m/s)",
-    "peak_wheel_speed_right": "peak right-wheel speed per robot (rad/s)",
-    "peak_wheel_speed_left": "peak left-wheel speed per robot (rad/s)",
+    "peak_abs_v_realised": "peak realised |v| per robot where the wheel limit scaled it (m/s)",
+    "peak_abs_w_realised": "peak realised |w| per robot where the wheel limit scaled it (rad/s)",
+    "peak_wheel_speed_right": "peak realised right-wheel speed per robot (rad/s)",
+    "peak_wheel_speed_left": "peak realised left-wheel speed per robot (rad/s)",
+    "peak_commanded_wheel_speed": "peak wheel speed the commanded (xi, w) would need, per robot (rad/s)",
     "proximity": "closest approach of two robots (m, pair, time) and, with a robot radius, the contacts: time "
                  "closer than 2 radius (s) and the first contact (see the Proximity section)",
 }
@@ -104,6 +108,55 @@ def _sampled(result: SimulationResult):
         return s.t, s.total_error, s.xi, s.u, s.w
     return (result.t, total_error(result), result.states[..., 2], result.inputs[..., 0],
             result.inputs[..., 1])
+
+
+def realised_motion(result: SimulationResult) -> tuple[np.ndarray, np.ndarray] | None:
+    """The ``(v, w)`` the robots realised, each ``(K, n)``, where a wheel limit made them differ from the
+    commanded ``(xi, w)``; None when nothing limits the wheels (realised = commanded).
+
+    At the method's own points for a wheel-limited ``rk4`` or ``continuous`` run (its samples' ``scale``),
+    on the output grid for a testbed run (its ``realised``, which holds every sub-step of a period).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run.
+
+    Returns
+    -------
+    (ndarray, ndarray) or None
+    """
+    s = result.samples
+    if s is not None and s.scale is not None:
+        return s.scale * s.xi, s.scale * s.w
+    if result.realised is not None:
+        return result.realised[..., 0], result.realised[..., 1]
+    return None
+
+
+def wheel_speed_peaks(result: SimulationResult, robot: DifferentialDrive) -> tuple[np.ndarray, np.ndarray]:
+    """The peak realised wheel speeds ``(right, left)`` per robot (rad/s): what ``metrics.json`` reports
+    and the wheel figures show.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run.
+    robot : DifferentialDrive
+        Wheel radius and axle length.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        Each of shape ``(n,)``.
+    """
+    real = realised_motion(result)
+    if real is None:
+        _t, _e, v, _u, w = _sampled(result)
+    else:
+        v, w = real
+    right, left = wheel_speeds(v, w, robot)
+    return np.max(np.abs(right), axis=0), np.max(np.abs(left), axis=0)
 
 
 def J_normalized(result: SimulationResult) -> float:
@@ -213,8 +266,11 @@ def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = 
         robot, eq. 6); ``settling_time_2pct`` (s, or None); ``time_in_eta4`` (s), ``starts_in_eta4``,
         ``mode_switches`` per robot (rule 16); ``final_orientation_spread`` (rad, the largest wrapped
         ``|theta_i - theta_j|`` at the end, Theorem 1); ``peak_abs_u``, ``peak_abs_w``, ``peak_abs_xi`` per
-        robot; ``proximity`` (:func:`proximity`); with ``robot``, ``peak_wheel_speed_right`` and
-        ``peak_wheel_speed_left`` (rad/s).
+        robot, as commanded (``xi`` is the controller's integrator); where a wheel limit acted
+        (:func:`realised_motion`) also ``peak_abs_v_realised`` and ``peak_abs_w_realised``;
+        ``proximity`` (:func:`proximity`); with ``robot``, ``peak_wheel_speed_right`` and
+        ``peak_wheel_speed_left`` (rad/s, realised), and where a limit acted ``peak_commanded_wheel_speed``
+        (the larger wheel of the commanded ``(xi, w)``).
     """
     final_norms = np.linalg.norm(result.errors[-1], axis=-1)   # the last instant only: O(n) memory
     t_s, total_s, xi_s, u_s, w_s = _sampled(result)
@@ -238,9 +294,18 @@ def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = 
         "peak_abs_w": np.max(np.abs(w_s), axis=0).tolist(),
         "peak_abs_xi": np.max(np.abs(xi_s), axis=0).tolist(),
     }
+    real = realised_motion(result)
+    if real is not None:
+        metrics["peak_abs_v_realised"] = np.max(np.abs(real[0]), axis=0).tolist()
+        metrics["peak_abs_w_realised"] = np.max(np.abs(real[1]), axis=0).tolist()
     metrics["proximity"] = proximity(result, None if robot is None else robot.radius)
     if robot is not None:
-        right, left = wheel_speeds(xi_s, w_s, robot)
-        metrics["peak_wheel_speed_right"] = np.max(np.abs(right), axis=0).tolist()
-        metrics["peak_wheel_speed_left"] = np.max(np.abs(left), axis=0).tolist()
+        right, left = wheel_speed_peaks(result, robot)
+        metrics["peak_wheel_speed_right"] = right.tolist()
+        metrics["peak_wheel_speed_left"] = left.tolist()
+        if real is not None:   # a testbed's commanded set-point is its own record (its xi column is realised)
+            setpoint = getattr(result, "setpoint", None)
+            cv, cw = (xi_s, w_s) if setpoint is None else (setpoint[..., 0], setpoint[..., 1])
+            cr, cl = wheel_speeds(cv, cw, robot)
+            metrics["peak_commanded_wheel_speed"] = np.max(np.maximum(np.abs(cr), np.abs(cl)), axis=0).tolist()
     return metrics

@@ -113,5 +113,6 @@ def run_scenario(scenario: Scenario, *, initial_state=None, testbed_seed: int | 
         if testbed is not None and testbed_seed is not None:
             testbed = dataclasses.replace(testbed, seed=int(testbed_seed))
         x0 = scenario.initial_state if initial_state is None else np.asarray(initial_state, dtype=float)
-        result = simulate(scenario.controller, scenario.path, x0, settings=scenario.simulation, testbed=testbed)
+        result = simulate(scenario.controller, scenario.path, x0, settings=scenario.simulation, testbed=testbed,
+                          wheel_limit=scenario.wheel_limit)
     return Run(scenario, result, run_metrics(scenario, result, compare=compare))

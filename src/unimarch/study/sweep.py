@@ -207,7 +207,7 @@ def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]
             s.control_period,
             # a testbed (noise, latency, ...) is simulated run by run by unimarch.sim.testbed_loop
             "testbed" if getattr(sc, "testbed", None) is not None or s.method == "physics"
-            else resolve_engine(s.engine, s.method, sc.controller),
+            else resolve_engine(s.engine, s.method, sc.controller, sc.wheel_limit),
         )
         groups.setdefault(key, []).append(i)
     return groups
@@ -411,9 +411,10 @@ def _run_sweep(plan: SweepPlan, out: Path, force: bool, client, progress: bool, 
             for p in parts:
                 w.write_table(pq.read_table(p, schema=schema))
         shutil.rmtree(out / "parts")
-        (out / "parts").mkdir()
         if partial.exists():
             partial.unlink()
+    if final.exists() and (out / "parts").is_dir() and not any((out / "parts").iterdir()):
+        (out / "parts").rmdir()   # the journal of a finished sweep is runs.parquet itself
     summary = summarize(plan, out, figures=figures)
     return summary
 

@@ -87,6 +87,12 @@ def _esc(text) -> str:
     return html.escape(str(text), quote=True)
 
 
+def _code_spans(text: str) -> str:
+    """Plain ``text`` as HTML: everything escaped, each `span` in backticks shown as ``<code>``."""
+    parts = str(text).split("`")
+    return "".join(_esc(p) if i % 2 == 0 else f"<code>{_esc(p)}</code>" for i, p in enumerate(parts))
+
+
 def format_value(value) -> str:
     """How a metric value is shown: 4 significant digits for floats, lists joined per robot."""
     if value is None:
@@ -217,7 +223,11 @@ def _scenario_summary(sc: dict, metrics: dict) -> str:
                 f", {k} = {ctl[k]:g}"
                 for k in ("k0", "k1", "c0", "c1", "q0", "delta")
                 if isinstance(ctl.get(k), int | float)
-            ),
+            )
+            + (f", delta_exit = {ctl['delta_exit']:g}" if isinstance(ctl.get("delta_exit"), int | float)
+               else ", delta_exit = delta (one threshold)" if "delta" in ctl else "")
+            + "".join(f", {k} = {ctl[k]}" for k in ("theta_reading", "eta4_reading", "angle_error", "min_dwell")
+                      if k in ctl),
         ),
         ("path", ", ".join(f"{k} = {v}" for k, v in path.items())),
         ("formation", ", ".join(f"{k} = {v}" for k, v in form.items())),
@@ -390,15 +400,23 @@ def _proximity_note(runs: list[tuple[str, dict, object]]) -> str:
 def write_run_report(directory: str | Path, *, note: str = "", descriptions: dict[str, str] | None = None) -> Path:
     """Write ``directory/report.html`` from what the run directory holds; returns its path.
 
-    ``descriptions``: the meaning of each metric key for the metrics table (default
-    :data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`; a live run adds its ``live_*`` keys).
+    ``note`` is plain text shown above the scenario (escaped; a span in backticks is shown as code), so a
+    path or a name in it can never become markup. ``descriptions``: the meaning of each metric key for the
+    metrics table (default :data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`; a live run adds its ``live_*`` keys).
     """
     directory = Path(directory)
     metrics, toml_text, sc = _read_run(directory)
     name = sc.get("name", directory.name)
     figs = _run_figures_html(directory)
     anim = _animation_html(directory / "animation.gif", _ANIMATION_CAPTION)
-    head = [f"<h1>unimarch run: {_esc(name)}</h1>", f'<p class="lead">{_esc(sc.get("description", ""))}</p>']
+    sim = sc.get("simulation", {})
+    as_run = (f"{metrics.get('law', sc.get('controller', {}).get('law', '?'))}, "
+              f"{metrics.get('method', sim.get('method', '?'))}, t_f = {format_value(metrics.get('t_final'))} s, "
+              f"{len(metrics.get('robots', sc.get('robots', [])))} robots")
+    # the subtitle is what ran (from metrics.json); the file's description may predate --law / --set
+    head = [f"<h1>unimarch run: {_esc(name)}</h1>", f'<p class="lead">As run: {_esc(as_run)}.</p>']
+    if sc.get("description"):
+        head.append(f"<p>Description in the scenario file: {_esc(sc['description'])}</p>")
     if sc.get("source"):
         head.append(f"<p>Source: {_esc(sc['source'])}</p>")
     key = [
@@ -417,7 +435,7 @@ def write_run_report(directory: str | Path, *, note: str = "", descriptions: dic
     )
     head.append(contact_flag(metrics.get("proximity") or {}))
     if note:
-        head.append(f'<div class="note">{note}</div>')
+        head.append(f'<div class="note">{_code_spans(note)}</div>')
     body = "\n".join(head)
     body += "<h2>Scenario</h2>" + _scenario_summary(sc, metrics)
     body += _how_to_read(metrics)
