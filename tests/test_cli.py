@@ -7,10 +7,12 @@ import subprocess
 import sys
 import tomllib
 
+import numpy as np
 import pytest
 import tomli_w
 
 from unimarch.config.presets import load_preset
+from unimarch.study.output import load_result
 
 
 def unimarch(*args, cwd=None):
@@ -31,7 +33,7 @@ def short_scenario(tmp_path):
 
 def test_run_writes_the_three_files(short_scenario, tmp_path):
     out = tmp_path / "run"
-    proc = unimarch("run", short_scenario, "--out", out)
+    proc = unimarch("run", short_scenario, "--out", out, "--timeseries", "--no-plots")
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     for key in ("J_integral", "J_normalized", "time_in_eta4", "final_formation_error"):
@@ -49,6 +51,14 @@ def test_run_writes_the_three_files(short_scenario, tmp_path):
     proc = unimarch("run", out / "scenario.toml", "--out", again)
     assert proc.returncode == 0, proc.stderr
     assert json.loads((again / "metrics.json").read_text()) == metrics
+    # without --timeseries no CSV: result.npz holds the same trajectories (the CSV's numbers, to its 12 digits)
+    assert not (again / "timeseries.csv").exists()
+    saved = load_result(again / "result.npz")
+    assert saved.states.shape == (301, 3, 4)
+    csv_states = np.array([[float(r[c]) for c in ("x", "y", "xi", "theta")] for r in rows]).reshape(301, 3, 4)
+    np.testing.assert_allclose(csv_states, saved.states, rtol=1e-11, atol=1e-12)
+    csv_inputs = np.array([[float(r["u"]), float(r["w"])] for r in rows]).reshape(301, 3, 2)
+    np.testing.assert_allclose(csv_inputs, saved.inputs, rtol=1e-11, atol=1e-12)
 
 
 def test_run_without_arguments_runs_paper_41_with_eta1(tmp_path):

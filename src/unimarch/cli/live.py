@@ -207,7 +207,7 @@ def _finish(target_dir: Path, scenario, result, metrics, *, plots: bool, as_json
     from .common import quiet, status
 
     METRIC_DESCRIPTIONS.update(LIVE_METRIC_DESCRIPTIONS)   # the report's table describes the live_* rows too
-    save_run(target_dir, scenario.to_dict(), result, metrics)
+    save_run(target_dir, scenario.to_dict(), result, metrics, timeseries=True)
     render_run(target_dir, result, scenario.robot, plots=plots, say=quiet if as_json else status)
     write_run_report(target_dir, note=note)
 

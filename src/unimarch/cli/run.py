@@ -33,13 +33,17 @@ def proximity_warning(near: dict) -> str | None:
 @click.option("--force", is_flag=True, help="Replace the output directory if it exists.")
 @click.option("--json", "as_json", is_flag=True, help="Print metrics.json to stdout.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures (report.html is still written).")
+@click.option("--timeseries", "timeseries", is_flag=True,
+              help="Also write timeseries.csv (the trajectories of result.npz as text, one row per robot and time).")
 @click.option("--formats", metavar="png,svg,pdf",
               help="Figure file formats, comma-separated (default: the scenario's [output] formats, png).")
 @click.option("--animate", "animate_", is_flag=True, help="Also write animation.gif (and .mp4).")
 @click.option("--fps", type=float, default=None, help="Animation frames per second (default 15).")
 @click.option("--duration", type=float, default=None, help="Animation playback length in s (default 10).")
-def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, formats, animate_, fps, duration):
-    """Simulate one scenario; write scenario.toml, timeseries.csv, metrics.json, figures and report.html."""
+def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, timeseries, formats, animate_, fps,
+        duration):
+    """Simulate one scenario; write scenario.toml, metrics.json, result.npz, figures and report.html
+    (timeseries.csv with --timeseries)."""
     from ..sim.metrics import compute_metrics
     from ..study.output import atomic_directory, check_target, dumps, save_run
     from ..study.render import check_animation_options, figure_workers, parse_formats, render_run
@@ -71,7 +75,7 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, fo
         with atomic_directory(target, force=force) as tmp:
             if workers is not None:  # the figures are drawn while the data files are written
                 workers.start_run_figures(tmp, result, scenario.robot, formats)
-            save_run(tmp, scenario.to_dict(), result, metrics)
+            save_run(tmp, scenario.to_dict(), result, metrics, timeseries=timeseries)
             render_run(tmp, result, scenario.robot, plots=not no_plots, formats=formats, animate=animate_, fps=fps,
                        duration=duration, progress=not as_json, workers=workers,
                        say=quiet if as_json else status)

@@ -190,10 +190,13 @@ def load_result(file: str | Path) -> SimulationResult:
             switches=switches, formation=formation, law=str(data["law"]), method=str(data["method"]))
 
 
-def save_run(directory: Path, scenario_data: dict, result: SimulationResult, metrics: dict) -> None:
-    """Write ``scenario.toml``, ``timeseries.csv``, ``metrics.json``, ``switches.csv`` and ``result.npz``."""
+def save_run(directory: Path, scenario_data: dict, result: SimulationResult, metrics: dict, *,
+             timeseries: bool = False) -> None:
+    """Write ``scenario.toml``, ``metrics.json``, ``switches.csv`` and ``result.npz`` (which holds every
+    trajectory), and ``timeseries.csv`` (the same trajectories as text) where ``timeseries`` is True."""
     (directory / "scenario.toml").write_text(tomli_w.dumps(scenario_data), encoding="utf-8")
-    write_timeseries_csv(result, directory / "timeseries.csv")
+    if timeseries:
+        write_timeseries_csv(result, directory / "timeseries.csv")
     write_json(metrics, directory / "metrics.json")
     with (directory / "switches.csv").open("w", encoding="utf-8") as fh:
         fh.write("t,robot,from,to\n")

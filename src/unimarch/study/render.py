@@ -45,6 +45,8 @@ def defaults_of_animation(fps: float | None, duration: float | None) -> tuple[fl
 
 def check_animation_options(fps: float | None, duration: float | None) -> None:
     """Validate ``--fps`` / ``--duration`` (None: the default) before any simulation (raises InputError)."""
+    if fps is None and duration is None:  # the defaults are valid (and the animation module is not needed)
+        return
     from ..viz.animation import frame_count
 
     frame_count(*defaults_of_animation(fps, duration))

@@ -107,4 +107,4 @@ def write_reproduction(directory: Path, rep: dict, runs: dict) -> None:
     for name, (scenario, result, metrics) in runs.items():
         sub = directory / name
         sub.mkdir()
-        save_run(sub, scenario.to_dict(), result, metrics)
+        save_run(sub, scenario.to_dict(), result, metrics, timeseries=True)

@@ -34,7 +34,7 @@ from .layout import (
     suptitle,
     time_axis,
 )
-from .style import DEFAULT_ROBOT, ETA4_COLOR, many_robots, pyplot, robot_colors, robot_label, set_log_scale, sub
+from .style import DEFAULT_ROBOT, ETA4_COLOR, many_robots, robot_colors, robot_label, set_log_scale, sub, subplots
 
 __all__ = [
     "PAIRWISE_ORIENTATION_MAX",
@@ -111,10 +111,9 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, links: Sequ
     contact marks ``"contact-<kind>"`` (the marker), ``"contact-<kind>-label"`` and
     ``"footprint-<kind>-R<k+1>"``, kind ``first`` or ``closest``.
     """
-    plt = pyplot()
     pts = np.concatenate([result.states[..., :2].reshape(-1, 2), result.path[:, 0]])
     dx, dy = np.maximum(np.ptp(pts, axis=0), 1e-9)
-    fig, ax = plt.subplots(
+    fig, ax = subplots(
         figsize=(10.0, float(np.clip(6.4 * dy / dx + 1.2, 3.6, 7.5)))
     )
     colors = robot_colors(result.n)
@@ -354,8 +353,7 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
 
     With more than :data:`PAIRWISE_ORIENTATION_MAX` robots, each follower against the leader instead (with
     more than :data:`~unimarch.viz.style.MANY_ROBOTS`, coloured by robot with a colour bar)."""
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7.6, 4.2))
+    fig, ax = subplots(figsize=(7.6, 4.2))
     place_grid(fig, 1, 1)
     styles = ["-", "--", "-.", ":"]
     th = result.states[..., 3]
@@ -445,8 +443,7 @@ def _robust_ylim(ax, y: np.ndarray, unit: str) -> None:
 
 
 def _per_robot_axes(result: SimulationResult, ncols: int, height: float = 1.85):
-    plt = pyplot()
-    fig, axes = plt.subplots(
+    fig, axes = subplots(
         result.n,
         ncols,
         figsize=(7.6 if ncols == 1 else 9.6, 0.9 + height * result.n),
@@ -461,10 +458,9 @@ def _fig_overlaid(result: SimulationResult, series: list[tuple[str, str, np.ndar
     """The per-robot figures for more than :data:`PANELS_PER_ROBOT_MAX` robots: one panel per quantity
     with every robot's curve (``series``: ``(y label, unit, values (T, n), gid prefix)``), and a panel
     of the robots' eta4 intervals (exact switching times) instead of one shaded panel per robot."""
-    plt = pyplot()
     n, rows = result.n, len(series)
     strip = float(np.clip(0.03 * n, 1.0, 2.4))
-    fig, axes = plt.subplots(rows + 1, 1, figsize=(9.6, 1.4 + 2.0 * rows + strip), sharex=True, squeeze=False,
+    fig, axes = subplots(rows + 1, 1, figsize=(9.6, 1.4 + 2.0 * rows + strip), sharex=True, squeeze=False,
                              gridspec_kw={"height_ratios": [2.0] * rows + [strip]})
     axes = axes[:, 0]
     colors = robot_colors(n)
@@ -606,9 +602,8 @@ def fig_errors(result: SimulationResult, *, title: str | None = None):
     colormap with a colour bar and only the total has a legend entry. Line gids ``"error-R<k+1>"``,
     ``"error-total"`` (log panel: ``"log-error-..."``).
     """
-    plt = pyplot()
     many = many_robots(result.n)
-    fig, (ax, axl) = plt.subplots(2, 1, figsize=(9.6 if many else 7.6, 6.2), sharex=True)
+    fig, (ax, axl) = subplots(2, 1, figsize=(9.6 if many else 7.6, 6.2), sharex=True)
     place_grid(fig, 2, 1, hspace=0.25)
     colors = robot_colors(result.n)
     norms, total = error_norms(result), total_error(result)
@@ -663,8 +658,7 @@ def fig_compare_laws(
     """
     from ..sim.metrics import J_integral
 
-    plt = pyplot()
-    fig, (ax, axl) = plt.subplots(2, 1, figsize=(7.6, 6.2), sharex=True)
+    fig, (ax, axl) = subplots(2, 1, figsize=(7.6, 6.2), sharex=True)
     place_grid(fig, 2, 1, hspace=0.25)
     styles = ["-", "--", "-."]
     colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"]

@@ -17,7 +17,7 @@ from ..sim.result import SimulationResult
 from .atomic import publish, temporary_beside
 from .figures import fig_errors, fig_inputs, fig_orientation, fig_trajectories, fig_wheels
 from .layout import place_grid, suptitle
-from .style import pyplot, set_log_scale
+from .style import forget, set_log_scale, subplots
 
 __all__ = [
     "DEFAULT_FORMATS",
@@ -68,7 +68,6 @@ def atomic_savefig(fig, file: Path, **kwargs) -> None:
 def save_figure(fig, directory: str | Path, stem: str, formats: Sequence[str] = DEFAULT_FORMATS) -> list[Path]:
     """Write ``stem.<format>`` for each of ``formats`` (each via a temporary file and a rename); close the
     figure. Returns the files."""
-    plt = pyplot()
     directory = Path(directory)
     out = []
     try:
@@ -83,7 +82,7 @@ def save_figure(fig, directory: str | Path, stem: str, formats: Sequence[str] = 
             atomic_savefig(fig, file)
             out.append(file)
     finally:
-        plt.close(fig)
+        forget(fig)
     return out
 
 
@@ -150,7 +149,7 @@ def write_figures(directory: str | Path, makers: dict, formats: Sequence[str] = 
     ways = _worker_count() if processes is None else int(processes)
     if ways < 2 or not hasattr(os, "fork"):
         return {stem: save_figure(make(), directory, stem, formats) for stem, make in makers.items()}
-    pyplot()  # imported once, before forking
+    _import_matplotlib()  # once, before forking
     return _draw_forked(directory, makers, formats, balanced_groups(list(makers), costs or {}, ways))
 
 
@@ -206,13 +205,17 @@ def _draw_groups(directory, makers: dict, formats, groups) -> dict[str, list[Pat
     return {stem: files[stem] for stem in makers}
 
 
+def _import_matplotlib() -> None:
+    import matplotlib.backends.backend_agg  # noqa: F401 - what the figures need, imported before forking
+    import matplotlib.figure  # noqa: F401
+
+
 def warm_up(formats: Sequence[str] = DEFAULT_FORMATS) -> None:
     """Import matplotlib and draw a small figure with Unicode symbols, a log axis and a figure legend in
     each of ``formats`` (loads the fonts, their glyphs and the backends)."""
     import io
 
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(2, 1.5))
+    fig, ax = subplots(figsize=(2, 1.5))
     place_grid(fig, 1, 1)
     ax.plot([0.0, 1.0], [0.1, 1.0], label="η₄")
     ax.set_ylabel("u₁ (m/s²)")
@@ -222,7 +225,6 @@ def warm_up(formats: Sequence[str] = DEFAULT_FORMATS) -> None:
     suptitle(fig, "t_f = 20 s")
     for fmt in formats:
         fig.savefig(io.BytesIO(), format=fmt)
-    plt.close(fig)
 
 
 def die_with_parent(parent: int) -> None:

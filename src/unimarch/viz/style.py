@@ -1,6 +1,7 @@
 """The look shared by every figure: matplotlib's settings, robot colours and names, Unicode symbols.
 
-matplotlib is imported only inside :func:`pyplot` and the tick helpers (importing this module is cheap).
+matplotlib is imported only inside :func:`subplots`, :func:`pyplot` and the tick helpers (importing this module is
+cheap); the static figures are ``Figure`` objects on the Agg canvas, without pyplot.
 The figures write symbols in plain Unicode (u₁, ‖e₂‖, η₄, m/s², 10⁻³), not mathtext: matplotlib parses
 every mathtext string once per resolution, which was about a fifth of the drawing time of a run's figures.
 
@@ -27,11 +28,14 @@ __all__ = [
     "ETA4_LABEL",
     "MANY_ROBOTS",
     "many_robots",
+    "RC_SETTINGS",
+    "forget",
     "pyplot",
     "robot_colors",
     "robot_label",
     "set_log_scale",
     "sub",
+    "subplots",
 ]
 
 
@@ -56,28 +60,62 @@ ETA4_LABEL = "in η₄ (orientation law)"
 DPI = 110
 
 
+#: matplotlib's settings of every figure (dpi, grid, fonts, SVG text)
+RC_SETTINGS = {
+    "figure.dpi": DPI,
+    "savefig.dpi": DPI,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "font.size": 9.5,
+    "axes.titlesize": 10.5,
+    "legend.fontsize": 8.5,
+    "legend.framealpha": 0.9,
+    "svg.fonttype": "none",
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+}
+
+#: keyword arguments of :func:`subplots` that go to the Figure (the rest go to ``Figure.subplots``)
+_FIGURE_KEYWORDS = ("figsize", "dpi", "layout", "facecolor")
+
+
+def _apply_settings() -> None:
+    import matplotlib
+
+    matplotlib.rcParams.update(RC_SETTINGS)
+
+
+def subplots(*args, **kwargs):
+    """``(fig, axes)`` as ``pyplot.subplots`` returns them, with the figures' settings, but a
+    ``matplotlib.figure.Figure`` on the Agg canvas: pyplot (its backend machinery, the figure manager)
+    is not imported and the figure needs no closing."""
+    _apply_settings()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(**{k: kwargs.pop(k) for k in _FIGURE_KEYWORDS if k in kwargs})
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(*args, **kwargs)
+
+
+def forget(fig) -> None:
+    """Release ``fig``: pyplot's figures are closed (only where pyplot is loaded: the others need nothing)."""
+    import sys
+
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:
+        plt.close(fig)
+
+
 def pyplot():
-    """``matplotlib.pyplot`` on the Agg backend with the figures' settings (dpi, grid, fonts, SVG text)."""
+    """``matplotlib.pyplot`` on the Agg backend with the figures' settings (the animation's window-less
+    figures; the static figures use :func:`subplots`)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
-    plt.rcParams.update(
-        {
-            "figure.dpi": DPI,
-            "savefig.dpi": DPI,
-            "axes.grid": True,
-            "grid.alpha": 0.3,
-            "font.size": 9.5,
-            "axes.titlesize": 10.5,
-            "legend.fontsize": 8.5,
-            "legend.framealpha": 0.9,
-            "svg.fonttype": "none",
-            "axes.spines.top": False,
-            "axes.spines.right": False,
-        }
-    )
+    _apply_settings()
     return plt
 
 
