@@ -267,7 +267,7 @@ def _brute_closest(z):
 def _sweep():
     from unimarch.sim.kernels.metrics import closest_pair_sorted
 
-    return lambda S, by_x, by_y: closest_pair_sorted(S[0], S[1], by_x, by_y)
+    return closest_pair_sorted
 
 
 @pytest.mark.parametrize("layout", ["scattered", "row", "column", "lattice"])
@@ -277,7 +277,7 @@ def test_the_sorted_sweep_finds_the_references_closest_pair(layout):
     sweep = _sweep()
     rng = np.random.default_rng(4)
     n = 60
-    by_x, by_y = np.arange(n), np.arange(n)
+    order = np.array([np.arange(n), np.arange(n)])
     for trial in range(40):
         if layout == "scattered":
             z = rng.uniform(-1, 1, (n, 2))
@@ -289,11 +289,41 @@ def test_the_sorted_sweep_finds_the_references_closest_pair(layout):
             g = np.array([(a, b) for a in range(6) for b in range(10)], dtype=float) * 0.25
             z = g[rng.permutation(n)] + (trial % 3) * 0.5
         S = np.ascontiguousarray(np.column_stack([z, np.zeros((n, 2))]).T)
-        d2, i, j = sweep(S, by_x, by_y)
+        d2, i, j = sweep(S, order)
         want = _brute_closest(z)
         assert (i, j) == want[1:]
         assert d2 == pytest.approx(want[0], rel=4e-16)  # the kernels may fuse dx*dx + dy*dy (one rounding)
-        assert np.all(np.diff(S[0, by_x]) >= 0) and np.all(np.diff(S[1, by_y]) >= 0)
+        wide = int(np.ptp(z[:, 1]) > np.ptp(z[:, 0]))  # the swept axis' order is sorted, the other kept
+        assert np.all(np.diff(S[wide, order[wide]]) >= 0)
+        assert all(sorted(row) == list(range(n)) for row in order)
+
+
+@pytest.mark.parametrize("spread", [0.02, 0.3])
+def test_the_movement_bound_stands_in_only_where_the_pair_cannot_count(spread):
+    """nearest_pair against all pairs on a random walk (robots bunched or spread out, steps of 1 mm to
+    1 cm): where it returns the bound instead of a pair, the true closest distance is at least the
+    floor (the closest so far, or the contact distance) and at least the bound; elsewhere it is the
+    reference's pair and distance."""
+    from unimarch.sim.kernels.metrics import nearest_pair
+
+    rng = np.random.default_rng(5)
+    n = 50
+    z = np.column_stack([np.arange(n) * spread, rng.normal(0, spread, n)])
+    S = np.ascontiguousarray(np.column_stack([z, np.zeros((n, 2))]).T)
+    pos0, order, near = np.zeros((2, n)), np.array([np.arange(n), np.arange(n)]), np.full(1, np.nan)
+    closest, contact, bounded = np.inf, 0.5 * spread, 0
+    for step in range(400):
+        S[:2] += rng.normal(0, [0.001, 0.01][step % 2], (2, n))
+        floor = np.inf if step == 0 else max(closest, contact)
+        d2, i, j = nearest_pair(S, pos0, order, near, floor)
+        want = _brute_closest(S[:2].T)
+        if i == -1:
+            bounded += 1
+            assert np.sqrt(want[0]) >= floor and d2 <= want[0]
+        else:
+            assert (i, j) == want[1:] and d2 == pytest.approx(want[0], rel=4e-16)
+        closest = min(closest, np.sqrt(d2))
+    assert bounded < 400 and (bounded > 0 or spread < 0.1)  # spread out: the bound is taken too
 
 
 def test_large_formations_report_the_references_proximity_with_the_sorted_sweep():

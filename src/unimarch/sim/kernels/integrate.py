@@ -107,26 +107,29 @@ def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
     state, stage = rk.state, rk.stage
     rk_state, rk_stage, rk_deriv, rk_total = rk.state_flat, rk.stage_flat, rk.deriv_flat, rk.total_flat
     mode, eta4_time = rk.mode_flat, rk.eta4_time_flat
+    half = h / 2
     o = 0
     for k in range(steps + 1):
         if k > 0:
             rule16(system, k)
-        field(system, state, 2 * k, 0, 0.0)
-        sample(system, k * h, 2 * k, k)
-        if k % every == 0 or k == steps:
-            record(system, k * h, 2 * k, o)
-            o += 1
-        if k == steps:
-            break
-        dwell(mode, eta4_time, h)
-        rk4_first(rk_state, rk_deriv, rk_total, rk_stage, h / 2)
-        field(system, stage, 2 * k + 1, 1, h / 2)
-        rk4_next(rk_state, rk_deriv, rk_total, rk_stage, h / 2)
-        field(system, stage, 2 * k + 1, 2, h / 2)
-        rk4_next(rk_state, rk_deriv, rk_total, rk_stage, h)
-        field(system, stage, 2 * k + 2, 3, h)
-        if rk4_last(rk_state, rk_deriv, rk_total, h / 6) and stop(system, k + 1):
-            return False
+        # the four stages in one loop: the field (the largest piece) is inlined once, not four times,
+        # which cut the kernels' compile time (the arithmetic is the same, so are the results)
+        for j in range(4):
+            shift = 0.0 if j == 0 else (half if j < 3 else h)
+            field(system, state if j == 0 else stage, 2 * k + (j + 1) // 2, j, shift)
+            if j == 0:
+                sample(system, k * h, 2 * k, k)
+                if k % every == 0 or k == steps:
+                    record(system, k * h, 2 * k, o)
+                    o += 1
+                if k == steps:
+                    return True
+                dwell(mode, eta4_time, h)
+                rk4_first(rk_state, rk_deriv, rk_total, rk_stage, half)
+            elif j < 3:
+                rk4_next(rk_state, rk_deriv, rk_total, rk_stage, shift if j == 1 else h)
+            elif rk4_last(rk_state, rk_deriv, rk_total, h / 6) and stop(system, k + 1):
+                return False
     return True
 
 

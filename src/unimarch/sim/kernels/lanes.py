@@ -45,7 +45,7 @@ from .layout import (
     X,
     Y,
 )
-from .metrics import closest_pair_sorted, metric_point, robot_peaks, squared_error
+from .metrics import metric_point, nearest_pair, proximity_floor, robot_orders, robot_peaks, squared_error
 from .trig import vsincos
 
 __all__ = ["LaneRun", "robot_lanes_rk4"]
@@ -78,8 +78,9 @@ class _System(NamedTuple):
     sin: np.ndarray
     last: np.ndarray          # the previous metric point's (LAST_FIELDS, 1)
     peaks: np.ndarray         # the robot metrics as (ROBOT_METRICS, n, 1)
-    by_x: np.ndarray          # the robots sorted by x and by y (the closest pair's sweep)
-    by_y: np.ndarray
+    pos0: np.ndarray          # the positions at the last exact closest pair (2, n), the robots sorted
+    order: np.ndarray         # by x and by y (2, n), that pair's distance (1,): kernels.metrics.nearest_pair
+    near: np.ndarray
     body: np.ndarray
     formation: Formation
     law: LawParams
@@ -203,8 +204,10 @@ def _sample(system, t, row, k):
         f2 += squared_error((S[X, i], S[Y, i]), leader[i], (P[_PX, i], P[_PY, i]), (off[0, i], off[1, i]), pt)
     for i in range(S.shape[1]):
         robot_peaks(peaks, i, 0, D[XI, i], D[THETA, i], S[XI, i], body[WHEEL_RADIUS], body[HALF_AXLE])
-    d2, a, b = closest_pair_sorted(S[X], S[Y], system.by_x, system.by_y)
-    metric_point(system.out.run_metrics, system.last, 0, t, f2, d2, a, b, body[CONTACT_DISTANCE], k == 0)
+    run = system.out.run_metrics
+    floor = proximity_floor(run, 0, body[CONTACT_DISTANCE], k == 0)
+    d2, a, b = nearest_pair(S, system.pos0, system.order, system.near, floor)  # S's rows X, Y: the positions
+    metric_point(run, system.last, 0, t, f2, d2, a, b, body[CONTACT_DISTANCE], k == 0)
 
 
 @inline
@@ -227,7 +230,8 @@ def robot_lanes_rk4(run, formation, grid, outcome):
         rk=stepper(run.x0.copy(), run.modes, outcome.robot_metrics[TIME_IN_ETA4]), mode=run.modes,
         parent_terms=np.empty((4, n)), partial=np.empty((2, n)), independent=np.zeros(n, dtype=np.bool_),
         accel=np.zeros((2, n)), cos=np.empty(n), sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
-        peaks=outcome.robot_metrics.reshape((ROBOT_METRICS, n, 1)), by_x=np.arange(n), by_y=np.arange(n),
+        peaks=outcome.robot_metrics.reshape((ROBOT_METRICS, n, 1)), pos0=np.zeros((2, n)), order=robot_orders(n),
+        near=np.full(1, np.nan),
         body=run.body, formation=formation,
         law=run.law, thresholds=run.thresholds, table=run.table, out=outcome)
     rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop)

@@ -49,7 +49,9 @@ from .layout import (
 )
 
 __all__ = ["squared_error", "trapezoid", "peak", "wheel_speeds", "robot_peaks", "squared_distance", "closer",
-           "closest_pair_rows", "insertion_sort", "closest_pair_sorted", "metric_point"]
+           "closest_pair_rows", "closest_pair_swept", "closest_pair_sorted", "nearest_pair", "nearest_pair_rows",
+           "BOUND_MARGIN",
+           "proximity_floor", "robot_orders", "metric_point"]
 
 
 @inline
@@ -110,9 +112,9 @@ def closer(d2, i, j, best, bi, bj):
 def closest_pair_rows(s):
     """``(d^2, i, j)`` of the closest two robots of ``s`` ``(n, 4)`` (``(inf, -1, -1)`` for one robot).
 
-    All pairs, O(n^2) per point: the scalar and SIMD kernels run small formations (large ones run on the
-    robot lanes with :func:`closest_pair_sorted`; a large one recorded by the scalar kernel pays n^2 / 2
-    distances per step); pairs in the reference's order, the first of equal ones kept.
+    All pairs, O(n^2) per point: the SIMD blocks and the scalar kernel up to :data:`.layout.ALL_PAIRS_UP_TO`
+    robots (larger formations: :func:`nearest_pair`); pairs in the reference's order, the first of equal
+    ones kept.
     """
     best = np.inf
     bi = -1
@@ -128,53 +130,54 @@ def closest_pair_rows(s):
 
 
 @inline
-def insertion_sort(order, key):
-    """Sort the robot indices ``order`` by ``key[order]`` in place; O(n) for an order that is nearly sorted
-    already (the previous step's: robots move little in a step)."""
-    for a in range(1, order.shape[0]):
-        r = order[a]
-        v = key[r]
-        b = a - 1
-        while b >= 0 and key[order[b]] > v:
-            order[b + 1] = order[b]
-            b -= 1
-        order[b + 1] = r
+def closest_pair_swept(pos, order):
+    """``(d^2, i, j)`` of the closest two robots at positions ``pos`` (rows ``X`` and ``Y``, robots along
+    the columns: a robot-lane state ``(4, n)`` or an ``(2, n)`` array): a sweep along the wider axis.
 
-
-@compiled  # not inlined: its array selects would leave reference counting in the callers' step loops
-def closest_pair_sorted(xs, ys, by_x, by_y):
-    """``(d^2, i, j)`` of the closest two robots at positions ``xs``, ``ys`` ``(n,)``: a sweep along the
-    wider axis.
-
-    ``by_x``, ``by_y`` are the robots sorted by x and by y (kept sorted here step to step). Along the
-    axis of the larger spread, a robot is compared with the next ones until their gap alone exceeds the
-    best distance (``gap^2 <= d^2`` for the same floats, so no nearer pair is skipped and equal ones are
-    seen): O(n) per point for a formation spread out along either axis, O(n^2) at worst (robots bunched
-    across the sweep axis). Ties resolved as :func:`closest_pair_rows` does (:func:`closer`), so both give
-    the same pair.
+    ``order`` ``(2, n)`` holds the robots sorted by x (row ``X``) and by y (row ``Y``); the row swept is sorted
+    here by insertion (O(n) for the previous point's order: robots move little in a step), the other is
+    left as it was. Along the axis of the larger spread, a robot is compared with the next ones until
+    their gap alone exceeds the best distance (``gap^2 <= d^2`` for the same floats, so no nearer pair
+    is skipped and equal ones are seen): O(n) per point for a formation spread along either axis, O(n^2)
+    at worst (robots bunched across the sweep axis). Ties resolved as :func:`closest_pair_rows` does
+    (:func:`closer`), so both give the same pair. Scalar indexing only (no views, no calls): inlined into
+    a step loop it leaves no reference counting there.
     """
-    n = xs.shape[0]
+    n = pos.shape[1]
     if n < 2:
         return np.inf, -1, -1
-    insertion_sort(by_x, xs)
-    insertion_sort(by_y, ys)
-    along_y = ys[by_y[n - 1]] - ys[by_y[0]] > xs[by_x[n - 1]] - xs[by_x[0]]
-    order = by_y if along_y else by_x
-    key = ys if along_y else xs
+    lo_x = pos[X, 0]
+    hi_x = lo_x
+    lo_y = pos[Y, 0]
+    hi_y = lo_y
+    for i in range(n):
+        lo_x = min(lo_x, pos[X, i])
+        hi_x = max(hi_x, pos[X, i])
+        lo_y = min(lo_y, pos[Y, i])
+        hi_y = max(hi_y, pos[Y, i])
+    ax = Y if hi_y - lo_y > hi_x - lo_x else X
+    for a in range(1, n):
+        r = order[ax, a]
+        v = pos[ax, r]
+        b = a - 1
+        while b >= 0 and pos[ax, order[ax, b]] > v:
+            order[ax, b + 1] = order[ax, b]
+            b -= 1
+        order[ax, b + 1] = r
     best = np.inf
     bi = n
     bj = n
     for a in range(n):
-        p = order[a]
-        kp = key[p]
+        p = order[ax, a]
+        kp = pos[ax, p]
         for c in range(a + 1, n):
-            q = order[c]
-            gap = key[q] - kp
+            q = order[ax, c]
+            gap = pos[ax, q] - kp
             if gap * gap > best:
                 break
             i = min(p, q)
             j = max(p, q)
-            d2 = squared_distance(xs[i], ys[i], xs[j], ys[j])
+            d2 = squared_distance(pos[X, i], pos[Y, i], pos[X, j], pos[Y, j])
             if closer(d2, i, j, best, bi, bj):
                 best = d2
                 bi = i
@@ -182,6 +185,76 @@ def closest_pair_sorted(xs, ys, by_x, by_y):
     if bi == n:  # only nan distances
         return np.nan, -1, -1
     return best, bi, bj
+
+
+@compiled
+def closest_pair_sorted(pos, order):
+    """:func:`closest_pair_swept` as a function of its own (for tests and callers outside a step loop)."""
+    return closest_pair_swept(pos, order)
+
+
+@inline
+def robot_orders(n):
+    """Two rows of ``0 .. n-1``: :func:`closest_pair_swept`'s orders by x and by y before the first sort."""
+    order = np.empty((2, n), dtype=np.int64)
+    for k in range(n):
+        order[0, k] = k
+        order[1, k] = k
+    return order
+
+
+#: relative and absolute margins of :func:`nearest_pair`'s lower bound, far beyond the rounding of the
+#: distances it bounds (a few ulp)
+BOUND_MARGIN = 1e-9
+
+
+@inline
+def nearest_pair(pos, pos0, order, near, floor):
+    """The closest pair ``(d^2, i, j)`` at positions ``pos`` (rows ``X``, ``Y``), or a lower bound where it cannot
+    matter: for the metrics (:func:`metric_point`) a point's distance counts only when it is below the
+    closest approach so far or the contact distance; ``floor`` is the larger of the two (``inf``: always
+    exact, e.g. at the first point or where the distances are recorded).
+
+    ``near[0]`` is the distance found at the last exact point and ``pos0`` the positions there; no pair
+    is closer now than ``near[0] - 2 max_i |z_i - z_i0|`` (each robot moved at most that far). Where that
+    bound is above ``floor`` (with :data:`BOUND_MARGIN`), it is returned as ``(bound^2, -1, -1)`` without a
+    sweep, which changes none of the metrics; otherwise :func:`closest_pair_swept` runs and ``near``,
+    ``pos0`` are updated. The bound costs one vectorised pass over the robots instead of a sort and a sweep.
+    """
+    n = pos.shape[1]
+    moved2 = 0.0
+    for i in range(n):
+        dx = pos[X, i] - pos0[X, i]
+        dy = pos[Y, i] - pos0[Y, i]
+        d = dx * dx + dy * dy
+        moved2 = moved2 if d <= moved2 else d  # nan propagates: then no bound
+    bound = near[0] - 2.0 * math.sqrt(moved2) * (1.0 + BOUND_MARGIN)
+    if bound > floor * (1.0 + BOUND_MARGIN) + BOUND_MARGIN:
+        return bound * bound, -1, -1
+    d2, i, j = closest_pair_swept(pos, order)
+    near[0] = math.sqrt(d2)
+    for c in range(n):
+        pos0[X, c] = pos[X, c]
+        pos0[Y, c] = pos[Y, c]
+    return d2, i, j
+
+
+@compiled
+def nearest_pair_rows(s, pos, pos0, order, near, floor):
+    """:func:`nearest_pair` of the robots of ``s`` ``(n, 4)`` (one robot per row), their positions copied
+    into ``pos`` ``(2, n)`` first."""
+    for k in range(s.shape[0]):
+        pos[X, k] = s[k, X]
+        pos[Y, k] = s[k, Y]
+    return nearest_pair(pos, pos0, order, near, floor)
+
+
+@inline
+def proximity_floor(run, b, contact, first):
+    """The distance below which lane ``b``'s next point's closest pair counts (:func:`nearest_pair`):
+    the closest approach so far or ``contact``, the larger; ``inf`` at the ``first`` point."""
+    m = run[MIN_DISTANCE, b]
+    return np.inf if first else (contact if contact > m else m)  # contact nan (unknown): no contact counts
 
 
 @inline
@@ -205,22 +278,23 @@ def metric_point(run, last, b, t, f2, d2, i, j, contact, first):
         run[CONTACT_PAIR_I, b] = -1
         run[CONTACT_PAIR_J, b] = -1
     else:
+        # selects, not branches: a loop over the lanes of a block vectorises
         t0 = last[LAST_T, b]
         run[J_INTEGRAL, b] += trapezoid(t0, last[LAST_F, b], t, f)
         run[CONTACT_TIME, b] += (t - t0) / 2.0 * (last[LAST_TOUCH, b] + touch)
         run[MAX_ERROR, b] = peak(run[MAX_ERROR, b], f)
-        if d < run[MIN_DISTANCE, b]:
-            run[MIN_DISTANCE, b] = d
-            run[MIN_DISTANCE_T, b] = t
-            run[MIN_PAIR_I, b] = i
-            run[MIN_PAIR_J, b] = j
+        nearer = d < run[MIN_DISTANCE, b]
+        run[MIN_DISTANCE, b] = d if nearer else run[MIN_DISTANCE, b]
+        run[MIN_DISTANCE_T, b] = t if nearer else run[MIN_DISTANCE_T, b]
+        run[MIN_PAIR_I, b] = i if nearer else run[MIN_PAIR_I, b]
+        run[MIN_PAIR_J, b] = j if nearer else run[MIN_PAIR_J, b]
     settle = run[SETTLING_TIME, b]
     outside = f > SETTLING_FRACTION * run[MAX_ERROR, b]
     run[SETTLING_TIME, b] = np.nan if outside else (t if settle != settle else settle)
-    if touch > 0.0 and run[FIRST_CONTACT_T, b] != run[FIRST_CONTACT_T, b]:
-        run[FIRST_CONTACT_T, b] = t
-        run[CONTACT_PAIR_I, b] = i
-        run[CONTACT_PAIR_J, b] = j
+    first_touch = (touch > 0.0) & (run[FIRST_CONTACT_T, b] != run[FIRST_CONTACT_T, b])
+    run[FIRST_CONTACT_T, b] = t if first_touch else run[FIRST_CONTACT_T, b]
+    run[CONTACT_PAIR_I, b] = i if first_touch else run[CONTACT_PAIR_I, b]
+    run[CONTACT_PAIR_J, b] = j if first_touch else run[CONTACT_PAIR_J, b]
     run[FINAL_ERROR, b] = f
     last[LAST_T, b] = t
     last[LAST_F, b] = f

@@ -19,6 +19,7 @@ from .cache import compiled, inline
 from .integrate import Stepper, dwell, mark_diverged, rk4_loop, stepper, zoh_step
 from .law import first_robot_out, marching_acceleration, next_mode, out_of_bound, path_point, robot_inputs, run_gains
 from .layout import (
+    ALL_PAIRS_UP_TO,
     CODE,
     CONTACT_DISTANCE,
     DELTA,
@@ -43,7 +44,15 @@ from .layout import (
     X,
     Y,
 )
-from .metrics import closest_pair_rows, metric_point, robot_peaks, squared_error
+from .metrics import (
+    closest_pair_rows,
+    metric_point,
+    nearest_pair_rows,
+    proximity_floor,
+    robot_orders,
+    robot_peaks,
+    squared_error,
+)
 from .trig import shifted_sincos_rows, sincos_rows
 
 __all__ = ["Runs", "Recording", "SampledGrid", "closed_loop_field", "rk4_run", "rk4_batch", "sampled_run",
@@ -105,6 +114,10 @@ class _System(NamedTuple):
     sin: np.ndarray
     last: np.ndarray        # the previous metric point's (LAST_FIELDS, 1)
     peaks: np.ndarray       # the robot metrics as (ROBOT_METRICS, n, 1)
+    pos: np.ndarray         # beyond ALL_PAIRS_UP_TO robots: the positions (2, n), those at the last exact
+    pos0: np.ndarray        # closest pair, the robots sorted by x and by y (2, n), that pair's distance (1,)
+    order: np.ndarray
+    near: np.ndarray
     body: np.ndarray        # (BODY_COLUMNS,)
     formation: Formation
     law: LawParams
@@ -188,10 +201,17 @@ def _sample_point(system, s, t, row, index):
         p = parent[k]
         total += squared_error((s[k, X], s[k, Y]), leader[k], (s[p, X], s[p, Y]), (offsets[k, 0], offsets[k, 1]), pt)
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
-    d2, i, j = closest_pair_rows(s)
-    metric_point(system.out.run_metrics, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
     _, _, _, states, recorded_inputs, figures, pairs = system.recording
-    if states.shape[0] > 0:
+    recorded = states.shape[0] > 0
+    run = system.out.run_metrics
+    if s.shape[0] > ALL_PAIRS_UP_TO:  # a call: the sweep compiles once, not into every scalar kernel
+        # recorded: every point's distance is kept, so no bound stands in for it
+        floor = np.inf if recorded else proximity_floor(run, 0, body[CONTACT_DISTANCE], index == 0)
+        d2, i, j = nearest_pair_rows(s, system.pos, system.pos0, system.order, system.near, floor)
+    else:
+        d2, i, j = closest_pair_rows(s)
+    metric_point(run, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
+    if recorded:
         figures[index, 0] = math.sqrt(total)
         figures[index, 1] = math.sqrt(d2)
         pairs[index, 0] = i
@@ -239,13 +259,15 @@ def _stop(system, k):
 @inline
 def _system(r, runs, law, formation, tables, recording, outcome):
     n = runs.x0.shape[1]
+    m = n if n > ALL_PAIRS_UP_TO else 0  # the sweep's arrays, where it is used
     mode = runs.modes[r]
     robot_metrics = outcome.robot_metrics[r]
     return _System(
         rk=stepper(runs.x0[r].copy(), mode, robot_metrics[TIME_IN_ETA4]), mode=mode, inputs=np.empty((n, 2)),
         scratch=np.empty((n, 2)), accel=np.empty((n, 2)), cos0=np.empty(n), sin0=np.empty(n), cos=np.empty(n),
         sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
-        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), body=runs.body[r], formation=formation,
+        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), pos=np.empty((2, m)), pos0=np.zeros((2, m)),
+        order=robot_orders(m), near=np.full(1, np.nan), body=runs.body[r], formation=formation,
         law=LawParams(offsets=law.offsets[r], gains=law.gains[r], law=law.law[r], raw=law.raw[r]),
         thresholds=runs.thresholds[r], table=tables[runs.table_index[r]],
         recording=Recording(states=recording.states[r], inputs=recording.inputs[r], modes=recording.modes[r],
@@ -287,22 +309,30 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
     recorded = system.recording.states.shape[0] > 0
     metric_rows = samples + 1 + samples * sub
     o = 0
-    for k in range(samples):
-        t = k * grid.period
+    # k = samples is the final instant (rule (16), the inputs, one metric and one output point there): in
+    # the same loop, so every piece is inlined once (compile time)
+    for k in range(samples + 1):
+        final = k == samples
+        t = grid.t_final if final else k * grid.period
         period = min(grid.period, grid.t_final - t)
         if k > 0:
             _rule16(system, k)
         _field(system, s, k, 0, 0.0)
-        dwell(mode, eta4_time, period)
-        for j in range(q):
+        if not final:
+            dwell(mode, eta4_time, period)
+        for j in range(1 if final else q):
             tau = (j / q) * period
-            zoh_step(s, system.inputs, tau, nodes, weights, moved)
-            _sample_point(system, moved, t + tau, metric_rows + k * q + j, k * q + j)
-        if recorded:
-            for j in range(sub):
+            if not final:
+                zoh_step(s, system.inputs, tau, nodes, weights, moved)
+            _sample_point(system, s if final else moved, t if final else t + tau,
+                          samples if final else metric_rows + k * q + j, k * q + j)
+        for j in range(1 if final else (sub if recorded else 0)):
+            if not final:
                 zoh_step(s, system.inputs, (j / sub) * period, nodes, weights, moved)
-                _record_point(system, moved, o)
-                o += 1
+            _record_point(system, s if final else moved, o)
+            o += 1
+        if final:
+            break
         zoh_step(s, system.inputs, period, nodes, weights, moved)
         bad = 0
         for i in range(s.shape[0]):
@@ -311,10 +341,6 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
                 bad += out_of_bound(s[i, c])
         if bad and _stop(system, k + 1):
             return
-    _rule16(system, samples)
-    _field(system, s, samples, 0, 0.0)
-    _sample_point(system, s, grid.t_final, samples, samples * q)
-    _record_point(system, s, samples * sub)
     _finish(system)
 
 
@@ -322,13 +348,14 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
 def rk4_batch(runs, law, formation, tables, grid, recording, outcome):
     """RK4 for ``R`` independent runs in parallel (see :func:`unimarch.sim.batch.run_batch`)."""
     for r in prange(runs.x0.shape[0]):
-        rk4_run(r, runs, law, formation, tables, grid, recording, outcome)
+        # prange's index is unsigned: as int64, the call is rk4_run's own compilation, not a second one
+        rk4_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
 
 
 @compiled(parallel=True)
 def sampled_batch(runs, law, formation, tables, grid, recording, outcome):
     """Sampled-data ZOH for ``R`` independent runs in parallel."""
     for r in prange(runs.x0.shape[0]):
-        sampled_run(r, runs, law, formation, tables, grid, recording, outcome)
+        sampled_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
 
 
