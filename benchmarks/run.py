@@ -77,9 +77,15 @@ def bench_paper(results: list, repeats: int) -> None:
     t_full, _ = _median_time(lambda: simulate(c, p, x0, 20.0, method="rk4", engine="numba"), 7)
     t_ref, _ = _median_time(lambda: simulate(c, p, x0, 2.0, method="rk4", engine="numpy"), 3)
     t_ref *= 10
+    from rk4_limit import limit_case
+
+    limit = limit_case(c, p, x0, 20.0)
+    limit()  # compiles (not cached)
+    t_limit, _ = _median_time(limit, 9)
     for name, t in (
         ("paper 4.1 run, metrics only (run_batch)", t_kernel),
         ("paper 4.1 run, full SimulationResult (simulate)", t_full),
+        ("  per-core limit: the same RK4 loop compiled, no metrics (rk4_limit.py)", t_limit),
     ):
         results.append(
             {
@@ -92,8 +98,9 @@ def bench_paper(results: list, repeats: int) -> None:
                 "numpy_ref_seconds": t_ref,
                 "speedup_vs_numpy": t_ref / t,
                 "ref_note": "ref scaled from 2 s",
-                "target": "<= 0.005 s",
-                "met": t <= 0.005,
+                "over_per_core_limit": t / t_limit,
+                "target": "<= 0.005 s" if t is not t_limit else "-",
+                "met": t <= 0.005 if t is not t_limit else None,
             }
         )
 
@@ -140,6 +147,36 @@ def bench_chain(results: list, repeats: int) -> None:
     run_batch([c], [p], x0[None], method="rk4", t_final=0.1, kernel="scalar")
     t, _ = _median_time(lambda: run_batch([c], [p], x0[None], method="rk4", t_final=20.0, kernel="scalar"), 1)
     results.append(row("  informational: same (eta2), scalar kernel", t, t_ref, f"{note}; kernel 1 repeat", True))
+
+
+#: a child process: one line formation of n robots, eta1, 20 s at 1 ms on the robot lanes; prints the run's
+#: seconds (after a short warm-up run) and its peak RSS
+LARGE_CHAIN = """
+import json, resource, sys, time
+sys.path.insert(0, {here!r})
+from run import _scenario
+from unimarch.sim.batch import run_batch
+sc = _scenario({n})
+c, p, x0 = sc.controller, sc.path, sc.initial_state
+run_batch([c], [p], x0[None], method="rk4", t_final=0.01)
+t0 = time.perf_counter()
+b = run_batch([c], [p], x0[None], method="rk4", t_final=20.0)
+t = time.perf_counter() - t0
+print(json.dumps({{"seconds": t, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "min_distance": float(b.min_distance[0])}}))
+"""
+
+
+def bench_large(results: list, n: int = 10_000) -> None:
+    """One formation of ``n`` robots (the chain of :func:`bench_chain`), 20 s at 1 ms, robot lanes, in a
+    process of its own: time of the run and the process's peak memory (imports and path table included)."""
+    out = subprocess.run([sys.executable, "-c", LARGE_CHAIN.format(here=str(HERE), n=n)], check=True,
+                         capture_output=True, text=True).stdout
+    got = json.loads(out.strip().splitlines()[-1])
+    results.append({"case": f"chain n={n}, 20 s at 1 ms (eta1), robot-lane kernel, 1 run", "n": n, "runs": 1,
+                    "threads": 1, "seconds": got["seconds"], "robot_steps_per_s": n * 20_000 / got["seconds"],
+                    "peak_rss_mb": got["peak_rss_mb"], "target": "-", "met": None,
+                    "ref_note": "process peak RSS incl. imports"})
 
 
 def bench_batch(results: list, repeats: int, ref_rate: float) -> None:
@@ -417,6 +454,7 @@ def main() -> int:
     ref_rate = 3 * 20_000 / results[0]["numpy_ref_seconds"]
     bench_chain(results, 3 if not quick else 1)
     bench_batch(results, 3 if not quick else 1, ref_rate)
+    bench_large(results)
     if not quick:
         bench_sweep_memory(results)
         bench_cli(results)
@@ -429,6 +467,7 @@ def main() -> int:
         rate = f"{r['robot_steps_per_s']:.3g}" if r.get("robot_steps_per_s") else "-"
         sp = f"{r['speedup_vs_numpy']:.0f}" if r.get("speedup_vs_numpy") else "-"
         extra = f"  peak RSS {r['peak_rss_mb']:.0f} MB" if "peak_rss_mb" in r else ""
+        extra += f"  {r['over_per_core_limit']:.2f} x the per-core limit" if "over_per_core_limit" in r else ""
         print(
             f"{r['case']:<62} {r['seconds']:>10.4g} {rate:>14} {sp:>9}  {r['target']:<13} "
             f"{'-' if r['met'] is None else 'yes' if r['met'] else 'NO'}{extra}"
