@@ -201,19 +201,20 @@ def estop(scenario_file, preset, overrides, at, duration, domain_id, dds_config,
 
 def _finish(target_dir: Path, scenario, result, metrics, *, plots: bool, as_json: bool, note: str) -> None:
     from ..live.score import LIVE_METRIC_DESCRIPTIONS
+    from ..sim.metrics import METRIC_DESCRIPTIONS
     from ..study.output import save_run
     from ..study.render import render_run
-    from ..viz.report import METRIC_DESCRIPTIONS, write_run_report
+    from ..viz.report import write_run_report
     from .common import quiet, status
 
-    METRIC_DESCRIPTIONS.update(LIVE_METRIC_DESCRIPTIONS)   # the report's table describes the live_* rows too
     save_run(target_dir, scenario.to_dict(), result, metrics, timeseries=True)
     render_run(target_dir, result, scenario.robot, plots=plots, say=quiet if as_json else status)
-    write_run_report(target_dir, note=note)
+    # the report's table describes the live_* rows too
+    write_run_report(target_dir, note=note, descriptions={**METRIC_DESCRIPTIONS, **LIVE_METRIC_DESCRIPTIONS})
 
 
 def _summary(metrics: dict, target: Path) -> None:
-    from .run import proximity_warning
+    from .common import proximity_warning
 
     contact = proximity_warning(metrics.get("proximity", {}))
     if contact:
@@ -232,6 +233,9 @@ def _summary(metrics: dict, target: Path) -> None:
                    f"{fmt('live_pose_to_command_p50_ms')}/{fmt('live_pose_to_command_p99_ms')} ms, "
                    f"messages lost {metrics.get('live_messages_lost', 'n/a')}, "
                    f"events {metrics['live_watchdog_events']}")
+    if metrics.get("live_commands_saturated"):
+        click.echo(f"wheel limit: {metrics['live_commands_saturated']} commands scaled down to the robots' "
+                   "max_wheel_speed (curvature kept)")
     click.echo(f"wrote {target}/")
 
 

@@ -1,7 +1,7 @@
 """The sampled-data loop of a realistic testbed: camera, controller, RF link, robots.
 
 Reached through ``simulate(..., method="sampled", testbed=Testbed(...))``. With every option of the
-:class:`~unimarch.testbed.Testbed` at zero the loop performs, operation for operation, the ideal
+:class:`~unimarch.sim.testbed.Testbed` at zero the loop performs, operation for operation, the ideal
 sampled-data loop of :mod:`unimarch.simulate` and returns the same numbers.
 
 One control period ``[t_k, t_k + T_s)``
@@ -9,8 +9,8 @@ One control period ``[t_k, t_k + T_s)``
 1. **Perceive.** The newest camera frame whose capture time plus latency is ``<= t_k`` gives the pose
    ``[x, y, theta]`` (with noise); a dropped frame is skipped, so the controller keeps the last pose and
    its age ``t_k - t_capture``. With ``compensation = "predict"`` the pose is propagated to ``t_k`` with the
-   controller's own commanded history (:func:`unimarch.simulate.zoh_propagate`).
-2. **Decide the mode.** Rule (16) (:func:`unimarch.switching.next_mode`) on the controller's ``xi``, plus
+   controller's own commanded history (:func:`unimarch.model.unicycle.zoh_propagate`).
+2. **Decide the mode.** Rule (16) (:func:`unimarch.model.switching.next_mode`) on the controller's ``xi``, plus
    the optional minimum dwell in eta4.
 3. **Compute the law.** ``[u, w] = GroupController.control([x, y, xi, theta], mode, m, m', m'')`` -- the
    unchanged law code, eqs. (7)-(9) and (15) -- then the controller-side limits on ``u`` and ``xi``; the
@@ -19,7 +19,7 @@ One control period ``[t_k, t_k + T_s)``
    the robot on its last set-point (or stopped after the timeout).
 5. **Realise.** The robot scales its set-point so neither wheel exceeds its limit (one factor for the
    period, from the larger of the two endpoint wheel speeds, which bound a linear ramp; the curvature is
-   kept), then realises it -- exactly through :func:`~unimarch.simulate.zoh_propagate` without lag, or
+   kept), then realises it -- exactly through :func:`~unimarch.model.unicycle.zoh_propagate` without lag, or
    through the first-order velocity loop (closed form for ``v``, ``w``, ``theta``; quadrature for ``x, y``).
    Camera frames falling in ``(t_k, t_k + T_s]`` are captured from the true pose.
 """
@@ -34,7 +34,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.controller import GroupController
 from ..model.paths import ReferencePath
-from ..model.switching import Mode, initial_mode, next_mode
+from ..model.switching import hold_min_dwell, initial_mode, next_mode
 from ..model.unicycle import THETA, XI, ZOH_QUADRATURE_NODES, ZOH_QUADRATURE_WEIGHTS, X, Y, wheel_speeds, zoh_propagate
 from .result import (
     METRIC_SUBSTEPS,
@@ -56,7 +56,7 @@ _POSE = [X, Y, THETA]
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class TestbedResult(SimulationResult):
-    """A :class:`~unimarch.result.SimulationResult` of a testbed run, with what the testbed did.
+    """A :class:`~unimarch.sim.result.SimulationResult` of a testbed run, with what the testbed did.
 
     ``states`` hold the robots' true pose and their **realised** speed ``v`` in the ``xi`` column;
     ``inputs`` the controller's ``[u, w]`` (after its limits). Extra fields, on the output grid ``(T, ...)``:
@@ -270,7 +270,7 @@ class _Motion:
 def _check_testbed_inputs(x0: np.ndarray, control_period: float, testbed: Testbed) -> None:
     """Refuse a non-Testbed, a bad control period, or robots starting faster than ``max_xi``."""
     if not isinstance(testbed, Testbed):
-        raise InputError(f"testbed must be a unimarch.testbed.Testbed; got {type(testbed).__name__}")
+        raise InputError(f"testbed must be a unimarch.sim.testbed.Testbed; got {type(testbed).__name__}")
     if not (math.isfinite(control_period) and control_period > 0):
         raise InputError(f"simulation.control_period must be > 0 (seconds); got {control_period!r}")
     lim = testbed.limits
@@ -293,11 +293,7 @@ def _decide_mode(setup: _Setup, st: _LoopState, t: float) -> np.ndarray:
     """Step 2: rule (16) and the minimum dwell; records the switches and eta4 entry times in ``st``."""
     mode = st.mode
     new = next_mode(mode, st.xi, setup.controller.commutation) if t > 0 else mode
-    min_dwell = setup.testbed.min_dwell
-    if min_dwell > 0:
-        young = (mode == Mode.ETA4) & (new == Mode.MARCHING) & (t - st.eta4_since < min_dwell - _EPS)
-        new = np.where(young, mode, new).astype(np.int8)
-    st.eta4_since[(mode != Mode.ETA4) & (new == Mode.ETA4)] = t
+    new = hold_min_dwell(mode, new, t, st.eta4_since, setup.testbed.min_dwell)
     st.switches.extend(switch_events(t, mode, new))
     return new
 
@@ -312,15 +308,6 @@ def _sample(setup: _Setup, st: _LoopState, t: float) -> tuple[np.ndarray, np.nda
     m, dm, ddm = setup.path.evaluate(t)
     inputs, _ = setup.controller.control(state, mode, m, dm, ddm)
     return mode, inputs, pose, t - t_pose
-
-
-def _controller_limits(inputs: np.ndarray, xi: np.ndarray, period: float, lim) -> np.ndarray:
-    """Clip ``u`` in place to ``max_u`` and so that ``xi + u period`` stays within ``max_xi``."""
-    if lim.max_u is not None:
-        inputs[:, 0] = np.clip(inputs[:, 0], -lim.max_u, lim.max_u)
-    if lim.max_xi is not None:
-        inputs[:, 0] = np.clip(inputs[:, 0], (-lim.max_xi - xi) / period, (lim.max_xi - xi) / period)
-    return inputs
 
 
 def _radio_link(setup: _Setup, st: _LoopState, inputs: np.ndarray,
@@ -440,7 +427,7 @@ def _control_period(setup: _Setup, st: _LoopState, rec: _Recorder, t: float, per
     """One control period ``[t, t + period)``, steps 1-5 of the module docstring; advances ``st``."""
     mode, inputs, pose_used, age = _sample(setup, st, t)
     st.mode = mode
-    inputs = _controller_limits(inputs, st.xi, period, setup.testbed.limits)
+    inputs[:, 0] = setup.testbed.limits.clip_acceleration(inputs[:, 0], st.xi, period)
     st.history.append((t, period, st.xi.copy(), inputs.copy()))
     ramp, lost, st.last_rx = _radio_link(setup, st, inputs, t)
     st.hold = np.stack([ramp.v0 + ramp.a * period, ramp.w], axis=-1)
@@ -471,7 +458,7 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
     Parameters
     ----------
     controller, path, x0, t_final :
-        As for :func:`unimarch.simulate.simulate` (``x0`` already checked, ``(n, 4)``).
+        As for :func:`unimarch.sim.simulate.simulate` (``x0`` already checked, ``(n, 4)``).
     control_period : float
         ``T_s``, seconds.
     output_dt : float

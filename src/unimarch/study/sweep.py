@@ -3,7 +3,7 @@
 A sweep is a :class:`SweepPlan`: a base scenario, a grid (the Cartesian product of ``--vary`` axes over
 dotted scenario fields, e.g. ``controller.k0``), ``runs`` Monte-Carlo replicates per grid point with the
 initial state perturbed by Gaussian noise, and a seed. A scenario with a testbed (measurement noise,
-latency, ...) is run by :mod:`unimarch.realistic` with the run's seed as its noise seed. Everything
+latency, ...) is run by :mod:`unimarch.sim.testbed_loop` with the run's seed as its noise seed. Everything
 about a run is a pure function of the plan and its run id:
 
 * ``run_id = grid_index * runs + replicate`` (grid in row-major order of the ``--vary`` axes);
@@ -17,67 +17,99 @@ group to ``DIR/runs.parquet.partial`` (a live view, valid after an interrupt); a
 with the same plan skips the journalled chunks. At the end ``DIR/runs.parquet`` is rebuilt from the
 journal in run-id order (so it does not depend on which chunk finished first), atomically, and the
 summary and figures are written. Memory is bounded by one chunk.
+
+The plan is :mod:`unimarch.study.sweep_plan`, the summary :mod:`unimarch.study.sweep_summary`; this module
+runs the chunks and keeps the journal, its columns the declared reductions :data:`SWEEP_COLUMNS`.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import shutil
 import threading
-import tomllib
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_file, save_npz_atomic, write_text_atomic
 from ..errors import InputError
 from ..extras import require
+from .sweep_plan import (
+    MAX_AXIS_VALUES,
+    MAX_RUNS,
+    PLAN_FILE,
+    RUNS_FORMAT,
+    SweepPlan,
+    Vary,
+    parse_vary,
+    perturbed_state,
+    scenario_for,
+)
+from .sweep_summary import summarize
 
 __all__ = ["check_scheduler_address", "MAX_AXIS_VALUES", "MAX_RUNS", "Vary", "SweepPlan", "parse_vary", "run_chunk",
-           "run_sweep", "summarize", "METRIC_COLUMNS", "PROXIMITY_COLUMNS"]
+           "run_sweep", "summarize", "Column", "SWEEP_COLUMNS", "METRIC_COLUMNS", "PROXIMITY_COLUMNS"]
 
-#: the closest approach (centre to centre, at the method's own points), its pair ("R1-R2") and time; with
-#: the scenario's ``[robot] radius`` the time closer than 2 radius and the first contact (time, pair).
-#: Null where there is none: no pair (one robot), no radius (contact columns), no contact, a diverged run.
-PROXIMITY_COLUMNS = (
-    "min_distance",
-    "min_distance_pair",
-    "min_distance_t",
-    "time_in_contact",
-    "first_contact_t",
-    "first_contact_pair",
+
+
+@dataclass(frozen=True)
+class Column:
+    """A column of ``runs.parquet``: a reduction of one key of the metrics vocabulary
+    (:data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`, the keys of
+    :func:`~unimarch.sim.metrics.compute_metrics` and :meth:`unimarch.sim.batch.BatchResult.metrics`)."""
+
+    name: str
+    key: str
+    reduce: Callable[[Any], Any]
+    failed: Any = math.nan      # the value of a diverged run
+    kind: str = "float"         # "float", "int" or "string"
+
+    def value(self, metrics: dict | None):
+        """This column's value for a run's ``metrics`` (None: the run diverged)."""
+        return self.failed if metrics is None else self.reduce(metrics[self.key])
+
+
+def _pair(names) -> str | None:
+    return None if names is None else "-".join(names)
+
+
+def _proximity(field: str, reduce=lambda x: x) -> Callable[[dict], Any]:
+    return lambda p: reduce((p or {}).get(field))
+
+
+#: the metric columns, each the reduction of a metrics key over the robots (max, sum) or as it is.
+#: The proximity columns: the closest approach (centre to centre, at the method's own points), its pair
+#: ("R1-R2") and time; with the scenario's ``[robot] radius`` the time closer than 2 radius and the first
+#: contact (time, pair). Null where there is none: no pair (one robot), no radius (contact columns), no
+#: contact, a diverged run.
+SWEEP_COLUMNS = (
+    Column("J_integral", "J_integral", float),
+    Column("J_normalized", "J_normalized", float),
+    Column("final_formation_error", "final_formation_error", float),
+    Column("max_formation_error", "max_formation_error", float),
+    Column("settling_time_2pct", "settling_time_2pct", lambda x: x, None),
+    Column("time_in_eta4", "time_in_eta4", lambda x: float(np.max(x))),          # the longest of one robot
+    Column("time_in_eta4_total", "time_in_eta4", lambda x: float(np.sum(x))),
+    Column("peak_abs_w", "peak_abs_w", lambda x: float(np.max(x))),
+    Column("peak_abs_u", "peak_abs_u", lambda x: float(np.max(x))),
+    Column("mode_switches", "mode_switches", lambda x: int(np.sum(x)), -1, "int"),
+    Column("min_distance", "proximity", _proximity("min_distance"), None),
+    Column("min_distance_pair", "proximity", _proximity("min_distance_pair", _pair), None, "string"),
+    Column("min_distance_t", "proximity", _proximity("min_distance_t"), None),
+    Column("time_in_contact", "proximity", _proximity("time_in_contact"), None),
+    Column("first_contact_t", "proximity", _proximity("first_contact_t"), None),
+    Column("first_contact_pair", "proximity", _proximity("first_contact_pair", _pair), None, "string"),
 )
-_STRING_COLUMNS = ("status", "min_distance_pair", "first_contact_pair")
-METRIC_COLUMNS = (
-    "J_integral",
-    "J_normalized",
-    "final_error",
-    "max_formation_error",
-    "settling_time_2pct",
-    "time_in_eta4",
-    "time_in_eta4_total",
-    "peak_abs_w",
-    "peak_abs_u",
-    "mode_switches",
-    "converged",
-    "status",
-    *PROXIMITY_COLUMNS,
-)
-PERTURB_KEYS = ("xy", "xi", "theta")
-METHODS = ("rk4", "sampled", "continuous", "scenario")
-PLAN_FILE = "sweep.json"
-#: the columns of runs.parquet; a sweep directory of another format cannot be resumed (2: the proximity,
-#: max formation error and settling time columns)
-RUNS_FORMAT = 2
-
-
-#: Values on one grid axis, and runs in one sweep, beyond which a sweep is refused before it starts.
-MAX_AXIS_VALUES = 100_000
-MAX_RUNS = 100_000_000
+PROXIMITY_COLUMNS = tuple(c.name for c in SWEEP_COLUMNS if c.key == "proximity")
+#: every metric column in file order: the reductions, then whether the run converged and its status
+METRIC_COLUMNS = (*(c.name for c in SWEEP_COLUMNS if c.key != "proximity"), "converged", "status",
+                  *PROXIMITY_COLUMNS)
+_COLUMN_KINDS = {**{c.name: c.kind for c in SWEEP_COLUMNS}, "converged": "bool", "status": "string"}
 _ADDRESS = re.compile(r"^((tcp|tls|ucx|inproc|ws|wss)://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$|^inproc://.+$")
 
 
@@ -87,153 +119,6 @@ def check_scheduler_address(address: str) -> str:
         raise InputError(f"--scheduler must be a Dask scheduler address such as tcp://host:8786 or host:8786; "
                          f"got {address!r}")
     return address.strip()
-
-
-@dataclass(frozen=True)
-class Vary:
-    """One grid axis: a dotted scenario field and its values."""
-
-    key: str
-    values: tuple
-
-
-def parse_vary(text: str) -> Vary:
-    """``KEY=START:STOP:NUM`` (linear), ``KEY=START:STOP:NUM:log`` (geometric) or ``KEY=V1,V2,...``."""
-    key, sep, spec = text.partition("=")
-    key, spec = key.strip(), spec.strip()
-    if not sep or not key or not spec:
-        raise InputError(f"--vary expects KEY=START:STOP:NUM or KEY=V1,V2,...; got {text!r}")
-    if ":" in spec:
-        parts = spec.split(":")
-        log = len(parts) == 4 and parts[3] == "log"
-        try:
-            start, stop, num = float(parts[0]), float(parts[1]), int(parts[2])
-        except (ValueError, IndexError):
-            num = None
-        if len(parts) not in (3, 4) or num is None or (len(parts) == 4 and not log) or num < 1:
-            raise InputError(
-                f"--vary {key}: range must be START:STOP:NUM with NUM >= 1 (append :log for a "
-                f"geometric range); got {spec!r}"
-            )
-        if log and (start <= 0 or stop <= 0):
-            raise InputError(f"--vary {key}: a :log range needs START, STOP > 0; got {spec!r}")
-        if num > MAX_AXIS_VALUES:
-            raise InputError(f"--vary {key}: {num} values ({num * 8 / 1e9:.3g} GB for the values alone, and one "
-                             f"run each) is more than {MAX_AXIS_VALUES}; use NUM <= {MAX_AXIS_VALUES}")
-        values = np.geomspace(start, stop, num) if log else np.linspace(start, stop, num)
-        return Vary(key, tuple(float(v) for v in values))
-    values = []
-    for item in spec.split(","):
-        item = item.strip()
-        try:
-            values.append(tomllib.loads(f"v = {item}")["v"])
-        except tomllib.TOMLDecodeError:
-            values.append(item)  # a bare word is a string, e.g. eta2
-    return Vary(key, tuple(values))
-
-
-@dataclass(frozen=True, kw_only=True)
-class SweepPlan:
-    """Everything that determines a sweep's runs; saved as ``DIR/sweep.json`` and compared on resume."""
-
-    base: dict
-    varies: tuple[Vary, ...] = ()
-    runs: int = 1
-    seed: int = 0
-    perturb: dict = field(default_factory=lambda: {"xy": 0.0, "xi": 0.0, "theta": 0.0})
-    method: str = "rk4"
-    engine: str = "auto"
-    chunk_size: int = 512
-    converged_tol: float = 0.01
-    trajectories: bool = False
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.runs, int) or self.runs < 1:
-            raise InputError(
-                f"--runs must be a whole number >= 1 (Monte-Carlo runs per grid point); got {self.runs!r}"
-            )
-        if not isinstance(self.chunk_size, int) or self.chunk_size < 1:
-            raise InputError(f"--chunk-size must be a whole number >= 1; got {self.chunk_size!r}")
-        if self.method not in METHODS:
-            raise InputError(f"--method must be one of {', '.join(METHODS)}; got {self.method!r}")
-        for k in PERTURB_KEYS:
-            v = self.perturb.get(k, 0.0)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise InputError(f"--perturb-{k} must be a finite standard deviation >= 0; got {v!r}")
-        if not (math.isfinite(self.converged_tol) and self.converged_tol > 0):
-            raise InputError(f"--converged-tol must be > 0 (metres); got {self.converged_tol!r}")
-        keys = [v.key for v in self.varies]
-        if len(set(keys)) != len(keys):
-            raise InputError(f"--vary names a field twice: {keys}; give each field once")
-        if self.total > MAX_RUNS:
-            raise InputError(f"this sweep has {self.total:.3g} runs ({self.grid_size} grid points x {self.runs}), "
-                             f"more than {MAX_RUNS:g} (runs.parquet alone would need about "
-                             f"{self.total * 100 / 1e9:.3g} GB); use fewer --vary values or --runs")
-
-    # ------------------------------------------------------------------ geometry of the sweep
-    @property
-    def grid_size(self) -> int:
-        return math.prod(len(v.values) for v in self.varies)
-
-    @property
-    def total(self) -> int:
-        return self.grid_size * self.runs
-
-    def grid_point(self, g: int) -> dict[str, Any]:
-        out, rest = {}, g
-        for v in reversed(self.varies):
-            rest, i = divmod(rest, len(v.values))
-            out[v.key] = v.values[i]
-        return {v.key: out[v.key] for v in self.varies}
-
-    def chunks(self) -> list[tuple[int, int]]:
-        size = 16 if self.trajectories else self.chunk_size
-        return [(a, min(a + size, self.total)) for a in range(0, self.total, size)]
-
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["varies"] = [{"key": v.key, "values": list(v.values)} for v in self.varies]
-        d["runs_format"] = RUNS_FORMAT
-        return d
-
-    @classmethod
-    def from_json(cls, d: dict) -> SweepPlan:
-        d = dict(d)
-        d.pop("runs_format", None)
-        d["varies"] = tuple(Vary(v["key"], tuple(v["values"])) for v in d["varies"])
-        return cls(**d)
-
-
-def scenario_for(plan: SweepPlan, g: int):
-    """The validated scenario of grid point ``g``."""
-    from ..config.scenario import Scenario, apply_override
-
-    data = plan.base
-    point = plan.grid_point(g)
-    for key, value in point.items():
-        data = apply_override(data, key, value)
-    if plan.method != "scenario":
-        data = apply_override(data, "simulation.method", plan.method)
-    data = apply_override(data, "simulation.engine", plan.engine)
-    return Scenario.from_dict(data, origin=f"sweep grid point {g} ({point})")
-
-
-def run_seed(seed: int, run_id: int) -> np.random.SeedSequence:
-    return np.random.SeedSequence(seed, spawn_key=(run_id,))
-
-
-def perturbed_state(plan: SweepPlan, x0: np.ndarray, run_id: int) -> tuple[np.ndarray, int]:
-    ss = run_seed(plan.seed, run_id)
-    rng = np.random.default_rng(ss)
-    sigma = np.array(
-        [
-            plan.perturb.get("xy", 0.0),
-            plan.perturb.get("xy", 0.0),
-            plan.perturb.get("xi", 0.0),
-            plan.perturb.get("theta", 0.0),
-        ]
-    )
-    return x0 + rng.standard_normal(x0.shape) * sigma, int(ss.generate_state(1)[0])
 
 
 _KERNEL_LOCK = threading.Lock()  # numba's default threading layer must not be entered by two threads
@@ -294,24 +179,14 @@ class _MetricColumns:
         self.columns = {c: [None] * size for c in METRIC_COLUMNS}
         self.converged_tol = converged_tol
 
-    def put(self, i, j_int, t_f, final, eta4, peak_w, peak_u, switches, ok, max_error=math.nan, settling=None,
-            proximity=None) -> None:
-        """Row ``i`` from one run's figures (per-robot ones are reduced); a failed run (``ok`` false) gets NaN."""
-        metrics = self.columns
-        metrics["J_integral"][i] = float(j_int) if ok else math.nan
-        metrics["J_normalized"][i] = float(j_int) / t_f if ok else math.nan
-        metrics["final_error"][i] = float(final) if ok else math.nan
-        metrics["max_formation_error"][i] = float(max_error) if ok else math.nan
-        metrics["settling_time_2pct"][i] = settling if ok else None
-        for column, value in _proximity_columns(proximity if ok else None).items():
-            metrics[column][i] = value
-        metrics["time_in_eta4"][i] = float(np.max(eta4)) if ok else math.nan
-        metrics["time_in_eta4_total"][i] = float(np.sum(eta4)) if ok else math.nan
-        metrics["peak_abs_w"][i] = float(np.max(peak_w)) if ok else math.nan
-        metrics["peak_abs_u"][i] = float(np.max(peak_u)) if ok else math.nan
-        metrics["mode_switches"][i] = int(np.sum(switches)) if ok else -1
-        metrics["converged"][i] = bool(ok and math.isfinite(final) and final < self.converged_tol)
-        metrics["status"][i] = "ok" if ok else "diverged"
+    def put(self, i: int, metrics: dict | None) -> None:
+        """Row ``i`` from one run's metrics (the :data:`SWEEP_COLUMNS` reductions); None: the run diverged."""
+        for column in SWEEP_COLUMNS:
+            self.columns[column.name][i] = column.value(metrics)
+        final = math.nan if metrics is None else float(metrics["final_formation_error"])
+        self.columns["converged"][i] = bool(metrics is not None and math.isfinite(final)
+                                            and final < self.converged_tol)
+        self.columns["status"][i] = "ok" if metrics is not None else "diverged"
 
 
 def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]]:
@@ -329,7 +204,7 @@ def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]
             s.dt,
             s.output_dt,
             s.control_period,
-            # a testbed (noise, latency, ...) is simulated run by run by unimarch.realistic
+            # a testbed (noise, latency, ...) is simulated run by run by unimarch.sim.testbed_loop
             "testbed" if getattr(sc, "testbed", None) is not None
             else resolve_engine(s.engine, s.method, sc.controller),
         )
@@ -347,29 +222,11 @@ def _run_compiled(scs: list, members: list[int], x0s: list, put) -> None:
             [c.controller for c in scs],
             [c.path for c in scs],
             np.stack([x0s[i] for i in members]),
-            method=s.method,
-            t_final=s.t_final,
-            dt=s.dt,
-            output_dt=s.output_dt,
-            control_period=s.control_period,
+            settings=s,
             robots=[c.robot for c in scs],
         )
     for j, i in enumerate(members):
-        settle = float(b.settling_time[j])
-        put(
-            i,
-            b.J_integral[j],
-            b.grid.output_t[-1],
-            b.final_error[j],
-            b.time_in_eta4[j],
-            b.peak_abs_w[j],
-            b.peak_abs_u[j],
-            b.switch_counts[j],
-            b.status[j] == OK,
-            b.max_error[j],
-            None if math.isnan(settle) else settle,
-            b.proximity(j),
-        )
+        put(i, b.metrics(j) if b.status[j] == OK else None)
 
 
 def _run_each(scs: list, members: list[int], ids: np.ndarray, x0s: list, seeds: list, traj_dir: str | None,
@@ -380,71 +237,21 @@ def _run_each(scs: list, members: list[int], ids: np.ndarray, x0s: list, seeds: 
 
 
 def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
-    """One run through :func:`unimarch.simulate.simulate`; a testbed's noise is seeded with the run seed."""
-    import dataclasses
-
+    """One run through :func:`unimarch.study.run.run_scenario`; a testbed's noise is seeded with the run seed."""
     from ..errors import SimulationError
-    from ..sim.metrics import compute_metrics
-    from ..sim.simulate import simulate
+    from .run import run_scenario
 
-    s = sc.simulation
-    testbed = getattr(sc, "testbed", None)
-    if testbed is not None:
-        testbed = dataclasses.replace(testbed, seed=int(seed))
     try:
         with _KERNEL_LOCK:
-            res = simulate(
-                sc.controller,
-                sc.path,
-                x0,
-                s.t_final,
-                method=s.method,
-                output_dt=s.output_dt,
-                dt=s.dt,
-                control_period=s.control_period,
-                rtol=s.rtol,
-                atol=s.atol,
-                engine=s.engine,
-                testbed=testbed,
-            )
+            run = run_scenario(sc, initial_state=x0, testbed_seed=seed, compare=False)
     except SimulationError:
-        put(i, math.nan, s.t_final, math.nan, 0, 0, 0, 0, False)
+        put(i, None)
         return
-    m = compute_metrics(res, sc.robot)
-    put(
-        i,
-        m["J_integral"],
-        res.t_final,
-        m["final_formation_error"],
-        m["time_in_eta4"],
-        m["peak_abs_w"],
-        m["peak_abs_u"],
-        m["mode_switches"],
-        True,
-        m["max_formation_error"],
-        m["settling_time_2pct"],
-        m["proximity"],
-    )
+    put(i, run.metrics)
+    res = run.result
     if traj_dir is not None:
-        target = Path(traj_dir) / f"run-{run_id:09d}.npz"
-        tmp = target.with_suffix(".tmp.npz")
-        np.savez_compressed(
-            tmp, t=res.t, states=res.states, inputs=res.inputs, modes=res.modes, errors=res.errors
-        )
-        os.replace(tmp, target)
-
-
-def _proximity_columns(proximity: dict | None) -> dict:
-    """The :data:`PROXIMITY_COLUMNS` of a run from its proximity report (:func:`unimarch.sim.metrics.proximity`,
-    or :meth:`unimarch.sim.batch.BatchResult.proximity`, the same keys); all null for None."""
-    p = proximity or {}
-
-    def pair(names):
-        return None if names is None else "-".join(names)
-
-    return {"min_distance": p.get("min_distance"), "min_distance_pair": pair(p.get("min_distance_pair")),
-            "min_distance_t": p.get("min_distance_t"), "time_in_contact": p.get("time_in_contact"),
-            "first_contact_t": p.get("first_contact_t"), "first_contact_pair": pair(p.get("first_contact_pair"))}
+        save_npz_atomic(Path(traj_dir) / f"run-{run_id:09d}.npz", compressed=True, t=res.t, states=res.states,
+                        inputs=res.inputs, modes=res.modes, errors=res.errors)
 
 
 # ---------------------------------------------------------------------------------------------- driver
@@ -461,11 +268,9 @@ def _schema(plan: SweepPlan):
         kinds = {type(x) for x in v.values}
         typ = pa.float64() if kinds <= {int, float} else (pa.bool_() if kinds == {bool} else pa.string())
         fields.append(pa.field(v.key, typ))
+    types = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(), "string": pa.string()}
     for c in METRIC_COLUMNS:
-        typ = {"converged": pa.bool_(), "mode_switches": pa.int64(), **dict.fromkeys(_STRING_COLUMNS, pa.string())}.get(
-            c, pa.float64()
-        )
-        fields.append(pa.field(c, typ))
+        fields.append(pa.field(c, types[_COLUMN_KINDS[c]]))
     return pa.schema(fields)
 
 
@@ -487,15 +292,8 @@ def _table(plan: SweepPlan, rows: dict):
 def _write_table_atomic(table, target: Path) -> None:
     import pyarrow.parquet as pq
 
-    tmp = target.with_name(target.name + ".tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, target)
-
-
-def _write_text_atomic(target: Path, text: str) -> None:
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, target)
+    with atomic_file(target) as tmp:
+        pq.write_table(table, tmp)
 
 
 def _prepare(plan: SweepPlan, out: Path, force: bool) -> set[int]:
@@ -523,7 +321,7 @@ def _prepare(plan: SweepPlan, out: Path, force: bool) -> set[int]:
                 "options differ); resume it with the same arguments, choose another --out, or pass --force"
             )
     (out / "parts").mkdir(parents=True, exist_ok=True)
-    _write_text_atomic(manifest, json.dumps(plan.to_json(), indent=2, sort_keys=True) + "\n")
+    write_text_atomic(manifest, json.dumps(plan.to_json(), indent=2, sort_keys=True) + "\n")
     done = set()
     for p in (out / "parts").glob("chunk-*.parquet"):
         done.add(int(p.stem.split("-")[1]))
@@ -608,11 +406,9 @@ def _run_sweep(plan: SweepPlan, out: Path, force: bool, client, progress: bool, 
     # rebuild runs.parquet in run-id order from the journal, atomically
     parts = sorted((out / "parts").glob("chunk-*.parquet"))
     if parts:
-        tmp = out / "runs.parquet.tmp"
-        with pq.ParquetWriter(tmp, schema) as w:
+        with atomic_file(final) as tmp, pq.ParquetWriter(tmp, schema) as w:
             for p in parts:
                 w.write_table(pq.read_table(p, schema=schema))
-        os.replace(tmp, final)
         shutil.rmtree(out / "parts")
         (out / "parts").mkdir()
         if partial.exists():
@@ -661,76 +457,3 @@ def _run_dask(client, plan_json: dict, pending, traj_dir, record) -> None:
         if queue:
             a, b = queue.pop(0)
             futures.add(client.submit(run_chunk, plan_json, a, b, traj_dir, pure=False))
-
-
-# ---------------------------------------------------------------------------------------------- summary
-def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
-    """Per-grid-point statistics (``summary.json``, ``summary.csv``) and the figures."""
-    import pyarrow.parquet as pq
-
-    out = Path(out)
-    cols = ["grid_index", "J_integral", "final_error", "time_in_eta4", "peak_abs_w", "converged"]
-    names = set(pq.read_schema(out / "runs.parquet").names)
-    proximity = ("min_distance", "time_in_contact", "first_contact_t")
-    cols += [c for c in proximity if c in names]   # format 2 on
-    table = pq.read_table(out / "runs.parquet", columns=cols)
-    # nulls (no closest pair: one robot; no radius; no contact) as nan
-    data = {c: np.asarray(table.column(c).to_numpy(zero_copy_only=False), dtype=float if c in proximity else None)
-            for c in cols}
-    assessed = "time_in_contact" in data and bool(np.any(np.isfinite(data["time_in_contact"])))   # a radius
-    grid = data["grid_index"].astype(int)
-    rows = []
-    for g in range(plan.grid_size):
-        sel = grid == g
-        J = data["J_integral"][sel]
-        row = {
-            "grid_index": g,
-            **plan.grid_point(g),
-            "runs": int(sel.sum()),
-            "converged_fraction": float(np.mean(data["converged"][sel])) if sel.any() else math.nan,
-        }
-        for name in ("J_integral", "final_error", "time_in_eta4", "peak_abs_w"):
-            x = data[name][sel]
-            x = x[np.isfinite(x)]
-            row[f"{name}_median"] = float(np.median(x)) if x.size else math.nan
-            row[f"{name}_mean"] = float(np.mean(x)) if x.size else math.nan
-        if "min_distance" in data:   # the closest two robots came over the runs, and how many runs touched
-            d = data["min_distance"][sel]
-            d = d[np.isfinite(d)]
-            row["min_distance_min"] = float(np.min(d)) if d.size else math.nan
-            row["min_distance_median"] = float(np.median(d)) if d.size else math.nan
-        if assessed:
-            row["touching_fraction"] = float(np.mean(np.isfinite(data["first_contact_t"][sel]))) if sel.any() \
-                else math.nan
-        finite = J[np.isfinite(J)]
-        row["J_integral_std"] = float(np.std(finite)) if finite.size else math.nan
-        row["J_integral_p05"] = float(np.percentile(finite, 5)) if finite.size else math.nan
-        row["J_integral_p95"] = float(np.percentile(finite, 95)) if finite.size else math.nan
-        rows.append(row)
-    summary = {
-        "runs": int(grid.size),
-        "grid_size": plan.grid_size,
-        "replicates": plan.runs,
-        "converged_fraction": float(np.mean(data["converged"])),
-        "diverged": int(np.sum(~np.isfinite(data["J_integral"]))),
-        **({"touching_runs": int(np.sum(np.isfinite(data["first_contact_t"])))} if assessed else {}),
-        "varied": [v.key for v in plan.varies],
-        "grid": rows,
-    }
-    _write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True) + "\n")
-    keys = list(rows[0].keys())
-    lines = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
-    _write_text_atomic(out / "summary.csv", "\n".join(lines) + "\n")
-    if figures:
-        summary["figures"] = write_figures(plan, out, data, rows)
-    return summary
-
-
-def write_figures(plan: SweepPlan, out: Path, data: dict, rows: list[dict]) -> list[str]:
-    """Histograms, J against a swept parameter, a heat map for two; returns the file names.
-
-    Drawn by :func:`unimarch.viz.sweep_figures.write_sweep_figures` (only viz/ imports matplotlib).
-    """
-    from ..viz.sweep_figures import write_sweep_figures
-
-    return write_sweep_figures(plan, out, data, rows)
