@@ -6,6 +6,7 @@ reference is too slow to run the long cases in full, so it runs a shorter horizo
 is scaled linearly in the number of steps (stated in the table as "ref scaled from ...").
 The machine may be shared with other jobs: read the numbers as indications, compare ratios.
 
+``--compile``: only each entry kernel compiled alone into an empty cache (benchmarks/compile_results.json);
 ``--cli``: only the whole-process ``unimarch run`` cases with their baselines (benchmarks/cli_results.json);
 ``--first-run``: only the first run with an empty kernel cache against a warm one
 (benchmarks/first_run_results.json); both flags: benchmarks/cli_first_run_results.json. ``--quick``: fewer
@@ -264,6 +265,39 @@ def bench_compile(results: list) -> None:
     results.append({"case": "same, warm on-disk cache", "seconds": warm, "target": "-", "met": None})
 
 
+#: how a child compiles each entry kernel (and its compiled callees) into an empty cache
+COMPILE_CASES = {
+    "closed_loop_rhs": "compiled_rhs(c, p)",
+    "rk4_run": "run_batch([c], [p], x[None], method='rk4', t_final=0.1, kernel='scalar')",
+    "sampled_run": "run_batch([c], [p], x[None], method='sampled', t_final=0.1, kernel='scalar')",
+    "rk4_batch": "run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='rk4', t_final=0.1, kernel='scalar')",
+    "sampled_batch": ("run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='sampled', t_final=0.1, "
+                      "kernel='scalar')"),
+    "rk4_blocks": "run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='rk4', t_final=0.1, kernel='simd')",
+    "robot_lanes_rk4": "run_batch([c], [p], x[None], method='rk4', t_final=0.1, kernel='lanes')",
+}
+
+
+def bench_compile_each(results: list) -> None:
+    """Each entry kernel compiled alone into an empty ``NUMBA_CACHE_DIR`` (a process each, as a first run
+    that calls only it): wall time of the process and CPU seconds of the compile (after the imports; what
+    an idle machine of this kind would wait, and what ``ENTRY_KERNELS`` quotes)."""
+    head = ("import time, numpy as np\nfrom unimarch.config.presets import load_preset\n"
+            "from unimarch.sim.batch import compiled_rhs, run_batch\n"
+            "s = load_preset('paper-4.1'); c, p, x = s.controller, s.path, s.initial_state\n"
+            "t0 = time.process_time()\n")
+    for name, call in COMPILE_CASES.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            out = subprocess.run([sys.executable, "-c", head + call + "\nprint(time.process_time() - t0)"],
+                                 check=True, capture_output=True, text=True, env={**os.environ, "NUMBA_CACHE_DIR": tmp})
+            wall = time.perf_counter() - t0
+        cpu = float(out.stdout.strip().splitlines()[-1])
+        results.append({"case": f"compile {name} alone, empty cache", "seconds": wall, "compile_cpu_seconds": cpu,
+                        "load_average": os.getloadavg(), "target": "<= 60 s", "met": cpu <= 60})
+        print(f"{name:<18} wall {wall:7.1f} s  compile CPU {cpu:6.1f} s  load {os.getloadavg()[0]:.1f}", flush=True)
+
+
 def bench_sweep_memory(results: list) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
@@ -435,6 +469,11 @@ def main() -> int:
     repeats = 2 if quick else 5
     load_before = os.getloadavg()
     results: list[dict] = []
+    if "--compile" in sys.argv:  # per entry kernel, into compile_results.json
+        bench_compile_each(results)
+        print(f"load average before {load_before}, after {os.getloadavg()}; wrote "
+              f"{_write('compile_results.json', results, _info(load_before))}")
+        return 0
     # whole-process cases only, each into its own file (results.json untouched)
     if "--cli" in sys.argv or "--first-run" in sys.argv:
         if "--cli" in sys.argv:

@@ -97,6 +97,7 @@ def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
 
     ``system`` is the family's record; ``system.rk`` its :class:`Stepper`. The family's functions:
     ``field(system, state, row, stage, shift)`` writes ``system.rk.deriv`` at path-table row ``row``
+    (``state`` is always ``system.rk.stage``, at stage 0 a copy of ``system.rk.state``)
     (``stage`` 0: at ``t_k``, where it also keeps the inputs; ``shift``: the stage's step from ``t_k``),
     ``rule16(system, k)``, ``sample(system, t, row, k)`` at every step (the metric points of
     :func:`unimarch.sim.rk4.simulate_rk4`: the state at ``t_k``, the stage-1 inputs), ``record(system, t,
@@ -104,7 +105,7 @@ def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
     bounds; True stops).
     """
     rk = system.rk
-    state, stage = rk.state, rk.stage
+    stage = rk.stage
     rk_state, rk_stage, rk_deriv, rk_total = rk.state_flat, rk.stage_flat, rk.deriv_flat, rk.total_flat
     mode, eta4_time = rk.mode_flat, rk.eta4_time_flat
     half = h / 2
@@ -113,10 +114,15 @@ def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
         if k > 0:
             rule16(system, k)
         # the four stages in one loop: the field (the largest piece) is inlined once, not four times,
-        # which cut the kernels' compile time (the arithmetic is the same, so are the results)
+        # which cut the kernels' compile time (the arithmetic is the same, so are the results). Every
+        # stage reads `stage`, a copy of the state at the first: a select between two arrays here puts
+        # reference counting into the loop (the suspect of a metrics-only paper run measured 6x slower)
         for j in range(4):
             shift = 0.0 if j == 0 else (half if j < 3 else h)
-            field(system, state if j == 0 else stage, 2 * k + (j + 1) // 2, j, shift)
+            if j == 0:
+                for i in range(rk_state.shape[0]):
+                    rk_stage[i] = rk_state[i]
+            field(system, stage, 2 * k + (j + 1) // 2, j, shift)
             if j == 0:
                 sample(system, k * h, 2 * k, k)
                 if k % every == 0 or k == steps:

@@ -159,15 +159,23 @@ def closed_loop_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
 
 @inline
 def _field(system, s, row, stage, shift):
-    deriv = system.rk.deriv
+    # the field always reads cos, sin and writes the inputs of `system.cos`, `.sin`, `.scratch`; stage 0
+    # copies in and out (stage is a run-time value: a select between arrays would refcount in the loop)
+    deriv, c0, s0, cs, sn, inp, held = (system.rk.deriv, system.cos0, system.sin0, system.cos, system.sin,
+                                        system.scratch, system.inputs)
     if stage == 0:
-        sincos_rows(s, system.cos0, system.sin0)
-        cs, sn, inp = system.cos0, system.sin0, system.inputs
+        sincos_rows(s, c0, s0)
+        for k in range(s.shape[0]):
+            cs[k] = c0[k]
+            sn[k] = s0[k]
     else:
-        shifted_sincos_rows(s, system.cos0, system.sin0, deriv, shift, system.cos, system.sin)
-        cs, sn, inp = system.cos, system.sin, system.scratch
+        shifted_sincos_rows(s, c0, s0, deriv, shift, cs, sn)
     closed_loop_field(s, system.mode, system.formation, system.law, path_point(system.table, row), cs, sn, deriv,
                       inp, system.accel)
+    if stage == 0:  # the inputs at t_k: recorded, metrics, held by the sampled-data loop
+        for k in range(s.shape[0]):
+            held[k, U] = inp[k, U]
+            held[k, W] = inp[k, W]
 
 
 @inline
@@ -320,16 +328,20 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
         _field(system, s, k, 0, 0.0)
         if not final:
             dwell(mode, eta4_time, period)
+        if final:  # the points read `moved` (a select between two arrays would refcount in the loop)
+            for i in range(s.shape[0]):
+                for c in range(s.shape[1]):
+                    moved[i, c] = s[i, c]
         for j in range(1 if final else q):
             tau = (j / q) * period
             if not final:
                 zoh_step(s, system.inputs, tau, nodes, weights, moved)
-            _sample_point(system, s if final else moved, t if final else t + tau,
-                          samples if final else metric_rows + k * q + j, k * q + j)
+            _sample_point(system, moved, t if final else t + tau, samples if final else metric_rows + k * q + j,
+                          k * q + j)
         for j in range(1 if final else (sub if recorded else 0)):
             if not final:
                 zoh_step(s, system.inputs, (j / sub) * period, nodes, weights, moved)
-            _record_point(system, s if final else moved, o)
+            _record_point(system, moved, o)
             o += 1
         if final:
             break
