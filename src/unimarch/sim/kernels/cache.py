@@ -54,10 +54,14 @@ ENTRY_KERNELS = {
     "closed_loop_rhs": ("the continuous method's right-hand side", 3),
     "rk4_run": ("the RK4 method", 13),
     "sampled_run": ("the sampled-data method", 10),
-    "rk4_batch": ("parallel RK4 runs", 40),
-    "sampled_batch": ("parallel sampled-data runs", 40),
+    # the batches compile rk4_run / sampled_run once (an int64 index) plus their prange wrapper, and the robot
+    # lanes one field call site (rk4_loop_compact): estimated from compile CPU ratios measured at load 10-36
+    # (rk4_batch 80.5 against rk4_run 33.8 CPU-s before; robot_lanes_rk4 21.6 against 48.3 CPU-s), not
+    # measured on a quiet machine
+    "rk4_batch": ("parallel RK4 runs", 18),
+    "sampled_batch": ("parallel sampled-data runs", 15),
     "rk4_blocks": ("SIMD blocks of RK4 runs", 28),
-    "robot_lanes_rk4": ("RK4 runs of a large formation", 32),
+    "robot_lanes_rk4": ("RK4 runs of a large formation", 15),
     # the live controller's, compiled during its warm-up, before it reports ready (about 6 s wall for both)
     "hosted_laws": ("the live controller's laws", 5),
     "hosted_modes": ("the live controller's rule (16)", 1),

@@ -18,8 +18,8 @@ from .cache import compiled, inline
 from .law import out_of_bound
 from .layout import CODE, ETA4, FAIL_ROBOT, FAIL_STEP, NONFINITE, THETA, XI, U, W, X, Y
 
-__all__ = ["Stepper", "stepper", "rk4_loop", "rk4_first", "rk4_next", "rk4_last", "dwell", "mark_diverged",
-           "zoh_step"]
+__all__ = ["Stepper", "stepper", "rk4_loop", "rk4_loop_compact", "rk4_first", "rk4_next", "rk4_last", "dwell",
+           "mark_diverged", "zoh_step"]
 
 
 class Stepper(NamedTuple):
@@ -97,12 +97,51 @@ def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
 
     ``system`` is the family's record; ``system.rk`` its :class:`Stepper`. The family's functions:
     ``field(system, state, row, stage, shift)`` writes ``system.rk.deriv`` at path-table row ``row``
-    (``state`` is always ``system.rk.stage``, at stage 0 a copy of ``system.rk.state``)
     (``stage`` 0: at ``t_k``, where it also keeps the inputs; ``shift``: the stage's step from ``t_k``),
     ``rule16(system, k)``, ``sample(system, t, row, k)`` at every step (the metric points of
     :func:`unimarch.sim.rk4.simulate_rk4`: the state at ``t_k``, the stage-1 inputs), ``record(system, t,
     row, output_index)`` at the output points, ``stop(system, k)`` (called when a component left the
     bounds; True stops).
+    """
+    rk = system.rk
+    state, stage = rk.state, rk.stage
+    rk_state, rk_stage, rk_deriv, rk_total = rk.state_flat, rk.stage_flat, rk.deriv_flat, rk.total_flat
+    mode, eta4_time = rk.mode_flat, rk.eta4_time_flat
+    o = 0
+    for k in range(steps + 1):
+        if k > 0:
+            rule16(system, k)
+        field(system, state, 2 * k, 0, 0.0)
+        sample(system, k * h, 2 * k, k)
+        if k % every == 0 or k == steps:
+            record(system, k * h, 2 * k, o)
+            o += 1
+        if k == steps:
+            break
+        dwell(mode, eta4_time, h)
+        rk4_first(rk_state, rk_deriv, rk_total, rk_stage, h / 2)
+        field(system, stage, 2 * k + 1, 1, h / 2)
+        rk4_next(rk_state, rk_deriv, rk_total, rk_stage, h / 2)
+        field(system, stage, 2 * k + 1, 2, h / 2)
+        rk4_next(rk_state, rk_deriv, rk_total, rk_stage, h)
+        field(system, stage, 2 * k + 2, 3, h)
+        if rk4_last(rk_state, rk_deriv, rk_total, h / 6) and stop(system, k + 1):
+            return False
+    return True
+
+
+@inline
+def rk4_loop_compact(system, h, steps, every, field, rule16, sample, record, stop):
+    """:func:`rk4_loop` with the field called from one place: the four stages in one loop.
+
+    The field (the largest piece) is then inlined once, not four times, which cuts the compile time of a
+    kernel to about half (``robot_lanes_rk4``: 48 -> 22 CPU-s); but the stage is a run-time value, so the
+    arrays the inlined pieces take from the record are reference-counted in every stage (branches keep
+    numba's pruning from removing the counts). That costs a few atomic operations per stage: nothing for
+    a family whose stage is long (the robot lanes: a formation of 32 robots or more), but a metrics-only
+    paper run of the scalar kernel measured 5x slower with it (the counts are the suspect), so the
+    scalar and SIMD kernels use :func:`rk4_loop`.
+    Every stage reads ``system.rk.stage`` (a copy of the state at stage 0).
     """
     rk = system.rk
     stage = rk.stage
@@ -113,10 +152,8 @@ def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
     for k in range(steps + 1):
         if k > 0:
             rule16(system, k)
-        # the four stages in one loop: the field (the largest piece) is inlined once, not four times,
-        # which cut the kernels' compile time (the arithmetic is the same, so are the results). Every
-        # stage reads `stage`, a copy of the state at the first: a select between two arrays here puts
-        # reference counting into the loop (the suspect of a metrics-only paper run measured 6x slower)
+        # one field call site (the arithmetic is the same as rk4_loop's, so are the results); every stage
+        # reads `stage`, a copy of the state at the first (no select between two arrays)
         for j in range(4):
             shift = 0.0 if j == 0 else (half if j < 3 else h)
             if j == 0:

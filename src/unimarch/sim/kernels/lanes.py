@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .cache import compiled, inline
-from .integrate import Stepper, mark_diverged, rk4_loop, stepper
+from .integrate import Stepper, mark_diverged, rk4_loop_compact, stepper
 from .law import (
     decoupling_inverse,
     first_robot_out,
@@ -234,4 +234,4 @@ def robot_lanes_rk4(run, formation, grid, outcome):
         near=np.full(1, np.nan),
         body=run.body, formation=formation,
         law=run.law, thresholds=run.thresholds, table=run.table, out=outcome)
-    rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop)
+    rk4_loop_compact(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop)

@@ -26,7 +26,7 @@ __all__ = [
     "MIN_PAIR_J", "CONTACT_TIME", "FIRST_CONTACT_T", "CONTACT_PAIR_I", "CONTACT_PAIR_J", "RUN_METRICS",
     "LAST_T", "LAST_F", "LAST_TOUCH", "LAST_FIELDS", "SETTLING_FRACTION",
     "TIME_IN_ETA4", "PEAK_ABS_W", "PEAK_ABS_U", "PEAK_ABS_XI", "PEAK_WHEEL_RIGHT", "PEAK_WHEEL_LEFT", "ROBOT_METRICS",
-    "WHEEL_RADIUS", "HALF_AXLE", "CONTACT_DISTANCE", "BODY_COLUMNS", "ALL_PAIRS_UP_TO",
+    "WHEEL_RADIUS", "HALF_AXLE", "CONTACT_DISTANCE", "BODY_COLUMNS",
     "OK", "NONFINITE", "LOG_FULL", "CODE", "FAIL_STEP", "FAIL_ROBOT", "LOG_LENGTH", "STATUS_FIELDS",
     "LOG_STEP", "LOG_ROBOT", "LOG_NEW", "LOG_FIELDS", "OUTSIDE_VALUES", "Formation", "RK4Grid", "LawParams", "Outcome",
 ]
@@ -77,10 +77,6 @@ STATUS_FIELDS = 4
 # one row of the switch log: at step `LOG_STEP`, robot `LOG_ROBOT` changed to mode `LOG_NEW`
 LOG_STEP, LOG_ROBOT, LOG_NEW = range(3)
 LOG_FIELDS = 3
-
-#: up to this many robots the scalar kernel finds the closest pair among all pairs (its small formations:
-#: a few distances per point); beyond, by a sorted sweep and a movement bound (kernels.metrics.nearest_pair)
-ALL_PAIRS_UP_TO = 32
 
 #: the values above that come from outside the kernel package (part of the kernel cache key)
 OUTSIDE_VALUES = {

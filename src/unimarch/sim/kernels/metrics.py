@@ -49,8 +49,7 @@ from .layout import (
 )
 
 __all__ = ["squared_error", "trapezoid", "peak", "wheel_speeds", "robot_peaks", "squared_distance", "closer",
-           "closest_pair_rows", "closest_pair_swept", "closest_pair_sorted", "nearest_pair", "nearest_pair_rows",
-           "BOUND_MARGIN",
+           "closest_pair_rows", "closest_pair_swept", "closest_pair_sorted", "nearest_pair", "BOUND_MARGIN",
            "proximity_floor", "robot_orders", "metric_point"]
 
 
@@ -112,9 +111,9 @@ def closer(d2, i, j, best, bi, bj):
 def closest_pair_rows(s):
     """``(d^2, i, j)`` of the closest two robots of ``s`` ``(n, 4)`` (``(inf, -1, -1)`` for one robot).
 
-    All pairs, O(n^2) per point: the SIMD blocks and the scalar kernel up to :data:`.layout.ALL_PAIRS_UP_TO`
-    robots (larger formations: :func:`nearest_pair`); pairs in the reference's order, the first of equal
-    ones kept.
+    All pairs, O(n^2) per point: the scalar and SIMD kernels run small formations (large ones run on the
+    robot lanes with :func:`nearest_pair`; a large one recorded by the scalar kernel pays n^2 / 2
+    distances per step); pairs in the reference's order, the first of equal ones kept.
     """
     best = np.inf
     bi = -1
@@ -237,16 +236,6 @@ def nearest_pair(pos, pos0, order, near, floor):
         pos0[X, c] = pos[X, c]
         pos0[Y, c] = pos[Y, c]
     return d2, i, j
-
-
-@compiled
-def nearest_pair_rows(s, pos, pos0, order, near, floor):
-    """:func:`nearest_pair` of the robots of ``s`` ``(n, 4)`` (one robot per row), their positions copied
-    into ``pos`` ``(2, n)`` first."""
-    for k in range(s.shape[0]):
-        pos[X, k] = s[k, X]
-        pos[Y, k] = s[k, Y]
-    return nearest_pair(pos, pos0, order, near, floor)
 
 
 @inline

@@ -19,7 +19,6 @@ from .cache import compiled, inline
 from .integrate import Stepper, dwell, mark_diverged, rk4_loop, stepper, zoh_step
 from .law import first_robot_out, marching_acceleration, next_mode, out_of_bound, path_point, robot_inputs, run_gains
 from .layout import (
-    ALL_PAIRS_UP_TO,
     CODE,
     CONTACT_DISTANCE,
     DELTA,
@@ -44,15 +43,7 @@ from .layout import (
     X,
     Y,
 )
-from .metrics import (
-    closest_pair_rows,
-    metric_point,
-    nearest_pair_rows,
-    proximity_floor,
-    robot_orders,
-    robot_peaks,
-    squared_error,
-)
+from .metrics import closest_pair_rows, metric_point, robot_peaks, squared_error
 from .trig import shifted_sincos_rows, sincos_rows
 
 __all__ = ["Runs", "Recording", "SampledGrid", "closed_loop_field", "rk4_run", "rk4_batch", "sampled_run",
@@ -114,10 +105,6 @@ class _System(NamedTuple):
     sin: np.ndarray
     last: np.ndarray        # the previous metric point's (LAST_FIELDS, 1)
     peaks: np.ndarray       # the robot metrics as (ROBOT_METRICS, n, 1)
-    pos: np.ndarray         # beyond ALL_PAIRS_UP_TO robots: the positions (2, n), those at the last exact
-    pos0: np.ndarray        # closest pair, the robots sorted by x and by y (2, n), that pair's distance (1,)
-    order: np.ndarray
-    near: np.ndarray
     body: np.ndarray        # (BODY_COLUMNS,)
     formation: Formation
     law: LawParams
@@ -159,23 +146,15 @@ def closed_loop_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
 
 @inline
 def _field(system, s, row, stage, shift):
-    # the field always reads cos, sin and writes the inputs of `system.cos`, `.sin`, `.scratch`; stage 0
-    # copies in and out (stage is a run-time value: a select between arrays would refcount in the loop)
-    deriv, c0, s0, cs, sn, inp, held = (system.rk.deriv, system.cos0, system.sin0, system.cos, system.sin,
-                                        system.scratch, system.inputs)
+    deriv = system.rk.deriv
     if stage == 0:
-        sincos_rows(s, c0, s0)
-        for k in range(s.shape[0]):
-            cs[k] = c0[k]
-            sn[k] = s0[k]
+        sincos_rows(s, system.cos0, system.sin0)
+        cs, sn, inp = system.cos0, system.sin0, system.inputs
     else:
-        shifted_sincos_rows(s, c0, s0, deriv, shift, cs, sn)
+        shifted_sincos_rows(s, system.cos0, system.sin0, deriv, shift, system.cos, system.sin)
+        cs, sn, inp = system.cos, system.sin, system.scratch
     closed_loop_field(s, system.mode, system.formation, system.law, path_point(system.table, row), cs, sn, deriv,
                       inp, system.accel)
-    if stage == 0:  # the inputs at t_k: recorded, metrics, held by the sampled-data loop
-        for k in range(s.shape[0]):
-            held[k, U] = inp[k, U]
-            held[k, W] = inp[k, W]
 
 
 @inline
@@ -209,17 +188,10 @@ def _sample_point(system, s, t, row, index):
         p = parent[k]
         total += squared_error((s[k, X], s[k, Y]), leader[k], (s[p, X], s[p, Y]), (offsets[k, 0], offsets[k, 1]), pt)
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
+    d2, i, j = closest_pair_rows(s)
+    metric_point(system.out.run_metrics, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
     _, _, _, states, recorded_inputs, figures, pairs = system.recording
-    recorded = states.shape[0] > 0
-    run = system.out.run_metrics
-    if s.shape[0] > ALL_PAIRS_UP_TO:  # a call: the sweep compiles once, not into every scalar kernel
-        # recorded: every point's distance is kept, so no bound stands in for it
-        floor = np.inf if recorded else proximity_floor(run, 0, body[CONTACT_DISTANCE], index == 0)
-        d2, i, j = nearest_pair_rows(s, system.pos, system.pos0, system.order, system.near, floor)
-    else:
-        d2, i, j = closest_pair_rows(s)
-    metric_point(run, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
-    if recorded:
+    if states.shape[0] > 0:
         figures[index, 0] = math.sqrt(total)
         figures[index, 1] = math.sqrt(d2)
         pairs[index, 0] = i
@@ -267,15 +239,13 @@ def _stop(system, k):
 @inline
 def _system(r, runs, law, formation, tables, recording, outcome):
     n = runs.x0.shape[1]
-    m = n if n > ALL_PAIRS_UP_TO else 0  # the sweep's arrays, where it is used
     mode = runs.modes[r]
     robot_metrics = outcome.robot_metrics[r]
     return _System(
         rk=stepper(runs.x0[r].copy(), mode, robot_metrics[TIME_IN_ETA4]), mode=mode, inputs=np.empty((n, 2)),
         scratch=np.empty((n, 2)), accel=np.empty((n, 2)), cos0=np.empty(n), sin0=np.empty(n), cos=np.empty(n),
         sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
-        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), pos=np.empty((2, m)), pos0=np.zeros((2, m)),
-        order=robot_orders(m), near=np.full(1, np.nan), body=runs.body[r], formation=formation,
+        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), body=runs.body[r], formation=formation,
         law=LawParams(offsets=law.offsets[r], gains=law.gains[r], law=law.law[r], raw=law.raw[r]),
         thresholds=runs.thresholds[r], table=tables[runs.table_index[r]],
         recording=Recording(states=recording.states[r], inputs=recording.inputs[r], modes=recording.modes[r],
@@ -317,34 +287,22 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
     recorded = system.recording.states.shape[0] > 0
     metric_rows = samples + 1 + samples * sub
     o = 0
-    # k = samples is the final instant (rule (16), the inputs, one metric and one output point there): in
-    # the same loop, so every piece is inlined once (compile time)
-    for k in range(samples + 1):
-        final = k == samples
-        t = grid.t_final if final else k * grid.period
+    for k in range(samples):
+        t = k * grid.period
         period = min(grid.period, grid.t_final - t)
         if k > 0:
             _rule16(system, k)
         _field(system, s, k, 0, 0.0)
-        if not final:
-            dwell(mode, eta4_time, period)
-        if final:  # the points read `moved` (a select between two arrays would refcount in the loop)
-            for i in range(s.shape[0]):
-                for c in range(s.shape[1]):
-                    moved[i, c] = s[i, c]
-        for j in range(1 if final else q):
+        dwell(mode, eta4_time, period)
+        for j in range(q):
             tau = (j / q) * period
-            if not final:
-                zoh_step(s, system.inputs, tau, nodes, weights, moved)
-            _sample_point(system, moved, t if final else t + tau, samples if final else metric_rows + k * q + j,
-                          k * q + j)
-        for j in range(1 if final else (sub if recorded else 0)):
-            if not final:
+            zoh_step(s, system.inputs, tau, nodes, weights, moved)
+            _sample_point(system, moved, t + tau, metric_rows + k * q + j, k * q + j)
+        if recorded:
+            for j in range(sub):
                 zoh_step(s, system.inputs, (j / sub) * period, nodes, weights, moved)
-            _record_point(system, moved, o)
-            o += 1
-        if final:
-            break
+                _record_point(system, moved, o)
+                o += 1
         zoh_step(s, system.inputs, period, nodes, weights, moved)
         bad = 0
         for i in range(s.shape[0]):
@@ -353,6 +311,10 @@ def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
                 bad += out_of_bound(s[i, c])
         if bad and _stop(system, k + 1):
             return
+    _rule16(system, samples)
+    _field(system, s, samples, 0, 0.0)
+    _sample_point(system, s, grid.t_final, samples, samples * q)
+    _record_point(system, s, samples * sub)
     _finish(system)
 
 
