@@ -161,8 +161,18 @@ def test_a_killed_controller_stops_its_robot_by_the_timeout_and_its_follower_hol
     assert stop["t"] - kill <= COMMAND_TIMEOUT + T
     hold = first([e for e in events if e["t"] > kill], robot="R1", event="hold")
     assert "R2's signals" in hold["reason"] and hold["t"] - kill <= SIGNAL_TIMEOUT + 2 * T
+    # the held follower brakes straight at live.hold_deceleration from its speed at the hold (or is stopped
+    # by the end of the run first)
+    from unimarch.config.presets import load_preset
+    from unimarch.live.settings import live_settings
+
+    decel = live_settings(load_preset("paper-4.3-live")).hold_deceleration
     r1_stop = first([e for e in events if e["t"] >= hold["t"]], source="emulate", robot="R1", event="stopped")
-    assert r1_stop is not None and r1_stop["t"] - hold["t"] < T
+    with np.load(tmp_path / "run" / "live" / "controller-R1.npz") as rec:   # the integrator it brakes from
+        late = (rec["tick"] * T >= hold["t"] - T) & ~rec["active"][:, 0]
+        xi_at_hold = float(rec["xi"][np.flatnonzero(late)[0], 0])
+    braked = min(hold["t"] + abs(xi_at_hold) / decel, 2.5)
+    assert r1_stop is not None and braked - 2 * T <= r1_stop["t"] <= braked + 2 * T
     assert first([e for e in events if kill < e["t"] < 2.4], robot="R3", event="stopped") is None
     assert first([e for e in events if e["t"] > hold["t"]], robot="R1", event="resume") is None
 

@@ -78,6 +78,7 @@ from .kernels.layout import (
     WHEEL_RADIUS,
     XI_D,
     Formation,
+    GraphFormation,
     LawParams,
     Outcome,
     RK4Grid,
@@ -86,7 +87,7 @@ from .result import METRIC_SUBSTEPS, MetricSamples, SimulationResult, SwitchEven
 from .settings import SimulationSettings, step_count, with_overrides
 
 __all__ = ["Grid", "BatchResult", "path_table", "run_batch", "simulate_engine", "compiled_rhs", "PATH_CODES",
-           "KERNELS", "OK", "NONFINITE"]
+           "KERNELS", "OK", "NONFINITE", "graph_formation", "compiled_graph"]
 
 #: what ``run_batch(kernel=...)`` accepts
 KERNELS = ("auto", "scalar", "simd", "lanes")
@@ -135,6 +136,15 @@ def _cached_table(path, grid, times, theta_reading, eta4_reading) -> np.ndarray:
     return tab
 
 
+def _sub_points(period: float, t_final: float, samples: int, sub: int) -> np.ndarray:
+    """``t_k + (j / sub) min(T, t_final - t_k)`` for every sample ``k`` and ``j < sub``, then ``t_final``:
+    the same floats as the reference's loop (:mod:`unimarch.sim.sampled`), without a Python loop."""
+    t = np.arange(samples) * period
+    span = np.minimum(period, t_final - t)
+    frac = np.arange(sub) / sub
+    return np.append((t[:, None] + frac[None, :] * span[:, None]).reshape(-1), t_final)
+
+
 @dataclass(frozen=True)
 class Grid:
     """The fixed time grid of a method: steps, output spacing and the times the path table needs."""
@@ -165,13 +175,8 @@ class Grid:
                 raise InputError(f"simulation.control_period must be > 0 (seconds); got {control_period!r}")
             samples = step_count(t_final, control_period)
             sub = step_count(control_period, output_dt)
-            frac = np.arange(sub) / sub
-            out = []
-            for k in range(samples):
-                t = k * control_period
-                out.extend(t + frac * min(control_period, t_final - t))
-            out.append(t_final)
-            return cls(method, t_final, control_period, samples, sub, np.array(out))
+            out = _sub_points(control_period, t_final, samples, sub)
+            return cls(method, t_final, control_period, samples, sub, out)
         raise InputError(f"the compiled engine runs simulation.method = 'rk4' or 'sampled'; got {method!r} "
                          "(set simulation.engine = 'numpy' for the continuous solver)")
 
@@ -192,13 +197,7 @@ class Grid:
         RK4 every step; sampled :data:`~unimarch.sim.result.METRIC_SUBSTEPS` per period and ``t_final``."""
         if self.method == "rk4":
             return np.arange(self.steps + 1) * self.h
-        qfrac = np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS
-        out = []
-        for k in range(self.steps):
-            t = k * self.h
-            out.extend(t + qfrac * min(self.h, self.t_final - t))
-        out.append(self.t_final)
-        return np.array(out)
+        return _sub_points(self.h, self.t_final, self.steps, METRIC_SUBSTEPS)
 
     def output_rows(self) -> np.ndarray:
         """Rows of :meth:`table_times` that are the output instants ``output_t`` (the same floats)."""
@@ -393,6 +392,23 @@ def kernel_formation(formation) -> Formation:
                      leader=leader)
 
 
+def graph_formation(formation) -> GraphFormation:
+    """A formation graph as the kernels' record (:class:`~unimarch.sim.kernels.layout.GraphFormation`)."""
+    t = formation.table
+    return GraphFormation(order=np.array(formation.order, dtype=np.uint64), leader=formation.leader_mask().copy(),
+                          index=np.ascontiguousarray(t.index, dtype=np.uint64),
+                          weight=np.ascontiguousarray(t.weight, dtype=float),
+                          normalised=np.ascontiguousarray(t.normalised, dtype=float),
+                          offset=np.ascontiguousarray(t.offset, dtype=float))
+
+
+def compiled_graph(controller) -> bool:
+    """Whether the compiled engine runs this controller's formation graph: every law on an acyclic graph,
+    eta1 and eta3 on any graph (eta2's accelerations around a directed cycle depend on each other; the numpy
+    reference solves them, :class:`~unimarch.model.controller.GroupController`)."""
+    return controller.formation.is_acyclic or str(controller.law) != "eta2"
+
+
 def _check_batch(controllers, paths, x0s) -> np.ndarray:
     x0s = np.ascontiguousarray(x0s, dtype=float)
     R = x0s.shape[0]
@@ -405,9 +421,12 @@ def _check_batch(controllers, paths, x0s) -> np.ndarray:
     if x0s.shape != (R, first.n, 4):
         raise InputError(f"initial states must have shape ({R}, {first.n}, 4); got {x0s.shape}")
     for c in controllers:
-        if c.formation.parents != first.parents:
-            raise InputError("run_batch: every run in a batch must have the same formation.parents; "
-                             "split the batch by formation")
+        if c.formation.is_tree != first.is_tree or c.formation.structure != first.structure:
+            raise InputError("run_batch: every run in a batch must have the same formation structure "
+                             "(formation.parents of a tree, the neighbours of a graph); split the batch by formation")
+        if not first.is_tree and not compiled_graph(c):
+            raise InputError("run_batch: eta2 on a formation graph with a directed cycle runs on the numpy "
+                             "reference only (simulation.engine = 'numpy')")
     return x0s
 
 
@@ -439,7 +458,8 @@ def _runs(controllers, x0s, tab_idx, body):
     from .kernels.scalar import Runs
 
     thresholds = np.array([threshold_row(c.commutation) for c in controllers])
-    law = LawParams(offsets=np.ascontiguousarray(np.stack([c.formation.offsets for c in controllers])),
+    offsets = [c.formation.offsets if c.formation.is_tree else np.zeros((c.n, 2)) for c in controllers]  # graph:
+    law = LawParams(offsets=np.ascontiguousarray(np.stack(offsets)),   # each edge's offset is in its record
                     gains=np.array([gain_row(c.gains) for c in controllers]),
                     law=np.array([LAW_CODES[c.law] for c in controllers], dtype=np.int64),
                     raw=np.array([c.commutation.angle_error == "raw" for c in controllers]))
@@ -473,8 +493,10 @@ def run_batch(controllers, paths, x0s, *, settings: SimulationSettings | None = 
 
     ``controllers`` and ``paths`` are sequences of length ``R`` (:class:`GroupController`,
     :class:`ReferencePath`; the same object may repeat, its path table is computed once), ``x0s`` is
-    ``(R, n, 4)``. All controllers must share the formation's parent array (offsets, gains, law and the
-    commutation may differ run to run). ``log_capacity`` is the number of switch events kept per run
+    ``(R, n, 4)``. All controllers must share the formation's structure (a tree's parent array, a
+    graph's neighbours; offsets, weights, gains, law and the commutation may differ run to run). Formation
+    graphs run one run at a time on the scalar graph kernels (not under eta2 around a directed cycle).
+    ``log_capacity`` is the number of switch events kept per run
     (counts are always exact); a run whose log overflowed is re-run with a larger log when recording.
     ``robots``: the robot geometry (:class:`~unimarch.model.unicycle.DifferentialDrive`, one for all runs
     or a sequence of one per run, None where unknown) for the peak wheel speeds and the contacts.
@@ -499,6 +521,15 @@ def run_batch(controllers, paths, x0s, *, settings: SimulationSettings | None = 
                       control_period=settings.control_period)
     tab, tab_idx = _tables(controllers, paths, grid)
     runs, law = _runs(controllers, x0s, tab_idx, _bodies(robots, R))
+    if not controllers[0].formation.is_tree:
+        if kernel not in ("auto", "scalar"):
+            raise InputError(f"kernel = {kernel!r} runs tree formations; a formation graph runs on kernel = 'scalar'")
+        result, needed = _run_scalar(grid, runs, law, [graph_formation(c.formation) for c in controllers], tab,
+                                     record, max(int(log_capacity), 0))
+        if result is None:
+            return run_batch(controllers, paths, x0s, settings=settings, record=record, log_capacity=needed,
+                             robots=robots)
+        return result
     formation = kernel_formation(controllers[0].formation)
     family = _kernel_for(kernel, R, n, method, not record and log_capacity == 0)
     if family == "lanes":
@@ -513,8 +544,19 @@ def run_batch(controllers, paths, x0s, *, settings: SimulationSettings | None = 
 
 
 def _run_scalar(grid, runs, law, formation, tab, record, cap):
-    """The scalar kernels: ``(result, 0)``, or ``(None, capacity needed)`` where a switch log overflowed."""
-    from .kernels.scalar import Recording, SampledGrid, rk4_batch, rk4_run, sampled_batch, sampled_run
+    """The scalar kernels: ``(result, 0)``, or ``(None, capacity needed)`` where a switch log overflowed.
+
+    ``formation``: the tree's record, or a list of each run's graph record (graphs run one run at a time)."""
+    from .kernels.scalar import (
+        Recording,
+        SampledGrid,
+        graph_rk4_run,
+        graph_sampled_run,
+        rk4_batch,
+        rk4_run,
+        sampled_batch,
+        sampled_run,
+    )
 
     R, n = runs.x0.shape[:2]
     T = grid.output_t.size if record else 0
@@ -533,11 +575,14 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
         kernel_grid = SampledGrid(period=grid.h, t_final=grid.t_final, samples=grid.steps, sub=grid.every,
                                   metric_sub=METRIC_SUBSTEPS, nodes=ZOH_QUADRATURE_NODES,
                                   weights=ZOH_QUADRATURE_WEIGHTS)
-    args = (runs, law, formation, tab, kernel_grid, recording, outcome)
-    if R > 1:
-        batch(*args)
+    if isinstance(formation, list):   # graphs: each run its own record, in the calling thread
+        one = graph_rk4_run if grid.method == "rk4" else graph_sampled_run
+        for r, graph in enumerate(formation):
+            one(r, runs, law, graph, tab, kernel_grid, recording, outcome)
+    elif R > 1:
+        batch(runs, law, formation, tab, kernel_grid, recording, outcome)
     else:  # in the calling thread: no thread-pool wake-up (milliseconds on a busy machine)
-        one(0, *args)
+        one(0, runs, law, formation, tab, kernel_grid, recording, outcome)
     run_metrics, status = outcome.run_metrics[..., 0], outcome.status[..., 0]
     full = status[:, CODE] == LOG_FULL
     if np.any(full) and cap > 0:

@@ -23,6 +23,7 @@ from ..model.formation import paper_number
 from ..model.switching import Mode, initial_mode
 from ..model.unicycle import XI, extended_rhs
 from .closed_loop import control_at
+from .progress import RunProgress
 from .result import (
     DIVERGENCE_BOUND,
     MetricSamples,
@@ -51,7 +52,7 @@ def output_grid(t_final: float, dt: float) -> np.ndarray:
 
 def _threshold_tolerance(comm, atol: float) -> float:
     """How close to its threshold (m/s) a located event leaves |xi|."""
-    return 100 * atol + 1e-9 * comm.delta
+    return 100 * atol + (0.0 if comm is None else 1e-9 * comm.delta)
 
 
 def _speed_rates(controller, path, t, state, mode) -> np.ndarray:
@@ -74,6 +75,8 @@ def settle_modes(controller, path, t: float, state: np.ndarray, mode: np.ndarray
     """
     comm = controller.commutation
     mode = mode.copy()
+    if comm is None:   # a law without rule (16)
+        return mode
     xi = np.abs(state[:, XI])
     flipped = np.zeros(mode.shape, dtype=int)
     for _ in range(2 * controller.n + 2):
@@ -117,6 +120,8 @@ def _check_chatter(switches, max_switches: int) -> None:
 def _check_rule_16(controller, segments, tol: float) -> None:
     """Rule (16) holds on every solver point: an error, never a result, if not."""
     comm = controller.commutation
+    if comm is None:
+        return
     for a, _b, dense, seg_mode, ts in segments:
         inner = ts[ts > a] if ts.size > 1 else ts
         if inner.size == 0:
@@ -164,52 +169,63 @@ def _samples(controller, path, segments, t_final: float) -> MetricSamples:
     return MetricSamples.of(controller.formation, t, np.concatenate(weights), state, inputs, m)
 
 
-def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None):
-    """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
-    field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
-    are the same either way."""
-    from scipy.integrate import solve_ivp
-
+def _reference_rhs(controller, path):
+    """The closed loop's vector field with the numpy laws: ``rhs(t, y, mode)`` for ``solve_ivp``."""
     n = controller.n
-    comm = controller.commutation
-    tol = _threshold_tolerance(comm, atol)
+
+    progress = RunProgress("continuous on the numpy right-hand side", t_final)
 
     def rhs(t, y, mode):
+        progress(t)
         s = y.reshape(n, 4)
         m, dm, ddm = path.evaluate(t)
         inputs, _ = control_at(controller, t, s, mode, m, dm, ddm)
         return extended_rhs(s, inputs).ravel()
 
-    if fast_rhs is not None:
-        rhs = fast_rhs  # noqa: F811 - the reference above documents what it computes
+    return rhs
 
-    def make_event(k, mode, y0):
-        marching = mode[k] == Mode.MARCHING
-        level = comm.delta if marching else comm.delta_exit
-        # A marching robot's xi keeps its sign until |xi| = delta: follow that sign, since a swing through 0
-        # within one solver step leaves |xi| - delta positive at both ends and the switch unseen.
-        sign = 1.0 if y0[4 * k + XI] >= 0 else -1.0
 
-        def event(t, y, _mode):
-            xi = y[4 * k + XI]
-            return (sign * xi if marching else abs(xi)) - level
+def _switch_event(comm, k: int, mode: np.ndarray, y0: np.ndarray):
+    """The event of robot ``k``'s next switch of rule (16): |xi| falls to delta (marching) or rises to
+    delta_exit (eta4)."""
+    marching = mode[k] == Mode.MARCHING
+    level = comm.delta if marching else comm.delta_exit
+    # A marching robot's xi keeps its sign until |xi| = delta: follow that sign, since a swing through 0
+    # within one solver step leaves |xi| - delta positive at both ends and the switch unseen.
+    sign = 1.0 if y0[4 * k + XI] >= 0 else -1.0
 
-        event.terminal = True
-        event.direction = -1.0 if marching else 1.0
-        return event
+    def event(t, y, _mode):
+        xi = y[4 * k + XI]
+        return (sign * xi if marching else abs(xi)) - level
 
-    def diverged(t, y, _mode):
-        return DIVERGENCE_BOUND - np.max(np.abs(y))
+    event.terminal = True
+    event.direction = -1.0 if marching else 1.0
+    return event
 
-    diverged.terminal = True
+
+def _diverged(t, y, _mode):
+    return DIVERGENCE_BOUND - np.max(np.abs(y))
+
+
+_diverged.terminal = True
+
+
+def _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol):
+    """Integrate from switch to switch: ``(segments, switches, initial modes)``, a segment
+    ``(t_start, t_end, dense solution, mode, solver times)``."""
+    from scipy.integrate import solve_ivp
+
+    n = controller.n
+    comm = controller.commutation
     mode = initial_mode(x0[:, XI], comm)
     mode = settle_modes(controller, path, 0.0, x0, mode, np.zeros(n, dtype=bool), tol)
     init_modes = mode.copy()
     segments, switches = [], []
     t, y = 0.0, x0.ravel()
     idle = 0   # consecutive events that switched nobody: the solver would stop at the same place again
+    watched = n if comm is not None else 0   # robots whose rule-(16) crossings are events
     while t < t_final:
-        events = [make_event(k, mode, y) for k in range(n)] + [diverged]
+        events = [_switch_event(comm, k, mode, y) for k in range(watched)] + [_diverged]
         sol = solve_ivp(rhs, (t, t_final), y, method="DOP853", rtol=rtol, atol=atol, events=events,
                         dense_output=True, args=(mode.copy(),))
         if sol.status == -1 or not np.all(np.isfinite(sol.y[:, -1])):
@@ -218,13 +234,13 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         segments.append((t, float(sol.t[-1]), sol.sol, mode.copy(), np.asarray(sol.t)))
         if sol.status == 0:
             break
-        if sol.t_events[n].size:
+        if sol.t_events[watched].size:
             # the divergence event stops on max|y| = bound: name the robot that got there
             robot = int(np.argmax(np.max(np.abs(sol.y[:, -1].reshape(n, 4)), axis=1)))
             raise divergence_error(float(sol.t[-1]), robot)
         t_event = float(sol.t[-1])
         y = sol.y[:, -1].copy()
-        fired = np.array([sol.t_events[k].size > 0 for k in range(n)])
+        fired = np.array([sol.t_events[k].size > 0 for k in range(watched)])
         new = settle_modes(controller, path, t_event, y.reshape(n, 4), mode, fired, tol)
         idle = 0 if np.any(new != mode) else idle + 1
         if idle > 3:
@@ -235,8 +251,11 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         if switches:
             _check_chatter(switches, max_switches)
         t = t_event
-    _check_rule_16(controller, segments, tol)
-    grid = output_grid(t_final, output_dt)
+    return segments, switches, init_modes
+
+
+def _on_grid(segments, grid: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """States and modes at the output times, each from the segment that covers it."""
     states = np.empty((grid.size, n, 4))
     modes = np.empty((grid.size, n), dtype=np.int8)
     starts = np.array([s[0] for s in segments])
@@ -246,6 +265,19 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
         if np.any(sel):
             states[sel] = dense(grid[sel]).T.reshape(-1, n, 4)
             modes[sel] = seg_mode
+    return states, modes
+
+
+def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None):
+    """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
+    field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
+    are the same either way."""
+    rhs = _reference_rhs(controller, path) if fast_rhs is None else fast_rhs
+    tol = _threshold_tolerance(controller.commutation, atol)
+    segments, switches, init_modes = _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol)
+    _check_rule_16(controller, segments, tol)
+    grid = output_grid(t_final, output_dt)
+    states, modes = _on_grid(segments, grid, controller.n)
     m, dm, ddm = path.evaluate(grid)
     inputs, _ = controller.control(states, modes, m, dm, ddm)
     return SimulationResult.assemble(controller, path, grid, states, inputs, modes, init_modes, switches,

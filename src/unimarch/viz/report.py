@@ -23,6 +23,8 @@ from ..atomic import write_text_atomic
 from ..errors import InputError
 
 __all__ = [
+    "drawn_figure",
+    "html_page",
     "contact_flag",
     "format_value",
     "metrics_table",
@@ -122,9 +124,9 @@ def _figure(file: Path, caption: str, alt: str) -> str:
     )
 
 
-def _drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
-    """Figure ``stem`` as it was written: its PNG embedded, else its SVG; a PDF alone is named, not shown
-    (browsers do not show PDF in an image). The caption names the figure's other files."""
+def drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
+    """Figure ``stem`` of ``directory`` as it was written: its PNG embedded, else its SVG; a PDF alone is named,
+    not shown (browsers do not show PDF in an image). The caption names the figure's other files."""
     files = [directory / f"{stem}{suffix}" for suffix in _FIGURE_SUFFIXES]
     files = [f for f in files if f.exists()]
     if not files:
@@ -164,7 +166,8 @@ def metrics_table(metrics: dict, *, robots: list[str] | None = None, run: str = 
     )
 
 
-def _page(title: str, body: str) -> str:
+def html_page(title: str, body: str) -> str:
+    """A self-contained HTML page (the reports' style and content policy) around ``body``."""
     version = _version()
     when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     return (
@@ -239,7 +242,7 @@ def _scenario_summary(sc: dict, metrics: dict) -> str:
 def _run_figures_html(directory: Path) -> str:
     from .files import RUN_FIGURES  # a dict of captions; importing files does not import matplotlib
 
-    parts = [_drawn_figure(directory, stem, _esc(cap), stem) for stem, cap in RUN_FIGURES.items()]
+    parts = [drawn_figure(directory, stem, _esc(cap), stem) for stem, cap in RUN_FIGURES.items()]
     return "".join(p for p in parts if p)
 
 
@@ -430,7 +433,7 @@ def write_run_report(directory: str | Path, *, note: str = "", descriptions: dic
     body += "<h2>Scenario file</h2><pre>" + _esc(toml_text) + "</pre>"
     body += _files_list(directory)
     out = directory / REPORT_NAME
-    write_text_atomic(out, _page(f"unimarch run: {name}", body))
+    write_text_atomic(out, html_page(f"unimarch run: {name}", body))
     return out
 
 
@@ -474,6 +477,9 @@ REPRO_FIGURES = {
             "(new)",
             "Formation errors of the Sec. 4.3 run, linear and log scale (not in the paper).",
         ),
+        ("sec43_control_period", "(new)", "J of the Sec. 4.3 set-up against the control period, beside rk4: "
+         "near the commutation threshold w ~ 1/xi is large, and held for a period it turns a robot by |w| T; "
+         "beyond about a radian per period the sampled loop is another closed loop (not in the paper)."),
     ],
 }
 
@@ -547,7 +553,7 @@ def write_reproduction_report(directory: str | Path) -> Path:
         _files_list(directory),
     ]
     out = directory / REPORT_NAME
-    write_text_atomic(out, _page("unimarch: reproduction of Section 4", "\n".join(x for x in b if x)))
+    write_text_atomic(out, html_page("unimarch: reproduction of Section 4", "\n".join(x for x in b if x)))
     return out
 
 
@@ -618,7 +624,7 @@ def _sec_4_1(directory: Path) -> list[str]:
         "w = 2&pi;/10, continuous time, t_f = 20 s (preset <code>paper-4.1</code>).</p>",
     ]
     b += [
-        _drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
+        drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
         for stem, num, cap in REPRO_FIGURES["sec_4_1"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_1.gif", "Sec. 4.1 animated. " + _ANIMATION_CAPTION))
@@ -633,7 +639,7 @@ def _sec_4_2(directory: Path) -> list[str]:
         "J values are about t_f = 20 times what its formula (with 1/t_f) gives for our runs and "
         "agree with the "
         "integral without 1/t_f, which is what we compare (see readings).</p>",
-        _drawn_figure(
+        drawn_figure(
             directory,
             "compare_laws_errors",
             "Total formation error sqrt(sum_i e_i^2) of the three laws, linear and log scale; the legend "
@@ -669,12 +675,50 @@ def _sec_4_3(directory: Path, rep: dict) -> list[str]:
             )
             + "</p>"
         )
+    b.append(_period_table_html(e.get("control_period")))
     b += [
-        _drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
+        drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
         for stem, num, cap in REPRO_FIGURES["sec_4_3"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_3.gif", "Sec. 4.3 animated. " + _ANIMATION_CAPTION))
-    return b
+    return b + _sec_4_3_physics(directory, rep)
+
+
+def _sec_4_3_physics(directory: Path, rep: dict) -> list[str]:
+    """Fig. 8's "simulation vs experiment" with a physics run in the experiment's place (``--physics``)."""
+    e = rep.get("sec_4_3_physics")
+    if not e:
+        return []
+    keys = ("J_integral", "kinematic_J_integral", "final_formation_error", "time_at_torque_limit",
+            "time_slipping", "first_body_contact_t", "why_not_converged")
+    return [
+        '<h3 id="sec43-physics">Fig. 8, simulation vs a physics simulation (assumed parameters)</h3>',
+        f"<p><strong>Not the paper's experiment.</strong> {_esc(e['label'])}.</p>",
+        "<p>" + " &middot; ".join(f"<strong>{_esc(k)}</strong>: {_esc(format_value(e.get(k)))}"
+                                  for k in keys if k in e) + "</p>",
+        drawn_figure(directory, "fig08_simulation_vs_physics",
+                      "<strong>Fig. 8 (our version).</strong> Kinematic simulation (solid) against the physics "
+                      "simulation with assumed robot parameters (dashed), standing where the paper has its "
+                      "experiment.", "Fig. 8 physics"),
+    ]
+
+
+def _period_table_html(sens: dict | None) -> str:
+    """The table of J against the control period (reproduction.json's ``sec_4_3.control_period``)."""
+    if not sens:
+        return ""
+    rk4 = sens["rk4"]
+    rows = "".join(
+        f'<tr><td>sampled</td><td class="num">{r["control_period"] * 1e3:g} ms</td>'
+        f'<td class="num">{r["J_integral"]:.4f}</td><td class="num">{100 * r["relative_to_rk4"]:+.1f} %</td>'
+        f'<td class="num">{r["peak_rotation_per_period"]:.3g}</td><td class="num">{r["mode_switches"]}</td></tr>'
+        for r in sens["rows"])
+    rows += (f'<tr><td>rk4</td><td class="num">dt {rk4["dt"] * 1e3:g} ms</td><td class="num">{rk4["J_integral"]:.4f}'
+             f'</td><td>reference</td><td></td><td class="num">{rk4["mode_switches"]}</td></tr>')
+    return ("<p>J against the control period: the same closed loop sampled faster, and integrated by rk4 without "
+            "the hold. |w| T is the largest rotation a held input commands in one period.</p>"
+            "<table><thead><tr><th>method</th><th>period</th><th>J_integral</th><th>against rk4</th>"
+            f"<th>peak |w| T (rad)</th><th>mode switches</th></tr></thead><tbody>{rows}</tbody></table>")
 
 
 def _readings(rep: dict) -> list[str]:
