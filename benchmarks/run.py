@@ -6,6 +6,7 @@ reference is too slow to run the long cases in full, so it runs a shorter horizo
 is scaled linearly in the number of steps (stated in the table as "ref scaled from ...").
 The machine may be shared with other jobs: read the numbers as indications, compare ratios.
 
+``--compile``: only each entry kernel compiled alone into an empty cache (benchmarks/compile_results.json);
 ``--cli``: only the whole-process ``unimarch run`` cases with their baselines (benchmarks/cli_results.json);
 ``--first-run``: only the first run with an empty kernel cache against a warm one
 (benchmarks/first_run_results.json); both flags: benchmarks/cli_first_run_results.json. ``--quick``: fewer
@@ -77,9 +78,15 @@ def bench_paper(results: list, repeats: int) -> None:
     t_full, _ = _median_time(lambda: simulate(c, p, x0, 20.0, method="rk4", engine="numba"), 7)
     t_ref, _ = _median_time(lambda: simulate(c, p, x0, 2.0, method="rk4", engine="numpy"), 3)
     t_ref *= 10
+    from rk4_limit import limit_case
+
+    limit = limit_case(c, p, x0, 20.0)
+    limit()  # compiles (not cached)
+    t_limit, _ = _median_time(limit, 9)
     for name, t in (
         ("paper 4.1 run, metrics only (run_batch)", t_kernel),
         ("paper 4.1 run, full SimulationResult (simulate)", t_full),
+        ("  per-core limit: the same RK4 loop compiled, no metrics (rk4_limit.py)", t_limit),
     ):
         results.append(
             {
@@ -92,8 +99,9 @@ def bench_paper(results: list, repeats: int) -> None:
                 "numpy_ref_seconds": t_ref,
                 "speedup_vs_numpy": t_ref / t,
                 "ref_note": "ref scaled from 2 s",
-                "target": "<= 0.005 s",
-                "met": t <= 0.005,
+                "over_per_core_limit": t / t_limit,
+                "target": "<= 0.005 s" if t is not t_limit else "-",
+                "met": t <= 0.005 if t is not t_limit else None,
             }
         )
 
@@ -140,6 +148,36 @@ def bench_chain(results: list, repeats: int) -> None:
     run_batch([c], [p], x0[None], method="rk4", t_final=0.1, kernel="scalar")
     t, _ = _median_time(lambda: run_batch([c], [p], x0[None], method="rk4", t_final=20.0, kernel="scalar"), 1)
     results.append(row("  informational: same (eta2), scalar kernel", t, t_ref, f"{note}; kernel 1 repeat", True))
+
+
+#: a child process: one line formation of n robots, eta1, 20 s at 1 ms on the robot lanes; prints the run's
+#: seconds (after a short warm-up run) and its peak RSS
+LARGE_CHAIN = """
+import json, resource, sys, time
+sys.path.insert(0, {here!r})
+from run import _scenario
+from unimarch.sim.batch import run_batch
+sc = _scenario({n})
+c, p, x0 = sc.controller, sc.path, sc.initial_state
+run_batch([c], [p], x0[None], method="rk4", t_final=0.01)
+t0 = time.perf_counter()
+b = run_batch([c], [p], x0[None], method="rk4", t_final=20.0)
+t = time.perf_counter() - t0
+print(json.dumps({{"seconds": t, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "min_distance": float(b.min_distance[0])}}))
+"""
+
+
+def bench_large(results: list, n: int = 10_000) -> None:
+    """One formation of ``n`` robots (the chain of :func:`bench_chain`), 20 s at 1 ms, robot lanes, in a
+    process of its own: time of the run and the process's peak memory (imports and path table included)."""
+    out = subprocess.run([sys.executable, "-c", LARGE_CHAIN.format(here=str(HERE), n=n)], check=True,
+                         capture_output=True, text=True).stdout
+    got = json.loads(out.strip().splitlines()[-1])
+    results.append({"case": f"chain n={n}, 20 s at 1 ms (eta1), robot-lane kernel, 1 run", "n": n, "runs": 1,
+                    "threads": 1, "seconds": got["seconds"], "robot_steps_per_s": n * 20_000 / got["seconds"],
+                    "peak_rss_mb": got["peak_rss_mb"], "target": "-", "met": None,
+                    "ref_note": "process peak RSS incl. imports"})
 
 
 def bench_batch(results: list, repeats: int, ref_rate: float) -> None:
@@ -225,6 +263,39 @@ def bench_compile(results: list) -> None:
         }
     )
     results.append({"case": "same, warm on-disk cache", "seconds": warm, "target": "-", "met": None})
+
+
+#: how a child compiles each entry kernel (and its compiled callees) into an empty cache
+COMPILE_CASES = {
+    "closed_loop_rhs": "compiled_rhs(c, p)",
+    "rk4_run": "run_batch([c], [p], x[None], method='rk4', t_final=0.1, kernel='scalar')",
+    "sampled_run": "run_batch([c], [p], x[None], method='sampled', t_final=0.1, kernel='scalar')",
+    "rk4_batch": "run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='rk4', t_final=0.1, kernel='scalar')",
+    "sampled_batch": ("run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='sampled', t_final=0.1, "
+                      "kernel='scalar')"),
+    "rk4_blocks": "run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='rk4', t_final=0.1, kernel='simd')",
+    "robot_lanes_rk4": "run_batch([c], [p], x[None], method='rk4', t_final=0.1, kernel='lanes')",
+}
+
+
+def bench_compile_each(results: list) -> None:
+    """Each entry kernel compiled alone into an empty ``NUMBA_CACHE_DIR`` (a process each, as a first run
+    that calls only it): wall time of the process and CPU seconds of the compile (after the imports; what
+    an idle machine of this kind would wait, and what ``ENTRY_KERNELS`` quotes)."""
+    head = ("import time, numpy as np\nfrom unimarch.config.presets import load_preset\n"
+            "from unimarch.sim.batch import compiled_rhs, run_batch\n"
+            "s = load_preset('paper-4.1'); c, p, x = s.controller, s.path, s.initial_state\n"
+            "t0 = time.process_time()\n")
+    for name, call in COMPILE_CASES.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            out = subprocess.run([sys.executable, "-c", head + call + "\nprint(time.process_time() - t0)"],
+                                 check=True, capture_output=True, text=True, env={**os.environ, "NUMBA_CACHE_DIR": tmp})
+            wall = time.perf_counter() - t0
+        cpu = float(out.stdout.strip().splitlines()[-1])
+        results.append({"case": f"compile {name} alone, empty cache", "seconds": wall, "compile_cpu_seconds": cpu,
+                        "load_average": os.getloadavg(), "target": "<= 60 s", "met": cpu <= 60})
+        print(f"{name:<18} wall {wall:7.1f} s  compile CPU {cpu:6.1f} s  load {os.getloadavg()[0]:.1f}", flush=True)
 
 
 def bench_sweep_memory(results: list) -> None:
@@ -398,6 +469,11 @@ def main() -> int:
     repeats = 2 if quick else 5
     load_before = os.getloadavg()
     results: list[dict] = []
+    if "--compile" in sys.argv:  # per entry kernel, into compile_results.json
+        bench_compile_each(results)
+        print(f"load average before {load_before}, after {os.getloadavg()}; wrote "
+              f"{_write('compile_results.json', results, _info(load_before))}")
+        return 0
     # whole-process cases only, each into its own file (results.json untouched)
     if "--cli" in sys.argv or "--first-run" in sys.argv:
         if "--cli" in sys.argv:
@@ -417,6 +493,7 @@ def main() -> int:
     ref_rate = 3 * 20_000 / results[0]["numpy_ref_seconds"]
     bench_chain(results, 3 if not quick else 1)
     bench_batch(results, 3 if not quick else 1, ref_rate)
+    bench_large(results)
     if not quick:
         bench_sweep_memory(results)
         bench_cli(results)
@@ -429,6 +506,7 @@ def main() -> int:
         rate = f"{r['robot_steps_per_s']:.3g}" if r.get("robot_steps_per_s") else "-"
         sp = f"{r['speedup_vs_numpy']:.0f}" if r.get("speedup_vs_numpy") else "-"
         extra = f"  peak RSS {r['peak_rss_mb']:.0f} MB" if "peak_rss_mb" in r else ""
+        extra += f"  {r['over_per_core_limit']:.2f} x the per-core limit" if "over_per_core_limit" in r else ""
         print(
             f"{r['case']:<62} {r['seconds']:>10.4g} {rate:>14} {sp:>9}  {r['target']:<13} "
             f"{'-' if r['met'] is None else 'yes' if r['met'] else 'NO'}{extra}"

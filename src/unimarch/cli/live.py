@@ -241,7 +241,7 @@ def _finish(target_dir: Path, scenario, result, metrics, *, plots: bool, as_json
     from ..viz.report import write_run_report
     from .common import quiet, status
 
-    save_run(target_dir, scenario.to_dict(), result, metrics)
+    save_run(target_dir, scenario.to_dict(), result, metrics, timeseries=True)
     render_run(target_dir, result, scenario.robot, plots=plots, say=quiet if as_json else status)
     # the report's table describes the live_* rows too
     write_run_report(target_dir, note=note, descriptions={**METRIC_DESCRIPTIONS, **LIVE_METRIC_DESCRIPTIONS})

@@ -68,14 +68,17 @@ def default_directory(label: str, *parts: str, when: float | None = None) -> Pat
     if target.parent != RESULTS or name.startswith(("-", ".")):  # the slug's promise, checked where it matters
         raise AssertionError(f"default output directory {str(target)!r} is not directly inside {RESULTS}/")
     return target
-def large_output_note(scenario) -> str | None:
+def large_output_note(scenario, *, timeseries: bool = True) -> str | None:
     """The line a run prints before it starts when its data files will take more than
-    :data:`LARGE_OUTPUT_BYTES` (``timeseries.csv`` and ``result.npz``, estimated), else None."""
+    :data:`LARGE_OUTPUT_BYTES` (``result.npz`` and, with ``timeseries``, ``timeseries.csv``; estimated), else
+    None."""
     from ..sim.budget import estimate_output_bytes, format_bytes, run_points
 
     s = scenario.simulation
     points = run_points(s.method, s.t_final, dt=s.dt, output_dt=s.output_dt, control_period=s.control_period)
     sizes = estimate_output_bytes(scenario.controller.n, *points)
+    if not timeseries:
+        sizes.pop("timeseries.csv")
     total = sum(sizes.values())
     if total <= LARGE_OUTPUT_BYTES:
         return None
@@ -252,10 +255,13 @@ def load_result(file: str | Path) -> SimulationResult:
             realised=data["realised"] if "realised" in data.files else None)
 
 
-def save_run(directory: Path, scenario_data: dict, result: SimulationResult, metrics: dict) -> None:
-    """Write ``scenario.toml``, ``timeseries.csv``, ``metrics.json``, ``switches.csv`` and ``result.npz``."""
+def save_run(directory: Path, scenario_data: dict, result: SimulationResult, metrics: dict, *,
+             timeseries: bool = False) -> None:
+    """Write ``scenario.toml``, ``metrics.json``, ``switches.csv`` and ``result.npz`` (which holds every
+    trajectory), and ``timeseries.csv`` (the same trajectories as text) where ``timeseries`` is True."""
     (directory / "scenario.toml").write_text(tomli_w.dumps(scenario_data), encoding="utf-8")
-    write_timeseries_csv(result, directory / "timeseries.csv")
+    if timeseries:
+        write_timeseries_csv(result, directory / "timeseries.csv")
     write_json(metrics, directory / "metrics.json")
     with (directory / "switches.csv").open("w", encoding="utf-8") as fh:
         fh.write("t,robot,from,to\n")

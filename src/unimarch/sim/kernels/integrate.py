@@ -18,8 +18,8 @@ from .cache import compiled, inline
 from .law import out_of_bound
 from .layout import CODE, ETA4, FAIL_ROBOT, FAIL_STEP, NONFINITE, THETA, XI, U, W, X, Y
 
-__all__ = ["Stepper", "stepper", "rk4_loop", "rk4_first", "rk4_next", "rk4_last", "dwell", "mark_diverged",
-           "zoh_step"]
+__all__ = ["Stepper", "stepper", "rk4_loop", "rk4_loop_compact", "rk4_first", "rk4_next", "rk4_last", "dwell",
+           "mark_diverged", "zoh_step"]
 
 
 class Stepper(NamedTuple):
@@ -127,6 +127,52 @@ def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
         field(system, stage, 2 * k + 2, 3, h)
         if rk4_last(rk_state, rk_deriv, rk_total, h / 6) and stop(system, k + 1):
             return False
+    return True
+
+
+@inline
+def rk4_loop_compact(system, h, steps, every, field, rule16, sample, record, stop):
+    """:func:`rk4_loop` with the field called from one place: the four stages in one loop.
+
+    The field (the largest piece) is then inlined once, not four times, which cuts the compile time of a
+    kernel to about half (``robot_lanes_rk4``: 48 -> 22 CPU-s); but the stage is a run-time value, so the
+    arrays the inlined pieces take from the record are reference-counted in every stage (branches keep
+    numba's pruning from removing the counts). That costs a few atomic operations per stage: nothing for
+    a family whose stage is long (the robot lanes: a formation of 32 robots or more), but a metrics-only
+    paper run of the scalar kernel measured 5x slower with it (the counts are the suspect), so the
+    scalar and SIMD kernels use :func:`rk4_loop`.
+    Every stage reads ``system.rk.stage`` (a copy of the state at stage 0).
+    """
+    rk = system.rk
+    stage = rk.stage
+    rk_state, rk_stage, rk_deriv, rk_total = rk.state_flat, rk.stage_flat, rk.deriv_flat, rk.total_flat
+    mode, eta4_time = rk.mode_flat, rk.eta4_time_flat
+    half = h / 2
+    o = 0
+    for k in range(steps + 1):
+        if k > 0:
+            rule16(system, k)
+        # one field call site (the arithmetic is the same as rk4_loop's, so are the results); every stage
+        # reads `stage`, a copy of the state at the first (no select between two arrays)
+        for j in range(4):
+            shift = 0.0 if j == 0 else (half if j < 3 else h)
+            if j == 0:
+                for i in range(rk_state.shape[0]):
+                    rk_stage[i] = rk_state[i]
+            field(system, stage, 2 * k + (j + 1) // 2, j, shift)
+            if j == 0:
+                sample(system, k * h, 2 * k, k)
+                if k % every == 0 or k == steps:
+                    record(system, k * h, 2 * k, o)
+                    o += 1
+                if k == steps:
+                    return True
+                dwell(mode, eta4_time, h)
+                rk4_first(rk_state, rk_deriv, rk_total, rk_stage, half)
+            elif j < 3:
+                rk4_next(rk_state, rk_deriv, rk_total, rk_stage, shift if j == 1 else h)
+            elif rk4_last(rk_state, rk_deriv, rk_total, h / 6) and stop(system, k + 1):
+                return False
     return True
 
 

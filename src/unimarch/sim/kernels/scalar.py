@@ -458,13 +458,14 @@ def graph_sampled_run(r, runs, law, formation, tables, grid, recording, outcome)
 def rk4_batch(runs, law, formation, tables, grid, recording, outcome):
     """RK4 for ``R`` independent runs in parallel (see :func:`unimarch.sim.batch.run_batch`)."""
     for r in prange(runs.x0.shape[0]):
-        rk4_run(r, runs, law, formation, tables, grid, recording, outcome)
+        # prange's index is unsigned: as int64, the call is rk4_run's own compilation, not a second one
+        rk4_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
 
 
 @compiled(parallel=True)
 def sampled_batch(runs, law, formation, tables, grid, recording, outcome):
     """Sampled-data ZOH for ``R`` independent runs in parallel."""
     for r in prange(runs.x0.shape[0]):
-        sampled_run(r, runs, law, formation, tables, grid, recording, outcome)
+        sampled_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
 
 
