@@ -25,7 +25,7 @@ def _matrix(rows, indent: str = "    ") -> list[str]:
 
 
 def render_text(rep: dict) -> str:
-    """Human-readable form of :func:`unimarch.analysis_report.analysis_report`."""
+    """Human-readable form of :func:`unimarch.study.analysis_report.analysis_report`."""
     g = rep["gains"]
     out = [f"{rep['scenario']}: law {rep['law']}, n = {rep['n']} ({rep['formation']['kind']}), "
            f"k0 = {g['k0']:g}, k1 = {g['k1']:g}, c0 = {g['c0']:g}, c1 = {g['c1']:g}"]

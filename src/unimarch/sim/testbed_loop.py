@@ -1,16 +1,16 @@
 """The sampled-data loop of a realistic testbed: camera, controller, RF link, robots.
 
 Reached through ``simulate(..., method="sampled", testbed=Testbed(...))``. With every option of the
-:class:`~unimarch.testbed.Testbed` at zero the loop performs, operation for operation, the ideal
-sampled-data loop of :mod:`unimarch.simulate` and returns the same numbers.
+:class:`~unimarch.sim.testbed.Testbed` at zero the loop performs, operation for operation, the ideal
+sampled-data loop of :mod:`unimarch.sim.sampled` and returns the same numbers.
 
 One control period ``[t_k, t_k + T_s)``
--------------------------------------
+---------------------------------------
 1. **Perceive.** The newest camera frame whose capture time plus latency is ``<= t_k`` gives the pose
    ``[x, y, theta]`` (with noise); a dropped frame is skipped, so the controller keeps the last pose and
    its age ``t_k - t_capture``. With ``compensation = "predict"`` the pose is propagated to ``t_k`` with the
-   controller's own commanded history (:func:`unimarch.simulate.zoh_propagate`).
-2. **Decide the mode.** Rule (16) (:func:`unimarch.switching.next_mode`) on the controller's ``xi``, plus
+   controller's own commanded history (:func:`unimarch.model.unicycle.zoh_propagate`).
+2. **Decide the mode.** Rule (16) (:func:`unimarch.model.switching.next_mode`) on the controller's ``xi``, plus
    the optional minimum dwell in eta4.
 3. **Compute the law.** ``[u, w] = GroupController.control([x, y, xi, theta], mode, m, m', m'')`` -- the
    unchanged law code, eqs. (7)-(9) and (15) -- then the controller-side limits on ``u`` and ``xi``; the
@@ -19,7 +19,7 @@ One control period ``[t_k, t_k + T_s)``
    the robot on its last set-point (or stopped after the timeout).
 5. **Realise.** The robot scales its set-point so neither wheel exceeds its limit (one factor for the
    period, from the larger of the two endpoint wheel speeds, which bound a linear ramp; the curvature is
-   kept), then realises it -- exactly through :func:`~unimarch.simulate.zoh_propagate` without lag, or
+   kept), then realises it -- exactly through :func:`~unimarch.model.unicycle.zoh_propagate` without lag, or
    through the first-order velocity loop (closed form for ``v``, ``w``, ``theta``; quadrature for ``x, y``).
    Camera frames falling in ``(t_k, t_k + T_s]`` are captured from the true pose.
 """
@@ -56,7 +56,7 @@ _POSE = [X, Y, THETA]
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class TestbedResult(SimulationResult):
-    """A :class:`~unimarch.result.SimulationResult` of a testbed run, with what the testbed did.
+    """A :class:`~unimarch.sim.result.SimulationResult` of a testbed run, with what the testbed did.
 
     ``states`` hold the robots' true pose and their **realised** speed ``v`` in the ``xi`` column;
     ``inputs`` the controller's ``[u, w]`` (after its limits). Extra fields, on the output grid ``(T, ...)``:
@@ -471,7 +471,7 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
     Parameters
     ----------
     controller, path, x0, t_final :
-        As for :func:`unimarch.simulate.simulate` (``x0`` already checked, ``(n, 4)``).
+        As for :func:`unimarch.sim.simulate.simulate` (``x0`` already checked, ``(n, 4)``).
     control_period : float
         ``T_s``, seconds.
     output_dt : float

@@ -3,7 +3,7 @@
 A sweep is a :class:`SweepPlan`: a base scenario, a grid (the Cartesian product of ``--vary`` axes over
 dotted scenario fields, e.g. ``controller.k0``), ``runs`` Monte-Carlo replicates per grid point with the
 initial state perturbed by Gaussian noise, and a seed. A scenario with a testbed (measurement noise,
-latency, ...) is run by :mod:`unimarch.realistic` with the run's seed as its noise seed. Everything
+latency, ...) is run by :mod:`unimarch.sim.testbed_loop` with the run's seed as its noise seed. Everything
 about a run is a pure function of the plan and its run id:
 
 * ``run_id = grid_index * runs + replicate`` (grid in row-major order of the ``--vary`` axes);
@@ -240,7 +240,7 @@ _KERNEL_LOCK = threading.Lock()  # numba's default threading layer must not be e
 
 
 def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = None) -> dict[str, list]:
-    """Compute runs ``first .. stop-1`` of a plan; returns the rows as columns (plain lists).
+    """Compute runs ``first`` to ``stop - 1`` of a plan; returns the rows as columns (plain lists).
 
     Pure: the result depends only on the plan and the ids (safe to run anywhere, in any order).
     """

@@ -1,7 +1,7 @@
 """The matrices printed in the proof of Theorem 1 (eqs. 10-12) against those derived from the laws.
 
 :func:`printed_matrices` transcribes the printed matrices for a chain of ``n`` robots -- only to compare
-them with :func:`unimarch.analysis.derive_error_dynamics`, which never uses them. Where the printed
+them with :func:`unimarch.theory.error_dynamics.derive_error_dynamics`, which never uses them. Where the printed
 layout is not a well-formed ``n x n`` pattern the reading taken is stated in :data:`MISPRINTS`:
 
 * ``D_2`` has a spurious row of zeros between its dotted rows; it is transcribed as that extra row,

@@ -263,7 +263,7 @@ class FigureWorkers:
     Processes are forked (POSIX ``fork``), so nothing is imported twice; where ``fork`` is unavailable,
     on one core, or with ``UNIMARCH_FIGURE_WORKERS=0``, ``parallel`` is False and figures are drawn in
     the calling process. Files are written by the workers into the caller's directory, each atomically
-    (temporary file + rename), so a directory made by :func:`unimarch.output.atomic_directory` is complete
+    (temporary file + rename), so a directory made by :func:`unimarch.study.output.atomic_directory` is complete
     when it is renamed into place.
     """
 

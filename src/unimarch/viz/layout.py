@@ -82,7 +82,7 @@ _CBAR_GAP, _CBAR_THICK = 0.3, 0.13  # inches: grid to a vertical colour bar | a 
 
 
 def colorbar_right(fig, colors: Sequence, label: str = "robot"):
-    """A colour bar of the robots' colours (one band per robot, ticked ``R1 .. Rn``) in the right margin:
+    """A colour bar of the robots' colours (one band per robot, ticked ``R1`` to ``Rn``) in the right margin:
     horizontal under the figure legend at the top right when there is one (:func:`legend_right`), else
     vertical at the top of the margin, which is widened to hold it. Call it after :func:`legend_right`
     and before :func:`finish_layout`. Returns the colour bar."""
