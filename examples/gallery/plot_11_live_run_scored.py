@@ -1,0 +1,50 @@
+"""
+A live run, scored from its bag
+===============================
+
+``unimarch live run`` starts the robot + camera emulator, the controllers and a recorder as separate
+processes that talk over DDS with ROS 2's topic and message types, in real time, and records every topic to
+a rosbag2 (MCAP) directory (:doc:`/live`). ``--private-network`` runs them inside a network namespace of
+their own (only ``lo``), so nothing reaches the host's network. The bag alone is then scored like a
+simulation by :func:`~unimarch.live.score.score_run`, beside the sampled-data simulation of the same
+scenario. This example takes about 10 s: 3 s of robots in real time, plus start-up.
+"""
+
+# %%
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+
+from unimarch import load_preset
+from unimarch.live.netns import private_network_available
+from unimarch.live.score import score_run, simulated_counterpart
+from unimarch.live.settings import live_settings
+from unimarch.sim.metrics import total_error
+
+ok, why = private_network_available()
+print("private network namespace:", "available" if ok else f"not available ({why})")
+out = Path(tempfile.mkdtemp()) / "live"
+cmd = [sys.executable, "-m", "unimarch", "live", "run", "--private-network", "--preset", "paper-4.3",
+       "--t-final", "3", "--no-plots", "--out", str(out)]
+done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+print(done.stdout.strip().splitlines()[-1] if done.stdout.strip() else done.stderr.strip()[-300:])
+
+# %%
+# Score the bag alone (no controller records), like a bag recorded on real robots.
+scenario = load_preset("paper-4.3")
+live, metrics, events = score_run(out / "bag", scenario, live_settings(scenario), t_final=3.0, simulate=False)
+simulated = simulated_counterpart(scenario, live.t_final)
+print(f"live (from the bag): J_integral = {metrics['J_integral']:.4f} m s over {live.t_final:.2f} s, "
+      f"final error {metrics['final_formation_error']:.2e} m")
+print(f"sampled-data simulation: J_integral = {simulated.samples.J_integral if simulated.samples else 0:.4f} m s")
+
+fig, ax = plt.subplots(figsize=(7, 3.5))
+ax.semilogy(simulated.t, total_error(simulated), color="0.5", label="simulation (sampled data)")
+ax.semilogy(live.t, total_error(live), color="tab:green", lw=0.9, label="live run (bag)")
+ax.set_xlabel("t (s)")
+ax.set_ylabel("formation error (m)")
+ax.legend()
+fig.tight_layout()
