@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: demo test browser lint bench clean
+.PHONY: demo test docs browser lint bench clean constraints
 
 # As root on Debian/Ubuntu (a fresh CI machine) the missing system packages are installed, with retries
 # (the mirrors are sometimes briefly unreachable); otherwise the recipe prints what to install and stops.
@@ -27,9 +27,16 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[cluster,live,graphs,test]'
+# The exact tested versions (constraints.txt) within the ranges pyproject.toml declares.
+EXTRAS := cluster,live,graphs,test,docs
+$(STAMP): pyproject.toml constraints.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[$(EXTRAS)]'
 	touch $(STAMP)
+
+# constraints.txt anew from the environment the tests passed in (everything but unimarch itself)
+constraints: $(STAMP)
+	{ sed -n '/^#/p' constraints.txt; $(BIN)/python -m pip list --format=freeze --exclude-editable | grep -viE '^(unimarch|pip|setuptools|wheel)=='; } \
+	    > constraints.txt.tmp && mv constraints.txt.tmp constraints.txt
 
 demo: $(STAMP)
 	$(BIN)/unimarch reproduce --out results/reproduction --force
@@ -55,8 +62,14 @@ browser:
 # Both cores: pytest-xdist, one file per worker at a time (module fixtures such as a live run are shared by
 # the tests of their file). TEST_WORKERS=1 runs serially.
 TEST_WORKERS ?= 2
-test: browser $(STAMP)
+test: browser $(STAMP) docs
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+
+# The documentation site (docs/conf.py) into docs/_build/html: warnings are errors, every warning is
+# listed (--keep-going), the gallery's examples run (sphinx-gallery's timings: sg_execution_times.html).
+# Nothing is downloaded. MPLBACKEND: figures are drawn without a display.
+docs: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m sphinx -b html -W --keep-going -q docs docs/_build/html
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests
@@ -66,4 +79,5 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/live_bench.py
 
 clean:
-	rm -rf $(VENV) results build *.egg-info src/*.egg-info
+	rm -rf $(VENV) results build dist *.egg-info src/*.egg-info docs/_build docs/auto_examples docs/api/generated \
+	    docs/api/backreferences docs/api/unimarch.rst docs/sg_execution_times.rst

@@ -36,9 +36,51 @@ EXTRAS = {name: {_dist(r) for r in reqs} for name, reqs in PYPROJECT["optional-d
 
 
 # ------------------------------------------------------------------------------------ what belongs where
-def test_every_pin_is_exact():
-    reqs = PYPROJECT["dependencies"] + [r for rs in PYPROJECT["optional-dependencies"].values() for r in rs]
-    assert reqs and all(re.fullmatch(r"[A-Za-z0-9_.-]+==[0-9][0-9A-Za-z.]*", r) for r in reqs), reqs
+REQUIREMENTS = PYPROJECT["dependencies"] + [r for rs in PYPROJECT["optional-dependencies"].values() for r in rs]
+
+
+def _constraints() -> dict[str, str]:
+    """constraints.txt: distribution name (normalised) -> the exact tested version."""
+    out = {}
+    for line in (ROOT / "constraints.txt").read_text(encoding="utf-8").splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep and version, f"constraints.txt: {line!r} is not an exact pin NAME==VERSION"
+            out[_dist(name)] = version
+    return out
+
+
+def test_dependencies_are_ranges_whose_lower_bound_is_the_tested_version():
+    """Ranges, not pins (installable beside other packages); the tested set is constraints.txt, exact."""
+    from packaging.requirements import Requirement
+    from packaging.version import Version
+
+    tested = _constraints()
+    assert "unimarch" not in tested
+    for text in REQUIREMENTS:
+        req = Requirement(text)
+        name = _dist(req.name)
+        assert name in tested, f"{name} is declared in pyproject.toml but not pinned in constraints.txt"
+        assert Version(tested[name]) in req.specifier, f"constraints.txt's {name}=={tested[name]} is outside {text}"
+        lower = [s for s in req.specifier if s.operator in (">=", "==")]
+        assert lower, f"{text}: no lower bound"
+        if name != "ruff":  # the linter is exact on purpose (its rules change with minor versions)
+            assert not [s for s in req.specifier if s.operator == "=="], f"{text}: a range, not a pin"
+            # the lower bound is a version the suite passed with: the tested one (constraints.txt)
+            assert Version(lower[0].version) == Version(tested[name]), (text, tested[name])
+
+
+def test_the_environment_is_the_tested_set():
+    """What this suite runs with is what constraints.txt says (`make` installs from it)."""
+    tested = _constraints()
+    for text in REQUIREMENTS:
+        name = _dist(text)
+        try:
+            installed = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            continue  # an extra this environment does not have
+        assert installed == tested[name], f"{name} {installed} installed, constraints.txt says {tested[name]}"
 
 
 def test_optional_modules_name_existing_extras_that_install_them():
@@ -145,18 +187,53 @@ def _sh(*cmd, cwd: Path, env=None, timeout=600) -> subprocess.CompletedProcess:
                           timeout=timeout, check=False)
 
 
-@pytest.mark.slow
-def test_the_wheel_without_extras_runs_every_default_command(tmp_path):
+def _build_distributions(tmp_path: Path) -> tuple[Path, Path]:
+    """``python -m build`` (an sdist, then the wheel built from it) of a copy of the checkout; ``twine check``."""
     # build from a copy: setuptools writes build/ and *.egg-info into the tree it builds
     src = tmp_path / "checkout"
     src.mkdir()
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "README.md", "LICENSE", "CHANGELOG.md", "CITATION.cff"):
         shutil.copy2(ROOT / name, src / name)
     shutil.copytree(ROOT / "src", src / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
-    wheels = tmp_path / "wheels"
-    proc = _sh(sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", wheels, src, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    (wheel,) = wheels.glob("unimarch-*.whl")
+    dist = tmp_path / "dist"
+    # an isolated build environment with the build-system's setuptools (>= 77: the SPDX license field),
+    # as `pip wheel` and every user's `pip install` make it
+    proc = _sh(sys.executable, "-m", "build", "--outdir", dist, src, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    (sdist,) = dist.glob("unimarch-*.tar.gz")
+    (wheel,) = dist.glob("unimarch-*.whl")
+    proc = _sh(sys.executable, "-m", "twine", "check", "--strict", sdist, wheel, cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stdout.count("PASSED") == 2, proc.stdout + proc.stderr
+    return sdist, wheel
+
+
+@pytest.fixture(scope="module")
+def distributions(tmp_path_factory):
+    return _build_distributions(tmp_path_factory.mktemp("build"))
+
+
+@pytest.mark.slow
+def test_the_sdist_and_wheel_pass_twine_and_hold_the_package(distributions):
+    import tarfile
+    import zipfile
+
+    sdist, wheel = distributions
+    version = PYPROJECT["version"]
+    assert sdist.name == f"unimarch-{version}.tar.gz" and wheel.name.startswith(f"unimarch-{version}-")
+    with zipfile.ZipFile(wheel) as zf:
+        names = zf.namelist()
+        meta = zf.read(f"unimarch-{version}.dist-info/METADATA").decode()
+    assert "unimarch/__init__.py" in names and "unimarch/scenarios/paper-4.1.toml" in names
+    assert any(n.endswith("licenses/LICENSE") for n in names), "the wheel carries the license file"
+    assert "License-Expression: MIT" in meta and "Requires-Dist: numpy<3,>=2.4.6" in meta
+    with tarfile.open(sdist) as tf:
+        members = {m.name.split("/", 1)[1] for m in tf.getmembers() if "/" in m.name}
+    assert {"LICENSE", "README.md", "pyproject.toml", "src/unimarch/cli/main.py"} <= members
+
+
+@pytest.mark.slow
+def test_the_wheel_without_extras_runs_every_default_command(distributions, tmp_path):
+    _, wheel = distributions
 
     # a new environment: nothing of this one is visible (no --system-site-packages); this pip installs
     # into it (--python), without byte-compiling every installed module first (--no-compile)

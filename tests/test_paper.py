@@ -59,14 +59,15 @@ def test_theorem_1_and_2_outcomes(reproduction):
     assert reproduction["sec_4_3"]["final_formation_error"] < 1e-3
 
 
-def test_readme_table_is_what_the_code_prints(reproduction):
+def test_the_documented_table_is_what_the_code_prints(reproduction):
+    """The table of docs/reproduction.md (the README's former section)."""
     import pathlib
     import re
 
-    readme = (pathlib.Path(__file__).parents[1] / "README.md").read_text(encoding="utf-8")
+    page = (pathlib.Path(__file__).parents[1] / "docs" / "reproduction.md").read_text(encoding="utf-8")
     for law, symbol in (("eta1", "η1"), ("eta2", "η2"), ("eta3", "η3")):
-        row = re.search(rf"^\| {symbol} \| ([0-9.]+) \| ([0-9.]+) \| ([−+-][0-9.]+) % \|$", readme, re.M)
-        assert row, f"README has no row for {symbol}"
+        row = re.search(rf"^\| {symbol} \| ([0-9.]+) \| ([0-9.]+) \| ([−+-][0-9.]+) % \|$", page, re.M)
+        assert row, f"docs/reproduction.md has no row for {symbol}"
         e = reproduction["sec_4_2"][law]
         assert float(row.group(1)) == round(e["J_integral"], 4)
         assert float(row.group(2)) == e["J_paper"]

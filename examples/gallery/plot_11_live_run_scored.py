@@ -7,7 +7,9 @@ processes that talk over DDS with ROS 2's topic and message types, in real time,
 a rosbag2 (MCAP) directory (:doc:`/live`). ``--private-network`` runs them inside a network namespace of
 their own (only ``lo``), so nothing reaches the host's network. The bag alone is then scored like a
 simulation by :func:`~unimarch.live.score.score_run`, beside the sampled-data simulation of the same
-scenario. This example takes about 10 s: 3 s of robots in real time, plus start-up.
+scenario. Preset ``paper-4.3-live`` is Sec. 4.3 with the YSR-A's (assumed) wheel limit, which keeps the
+live run within a few per cent of its simulation (the plain ``paper-4.3`` start is chaotic: a millisecond
+of timing changes the run). This example takes about 10 s: 3 s of robots in real time, plus start-up.
 """
 
 # %%
@@ -27,14 +29,14 @@ from unimarch.sim.metrics import total_error
 ok, why = private_network_available()
 print("private network namespace:", "available" if ok else f"not available ({why})")
 out = Path(tempfile.mkdtemp()) / "live"
-cmd = [sys.executable, "-m", "unimarch", "live", "run", "--private-network", "--preset", "paper-4.3",
+cmd = [sys.executable, "-m", "unimarch", "live", "run", "--private-network", "--preset", "paper-4.3-live",
        "--t-final", "3", "--no-plots", "--out", str(out)]
 done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
 print(done.stdout.strip().splitlines()[-1] if done.stdout.strip() else done.stderr.strip()[-300:])
 
 # %%
 # Score the bag alone (no controller records), like a bag recorded on real robots.
-scenario = load_preset("paper-4.3")
+scenario = load_preset("paper-4.3-live")
 live, metrics, events = score_run(out / "bag", scenario, live_settings(scenario), t_final=3.0, simulate=False)
 simulated = simulated_counterpart(scenario, live.t_final)
 print(f"live (from the bag): J_integral = {metrics['J_integral']:.4f} m s over {live.t_final:.2f} s, "

@@ -22,7 +22,7 @@ import importlib
 
 from .errors import InputError, ScenarioError, SimulationError, UnimarchError
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: public name -> the module that defines it
 _EXPORTS = {
