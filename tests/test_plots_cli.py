@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import html
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -22,6 +21,8 @@ from PIL import Image
 from unimarch.cli.main import main
 from unimarch.viz import animation
 from unimarch.viz.files import RUN_FIGURES
+
+from .browser import CHROMIUM_FLAGS, chromium
 
 SHORT = ["--set", "simulation.t_final=2.0"]
 RUN_FIGS = list(RUN_FIGURES)
@@ -327,10 +328,6 @@ def test_report_is_self_contained(run_dir, repro_dir):
 
 
 # ------------------------------------------------------------------------------------ in a real browser
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                  "--disable-dev-shm-usage", "--virtual-time-budget=15000"]
-
 _PROBE = """<script>
 window.__errors = [];
 window.addEventListener('error', function (e) {
@@ -353,17 +350,6 @@ window.addEventListener('load', function () {
 </script>"""
 
 
-def _chromium() -> str:
-    """The headless browser: $UNIMARCH_CHROMIUM, else chromium on PATH (`make browser` installs it)."""
-    exe = os.environ.get("UNIMARCH_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
-    if exe is None:
-        if os.environ.get("UNIMARCH_SKIP_BROWSER") == "1":
-            pytest.skip("UNIMARCH_SKIP_BROWSER=1 and no chromium")
-        pytest.fail("headless Chromium is needed for this test: `make browser` (as root), apt-get install "
-                    "chromium, or set UNIMARCH_CHROMIUM=/path (UNIMARCH_SKIP_BROWSER=1 skips it)")
-    return exe
-
-
 def _open_in_chromium(report: Path, tmp_path: Path) -> dict:
     """Load a copy of ``report`` with a probe script in <head>; return what the probe saw."""
     text = report.read_text(encoding="utf-8")
@@ -373,7 +359,7 @@ def _open_in_chromium(report: Path, tmp_path: Path) -> dict:
     page = tmp_path / f"probe-{report.parent.name}.html"
     page.write_text(probed, encoding="utf-8")
     profile = tempfile.mkdtemp(prefix="chromium-profile-", dir=tmp_path)
-    cmd = [_chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--dump-dom", page.as_uri()]
+    cmd = [chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--dump-dom", page.as_uri()]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
     m = re.search(r'<pre id="__probe">(.*?)</pre>', proc.stdout, re.S)
     assert m, f"no probe output (exit {proc.returncode}); stderr tail: {proc.stderr[-800:]}"

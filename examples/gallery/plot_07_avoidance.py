@@ -26,7 +26,7 @@ for name in ("paper-4.3", "paper-4.3-avoid"):
 # %%
 # The distance between R1 and R2, centre to centre, and twice the robot radius.
 fig, ax = plt.subplots(figsize=(7, 3.5))
-for name, (result, p) in runs.items():
+for name, (result, _) in runs.items():
     d = np.linalg.norm(result.states[:, 0, :2] - result.states[:, 1, :2], axis=-1)
     ax.plot(result.t, d, label=name)
 ax.axhline(runs["paper-4.3"][1]["contact_distance"], color="k", ls="--", lw=0.8, label="2 x radius")

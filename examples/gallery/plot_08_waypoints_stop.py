@@ -15,14 +15,14 @@ from unimarch.sim.metrics import total_error
 
 path = {"kind": "waypoints", "times": [0.0, 3.0, 6.0, 9.0],
         "points": [[0.3, -0.6], [0.8, -0.2], [1.2, 0.3], [1.8, 0.4]]}
-scenario = load_preset("paper-4.1").with_overrides([("path", path), ("simulation.t_final", 14.0)])
+scenario = load_preset("paper-4.1").with_overrides([("path", path), ("simulation.t_final", 14.0),
+                                                    ("simulation.method", "rk4")])   # compiled
 result = scenario.run()
 m = compute_metrics(result)
 print(f"J_integral = {m['J_integral']:.4f} m s, final error = {m['final_formation_error']:.2e} m")
 print("time in eta4 per robot:", [round(t, 2) for t in m["time_in_eta4"]], "s")
 print("leader's final position:", result.states[-1, result.formation.leader, :2].round(4))
-stopped = result.t >= 9.0
-print(f"largest speed after the path stopped (t >= 9 s, last 3 s): "
+print(f"largest speed in the last 3 s (the path stopped at t = 9 s): "
       f"{abs(result.states[result.t >= 11.0, :, 2]).max():.2e} m/s")
 
 # %%

@@ -18,7 +18,8 @@ path = path_from_spec(spec)
 m, dm, ddm = (np.asarray(v) for v in path.evaluate(np.array([0.0, np.pi])))
 print("m(0) =", m[0], " m'(0) =", dm[0], " m''(pi) =", ddm[1].round(4))
 
-scenario = load_preset("paper-4.1").with_overrides([("path", spec), ("simulation.t_final", 15.0)])
+scenario = load_preset("paper-4.1").with_overrides([("path", spec), ("simulation.t_final", 15.0),
+                                                    ("simulation.method", "rk4")])   # compiled
 result = scenario.run()
 metrics = compute_metrics(result)
 print(f"J_integral = {metrics['J_integral']:.4f} m s, final error = {metrics['final_formation_error']:.2e} m")
