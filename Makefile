@@ -28,7 +28,7 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 # The exact tested versions (constraints.txt) within the ranges pyproject.toml declares.
-EXTRAS := cluster,live,graphs,test,docs
+EXTRAS := cluster,live,graphs,physics,test,docs
 $(STAMP): pyproject.toml constraints.txt | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[$(EXTRAS)]'
 	touch $(STAMP)
@@ -62,7 +62,11 @@ browser:
 # Both cores: pytest-xdist, one file per worker at a time (module fixtures such as a live run are shared by
 # the tests of their file). TEST_WORKERS=1 runs serially.
 TEST_WORKERS ?= 2
-test: browser $(STAMP) docs
+# ruff first: a lint error fails in seconds, before the suite's minutes (`ruff format --check` is not run yet:
+# the tree has not been formatted in one commit). Then the documentation site (tests/test_docs.py reads it).
+test: browser $(STAMP)
+	$(BIN)/ruff check src tests
+	$(MAKE) --no-print-directory docs
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 # The documentation site (docs/conf.py) into docs/_build/html: warnings are errors, every warning is
@@ -77,6 +81,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/live_bench.py
+	$(BIN)/python benchmarks/physics_bench.py
 
 clean:
 	rm -rf $(VENV) results build dist *.egg-info src/*.egg-info docs/_build docs/auto_examples docs/api/generated \

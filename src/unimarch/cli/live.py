@@ -38,13 +38,14 @@ _START_FILE = click.option("--start-file", type=click.Path(dir_okay=False), defa
 
 
 def _setup(scenario_file, preset, overrides, domain_id, dds_config):
-    from ..live.agents import require_no_avoidance
+    from ..live.agents import require_no_avoidance, require_paper_law
     from ..live.settings import live_settings
     from ..live.transport import require_live
 
     require_live()
     scenario = load_scenario_option(scenario_file, preset, overrides)
     require_no_avoidance(scenario.controller)
+    require_paper_law(scenario.controller)
     extra = {}
     if domain_id is not None:
         extra["domain_id"] = domain_id
@@ -201,19 +202,20 @@ def estop(scenario_file, preset, overrides, at, duration, domain_id, dds_config,
 
 def _finish(target_dir: Path, scenario, result, metrics, *, plots: bool, as_json: bool, note: str) -> None:
     from ..live.score import LIVE_METRIC_DESCRIPTIONS
+    from ..sim.metrics import METRIC_DESCRIPTIONS
     from ..study.output import save_run
     from ..study.render import render_run
-    from ..viz.report import METRIC_DESCRIPTIONS, write_run_report
+    from ..viz.report import write_run_report
     from .common import quiet, status
 
-    METRIC_DESCRIPTIONS.update(LIVE_METRIC_DESCRIPTIONS)   # the report's table describes the live_* rows too
     save_run(target_dir, scenario.to_dict(), result, metrics)
     render_run(target_dir, result, scenario.robot, plots=plots, say=quiet if as_json else status)
-    write_run_report(target_dir, note=note)
+    # the report's table describes the live_* rows too
+    write_run_report(target_dir, note=note, descriptions={**METRIC_DESCRIPTIONS, **LIVE_METRIC_DESCRIPTIONS})
 
 
 def _summary(metrics: dict, target: Path) -> None:
-    from .run import proximity_warning
+    from .common import proximity_warning
 
     contact = proximity_warning(metrics.get("proximity", {}))
     if contact:

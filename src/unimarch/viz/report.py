@@ -19,11 +19,12 @@ import math
 import tomllib
 from pathlib import Path
 
+from ..atomic import write_text_atomic
 from ..errors import InputError
-from .atomic import write_text_atomic
 
 __all__ = [
-    "METRIC_DESCRIPTIONS",
+    "drawn_figure",
+    "html_page",
     "contact_flag",
     "format_value",
     "metrics_table",
@@ -32,32 +33,6 @@ __all__ = [
 ]
 
 REPORT_NAME = "report.html"
-
-#: What each metric means, for people; unknown keys are shown with their name only.
-METRIC_DESCRIPTIONS = {
-    "law": "marching law (eta1, eta2, eta3 of Sec. 3)",
-    "method": "simulation method",
-    "t_final": "final time t_f (s)",
-    "robots": "robots, in the paper's numbering",
-    "leader": "the leader (tracks the path m(t))",
-    "J_integral": "J without 1/t_f: integral of sqrt(sum_i e_i^2) dt (m s); compared with the paper's J",
-    "J_normalized": "J as printed in Sec. 4.2, with 1/t_f (m)",
-    "final_formation_error": "sqrt(sum_i e_i^2) at t_f (m)",
-    "final_errors": "||e_i|| at t_f per robot (m)",
-    "max_formation_error": "largest sqrt(sum_i e_i^2) over the run (m)",
-    "settling_time_2pct": "time after which sqrt(sum_i e_i^2) stays below 2 % of its peak (s)",
-    "time_in_eta4": "time spent in eta4 per robot (s)",
-    "starts_in_eta4": "robot starts in eta4 (|xi| below the threshold delta)",
-    "mode_switches": "number of switches between the marching law and eta4, per robot",
-    "final_orientation_spread": "largest |theta_i - theta_j| at t_f (rad)",
-    "peak_abs_u": "peak |u| per robot (m/s^2)",
-    "peak_abs_w": "peak |w| per robot (rad/s)",
-    "peak_abs_xi": "peak |xi| (linear speed) per robot (m/s)",
-    "peak_wheel_speed_right": "peak right-wheel speed per robot (rad/s)",
-    "peak_wheel_speed_left": "peak left-wheel speed per robot (rad/s)",
-    "proximity": "closest approach of two robots (m, pair, time) and, with a robot radius, the contacts: time "
-                 "closer than 2 radius (s) and the first contact (see the Proximity section)",
-}
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;
@@ -149,9 +124,9 @@ def _figure(file: Path, caption: str, alt: str) -> str:
     )
 
 
-def _drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
-    """Figure ``stem`` as it was written: its PNG embedded, else its SVG; a PDF alone is named, not shown
-    (browsers do not show PDF in an image). The caption names the figure's other files."""
+def drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
+    """Figure ``stem`` of ``directory`` as it was written: its PNG embedded, else its SVG; a PDF alone is named,
+    not shown (browsers do not show PDF in an image). The caption names the figure's other files."""
     files = [directory / f"{stem}{suffix}" for suffix in _FIGURE_SUFFIXES]
     files = [f for f in files if f.exists()]
     if not files:
@@ -164,11 +139,18 @@ def _drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
             f"<code>{_esc(files[0].name)}</code>.</p><figcaption>{caption}</figcaption></figure>")
 
 
-def metrics_table(metrics: dict, *, robots: list[str] | None = None, run: str = "") -> str:
-    """An HTML table of ``metrics``: metric, meaning, value (rounded), the exact value in ``data-value``."""
+def metrics_table(metrics: dict, *, robots: list[str] | None = None, run: str = "",
+                  descriptions: dict[str, str] | None = None) -> str:
+    """An HTML table of ``metrics``: metric, meaning, value (rounded), the exact value in ``data-value``.
+
+    ``descriptions`` maps a key to its meaning (default :data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`);
+    unknown keys are shown with their name only.
+    """
+    if descriptions is None:
+        from ..sim.metrics import METRIC_DESCRIPTIONS as descriptions
     rows = []
     for key, value in metrics.items():
-        desc = METRIC_DESCRIPTIONS.get(key, "")
+        desc = descriptions.get(key, "")
         exact = _esc(json.dumps(value, allow_nan=True))
         shown = format_value(value)
         if isinstance(value, list) and robots and len(value) == len(robots) and key != "robots":
@@ -184,7 +166,8 @@ def metrics_table(metrics: dict, *, robots: list[str] | None = None, run: str = 
     )
 
 
-def _page(title: str, body: str) -> str:
+def html_page(title: str, body: str) -> str:
+    """A self-contained HTML page (the reports' style and content policy) around ``body``."""
     version = _version()
     when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     return (
@@ -259,7 +242,7 @@ def _scenario_summary(sc: dict, metrics: dict) -> str:
 def _run_figures_html(directory: Path) -> str:
     from .files import RUN_FIGURES  # a dict of captions; importing files does not import matplotlib
 
-    parts = [_drawn_figure(directory, stem, _esc(cap), stem) for stem, cap in RUN_FIGURES.items()]
+    parts = [drawn_figure(directory, stem, _esc(cap), stem) for stem, cap in RUN_FIGURES.items()]
     return "".join(p for p in parts if p)
 
 
@@ -404,8 +387,12 @@ def _proximity_note(runs: list[tuple[str, dict, object]]) -> str:
 
 
 # ------------------------------------------------------------------------------------------ run report
-def write_run_report(directory: str | Path, *, note: str = "") -> Path:
-    """Write ``directory/report.html`` from what the run directory holds; returns its path."""
+def write_run_report(directory: str | Path, *, note: str = "", descriptions: dict[str, str] | None = None) -> Path:
+    """Write ``directory/report.html`` from what the run directory holds; returns its path.
+
+    ``descriptions``: the meaning of each metric key for the metrics table (default
+    :data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`; a live run adds its ``live_*`` keys).
+    """
     directory = Path(directory)
     metrics, toml_text, sc = _read_run(directory)
     name = sc.get("name", directory.name)
@@ -442,11 +429,11 @@ def write_run_report(directory: str | Path, *, note: str = "") -> Path:
             '<h2>Figures</h2><p class="note">No figures in this directory (written with --no-plots). '
             f"Draw them with <code>unimarch plot {_esc(str(directory))}</code>.</p>"
         )
-    body += "<h2>Metrics</h2>" + metrics_table(metrics, robots=metrics.get("robots"))
+    body += "<h2>Metrics</h2>" + metrics_table(metrics, robots=metrics.get("robots"), descriptions=descriptions)
     body += "<h2>Scenario file</h2><pre>" + _esc(toml_text) + "</pre>"
     body += _files_list(directory)
     out = directory / REPORT_NAME
-    write_text_atomic(out, _page(f"unimarch run: {name}", body))
+    write_text_atomic(out, html_page(f"unimarch run: {name}", body))
     return out
 
 
@@ -563,7 +550,7 @@ def write_reproduction_report(directory: str | Path) -> Path:
         _files_list(directory),
     ]
     out = directory / REPORT_NAME
-    write_text_atomic(out, _page("unimarch: reproduction of Section 4", "\n".join(x for x in b if x)))
+    write_text_atomic(out, html_page("unimarch: reproduction of Section 4", "\n".join(x for x in b if x)))
     return out
 
 
@@ -634,7 +621,7 @@ def _sec_4_1(directory: Path) -> list[str]:
         "w = 2&pi;/10, continuous time, t_f = 20 s (preset <code>paper-4.1</code>).</p>",
     ]
     b += [
-        _drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
+        drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
         for stem, num, cap in REPRO_FIGURES["sec_4_1"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_1.gif", "Sec. 4.1 animated. " + _ANIMATION_CAPTION))
@@ -649,7 +636,7 @@ def _sec_4_2(directory: Path) -> list[str]:
         "J values are about t_f = 20 times what its formula (with 1/t_f) gives for our runs and "
         "agree with the "
         "integral without 1/t_f, which is what we compare (see readings).</p>",
-        _drawn_figure(
+        drawn_figure(
             directory,
             "compare_laws_errors",
             "Total formation error sqrt(sum_i e_i^2) of the three laws, linear and log scale; the legend "
@@ -686,11 +673,30 @@ def _sec_4_3(directory: Path, rep: dict) -> list[str]:
             + "</p>"
         )
     b += [
-        _drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
+        drawn_figure(directory, stem, f"<strong>{num}.</strong> {_esc(cap)}", num)
         for stem, num, cap in REPRO_FIGURES["sec_4_3"]
     ]
     b.append(_animation_html(directory / "animation_sec_4_3.gif", "Sec. 4.3 animated. " + _ANIMATION_CAPTION))
-    return b
+    return b + _sec_4_3_physics(directory, rep)
+
+
+def _sec_4_3_physics(directory: Path, rep: dict) -> list[str]:
+    """Fig. 8's "simulation vs experiment" with a physics run in the experiment's place (``--physics``)."""
+    e = rep.get("sec_4_3_physics")
+    if not e:
+        return []
+    keys = ("J_integral", "kinematic_J_integral", "final_formation_error", "time_at_torque_limit",
+            "time_slipping", "first_body_contact_t", "why_not_converged")
+    return [
+        '<h3 id="sec43-physics">Fig. 8, simulation vs a physics simulation (assumed parameters)</h3>',
+        f"<p><strong>Not the paper's experiment.</strong> {_esc(e['label'])}.</p>",
+        "<p>" + " &middot; ".join(f"<strong>{_esc(k)}</strong>: {_esc(format_value(e.get(k)))}"
+                                  for k in keys if k in e) + "</p>",
+        _drawn_figure(directory, "fig08_simulation_vs_physics",
+                      "<strong>Fig. 8 (our version).</strong> Kinematic simulation (solid) against the physics "
+                      "simulation with assumed robot parameters (dashed), standing where the paper has its "
+                      "experiment.", "Fig. 8 physics"),
+    ]
 
 
 def _readings(rep: dict) -> list[str]:
