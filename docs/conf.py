@@ -70,7 +70,7 @@ _BUILTINS = (r"(?:int|float|str|bytes|bool|complex|list|tuple|dict|set|frozenset
 nitpick_ignore_regex = [
     (r"py:.*", _EXTERNAL),
     (r"py:.*", _BUILTINS),
-    (r"py:.*", r".*\._\w+"),  # private names (never documented)
+    (r"py:.*", r"(?:.*\.)?_\w+"),  # private names (never documented)
     (r"py:class", r"tuple\[.*"),  # Sphinx splits ``tuple[Vary, ...]`` of a dataclass field at the comma
 ]
 

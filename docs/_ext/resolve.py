@@ -7,7 +7,8 @@ Attributes section describes. Python's domain looks only in the current module a
 
 * a short name that exactly one documented ``unimarch`` object ends with;
 * of several objects ending with a relative name (``.layout``), the one nearest the referring module;
-* a name re-exported by a package (``unimarch.sim.kernels.compile_notice``), to the object defined below it;
+* a name re-exported by a package (``unimarch.sim.kernels.compile_notice``) or another module, to the object
+  where it is defined;
 * a field or enum member of a documented class, to that class's entry (where its Attributes list it).
 
 autosummary is told that a project name which is a module is the module (``unimarch.cli.main``, not the
@@ -98,6 +99,17 @@ def _class_member(env, owner: str, attr: str):
     return (hits[0], classes[hits[0]]) if attr in fields or hasattr(cls, attr) or listed or assigned else None
 
 
+def _defined_at(target: str) -> str | None:
+    """``unimarch.study.sweep.SweepPlan`` -> ``unimarch.study.sweep_plan.SweepPlan``: the defining module."""
+    module, _, name = target.rpartition(".")
+    try:
+        obj = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError, ValueError):
+        return None
+    where, qualname = getattr(obj, "__module__", None), getattr(obj, "__qualname__", None)
+    return f"{where}.{qualname}" if where and qualname else None
+
+
 def _missing(app, env, node: pending_xref, contnode: nodes.Element):
     if node.get("refdomain") != "py" or node.get("reftype") not in _ROLE_TYPES:
         return None
@@ -111,6 +123,9 @@ def _missing(app, env, node: pending_xref, contnode: nodes.Element):
     if not hits and target.startswith("unimarch.") and "." in target:
         package, _, last = target.rpartition(".")
         hits = [(n, o) for n, o in objects.items() if n.startswith(package + ".") and n.endswith("." + last)]
+    if not hits and target.startswith("unimarch."):  # re-exported by another module: where it is defined
+        found = _defined_at(target)
+        hits = [(found, objects[found])] if found in objects else []
     if not hits and role in ("attr", "data", "const", "obj"):
         owner, _, attr = target.rpartition(".")
         owner = owner or node.get("py:class") or ""

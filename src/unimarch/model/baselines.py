@@ -1,7 +1,8 @@
 """The baseline laws as a group controller: front point ([7]) and per-robot tracking (Kanayama 1990).
 
-:class:`BaselineController` has the interface the simulators use for :class:`~unimarch.model.controller.
-GroupController` (``law``, ``formation``, ``gains``, ``commutation``, ``avoidance``, ``n``,
+:class:`BaselineController` has the interface the simulators use for
+:class:`~unimarch.model.controller.GroupController` (``law``, ``formation``, ``gains``, ``commutation``,
+``avoidance``, ``n``,
 ``control(state, mode, m, dm, ddm)``), so the numpy reference methods (``rk4``, ``sampled``, ``continuous``)
 and the testbed loop run it unchanged. It has no commutation (``commutation is None``: rule (16) never
 switches, every robot stays in the marching mode) and no compiled kernels.
