@@ -36,6 +36,7 @@ extensions = [
     "sphinx_gallery.gen_gallery",
     "_ext.api_index",
     "_ext.resolve",
+    "_ext.local_only",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}

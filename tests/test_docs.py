@@ -194,6 +194,14 @@ def test_no_internal_link_of_any_page_is_broken():
     assert not bad, bad
 
 
+def test_no_page_loads_anything_from_outside_the_site():
+    """Scripts, stylesheets, images and frames of every page are the site's own files (a reader offline sees
+    the same site); links to elsewhere are only followed by a reader who clicks them."""
+    remote = re.compile(r'<(?:script|img|iframe|source)\b[^>]*\bsrc="(?:https?:)?//|<link\b[^>]*\bhref="(?:https?:)?//')
+    loads = [str(p.relative_to(SITE)) for p in SITE.rglob("*.html") if remote.search(p.read_text(encoding="utf-8"))]
+    assert not loads, loads
+
+
 def test_the_cli_page_documents_every_command():
     text = (SITE / "cli.html").read_text(encoding="utf-8")
 
