@@ -118,6 +118,10 @@ def _missing(app, env, node: pending_xref, contnode: nodes.Element):
     if not target:
         return None
     module = node.get("py:module") or ""
+    if role in ("attr", "data", "const", "obj") and "." not in target and node.get("py:class"):
+        found = _class_member(env, node["py:class"], target)   # a bare name in a class: its own field
+        if found:
+            return make_refnode(app.builder, node["refdoc"], found[1].docname, found[1].node_id, contnode, found[0])
     objects = _objects(env, _ROLE_TYPES[role])
     hits = _nearest([(n, o) for n, o in objects.items() if n == target or n.endswith("." + target)], module)
     if not hits and target.startswith("unimarch.") and "." in target:
