@@ -78,10 +78,13 @@ def _objects(env, types):
             if name.startswith("unimarch.") and not obj.aliased and (types is None or obj.objtype in types)}
 
 
-def _class_member(env, owner: str, attr: str):
-    """The documented class ``owner`` (a full or short name) if ``attr`` is one of its fields."""
+def _class_member(env, owner: str, attr: str, module: str = ""):
+    """The documented class ``owner`` (a full or short name; in ``module`` first) if ``attr`` is one of its
+    fields."""
     classes = _objects(env, ("class", "exception"))
     hits = [n for n in classes if n == owner or n.endswith("." + owner)]
+    if len(hits) > 1 and f"{module}.{owner}" in classes:
+        hits = [f"{module}.{owner}"]
     if len(hits) != 1:
         return None
     module, _, cls_name = hits[0].rpartition(".")
@@ -119,7 +122,7 @@ def _missing(app, env, node: pending_xref, contnode: nodes.Element):
         return None
     module = node.get("py:module") or ""
     if role in ("attr", "data", "const", "obj") and "." not in target and node.get("py:class"):
-        found = _class_member(env, node["py:class"], target)   # a bare name in a class: its own field
+        found = _class_member(env, node["py:class"], target, module)   # a bare name in a class: its field
         if found:
             return make_refnode(app.builder, node["refdoc"], found[1].docname, found[1].node_id, contnode, found[0])
     objects = _objects(env, _ROLE_TYPES[role])
@@ -133,7 +136,7 @@ def _missing(app, env, node: pending_xref, contnode: nodes.Element):
     if not hits and role in ("attr", "data", "const", "obj"):
         owner, _, attr = target.rpartition(".")
         owner = owner or node.get("py:class") or ""
-        found = _class_member(env, owner, attr) if owner else None
+        found = _class_member(env, owner, attr, module) if owner else None
         hits = [found] if found else []
     if len(hits) != 1:
         return None
