@@ -30,6 +30,7 @@ $(BIN)/python:
 # The exact tested versions (constraints.txt) within the ranges pyproject.toml declares.
 EXTRAS := cluster,live,graphs,physics,test,docs
 $(STAMP): pyproject.toml constraints.txt | $(BIN)/python
+	@echo "installing unimarch and its tested dependencies into $(VENV) (about 0.8 GB; a few minutes on a new machine) ..." >&2
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 

@@ -49,11 +49,12 @@ from ..sim.testbed import (
     Measurement,
     RobotLimits,
     Testbed,
+    WheelLimit,
     with_preset,
 )
 
 __all__ = ["FIGURE_FORMATS", "OutputSettings", "Scenario", "SimulationSettings", "apply_override", "check_formats",
-           "load_scenario", "read_scenario_data", "robot_geometry"]
+           "load_scenario", "parse_toml", "read_scenario_data", "robot_geometry"]
 
 _NUMBER = (int, float)
 
@@ -105,6 +106,10 @@ _SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
     "robots": {"x": (_NUMBER, ...), "y": (_NUMBER, ...), "xi": (_NUMBER, 0.0), "theta": (_NUMBER, 0.0)},
     "output": {"formats": ((list, str), None)},   # a string is refused by check_formats, with the fix
 }
+#: The scenario's text fields: the most characters each may hold and whether it may span lines. A name is
+#: a label (a heading, the slug of the default output directory), never a path.
+MAX_SCENARIO_BYTES = 4_000_000   # 1000 robots and 10000 waypoints take well under 1 MB
+TEXT_LIMITS = {"name": (200, False), "description": (20_000, True), "source": (1_000, False)}
 #: Sections validated by the layer that owns them (``[live]``: unimarch.live.settings), kept here as given.
 _OWNED_ELSEWHERE = ("live",)
 _SECTIONS = ("controller", "path", "formation", "simulation", "robot", "robots", "measurement", "command",
@@ -164,6 +169,10 @@ class Scenario:
         With ``simulation.method = "physics"``: the rigid-body robot of ``[robot]`` and the physics rate.
     output : OutputSettings
         The ``[output]`` table (figure formats).
+    wheel_limit : WheelLimit or None
+        The robots' wheel limit (``robot.max_wheel_speed`` or a robot preset's) under ``rk4`` and
+        ``continuous``, which integrate the same saturation as the sampled testbed (there it is part of
+        ``testbed``).
     """
 
     name: str
@@ -177,6 +186,7 @@ class Scenario:
     data: dict = field(repr=False)
     testbed: Testbed | None = None
     output: OutputSettings = OutputSettings()
+    wheel_limit: WheelLimit | None = None
     physics: PhysicsSettings | None = None
 
     @classmethod
@@ -246,7 +256,7 @@ class Scenario:
         from ..sim.simulate import simulate
 
         return simulate(self.controller, self.path, self.initial_state, settings=self.simulation,
-                        testbed=self.testbed)
+                        testbed=self.testbed, wheel_limit=self.wheel_limit)
 
     def check(self) -> list[str]:
         """Check the run's settings before any work (:func:`unimarch.sim.budget.check_run`).
@@ -407,6 +417,8 @@ def _build(raw: dict) -> Scenario:
     if not isinstance(raw, dict):
         raise InputError("a scenario must be a TOML table")
     top = _section(raw, "")
+    for key, (limit, multiline) in TEXT_LIMITS.items():
+        validate.text(key, top[key], limit=limit, multiline=multiline)
     ctrl = _section(raw, "controller")
     sim = _section(raw, "simulation")
     form = _section(raw, "formation")
@@ -453,6 +465,9 @@ def _build(raw: dict) -> Scenario:
         data["avoidance"] = _section(raw, "avoidance")   # as given: derived gains follow later overrides
         _check_clearance(avoidance, robot)
     testbed = _testbed(raw, ctrl, sim, rb, robot, data)
+    wheel_limit = None   # rk4 and continuous: the same saturation as the sampled testbed's
+    if sim["method"] in ("rk4", "continuous") and rb is not None and rb.get("max_wheel_speed") is not None:
+        wheel_limit = WheelLimit(robot=robot, max_wheel_speed=float(rb["max_wheel_speed"]))
     for name in _OWNED_ELSEWHERE:
         if name in raw:
             if not isinstance(raw[name], dict):
@@ -473,7 +488,7 @@ def _build(raw: dict) -> Scenario:
         settings = dataclasses.replace(settings, physics=physics)   # what the method "physics" runs with
     return Scenario(name=top["name"], description=top["description"], source=top["source"],
                     controller=controller, path=path, initial_state=x0, simulation=settings, robot=robot,
-                    data=data, testbed=testbed, output=output, physics=physics)
+                    data=data, testbed=testbed, output=output, physics=physics, wheel_limit=wheel_limit)
 
 
 def check_formats(formats, where: str, example: str = "['png', 'svg']") -> tuple[str, ...]:
@@ -567,10 +582,12 @@ def robot_geometry(data: dict) -> DifferentialDrive | None:
 def _robot_section(raw: dict) -> dict:
     """``[robot]``: geometry from the keys or from ``preset`` (explicit keys win), optional limits."""
     rb = with_preset(_section(raw, "robot"))
-    for key in ("wheel_radius", "axle_length"):
-        if key not in rb:
-            raise InputError(f"robot.{key} is required (metres), or set robot.preset to one of "
-                             f"{', '.join(sorted(ROBOT_PRESETS))}")
+    missing = [key for key in ("wheel_radius", "axle_length") if key not in rb]
+    if missing:
+        given = ", ".join(f"robot.{k}" for k in _section(raw, "robot")) or "an empty [robot]"
+        raise InputError(f"{given} is not a robot yet: [robot] needs the wheel geometry too, "
+                         f"{' and '.join(f'robot.{k}' for k in missing)} (metres), or robot.preset = one of "
+                         f"{', '.join(sorted(ROBOT_PRESETS))} (keys you give override the preset's)")
     return rb
 
 
@@ -579,9 +596,8 @@ def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dic
     meas = _section(raw, "measurement") if "measurement" in raw else None
     cmd = _section(raw, "command") if "command" in raw else None
     limits = {k: rb[k] for k in ("max_wheel_speed", "max_xi", "max_u") if rb and k in rb}
-    given = _section(raw, "robot") if "robot" in raw else {}
-    if sim["method"] not in ("sampled", "physics"):   # a robot preset's own wheel limit: for its geometry and
-        limits = {k: v for k, v in limits.items() if k in given}   # footprint, the ideal robot runs unlimited
+    if sim["method"] in ("rk4", "continuous"):   # the wheel limit: they integrate it (Scenario.wheel_limit);
+        limits.pop("max_wheel_speed", None)   # the controller's xi and u clamps are the sampled loop's only
     dwell = ctrl.get("min_dwell")
     if meas is None and cmd is None and not limits and not dwell and sim.get("seed") is None:
         return None
@@ -700,14 +716,28 @@ def _pairs(where: str, value) -> np.ndarray:
 
 
 def apply_override(data: dict, key: str, value: Any) -> dict:
-    """Return a copy of scenario ``data`` with dotted ``key`` (e.g. ``controller.k0``) set to ``value``."""
+    """Return a copy of scenario ``data`` with dotted ``key`` (e.g. ``controller.k0``) set to ``value``; an
+    entry of an array of tables by its 1-based number (``robots.2.x``: robot R2's x)."""
     out = copy.deepcopy(data)
     parts = key.split(".")
     node = out
     for depth, part in enumerate(parts[:-1]):
+        if isinstance(node, list):   # an array of tables ([[robots]], [[formation.edges]]): a 1-based number
+            if not (part.isdigit() and 1 <= int(part) <= len(node)) or not isinstance(node[int(part) - 1], dict):
+                raise InputError(f"--set {key}: {'.'.join(parts[:depth])} has {len(node)} entries; give one by "
+                                 f"its number 1..{len(node)}, e.g. {'.'.join(parts[:depth])}.1.{parts[-1]}=...")
+            node = node[int(part) - 1]
+            continue
         known = part in _SCHEMA or part in _OWNED_ELSEWHERE
         if depth == 0 and part not in node and known and part != "robots" and len(parts) == 2:
             node[part] = {}   # a known optional section not in the file yet (e.g. measurement.latency)
+        if isinstance(node.get(part), list) and depth == len(parts) - 2:
+            raise InputError(f"--set {key}: {part} is a list of [[{part}]] tables, one per "
+                             f"{'robot' if part == 'robots' else 'entry'}; give the entry's number, e.g. "
+                             f"{part}.1.{parts[-1]}=... (R1 is 1), or the whole list")
+        if isinstance(node.get(part), list):
+            node = node[part]
+            continue
         if part not in node or not isinstance(node[part], dict):
             raise _unknown("", key, [f"{s}.{k}" for s, keys in _SCHEMA.items()
                                      if s and s not in ("robots", "formation.edges") for k in keys])
@@ -720,16 +750,47 @@ def read_scenario_data(path: str | Path) -> dict:
     """The raw table of a scenario file (TOML, not validated); raises :class:`ScenarioError` if unreadable."""
     path = Path(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_SCENARIO_BYTES and path.is_file():
+            raise ScenarioError(f"{str(path)!r} is {size / 1e6:.1f} MB; a scenario is at most "
+                                f"{MAX_SCENARIO_BYTES // 1_000_000} MB of TOML (a few kB usually)")
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from None
     except UnicodeDecodeError:
         raise ScenarioError(f"{str(path)!r} is not a text file (a scenario is TOML text, UTF-8); "
                             "give a .toml scenario such as `unimarch presets --show paper-4.1` prints") from None
+    return parse_toml(text, str(path))
+
+
+def parse_toml(text: str, where: str) -> dict:
+    """``tomllib.loads(text)`` with its failures as one-line :class:`ScenarioError` naming ``where``: invalid
+    TOML, and arrays or tables nested too deeply for the parser (which recurses once per level).
+
+    Parameters
+    ----------
+    text : str
+        TOML text.
+    where : str
+        What the text is (a file name, ``--set x``), named first in the error.
+
+    Returns
+    -------
+    dict
+        The parsed table.
+
+    Raises
+    ------
+    ScenarioError
+        Not valid TOML, or nested more deeply than the parser can follow.
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+        raise ScenarioError(f"{where}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{where}: arrays or tables nested too deeply to read (a scenario nests a few "
+                            "levels); flatten the value") from None
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -24,7 +24,7 @@ import warnings
 
 from ..errors import InputError
 
-__all__ = ["FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "parse_expression", "check_parameter_name"]
+__all__ = ["FUNCTIONS", "CONSTANTS", "MAX_LENGTH", "MAX_CALL_DEPTH", "parse_expression", "check_parameter_name"]
 
 #: Function name -> (sympy attribute, number of arguments).
 FUNCTIONS: dict[str, tuple[str, int]] = {
@@ -37,6 +37,11 @@ CONSTANTS = ("pi", "e")
 #: Longer expressions are refused (a path is a formula, not a program; this also bounds parse time).
 MAX_LENGTH = 2000
 _MAX_DEPTH = 60
+#: Function calls nested deeper are refused: m'' of a composition of k functions has O(k^2) terms, and
+#: building it takes seconds from about 16 (sin(sin(...)) 58 deep took minutes).
+MAX_CALL_DEPTH = 12
+#: A chain of one family (a + b - c + ..., a * b / c * ...) is flat: its length is not nesting.
+_FAMILY = {ast.Add: "sum", ast.Sub: "sum", ast.Mult: "product", ast.Div: "product"}
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _OPS = {ast.Add: "Add", ast.Sub: "Sub", ast.Mult: "Mul", ast.Div: "Div", ast.Pow: "Pow"}
 _OP_TEXT = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**", ast.Mod: "%",
@@ -139,10 +144,14 @@ class _Builder:
                              f"{node.col_offset + 1} is not finite")
         return value
 
-    def build(self, node: ast.AST, depth: int):
+    def build(self, node: ast.AST, depth: int, calls: int = 0):
         where, text = self.where, self.text
         if depth > _MAX_DEPTH:
             raise InputError(f"{where} is nested more than {_MAX_DEPTH} levels deep")
+        if calls > MAX_CALL_DEPTH:
+            raise InputError(f"{where} nests function calls more than {MAX_CALL_DEPTH} deep (at position "
+                             f"{node.col_offset + 1}); its second derivative would be too large to build: "
+                             "write the path with fewer nested functions")
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
                 raise _refuse(where, text, node, "the literal")
@@ -154,20 +163,31 @@ class _Builder:
                 return self.constants[node.id]
             raise _refuse(where, text, node, "the unknown name" if node.id not in FUNCTIONS else "the function")
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-            inner = self.build(node.operand, depth + 1)
+            inner = self.build(node.operand, depth + 1, calls)
             return -inner if isinstance(node.op, ast.USub) else inner
         if isinstance(node, ast.BinOp):
-            return self.binary(node, depth)
+            return self.binary(node, depth, calls)
         if isinstance(node, ast.Call):
-            return self.call(node, depth)
+            return self.call(node, depth, calls)
         raise _refuse(where, text, node, _describe(node))
 
-    def binary(self, node: ast.BinOp, depth: int):
+    def binary(self, node: ast.BinOp, depth: int, calls: int = 0):
         op = type(node.op)
+        if op in _FAMILY:   # a left chain of one family, built left to right without recursing down it
+            chain, family = [node], _FAMILY[op]
+            while isinstance(chain[-1].left, ast.BinOp) and _FAMILY.get(type(chain[-1].left.op)) == family:
+                chain.append(chain[-1].left)
+            value = self.build(chain[-1].left, depth + 1, calls)
+            for link in reversed(chain):
+                value = self.combine(link, value, self.build(link.right, depth + 1, calls))
+            return value
         if op not in _OPS:
             raise InputError(f"{self.where}: the operator {_OP_TEXT.get(op, '?')!r} is not allowed in an "
                              f"expression (near position {node.left.end_col_offset + 1}); allowed: {_ALLOWED}")
-        a, b = self.build(node.left, depth + 1), self.build(node.right, depth + 1)
+        return self.combine(node, self.build(node.left, depth + 1, calls), self.build(node.right, depth + 1, calls))
+
+    def combine(self, node: ast.BinOp, a, b):
+        op = type(node.op)
         if isinstance(a, float) and isinstance(b, float):
             return self.fold(node, _FLOAT_OPS[op], a, b)
         a, b = self.sym(a), self.sym(b)
@@ -181,7 +201,7 @@ class _Builder:
             return a / b
         return self.sympy.Pow(a, b)
 
-    def call(self, node: ast.Call, depth: int):
+    def call(self, node: ast.Call, depth: int, calls: int = 0):
         where, text = self.where, self.text
         if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
             raise _refuse(where, text, node.func, "the call of")
@@ -191,7 +211,7 @@ class _Builder:
         if len(node.args) != arity or any(isinstance(a, ast.Starred) for a in node.args):
             raise InputError(f"{where}: {node.func.id}() takes {arity} argument(s) at position "
                              f"{node.col_offset + 1}; got {len(node.args)}")
-        args = [self.build(a, depth + 1) for a in node.args]
+        args = [self.build(a, depth + 1, calls + 1) for a in node.args]
         if all(isinstance(a, float) for a in args):
             return self.fold(node, _FLOAT_FUNCTIONS[node.func.id], *args)
         return getattr(self.sympy, name)(*(self.sym(a) for a in args))

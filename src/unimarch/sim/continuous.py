@@ -22,7 +22,7 @@ from ..errors import SimulationError
 from ..model.formation import paper_number
 from ..model.switching import Mode, initial_mode
 from ..model.unicycle import XI, extended_rhs
-from .closed_loop import control_at
+from .closed_loop import control_at, limited_rhs
 from .progress import RunProgress
 from .result import (
     DIVERGENCE_BOUND,
@@ -34,7 +34,8 @@ from .result import (
 )
 from .settings import step_count
 
-__all__ = ["simulate_continuous", "output_grid", "settle_modes", "SLIDING_ADVICE"]
+__all__ = ["simulate_continuous", "output_grid", "settle_modes", "SLIDING_ADVICE", "SlidingError",
+           "hysteresis_fix"]
 
 SLIDING_ADVICE = ("set controller.delta_exit > controller.delta (hysteresis), or simulate with "
                   "simulation.method = 'sampled' or 'rk4'")
@@ -42,6 +43,22 @@ SLIDING_ADVICE = ("set controller.delta_exit > controller.delta (hysteresis), or
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(4)
 #: A robot that switches this often within CHATTER_WINDOW seconds chatters (switch times piling up).
 CHATTER_SWITCHES, CHATTER_WINDOW = 200, 0.01
+
+
+def hysteresis_fix(delta: float) -> float:
+    """The exit threshold suggested where rule (16) with one threshold slides: ``2 delta`` (3 digits)."""
+    return float(f"{2.0 * delta:.3g}")
+
+
+class SlidingError(SimulationError):
+    """Rule (16) with one threshold has no continuous-time solution here (a robot slides on |xi| = delta,
+    or the commutation chatters). ``fixes`` lists the overrides that each give a run: hysteresis
+    (``controller.delta_exit``, :func:`hysteresis_fix`) or the sampled-data loop."""
+
+    def __init__(self, message: str, delta: float) -> None:
+        super().__init__(message)
+        self.fixes = ((("controller.delta_exit", hysteresis_fix(delta)), "hysteresis, still continuous time"),
+                      (("simulation.method", "sampled"), "the experiment's sampled-data loop"))
 
 
 def output_grid(t_final: float, dt: float) -> np.ndarray:
@@ -93,27 +110,27 @@ def settle_modes(controller, path, t: float, state: np.ndarray, mode: np.ndarray
         twice = np.flatnonzero(flipped > 1)
         if twice.size:
             k = int(twice[0])
-            raise SimulationError(
+            raise SlidingError(
                 f"robot R{paper_number(k)} slides on |xi| = delta = {comm.delta:g} m/s at t = {t:.6g} s: its "
                 "marching law drives |xi| below delta and eta4 drives it back above, so rule (16) would switch "
-                f"infinitely often (it has no solution there in continuous time); {SLIDING_ADVICE}"
+                f"infinitely often (it has no solution there in continuous time); {SLIDING_ADVICE}", comm.delta
             )
         mode[flip] = np.where(mode[flip] == Mode.MARCHING, Mode.ETA4, Mode.MARCHING)
-    raise SimulationError(f"the modes of rule (16) do not settle at t = {t:.6g} s; {SLIDING_ADVICE}")
+    raise SlidingError(f"the modes of rule (16) do not settle at t = {t:.6g} s; {SLIDING_ADVICE}", comm.delta)
 
 
-def _check_chatter(switches, max_switches: int) -> None:
+def _check_chatter(switches, max_switches: int, delta: float) -> None:
     if len(switches) > max_switches:
-        raise SimulationError(
+        raise SlidingError(
             f"more than {max_switches} mode switches by t = {switches[-1].t:.6g} s; the commutation chatters; "
-            + SLIDING_ADVICE
+            + SLIDING_ADVICE, delta
         )
     last = switches[-1]
     same = [ev.t for ev in switches[-4 * CHATTER_SWITCHES:] if ev.robot == last.robot]
     if len(same) >= CHATTER_SWITCHES and same[-1] - same[-CHATTER_SWITCHES] < CHATTER_WINDOW:
-        raise SimulationError(
+        raise SlidingError(
             f"robot R{paper_number(last.robot)} switched {CHATTER_SWITCHES} times within {CHATTER_WINDOW:g} s "
-            f"by t = {last.t:.9g} s (chattering on |xi| = delta); {SLIDING_ADVICE}"
+            f"by t = {last.t:.9g} s (chattering on |xi| = delta); {SLIDING_ADVICE}", delta
         )
 
 
@@ -140,7 +157,7 @@ def _check_rule_16(controller, segments, tol: float) -> None:
             )
 
 
-def _samples(controller, path, segments, t_final: float) -> MetricSamples:
+def _samples(controller, path, segments, t_final: float, wheel_limit=None) -> MetricSamples:
     """The metric samples of :mod:`unimarch.sim.result` on the solver's own steps (see MetricSamples)."""
     n = controller.n
     times, weights, states, modes = [], [], [], []
@@ -166,10 +183,11 @@ def _samples(controller, path, segments, t_final: float) -> MetricSamples:
     mode = np.concatenate(modes)
     m, dm, ddm = path.evaluate(t)
     inputs, _ = controller.control(state, mode, m, dm, ddm)
-    return MetricSamples.of(controller.formation, t, np.concatenate(weights), state, inputs, m)
+    scale = None if wheel_limit is None else wheel_limit.scale(state[..., XI], inputs[..., 1])
+    return MetricSamples.of(controller.formation, t, np.concatenate(weights), state, inputs, m, scale=scale)
 
 
-def _reference_rhs(controller, path):
+def _reference_rhs(controller, path, t_final: float):
     """The closed loop's vector field with the numpy laws: ``rhs(t, y, mode)`` for ``solve_ivp``."""
     n = controller.n
 
@@ -194,7 +212,7 @@ def _switch_event(comm, k: int, mode: np.ndarray, y0: np.ndarray):
     # within one solver step leaves |xi| - delta positive at both ends and the switch unseen.
     sign = 1.0 if y0[4 * k + XI] >= 0 else -1.0
 
-    def event(t, y, _mode):
+    def event(t, y, *_args):
         xi = y[4 * k + XI]
         return (sign * xi if marching else abs(xi)) - level
 
@@ -203,16 +221,52 @@ def _switch_event(comm, k: int, mode: np.ndarray, y0: np.ndarray):
     return event
 
 
-def _diverged(t, y, _mode):
+def _diverged(t, y, *_args):
     return DIVERGENCE_BOUND - np.max(np.abs(y))
 
 
 _diverged.terminal = True
 
 
-def _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol):
+def _limited_rhs(controller, path, wheel_limit, t_final: float):
+    """The vector field with a wheel limit: ``rhs(t, y, mode, sat)``, robot k's ``sigma`` the ratio where
+    ``sat[k]`` (saturated), else 1; and ``excess(t, y, mode)``, the wheel speed above the limit per robot."""
+    n = controller.n
+    progress = RunProgress("continuous with a wheel limit on the numpy right-hand side", t_final)
+
+    def inputs_at(t, y, mode):
+        s = y.reshape(n, 4)
+        m, dm, ddm = path.evaluate(t)
+        return s, control_at(controller, t, s, mode, m, dm, ddm)[0]
+
+    def rhs(t, y, mode, sat):
+        progress(t)
+        s, inputs = inputs_at(t, y, mode)
+        sigma = np.where(sat, wheel_limit.ratio(s[:, XI], inputs[:, 1]), 1.0)
+        return limited_rhs(s, inputs, wheel_limit, sigma)[0].ravel()
+
+    def excess(t, y, mode):
+        s, inputs = inputs_at(t, y, mode)
+        return wheel_limit.excess(s[:, XI], inputs[:, 1])
+
+    return rhs, excess
+
+
+def _limit_event(excess, k: int, saturated: bool):
+    """The event of robot ``k``'s next crossing of the wheel limit (up when unsaturated, down when saturated)."""
+    def event(t, y, mode, _sat):
+        return float(excess(t, y, mode)[k])
+
+    event.terminal = True
+    event.direction = -1.0 if saturated else 1.0
+    return event
+
+
+def _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol, excess=None):
     """Integrate from switch to switch: ``(segments, switches, initial modes)``, a segment
-    ``(t_start, t_end, dense solution, mode, solver times)``."""
+    ``(t_start, t_end, dense solution, mode, solver times)``. With ``excess`` (a wheel limit, see
+    :func:`_limited_rhs`) each robot's saturation is a discrete state like its mode: every crossing of the
+    limit is a terminal event, so no solver step spans the limit's corner."""
     from scipy.integrate import solve_ivp
 
     n = controller.n
@@ -220,14 +274,20 @@ def _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol)
     mode = initial_mode(x0[:, XI], comm)
     mode = settle_modes(controller, path, 0.0, x0, mode, np.zeros(n, dtype=bool), tol)
     init_modes = mode.copy()
+    sat = None if excess is None else excess(0.0, x0.ravel(), mode) > 0
+    limit_flips = 0
     segments, switches = [], []
     t, y = 0.0, x0.ravel()
     idle = 0   # consecutive events that switched nobody: the solver would stop at the same place again
     watched = n if comm is not None else 0   # robots whose rule-(16) crossings are events
     while t < t_final:
         events = [_switch_event(comm, k, mode, y) for k in range(watched)] + [_diverged]
+        args = (mode.copy(),)
+        if sat is not None:
+            events += [_limit_event(excess, k, bool(sat[k])) for k in range(n)]
+            args = (mode.copy(), sat.copy())
         sol = solve_ivp(rhs, (t, t_final), y, method="DOP853", rtol=rtol, atol=atol, events=events,
-                        dense_output=True, args=(mode.copy(),))
+                        dense_output=True, args=args)
         if sol.status == -1 or not np.all(np.isfinite(sol.y[:, -1])):
             check_bounded(float(sol.t[-1]), sol.y[:, -1].reshape(n, 4))
             raise SimulationError(f"the ODE solver failed at t = {sol.t[-1]:.6g} s: {sol.message}")
@@ -242,14 +302,25 @@ def _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol)
         y = sol.y[:, -1].copy()
         fired = np.array([sol.t_events[k].size > 0 for k in range(watched)])
         new = settle_modes(controller, path, t_event, y.reshape(n, 4), mode, fired, tol)
-        idle = 0 if np.any(new != mode) else idle + 1
+        flipped = False
+        if sat is not None:
+            hit = np.array([sol.t_events[watched + 1 + k].size > 0 for k in range(n)])
+            # a robot whose limit event fired crosses it; the others take the side they are on under the
+            # settled modes (w jumps where a robot switches mode, possibly past the limit)
+            sat = np.where(hit, ~sat, excess(t_event, y, new) > 0)
+            limit_flips += int(hit.sum())
+            flipped = bool(hit.any())
+            if limit_flips > max_switches:
+                raise SimulationError(f"more than {max_switches} crossings of the wheel limit by t = "
+                                      f"{t_event:.6g} s; simulate with simulation.method = 'rk4' or 'sampled'")
+        idle = 0 if (np.any(new != mode) or flipped) else idle + 1
         if idle > 3:
             raise SimulationError(f"internal error: the events of rule (16) stop the solver at t = {t_event:.6g} s "
                                   "without a switch; please report this scenario")
         switches.extend(switch_events(t_event, mode, new))
         mode = new
         if switches:
-            _check_chatter(switches, max_switches)
+            _check_chatter(switches, max_switches, comm.delta)
         t = t_event
     return segments, switches, init_modes
 
@@ -268,17 +339,31 @@ def _on_grid(segments, grid: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray
     return states, modes
 
 
-def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None):
+def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None,
+                        wheel_limit=None):
     """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
     field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
-    are the same either way."""
-    rhs = _reference_rhs(controller, path) if fast_rhs is None else fast_rhs
+    are the same either way. ``wheel_limit`` (:class:`~unimarch.sim.testbed.WheelLimit`, numpy right-hand
+    side only): the saturated model, every crossing of the limit located as an event."""
+    excess = None
+    if wheel_limit is not None:
+        if fast_rhs is not None:
+            raise ValueError("a wheel limit runs on the numpy right-hand side only")
+        rhs, excess = _limited_rhs(controller, path, wheel_limit, t_final)
+    else:
+        rhs = _reference_rhs(controller, path, t_final) if fast_rhs is None else fast_rhs
     tol = _threshold_tolerance(controller.commutation, atol)
-    segments, switches, init_modes = _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol)
+    segments, switches, init_modes = _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol,
+                                               excess)
     _check_rule_16(controller, segments, tol)
     grid = output_grid(t_final, output_dt)
     states, modes = _on_grid(segments, grid, controller.n)
     m, dm, ddm = path.evaluate(grid)
     inputs, _ = controller.control(states, modes, m, dm, ddm)
+    realised = None
+    if wheel_limit is not None:
+        realised = (wheel_limit.scale(states[..., XI], inputs[..., 1])[..., None]
+                    * np.stack([states[..., XI], inputs[..., 1]], axis=-1))
     return SimulationResult.assemble(controller, path, grid, states, inputs, modes, init_modes, switches,
-                                     "continuous", samples=_samples(controller, path, segments, t_final))
+                                     "continuous", samples=_samples(controller, path, segments, t_final, wheel_limit),
+                                     realised=realised)

@@ -26,9 +26,10 @@ from ..model.paths import ReferencePath
 from .budget import check_run
 from .methods import METHODS, method_named
 from .result import DIVERGENCE_BOUND, SimulationResult
-from .settings import DEFAULTS, ENGINES, SimulationSettings, with_overrides
+from .settings import DEFAULTS, ENGINES, SimulationSettings, step_count, with_overrides
 
-__all__ = ["simulate", "METHODS", "ENGINES", "resolve_engine", "check_initial_state"]
+__all__ = ["simulate", "METHODS", "ENGINES", "resolve_engine", "check_initial_state", "step_rate_chatter",
+           "output_spacing", "output_grid_note"]
 
 
 def check_initial_state(controller: GroupController, x0) -> np.ndarray:
@@ -49,7 +50,8 @@ def check_initial_state(controller: GroupController, x0) -> np.ndarray:
 
 
 def simulate(controller: GroupController, path: ReferencePath, x0, t_final: float | None = None, *,
-             settings: SimulationSettings = DEFAULTS, testbed=None, **overrides) -> SimulationResult:
+             settings: SimulationSettings = DEFAULTS, testbed=None, wheel_limit=None,
+             **overrides) -> SimulationResult:
     """Simulate the closed loop (3) under the controller's law, (7), (8) or (9) with eta4 (15) by rule (16).
 
     Parameters
@@ -103,6 +105,12 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         Only with ``method="sampled"``: simulate a realistic testbed (camera noise, rate, latency and
         drops; packet loss; velocity-loop lag; wheel limits) with :mod:`unimarch.sim.testbed_loop`, which
         returns a :class:`~unimarch.sim.testbed_loop.TestbedResult`. ``None`` (default): the ideal loop.
+    wheel_limit : unimarch.sim.testbed.WheelLimit, optional
+        The robots' wheel limit, the same saturation under every method: ``"rk4"`` and ``"continuous"``
+        integrate the saturated model (continuous locates every crossing of the limit as an event),
+        ``"sampled"`` runs the testbed loop with this limit. The compiled kernels have no saturation:
+        ``"auto"`` runs such a run on the numpy reference (a note says so), ``"numba"`` is refused. Not
+        together with ``testbed`` (give the limit in its ``limits``).
     **overrides
         Fields of ``settings`` to replace for this run (``method``, ``output_dt``, ``dt``,
         ``control_period``, ``rtol``, ``atol``, ``max_switches``, ``engine``, ``memory_limit``; the
@@ -132,6 +140,17 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         raise InputError(f"simulation.t_final must be a finite number > 0 (seconds); got {t_final!r}")
     settings = dataclasses.replace(settings, t_final=float(t_final))
     method = method_named(settings.method)
+    if wheel_limit is not None:
+        from .testbed import RobotLimits, Testbed, WheelLimit
+
+        if not isinstance(wheel_limit, WheelLimit):
+            raise InputError(f"wheel_limit must be a WheelLimit; got {wheel_limit!r}")
+        if testbed is not None:
+            raise InputError("give a testbed's wheel limit in its limits, not also as wheel_limit")
+        if method.testbed:   # the sampled-data loop's saturation is the testbed's: one model, one code
+            testbed = Testbed(robot=wheel_limit.robot,
+                              limits=RobotLimits(max_wheel_speed=wheel_limit.max_wheel_speed))
+            wheel_limit = None
     if testbed is not None:   # a testbed is always simulated by the numpy testbed loop
         if not method.testbed:
             raise InputError(f"a testbed is simulated with simulation.method = "
@@ -139,9 +158,14 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
                              f"got {method.name!r}")
         engine = "numpy"
     else:
-        engine = resolve_engine(settings.engine, method.name, controller)
+        engine = resolve_engine(settings.engine, method.name, controller, wheel_limit)
     notes = check_run(controller, settings, compiled=engine == "numba")
-    result = method.run(controller, path, x0, settings, engine=engine, testbed=testbed)
+    result = method.run(controller, path, x0, settings, engine=engine, testbed=testbed,
+                        **({"wheel_limit": wheel_limit} if wheel_limit is not None else {}))
+    notes += _limit_notes(settings.engine, wheel_limit, controller)
+    notes += output_grid_note(result, settings.output_dt, notes)
+    if method.name == "rk4" and controller.commutation is not None:
+        notes += step_rate_chatter(result, t_final / step_count(t_final, settings.dt), controller.commutation.delta)
     notes += (_graph_notes(controller, settings.engine, testbed, method.name)
               + _baseline_notes(controller, settings.engine, testbed))
     if controller.avoidance is not None:
@@ -156,6 +180,88 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
         result = dataclasses.replace(result, notes=result.notes + tuple(notes),
                                      warnings=result.warnings + tuple(warnings))
     return result
+
+
+def output_spacing(result: SimulationResult) -> float:
+    """The spacing of a result's output grid (s): its first interval (the last may be shorter)."""
+    return float(result.t[1] - result.t[0]) if result.t.size > 1 else float(result.t_final)
+
+
+def output_grid_note(result: SimulationResult, output_dt: float, notes=()) -> list[str]:
+    """One note when the output grid is not ``output_dt`` (rk4 and sampled outputs fall on their steps or
+    sub-steps of a control period), unless an earlier note already says so.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    output_dt : float
+        The spacing asked for (s).
+    notes : sequence of str
+        The notes already made.
+
+    Returns
+    -------
+    list of str
+    """
+    used = output_spacing(result)
+    if result.method == "continuous" or abs(used - output_dt) <= 1e-6 * output_dt:
+        return []
+    if any("simulation.output_dt" in n for n in notes):
+        return []
+    where = "steps" if result.method == "rk4" else "sub-steps of the control period"
+    return [f"outputs every {used:.6g} s, not simulation.output_dt = {output_dt:g} s: {result.method} outputs fall on "
+            f"its {where} (scenario.toml records output_dt = {used:.6g})"]
+
+
+#: Switches of one robot at consecutive steps that make a run "chatter at the step rate".
+CHATTER_RUN = 5
+
+
+def step_rate_chatter(result: SimulationResult, step: float, delta: float) -> list[str]:
+    """A note when robots switch rule (16) at (nearly) every step: with one threshold the rule slides there
+    and a fixed-step method approximates the sliding motion by chattering at its step.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A fixed-step run.
+    step : float
+        Its step (s).
+    delta : float
+        The commutation threshold (m/s), for the suggested ``delta_exit``.
+
+    Returns
+    -------
+    list of str
+        One note naming the robots, their switch counts and the fix, or nothing.
+    """
+    from ..model.formation import paper_number
+    from .continuous import hysteresis_fix
+
+    who = []
+    for k in range(result.n):
+        t = np.array([ev.t for ev in result.switches if ev.robot == k])
+        fast = int(np.sum(np.diff(t) <= 2.5 * step)) if t.size > 1 else 0
+        if fast >= CHATTER_RUN:
+            who.append(f"R{paper_number(k)} ({t.size} switches, {fast} within 2 steps of the previous)")
+    if not who:
+        return []
+    return [f"rule (16) chatters at the step rate ({step:g} s) for {', '.join(who)}: with one threshold it has "
+            "no continuous-time solution there (a sliding motion, docs/readings.md), which this fixed-step run "
+            "approximates; for an answer that does not depend on the step set controller.delta_exit > "
+            f"controller.delta (hysteresis, e.g. --set controller.delta_exit={hysteresis_fix(delta):g})"]
+
+
+def _limit_notes(engine: str, wheel_limit, controller) -> list[str]:
+    """Say that "auto" did not take the compiled engine because of the wheel limit."""
+    import importlib.util
+
+    if (engine == "auto" and wheel_limit is not None and getattr(controller, "avoidance", None) is None
+            and controller.formation.is_tree and importlib.util.find_spec("numba") is not None):
+        return [f"the compiled engine has no wheel saturation: this run with a wheel limit of "
+                f"{wheel_limit.max_wheel_speed:g} rad/s ran on the numpy reference"]
+    return []
 
 
 def _graph_compiled(controller, method: str) -> bool:
@@ -200,12 +306,13 @@ def _avoidance_notes(engine: str, testbed) -> list[str]:
     return []
 
 
-def resolve_engine(engine: str, method: str, controller: GroupController | None = None) -> str:
+def resolve_engine(engine: str, method: str, controller: GroupController | None = None,
+                   wheel_limit=None) -> str:
     """``"numpy"`` or ``"numba"``: the engine that will run ``method`` when ``engine`` is asked for.
 
-    The compiled engine has no collision avoidance, and runs a formation graph with ``"rk4"`` and
-    ``"sampled"`` unless eta2 runs around a directed cycle: otherwise (avoidance on, or such a graph)
-    ``"auto"`` runs on numpy and ``"numba"`` is refused.
+    The compiled engine has no collision avoidance and no wheel saturation, and runs a formation graph with
+    ``"rk4"`` and ``"sampled"`` unless eta2 runs around a directed cycle: otherwise (avoidance on, a
+    ``wheel_limit``, or such a graph) ``"auto"`` runs on numpy and ``"numba"`` is refused.
     """
     import importlib.util
 
@@ -213,6 +320,11 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
         raise InputError(f"simulation.engine must be one of {', '.join(ENGINES)}; got {engine!r}")
     entry = method_named(method)
     if engine == "numpy":
+        return "numpy"
+    if wheel_limit is not None:
+        if engine == "numba":
+            raise InputError("simulation.engine = 'numba' has no wheel saturation (robot.max_wheel_speed, or a "
+                             "robot preset's limit); set simulation.engine = 'auto' or 'numpy'")
         return "numpy"
     if isinstance(controller, BaselineController):   # no kernels for the baselines: numpy only
         if engine == "numba":

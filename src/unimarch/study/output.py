@@ -23,16 +23,51 @@ from ..model.formation import paper_number
 from ..model.switching import Mode
 from ..sim.result import MetricSamples, SimulationResult, SwitchEvent
 
-__all__ = ["atomic_directory", "check_target", "remove_stale_temporaries", "write_json", "write_timeseries_csv",
-           "save_run", "load_result", "LARGE_OUTPUT_BYTES", "large_output_note"]
+__all__ = ["RESULTS", "default_directory", "atomic_directory", "check_target", "remove_stale_temporaries",
+           "write_json", "write_timeseries_csv", "save_run", "load_result", "LARGE_OUTPUT_BYTES", "large_output_note"]
 
 #: data files above this many bytes in all are announced before the run starts
 LARGE_OUTPUT_BYTES = 100e6
 
-_SAMPLE_FIELDS = ("t", "weight", "total_error", "xi", "u", "w", "min_distance", "closest")
+_SAMPLE_FIELDS = ("t", "weight", "total_error", "xi", "u", "w", "min_distance", "closest", "scale")
 CSV_COLUMNS = ("t", "robot", "x", "y", "xi", "theta", "u", "w", "mode", "ex", "ey")
 
 
+#: Where a command writes when given no ``--out`` (relative to the working directory).
+RESULTS = Path("results")
+
+
+def default_directory(label: str, *parts: str, when: float | None = None) -> Path:
+    """``results/<slug of label>-<parts>-<time>``: the default output directory of a run.
+
+    ``label`` is text from a scenario (its name), so it only names: :func:`unimarch.validate.slug` keeps
+    letters, digits, ``-``, ``_`` and ``.``, so the directory always lies directly inside ``results/``,
+    whatever the name says (``../x``, ``/etc/x``, empty, thousands of characters).
+
+    Parameters
+    ----------
+    label : str
+        The scenario's name.
+    *parts : str
+        What follows the name (a law), also slugged.
+    when : float, optional
+        The time stamp's epoch seconds (default: now).
+
+    Returns
+    -------
+    Path
+        A relative path, one level below :data:`RESULTS`.
+    """
+    import time
+
+    from ..validate import slug
+
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(when))
+    name = "-".join([slug(label), *(slug(p, fallback="x") for p in parts), stamp])
+    target = RESULTS / name
+    if target.parent != RESULTS or name.startswith(("-", ".")):  # the slug's promise, checked where it matters
+        raise AssertionError(f"default output directory {str(target)!r} is not directly inside {RESULTS}/")
+    return target
 def large_output_note(scenario) -> str | None:
     """The line a run prints before it starts when its data files will take more than
     :data:`LARGE_OUTPUT_BYTES` (``timeseries.csv`` and ``result.npz``, estimated), else None."""
@@ -176,6 +211,7 @@ def save_result_arrays(result: SimulationResult, file: Path) -> None:
         desired=result.desired, errors=result.errors, initial_modes=result.initial_modes, switches=switches,
         **result.formation.to_arrays(),
         law=np.array(result.law), method=np.array(result.method),
+        **({"realised": result.realised} if result.realised is not None else {}),
         **({f"samples_{k}": getattr(result.samples, k) for k in _SAMPLE_FIELDS
             if getattr(result.samples, k) is not None} if result.samples else {}),
     )
@@ -212,7 +248,8 @@ def load_result(file: str | Path) -> SimulationResult:
         return SimulationResult(samples=samples,
             t=data["t"], states=data["states"], inputs=data["inputs"], modes=data["modes"], path=data["path"],
             desired=data["desired"], errors=data["errors"], initial_modes=data["initial_modes"],
-            switches=switches, formation=formation, law=str(data["law"]), method=str(data["method"]))
+            switches=switches, formation=formation, law=str(data["law"]), method=str(data["method"]),
+            realised=data["realised"] if "realised" in data.files else None)
 
 
 def save_run(directory: Path, scenario_data: dict, result: SimulationResult, metrics: dict) -> None:

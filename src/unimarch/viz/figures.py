@@ -20,7 +20,7 @@ import numpy as np
 from ..model.formation import paper_number
 from ..model.switching import Mode, wrap_angle
 from ..model.unicycle import DifferentialDrive, wheel_speeds
-from ..sim.metrics import error_norms, total_error
+from ..sim.metrics import error_norms, total_error, wheel_speed_peaks
 from ..sim.result import SimulationResult
 from .contacts import CONTACT_COLOR, ContactMark, contact_marks, radius_source
 from .glyphs import draw_glyph, formation_links, glyph_size
@@ -187,17 +187,21 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
     lead = result.formation.leader
     size = glyph_size(result.states, result.path, crowded=many)
     placed: list[np.ndarray] = []  # centres of the time labels already drawn, in points
+    # a graph's links (several neighbours per robot) at every instant make a web across the plot: they are
+    # drawn at the last instant only, the other instants show the robots alone
+    linked = set(idx.tolist()) if result.formation.is_tree else {int(idx[-1])}
     for i in idx:
         st = result.states[i]
         eta4 = result.modes[i] == Mode.ETA4
+        shown = links if int(i) in linked else []
         if many:
-            _draw_links_collection(ax, st, links)
+            _draw_links_collection(ax, st, shown)
             others = np.array([k for k in range(result.n) if k != lead])
             ax.scatter(st[others, 0], st[others, 1], s=10, c=[colors[k] for k in others], zorder=5,
                        edgecolors=[ETA4_COLOR if eta4[k] else "none" for k in others], linewidths=1.2)
             draw_glyph(ax, st[lead, 0], st[lead, 1], st[lead, 3], size, colors[lead], eta4=eta4[lead])
         else:
-            for k, p in links:
+            for k, p in shown:
                 ax.plot(st[[k, p], 0], st[[k, p], 1], color="0.35", linewidth=0.9, linestyle=":", zorder=4,
                         gid=f"link-R{paper_number(k)}-R{paper_number(p)}")
             for k in range(result.n):
@@ -421,13 +425,14 @@ def _shade_eta4(ax, result: SimulationResult, k: int) -> bool:
     return shaded
 
 
-def _robust_ylim(ax, y: np.ndarray, unit: str) -> None:
+def _robust_ylim(ax, y: np.ndarray, unit: str, peak: float | None = None) -> None:
     """Keep a few huge spikes (w ~ 1/xi near the commutation) from flattening the curve: clip the view
-    to the bulk of the data and say so on the axes. The line still holds every sample."""
+    to the bulk of the data and say so on the axes. The line still holds every sample. ``peak``: the
+    metric's peak (the method's own points, finer than the output grid), shown instead of the line's."""
     y = np.abs(y[np.isfinite(y)])
     if y.size == 0:
         return
-    peak, bulk = float(np.max(y)), float(np.percentile(y, 99.0))
+    peak, bulk = max(float(np.max(y)), peak or 0.0), float(np.percentile(y, 99.0))
     if bulk > 0 and peak > 4.0 * bulk:
         lim = 1.6 * bulk
         ax.set_ylim(-lim, lim)
@@ -457,7 +462,7 @@ def _per_robot_axes(result: SimulationResult, ncols: int, height: float = 1.85):
 
 
 def _fig_overlaid(result: SimulationResult, series: list[tuple[str, str, np.ndarray, str]], title: str,
-                  extra_legend: Sequence = ()):
+                  extra_legend: Sequence = (), peaks: Sequence | None = None):
     """The per-robot figures for more than :data:`PANELS_PER_ROBOT_MAX` robots: one panel per quantity
     with every robot's curve (``series``: ``(y label, unit, values (T, n), gid prefix)``), and a panel
     of the robots' eta4 intervals (exact switching times) instead of one shaded panel per robot."""
@@ -468,11 +473,11 @@ def _fig_overlaid(result: SimulationResult, series: list[tuple[str, str, np.ndar
                              gridspec_kw={"height_ratios": [2.0] * rows + [strip]})
     axes = axes[:, 0]
     colors = robot_colors(n)
-    for ax, (label, unit, values, gid) in zip(axes, series, strict=False):
+    for i, (ax, (label, unit, values, gid)) in enumerate(zip(axes, series, strict=False)):
         for k in range(n):
             ax.plot(result.t, values[:, k], color=colors[k], linewidth=0.8 if many_robots(n) else 1.1,
                     gid=f"{gid}-R{paper_number(k)}", label=robot_label(result, k))
-        _robust_ylim(ax, values, unit)
+        _robust_ylim(ax, values, unit, peak=None if peaks is None else peaks[i])
         ax.set_ylabel(f"{label} ({unit})")
     _eta4_strip(axes[-1], result)
     time_axis(axes[-1])
@@ -564,8 +569,11 @@ def fig_wheels(
         raise InputError(f"wheel side must be 'right' or 'left'; got {side!r}")
     assumed = robot is None or robot == DEFAULT_ROBOT   # the assumed YSR-A geometry, however it was given
     geo = DEFAULT_ROBOT if robot is None else robot
-    right, left = wheel_speeds(result.states[..., 2], result.inputs[..., 1], geo)
+    real = result.realised   # a wheel limit: the robots' realised (v, w), as the metrics report them
+    v, w = (result.states[..., 2], result.inputs[..., 1]) if real is None else (real[..., 0], real[..., 1])
+    right, left = wheel_speeds(v, w, geo)
     speeds = right if side == "right" else left
+    peaks = wheel_speed_peaks(result, geo)[0 if side == "right" else 1]   # metrics.json's peak_wheel_speed_*
     side_sub = "ᵣ" if side == "right" else "ₗ"
     from matplotlib.lines import Line2D
 
@@ -574,7 +582,7 @@ def fig_wheels(
             f"ω{side_sub} = (ξ {'+' if side == 'right' else '−'} wL/2)/r")
     if result.n > PANELS_PER_ROBOT_MAX:
         return _fig_overlaid(result, [(f"ω{side_sub}", "rad/s", speeds, f"wheel-{side}")],
-                             title or _title(result, what), [note])
+                             title or _title(result, what), [note], peaks=[float(np.max(peaks))])
     fig, axes = _per_robot_axes(result, 1, height=1.6)
     colors = robot_colors(result.n)
     for row, k in enumerate(_display_order(result)):
@@ -583,7 +591,7 @@ def fig_wheels(
         ax.plot(
             result.t, speeds[:, k], color=colors[k], linewidth=1.1, gid=f"wheel-{side}-R{paper_number(k)}"
         )
-        _robust_ylim(ax, speeds[:, k], "rad/s")
+        _robust_ylim(ax, speeds[:, k], "rad/s", peak=float(peaks[k]))
         ax.set_ylabel(f"ω{side_sub} (rad/s)")  # the panel label names the robot
         panel_label(ax, robot_label(result, k))
     time_axis(axes[-1, 0])
