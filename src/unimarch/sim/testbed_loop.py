@@ -2,10 +2,10 @@
 
 Reached through ``simulate(..., method="sampled", testbed=Testbed(...))``. With every option of the
 :class:`~unimarch.sim.testbed.Testbed` at zero the loop performs, operation for operation, the ideal
-sampled-data loop of :mod:`unimarch.simulate` and returns the same numbers.
+sampled-data loop of :mod:`unimarch.sim.sampled` and returns the same numbers.
 
 One control period ``[t_k, t_k + T_s)``
--------------------------------------
+---------------------------------------
 1. **Perceive.** The newest camera frame whose capture time plus latency is ``<= t_k`` gives the pose
    ``[x, y, theta]`` (with noise); a dropped frame is skipped, so the controller keeps the last pose and
    its age ``t_k - t_capture``. With ``compensation = "predict"`` the pose is propagated to ``t_k`` with the

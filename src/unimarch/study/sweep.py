@@ -126,7 +126,7 @@ _KERNEL_LOCK = threading.Lock()  # numba's default threading layer must not be e
 
 
 def run_chunk(plan_json: dict, first: int, stop: int, traj_dir: str | None = None) -> dict[str, list]:
-    """Compute runs ``first .. stop-1`` of a plan; returns the rows as columns (plain lists).
+    """Compute runs ``first`` to ``stop - 1`` of a plan; returns the rows as columns (plain lists).
 
     Pure: the result depends only on the plan and the ids (safe to run anywhere, in any order).
     """
