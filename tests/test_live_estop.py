@@ -187,19 +187,45 @@ def node(role: str):
         th.join(2)
 
 
+def _die_with_parent() -> None:
+    """In a child: SIGKILL when the parent (this script) dies, so a failed or timed-out trial run leaves no
+    controller, emulator or recorder behind."""
+    import ctypes
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
+
+
 def inside_trials(bag_dir: str):
     """A controller process, an emulator process and a recorder process stay up; the independent
     publisher sends one e-stop per trial; before each, the controller's and emulator's latches are reset."""
     env = {**os.environ, "CYCLONEDDS_URI": ""}
     ready = bag_dir + ".ready"
+    children = []
     recorder = subprocess.Popen([sys.executable, "-m", "unimarch", "live", "record", "--preset", "paper-4.3",
                                  "--dds-config", "environment", "--out", bag_dir, "--ready-file", ready],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
+                                preexec_fn=_die_with_parent)
+    children.append(recorder)
 
     def spawn(*args):
-        return subprocess.Popen([sys.executable, __file__, *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                stderr=subprocess.DEVNULL, text=True, env=env)
+        proc = subprocess.Popen([sys.executable, __file__, *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                stderr=subprocess.DEVNULL, text=True, env=env, preexec_fn=_die_with_parent)
+        children.append(proc)
+        return proc
 
+    try:
+        trials = _trials(recorder, spawn, ready)
+        recorder.send_signal(signal.SIGINT)
+        recorder.wait(20)
+    finally:
+        for proc in children:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    print(json.dumps({"trials": trials, "bag": read_estops(bag_dir)}))
+
+
+def _trials(recorder, spawn, ready) -> list:
     nodes = {role: spawn("node", role) for role in ("controller", "emulator")}
     publisher = spawn("independent_publisher")
 
@@ -231,9 +257,7 @@ def inside_trials(bag_dir: str):
     for proc in (*nodes.values(), publisher):
         proc.stdin.close()
         proc.wait(10)
-    recorder.send_signal(signal.SIGINT)
-    recorder.wait(20)
-    print(json.dumps({"trials": trials, "bag": read_estops(bag_dir)}))
+    return trials
 
 
 def read_estops(bag_dir: str) -> list:
