@@ -194,7 +194,7 @@ def closest_pair_sorted(pos, order):
 
 @inline
 def robot_orders(n):
-    """Two rows of ``0 .. n-1``: :func:`closest_pair_swept`'s orders by x and by y before the first sort."""
+    """Two rows of ``range(n)``: :func:`closest_pair_swept`'s orders by x and by y before the first sort."""
     order = np.empty((2, n), dtype=np.int64)
     for k in range(n):
         order[0, k] = k
