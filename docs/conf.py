@@ -134,7 +134,7 @@ sphinx_gallery_conf = {
     "reset_modules": ("matplotlib",),
     "capture_repr": (),
     "matplotlib_animations": False,
-    "image_scrapers": ("matplotlib",),
+    "image_scrapers": ("_ext.figure_scraper.scraper",),   # pyplot figures and unimarch's Agg-canvas ones
     "backreferences_dir": "api/backreferences",
     "doc_module": ("unimarch",),
     "inspect_global_variables": False,

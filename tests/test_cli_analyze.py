@@ -129,7 +129,7 @@ def test_tree_scenario(tmp_path):
     assert res.exit_code == 2 and "chain" in res.output
 
 
-@pytest.mark.parametrize("setting,needle", [("simulation.engine=numba", "tree formations only"),
+@pytest.mark.parametrize("setting,needle", [("simulation.engine=numba", "simulation.engine = 'numba'"),
                                             ("simulation.memory_limit=1e-9", "simulation.memory_limit")])
 def test_the_simulated_check_runs_with_the_scenarios_engine_and_memory_limit(setting, needle):
     # the simulated settling time is a run of the scenario: it takes every [simulation] setting (the engine and

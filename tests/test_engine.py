@@ -491,7 +491,8 @@ def test_engines_agree_on_a_formation_graph(law, method):
     """graph-5 (two followers with two weighted neighbours each), from rest: a switching run."""
     sc = load_preset("graph-5").with_override("controller.law", law)
     ref, fast = _both(sc, method, 1.0, **METHOD_KW[method])
-    assert len(ref.switches) >= 3 and fast.notes == ()
+    # on the compiled engine (no fallback note; other notes, e.g. rk4's chattering advice, may come)
+    assert len(ref.switches) >= 3 and not any("numpy reference" in note for note in fast.notes), fast.notes
     _assert_same(ref, fast)
     m_ref, m_fast = compute_metrics(ref, sc.robot), compute_metrics(fast, sc.robot)
     assert m_fast["J_integral"] == pytest.approx(m_ref["J_integral"], rel=1e-10)
