@@ -155,7 +155,7 @@ def node(role: str):
         def loop():
             while not quit_.is_set():
                 obj.waiter.wait(5_000_000)
-                obj.take_commands()
+                obj.take_estop()
     obj.set_start(now)
     threads = [threading.Thread(target=loop, daemon=True),
                threading.Thread(target=sniff, args=(quit_, arrivals), daemon=True)]

@@ -331,3 +331,72 @@ def test_the_controller_compiles_its_law_step_before_real_time():
     sc = load_preset("paper-4.3-live")
     Controller.compile_before_realtime(sc, live_settings(sc), ControlPlan(hosted=(0, 1, 2), start_ns=None,
                                                                           t_final=1.0))
+
+
+# ------------------------------------------------------------------------------------------ commands on arrival
+def test_arrival_is_the_source_time_within_the_window_else_the_wake_up():
+    from unimarch.live.emulator import arrival_ns
+
+    wake, mono, ms = T0 + 50 * 1_000_000, 7 * NS, 1_000_000
+    assert arrival_ns(wake - 3 * ms, wake, mono, 20 * ms) == mono - 3 * ms
+    assert arrival_ns(wake - 20 * ms, wake, mono, 20 * ms) == mono - 20 * ms
+    assert arrival_ns(wake - 21 * ms, wake, mono, 20 * ms) == mono          # another host's clock: not trusted
+    assert arrival_ns(wake + 1 * ms, wake, mono, 20 * ms) == mono           # from the future: not trusted
+
+
+class _Samples:
+    """A command reader's waiting samples, as ``RawReader.take_samples`` gives them."""
+
+    def __init__(self):
+        self.waiting = []
+
+    def take_samples(self):
+        out, self.waiting = self.waiting, []
+        return out
+
+
+def test_a_late_wake_up_applies_each_command_when_it_arrived_and_frames_see_it_in_order():
+    """The emulator woke 12 ms after a command arrived and after a frame was due: the robot turned from the
+    command's source time (the exact arc of the new set-point from then on), and the frame taken in between
+    shows the pose at the frame's time with the command already applied (closed-form unicycle arcs)."""
+    from types import SimpleNamespace
+
+    from unimarch.live.cdr import Codec
+    from unimarch.live.clock import ClockMap
+    from unimarch.live.emulator import Emulator
+    from unimarch.live.process import EventLog
+
+    twist = "geometry_msgs/msg/TwistStamped"
+    emu = Emulator.__new__(Emulator)          # the loop's bookkeeping without DDS
+    emu.world = RobotWorld(np.array([[0.0, 0.0, 0.4, 0.0]]))
+    emu.clock, emu.t0_mono = ClockMap(T0), 0      # wall clock = T0 + monotonic; t = 0 at monotonic 0
+    emu.cfg = SimpleNamespace(control_period=0.02, command_msg=twist)
+    emu.tb, emu.frame_dt, emu.n = Testbed(), 0.02, 1
+    emu.cmd_readers, emu.window = [_Samples()], (0, 2**62)
+    emu.bad_messages, emu.cmd_latency, emu.cmd_at_wake, emu.estopped = 0, [], 0, False
+    emu.cmd_received, emu.cmd_dropped = np.zeros(1, int), np.zeros(1, int)
+    emu.last_rx, emu.timed_out, emu.stopped = np.zeros(1), np.zeros(1, bool), np.zeros(1, bool)
+    emu.events, emu.labels = EventLog("emulate", T0), ["R1"]
+    frames = []
+    emu.count_readers = lambda: None
+    emu.capture = lambda j: (emu.world.advance(j * emu.frame_dt), frames.append((j, emu.world.pose()[0])))
+
+    ms = 1_000_000
+    sent = 31 * ms                      # the command left the controller at t = 31 ms (frame 2 is at 40 ms)
+    codec = Codec(twist, ("world",))
+    emu.cmd_readers[0].waiting = [(codec.encode(T0 + sent, [0.4, 0, 0, 0, 0, 1.5]),
+                                   SimpleNamespace(source_timestamp=T0 + sent))]
+    j = emu.catch_up(43 * ms, 2)        # woke at 43 ms: 12 ms late, after frame 2 was due
+
+    assert j == 3 and emu.cmd_at_wake == 0
+    (_, pose), = frames
+
+    def arc(t, v=0.4, w=1.5, ts=0.031):   # straight at v until ts, then the circle of radius v / w
+        x0 = v * ts
+        th = w * (t - ts)
+        return x0 + v / w * math.sin(th), v / w * (1 - math.cos(th)), th
+
+    np.testing.assert_allclose(pose, arc(0.040), atol=1e-12)
+    emu.world.advance(0.043)
+    np.testing.assert_allclose(emu.world.pose()[0], arc(0.043), atol=1e-12)
+    assert emu.last_rx[0] == pytest.approx(0.031)

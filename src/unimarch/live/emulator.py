@@ -3,7 +3,8 @@
 The robots
 ----------
 Unicycles (1) driven by velocity set-points, as a ros2_control diff-drive robot is: the newest command
-``(v, w)`` (``linear.x``, ``angular.z``) is applied from the moment it arrives, scaled so neither wheel
+``(v, w)`` (``linear.x``, ``angular.z``) is applied from the moment it arrives (its DDS source time, not
+when this process wakes up to read it: see :func:`arrival_ns`), scaled so neither wheel
 exceeds ``[robot] max_wheel_speed`` (curvature kept, :func:`~unimarch.sim.testbed.saturate_wheels`), and
 realised through the first-order velocity loop ``[command] wheel_lag`` if set. Between events the motion is
 integrated exactly (:func:`~unimarch.model.unicycle.zoh_propagate`; with a lag, in sub-steps of at most
@@ -47,10 +48,33 @@ from .cdr import ODOM_TWIST, TURTLE_POSE, Codec, decode_bool, encode_turtle_pose
 from .clock import ClockMap, percentiles, sleep_until
 from .process import EventLog, StopFlag, mark_ready, run_on_dds, save_npz_atomic, say, wait_for_start
 
-__all__ = ["RobotWorld", "EmulatorPlan", "run_emulator"]
+__all__ = ["RobotWorld", "EmulatorPlan", "arrival_ns", "run_emulator"]
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 _MS = 1_000_000
+
+
+def arrival_ns(source_ns: int, wake_ns: int, wake_mono_ns: int, window_ns: int) -> int:
+    """Monotonic time at which a command reached the robot, for one read at a wake-up.
+
+    A robot base applies a set-point when it arrives, whenever the emulator's loop gets the CPU to read it
+    (without real-time priority a wake-up can be several milliseconds late). The arrival is taken as the
+    sample's DDS source time (the writer's wall clock, the same clock when both run on one host; loopback
+    transport adds tens of microseconds), when that lies within ``window_ns`` before the wake-up. A source
+    time outside that window (another host's clock, a sample held back by the transport) is not trusted:
+    the command is applied at the wake-up.
+
+    Parameters
+    ----------
+    source_ns : int
+        The sample's ``SampleInfo.source_timestamp``, wall-clock ns.
+    wake_ns, wake_mono_ns : int
+        The wake-up, wall-clock and monotonic ns.
+    window_ns : int
+        The oldest accepted age of a sample at the wake-up, ns (the emulator uses one control period).
+    """
+    age = wake_ns - source_ns
+    return wake_mono_ns - age if 0 <= age <= window_ns else wake_mono_ns
 
 
 class RobotWorld:
@@ -191,6 +215,7 @@ class Emulator:
         self.cmd_received = np.zeros(n, int)
         self.cmd_dropped = np.zeros(n, int)
         self.cmd_latency: list[int] = []
+        self.cmd_at_wake = 0                      # commands applied at the wake-up (source time not trusted)
         self.bad_messages = 0
         self.stopped = np.zeros(n, bool)           # set-point (0, 0)
         self.pending: list = []                    # (deliver monotonic ns, seq, capture stamp, poses, mask)
@@ -238,39 +263,64 @@ class Emulator:
                                 stamp_ns=self.clock.to_realtime(now))
         self.estop_readers.relay()
 
-    def take_commands(self) -> None:
-        self.take_estop()
-        now = time.monotonic_ns()
-        t = self._world_time(now)
+    def read_commands(self, now: int) -> list[tuple[int, int, int | None, float, float]]:
+        """Every command waiting, as ``(arrival monotonic ns, robot, header stamp, v, w)`` by arrival."""
+        rx = self.clock.to_realtime(now)
+        window = int(self.cfg.control_period * 1e9)
         got = []
         for i, reader in enumerate(self.cmd_readers):
-            for data in reader.take():
+            for data, info in reader.take_samples():
                 try:
                     stamp, v, _, w = read_twist(self.cfg.command_msg, data)
                 except (ValueError, struct.error):
                     self.bad_messages += 1
                     continue
-                got.append((i, stamp, v, w))
-        if not got:
-            return
+                at = arrival_ns(info.source_timestamp, rx, now, window)
+                self.cmd_at_wake += at == now
+                got.append((at, i, stamp, v, w))
+                if stamp is not None:
+                    self.cmd_latency.append(rx - stamp)
+        got.sort(key=lambda c: c[0])
+        return got
+
+    def apply_command(self, at: int, i: int, stamp: int | None, v: float, w: float) -> None:
+        """Robot ``i``'s new set-point from ``at`` (monotonic ns) on, the world moved there first."""
+        t = max(self._world_time(at), self.world.t)
         self.world.advance(t)
-        rx = self.clock.to_realtime(now)
+        rx = self.clock.to_realtime(at)
+        if self.window[0] <= (stamp if stamp is not None else rx) <= self.window[1]:
+            self.cmd_received[i] += 1
         loss = self.tb.command.loss_probability
-        for i, stamp, v, w in got:
-            if self.window[0] <= (stamp if stamp is not None else rx) <= self.window[1]:
-                self.cmd_received[i] += 1
-            if stamp is not None:
-                self.cmd_latency.append(rx - stamp)
-            if loss > 0 and self.loss_rng.random() < loss:
-                self.cmd_dropped[i] += 1
-                continue
-            if self.estopped:
-                continue
-            self.last_rx[i] = max(t, 0.0)
-            if self.timed_out[i]:
-                self.timed_out[i] = False
-                self.events.add("commands again", self.labels[i], stamp_ns=rx)
-            self._set(i, v, w, "zero command" if v == 0.0 and w == 0.0 else "command", t)
+        if loss > 0 and self.loss_rng.random() < loss:
+            self.cmd_dropped[i] += 1
+            return
+        if self.estopped:
+            return
+        self.last_rx[i] = max(t, 0.0)
+        if self.timed_out[i]:
+            self.timed_out[i] = False
+            self.events.add("commands again", self.labels[i], stamp_ns=rx)
+        self._set(i, v, w, "zero command" if v == 0.0 and w == 0.0 else "command", t)
+
+    def catch_up(self, now: int, j: int) -> int:
+        """Commands and camera frames up to ``now`` in the order they happened; the next frame's index.
+
+        A command that arrived before a frame was due moves the robot before that frame is taken, so
+        neither a late wake-up nor the order of the reads changes what the camera sees."""
+        commands = self.read_commands(now)
+        k = 0
+        while True:
+            frame_at = self._mono(j * self.frame_dt)
+            if k < len(commands) and (commands[k][0] <= frame_at or frame_at > now):
+                self.apply_command(*commands[k])
+                k += 1
+            elif frame_at <= now:
+                if j % 25 == 0:
+                    self.count_readers()
+                self.capture(j)
+                j += 1
+            else:
+                return j
 
     def check_timeouts(self, t: float) -> None:
         if t <= 0.0:
@@ -362,12 +412,8 @@ class Emulator:
                 elif remaining > 0 and wake < next_phys:
                     sleep_until(wake)
                 now = time.monotonic_ns()
-                while self._mono(j * self.frame_dt) <= now:
-                    if j % 25 == 0:
-                        self.count_readers()
-                    self.capture(j)
-                    j += 1
-                self.take_commands()
+                j = self.catch_up(now, j)
+                self.take_estop()
                 self.deliver(now)
                 if now >= next_phys:
                     t = self._world_time(now)
@@ -390,6 +436,7 @@ class Emulator:
             self.plan.stats, frames_sent=self.frames_sent, frames_dropped=self.frames_dropped,
             frames_blacked_out=self.frames_blacked, commands_received=self.cmd_received,
             commands_dropped=self.cmd_dropped, command_latency_ns=np.array(self.cmd_latency, dtype=np.int64),
+            commands_applied_at_wake=np.array(self.cmd_at_wake),
             saturated_commands=self.world.saturated, bad_messages=np.array(self.bad_messages),
             frame_period=np.array(self.frame_dt), events=np.array(self.events.to_json()),
         )
