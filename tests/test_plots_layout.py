@@ -218,3 +218,40 @@ def test_the_trajectory_figure_draws_every_link_of_a_graph(name):
             assert set(gids) == expected and len(gids) % len(edges) == 0
     finally:
         pyplot().close(fig)
+
+
+def time_label_problems(fig) -> list[str]:
+    """Time labels of a trajectory figure that overlap each other or cover a robot drawn at an instant."""
+    from matplotlib.patches import Polygon
+
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    labels = [a for a in ax.texts if a.get_gid() == "time-label"]
+    boxes = [a.get_bbox_patch().get_window_extent(r) if a.get_bbox_patch() else a.get_window_extent(r)
+             for a in labels]
+    glyphs = [p for p in ax.patches if isinstance(p, Polygon)]
+    centres = [p.get_window_extent(r) for p in glyphs]
+    problems = []
+    for i, (a, bb) in enumerate(zip(labels, boxes, strict=True)):
+        for b, other in zip(labels[i + 1:], boxes[i + 1:], strict=True):
+            if _overlap(bb, other):
+                problems.append(f"{a.get_text()!r} overlaps {b.get_text()!r}")
+        for g in centres:
+            cx, cy = 0.5 * (g.x0 + g.x1), 0.5 * (g.y0 + g.y1)
+            if bb.x0 < cx < bb.x1 and bb.y0 < cy < bb.y1:
+                problems.append(f"{a.get_text()!r} covers a robot at ({cx:.0f}, {cy:.0f}) px")
+    return problems
+
+
+@pytest.mark.parametrize("name", ["paper-4.1", "paper-4.3", "graph-5", "tree-6"])
+def test_time_labels_sit_clear_of_each_other_and_of_the_robots(name):
+    """Fig. 3's instants: on paper-4.1's parabola the leader is near the origin at 0, 11.1 and 20 s, where
+    the labels once piled up on the robots (issue 19)."""
+    from unimarch.viz.figures import fig_trajectories
+
+    sc = load_preset(name) if name != "tree-6" else _tree6()
+    fig = fig_trajectories(sc.run())
+    labels = [a for a in fig.axes[0].texts if a.get_gid() == "time-label"]
+    assert len(labels) >= 3
+    assert time_label_problems(fig) == []

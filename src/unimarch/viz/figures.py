@@ -77,14 +77,28 @@ def instant_indices(states: np.ndarray, count: int) -> np.ndarray:
     return np.array(sorted(chosen))
 
 
-_LABEL_OFFSETS = ((0, 13), (0, -20), (40, 13), (-40, 13), (40, -20), (-40, -20), (0, 26), (0, -33))
+# Candidate label offsets (points): nearest first, in rings around the leader (a label further out gets a
+# leader line).
+_LABEL_OFFSETS = tuple(
+    (int(round(r * np.cos(a))), int(round(r * np.sin(a))))
+    for r in (15, 26, 40, 56, 74)
+    for a in np.deg2rad((90, 270, 30, 150, 330, 210, 0, 180, 60, 120, 300, 240))
+)
+_LABEL_HALF = np.array([34.0, 9.0])   # half width and height of a "t = 11.1 s" label at 7.5 pt, in points
+_LEADER_LINE = 22.0                   # offsets farther than this (points) get a thin line to the leader
 
 
-def _free_offset(anchor_pts: np.ndarray, placed: list[np.ndarray]) -> tuple[int, int]:
-    """The first label offset (points) whose label would not overlap one already placed; records it."""
+def _free_offset(anchor_pts: np.ndarray, placed: list[np.ndarray], obstacles: np.ndarray | None = None,
+                 radius: float = 0.0) -> tuple[int, int]:
+    """The nearest label offset (points) whose label box overlaps neither a label already placed nor a
+    disc of ``radius`` points about any of ``obstacles`` (the robots drawn, in points); records it."""
     for off in _LABEL_OFFSETS:
         centre = anchor_pts + off
-        if all(abs(centre[0] - c[0]) > 38 or abs(centre[1] - c[1]) > 11 for c in placed):
+        clear_of_labels = all(np.any(np.abs(centre - c) > 2 * _LABEL_HALF) for c in placed)
+        if clear_of_labels and (
+            obstacles is None
+            or np.all(np.hypot(*np.maximum(np.abs(obstacles - centre) - _LABEL_HALF, 0.0).T) > radius)
+        ):
             placed.append(centre)
             return off
     placed.append(anchor_pts + _LABEL_OFFSETS[0])
@@ -186,6 +200,7 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
     lead = result.formation.leader
     size = glyph_size(result.states, result.path, crowded=many)
     placed: list[np.ndarray] = []  # centres of the time labels already drawn, in points
+    robots_pts = result.states[idx][..., :2].reshape(-1, 2) * pts_per_m   # every glyph drawn, in points
     # a graph's links (several neighbours per robot) at every instant make a web across the plot: they are
     # drawn at the last instant only, the other instants show the robots alone
     linked = set(idx.tolist()) if result.formation.is_tree else {int(idx[-1])}
@@ -205,7 +220,7 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
                         gid=f"link-R{paper_number(k)}-R{paper_number(p)}")
             for k in range(result.n):
                 draw_glyph(ax, st[k, 0], st[k, 1], st[k, 3], size, colors[k], eta4=eta4[k])
-        offset = _free_offset(st[lead, :2] * pts_per_m, placed)
+        offset = _free_offset(st[lead, :2] * pts_per_m, placed, robots_pts, 0.6 * size * pts_per_m)
         ax.annotate(
             f"t = {result.t[i]:.3g} s",
             (st[lead, 0], st[lead, 1]),
@@ -214,7 +229,13 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
             fontsize=7.5,
             color="0.15",
             ha="center",
+            va="center",
             zorder=7,
+            gid="time-label",
+            arrowprops=(
+                {"arrowstyle": "-", "color": "0.45", "linewidth": 0.6, "shrinkA": 0, "shrinkB": 2}
+                if np.hypot(*offset) > _LEADER_LINE else None
+            ),
             bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.75},
             clip_on=True,  # a label near the edge is cut at the axes rather than run under the legend
         )
