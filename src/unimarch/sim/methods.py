@@ -139,8 +139,10 @@ def _run_physics(controller, path, x0: np.ndarray, settings: SimulationSettings,
         raise InputError("simulation.method = 'physics' needs the robots' physical parameters: a [robot] table "
                          "(robot.preset = 'ysr-a-assumed', or docs/physics.md), or simulate(..., physics=...)")
     s = settings
+    # the loop is the numpy testbed loop (engine is "numpy" for every testbed); its law runs compiled as the
+    # engine asked for allows (simulation.engine)
     return simulate_physics(controller, path, x0, float(s.t_final), control_period=s.control_period,
-                            output_dt=s.output_dt, testbed=testbed, physics=s.physics)
+                            output_dt=s.output_dt, testbed=testbed, physics=s.physics, engine=s.engine)
 
 
 register_method(Method("continuous", _run_continuous, engines=("numpy", "numba")))

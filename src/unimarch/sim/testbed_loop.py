@@ -49,7 +49,7 @@ from .settings import step_count
 from .testbed import Testbed, wheel_scale
 
 __all__ = ["TestbedResult", "simulate_testbed", "testbed_metrics", "switch_counts", "Ramp", "Motion",
-           "predict_pose"]
+           "predict_pose", "sample_times"]
 
 _EPS = 1e-9  # seconds: tolerance of time comparisons (frame arrival, timeouts, dwell)
 _POSE = [X, Y, THETA]
@@ -234,6 +234,7 @@ class _Setup:
     qfrac: np.ndarray   # the metric samples, whatever output_dt
     plant: object = None      # None: the kinematic robots; else .propagate(ramp, period, taus, qtaus, frames)
     method: str = "sampled"   # the result's method label
+    law: object = None        # None: controller.control; else .control(state, mode, row) at the sample row
 
 
 @dataclass(kw_only=True)
@@ -320,13 +321,17 @@ def _decide_mode(setup: _Setup, st: _LoopState, t: float) -> np.ndarray:
     return new
 
 
-def _sample(setup: _Setup, st: _LoopState, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Steps 1-3 at ``t``: the new mode, the law's ``[u, w]`` (before limits), the pose used and its age."""
+def _sample(setup: _Setup, st: _LoopState, t: float,
+            row: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Steps 1-3 at ``t`` (sample ``row``): the new mode, the law's ``[u, w]`` (before limits), the pose used and
+    its age."""
     pose, t_pose = _perceive(setup, st.history, t)
     mode = _decide_mode(setup, st, t)
     state = np.empty((st.xi.size, 4))
     state[:, _POSE] = pose
     state[:, XI] = st.xi
+    if setup.law is not None:
+        return mode, setup.law.control(state, mode, row), pose, t - t_pose
     m, dm, ddm = setup.path.evaluate(t)
     inputs, _ = setup.controller.control(state, mode, m, dm, ddm)
     return mode, inputs, pose, t - t_pose
@@ -445,9 +450,9 @@ class _Recorder:
         )
 
 
-def _control_period(setup: _Setup, st: _LoopState, rec: _Recorder, t: float, period: float) -> None:
-    """One control period ``[t, t + period)``, steps 1-5 of the module docstring; advances ``st``."""
-    mode, inputs, pose_used, age = _sample(setup, st, t)
+def _control_period(setup: _Setup, st: _LoopState, rec: _Recorder, t: float, period: float, row: int) -> None:
+    """One control period ``[t, t + period)`` (sample ``row``), steps 1-5 of the module docstring; advances ``st``."""
+    mode, inputs, pose_used, age = _sample(setup, st, t, row)
     st.mode = mode
     inputs[:, 0] = setup.testbed.limits.clip_acceleration(inputs[:, 0], st.xi, period)
     st.history.append((t, period, st.xi.copy(), inputs.copy()))
@@ -477,7 +482,7 @@ def _control_period(setup: _Setup, st: _LoopState, rec: _Recorder, t: float, per
 
 def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.ndarray, t_final: float, *,
                      control_period: float, output_dt: float, testbed: Testbed, plant=None,
-                     method: str = "sampled") -> TestbedResult:
+                     method: str = "sampled", law=None) -> TestbedResult:
     """Simulate the closed loop on a testbed; see the module docstring for one period's steps.
 
     Parameters
@@ -496,6 +501,10 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
         returns the period's :class:`Motion` (the rigid bodies of :mod:`unimarch.sim.physics.plant`).
     method : str
         The result's ``method`` label.
+    law : callable, optional
+        None: the law is ``controller.control`` (the numpy reference). Else a function of the sample times
+        (:func:`sample_times`) returning an object whose ``control(state, mode, row)`` gives the ``[u, w]``
+        at ``times[row]`` (:class:`unimarch.sim.compiled_law.CompiledLaw`).
 
     Returns
     -------
@@ -507,17 +516,24 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
     periods = step_count(t_final, control_period)
     sub = step_count(control_period, output_dt)
     setup = _Setup(controller, path, testbed, camera, loss_rng, frac=np.arange(sub) / sub,
-                   qfrac=np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS, plant=plant, method=method)
+                   qfrac=np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS, plant=plant, method=method,
+                   law=None if law is None else law(sample_times(t_final, control_period)))
     st = _LoopState.initial(x0, initial_mode(x0[:, XI], controller.commutation))
     init_modes = st.mode.copy()
     rec = _Recorder()
     camera.start(x0[:, _POSE])
     for k in range(periods):
         t = k * control_period
-        _control_period(setup, st, rec, t, min(control_period, t_final - t))
-    mode_f, inputs, _, _ = _sample(setup, st, t_final)   # the input the controller would apply at t_final
+        _control_period(setup, st, rec, t, min(control_period, t_final - t), k)
+    mode_f, inputs, _, _ = _sample(setup, st, t_final, periods)   # the input the controller would apply at t_final
     rec.final(t_final, st, inputs, mode_f)
     return rec.result(setup, init_modes, st.switches)
+
+
+def sample_times(t_final: float, control_period: float) -> np.ndarray:
+    """The loop's sample times: ``k T_s`` for each period ``k`` and ``t_final`` last (seconds)."""
+    periods = step_count(t_final, control_period)
+    return np.append(np.arange(periods) * control_period, t_final)
 
 
 # ---------------------------------------------------------------------------------------------- metrics

@@ -86,7 +86,8 @@ class PhysicsResult(TestbedResult):
 
 
 def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, control_period: float,
-                     output_dt: float, testbed: Testbed | None, physics: PhysicsSettings) -> PhysicsResult:
+                     output_dt: float, testbed: Testbed | None, physics: PhysicsSettings,
+                     engine: str = "auto") -> PhysicsResult:
     """Simulate the sampled-data loop with MuJoCo robots.
 
     Parameters
@@ -100,6 +101,9 @@ def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, contro
         ``robot`` geometry, if any, must be the physical robot's.
     physics : PhysicsSettings
         The robot and the physics rate.
+    engine : {"auto", "numpy", "numba"}
+        Who computes the law each period: the compiled per-robot step (:mod:`unimarch.sim.compiled_law`;
+        ``"auto"`` where it covers the controller), or the numpy reference ``GroupController.control``.
 
     Returns
     -------
@@ -109,7 +113,7 @@ def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, contro
     ------
     InputError
         A testbed robot other than the physical one (``command.wheel_lag`` is not used: the servos stand
-        for it, and a note says so).
+        for it, and a note says so); ``engine = "numba"`` for a controller the compiled step does not cover.
     MissingExtraError
         MuJoCo is not installed.
     """
@@ -128,9 +132,10 @@ def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, contro
     if testbed.robot is not None and testbed.robot != drive:
         raise InputError("the testbed's robot geometry differs from the physical robot's; give one [robot]")
     testbed = dataclasses.replace(testbed, robot=drive)
+    law = _law(controller, path, engine)
     plant = PhysicsPlant(physics.robot, x0, physics.rate)
     base = simulate_testbed(controller, path, x0, t_final, control_period=control_period, output_dt=output_dt,
-                            testbed=testbed, plant=plant, method="physics")
+                            testbed=testbed, plant=plant, method="physics", law=law)
     rec = plant.record
     contacts = tuple((pair, rec.first_contact[pair], rec.pair_time[pair]) for pair in sorted(rec.first_contact))
     return PhysicsResult(
@@ -139,6 +144,21 @@ def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, contro
         time_slipping=rec.time_slipping.copy(), peak_skid=rec.peak_skid.copy(),
         time_in_contact=rec.time_in_contact.copy(), period_torque=np.array(rec.period_torque),
         period_slip=np.array(rec.period_slip), contacts=contacts, notes=tuple(notes))
+
+
+def _law(controller, path, engine: str):
+    """The loop's ``law`` argument for ``engine``: None (numpy) or a builder of the compiled law."""
+    if engine == "numpy":
+        return None
+    from ..compiled_law import compiled_law
+
+    def build(times):
+        law, why = compiled_law(controller, path, times)
+        if law is None and engine == "numba":
+            raise InputError(f"simulation.engine = 'numba': {why}; set simulation.engine = 'auto' or 'numpy'")
+        return law
+
+    return build
 
 
 def physics_metrics(result: PhysicsResult) -> dict:

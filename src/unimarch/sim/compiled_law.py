@@ -1,0 +1,137 @@
+"""Every robot's law at a sample time through the compiled per-robot step: what the sampled-data loops call
+instead of :meth:`~unimarch.model.controller.GroupController.control` where the compiled engine is taken.
+
+The step is the live controller's (:func:`unimarch.sim.kernels.agent.hosted_laws`, built from the one
+compiled copy of each law piece): every robot is hosted, in the formation's breadth-first order, so an eta2
+follower reads its parent's acceleration of the same instant. The path terms and eq. (17) come from the path
+table (:func:`unimarch.sim.batch.path_table`, the reference functions) at the loop's sample times. The
+result equals the numpy law to rounding (``tests/test_compiled_law.py``), not bit for bit: the kernels'
+sin/cos and operation order are their own.
+
+Covered: the paper's laws eta1-eta3 on a tree formation, without collision avoidance. Elsewhere
+:func:`compiled_law` says why not and the caller keeps the numpy law.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from ..model.agent import agents_for
+from ..model.laws import Law
+from ..model.unicycle import X, Y
+
+__all__ = ["CompiledLaw", "compiled_law"]
+
+
+def compiled_law(controller, path, times: np.ndarray) -> tuple[CompiledLaw | None, str]:
+    """The compiled group law of ``controller`` at ``times``, or None and why it cannot run.
+
+    Parameters
+    ----------
+    controller : GroupController
+        The law, formation, gains and commutation.
+    path : ReferencePath
+        The leader's path m(t).
+    times : (G,) array
+        The sample times the loop will ask for (seconds), row ``k`` for :meth:`CompiledLaw.control`.
+
+    Returns
+    -------
+    law : CompiledLaw or None
+    why : str
+        Empty, or why the numpy law runs instead.
+    """
+    law = str(getattr(controller, "law", ""))
+    if law not in ("eta1", "eta2", "eta3"):
+        return None, f"the compiled step runs eta1-eta3 only (law {law})"
+    if getattr(controller, "avoidance", None) is not None:
+        return None, "the compiled step has no collision avoidance"
+    if not controller.formation.is_tree:
+        return None, "the compiled step of a sampled-data loop runs tree formations only"
+    try:
+        from .kernels import agent as kernel
+    except Exception as exc:   # numba is a core dependency; a broken install must still leave the reference
+        return None, f"the compiled step is unavailable ({type(exc).__name__}: {exc})"
+    return CompiledLaw(controller, path, times, kernel), ""
+
+
+class CompiledLaw:
+    """:meth:`GroupController.control`'s inputs through the compiled step; build it with :func:`compiled_law`.
+
+    Parameters
+    ----------
+    controller : GroupController
+    path : ReferencePath
+    times : (G,) array
+        Sample times (seconds).
+    kernel : module
+        :mod:`unimarch.sim.kernels.agent`.
+    """
+
+    def __init__(self, controller, path, times: np.ndarray, kernel) -> None:
+        from .batch import gain_row, path_table
+        from .kernels.layout import LAW_CODES
+
+        f = controller.formation
+        self.controller, self.path, self.kernel = controller, path, kernel
+        c = controller.commutation
+        self.times = np.asarray(times, dtype=float)
+        self.table = path_table(path, self.times, c.theta_reading, c.eta4_reading)
+        self.order = np.array(f.order, dtype=np.int64)               # parents before their followers
+        rank = np.empty(f.n, dtype=np.int64)
+        rank[self.order] = np.arange(f.n)
+        parents = np.array(f.parents, dtype=np.int64)[self.order]
+        self.leader = parents < 0
+        self.parent = np.where(self.leader, self.order, parents)     # the leader reads itself (never used)
+        self.local = np.where(self.leader, -1, rank[np.maximum(parents, 0)]).reshape(f.n, 1)
+        agents = [agents_for(controller)[k] for k in self.order]
+        bits = kernel.SIGNAL_BITS
+        self.needs = np.array([sum(bits[s] for s in a.required if s in bits) for a in agents], dtype=np.int64)
+        self.offset = np.array([a.offset for a in agents], dtype=float).reshape(f.n, 1, 2)
+        self.weight = np.ones((f.n, 1))
+        self.signals = np.full((f.n, 1, kernel.SIGNAL_COLUMNS), np.nan)
+        self.code = LAW_CODES[Law(controller.law)]
+        self.raw = c.angle_error == "raw"
+        self.gains = gain_row(controller.gains)
+        self.active = np.ones(f.n, dtype=bool)
+        self._out = {k: np.empty((f.n, 2)) for k in ("inputs", "accel", "velocity")}
+        self._missing = np.empty(f.n, dtype=np.int64)
+
+    def control(self, state: np.ndarray, mode: np.ndarray, row: int) -> np.ndarray:
+        """Every robot's ``[u, w]`` ``(n, 2)`` at ``times[row]`` (array order, as ``GroupController.control``).
+
+        Parameters
+        ----------
+        state : (n, 4)
+            ``[x, y, xi, theta]`` per robot, array order.
+        mode : (n,) int
+            :class:`~unimarch.model.switching.Mode` per robot.
+        row : int
+            The sample time's row of ``times``.
+
+        Raises
+        ------
+        SimulationError
+            A non-finite input (the numpy law is asked again for the reference's error).
+        InputError
+            A signal the law needs is nan (e.g. a path term).
+        """
+        k, o = self.kernel, self.order
+        st = np.ascontiguousarray(state[o], dtype=float)
+        self.signals[:, 0, k.POS] = state[self.parent, X]
+        self.signals[:, 0, k.POS + 1] = state[self.parent, Y]
+        out = self._out
+        bad = k.hosted_laws(self.code, self.raw, self.gains, self.table, row, st, np.asarray(mode, np.int8)[o],
+                            self.active, self.leader, self.needs, self.local, self.signals, self.offset, self.weight,
+                            out["inputs"], out["accel"], out["velocity"], self._missing)
+        inputs = np.empty((o.size, 2))
+        inputs[o] = out["inputs"]
+        if bad or not np.all(np.isfinite(inputs)):
+            self._reference(state, mode, row)   # raises the reference's error
+            raise InputError(f"the compiled law lacks a signal (bits {bad}) where the numpy law has it")
+        return inputs
+
+    def _reference(self, state, mode, row) -> None:
+        m, dm, ddm = self.path.evaluate(float(self.times[row]))
+        self.controller.control(state, mode, m, dm, ddm)
