@@ -122,8 +122,8 @@ def test_the_message_names_the_kernel_the_time_and_the_cache(tmp_path):
 def test_every_entry_kernel_named_in_the_table_is_a_compiled_kernel():
     import numba
 
-    from unimarch.sim.kernels import agent, continuous, lanes, scalar, simd
+    from unimarch.sim.kernels import agent, continuous, lanes, scalar, servo, simd
 
-    dispatchers = {name for m in (agent, continuous, lanes, scalar, simd) for name, v in vars(m).items()
+    dispatchers = {name for m in (agent, continuous, lanes, scalar, servo, simd) for name, v in vars(m).items()
                    if isinstance(v, numba.core.registry.CPUDispatcher)}
     assert set(cache.ENTRY_KERNELS) <= dispatchers, set(cache.ENTRY_KERNELS) - dispatchers

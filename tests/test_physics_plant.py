@@ -151,3 +151,25 @@ def test_gentle_commands_follow_the_arc_for_any_speed_and_turn(v, w, theta):
     exact = zoh_propagate(x0, np.array([[0.0, w]]), 2.0)[0]
     assert np.hypot(*(plant.state[0, :2] - exact[:2])) < 1e-3
     assert abs(plant.state[0, 3] - exact[3]) < 0.01
+
+
+def test_the_compiled_servo_step_gives_the_numpy_plants_bits(monkeypatch):
+    """Servos, skid drag and contacts through ``kernels/servo.py`` and through the plant's numpy ``_servo``."""
+    pytest.importorskip("numba")
+    from unimarch.sim.physics import plant as plant_module
+
+    def run():
+        x0 = np.array([[0.0, 0.0, 0.0, 0.0], [0.2, 0.0, 0.1, np.pi], [0.0, 0.5, 0.0, 1.0]])
+        plant = PhysicsPlant(YSR, x0, 500)
+        out = [drive(plant, [0.5, 0.2, -0.3], [0.0, 0.0, 6.0], 0.6, every_step=True)[1],
+               drive(plant, [-0.2, 0.3, 0.05], [2.0, -1.0, 0.1], 0.4, every_step=True)[1]]
+        rec = plant.record
+        return np.concatenate(out), rec.peak_torque, rec.time_at_limit, rec.peak_slip, rec.first_contact
+
+    compiled = run()
+    monkeypatch.setattr(plant_module, "_servo_kernel", lambda: None)
+    reference = run()
+    assert compiled[2].max() > 0 and compiled[4]   # the torque limit and a contact were reached
+    for a, b in zip(compiled[:4], reference[:4], strict=True):
+        assert np.array_equal(a, b)
+    assert compiled[4] == reference[4]

@@ -71,6 +71,8 @@ ENTRY_KERNELS = {
     "hosted_laws": ("the live controller's laws", 5),
     "hosted_modes": ("the live controller's rule (16)", 1),
     "agent_command": ("one robot's compiled control step", 5),
+    # the physics plant's servos and skid drag between two MuJoCo steps
+    "servo_step": ("the physics plant's wheel servos", 1),
 }
 
 
@@ -126,14 +128,15 @@ CACHE_ENABLED = prepare(CACHE_DIR)
 
 
 def compiled(fn=None, **options):
-    """``numba.njit`` with :data:`OPTIONS`, cached in :data:`CACHE_DIR`: ``@compiled``, ``@compiled(parallel=True)``."""
+    """``numba.njit`` with :data:`OPTIONS`, cached in :data:`CACHE_DIR`: ``@compiled``, ``@compiled(parallel=True)``
+    (an option given here replaces the one of :data:`OPTIONS`)."""
 
     def decorate(f):
         with _LOCK:
             saved = numba.config.CACHE_DIR
             numba.config.CACHE_DIR = str(CACHE_DIR)
             try:
-                return numba.njit(cache=CACHE_ENABLED, **OPTIONS, **options)(f)
+                return numba.njit(cache=CACHE_ENABLED, **{**OPTIONS, **options})(f)
             finally:
                 numba.config.CACHE_DIR = saved
 

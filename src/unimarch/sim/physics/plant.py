@@ -82,6 +82,15 @@ class PhysicsRecord:
                                                           "time_slipping", "peak_skid", "time_in_contact")})
 
 
+def _servo_kernel():
+    """The compiled servo step, or None where numba does not import (the numpy :meth:`PhysicsPlant._servo`)."""
+    try:
+        from ..kernels.servo import servo_step
+    except Exception:   # numba is a core dependency; a broken install must still leave the numpy plant
+        return None
+    return servo_step
+
+
 class PhysicsPlant:
     """``n`` MuJoCo robots started at ``x0``, stepped at ``rate`` Hz.
 
@@ -131,6 +140,7 @@ class PhysicsPlant:
         self._set_initial(x0, np.zeros(n) if w0 is None else np.asarray(w0, dtype=float))
         self._force[:, 2] = robot.skid_load            # the skid holds up its share of the weight
         self._drag = robot.caster_friction * robot.skid_load
+        self._skid = np.array([self._drag, robot.skid_distance, robot.com_offset, SKID_CREEP])
         self.integral = np.zeros((n, 2))   # the PI loops' integrators (rad)
         self.kp, self.ki = robot.servo_gains
         self.record = PhysicsRecord.empty(n, self.h)
@@ -183,27 +193,25 @@ class PhysicsPlant:
     def run(self, omega_ref: np.ndarray) -> np.ndarray:
         """Physics steps with the wheels' PI loops following ``omega_ref`` ``(S, n, 2)`` (rad/s), one row a step.
 
-        Returns the poses after each step, ``(S, n, 6)`` as :meth:`_pose`; updates :attr:`record`.
+        Returns the poses after each step, ``(S, n, 6)`` as :meth:`_pose`; updates :attr:`record`. Between
+        two MuJoCo steps the servos, the skid drag and the record of the state run in one compiled call
+        (:func:`unimarch.sim.kernels.servo.servo_step`) where numba imports, else in numpy (:meth:`_servo`).
         """
+        omega_ref = np.ascontiguousarray(omega_ref, dtype=float)
         steps = omega_ref.shape[0]
         n, h, lim = self.n, self.model.opt.timestep, self.robot.max_torque
-        kp, ki, share = self.kp, self.ki, lim * TORQUE_LIMIT_SHARE
-        qpos, qvel, ctrl, integral = self._qpos, self._qvel, self._ctrl, self.integral
-        qs, vs = np.empty((steps, n, QPOS_PER_ROBOT)), np.empty((steps, n, QPOS_PER_ROBOT))
+        qs, vs = np.empty((steps + 1, n, QPOS_PER_ROBOT)), np.empty((steps + 1, n, QPOS_PER_ROBOT))
         torques = np.empty((steps, n, 2))
-        drag = self._skid_drag if self._drag > 0 else None
+        gains = np.array([self.kp, self.ki, h, lim * TORQUE_LIMIT_SHARE])
         contacts = []
         step, model, data, geom_robot = self._mj.mj_step, self.model, self.data, self._robot_of_geom
+        servo = _servo_kernel() or self._servo
+        qpos, qvel, ctrl, xfrc = data.qpos, data.qvel, data.ctrl, data.xfrc_applied
+        integral, skid = self.integral, self._skid
         wheels = 2 * n   # contacts when every wheel is on the floor and no chassis touches another
         for j in range(steps):
-            error = omega_ref[j] - qvel[:, 4:6]
-            torque = kp * error + ki * (integral + error * h)
-            integral += error * (h * (np.abs(torque) < share))   # conditional integration: no wind-up at the limit
-            ctrl[:] = torque                                      # MuJoCo clamps it to ctrlrange (= the limit)
-            if drag is not None:
-                drag()
+            servo(j, omega_ref, qpos, qvel, ctrl, xfrc, integral, qs, vs, torques, gains, skid)
             step(model, data)
-            qs[j], vs[j], torques[j] = qpos, qvel, torque
             # level chassis on spheres: each wheel has its one floor contact, so more contacts mean a chassis
             # contact; the list is read in full also when fewer (a wheel off the floor)
             if data.ncon != wheels:
@@ -211,12 +219,26 @@ class PhysicsPlant:
                 touch = (who[:, 0] >= 0) & (who[:, 1] >= 0)
                 if touch.any():
                     contacts.append((j, who[touch]))
+        qs[steps], vs[steps] = self._qpos, self._qvel
         np.clip(torques, -lim, lim, out=torques)
-        poses = self._pose(qs, vs)
-        self._account(poses, vs, np.abs(torques), contacts, h)
+        poses = self._pose(qs[1:], vs[1:])
+        self._account(poses, vs[1:], np.abs(torques), contacts, h)
         self.t += steps * h
         self.pose = poses[-1]
         return poses
+
+    def _servo(self, j, omega_ref, qpos, qvel, ctrl, xfrc, integral, qs, vs, torques, gains, skid) -> None:
+        """:func:`~unimarch.sim.kernels.servo.servo_step` in numpy (numba missing): the same arguments."""
+        kp, ki, h, share = gains
+        q, v = self._qpos, self._qvel
+        qs[j], vs[j] = q, v
+        error = omega_ref[j] - v[:, 4:6]
+        torque = kp * error + ki * (integral + error * h)
+        integral += error * (h * (np.abs(torque) < share))   # conditional integration: no wind-up at the limit
+        self._ctrl[:] = torque                                # MuJoCo clamps it to ctrlrange (= the limit)
+        torques[j] = torque
+        if self._drag > 0:
+            self._skid_drag()
 
     def _account(self, poses: np.ndarray, vs: np.ndarray, torque: np.ndarray, contacts: list, h: float) -> None:
         rec = self.record
