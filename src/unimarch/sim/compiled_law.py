@@ -85,7 +85,8 @@ class CompiledLaw:
         self.leader = parents < 0
         self.parent = np.where(self.leader, self.order, parents)     # the leader reads itself (never used)
         self.local = np.where(self.leader, -1, rank[np.maximum(parents, 0)]).reshape(f.n, 1)
-        agents = [agents_for(controller)[k] for k in self.order]
+        every = agents_for(controller)
+        agents = [every[k] for k in self.order]
         bits = kernel.SIGNAL_BITS
         self.needs = np.array([sum(bits[s] for s in a.required if s in bits) for a in agents], dtype=np.int64)
         self.offset = np.array([a.offset for a in agents], dtype=float).reshape(f.n, 1, 2)
