@@ -55,3 +55,42 @@ def test_the_wheel_limit_applies_and_a_large_turn_meets_the_torque_limit(scenari
     assert world.saturated[0] == 1
     assert world.plant.record.time_at_limit[0] > 0.02
     assert abs(w) < 40.0 * 0.025 / 0.035 + 1e-6   # the limited set-point: r * 40 rad/s / (L/2)
+
+
+def test_driven_in_virtual_time_with_the_offline_runs_set_points_it_is_the_offline_run():
+    """A second path to the same bodies: the offline loop (``sim/physics/loop.py``: ramps cut into physics
+    steps inside ``PhysicsPlant.propagate``) and the live world (commands applied at the emulator's times,
+    steps taken in batches when read or commanded). Fed the offline run's own set-point at each physics
+    step (after its wheel limit, so the world is given none), the world must reach the offline states bit
+    for bit at every period end, through the R1-R2 collision of paper-4.3-live at 1.674 s."""
+    import math
+
+    from unimarch.sim.physics.plant import PhysicsPlant
+
+    sc = load_preset("paper-4.3-live").with_overrides([("simulation.method", "physics"), ("simulation.t_final", 2.0)])
+    ramps, original = [], PhysicsPlant.propagate
+
+    def recording(self, ramp, period, *args):
+        ramps.append((ramp, period))
+        return original(self, ramp, period, *args)
+
+    PhysicsPlant.propagate = recording
+    try:
+        offline = sc.run()
+    finally:
+        PhysicsPlant.propagate = original
+    world = PhysicsWorld(sc.initial_state, None, sc.physics)
+    T, sub = sc.simulation.control_period, round(sc.simulation.control_period / sc.simulation.output_dt)
+    for k, (ramp, period) in enumerate(ramps):
+        steps = math.ceil(period / world.plant.h - 1e-9)
+        h = period / steps
+        for j in range(steps):
+            world.advance(k * T + j * h)
+            v = ramp.v0 + ramp.a * (j * h)
+            for i in range(world.n):
+                world.command(i, v[i], ramp.w[i])
+        world.advance((k + 1) * T)
+        assert np.array_equal(world.state, offline.states[(k + 1) * sub]), f"period {k}"
+    (pair, first, _), = offline.contacts   # the plant's clock is a sum of steps: batched, it rounds apart
+    assert list(world.plant.record.first_contact) == [pair]
+    assert world.plant.record.first_contact[pair] == pytest.approx(first, abs=1e-12)

@@ -35,7 +35,12 @@ class PhysicsWorld:
 
         x0 = np.asarray(x0, dtype=float)
         self.n = x0.shape[0]
+        # one step of a scratch robot now, before the emulator reports ready: the first step loads the
+        # compiled servo step (numba, about 0.5 s), which in the run's first frame stalled the camera
+        # into the controllers' pose timeout
+        PhysicsPlant(physics.robot, x0[:1], physics.rate).run(np.zeros((1, 1, 2)))
         self.plant = PhysicsPlant(physics.robot, x0, physics.rate)
+        self.steps = 0        # physics steps taken (counted, not summed: no drift over a long emulation)
         self.set_v, self.set_w = x0[:, 2].copy(), np.zeros(self.n)
         tb = testbed or Testbed()
         self.robot, self.max_wheel = physics.robot.drive(), tb.limits.max_wheel_speed
@@ -62,10 +67,11 @@ class PhysicsWorld:
 
     def _catch_up(self) -> None:
         """Whole physics steps up to :attr:`t` with the current set-points."""
-        steps = int(np.floor((self.t - self.plant.t) / self.plant.h + 1e-9))
+        steps = int(np.floor(self.t / self.plant.h + 1e-9)) - self.steps
         if steps > 0:
             ref = self.plant.wheel_setpoints(self.set_v, self.set_w)
             self.plant.run(np.broadcast_to(ref, (steps, *ref.shape)))
+            self.steps += steps
 
     @property
     def state(self) -> np.ndarray:
