@@ -33,18 +33,24 @@ _START = click.option("--start-at", type=float, default=None, metavar="EPOCH_S",
                            "run must agree on it).")
 _START_IN = click.option("--start-in", type=float, default=2.0, show_default=True, metavar="S",
                          help="Start this many seconds from now (when --start-at is not given).")
+_PLANT = click.option("--plant", type=click.Choice(["unicycle", "physics"]), default=None,
+                      help="The emulated robots: exact unicycles, or MuJoCo rigid bodies of the scenario's [robot] "
+                           "(pip install 'unimarch[physics]'; as --set simulation.method=physics, docs/physics.md). "
+                           "Default: physics when simulation.method = 'physics', else unicycle.")
 _STATS = click.option("--stats", type=click.Path(dir_okay=False), default=None, hidden=True)
 _READY = click.option("--ready-file", type=click.Path(dir_okay=False), default=None, hidden=True)
 _START_FILE = click.option("--start-file", type=click.Path(dir_okay=False), default=None, hidden=True)
 
 
-def _setup(scenario_file, preset, overrides, domain_id, dds_config):
+def _setup(scenario_file, preset, overrides, domain_id, dds_config, plant=None, emulated=False):
     from ..live.agents import require_no_avoidance, require_paper_law
     from ..live.settings import live_settings
     from ..live.transport import require_live
 
     require_live()
     scenario = load_scenario_option(scenario_file, preset, overrides)
+    if emulated:   # the commands that emulate the robots: --plant
+        scenario = _with_plant(scenario, plant)
     require_no_avoidance(scenario.controller)
     require_paper_law(scenario.controller)
     extra = {}
@@ -53,6 +59,23 @@ def _setup(scenario_file, preset, overrides, domain_id, dds_config):
     if dds_config is not None:
         extra["dds_config"] = dds_config
     return scenario, live_settings(scenario, overrides=extra)
+
+
+def _with_plant(scenario, plant: str | None):
+    """The scenario whose robots ``--plant`` asks for; MuJoCo checked before any process or socket starts."""
+    from ..extras import require
+
+    if plant == "unicycle" and scenario.physics is not None:
+        return scenario.with_override("simulation.method", "sampled")
+    if plant == "physics" and scenario.physics is None:
+        require("mujoco", "--plant physics")
+        try:
+            return scenario.with_override("simulation.method", "physics")
+        except InputError as exc:   # the [robot] table lacks what the rigid bodies need
+            raise InputError(f"--plant physics: {exc}") from None
+    if scenario.physics is not None:
+        require("mujoco", "the physics plant (simulation.method = 'physics')")
+    return scenario
 
 
 def _estop_settings(scenario_file, preset, overrides, domain_id, dds_config):
@@ -160,20 +183,23 @@ def _parse_blackout(text: str, settings) -> tuple[int, float, float]:
               help="Stop this many seconds after t0 (default: run until SIGINT/SIGTERM).")
 @click.option("--blackout", multiple=True, metavar="ROBOT@FROM-TO",
               help="Withhold ROBOT's camera frames from FROM to TO seconds after t0 (repeatable).")
+@_PLANT
 @_DOMAIN
 @_DDS
 @_STATS
 @_READY
 @_START_FILE
-def emulate(scenario_file, preset, overrides, start_at, start_in, duration, blackout, domain_id, dds_config,
+def emulate(scenario_file, preset, overrides, start_at, start_in, duration, blackout, plant, domain_id, dds_config,
             stats, ready_file, start_file):
-    """Emulate the robots and the camera: unicycles driven by live.command_topic, poses on live.pose_topic.
+    """Emulate the robots and the camera: unicycles (or, with --plant physics, MuJoCo bodies) driven by
+    live.command_topic, poses on live.pose_topic.
 
-    Uses [robot] (wheel limits), [measurement] (camera rate, noise, latency, dropped frames) and [command]
-    (command loss, wheel lag) of the scenario; a robot without commands for live.command_timeout stops."""
+    Uses [robot] (wheel limits; with --plant physics the rigid bodies), [measurement] (camera rate, noise,
+    latency, dropped frames) and [command] (command loss, wheel lag) of the scenario; a robot without
+    commands for live.command_timeout stops."""
     from ..live.emulator import EmulatorPlan, run_emulator
 
-    scenario, settings = _setup(scenario_file, preset, overrides, domain_id, dds_config)
+    scenario, settings = _setup(scenario_file, preset, overrides, domain_id, dds_config, plant, emulated=True)
     plan = EmulatorPlan(start_ns=_start_ns(start_at, start_in, start_file), t_final=scenario.simulation.t_final,
                         start_file=Path(start_file) if start_file else None,
                         duration=duration, blackouts=tuple(_parse_blackout(b, settings) for b in blackout),
@@ -313,11 +339,12 @@ def _reexec_private(ctx) -> None:
                    "or user namespaces): for demos and CI, never touches the host network.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures (report.html is still written).")
 @click.option("--json", "as_json", is_flag=True, help="Print metrics.json to stdout.")
+@_PLANT
 @_DOMAIN
 @_DDS
 @click.pass_context
 def run(ctx, scenario_file, preset, overrides, out, force, t_final, split, faults, private_network, no_plots,
-        as_json, domain_id, dds_config):
+        as_json, plant, domain_id, dds_config):
     """Run emulator, controllers and recorder as processes for t_final; write the bag and score it.
 
     The output directory holds the bag (bag/), the processes' logs and records (live/), and the same
@@ -334,7 +361,7 @@ def run(ctx, scenario_file, preset, overrides, out, force, t_final, split, fault
         # unless the scenario names one
         sc_live = load_scenario_option(scenario_file, preset, overrides).to_dict().get("live") or {}
         dds_config = sc_live.get("dds_config", "loopback")
-    scenario, settings = _setup(scenario_file, preset, overrides, domain_id, dds_config)
+    scenario, settings = _setup(scenario_file, preset, overrides, domain_id, dds_config, plant, emulated=True)
     if t_final is not None:
         if not t_final > 0:
             raise InputError(f"--t-final must be > 0 seconds; got {t_final!r}")

@@ -147,6 +147,8 @@ class Emulator:
             from .physics_world import PhysicsWorld
 
             self.world = PhysicsWorld(scenario.initial_state, tb, scenario.physics)
+            say(plan.name, f"robots: MuJoCo rigid bodies of [robot] (simulation.method = 'physics', "
+                           f"{scenario.physics.rate:g} Hz steps)")
         else:
             self.world = RobotWorld(scenario.initial_state, tb, 1.0 / settings.physics_rate)
         meas = tb.measurement
