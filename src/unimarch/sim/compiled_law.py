@@ -130,7 +130,8 @@ class CompiledLaw:
         inputs[o] = out["inputs"]
         if bad or not np.all(np.isfinite(inputs)):
             self._reference(state, mode, row)   # raises the reference's error
-            raise InputError(f"the compiled law lacks a signal (bits {bad}) where the numpy law has it")
+            raise InputError(f"the compiled law gave a non-finite input where the numpy law did not (missing-signal "
+                             f"bits {bad}); set simulation.engine = 'numpy'")
         return inputs
 
     def _reference(self, state, mode, row) -> None:
