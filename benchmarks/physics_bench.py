@@ -7,7 +7,8 @@ Rows (each timed ``repeats`` times, the median reported; the machine's load aver
 
 * ``paper-4.3 physics``: the preset on the assumed YSR-A, 3 robots, 20 s, 500 Hz, the whole loop (camera,
   law, link, plant), against the kinematic sampled run of the same scenario measured in the same session
-  (the baseline: the same loop with exact robots); the plant's own share is timed separately.
+  (the baseline: the same loop with exact robots); the plant's own share is timed separately; and the
+  same run with ``simulation.engine = "numpy"`` (the numpy law instead of the compiled step).
 * ``100 robots physics``: a line of 100 robots (benchmarks/run.py's workload) on the YSR-A, 500 Hz, the
   whole loop, and the plant alone under constant set-points (what a 100-robot live emulation steps; its
   laws run in other processes).
@@ -86,12 +87,17 @@ def bench_paper_43(rows: list, t_final: float, repeats: int) -> None:
     wall_kin = _median_wall(kinematic.run, repeats)
     cpu_kin = CPU[kinematic.run]
     plant = _plant_share(sc)
+    numpy_law = sc.with_override("simulation.engine", "numpy")
+    wall_np = _median_wall(numpy_law.run, repeats)
     rows.append({"row": "paper-4.3 physics (3 robots, 500 Hz)", "simulated_s": t_final, "wall_s": wall,
                  "x_real_time": t_final / wall, "cpu_s": cpu, "x_real_time_cpu": t_final / cpu,
                  "plant_wall_s": plant, "plant_x_real_time": t_final / plant,
                  "baseline": "kinematic sampled run of the same scenario", "baseline_wall_s": wall_kin,
                  "baseline_cpu_s": cpu_kin, "ratio_to_baseline": wall / wall_kin,
                  "cpu_ratio_to_baseline": cpu / cpu_kin})
+    rows.append({"row": "paper-4.3 physics, numpy law (simulation.engine = numpy)", "simulated_s": t_final,
+                 "wall_s": wall_np, "x_real_time": t_final / wall_np, "cpu_s": CPU[numpy_law.run],
+                 "x_real_time_cpu": t_final / CPU[numpy_law.run]})
 
 
 def bench_hundred(rows: list, t_final: float, repeats: int) -> None:
