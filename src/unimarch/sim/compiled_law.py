@@ -111,6 +111,11 @@ class CompiledLaw:
         row : int
             The sample time's row of ``times``.
 
+        Returns
+        -------
+        (n, 2) ndarray
+            ``[u, w]`` per robot (m/s^2, rad/s), array order.
+
         Raises
         ------
         SimulationError

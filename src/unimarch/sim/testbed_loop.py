@@ -531,7 +531,20 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
 
 
 def sample_times(t_final: float, control_period: float) -> np.ndarray:
-    """The loop's sample times: ``k T_s`` for each period ``k`` and ``t_final`` last (seconds)."""
+    """The loop's sample times: ``k T_s`` for each period ``k`` and ``t_final`` last (seconds).
+
+    Parameters
+    ----------
+    t_final : float
+        The run's length, s.
+    control_period : float
+        ``T_s``, s.
+
+    Returns
+    -------
+    (K + 1,) ndarray
+        The ``K`` period starts and ``t_final``.
+    """
     periods = step_count(t_final, control_period)
     return np.append(np.arange(periods) * control_period, t_final)
 
