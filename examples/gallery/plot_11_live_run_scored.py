@@ -6,8 +6,9 @@ A live run, scored from its bag
 processes that talk over DDS with ROS 2's topic and message types, in real time, and records every topic to
 a rosbag2 (MCAP) directory (:doc:`/live`). ``--private-network`` runs them inside a network namespace of
 their own (only ``lo``), so nothing reaches the host's network. The bag alone is then scored like a
-simulation by :func:`~unimarch.live.score.score_run`, beside the sampled-data simulation of the same
-scenario. Preset ``paper-4.3-live`` is Sec. 4.3 with the YSR-A's (assumed) wheel limit, which keeps the
+simulation: :func:`~unimarch.live.score.read_run` turns it into a result, and
+:func:`~unimarch.study.run.live_run` gives it the metrics of every run, beside the sampled-data simulation
+of the same scenario. Preset ``paper-4.3-live`` is Sec. 4.3 with the YSR-A's (assumed) wheel limit, which keeps the
 live run within a few per cent of its simulation (the plain ``paper-4.3`` start is chaotic: a millisecond
 of timing changes the run). This example takes about 10 s: 3 s of robots in real time, plus start-up.
 """
@@ -22,9 +23,10 @@ import matplotlib.pyplot as plt
 
 from unimarch import load_preset
 from unimarch.live.netns import private_network_available
-from unimarch.live.score import score_run, simulated_counterpart
+from unimarch.live.score import read_run
 from unimarch.live.settings import live_settings
 from unimarch.sim.metrics import total_error
+from unimarch.study.run import live_run, run_scenario, simulated_counterpart
 
 ok, why = private_network_available()
 print("private network namespace:", "available" if ok else f"not available ({why})")
@@ -37,11 +39,13 @@ print(done.stdout.strip().splitlines()[-1] if done.stdout.strip() else done.stde
 # %%
 # Score the bag alone (no controller records), like a bag recorded on real robots.
 scenario = load_preset("paper-4.3-live")
-live, metrics, events = score_run(out / "bag", scenario, live_settings(scenario), t_final=3.0, simulate=False)
-simulated = simulated_counterpart(scenario, live.t_final)
+live, stats, events = read_run(out / "bag", scenario, live_settings(scenario), t_final=3.0)
+metrics = live_run(scenario, live, stats).metrics
+simulated = run_scenario(simulated_counterpart(scenario, live.t_final)).result
 print(f"live (from the bag): J_integral = {metrics['J_integral']:.4f} m s over {live.t_final:.2f} s, "
       f"final error {metrics['final_formation_error']:.2e} m")
-print(f"sampled-data simulation: J_integral = {simulated.samples.J_integral if simulated.samples else 0:.4f} m s")
+print(f"sampled-data simulation: J_integral = {metrics['live_J_integral_simulated']:.4f} m s "
+      f"(live / simulated {metrics['live_J_ratio']:.3f})")
 
 fig, ax = plt.subplots(figsize=(7, 3.5))
 ax.semilogy(simulated.t, total_error(simulated), color="0.5", label="simulation (sampled data)")

@@ -323,9 +323,10 @@ def run(ctx, scenario_file, preset, overrides, out, force, t_final, split, fault
     The output directory holds the bag (bag/), the processes' logs and records (live/), and the same
     scenario.toml, metrics.json (with live_* statistics), figures and report.html as `unimarch run`."""
     from ..live.netns import MARKER
-    from ..live.score import score_run
+    from ..live.score import read_run
     from ..live.session import LiveSession, parse_fault
     from ..study.output import atomic_directory, check_target, default_directory, dumps
+    from ..study.run import live_run
 
     if private_network and os.environ.get(MARKER) != "1":
         _reexec_private(ctx)
@@ -366,10 +367,11 @@ def run(ctx, scenario_file, preset, overrides, out, force, t_final, split, fault
             stamp = int(stamp_file.read_text().split()[0])
             extra.append({"t": (stamp - record.start_ns) / 1e9, "stamp_ns": stamp, "source": "estop", "robot": "",
                           "event": "estop published", "reason": ""})
-        result, metrics, events = score_run(
+        result, stats, events = read_run(
             tmp / "bag", scenario, settings, start_ns=record.start_ns, t_final=t_final,
             controller_stats=record.stats_of("control"), emulator_stats=(record.stats_of("emulate") or [None])[0],
             extra_events=extra)
+        metrics = live_run(scenario, result, stats).metrics
         (tmp / "live" / "events.json").write_text(json.dumps(events, indent=1) + "\n", encoding="utf-8")
         note = ("A live run over DDS (ROS 2's wire protocol) in real time: emulated robots and camera, the laws in "
                 "controller processes. The trajectories are the emulator's ground truth from `bag/`; "
@@ -402,10 +404,11 @@ def score(bag_dir, scenario_file, preset, overrides, start_at, t_final, out, for
 
     BAG_DIR is a rosbag2 directory in MCAP storage, or the output directory of `unimarch live run` (then its
     scenario and the processes' records are used too)."""
-    from ..live.score import score_run
+    from ..live.score import read_run
     from ..live.settings import live_settings
     from ..live.transport import require_live
     from ..study.output import atomic_directory, check_target, dumps
+    from ..study.run import live_run
 
     require_live()
     path = Path(bag_dir)
@@ -423,10 +426,10 @@ def score(bag_dir, scenario_file, preset, overrides, start_at, t_final, out, for
     emu = (run_dir / "live" / "emulator.npz") if run_dir else None
     target = Path(out) if out else path.parent / f"{path.name}-score"
     check_target(target, force)
-    result, metrics, _ = score_run(bag, scenario, settings, start_ns=None if start_at is None else int(start_at * 1e9),
+    result, stats, _ = read_run(bag, scenario, settings, start_ns=None if start_at is None else int(start_at * 1e9),
                                 t_final=t_final, controller_stats=ctrl,
-                                emulator_stats=emu if emu is not None and emu.exists() else None,
-                                simulate=not no_simulation)
+                                emulator_stats=emu if emu is not None and emu.exists() else None)
+    metrics = live_run(scenario, result, stats, simulate=not no_simulation).metrics
     with atomic_directory(target, force=force) as tmp:
         _finish(tmp, scenario, result, metrics, plots=not no_plots, as_json=as_json,
                 note=f"Scored from the bag `{bag}`; the `live_*` metrics describe the recording.")

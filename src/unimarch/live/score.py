@@ -15,9 +15,11 @@ From the bag
   ``w`` is the commanded ``angular.z``, ``u`` the slope of the commanded speed, and the mode is rule (16)
   applied to the commanded speed (an approximation: the controller's integrator is not on the wire).
 
-Then :meth:`SimulationResult.assemble` (desired positions (5), errors (6)) and
-:func:`~unimarch.sim.metrics.compute_metrics` give the same metrics as a simulation, and the live
-statistics are added beside them under ``live_*`` keys (:data:`LIVE_METRIC_DESCRIPTIONS`).
+Then :meth:`SimulationResult.assemble` (desired positions (5), errors (6)) gives a result like a
+simulation's. Its metrics are the study's, as for every run (:func:`unimarch.study.run.live_run`, which
+``unimarch live`` calls; ``live`` itself never imports ``study``): :func:`~unimarch.study.run.run_metrics`,
+the live statistics of :func:`read_run` beside them under ``live_*`` keys (:data:`LIVE_METRIC_DESCRIPTIONS`)
+and the J of the simulated counterpart.
 """
 
 from __future__ import annotations
@@ -31,13 +33,12 @@ import numpy as np
 from ..errors import InputError
 from ..model.formation import paper_number
 from ..model.switching import initial_mode, next_mode, wrap_angle
-from ..sim.metrics import J_integral, compute_metrics, total_error
 from ..sim.result import SimulationResult, switch_events
 from .bag import read_bag
 from .cdr import TURTLE_POSE, yaw_from_quaternion
 from .clock import percentiles
 
-__all__ = ["score_run", "LIVE_METRIC_DESCRIPTIONS", "simulated_counterpart"]
+__all__ = ["read_run", "LIVE_METRIC_DESCRIPTIONS"]
 
 LIVE_METRIC_DESCRIPTIONS = {
     "live_source": "where the live metrics come from (a live run with its processes' records, or a bag alone)",
@@ -120,49 +121,15 @@ def _start_time(msgs: dict, settings, start_ns: int | None) -> int:
                      "the leader's path started with --start-at EPOCH_SECONDS")
 
 
-def simulated_counterpart(scenario, t_final: float) -> SimulationResult:
-    """The sampled-data simulation of the same scenario (testbed included) over ``t_final``, on the control
-    grid, with the numpy engine (no compilation)."""
-    period = scenario.simulation.control_period
-    return scenario.with_overrides([("simulation.method", "sampled"), ("simulation.engine", "numpy"),
-                                    ("simulation.t_final", t_final), ("simulation.output_dt", period)]).run()
-
-
 def _load(path: Path) -> dict:
     with np.load(path) as data:
         return {key: data[key] for key in data.files}
 
 
-def score_run(bag_dir, scenario, settings, *, start_ns: int | None = None, t_final: float | None = None,
-              controller_stats=(), emulator_stats=None, simulate: bool = True, extra_events=()):
-    """Score a recorded run; returns ``(SimulationResult, metrics, events)``.
-
-    ``events`` are the processes' timed events (holds, resumes, e-stops, command timeouts, faults), oldest
-    first, as dictionaries with ``t`` (seconds since t0), ``source``, ``robot``, ``event`` and ``reason``.
-
-    Parameters
-    ----------
-    bag_dir : path
-        The rosbag2 MCAP directory.
-    scenario, settings :
-        The scenario that ran and its :class:`~unimarch.live.settings.LiveSettings` (robot names, topics).
-    start_ns : int, optional
-        The shared start time, if the bag does not have it.
-    t_final : float, optional
-        Length to score (default: the scenario's, cut to the data).
-    controller_stats, emulator_stats : paths, optional
-        The ``.npz`` records of the run's controller processes and emulator (``unimarch live run`` writes
-        them); without them the inputs and modes are reconstructed from the commands.
-    simulate : bool
-        Also run the sampled-data simulation of the scenario and report its J beside the live one.
-    """
-    msgs = read_bag(bag_dir)
+def _trajectories(msgs, settings, t0: int, x0, t_final: float):
+    """The control grid, the states on it, the commanded speed and turn rate held, the longest pose gaps and
+    whether the poses are the ground truth (the module docstring's *Poses* and *Speed*)."""
     n, T = settings.n, settings.control_period
-    t0 = _start_time(msgs, settings, start_ns)
-    ctrl_recs = [_load(Path(p)) for p in controller_stats]
-    emu = _load(Path(emulator_stats)) if emulator_stats else None
-    x0 = scenario.initial_state
-
     truth = [msgs.get(settings.topics("truth", k), []) for k in range(n)]
     use_truth = all(truth)
     source = truth if use_truth else [msgs.get(settings.topics("pose", k), []) for k in range(n)]
@@ -173,8 +140,7 @@ def score_run(bag_dir, scenario, settings, *, start_ns: int | None = None, t_fin
         raise InputError(f"the bag has no poses of {', '.join(missing)} (topics like "
                          f"{settings.topics('pose', 0)!r}); check live.robot_names and live.pose_topic")
     last = min((_stamp(items[-1]) - t0) / 1e9 for items in source)
-    t_end = scenario.simulation.t_final if t_final is None else float(t_final)
-    t_end = min(t_end, last)
+    t_end = min(t_final, last)
     if t_end <= T:
         raise InputError(f"the bag's poses end {last:.3f} s after the start time; nothing to score")
     K = int(math.floor(t_end / T + 1e-9))
@@ -203,10 +169,16 @@ def score_run(bag_dir, scenario, settings, *, start_ns: int | None = None, t_fin
             states[:, k, 2] = np.interp(grid, t, speeds)
         else:
             states[:, k, 2] = cmd_v[:, k]
-    comm = scenario.controller.commutation
+    return grid, states, cmd_v, cmd_w, gaps, use_truth
+
+
+def _inputs_and_modes(grid, cmd_v, cmd_w, ctrl_recs, x0, comm):
+    """``(inputs, modes)`` on the grid: the controllers' own records where there are any, else from the
+    commands (the module docstring's *Inputs and modes*)."""
+    T, K = grid[1] - grid[0], grid.size - 1
     # from the commands: w held, u the slope of the commanded speed, rule (16) on the commanded speed
     inputs = np.stack([np.gradient(cmd_v, T, axis=0), cmd_w], axis=-1)
-    modes = np.empty((K + 1, n), dtype=np.int8)
+    modes = np.empty((K + 1, cmd_v.shape[1]), dtype=np.int8)
     modes[0] = initial_mode(x0[:, 2], comm)
     for j in range(1, K + 1):
         modes[j] = next_mode(modes[j - 1], cmd_v[j], comm)
@@ -225,19 +197,49 @@ def score_run(bag_dir, scenario, settings, *, start_ns: int | None = None, t_fin
                 if not got[j]:
                     u[j], w[j], mode[j] = u[j - 1], w[j - 1], mode[j - 1]
             inputs[:, k, 0], inputs[:, k, 1], modes[:, k] = u, w, mode
-    switches = [ev for j in range(1, K + 1) for ev in switch_events(grid[j], modes[j - 1], modes[j])]
+    return inputs, modes
+
+
+def read_run(bag_dir, scenario, settings, *, start_ns: int | None = None, t_final: float | None = None,
+             controller_stats=(), emulator_stats=None, extra_events=()):
+    """A recorded run as a simulation's result, with its live statistics; returns ``(SimulationResult,
+    stats, events)``.
+
+    The metrics of the result are the study's (:func:`unimarch.study.run.live_run` adds ``stats`` and the
+    simulated counterpart), so a live run is scored as every run is. ``stats`` holds the ``live_*`` keys of
+    :data:`LIVE_METRIC_DESCRIPTIONS` that come from the recording; ``events`` are the processes' timed events
+    (holds, resumes, e-stops, command timeouts, faults), oldest first, as dictionaries with ``t`` (seconds
+    since t0), ``source``, ``robot``, ``event`` and ``reason``.
+
+    Parameters
+    ----------
+    bag_dir : path
+        The rosbag2 MCAP directory.
+    scenario, settings :
+        The scenario that ran and its :class:`~unimarch.live.settings.LiveSettings` (robot names, topics).
+    start_ns : int, optional
+        The shared start time, if the bag does not have it.
+    t_final : float, optional
+        Length to score (default: the scenario's, cut to the data).
+    controller_stats, emulator_stats : paths, optional
+        The ``.npz`` records of the run's controller processes and emulator (``unimarch live run`` writes
+        them); without them the inputs and modes are reconstructed from the commands.
+    extra_events : sequence of dict, optional
+        Events known to the caller (a fault it injected), merged with the processes' own.
+    """
+    msgs = read_bag(bag_dir)
+    t0 = _start_time(msgs, settings, start_ns)
+    ctrl_recs = [_load(Path(p)) for p in controller_stats]
+    emu = _load(Path(emulator_stats)) if emulator_stats else None
+    x0 = scenario.initial_state
+    t_end = scenario.simulation.t_final if t_final is None else float(t_final)
+    grid, states, cmd_v, cmd_w, gaps, use_truth = _trajectories(msgs, settings, t0, x0, t_end)
+    inputs, modes = _inputs_and_modes(grid, cmd_v, cmd_w, ctrl_recs, x0, scenario.controller.commutation)
+    switches = [ev for j in range(1, grid.size) for ev in switch_events(grid[j], modes[j - 1], modes[j])]
     result = SimulationResult.assemble(scenario.controller, scenario.path, grid, states, inputs, modes,
                                        modes[0].copy(), switches, "live")
-    metrics = compute_metrics(result, scenario.robot)
     stats, events = _live_stats(msgs, settings, t0, ctrl_recs, emu, gaps, use_truth, extra_events)
-    metrics.update(stats)
-    if simulate:
-        sim = simulated_counterpart(scenario, float(grid[-1]))
-        j_sim = J_integral(sim)
-        metrics["live_J_integral_simulated"] = j_sim
-        metrics["live_J_ratio"] = metrics["J_integral"] / j_sim if j_sim > 0 else None
-        metrics["live_final_formation_error_simulated"] = float(total_error(sim)[-1])
-    return result, metrics, events
+    return result, stats, events
 
 
 def _ms(prefix: str, values, scale: float, keys=("p50", "p99", "max")) -> dict:

@@ -3,7 +3,9 @@
 :func:`run_scenario` is the one answer to "what is a run?": ``unimarch run``, ``reproduce`` and ``sweep`` take it,
 and so can a Python user. :func:`run_metrics` is the only place that adds a testbed's comparison with the
 ideal run (the ``testbed`` entry of :func:`unimarch.sim.testbed_loop.testbed_metrics`) and replaces the
-peak wheel speeds by the realised ones.
+peak wheel speeds by the realised ones. :func:`live_run` scores a recorded live run (the result and
+statistics :func:`unimarch.live.score.read_run` read from its bag) with the same metrics, beside the
+sampled-data simulation of the same scenario (:func:`simulated_counterpart`, itself a :func:`run_scenario`).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from ..config.scenario import Scenario
 from ..sim.metrics import compute_metrics
 from ..sim.result import SimulationResult
 
-__all__ = ["Run", "run_scenario", "run_metrics"]
+__all__ = ["Run", "run_scenario", "run_metrics", "live_run", "simulated_counterpart"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,3 +118,44 @@ def run_scenario(scenario: Scenario, *, initial_state=None, testbed_seed: int | 
         result = simulate(scenario.controller, scenario.path, x0, settings=scenario.simulation, testbed=testbed,
                           wheel_limit=scenario.wheel_limit)
     return Run(scenario, result, run_metrics(scenario, result, compare=compare))
+
+
+def simulated_counterpart(scenario: Scenario, t_final: float) -> Scenario:
+    """The sampled-data simulation of a live run of ``scenario`` (testbed included) over ``t_final``, on the
+    control grid, with the numpy engine (no compilation)."""
+    period = scenario.simulation.control_period
+    return scenario.with_overrides([("simulation.method", "sampled"), ("simulation.engine", "numpy"),
+                                    ("simulation.t_final", t_final), ("simulation.output_dt", period)])
+
+
+def live_run(scenario: Scenario, result: SimulationResult, live_stats: dict, *, simulate: bool = True) -> Run:
+    """A recorded live run scored as a run: :func:`run_metrics`, its ``live_*`` statistics and, with
+    ``simulate``, the J and final error of :func:`simulated_counterpart` (``live_J_ratio``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario that ran.
+    result : SimulationResult
+        The recording on the control grid (:func:`unimarch.live.score.read_run`).
+    live_stats : dict
+        Its ``live_*`` statistics (:data:`unimarch.live.score.LIVE_METRIC_DESCRIPTIONS`).
+    simulate : bool
+        Also run the sampled-data simulation of the scenario and report its J beside the live one.
+
+    Returns
+    -------
+    Run
+        The scenario, the recording and its metrics. The recording has no testbed's own records (the
+        set-points, the saturated periods), so its metrics are those of the run alone (``compare=False``);
+        the simulated counterpart is what it is compared with.
+    """
+    metrics = run_metrics(scenario, result, compare=False)
+    metrics.update(live_stats)
+    if simulate:
+        sim = run_scenario(simulated_counterpart(scenario, float(result.t[-1])), compare=False).metrics
+        j_sim = sim["J_integral"]
+        metrics["live_J_integral_simulated"] = j_sim
+        metrics["live_J_ratio"] = metrics["J_integral"] / j_sim if j_sim > 0 else None
+        metrics["live_final_formation_error_simulated"] = sim["final_formation_error"]
+    return Run(scenario, result, metrics)
