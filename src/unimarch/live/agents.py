@@ -43,7 +43,7 @@ from ..model.formation import paper_number
 from ..model.laws import Law, LocalInfo, control_from_info
 from ..model.switching import Mode
 from ..model.unicycle import apply_decoupling_inverse, output_velocity
-from ..sim.engine import compiled_step, gain_row, law_code
+from ..sim.engine import AgentStep, HostedStep, compiled_step
 
 __all__ = ["HostedLaws", "LawOutput", "CompiledAgent", "require_no_avoidance", "require_paper_law",
            "compiled_step", "path_rows"]
@@ -63,8 +63,8 @@ def path_rows(path, times, commutation) -> np.ndarray:
 
     Returns
     -------
-    (G, TABLE_COLUMNS) array
-        m, m', m'', eq. (17)'s ``h_d`` and (15)'s feed-forward per time (columns of :mod:`unimarch.sim.kernels.layout`).
+    (G, columns) array
+        m, m', m'', eq. (17)'s ``h_d`` and (15)'s feed-forward per time (the rows both compiled steps read).
     """
     from ..sim.engine import path_table
 
@@ -81,10 +81,6 @@ class _Instant:
 
     def evaluate(self, t):
         return self.terms
-
-
-def _needs(agent: RobotAgent, bits: dict) -> int:
-    return sum(bits[name] for name in agent.required if name in bits)
 
 
 def _raise_missing(law, leader, missing, signals) -> None:
@@ -157,20 +153,10 @@ class HostedLaws:
         self._mask = {name: np.array([name in r for r in need]) for name in
                       ("pred_position", "pred_velocity", "pred_acceleration")}
         self._chained = self.law == Law.ETA2
-        self.kernel, self.why_not_compiled = compiled_step()
-        if self.kernel is not None:
-            self._prepare_compiled(formation)
-
-    def _prepare_compiled(self, formation) -> None:
-        k = self.kernel
-        self._code = law_code(self.law)
-        self._raw = self.commutation.angle_error == "raw"
-        self._gains = gain_row(self.gains)
-        self._needs = np.array([_needs(a, k.SIGNAL_BITS) for a in self.agents], dtype=np.int64)
-        self._local = self.local_row.reshape(self.h, 1).astype(np.int64)
-        self._offset = self.offset.reshape(self.h, 1, 2).copy()
-        self._weight = np.ones((self.h, 1))
-        self._signals = np.full((self.h, 1, k.SIGNAL_COLUMNS), np.nan)
+        ok, self.why_not_compiled = compiled_step()
+        self.step = HostedStep(self.law, self.gains, self.commutation, leader=self.is_leader,
+                               parent_row=self.local_row, offset=self.offset,
+                               required=[a.required for a in self.agents]) if ok else None
 
     def row(self, index: int) -> int:
         """Row of robot ``index`` (array index) among the hosted robots."""
@@ -249,7 +235,7 @@ class HostedLaws:
             As :meth:`evaluate`.
         pred_acceleration : (h, 2)
             As :meth:`evaluate`.
-        table : (G, TABLE_COLUMNS) array
+        table : (G, columns) array
             Path-table rows (:func:`path_rows`).
         row : int
             The row of this tick.
@@ -260,18 +246,10 @@ class HostedLaws:
             As :meth:`evaluate`; rows of inactive robots nan. Raises :class:`~unimarch.errors.InputError` as
             the reference does where a marching robot lacks a signal its law needs.
         """
-        k = self.kernel
-        sig = self._signals
-        sig[:, 0, k.POS:k.POS + 2] = pred_position
-        sig[:, 0, k.VEL:k.VEL + 2] = pred_velocity
-        sig[:, 0, k.ACC:k.ACC + 2] = pred_acceleration
-        inputs = np.empty((self.h, 2))
-        accel = np.empty((self.h, 2))
-        velocity = np.empty((self.h, 2))
-        missing = np.empty(self.h, dtype=np.int64)
-        if k.hosted_laws(self._code, self._raw, self._gains, table, row, state, mode, active, self.is_leader,
-                         self._needs, self._local, sig, self._offset, self._weight, inputs, accel, velocity, missing):
-            _raise_missing(self.law, self.is_leader & active & (mode == Mode.MARCHING), missing, k.SIGNALS)
+        inputs, accel, velocity, missing = self.step(state, mode, active, pred_position, pred_velocity,
+                                                     pred_acceleration, table, row)
+        if missing is not None:
+            _raise_missing(self.law, self.is_leader & active & (mode == Mode.MARCHING), missing, self.step.signals)
         return LawOutput(inputs, accel, velocity)
 
     def evaluate_each(self, state, mode, active, pred_position, pred_velocity, pred_acceleration,
@@ -314,43 +292,30 @@ class CompiledAgent:
 
     def __init__(self, agent: RobotAgent) -> None:
         self.agent = agent
-        self.kernel, self.why = compiled_step()
-        if self.kernel is not None and agent.avoidance is not None:
-            self.kernel, self.why = None, "collision avoidance is not in the compiled step; using RobotAgent.command"
-        if self.kernel is None:
-            return
-        self._code = law_code(Law(agent.law))
-        self._raw = agent.commutation.angle_error == "raw"
-        self._gains = gain_row(agent.gains)
-        self._needs = _needs(agent, self.kernel.SIGNAL_BITS)
-        self.d = d = max(len(agent.neighbours), 1)
-        self._offset = np.asarray(agent.offsets, float).reshape(d, 2) if agent.offsets else np.zeros((1, 2))
-        self._weight = np.asarray(agent.weights, float).reshape(d) if agent.weights else np.zeros(1)
+        ok, self.why = compiled_step()
+        if ok and agent.avoidance is not None:
+            ok, self.why = False, "collision avoidance is not in the compiled step; using RobotAgent.command"
+        self.step = AgentStep(Law(agent.law), agent.gains, agent.commutation, leader=agent.is_leader,
+                              required=agent.required, neighbours=len(agent.neighbours), offsets=agent.offsets,
+                              weights=agent.weights) if ok else None
 
     @property
     def compiled(self) -> bool:
         """True where :meth:`command` runs the compiled step."""
-        return self.kernel is not None
+        return self.step is not None
 
     def command(self, state, mode: int, *, pred_position=None, pred_velocity=None, pred_acceleration=None,
                 path_position=None, path_velocity=None, path_acceleration=None, near_positions=None,
                 near_velocities=None) -> tuple[np.ndarray, np.ndarray]:
         """See :meth:`RobotAgent.command` (the same signals and results, to rounding)."""
-        if self.kernel is None:
+        if self.step is None:
             return self.agent.command(state, mode, pred_position=pred_position, pred_velocity=pred_velocity,
                                       pred_acceleration=pred_acceleration, path_position=path_position,
                                       path_velocity=path_velocity, path_acceleration=path_acceleration,
                                       near_positions=near_positions, near_velocities=near_velocities)
-        k, d = self.kernel, self.d
-        sig = np.full((d, k.SIGNAL_COLUMNS), np.nan)
-        for col, value in ((k.POS, pred_position), (k.VEL, pred_velocity), (k.ACC, pred_acceleration)):
-            if value is not None:
-                sig[:, col:col + 2] = np.asarray(value, float).reshape(d, 2)
         table = path_rows(_Instant(path_position, path_velocity, path_acceleration), 0.0, self.agent.commutation)
-        out = np.empty(4)
-        missing = k.agent_command(self._code, self.agent.is_leader, self._needs,
-                                  np.ascontiguousarray(state, dtype=float).reshape(4), int(mode), sig, self._offset,
-                                  self._weight, table, 0, self._gains, self._raw, out)
+        inputs, accel, missing = self.step(state, mode, pred_position, pred_velocity, pred_acceleration, table)
         if missing:
-            _raise_missing(Law(self.agent.law), np.array([self.agent.is_leader]), np.array([missing]), k.SIGNALS)
-        return out[:2], out[2:]
+            _raise_missing(Law(self.agent.law), np.array([self.agent.is_leader]), np.array([missing]),
+                           self.step.signals)
+        return inputs, accel

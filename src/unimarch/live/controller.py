@@ -39,7 +39,6 @@ from ..model.formation import paper_number
 from ..model.laws import Law
 from ..model.switching import hold_min_dwell, initial_mode, next_mode, wrap_angle
 from ..model.unicycle import THETA, XI
-from ..sim.engine import TABLE_COLUMNS
 from ..sim.settings import step_count
 from ..sim.testbed_loop import predict_pose
 from .agents import HostedLaws
@@ -136,11 +135,11 @@ class ControlCore:
         # benchmarks' baselines) on request or where the step is unavailable
         want = os.environ.get("UNIMARCH_LIVE_LAWS", "compiled")
         self.note = ""
-        if want == "compiled" and self.laws.kernel is None:
+        if want == "compiled" and self.laws.step is None:
             want, self.note = "stacked", self.laws.why_not_compiled
-        self.laws_path = want if want in LAW_PATHS else "compiled" if self.laws.kernel is not None else "stacked"
+        self.laws_path = want if want in LAW_PATHS else "compiled" if self.laws.step is not None else "stacked"
         self._evaluate = {"each": self.laws.evaluate_each, "stacked": self.laws.evaluate}.get(self.laws_path)
-        self._table = np.empty((0, TABLE_COLUMNS))
+        self._table = None   # the path table's rows from tick _table_k0 on (compiled laws only)
         self._table_k0 = 0
 
     # ---------------------------------------------------------------------------------------- inputs
@@ -256,7 +255,7 @@ class ControlCore:
     def _path_row(self, k: int, rows: int = _TABLE_CHUNK) -> int:
         """Row of tick ``k`` in the path table (extended from ``k`` when it is not there)."""
         i = k - self._table_k0
-        if 0 <= i < self._table.shape[0]:
+        if self._table is not None and 0 <= i < self._table.shape[0]:
             return i
         from .agents import path_rows
 
