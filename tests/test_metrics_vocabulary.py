@@ -15,7 +15,7 @@ def test_every_metric_of_a_run_is_described():
 
 
 def test_the_metrics_table_takes_its_descriptions_as_an_argument():
-    from unimarch.viz.report import metrics_table
+    from unimarch.viz.html import metrics_table
 
     metrics = {"J_integral": 1.0, "live_ticks": 3}
     default = metrics_table(metrics)

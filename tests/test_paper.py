@@ -115,3 +115,21 @@ def test_report_md_and_docs_quote_the_measured_control_period_numbers(reproducti
     for r in sens["rows"]:
         assert f"{r['J_integral']:.4f}" in analysis
     assert f"{sens['rk4']['J_integral']:.4f}" in analysis
+
+
+def test_the_reproduction_page_renders_each_set_up_from_its_saved_scenario(reproduction_dir, tmp_path):
+    """The page's Sec. 4.1 and 4.3 set-ups come from the runs' scenario.toml, not retyped prose: an edited
+    saved scenario changes the page (a copy of the directory, re-rendered)."""
+    import shutil
+
+    from unimarch.viz.reproduction_report import write_reproduction_report
+
+    page = (reproduction_dir / "report.html").read_text()
+    assert "3 robots in a chain with offsets c<sub>21</sub> = (-0.3, 0), c<sub>32</sub> = (-0.3, 0) m" in page
+    assert "[0.1 sin(wt), 0.1 sin&sup2;(wt)], w = 2&pi;/10" in page
+    assert "T<sub>s</sub> = 20 ms and zero-order hold" in page and "k0 = 16, k1 = 8, c0 = 16, c1 = 8" in page
+    copy = tmp_path / "rep"
+    shutil.copytree(reproduction_dir, copy)
+    saved = copy / "sec_4_3" / "scenario.toml"
+    saved.write_text(saved.read_text().replace("k0 = 16.0", "k0 = 12.5"))
+    assert "k0 = 12.5, k1 = 8" in write_reproduction_report(copy).read_text()

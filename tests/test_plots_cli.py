@@ -283,7 +283,7 @@ class _Cells(HTMLParser):
 
 
 def _check_table(cells: dict, metrics: dict):
-    from unimarch.viz.report import format_value
+    from unimarch.viz.html import format_value
 
     assert list(cells) == list(metrics)
     for key, value in metrics.items():

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from unimarch.viz import report
+from unimarch.viz import reproduction_report as report
 
 
 def test_the_physics_section_of_the_reproduction_report_renders(tmp_path):

@@ -39,7 +39,7 @@ def animate(run_dir, fps, duration, view):
         _animate_3d(path, is_repro, fps, duration, frames)
         return
     if is_repro:
-        from ..viz.report import write_reproduction_report
+        from ..viz.reproduction_report import write_reproduction_report
 
         results, robot43 = reproduction_results(path)
         reproduction_animations(path, results, fps, duration, progress=True, robot43=robot43)

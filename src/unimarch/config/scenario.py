@@ -1,18 +1,17 @@
-"""Scenario files (TOML): validated on load, fully resolved on save, and the paper's presets.
+"""Scenarios: the validated table built into what a run needs, fully resolved on save.
 
 A scenario holds everything a run needs: the controller (law, gains, commutation rule), the reference
 path, the formation, the initial states and the simulation settings. Loading checks every field; an
 unknown key fails with a "did you mean" suggestion, a bad value with a one-line message naming the field,
 the value and the fix. ``to_dict()`` writes back every field with its default filled in, so a saved
-scenario re-runs as is.
+scenario re-runs as is. The schema (keys, types, defaults, choices) is :mod:`unimarch.config.schema`;
+reading a file :mod:`unimarch.config.loading`.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,6 @@ from .. import validate
 from ..errors import InputError, ScenarioError
 from ..model.avoidance import Avoidance
 from ..model.baselines import (
-    ALL_LAWS,
     BASELINE_LAWS,
     DEFAULT_LOOKAHEAD,
     DEFAULT_VELOCITY_GAIN,
@@ -32,18 +30,15 @@ from ..model.baselines import (
     BaselineLaw,
 )
 from ..model.controller import GroupController
-from ..model.formation import NEIGHBOUR_PATTERNS, SHAPES, Formation
+from ..model.formation import SHAPES, Formation
 from ..model.laws import Gains, Law
 from ..model.paths import ReferencePath, path_from_spec
-from ..model.switching import ANGLE_ERRORS, ETA4_READINGS, THETA_READINGS, Commutation
+from ..model.switching import Commutation
 from ..model.unicycle import DifferentialDrive
-from ..sim.methods import METHODS
 from ..sim.physics.loop import PhysicsSettings
-from ..sim.physics.robot import PHYSICAL_KEYS, physical_robot
-from ..sim.settings import DEFAULTS, ENGINES, SimulationSettings
+from ..sim.physics.robot import physical_robot
+from ..sim.settings import DEFAULTS, SimulationSettings
 from ..sim.testbed import (
-    COMPENSATIONS,
-    ON_LOSS,
     ROBOT_PRESETS,
     CommandPath,
     Measurement,
@@ -52,83 +47,20 @@ from ..sim.testbed import (
     WheelLimit,
     with_preset,
 )
+from .loading import parse_toml, read_scenario_data
+from .schema import (
+    FIGURE_FORMATS,
+    NUMBER,
+    OWNED_ELSEWHERE,
+    TEXT_LIMITS,
+    apply_override,
+    check_formats,
+    checked_section,
+    short_value,
+)
 
 __all__ = ["FIGURE_FORMATS", "OutputSettings", "Scenario", "SimulationSettings", "apply_override", "check_formats",
            "load_scenario", "parse_toml", "read_scenario_data", "robot_geometry"]
-
-_NUMBER = (int, float)
-
-# section -> key -> (expected python types, default); a default of ... means required.
-_SCHEMA: dict[str, dict[str, tuple[tuple[type, ...], Any]]] = {
-    "": {"name": ((str,), "unnamed"), "description": ((str,), ""), "source": ((str,), "")},
-    "controller": {
-        # k0 .. delta are required by eta1-eta3 (checked in _build); the baselines have their own gains
-        "law": ((str,), "eta1"), "k0": (_NUMBER, None), "k1": (_NUMBER, None), "c0": (_NUMBER, None),
-        "c1": (_NUMBER, None), "q0": (_NUMBER, None), "delta": (_NUMBER, None),
-        # the baselines (unimarch.model.baselines): front point and Kanayama tracking
-        "lookahead": (_NUMBER, None), "frontpoint_k": (_NUMBER, None), "frontpoint_c": (_NUMBER, None),
-        "kx": (_NUMBER, None), "ky": (_NUMBER, None), "ktheta": (_NUMBER, None), "velocity_gain": (_NUMBER, None),
-        "delta_exit": (_NUMBER, None), "theta_reading": ((str,), "atan"),
-        "eta4_reading": ((str,), "derivative"), "angle_error": ((str,), "wrapped"),
-        "allow_unstable": ((bool,), False),
-        "min_dwell": (_NUMBER, None),   # testbed realism: minimum time in eta4 (sampled loop only)
-    },
-    "simulation": {
-        "method": ((str,), DEFAULTS.method), "t_final": (_NUMBER, ...), "output_dt": (_NUMBER, DEFAULTS.output_dt),
-        "dt": (_NUMBER, DEFAULTS.dt), "control_period": (_NUMBER, DEFAULTS.control_period),
-        "rtol": (_NUMBER, DEFAULTS.rtol), "atol": (_NUMBER, DEFAULTS.atol), "seed": ((int,), None),
-        "engine": ((str,), DEFAULTS.engine), "memory_limit": (_NUMBER, None),
-        "physics_rate": (_NUMBER, None),   # method "physics" only (unimarch.sim.physics)
-    },
-    "formation": {
-        "kind": ((str,), "chain"), "offsets": ((list,), None), "spacing": (_NUMBER, None),
-        "parents": ((list,), None), "edges": ((list,), None), "slots": ((list,), None),
-        "neighbours": ((str,), None), "weights": ((list,), None),
-    },
-    # one [[formation.edges]] table: robot (paper number) follows neighbour with weight and offset
-    "formation.edges": {"robot": ((int,), ...), "neighbour": ((int,), ...), "weight": (_NUMBER, 1.0),
-                        "offset": ((list,), None)},
-    "robot": {"wheel_radius": (_NUMBER, None), "axle_length": (_NUMBER, None), "preset": ((str,), None),
-              "radius": (_NUMBER, None),
-              "max_wheel_speed": (_NUMBER, None), "max_xi": (_NUMBER, None), "max_u": (_NUMBER, None),
-              # the rigid-body robot of method "physics" (unimarch.sim.physics.robot); other methods ignore them
-              **{k: ((list,) if k == "body_inertia" else _NUMBER, None) for k in PHYSICAL_KEYS}},
-    # testbed realism: see unimarch.sim.testbed
-    "measurement": {"sigma_x": (_NUMBER, 0.0), "sigma_y": (_NUMBER, 0.0), "sigma_theta": (_NUMBER, 0.0),
-                    "camera_rate": (_NUMBER, None), "latency": (_NUMBER, 0.0),
-                    "drop_probability": (_NUMBER, 0.0), "compensation": ((str,), "none")},
-    "command": {"loss_probability": (_NUMBER, 0.0), "on_loss": ((str,), "hold"),
-                "stop_timeout": (_NUMBER, 0.0), "wheel_lag": (_NUMBER, 0.0)},
-    # collision avoidance (unimarch.model.avoidance): the gains' defaults follow k0 and the band R - d
-    "avoidance": {"enabled": ((bool,), ...), "detection_radius": (_NUMBER, None),
-                  "safety_distance": (_NUMBER, None), "radial_gain": (_NUMBER, None),
-                  "tangential_gain": (_NUMBER, None), "braking_gain": (_NUMBER, None)},
-    "robots": {"x": (_NUMBER, ...), "y": (_NUMBER, ...), "xi": (_NUMBER, 0.0), "theta": (_NUMBER, 0.0)},
-    "output": {"formats": ((list, str), None)},   # a string is refused by check_formats, with the fix
-}
-#: The scenario's text fields: the most characters each may hold and whether it may span lines. A name is
-#: a label (a heading, the slug of the default output directory), never a path.
-MAX_SCENARIO_BYTES = 4_000_000   # 1000 robots and 10000 waypoints take well under 1 MB
-TEXT_LIMITS = {"name": (200, False), "description": (20_000, True), "source": (1_000, False)}
-#: Sections validated by the layer that owns them (``[live]``: unimarch.live.settings), kept here as given.
-_OWNED_ELSEWHERE = ("live",)
-_SECTIONS = ("controller", "path", "formation", "simulation", "robot", "robots", "measurement", "command",
-             "avoidance", "output", *_OWNED_ELSEWHERE)
-#: File formats the figures can be written in (``[output] formats``, ``--formats``).
-FIGURE_FORMATS = ("png", "svg", "pdf")
-_CHOICES = {
-    ("controller", "law"): ALL_LAWS,
-    ("controller", "theta_reading"): THETA_READINGS,
-    ("controller", "eta4_reading"): ETA4_READINGS,
-    ("controller", "angle_error"): ANGLE_ERRORS,
-    ("simulation", "method"): METHODS,
-    ("simulation", "engine"): ENGINES,
-    ("formation", "kind"): ("chain", "tree", "graph") + SHAPES,
-    ("formation", "neighbours"): NEIGHBOUR_PATTERNS,
-    ("measurement", "compensation"): COMPENSATIONS,
-    ("command", "on_loss"): ON_LOSS,
-    ("robot", "preset"): tuple(sorted(ROBOT_PRESETS)),
-}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -353,75 +285,22 @@ class Scenario:
         data = self.to_dict()
         for key, value in items:
             data = apply_override(data, key, value)
-        changed = [f"{key} = {_short(value)}" for key, value in items
+        changed = [f"{key} = {short_value(value)}" for key, value in items
                    if key != "description" and data.get("description", "")]
         if changed:
             data["description"] = f"{data['description']} [changed: {', '.join(changed)}]"
         return Scenario.from_dict(data, origin=self.name)
 
 
-def _short(value: Any) -> str:
-    text = repr(value) if isinstance(value, str) else str(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-def _unknown(where: str, key: str, allowed) -> InputError:
-    hint = validate.suggest(key, sorted(allowed))
-    fix = f"; did you mean {hint!r}?" if hint else f"; allowed keys: {', '.join(sorted(allowed))}"
-    name = f"{where}.{key}" if where else key
-    return InputError(f"unknown key {name!r}{fix}")
-
-
-def _section(raw: dict, name: str, *, required: bool = True) -> dict:
-    schema = _SCHEMA[name]
-    table = raw.get(name, {}) if name else {k: v for k, v in raw.items() if k not in _SECTIONS}
-    if not isinstance(table, dict):
-        raise InputError(f"[{name}] must be a table; got {table!r}")
-    if required and name and name not in raw and any(d is ... for _, d in schema.values()):
-        raise InputError(f"the scenario needs a [{name}] table")
-    out = {}
-    for key, value in table.items():
-        if key not in schema:
-            allowed = set(schema) | (set(_SECTIONS) if not name else set())
-            raise _unknown(name, key, allowed)
-        out[key] = _typed(name, key, value, schema[key][0])
-    for key, (_, default) in schema.items():
-        if key not in out:
-            if default is ...:
-                raise InputError(f"{name}.{key} is required" if name else f"{key} is required")
-            if default is not None:
-                out[key] = default
-    return out
-
-
-def _typed(section: str, key: str, value, types):
-    where = f"{section}.{key}" if section else key
-    if isinstance(value, bool) and bool not in types:
-        raise InputError(f"{where} must be a number; got {value!r}")
-    if not isinstance(value, types):
-        kind = "a number" if types == _NUMBER else ("true or false" if types == (bool,) else types[0].__name__)
-        hint = ""
-        if types[0] is list and isinstance(value, dict):   # [x] written where [[x]] (an array of tables) is meant
-            hint = f" (write [[{where}]], with double brackets, once per entry)"
-        raise InputError(f"{where} must be {kind}; got {value!r}{hint}")
-    if types == _NUMBER and not math.isfinite(value):
-        raise InputError(f"{where} must be a finite number; got {value!r}")
-    choices = _CHOICES.get((section, key))
-    if choices and value not in choices:
-        fix = validate.did_you_mean(value, choices)
-        raise InputError(f"{where} must be one of {', '.join(map(repr, choices))}; got {value!r}{fix}")
-    return value
-
-
 def _build(raw: dict) -> Scenario:
     if not isinstance(raw, dict):
         raise InputError("a scenario must be a TOML table")
-    top = _section(raw, "")
+    top = checked_section(raw, "")
     for key, (limit, multiline) in TEXT_LIMITS.items():
         validate.text(key, top[key], limit=limit, multiline=multiline)
-    ctrl = _section(raw, "controller")
-    sim = _section(raw, "simulation")
-    form = _section(raw, "formation")
+    ctrl = checked_section(raw, "controller")
+    sim = checked_section(raw, "simulation")
+    form = checked_section(raw, "formation")
     if "path" not in raw:
         raise InputError("the scenario needs a [path] table with a 'kind' key")
     path = path_from_spec(raw["path"])
@@ -433,7 +312,7 @@ def _build(raw: dict) -> Scenario:
         if not isinstance(r, dict):
             raise InputError(f"robots[{k + 1}] must be a table with x, y, xi, theta; got {r!r}")
         try:
-            robots.append(_section({"robots": r}, "robots"))
+            robots.append(checked_section({"robots": r}, "robots"))
         except InputError as exc:
             raise InputError(str(exc).replace("robots.", f"robots[{k + 1}].", 1)) from None
     x0 = np.array([[r["x"], r["y"], r["xi"], r["theta"]] for r in robots], dtype=float)
@@ -458,24 +337,24 @@ def _build(raw: dict) -> Scenario:
     robot, rb = None, None
     data = {**top, "controller": ctrl, "path": path.to_spec(), "formation": form, "simulation": sim}
     if "robot" in raw:
-        data["robot"] = _section(raw, "robot")   # as given: a named preset stays a preset
+        data["robot"] = checked_section(raw, "robot")   # as given: a named preset stays a preset
         rb = _robot_section(raw)
         robot = robot_geometry(raw)
     if "avoidance" in raw:
-        data["avoidance"] = _section(raw, "avoidance")   # as given: derived gains follow later overrides
+        data["avoidance"] = checked_section(raw, "avoidance")   # as given: derived gains follow later overrides
         _check_clearance(avoidance, robot)
     testbed = _testbed(raw, ctrl, sim, rb, robot, data)
     wheel_limit = None   # rk4 and continuous: the same saturation as the sampled testbed's
     if sim["method"] in ("rk4", "continuous") and rb is not None and rb.get("max_wheel_speed") is not None:
         wheel_limit = WheelLimit(robot=robot, max_wheel_speed=float(rb["max_wheel_speed"]))
-    for name in _OWNED_ELSEWHERE:
+    for name in OWNED_ELSEWHERE:
         if name in raw:
             if not isinstance(raw[name], dict):
                 raise InputError(f"[{name}] must be a table; got {raw[name]!r}")
             data[name] = copy.deepcopy(raw[name])
     output = OutputSettings()
     if "output" in raw:
-        data["output"] = _section(raw, "output")
+        data["output"] = checked_section(raw, "output")
         if "formats" in data["output"]:
             output = OutputSettings(formats=check_formats(data["output"]["formats"], "output.formats"))
     data["robots"] = robots
@@ -489,17 +368,6 @@ def _build(raw: dict) -> Scenario:
     return Scenario(name=top["name"], description=top["description"], source=top["source"],
                     controller=controller, path=path, initial_state=x0, simulation=settings, robot=robot,
                     data=data, testbed=testbed, output=output, physics=physics, wheel_limit=wheel_limit)
-
-
-def check_formats(formats, where: str, example: str = "['png', 'svg']") -> tuple[str, ...]:
-    """The figure formats of a list such as ``["png", "svg"]``: each one of :data:`FIGURE_FORMATS`, at least
-    one, none twice; ``where`` names the field and ``example`` shows a valid value in the one-line error."""
-    if (isinstance(formats, list | tuple) and formats and all(f in FIGURE_FORMATS for f in formats)
-            and len(set(formats)) == len(formats)):
-        return tuple(formats)
-    got = list(formats) if isinstance(formats, list | tuple) else formats
-    raise InputError(f"{where} must list one or more of {', '.join(map(repr, FIGURE_FORMATS))}, each once "
-                     f"(e.g. {example}); got {got!r}")
 
 
 def _slowest_rate(b: float, a: float) -> float:
@@ -545,7 +413,7 @@ def _avoidance(raw: dict, gains: Gains) -> Avoidance | None:
     tangential, the focus at 45 degrees at the detection radius) and braking 1."""
     if "avoidance" not in raw:
         return None
-    av = _section(raw, "avoidance")
+    av = checked_section(raw, "avoidance")
     if not av["enabled"]:
         return None
     for key, what in (("detection_radius", "metres, at most the formation's smallest desired distance"),
@@ -581,10 +449,10 @@ def robot_geometry(data: dict) -> DifferentialDrive | None:
 
 def _robot_section(raw: dict) -> dict:
     """``[robot]``: geometry from the keys or from ``preset`` (explicit keys win), optional limits."""
-    rb = with_preset(_section(raw, "robot"))
+    rb = with_preset(checked_section(raw, "robot"))
     missing = [key for key in ("wheel_radius", "axle_length") if key not in rb]
     if missing:
-        given = ", ".join(f"robot.{k}" for k in _section(raw, "robot")) or "an empty [robot]"
+        given = ", ".join(f"robot.{k}" for k in checked_section(raw, "robot")) or "an empty [robot]"
         raise InputError(f"{given} is not a robot yet: [robot] needs the wheel geometry too, "
                          f"{' and '.join(f'robot.{k}' for k in missing)} (metres), or robot.preset = one of "
                          f"{', '.join(sorted(ROBOT_PRESETS))} (keys you give override the preset's)")
@@ -593,8 +461,8 @@ def _robot_section(raw: dict) -> dict:
 
 def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dict) -> Testbed | None:
     """The scenario's :class:`~unimarch.sim.testbed.Testbed`, or ``None`` when it asks for no realism."""
-    meas = _section(raw, "measurement") if "measurement" in raw else None
-    cmd = _section(raw, "command") if "command" in raw else None
+    meas = checked_section(raw, "measurement") if "measurement" in raw else None
+    cmd = checked_section(raw, "command") if "command" in raw else None
     limits = {k: rb[k] for k in ("max_wheel_speed", "max_xi", "max_u") if rb and k in rb}
     if sim["method"] in ("rk4", "continuous"):   # the wheel limit: they integrate it (Scenario.wheel_limit);
         limits.pop("max_wheel_speed", None)   # the controller's xi and u clamps are the sampled loop's only
@@ -637,7 +505,7 @@ def _formation(form: dict, n: int) -> Formation:
         if "spacing" not in form:
             raise InputError(f"formation.spacing is required for kind = {kind!r} (metres between robots)")
         weights = form.get("weights", [1.0, 1.0])
-        if len(weights) != 2 or not all(isinstance(w, _NUMBER) and not isinstance(w, bool) for w in weights):
+        if len(weights) != 2 or not all(isinstance(w, NUMBER) and not isinstance(w, bool) for w in weights):
             raise InputError(f"formation.weights must be two numbers [first, second neighbour]; got {weights!r}")
         return Formation.shape(kind, n, form["spacing"], neighbours=form.get("neighbours", "ahead"),
                                weights=tuple(weights))
@@ -680,7 +548,7 @@ def _graph(form: dict, n: int) -> Formation:
         if not isinstance(table, dict):
             raise InputError(f"{where} must be a table with robot, neighbour, weight, offset; got {table!r}")
         try:
-            e = _section({"formation.edges": table}, "formation.edges")
+            e = checked_section({"formation.edges": table}, "formation.edges")
         except InputError as exc:
             raise InputError(str(exc).replace("formation.edges.", f"{where}.", 1)) from None
         i, j = e["robot"], e["neighbour"]
@@ -713,84 +581,6 @@ def _pairs(where: str, value) -> np.ndarray:
     if arr.ndim != 2 or arr.shape[1] != 2 or not np.all(np.isfinite(arr)):
         raise InputError(f"{where} must be a list of finite [x, y] pairs; got {value!r}")
     return arr
-
-
-def apply_override(data: dict, key: str, value: Any) -> dict:
-    """Return a copy of scenario ``data`` with dotted ``key`` (e.g. ``controller.k0``) set to ``value``; an
-    entry of an array of tables by its 1-based number (``robots.2.x``: robot R2's x)."""
-    out = copy.deepcopy(data)
-    parts = key.split(".")
-    node = out
-    for depth, part in enumerate(parts[:-1]):
-        if isinstance(node, list):   # an array of tables ([[robots]], [[formation.edges]]): a 1-based number
-            if not (part.isdigit() and 1 <= int(part) <= len(node)) or not isinstance(node[int(part) - 1], dict):
-                raise InputError(f"--set {key}: {'.'.join(parts[:depth])} has {len(node)} entries; give one by "
-                                 f"its number 1..{len(node)}, e.g. {'.'.join(parts[:depth])}.1.{parts[-1]}=...")
-            node = node[int(part) - 1]
-            continue
-        known = part in _SCHEMA or part in _OWNED_ELSEWHERE
-        if depth == 0 and part not in node and known and part != "robots" and len(parts) == 2:
-            node[part] = {}   # a known optional section not in the file yet (e.g. measurement.latency)
-        if isinstance(node.get(part), list) and depth == len(parts) - 2:
-            raise InputError(f"--set {key}: {part} is a list of [[{part}]] tables, one per "
-                             f"{'robot' if part == 'robots' else 'entry'}; give the entry's number, e.g. "
-                             f"{part}.1.{parts[-1]}=... (R1 is 1), or the whole list")
-        if isinstance(node.get(part), list):
-            node = node[part]
-            continue
-        if part not in node or not isinstance(node[part], dict):
-            raise _unknown("", key, [f"{s}.{k}" for s, keys in _SCHEMA.items()
-                                     if s and s not in ("robots", "formation.edges") for k in keys])
-        node = node[part]
-    node[parts[-1]] = value
-    return out
-
-
-def read_scenario_data(path: str | Path) -> dict:
-    """The raw table of a scenario file (TOML, not validated); raises :class:`ScenarioError` if unreadable."""
-    path = Path(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_SCENARIO_BYTES and path.is_file():
-            raise ScenarioError(f"{str(path)!r} is {size / 1e6:.1f} MB; a scenario is at most "
-                                f"{MAX_SCENARIO_BYTES // 1_000_000} MB of TOML (a few kB usually)")
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{str(path)!r} is not a text file (a scenario is TOML text, UTF-8); "
-                            "give a .toml scenario such as `unimarch presets --show paper-4.1` prints") from None
-    return parse_toml(text, str(path))
-
-
-def parse_toml(text: str, where: str) -> dict:
-    """``tomllib.loads(text)`` with its failures as one-line :class:`ScenarioError` naming ``where``: invalid
-    TOML, and arrays or tables nested too deeply for the parser (which recurses once per level).
-
-    Parameters
-    ----------
-    text : str
-        TOML text.
-    where : str
-        What the text is (a file name, ``--set x``), named first in the error.
-
-    Returns
-    -------
-    dict
-        The parsed table.
-
-    Raises
-    ------
-    ScenarioError
-        Not valid TOML, or nested more deeply than the parser can follow.
-    """
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{where}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise ScenarioError(f"{where}: arrays or tables nested too deeply to read (a scenario nests a few "
-                            "levels); flatten the value") from None
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -263,7 +263,8 @@ def render_reproduction(
     """Figures (in ``formats``), animations and reports of a reproduction directory. ``results`` maps run
     names (``sec_4_2_eta1`` .. ``sec_4_3``) to results. Returns the seconds each step took."""
 
-    from ..viz.report import write_reproduction_report, write_run_report
+    from ..viz.report import write_run_report
+    from ..viz.reproduction_report import write_reproduction_report
 
     timing = {}
     if plots:

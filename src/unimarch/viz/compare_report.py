@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from ..atomic import write_text_atomic
-from .report import drawn_figure, html_page
+from .html import drawn_figure, html_page
 
 __all__ = ["write_compare_report", "LAW_SOURCES"]
 
