@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
+from unimarch.extras import OPTIONAL  # the optional packages, each with its extra
+
 SRC = Path(__file__).resolve().parents[1] / "src" / "unimarch"
 MODULES = sorted(".".join(("unimarch", *f.relative_to(SRC).with_suffix("").parts)).removesuffix(".__init__")
                  for f in SRC.rglob("*.py") if f.name != "__main__.py")
-#: optional packages (extras) a module may need; without them its import is skipped, not failed
-OPTIONAL = ("cyclonedds", "rosbags", "mcap", "mcap_ros2", "dask", "distributed", "networkx")
 
 
 @pytest.mark.parametrize("module", MODULES)
@@ -20,8 +20,8 @@ def test_module_imports(module):
     try:
         importlib.import_module(module)
     except ModuleNotFoundError as exc:
-        if exc.name and exc.name.split(".")[0] in OPTIONAL:
-            pytest.skip(f"{module} needs {exc.name}")
+        if exc.name and exc.name.split(".")[0] in OPTIONAL:   # only an extra that is not installed
+            pytest.skip(f"{module} needs {exc.name} (unimarch[{OPTIONAL[exc.name.split('.')[0]]}])")
         raise
 
 

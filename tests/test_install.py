@@ -123,6 +123,42 @@ def test_every_imported_package_is_a_core_dependency_or_optional():
             assert dists & CORE, f"{top} (imported in {sorted(files)}) is not a core dependency"
 
 
+
+def _test_imports() -> dict[str, set[str]]:
+    """Top-level third-party modules the tests import (statements and ``pytest.importorskip("x")``) -> files."""
+    tests = ROOT / "tests"
+    local = {f.stem for f in tests.rglob("*.py")} | {"tests"}
+    found: dict[str, set[str]] = {}
+    for file in tests.rglob("*.py"):
+        for node in ast.walk(ast.parse(file.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            elif (isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "importorskip" and node.args
+                  and isinstance(node.args[0], ast.Constant)):
+                names = [str(node.args[0].value)]
+            else:
+                continue
+            for name in names:
+                top = name.split(".")[0]
+                if top not in sys.stdlib_module_names and top not in local and top != "unimarch":
+                    found.setdefault(top, set()).add(file.name)
+    return found
+
+
+def test_every_package_the_tests_import_is_declared():
+    """A test that imports a package only some other dependency happens to bring (psutil once, packaging)
+    breaks on a clean install of ``.[test]``: each one is a core dependency or in an extra."""
+    provided = importlib.metadata.packages_distributions()
+    imports = _test_imports()
+    assert {"pytest", "hypothesis", "psutil", "packaging", "numpy"} <= set(imports)  # the scan sees them
+    declared = CORE.union(*EXTRAS.values())
+    for top, files in imports.items():
+        dists = {d.lower().replace("_", "-") for d in provided.get(top, [])} or {top.replace("_", "-")}
+        assert dists & declared, f"{top} (imported in {sorted(files)}) is not declared in pyproject.toml"
+
+
 # ------------------------------------------------------------------------------ a missing part, one line
 def _one_error_line(capsys) -> str:
     err = capsys.readouterr().err.strip().splitlines()
