@@ -106,7 +106,7 @@ class HostedStep:
         inputs, acceleration, velocity : (h, 2) arrays
             ``[u, w]``, the realised ``z''`` and ``z'`` of each row.
         missing : (h,) int array or None
-            None, or per row the bits (order :attr:`signals`) of needed signals that were nan.
+            None, or per row the bits (order ``signals``) of needed signals that were nan.
         """
         sig, (pos, vel, acc) = self._sig, self._cols
         sig[:, 0, pos:pos + 2] = pred_position
@@ -157,7 +157,7 @@ class AgentStep:
 
     def __call__(self, state, mode: int, pred_position, pred_velocity, pred_acceleration, table, row: int = 0):
         """``([u, w], z'', missing)`` of the robot; ``pred_*`` are ``(d, 2)`` or None (not given), ``missing``
-        the bits (order :attr:`signals`) of needed signals that were nan (0: none)."""
+        the bits (order ``signals``) of needed signals that were nan (0: none)."""
         k, d = self._kernel, self.d
         sig = np.full((d, k.SIGNAL_COLUMNS), np.nan)
         for col, value in ((k.POS, pred_position), (k.VEL, pred_velocity), (k.ACC, pred_acceleration)):
