@@ -42,7 +42,7 @@ constraints: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/unimarch reproduce --out results/reproduction --force
 
-# Headless Chromium for the report-in-a-browser tests (tests/test_plots_cli.py); UNIMARCH_CHROMIUM names
+# Headless Chromium for the report-in-a-browser tests (tests/viz/test_report.py); UNIMARCH_CHROMIUM names
 # another binary, UNIMARCH_SKIP_BROWSER=1 skips those tests (pytest then lists them as skipped).
 browser:
 	@if [ -n "$$UNIMARCH_CHROMIUM" ]; then \

@@ -24,9 +24,8 @@ from urllib.parse import unquote, urljoin, urlsplit
 
 import pytest
 
+from tests.browser import CHROMIUM_FLAGS, chromium
 from unimarch.cli.main import cli
-
-from .browser import CHROMIUM_FLAGS, chromium
 
 SITE = Path(__file__).resolve().parents[1] / "docs" / "_build" / "html"
 PAGES = ["index.html", "api/generated/unimarch.sim.simulate.html", "cli.html",

@@ -14,7 +14,7 @@ runs once per tick. Under eta2 a follower needs its predecessor's output acceler
 bracket of (8) is ``a_i = z_p'' + b_i`` with ``b_i = -k1 (z_i' - z_p') - k0 e_i``, so one call with
 ``z_p'' = 0`` gives every ``b_i``, and adding the predecessors' accelerations from the leader outwards (an
 addition per robot, not a law call) gives ``a_i``; ``[u, w] = A^{-1} a_i`` (4) follows in one call.
-The result equals :meth:`GroupController.control` to rounding (``tests/test_live_agents.py``).
+The result equals :meth:`GroupController.control` to rounding (``tests/live/test_agents.py``).
 
 A predecessor hosted in another process is "remote": its velocity and acceleration are the latest values
 it published, as a real decentralised testbed would have them.
@@ -24,7 +24,7 @@ The compiled step
 :meth:`HostedLaws.evaluate_compiled` runs each robot's step compiled (:mod:`unimarch.sim.kernels.agent`,
 built from the one compiled copy of each law piece in :mod:`unimarch.sim.kernels.law`), robot by robot in
 hosting order, so an eta2 follower reads its hosted predecessor's acceleration of the same tick directly:
-the same operations as :meth:`RobotAgent.command` (``tests/test_live_compiled.py``: <= 1e-12 relative). The
+the same operations as :meth:`RobotAgent.command` (``tests/live/test_agents_compiled.py``: <= 1e-12 relative). The
 path terms and eq. (17) come in as rows of :func:`path_rows` (the reference functions). :class:`CompiledAgent`
 is one robot's :meth:`RobotAgent.command` through the same step; a robot with collision avoidance (which
 the step does not have) gets the reference, with the reason in :attr:`CompiledAgent.why`.

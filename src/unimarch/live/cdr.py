@@ -9,7 +9,7 @@ terminating NUL, the UTF-8 bytes and the NUL. Every message used here has the sh
 
 (``std_msgs/Header`` is ``int32 sec, uint32 nanosec, string frame_id``), so one :class:`Layout` per type
 and :mod:`struct` encode and decode them in a few microseconds; cyclonedds-python's own serializer is
-pure Python and several times slower, and rosbags' needs a type store. ``tests/test_live_encoding.py``
+pure Python and several times slower, and rosbags' needs a type store. ``tests/live/test_cdr.py``
 holds these bytes equal to both, byte for byte.
 
 Type names and hashes

@@ -78,7 +78,7 @@ class ControlCore:
     Holds the newest pose of every robot whose pose is needed (the hosted ones and their predecessors),
     the remote predecessors' shared signals, each hosted robot's integrator ``xi`` and mode; :meth:`step`
     is steps 2-4 of the module docstring for given clock readings, so it runs the same in real time and in
-    virtual time (``tests/test_live_loop.py``).
+    virtual time (``tests/live/test_controller.py``).
     """
 
     def __init__(self, scenario, settings, hosted) -> None:

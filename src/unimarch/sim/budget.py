@@ -14,7 +14,7 @@ simulates a run, computes its metrics and writes its data files: the interpreter
 engine loads (numba's compiler on a first run included), the kernels' recording (states and inputs at every
 output and metric point), the result's desired positions and errors, the metric samples, the metrics'
 temporaries and the rows of ``timeseries.csv`` being formatted. Its coefficients were measured (peak RSS,
-n = 3 ... 1000 robots, ``tests/test_budget_memory.py`` holds the estimate above the measurement and within
+n = 3 ... 1000 robots, ``tests/sim/test_budget_memory.py`` holds the estimate above the measurement and within
 2x of it). :func:`estimate_output_bytes` is what the data files will take on disk.
 
 It returns notes for settings that were adjusted (a step that does not divide the horizon or the output

@@ -4,7 +4,7 @@ The run figures are placed with margins in inches rather than by a layout engine
 draws the whole figure once more just to measure it (about 40 % of a run's drawing time). Instead the
 few things that vary are measured as text only (cheap): figure legends, and the y tick labels of each
 axes (:func:`finish_layout`), which set the left margin, the gap between columns and where the y labels
-go. tests/test_plots_layout.py checks that no text leaves the figure or runs into another.
+go. tests/viz/test_layout.py checks that no text leaves the figure or runs into another.
 
 Call order for a figure: :func:`place_grid` (or :func:`eta4_legend`, which places the grid around its
 legend), draw the data, :func:`legend_right` if any, then :func:`finish_layout` last.

@@ -136,7 +136,7 @@ def test_a_figure_without_contact_marks_is_unchanged(case, s43, r41):
 
 
 def test_contact_marks_stay_readable_and_inside_with_many_robots():
-    from tests.test_plots_layout import check_layout
+    from tests.viz.test_layout import check_layout
     from unimarch.config.scenario import Scenario
 
     data = load_preset("paper-4.1").to_dict()

@@ -9,7 +9,7 @@ every law, starts at rest (in eta4) and moving, a robot geometry with a body rad
 touch.
 
 Tolerances: the kernels compute the reference's floating-point operations to rounding (states <= 1e-9,
-tests/test_engine.py); a sum in another order (J, the time in contact) agrees to 1e-10 relative; inputs
+tests/sim/test_batch.py); a sum in another order (J, the time in contact) agrees to 1e-10 relative; inputs
 divide by xi near the commutation threshold, so peaks of w and of the wheel speeds get 1e-7 relative.
 Times picked by a comparison (settling, closest approach, first contact) must be the same points.
 """

@@ -42,7 +42,7 @@ def test_preset_loads_with_the_papers_timing_and_the_assumed_robot(testbed_scena
 
 
 def test_preset_file_is_the_shipped_one(testbed_scenario):
-    from_file = load_scenario(Path(__file__).parents[1] / "scenarios" / "paper-4.3-testbed.toml")
+    from_file = load_scenario(Path(__file__).parents[2] / "scenarios" / "paper-4.3-testbed.toml")
     assert from_file.testbed == load_preset("paper-4.3-testbed").testbed
 
 
@@ -173,7 +173,7 @@ def test_override_adds_a_missing_testbed_section():
 @pytest.mark.parametrize("method", ["rk4", "continuous"])
 def test_a_robot_preset_gives_its_geometry_and_footprint_to_every_method(method):
     """A preset's own max_wheel_speed is the testbed's (sampled) and the same saturation under rk4 and
-    continuous (tests/test_wheel_limit.py); its wheels and radius reach every method (new-user reviews)."""
+    continuous (tests/sim/test_testbed_wheel_limit.py); its wheels and radius reach every method (new-user reviews)."""
     from unimarch.sim.metrics import compute_metrics
 
     sc = load_preset("paper-4.1").with_overrides([("robot.preset", "e-puck"), ("simulation.method", method),

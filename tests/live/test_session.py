@@ -81,7 +81,7 @@ def test_paper_4_3_converges_live_and_its_J_is_near_the_sampled_data_simulation(
     hundred rad/s for one period, so J depends chaotically on the loop delay (0.8 ... 3.4 x). With the
     limit the spike is clipped and J depends on the delay only weakly: in virtual time, random delays of
     0 ... 10 ms give 0.99 ... 1.02 x the sampled-data simulation of the same scenario
-    (``tests/test_live_loop.py``). The band here, 0.9 ... 1.15, leaves room for what real time adds on a
+    (``tests/live/test_controller.py``). The band here, 0.9 ... 1.15, leaves room for what real time adds on a
     loaded machine (a late frame, a tick late by more than a period); the formation must converge."""
     out, m, _ = paper_run
     assert m["live_source"] == "live run" and m["live_poses_from"] == "ground truth"

@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
+from tests.conftest import make_controller
 from unimarch import load_preset
 from unimarch.errors import InputError, ScenarioError
 from unimarch.model.agent import agents_for
@@ -29,8 +30,6 @@ from unimarch.model.formation import Formation
 from unimarch.model.laws import AVOIDANCE_INFORMATION, REQUIRED_INFORMATION, Law
 from unimarch.model.switching import Mode
 from unimarch.model.unicycle import apply_decoupling
-
-from .conftest import make_controller
 
 AV = Avoidance(detection_radius=0.2, safety_distance=0.1, radial_gain=0.5, tangential_gain=0.5, braking_gain=1.0)
 R, D = AV.detection_radius, AV.safety_distance

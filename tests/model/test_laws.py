@@ -5,12 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from tests.conftest import make_controller
 from unimarch.errors import InputError
 from unimarch.model.laws import REQUIRED_INFORMATION, Gains, Law
 from unimarch.model.switching import Commutation, Mode, heading_reference, initial_mode, next_mode, wrap_angle
 from unimarch.model.unicycle import apply_decoupling
-
-from .conftest import make_controller
 
 G = Gains(k0=5.0, k1=5.0, c0=3.0, c1=5.0, q0=2.0)
 

@@ -97,7 +97,7 @@ def test_paper_4_3_avoid_keeps_the_safety_distance_and_converges(preset_runs):
 
 
 def test_docs_report_what_the_presets_give(preset_runs):
-    text = (pathlib.Path(__file__).parents[1] / "docs" / "avoidance.md").read_text(encoding="utf-8")
+    text = (pathlib.Path(__file__).parents[2] / "docs" / "avoidance.md").read_text(encoding="utf-8")
     for name in ("paper-4.3", "paper-4.3-avoid"):
         row = re.search(rf"^\| `{re.escape(name)}` \| ([0-9.]+) \| ([0-9.e+-]+) \| ([0-9.]+) \|", text, re.M)
         assert row, f"docs/avoidance.md has no row for {name}"

@@ -5,12 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.analysis_helpers import chain, controller, tree
 from unimarch.errors import InputError
 from unimarch.model.laws import Gains
 from unimarch.theory.error_dynamics import derive_error_dynamics, stability
 from unimarch.theory.paper_check import check_gamma_ordering, check_matrices, check_velocity_claim, printed_matrices
-
-from .analysis_helpers import chain, controller, tree
 
 GENERIC = {"k0": 2.0, "k1": 3.0, "c0": 5.0, "c1": 7.0}
 

@@ -61,7 +61,7 @@ def _braced_wedge30() -> Scenario:
     return Scenario.from_dict(data)
 
 
-DATA = Path(__file__).parent / "data" / "layout"
+DATA = Path(__file__).parents[1] / "data" / "layout"
 
 RUNS = {
     "paper-4.1": lambda: load_preset("paper-4.1").with_override("simulation.t_final", 4.0),

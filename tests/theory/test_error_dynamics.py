@@ -12,12 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.analysis_helpers import chain, controller, tree
 from unimarch.model.paths import Parabola
 from unimarch.model.unicycle import output_velocity
 from unimarch.sim.simulate import simulate
 from unimarch.theory.error_dynamics import block_roots, derive_error_dynamics, stability
-
-from .analysis_helpers import chain, controller, tree
 
 LAWS = ("eta1", "eta2", "eta3")
 gain = st.floats(0.05, 50.0)

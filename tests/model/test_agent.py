@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 
+from tests.conftest import make_controller
 from unimarch.errors import InputError
 from unimarch.model.agent import agents_for
 from unimarch.model.unicycle import output_velocity
-
-from .conftest import make_controller
 
 
 @pytest.mark.parametrize("law", ["eta1", "eta2", "eta3"])

@@ -7,6 +7,8 @@ import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from tests.model.test_graph import ctrl, moving_start
+from tests.theory.test_error_dynamics_graphs import _multiset_gap
 from unimarch.errors import SimulationError
 from unimarch.model.formation import Formation
 from unimarch.model.laws import Gains
@@ -14,9 +16,6 @@ from unimarch.model.paths import Parabola, StraightLine
 from unimarch.sim.simulate import simulate
 from unimarch.theory.closed_form import closed_form_eigenvalues, closed_form_matrices, pinned_laplacian_eigenvalues
 from unimarch.theory.error_dynamics import derive_error_dynamics, stability
-
-from .test_graphs import ctrl, moving_start
-from .test_graphs_analysis import _multiset_gap
 
 PATH = StraightLine(start=(0.0, 0.0), velocity=(0.6, 0.25))
 

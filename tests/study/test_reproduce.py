@@ -69,7 +69,7 @@ def test_the_documented_table_is_what_the_code_prints(reproduction):
     import pathlib
     import re
 
-    page = (pathlib.Path(__file__).parents[1] / "docs" / "reproduction.md").read_text(encoding="utf-8")
+    page = (pathlib.Path(__file__).parents[2] / "docs" / "reproduction.md").read_text(encoding="utf-8")
     for law, symbol in (("eta1", "η1"), ("eta2", "η2"), ("eta3", "η3")):
         row = re.search(rf"^\| {symbol} \| ([0-9.]+) \| ([0-9.]+) \| ([−+-][0-9.]+) % \|$", page, re.M)
         assert row, f"docs/reproduction.md has no row for {symbol}"
@@ -102,7 +102,7 @@ def test_control_period_table_converges_to_rk4_and_is_reported(reproduction):
 def test_report_md_and_docs_quote_the_measured_control_period_numbers(reproduction_dir, reproduction):
     import pathlib
 
-    root = pathlib.Path(__file__).parents[1]
+    root = pathlib.Path(__file__).parents[2]
     sens = reproduction["sec_4_3"]["control_period"]
     report = (reproduction_dir / "REPORT.md").read_text(encoding="utf-8")
     for r in sens["rows"]:

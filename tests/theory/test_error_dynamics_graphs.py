@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.model.test_graph import ctrl, moving_start, ring
 from unimarch.cli.main import main
 from unimarch.config.presets import load_preset
 from unimarch.model.formation import Formation
@@ -27,8 +28,6 @@ from unimarch.theory.closed_form import (
     quadratic_roots,
 )
 from unimarch.theory.error_dynamics import derive_error_dynamics, linear_error_response, stability, string_gain
-
-from .test_graphs import ctrl, moving_start, ring
 
 PATH = StraightLine(start=(0.0, 0.0), velocity=(0.6, 0.25))
 LAWS = ("eta1", "eta2", "eta3")

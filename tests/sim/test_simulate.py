@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
+from tests.conftest import PAPER_X0, make_controller
 from unimarch.errors import SimulationError
 from unimarch.model.controller import GroupController
 from unimarch.model.formation import Formation
@@ -19,8 +20,6 @@ from unimarch.model.switching import Commutation, Mode, heading_reference, wrap_
 from unimarch.model.unicycle import extended_rhs, zoh_propagate
 from unimarch.sim.metrics import J_integral
 from unimarch.sim.simulate import simulate
-
-from .conftest import PAPER_X0, make_controller
 
 
 def _error_matrices(law, n, k0, k1, c0, c1):

@@ -203,7 +203,7 @@ def test_the_controller_core_in_virtual_time_reproduces_the_sampled_data_simulat
 
 
 def test_with_the_robots_wheel_limit_the_live_J_does_not_depend_on_the_loop_delay():
-    """What makes the real-time tests of ``tests/test_live_run.py`` deterministic in what they assert.
+    """What makes the real-time tests of ``tests/live/test_session.py`` deterministic in what they assert.
 
     Plain paper-4.3 starts at rest in eta4 and leaves it at |xi| = delta, where the law commands w of
     300-570 rad/s for one period; a command delay of a few ms turns that into radians of heading error and

@@ -418,7 +418,7 @@ def test_parents_of_a_graph_is_refused_with_the_fix():
 
 # ---------------------------------------------------------------------------------------------- engines, files
 def test_the_compiled_engine_refuses_eta2_on_a_cycle_and_auto_runs_the_reference():
-    """Graphs without a directed cycle (any law) and eta1/eta3 on any graph run compiled (tests/test_engine.py);
+    """Graphs without a directed cycle (any law) and eta1/eta3 on any graph run compiled (tests/sim/test_batch.py);
     eta2 around a directed cycle needs the reference's joint solve."""
     pytest.importorskip("numba")
     c = ctrl("eta2", ring())

@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.analysis_helpers import chain, controller
 from unimarch.errors import SimulationError
 from unimarch.model.paths import StraightLine
 from unimarch.model.unicycle import output_velocity
 from unimarch.sim.simulate import simulate
 from unimarch.theory.error_dynamics import derive_error_dynamics, linear_error_response, stability
-
-from .analysis_helpers import chain, controller
 
 PATH = StraightLine(start=(0.0, 0.0), velocity=(0.6, 0.25))
 

@@ -18,11 +18,10 @@ from pathlib import Path
 import pytest
 from PIL import Image
 
+from tests.browser import CHROMIUM_FLAGS, chromium
 from unimarch.cli.main import main
 from unimarch.viz import animation
 from unimarch.viz.files import RUN_FIGURES
-
-from .browser import CHROMIUM_FLAGS, chromium
 
 SHORT = ["--set", "simulation.t_final=2.0"]
 RUN_FIGS = list(RUN_FIGURES)
@@ -156,7 +155,7 @@ def _without_robot_table(file: Path) -> str:
 
 def test_run_uses_the_scenario_robot_geometry(tmp_path):
     scen = tmp_path / "s.toml"
-    text = _without_robot_table(Path(__file__).parents[1] / "src/unimarch/scenarios/paper-4.3.toml")
+    text = _without_robot_table(Path(__file__).parents[2] / "src/unimarch/scenarios/paper-4.3.toml")
     scen.write_text(text + "\n[robot]\nwheel_radius = 0.03\naxle_length = 0.08\n", encoding="utf-8")
     out = tmp_path / "geo"
     assert main(["run", str(scen), "--out", str(out), *SHORT, "--formats", "png,svg"]) == 0
@@ -187,7 +186,7 @@ def test_formats_flag_writes_those_formats_and_the_scenario_records_them(svg_dir
 
 def test_output_formats_from_a_scenario_file(tmp_path):
     scen = tmp_path / "s.toml"
-    text = (Path(__file__).parents[1] / "src/unimarch/scenarios/paper-4.1.toml").read_text(encoding="utf-8")
+    text = (Path(__file__).parents[2] / "src/unimarch/scenarios/paper-4.1.toml").read_text(encoding="utf-8")
     scen.write_text(text + '\n[output]\nformats = ["pdf", "png"]\n', encoding="utf-8")
     out = tmp_path / "o"
     assert main(["run", str(scen), "--out", str(out), *SHORT]) == 0
@@ -201,7 +200,7 @@ def test_output_formats_from_a_scenario_file(tmp_path):
                                           ('"png"', "'png'")])
 def test_bad_output_formats_are_one_line_exit_2(tmp_path, capsys, value, shown):
     scen = tmp_path / "s.toml"
-    text = (Path(__file__).parents[1] / "src/unimarch/scenarios/paper-4.1.toml").read_text(encoding="utf-8")
+    text = (Path(__file__).parents[2] / "src/unimarch/scenarios/paper-4.1.toml").read_text(encoding="utf-8")
     scen.write_text(text + f"\n[output]\nformats = {value}\n", encoding="utf-8")
     assert main(["run", str(scen), "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -402,7 +401,7 @@ def test_probe_detects_a_broken_image(run_dir, tmp_path):
 
 def test_plot_resolves_a_robot_preset_from_the_saved_scenario(tmp_path):
     scen = tmp_path / "s.toml"
-    text = _without_robot_table(Path(__file__).parents[1] / "src/unimarch/scenarios/paper-4.3.toml")
+    text = _without_robot_table(Path(__file__).parents[2] / "src/unimarch/scenarios/paper-4.3.toml")
     scen.write_text(text + '\n[robot]\npreset = "e-puck"\n', encoding="utf-8")
     out = tmp_path / "ep"
     assert main(["run", str(scen), "--out", str(out), *SHORT, "--no-plots"]) == 0
