@@ -52,6 +52,7 @@ test_kernel_cache          sim/kernels/test_cache
 test_first_run             sim/kernels/test_notice
 test_kernels_law           sim/kernels/test_law
 test_physics_plant         sim/physics/test_plant
+test_compiled_law          sim/test_compiled_law
 test_scenario              config/test_scenario
 test_scenario_text         config/test_scenario_text
 test_testbed_scenario      config/test_scenario_testbed
@@ -88,6 +89,7 @@ test_live_run              live/test_session
 test_live_estop            live/test_estop
 test_live_score            live/test_score
 test_physics_live_world    live/test_physics_world
+test_live_plant            live/test_session_plant
 "
 
 moved=()

@@ -5,7 +5,7 @@ The step is the live controller's (:func:`unimarch.sim.kernels.agent.hosted_laws
 compiled copy of each law piece): every robot is hosted, in the formation's breadth-first order, so an eta2
 follower reads its parent's acceleration of the same instant. The path terms and eq. (17) come from the path
 table (:func:`unimarch.sim.batch.path_table`, the reference functions) at the loop's sample times. The
-result equals the numpy law to rounding (``tests/test_compiled_law.py``), not bit for bit: the kernels'
+result equals the numpy law to rounding (``tests/sim/test_compiled_law.py``), not bit for bit: the kernels'
 sin/cos and operation order are their own.
 
 Covered: the paper's laws eta1-eta3 on a tree formation, without collision avoidance. Elsewhere
