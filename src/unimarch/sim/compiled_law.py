@@ -1,8 +1,8 @@
 """Every robot's law at a sample time through the compiled per-robot step: what the sampled-data loops call
 instead of :meth:`~unimarch.model.controller.GroupController.control` where the compiled engine is taken.
 
-The step is the live controller's (:func:`unimarch.sim.kernels.agent.hosted_laws`, built from the one
-compiled copy of each law piece): every robot is hosted, in the formation's breadth-first order, so an eta2
+The step is the live controller's (:class:`unimarch.sim.engine.HostedStep`, built from the one compiled copy
+of each law piece, its arguments packed once): every robot is hosted, in the formation's breadth-first order, so an eta2
 follower reads its parent's acceleration of the same instant. The path terms and eq. (17) come from the path
 table (:func:`unimarch.sim.batch.path_table`, the reference functions) at the loop's sample times. The
 result equals the numpy law to rounding (``tests/sim/test_compiled_law.py``), not bit for bit: the kernels'
@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..model.agent import agents_for
 from ..model.laws import Law
 from ..model.unicycle import X, Y
+from .engine import HostedStep, compiled_step, path_table
 
 __all__ = ["CompiledLaw", "compiled_law"]
 
@@ -49,11 +50,10 @@ def compiled_law(controller, path, times: np.ndarray) -> tuple[CompiledLaw | Non
         return None, "the compiled step has no collision avoidance"
     if not controller.formation.is_tree:
         return None, "the compiled step of a sampled-data loop runs tree formations only"
-    try:
-        from .kernels import agent as kernel
-    except Exception as exc:   # numba is a core dependency; a broken install must still leave the reference
-        return None, f"the compiled step is unavailable ({type(exc).__name__}: {exc})"
-    return CompiledLaw(controller, path, times, kernel), ""
+    available, why = compiled_step()
+    if not available:
+        return None, why
+    return CompiledLaw(controller, path, times), ""
 
 
 class CompiledLaw:
@@ -65,16 +65,11 @@ class CompiledLaw:
     path : ReferencePath
     times : (G,) array
         Sample times (seconds).
-    kernel : module
-        :mod:`unimarch.sim.kernels.agent`.
     """
 
-    def __init__(self, controller, path, times: np.ndarray, kernel) -> None:
-        from .batch import gain_row, path_table
-        from .kernels.layout import LAW_CODES
-
+    def __init__(self, controller, path, times: np.ndarray) -> None:
         f = controller.formation
-        self.controller, self.path, self.kernel = controller, path, kernel
+        self.controller, self.path = controller, path
         c = controller.commutation
         self.times = np.asarray(times, dtype=float)
         self.table = path_table(path, self.times, c.theta_reading, c.eta4_reading)
@@ -82,22 +77,16 @@ class CompiledLaw:
         rank = np.empty(f.n, dtype=np.int64)
         rank[self.order] = np.arange(f.n)
         parents = np.array(f.parents, dtype=np.int64)[self.order]
-        self.leader = parents < 0
-        self.parent = np.where(self.leader, self.order, parents)     # the leader reads itself (never used)
-        self.local = np.where(self.leader, -1, rank[np.maximum(parents, 0)]).reshape(f.n, 1)
+        leader = parents < 0
+        self.parent = np.where(leader, self.order, parents)          # the leader reads itself (never used)
         every = agents_for(controller)
         agents = [every[k] for k in self.order]
-        bits = kernel.SIGNAL_BITS
-        self.needs = np.array([sum(bits[s] for s in a.required if s in bits) for a in agents], dtype=np.int64)
-        self.offset = np.array([a.offset for a in agents], dtype=float).reshape(f.n, 1, 2)
-        self.weight = np.ones((f.n, 1))
-        self.signals = np.full((f.n, 1, kernel.SIGNAL_COLUMNS), np.nan)
-        self.code = LAW_CODES[Law(controller.law)]
-        self.raw = c.angle_error == "raw"
-        self.gains = gain_row(controller.gains)
+        self.step = HostedStep(Law(controller.law), controller.gains, c, leader=leader,
+                               parent_row=np.where(leader, -1, rank[np.maximum(parents, 0)]),
+                               offset=np.array([a.offset for a in agents], dtype=float),
+                               required=[a.required for a in agents])
         self.active = np.ones(f.n, dtype=bool)
-        self._out = {k: np.empty((f.n, 2)) for k in ("inputs", "accel", "velocity")}
-        self._missing = np.empty(f.n, dtype=np.int64)
+        self._unused = np.full((f.n, 2), np.nan)   # every parent is hosted: its z', z'' are read in the step
 
     def control(self, state: np.ndarray, mode: np.ndarray, row: int) -> np.ndarray:
         """Every robot's ``[u, w]`` ``(n, 2)`` at ``times[row]`` (array order, as ``GroupController.control``).
@@ -123,16 +112,14 @@ class CompiledLaw:
         InputError
             A signal the law needs is nan (e.g. a path term).
         """
-        k, o = self.kernel, self.order
+        o = self.order
         st = np.ascontiguousarray(state[o], dtype=float)
-        self.signals[:, 0, k.POS] = state[self.parent, X]
-        self.signals[:, 0, k.POS + 1] = state[self.parent, Y]
-        out = self._out
-        bad = k.hosted_laws(self.code, self.raw, self.gains, self.table, row, st, np.asarray(mode, np.int8)[o],
-                            self.active, self.leader, self.needs, self.local, self.signals, self.offset, self.weight,
-                            out["inputs"], out["accel"], out["velocity"], self._missing)
+        pred = np.ascontiguousarray(state[self.parent][:, [X, Y]])
+        got, _, _, missing = self.step(st, np.asarray(mode, np.int8)[o], self.active, pred, self._unused,
+                                       self._unused, self.table, row)
         inputs = np.empty((o.size, 2))
-        inputs[o] = out["inputs"]
+        inputs[o] = got
+        bad = 0 if missing is None else int(np.bitwise_or.reduce(missing))
         if bad or not np.all(np.isfinite(inputs)):
             self._reference(state, mode, row)   # raises the reference's error
             raise InputError(f"the compiled law gave a non-finite input where the numpy law did not (missing-signal "
