@@ -59,3 +59,16 @@ def test_command_modules_do_not_import_each_other(module):
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.ImportFrom) and node.level == 1:
             assert (node.module or "") not in commands, f"cli/{module}.py imports cli/{node.module}.py"
+
+
+def test_a_live_runs_simulated_counterpart_has_the_same_plant():
+    """A live run on emulated MuJoCo bodies is compared with the physics simulation, not with unicycles."""
+    from unimarch.study.run import simulated_counterpart
+
+    pytest.importorskip("mujoco")
+    unicycles = load_preset("paper-4.3-live")
+    bodies = unicycles.with_override("simulation.method", "physics")
+    assert simulated_counterpart(unicycles, 3.0).simulation.method == "sampled"
+    twin = simulated_counterpart(bodies, 3.0)
+    assert twin.simulation.method == "physics" and twin.physics is not None
+    assert twin.simulation.t_final == 3.0 and twin.simulation.output_dt == unicycles.simulation.control_period

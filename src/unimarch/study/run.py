@@ -122,9 +122,12 @@ def run_scenario(scenario: Scenario, *, initial_state=None, testbed_seed: int | 
 
 def simulated_counterpart(scenario: Scenario, t_final: float) -> Scenario:
     """The sampled-data simulation of a live run of ``scenario`` (testbed included) over ``t_final``, on the
-    control grid, with the numpy engine (no compilation)."""
+    control grid, with the numpy engine (no compilation); on the physics plant when the scenario's robots
+    are MuJoCo bodies (``simulation.method = "physics"``, what ``live ... --plant physics`` emulates), else
+    on unicycles."""
     period = scenario.simulation.control_period
-    return scenario.with_overrides([("simulation.method", "sampled"), ("simulation.engine", "numpy"),
+    method = "physics" if scenario.simulation.method == "physics" else "sampled"
+    return scenario.with_overrides([("simulation.method", method), ("simulation.engine", "numpy"),
                                     ("simulation.t_final", t_final), ("simulation.output_dt", period)])
 
 
