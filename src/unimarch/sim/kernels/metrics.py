@@ -50,7 +50,7 @@ from .layout import (
 
 __all__ = ["squared_error", "trapezoid", "peak", "wheel_speeds", "robot_peaks", "squared_distance", "closer",
            "closest_pair_rows", "closest_pair_swept", "closest_pair_sorted", "nearest_pair", "BOUND_MARGIN",
-           "proximity_floor", "robot_orders", "metric_point"]
+           "SWEEP_FROM", "rows_nearest_pair", "proximity_floor", "robot_orders", "metric_point"]
 
 
 @inline
@@ -111,9 +111,9 @@ def closer(d2, i, j, best, bi, bj):
 def closest_pair_rows(s):
     """``(d^2, i, j)`` of the closest two robots of ``s`` ``(n, 4)`` (``(inf, -1, -1)`` for one robot).
 
-    All pairs, O(n^2) per point: the scalar and SIMD kernels run small formations (large ones run on the
-    robot lanes with :func:`nearest_pair`; a large one recorded by the scalar kernel pays n^2 / 2
-    distances per step); pairs in the reference's order, the first of equal ones kept.
+    All pairs, O(n^2) per point: the scalar kernels below :data:`SWEEP_FROM` robots and the SIMD blocks
+    (small formations; larger ones take :func:`nearest_pair`); pairs in the reference's order, the
+    first of equal ones kept.
     """
     best = np.inf
     bi = -1
@@ -236,6 +236,21 @@ def nearest_pair(pos, pos0, order, near, floor):
         pos0[X, c] = pos[X, c]
         pos0[Y, c] = pos[Y, c]
     return d2, i, j
+
+
+#: from this many robots the scalar kernels take :func:`rows_nearest_pair` (sweep and bound), below it all
+#: pairs (:func:`closest_pair_rows`, cheaper for a few robots and no call in the step loop)
+SWEEP_FROM = 24
+
+
+@compiled
+def rows_nearest_pair(s, pos0, order, near, floor):
+    """:func:`nearest_pair` for a scalar kernel's state ``s`` ``(n, 4)`` (robots along the rows).
+
+    A function of its own, called (not inlined) from the step loop: the small formations' loop keeps only
+    the all-pairs code, and the view ``s.T`` costs its reference counts once per call, not per pair.
+    """
+    return nearest_pair(s.T, pos0, order, near, floor)
 
 
 @inline

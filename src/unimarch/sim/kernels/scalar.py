@@ -63,7 +63,16 @@ from .layout import (
     X,
     Y,
 )
-from .metrics import closest_pair_rows, metric_point, robot_peaks, squared_error
+from .metrics import (
+    SWEEP_FROM,
+    closest_pair_rows,
+    metric_point,
+    proximity_floor,
+    robot_orders,
+    robot_peaks,
+    rows_nearest_pair,
+    squared_error,
+)
 from .trig import shifted_sincos_rows, sincos_rows
 
 __all__ = ["Runs", "Recording", "SampledGrid", "closed_loop_field", "graph_field", "rk4_run", "rk4_batch",
@@ -125,6 +134,9 @@ class _System(NamedTuple):
     sin: np.ndarray
     last: np.ndarray        # the previous metric point's (LAST_FIELDS, 1)
     peaks: np.ndarray       # the robot metrics as (ROBOT_METRICS, n, 1)
+    pos0: np.ndarray        # from SWEEP_FROM robots: metrics.nearest_pair's positions (2, n), orders (2, n)
+    order: np.ndarray       # and distance (1,) at its last exact point
+    near: np.ndarray
     body: np.ndarray        # (BODY_COLUMNS,)
     formation: Formation
     law: LawParams
@@ -298,9 +310,14 @@ def _sample_rest(system, s, t, index, total):
     inputs, body = system.inputs, system.body
     for k in range(s.shape[0]):
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
-    d2, i, j = closest_pair_rows(s)
-    metric_point(system.out.run_metrics, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
     _, _, _, states, recorded_inputs, figures, pairs = system.recording
+    run, pos0, order, near = system.out.run_metrics, system.pos0, system.order, system.near
+    if s.shape[0] < SWEEP_FROM:
+        d2, i, j = closest_pair_rows(s)
+    else:  # exact where the distances are recorded, else a bound where it changes no metric
+        floor = np.inf if states.shape[0] > 0 else proximity_floor(run, 0, body[CONTACT_DISTANCE], index == 0)
+        d2, i, j = rows_nearest_pair(s, pos0, order, near, floor)
+    metric_point(run, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
     if states.shape[0] > 0:
         figures[index, 0] = math.sqrt(total)
         figures[index, 1] = math.sqrt(d2)
@@ -360,7 +377,8 @@ def _system(r, runs, law, formation, tables, recording, outcome):
         rk=stepper(runs.x0[r].copy(), mode, robot_metrics[TIME_IN_ETA4]), mode=mode, inputs=np.empty((n, 2)),
         scratch=np.empty((n, 2)), accel=np.empty((n, 2)), cos0=np.empty(n), sin0=np.empty(n), cos=np.empty(n),
         sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
-        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), body=runs.body[r], formation=formation,
+        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), pos0=np.zeros((2, n)), order=robot_orders(n),
+        near=np.full(1, np.nan), body=runs.body[r], formation=formation,
         law=LawParams(offsets=law.offsets[r], gains=law.gains[r], law=law.law[r], raw=law.raw[r]),
         thresholds=runs.thresholds[r], table=tables[runs.table_index[r]],
         recording=Recording(states=recording.states[r], inputs=recording.inputs[r], modes=recording.modes[r],
