@@ -7,8 +7,10 @@ Each case runs in a child process per version and round (``PYTHONPATH`` switched
 reaches both alike; a child warms up (compilation and cache load excluded) and reports the median of its
 repeats. The ratio of a case is the median over rounds of (this / baseline) within a round. The baseline
 may be an older layout of the package (``unimarch.engine`` / ``unimarch.simulate``, before ``sim/``).
-Writes ``benchmarks/compare_results.json`` (atomically) and prints a table. The machine is shared: read
-the ratios, not the seconds.
+Each child reports wall and CPU (process) seconds; the target is checked on the CPU ratio, which the load
+of a shared machine moves far less (for the two-thread batch it is the work of both threads, not their
+wall time: read its wall ratio beside it). Writes ``benchmarks/compare_results.json`` (atomically) and
+prints a table. The machine is shared: read the ratios, not the seconds.
 """
 
 from __future__ import annotations
@@ -52,10 +54,11 @@ def scenario(n=3, law=None):
 
 def timed(fn, repeats):
     fn()
-    out = []
+    out, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter(); fn(); out.append(time.perf_counter() - t0)
-    return statistics.median(out)
+        c0 = time.process_time(); t0 = time.perf_counter(); fn()
+        out.append(time.perf_counter() - t0); cpu.append(time.process_time() - c0)
+    return statistics.median(out), statistics.median(cpu)
 
 case, repeats = sys.argv[1], int(sys.argv[2])
 if case in ("paper_metrics", "paper_full"):
@@ -76,7 +79,7 @@ else:  # chain_<law>_<kernel>_<n>
     sc = scenario(int(n), law); c, p, x0 = sc.controller, sc.path, sc.initial_state
     run_batch([c], [p], x0[None], method="rk4", t_final=0.1, kernel=kernel)
     t = timed(lambda: run_batch([c], [p], x0[None], method="rk4", t_final=20.0, kernel=kernel), repeats - 1)
-print(json.dumps({"seconds": t}))
+print(json.dumps({"seconds": t[0], "cpu_seconds": t[1]}))
 '''
 
 #: case -> (what, repeats per child, target ratio this / baseline or None)
@@ -91,11 +94,14 @@ CASES = {
 }
 
 
-def _child(src: str, case: str, repeats: int) -> float:
+def _child(src: str, case: str, repeats: int) -> tuple[float, float]:
+    """The child's median wall and CPU seconds (process time of all its threads: far less moved by the load
+    of a shared machine than wall time)."""
     env = {**os.environ, "PYTHONPATH": src}
     out = subprocess.run([sys.executable, "-c", CHILD, case, str(repeats)], env=env, check=True,
                          capture_output=True, text=True).stdout
-    return json.loads(out.strip().splitlines()[-1])["seconds"]
+    got = json.loads(out.strip().splitlines()[-1])
+    return got["seconds"], got["cpu_seconds"]
 
 
 def main() -> int:
@@ -110,18 +116,24 @@ def main() -> int:
     for name in names:
         what, repeats, target = CASES[name]
         repeats = max(2, repeats // 3) if quick else repeats
-        ours, theirs = [], []
+        ours, theirs, ours_cpu, theirs_cpu = [], [], [], []
         for r in range(rounds):  # A-B, then B-A: neither always runs first
-            order = ((this, ours), (baseline, theirs)) if r % 2 == 0 else ((baseline, theirs), (this, ours))
-            for src, times in order:
-                times.append(_child(src, name, repeats))
+            order = (((this, ours, ours_cpu), (baseline, theirs, theirs_cpu)) if r % 2 == 0
+                     else ((baseline, theirs, theirs_cpu), (this, ours, ours_cpu)))
+            for src, times, cpus in order:
+                wall, cpu = _child(src, name, repeats)
+                times.append(wall)
+                cpus.append(cpu)
         ratio = statistics.median(a / b for a, b in zip(ours, theirs, strict=True))
+        cpu_ratio = statistics.median(a / b for a, b in zip(ours_cpu, theirs_cpu, strict=True))
         rows.append({"case": name, "what": what, "seconds": statistics.median(ours),
                      "baseline_seconds": statistics.median(theirs), "all_seconds": ours, "all_baseline_seconds": theirs,
-                     "ratio": ratio, "target_ratio": target, "met": None if target is None else ratio <= target,
-                     "load_average": os.getloadavg()})
-        print(f"{what:<60} {rows[-1]['seconds']:9.4f} s  baseline {rows[-1]['baseline_seconds']:9.4f} s  "
-              f"ratio {ratio:5.2f} (target <= {target:.2f})", flush=True)
+                     "cpu_seconds": statistics.median(ours_cpu), "baseline_cpu_seconds": statistics.median(theirs_cpu),
+                     "ratio": ratio, "cpu_ratio": cpu_ratio, "target_ratio": target,
+                     "met": None if target is None else cpu_ratio <= target, "load_average": os.getloadavg()})
+        print(f"{what:<60} {rows[-1]['cpu_seconds']:9.4f} CPU-s  baseline {rows[-1]['baseline_cpu_seconds']:9.4f}  "
+              f"CPU ratio {cpu_ratio:5.2f}, wall ratio {ratio:5.2f} (target <= {target:.2f}), "
+              f"load {os.getloadavg()[0]:.1f}", flush=True)
     info = {"baseline": baseline, "this": this, "rounds": rounds, "load_average_before": load_before,
             "load_average_after": os.getloadavg(), "cpus": os.cpu_count(), "when": time.strftime("%Y-%m-%d %H:%M")}
     target = HERE / "compare_results.json"

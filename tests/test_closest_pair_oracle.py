@@ -15,12 +15,26 @@ import pytest
 pytest.importorskip("numba")
 
 from unimarch.sim.kernels.cache import compiled  # noqa: E402
-from unimarch.sim.kernels.metrics import SWEEP_FROM, robot_orders, rows_nearest_pair  # noqa: E402
+from unimarch.sim.kernels.layout import MIN_DISTANCE, RUN_METRICS  # noqa: E402
+from unimarch.sim.kernels.metrics import SWEEP_FROM, new_sweep, rows_nearest_pair  # noqa: E402
 
 
 @compiled
-def _orders(n):
-    return robot_orders(n)
+def _sweep(n):
+    return new_sweep(n)
+
+
+@compiled
+def _closest(s, sweep, run, contact, first, exact):
+    return rows_nearest_pair(s, sweep, run, contact, first, exact)
+
+
+def _nearest(s, sweep, floor):
+    """The kernels' closest pair of ``s`` with the sweep: exact for ``floor = inf``, else with ``floor``
+    the closest approach so far (no contact distance)."""
+    run = np.zeros((RUN_METRICS, 1))
+    run[MIN_DISTANCE, 0] = floor
+    return _closest(s, sweep, run, np.nan, False, floor == np.inf)
 
 
 def _oracle(z):
@@ -63,10 +77,10 @@ def _state(z):
 def test_exact_calls_give_the_all_pairs_pair_and_distance(kind, n):
     """Fresh positions every call, the orders kept from call to call as in a run."""
     rng = np.random.default_rng(n * 7 + len(kind))
-    pos0, order, near = np.zeros((2, n)), _orders(n), np.full(1, np.nan)
+    sweep = _sweep(n)
     for trial in range(25):
         z = _layout(kind, n, rng, trial)
-        d2, i, j = rows_nearest_pair(_state(z), pos0, order, near, np.inf)
+        d2, i, j = _nearest(_state(z), sweep, np.inf)
         want = _oracle(z)
         assert (i, j) == want[1:], (kind, n, trial)
         if n < 2:
@@ -74,22 +88,22 @@ def test_exact_calls_give_the_all_pairs_pair_and_distance(kind, n):
         else:
             # the kernels may fuse dx*dx + dy*dy (one rounding less than numpy)
             assert d2 == pytest.approx(want[0], rel=4e-16, abs=0.0)
-        assert all(sorted(row) == list(range(n)) for row in order)
+        assert all(sorted(row) == list(range(n)) for row in sweep.order)
 
 
 @pytest.mark.parametrize("spread", [0.01, 0.3])
 def test_a_bound_stands_in_only_where_the_true_distance_cannot_count(spread):
     """A random walk of 200 robots (bunched or spread, steps of 0.1 to 3 mm), the floor the closest
-    approach so far or a contact distance."""
+    approach so far."""
     rng = np.random.default_rng(11)
     n = 200
     z = np.column_stack([np.arange(n) * spread, rng.normal(0, spread, n)])
-    pos0, order, near = np.zeros((2, n)), _orders(n), np.full(1, np.nan)
-    closest, contact, bounded = np.inf, 0.5 * spread, 0
+    sweep = _sweep(n)
+    closest, bounded = np.inf, 0
     for step in range(300):
         z += rng.normal(0, [1e-4, 3e-3][step % 2], (n, 2))
-        floor = np.inf if step == 0 else max(closest, contact)
-        d2, i, j = rows_nearest_pair(_state(z), pos0, order, near, floor)
+        floor = np.inf if step == 0 else closest
+        d2, i, j = _nearest(_state(z), sweep, floor)
         want = _oracle(z)
         if i == -1:
             bounded += 1

@@ -547,6 +547,7 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     """The scalar kernels: ``(result, 0)``, or ``(None, capacity needed)`` where a switch log overflowed.
 
     ``formation``: the tree's record, or a list of each run's graph record (graphs run one run at a time)."""
+    from .kernels.metrics import sweep_flag
     from .kernels.scalar import (
         Recording,
         SampledGrid,
@@ -567,6 +568,7 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
                           sample_pairs=np.zeros((R, K, 2), dtype=np.int64))
     outcome = _outcome((R,), n, cap)
     initial_modes = runs.modes.copy()
+    sweep = sweep_flag(n)  # how the kernel finds the closest pair (its compiled specialisation)
     if grid.method == "rk4":
         batch, one = rk4_batch, rk4_run
         kernel_grid = RK4Grid(h=grid.h, steps=grid.steps, every=grid.every)
@@ -578,11 +580,11 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     if isinstance(formation, list):   # graphs: each run its own record, in the calling thread
         one = graph_rk4_run if grid.method == "rk4" else graph_sampled_run
         for r, graph in enumerate(formation):
-            one(r, runs, law, graph, tab, kernel_grid, recording, outcome)
+            one(r, runs, law, graph, tab, kernel_grid, recording, outcome, sweep)
     elif R > 1:
-        batch(runs, law, formation, tab, kernel_grid, recording, outcome)
+        batch(runs, law, formation, tab, kernel_grid, recording, outcome, sweep)
     else:  # in the calling thread: no thread-pool wake-up (milliseconds on a busy machine)
-        one(0, runs, law, formation, tab, kernel_grid, recording, outcome)
+        one(0, runs, law, formation, tab, kernel_grid, recording, outcome, sweep)
     run_metrics, status = outcome.run_metrics[..., 0], outcome.status[..., 0]
     full = status[:, CODE] == LOG_FULL
     if np.any(full) and cap > 0:

@@ -18,6 +18,7 @@ against the final peak when it comes.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,7 +51,8 @@ from .layout import (
 
 __all__ = ["squared_error", "trapezoid", "peak", "wheel_speeds", "robot_peaks", "squared_distance", "closer",
            "closest_pair_rows", "closest_pair_swept", "closest_pair_sorted", "nearest_pair", "BOUND_MARGIN",
-           "SWEEP_FROM", "rows_nearest_pair", "proximity_floor", "robot_orders", "metric_point"]
+           "SWEEP_FROM", "Sweep", "sweep_flag", "new_sweep", "rows_nearest_pair", "proximity_floor", "robot_orders",
+           "metric_point"]
 
 
 @inline
@@ -111,9 +113,8 @@ def closer(d2, i, j, best, bi, bj):
 def closest_pair_rows(s):
     """``(d^2, i, j)`` of the closest two robots of ``s`` ``(n, 4)`` (``(inf, -1, -1)`` for one robot).
 
-    All pairs, O(n^2) per point: the scalar kernels below :data:`SWEEP_FROM` robots and the SIMD blocks
-    (small formations; larger ones take :func:`nearest_pair`); pairs in the reference's order, the
-    first of equal ones kept.
+    All pairs, O(n^2) per point: the scalar kernels below :data:`SWEEP_FROM` robots and the SIMD
+    blocks (batches of small formations); pairs in the reference's order, the first of equal ones kept.
     """
     best = np.inf
     bi = -1
@@ -238,19 +239,45 @@ def nearest_pair(pos, pos0, order, near, floor):
     return d2, i, j
 
 
-#: from this many robots the scalar kernels take :func:`rows_nearest_pair` (sweep and bound), below it all
-#: pairs (:func:`closest_pair_rows`, cheaper for a few robots and no call in the step loop)
+#: from this many robots the scalar kernels find the closest pair by :func:`nearest_pair` (sweep and bound),
+#: below it by all pairs (:func:`closest_pair_rows`)
 SWEEP_FROM = 24
 
 
-@compiled
-def rows_nearest_pair(s, pos0, order, near, floor):
-    """:func:`nearest_pair` for a scalar kernel's state ``s`` ``(n, 4)`` (robots along the rows).
+class Sweep(NamedTuple):
+    """:func:`nearest_pair`'s arrays in a scalar kernel: the positions ``(2, n)`` (copied from the state),
+    the positions, orders ``(2, n)`` and distance ``(1,)`` at its last exact point."""
 
-    A function of its own, called (not inlined) from the step loop: the small formations' loop keeps only
-    the all-pairs code, and the view ``s.T`` costs its reference counts once per call, not per pair.
-    """
-    return nearest_pair(s.T, pos0, order, near, floor)
+    pos: np.ndarray
+    pos0: np.ndarray
+    order: np.ndarray
+    near: np.ndarray
+
+
+def sweep_flag(n: int):
+    """The scalar kernels' argument ``sweep``: None (all pairs) below :data:`SWEEP_FROM` robots, else True
+    (:func:`nearest_pair`). Its type picks the kernel's specialisation."""
+    return None if n < SWEEP_FROM else True
+
+
+@inline
+def new_sweep(n):
+    """A :class:`Sweep` for ``n`` robots."""
+    return Sweep(np.empty((2, n)), np.zeros((2, n)), robot_orders(n), np.full(1, np.nan))
+
+
+@inline
+def rows_nearest_pair(s, sweep, run, contact, first, exact):
+    """:func:`nearest_pair` at a scalar kernel's state ``s`` ``(n, 4)`` (robots along the rows), on a copy of
+    the positions in ``sweep.pos`` (not the view ``s.T``: no reference counts in the step loop); ``exact``
+    where the distances are recorded, else a bound where it changes no metric (:func:`proximity_floor` of
+    ``run``, ``contact``, ``first``)."""
+    pos = sweep.pos
+    for k in range(s.shape[0]):
+        pos[X, k] = s[k, X]
+        pos[Y, k] = s[k, Y]
+    floor = np.inf if exact else proximity_floor(run, 0, contact, first)
+    return nearest_pair(pos, sweep.pos0, sweep.order, sweep.near, floor)
 
 
 @inline

@@ -64,11 +64,9 @@ from .layout import (
     Y,
 )
 from .metrics import (
-    SWEEP_FROM,
     closest_pair_rows,
     metric_point,
-    proximity_floor,
-    robot_orders,
+    new_sweep,
     robot_peaks,
     rows_nearest_pair,
     squared_error,
@@ -134,9 +132,7 @@ class _System(NamedTuple):
     sin: np.ndarray
     last: np.ndarray        # the previous metric point's (LAST_FIELDS, 1)
     peaks: np.ndarray       # the robot metrics as (ROBOT_METRICS, n, 1)
-    pos0: np.ndarray        # from SWEEP_FROM robots: metrics.nearest_pair's positions (2, n), orders (2, n)
-    order: np.ndarray       # and distance (1,) at its last exact point
-    near: np.ndarray
+    sweep: object           # None (all pairs) or a metrics.Sweep: the kernel's argument sweep
     body: np.ndarray        # (BODY_COLUMNS,)
     formation: Formation
     law: LawParams
@@ -266,9 +262,8 @@ def _rule16(system, k):
 
 
 @inline
-def _sample_point(system, s, t, row, index):
-    """Metric point ``index`` at ``t`` of state ``s`` with the held ``system.inputs``: the run's figures and
-    the peaks (:mod:`.metrics`), and the state and inputs where the metric samples are recorded."""
+def _tree_error(system, s, row):
+    """``sum_i |e_i|^2`` of eq. (6) at state ``s``, path-table row ``row``."""
     parent, leader = system.formation.parent, system.formation.leader
     offsets = system.law.offsets
     pt = path_point(system.table, row)
@@ -276,12 +271,12 @@ def _sample_point(system, s, t, row, index):
     for k in range(s.shape[0]):
         p = parent[k]
         total += squared_error((s[k, X], s[k, Y]), leader[k], (s[p, X], s[p, Y]), (offsets[k, 0], offsets[k, 1]), pt)
-    _sample_rest(system, s, t, index, total)
+    return total
 
 
 @inline
-def _graph_sample_point(system, s, t, row, index):
-    """:func:`_sample_point` of a graph: the error (6) against ``z*_k = sum_j W_kj (z_j + c_kj)`` (the
+def _graph_error(system, s, row):
+    """:func:`_tree_error` of a graph: the error (6) against ``z*_k = sum_j W_kj (z_j + c_kj)`` (the
     reference's :meth:`~unimarch.model.formation.Formation.desired_positions`, slot by slot)."""
     f = system.formation
     index_, wn, off, leader = f.index, f.normalised, f.offset, f.leader
@@ -301,22 +296,59 @@ def _graph_sample_point(system, s, t, row, index):
         ex = s[k, X] - tx
         ey = s[k, Y] - ty
         total += ex * ex + ey * ey
-    _sample_rest(system, s, t, index, total)
+    return total
 
 
 @inline
-def _sample_rest(system, s, t, index, total):
+def _all_pairs(system, s, exact, first):
+    return closest_pair_rows(s)
+
+
+@inline
+def _swept(system, s, exact, first):
+    return rows_nearest_pair(s, system.sweep, system.out.run_metrics, system.body[CONTACT_DISTANCE], first, exact)
+
+
+@inline
+def _point(system, s, t, row, index, error, closest):
+    """Metric point ``index`` at ``t`` of state ``s`` with the held ``system.inputs``: the run's figures and
+    the peaks (:mod:`.metrics`), and the state and inputs where the metric samples are recorded.
+    ``error`` is the formation's (tree or graph), ``closest`` finds the closest pair: :func:`_all_pairs`, or
+    :func:`_swept` from :data:`.metrics.SWEEP_FROM` robots. Which one is the kernel's argument ``sweep``
+    (None or not), so each compiled specialisation holds one: a sweep behind a run-time branch in the
+    step loop, or behind a call, measured 2.8-3x the time of a paper-4.1 run (n = 3)."""
+    _sample_rest(system, s, t, index, error(system, s, row), closest)
+
+
+@inline
+def _sample_point(system, s, t, row, index):
+    _point(system, s, t, row, index, _tree_error, _all_pairs)
+
+
+@inline
+def _sample_point_swept(system, s, t, row, index):
+    _point(system, s, t, row, index, _tree_error, _swept)
+
+
+@inline
+def _graph_sample_point(system, s, t, row, index):
+    _point(system, s, t, row, index, _graph_error, _all_pairs)
+
+
+@inline
+def _graph_sample_point_swept(system, s, t, row, index):
+    _point(system, s, t, row, index, _graph_error, _swept)
+
+
+@inline
+def _sample_rest(system, s, t, index, total, closest):
     """What every metric point accumulates besides the error: the peaks, the proximity, the recording."""
     inputs, body = system.inputs, system.body
     for k in range(s.shape[0]):
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
     _, _, _, states, recorded_inputs, figures, pairs = system.recording
-    run, pos0, order, near = system.out.run_metrics, system.pos0, system.order, system.near
-    if s.shape[0] < SWEEP_FROM:
-        d2, i, j = closest_pair_rows(s)
-    else:  # exact where the distances are recorded, else a bound where it changes no metric
-        floor = np.inf if states.shape[0] > 0 else proximity_floor(run, 0, body[CONTACT_DISTANCE], index == 0)
-        d2, i, j = rows_nearest_pair(s, pos0, order, near, floor)
+    run = system.out.run_metrics
+    d2, i, j = closest(system, s, states.shape[0] > 0, index == 0)
     metric_point(run, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
     if states.shape[0] > 0:
         figures[index, 0] = math.sqrt(total)
@@ -352,8 +384,18 @@ def _sample(system, t, row, k):
 
 
 @inline
+def _sample_swept(system, t, row, k):
+    _sample_point_swept(system, system.rk.state, t, row, k)
+
+
+@inline
 def _graph_sample(system, t, row, k):
     _graph_sample_point(system, system.rk.state, t, row, k)
+
+
+@inline
+def _graph_sample_swept(system, t, row, k):
+    _graph_sample_point_swept(system, system.rk.state, t, row, k)
 
 
 @inline
@@ -369,7 +411,7 @@ def _stop(system, k):
 
 
 @inline
-def _system(r, runs, law, formation, tables, recording, outcome):
+def _system(r, runs, law, formation, tables, recording, outcome, sweep):
     n = runs.x0.shape[1]
     mode = runs.modes[r]
     robot_metrics = outcome.robot_metrics[r]
@@ -377,8 +419,8 @@ def _system(r, runs, law, formation, tables, recording, outcome):
         rk=stepper(runs.x0[r].copy(), mode, robot_metrics[TIME_IN_ETA4]), mode=mode, inputs=np.empty((n, 2)),
         scratch=np.empty((n, 2)), accel=np.empty((n, 2)), cos0=np.empty(n), sin0=np.empty(n), cos=np.empty(n),
         sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
-        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), pos0=np.zeros((2, n)), order=robot_orders(n),
-        near=np.full(1, np.nan), body=runs.body[r], formation=formation,
+        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), sweep=sweep,
+        body=runs.body[r], formation=formation,
         law=LawParams(offsets=law.offsets[r], gains=law.gains[r], law=law.law[r], raw=law.raw[r]),
         thresholds=runs.thresholds[r], table=tables[runs.table_index[r]],
         recording=Recording(states=recording.states[r], inputs=recording.inputs[r], modes=recording.modes[r],
@@ -396,11 +438,17 @@ def _finish(system):
 
 
 @compiled
-def rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
-    """RK4 of run ``r`` of a batch (the only run: in the calling thread, no thread-pool wake-up)."""
-    system = _system(r, runs, law, formation, tables, recording, outcome)
-    if rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop):
-        _finish(system)
+def rk4_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
+    """RK4 of run ``r`` of a batch (the only run: in the calling thread, no thread-pool wake-up); ``sweep``
+    :func:`.metrics.sweep_flag` (None: the closest pair by all pairs)."""
+    if sweep is None:  # a branch on an argument's type: numba compiles only the side taken
+        system = _system(r, runs, law, formation, tables, recording, outcome, None)
+        if rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop):
+            _finish(system)
+    else:
+        system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
+        if rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample_swept, _record, _stop):
+            _finish(system)
 
 
 @inline
@@ -452,38 +500,50 @@ def _sampled_loop(system, grid, field, sample_point):
 
 
 @compiled
-def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
-    """The sampled-data loop (:func:`_sampled_loop`) for run ``r`` of a batch."""
-    _sampled_loop(_system(r, runs, law, formation, tables, recording, outcome), grid, _field, _sample_point)
+def sampled_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
+    """The sampled-data loop (:func:`_sampled_loop`) for run ``r`` of a batch (``sweep``: as :func:`rk4_run`)."""
+    if sweep is None:
+        _sampled_loop(_system(r, runs, law, formation, tables, recording, outcome, None), grid, _field, _sample_point)
+    else:
+        system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
+        _sampled_loop(system, grid, _field, _sample_point_swept)
 
 
 @compiled
-def graph_rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
+def graph_rk4_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
     """:func:`rk4_run` of a formation graph (``formation`` a :class:`.layout.GraphFormation`)."""
-    system = _system(r, runs, law, formation, tables, recording, outcome)
-    if rk4_loop(system, grid.h, grid.steps, grid.every, _graph_field, _rule16, _graph_sample, _record, _stop):
-        _finish(system)
+    if sweep is None:
+        system = _system(r, runs, law, formation, tables, recording, outcome, None)
+        if rk4_loop(system, grid.h, grid.steps, grid.every, _graph_field, _rule16, _graph_sample, _record, _stop):
+            _finish(system)
+    else:
+        system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
+        if rk4_loop(system, grid.h, grid.steps, grid.every, _graph_field, _rule16, _graph_sample_swept, _record,
+                    _stop):
+            _finish(system)
 
 
 @compiled
-def graph_sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
+def graph_sampled_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
     """:func:`sampled_run` of a formation graph (``formation`` a :class:`.layout.GraphFormation`)."""
-    _sampled_loop(_system(r, runs, law, formation, tables, recording, outcome), grid, _graph_field,
-                  _graph_sample_point)
+    if sweep is None:
+        system = _system(r, runs, law, formation, tables, recording, outcome, None)
+        _sampled_loop(system, grid, _graph_field, _graph_sample_point)
+    else:
+        system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
+        _sampled_loop(system, grid, _graph_field, _graph_sample_point_swept)
 
 
 @compiled(parallel=True)
-def rk4_batch(runs, law, formation, tables, grid, recording, outcome):
+def rk4_batch(runs, law, formation, tables, grid, recording, outcome, sweep):
     """RK4 for ``R`` independent runs in parallel (see :func:`unimarch.sim.batch.run_batch`)."""
     for r in prange(runs.x0.shape[0]):
         # prange's index is unsigned: as int64, the call is rk4_run's own compilation, not a second one
-        rk4_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
+        rk4_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome, sweep)
 
 
 @compiled(parallel=True)
-def sampled_batch(runs, law, formation, tables, grid, recording, outcome):
+def sampled_batch(runs, law, formation, tables, grid, recording, outcome, sweep):
     """Sampled-data ZOH for ``R`` independent runs in parallel."""
     for r in prange(runs.x0.shape[0]):
-        sampled_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
-
-
+        sampled_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome, sweep)
