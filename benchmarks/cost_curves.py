@@ -1,6 +1,6 @@
 """Cost curves: wall time and peak memory against the number of robots, of runs and of hosted robots.
 
-    python benchmarks/cost_curves.py [--quick] [--only robots,sweeps,live]
+    python benchmarks/cost_curves.py [--quick] [--only robots,sweeps,live] [--max-runs R]
 
 * **robots** (3 ... 10 000): one run of a line formation (``benchmarks/run.py``'s chain) per method and
   engine, each point in a process of its own (so its peak RSS is that run's): time per simulated second
@@ -121,7 +121,7 @@ def _chunk(first: int, stop: int, t_final: float) -> float:
     return float(np.mean(b.J_integral))
 
 
-def curve_sweeps(quick: bool) -> dict:
+def curve_sweeps(quick: bool, max_runs: int = 1_000_000) -> dict:
     import resource
 
     import numba
@@ -129,7 +129,7 @@ def curve_sweeps(quick: bool) -> dict:
     from unimarch.sim.batch import run_batch
 
     t_final = 0.2
-    counts = [10, 100, 1000, 10_000, 100_000] + ([] if quick else [1_000_000])
+    counts = [R for R in [10, 100, 1000, 10_000, 100_000] + ([] if quick else [1_000_000]) if R <= max_runs]
     work = lambda R: R * 3 * round(t_final / 0.001)  # noqa: E731 - robot-steps
     out = {"t_final": t_final}
     sc, x0s = _batch_args(10)
@@ -201,6 +201,8 @@ def figures(res: dict) -> None:
     if "robots" in res:
         fig, (a, b) = subplots(1, 2, figsize=(11, 4.2))
         for method, c in res["robots"].items():
+            if not isinstance(c, dict) or len(c.get("points", ())) < 2:  # the run's notes; a curve of one point
+                continue
             n = [p["n"] for p in c["points"]]
             a.loglog(n, [p["seconds_per_simulated_s"] for p in c["points"]], "o-",
                      label=f"{method} (∝ n^{c['time_exponent']:.2f})")
@@ -245,14 +247,17 @@ def main() -> int:
     load_before = os.getloadavg()
     target = HERE / "cost_results.json"
     res = json.loads(target.read_text()) if target.exists() else {}
-    for name, fn in (("robots", curve_robots), ("sweeps", curve_sweeps), ("live", curve_live)):
+    max_runs = int(args[args.index("--max-runs") + 1]) if "--max-runs" in args else 1_000_000
+    curves = (("robots", curve_robots), ("sweeps", lambda q: curve_sweeps(q, max_runs)), ("live", curve_live))
+    for name, fn in curves:
         if name in only:
             print(name, flush=True)
             res[name] = fn(quick) | {"load_average": [load_before, os.getloadavg()],
                                      "when": time.strftime("%Y-%m-%d %H:%M"), "quick": quick}
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, target)
+            # written after each curve: a long run stopped later keeps what it measured
+            tmp = target.with_name(target.name + ".tmp")
+            tmp.write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
+            os.replace(tmp, target)
     figures(res)
     print(f"load average before {load_before}, after {os.getloadavg()}; wrote {target} and {FIGURES}/cost_*.png")
     return 0
