@@ -112,3 +112,30 @@ def test_a_bound_stands_in_only_where_the_true_distance_cannot_count(spread):
             assert (i, j) == want[1:] and d2 == pytest.approx(want[0], rel=4e-16, abs=0.0)
         closest = min(closest, np.sqrt(d2))
     assert bounded < 300 and (bounded > 0 or spread < 0.1)  # spread out: the bound is taken too
+
+
+@pytest.mark.parametrize("method", ["rk4", "sampled"])
+def test_a_large_formation_graph_reports_the_references_closest_approach(method):
+    """30 robots on a formation graph (each follows the next two; the scalar kernels' graph forms with the
+    sweep) against the numpy reference's proximity."""
+    from unimarch.config.presets import load_preset
+    from unimarch.config.scenario import Scenario
+    from unimarch.sim.batch import run_batch
+    from unimarch.sim.metrics import compute_metrics
+    from unimarch.sim.simulate import simulate
+
+    n = 30
+    rng = np.random.default_rng(3)
+    data = load_preset("graph-5").to_dict()
+    edges = [{"robot": k, "neighbour": k + 1, "weight": 1.0, "offset": [-0.3, 0.0]} for k in range(1, n)]
+    edges += [{"robot": k, "neighbour": k + 2, "weight": 0.5, "offset": [-0.6, 0.0]} for k in range(1, n - 1)]
+    data["formation"] = {"kind": "graph", "edges": edges}
+    data["robots"] = [{"x": -0.3 * (n - k) + float(rng.normal(0, 0.05)), "y": float(rng.normal(0, 0.05)),
+                       "xi": 0.0, "theta": 0.0} for k in range(1, n + 1)]
+    sc = Scenario.from_dict(data)
+    c, p, x0 = sc.controller, sc.path, sc.initial_state
+    want = compute_metrics(simulate(c, p, x0, 0.5, method=method, engine="numpy", output_dt=0.1))["proximity"]
+    b = run_batch([c], [p], x0[None], method=method, t_final=0.5, kernel="scalar")
+    assert b.min_distance[0] == pytest.approx(want["min_distance"], rel=1e-9)
+    assert [f"R{int(q) + 1}" for q in b.min_distance_pair[0]] == want["min_distance_pair"]
+    assert b.min_distance_t[0] == pytest.approx(want["min_distance_t"], abs=1e-12)
