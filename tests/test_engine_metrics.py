@@ -341,8 +341,8 @@ def test_the_movement_bound_stands_in_only_where_the_pair_cannot_count(spread):
 
 
 def test_large_formations_report_the_references_proximity_with_the_sorted_sweep():
-    """n = 40 on the robot lanes (the sorted sweep) against the numpy reference and against the scalar
-    kernel's all pairs, point for point."""
+    """n = 40 on the robot lanes and on the scalar kernel (both the sorted sweep, from metrics.SWEEP_FROM
+    robots) against the numpy reference and against each other, point for point."""
     data = load_preset("paper-4.1").to_dict()
     n = 40
     rng = np.random.default_rng(2)
