@@ -90,6 +90,7 @@ test_live_estop            live/test_estop
 test_live_score            live/test_score
 test_physics_live_world    live/test_physics_world
 test_live_plant            live/test_session_plant
+test_closest_pair_oracle   sim/kernels/test_metrics_closest_pair
 "
 
 moved=()
