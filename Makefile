@@ -63,10 +63,11 @@ browser:
 # Both cores: pytest-xdist, one file per worker at a time (module fixtures such as a live run are shared by
 # the tests of their file). TEST_WORKERS=1 runs serially.
 TEST_WORKERS ?= 2
-# ruff first: a lint error fails in seconds, before the suite's minutes (`ruff format --check` is not run yet:
-# the tree has not been formatted in one commit). Then the documentation site (tests/test_docs.py reads it).
+# ruff first (lint and format): an error fails in seconds, before the suite's minutes (`ruff format src tests`
+# mends a format error). Then the documentation site (tests/test_docs.py reads it).
 test: browser $(STAMP)
 	$(BIN)/ruff check src tests
+	$(BIN)/ruff format --check src tests
 	$(MAKE) --no-print-directory docs
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
@@ -78,6 +79,7 @@ docs: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests
+	$(BIN)/ruff format --check src tests
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

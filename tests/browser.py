@@ -11,9 +11,18 @@ import shutil
 
 import pytest
 
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                  "--disable-dev-shm-usage", "--virtual-time-budget=15000"]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+    "--virtual-time-budget=15000",
+]
 
 
 def chromium() -> str:
@@ -22,6 +31,8 @@ def chromium() -> str:
     if exe is None:
         if os.environ.get("UNIMARCH_SKIP_BROWSER") == "1":
             pytest.skip("UNIMARCH_SKIP_BROWSER=1 and no chromium")
-        pytest.fail("headless Chromium is needed for this test: `make browser` (as root), apt-get install "
-                    "chromium, or set UNIMARCH_CHROMIUM=/path (UNIMARCH_SKIP_BROWSER=1 skips it)")
+        pytest.fail(
+            "headless Chromium is needed for this test: `make browser` (as root), apt-get install "
+            "chromium, or set UNIMARCH_CHROMIUM=/path (UNIMARCH_SKIP_BROWSER=1 skips it)"
+        )
     return exe

@@ -23,8 +23,9 @@ PAPER_X0 = np.array([[-0.63, 0.02, 0.0, 0.0], [-0.28, -0.04, 0.0, 0.0], [0.03, 0
 def make_controller(law="eta1", *, offsets=((-0.3, 0.0), (-0.3, 0.0)), gains=None, **commutation):
     gains = gains or Gains(k0=5.0, k1=5.0, c0=3.0, c1=5.0, q0=2.0)
     commutation = {"delta": 0.017, **commutation}
-    return GroupController(law=law, formation=Formation.chain(offsets), gains=gains,
-                           commutation=Commutation(**commutation))
+    return GroupController(
+        law=law, formation=Formation.chain(offsets), gains=gains, commutation=Commutation(**commutation)
+    )
 
 
 @pytest.fixture

@@ -16,8 +16,20 @@ import unimarch
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-_SECTIONS = ("Parameters", "Attributes", "Returns", "Yields", "Raises", "Warns", "Notes", "Examples",
-             "See Also", "References", "Other Parameters", "Methods")
+_SECTIONS = (
+    "Parameters",
+    "Attributes",
+    "Returns",
+    "Yields",
+    "Raises",
+    "Warns",
+    "Notes",
+    "Examples",
+    "See Also",
+    "References",
+    "Other Parameters",
+    "Methods",
+)
 #: A method that overrides a documented one may say so instead of repeating it: "See :meth:`Base.name`".
 _SEE = re.compile(r"See :meth:`~?(?:[\w.]+\.)?(\w+)\.(\w+)`")
 
@@ -95,7 +107,8 @@ def _class_gaps(cls) -> dict[str, list[str]]:
 
 
 _DOCUMENTED = sorted(
-    name for name in set(unimarch.__all__) - {"__version__"}
+    name
+    for name in set(unimarch.__all__) - {"__version__"}
     if not (inspect.isclass(getattr(unimarch, name)) and issubclass(getattr(unimarch, name), BaseException))
 )
 
@@ -166,9 +179,11 @@ def test_a_method_may_refer_to_the_documented_method_it_implements_but_only_with
     circle = unimarch.Circle
     assert _gaps(evaluate, *_signature(evaluate), owner=circle) == []
     assert _gaps(evaluate_more, *_signature(evaluate_more), owner=circle) == [
-        "parameters ['t', 'extra'] differ from ReferencePath.evaluate's ['t']"]
+        "parameters ['t', 'extra'] differ from ReferencePath.evaluate's ['t']"
+    ]
     assert _gaps(elsewhere, *_signature(elsewhere), owner=circle) == [
-        "refers to ReferencePath.nowhere, which does not exist"]
+        "refers to ReferencePath.nowhere, which does not exist"
+    ]
 
 
 def test_an_unknown_name_is_an_attribute_error():

@@ -22,18 +22,21 @@ def _refused(capsys, *args, target=None, match=None):
     return err
 
 
-@pytest.mark.parametrize("sets, match", [
-    (["simulation.method=rk4", "simulation.dt=50"], "simulation.dt = 50 s is longer than the horizon"),
-    (["simulation.method=rk4", "simulation.dt=1.5"], "beyond RK4's stability bound"),
-    (["simulation.method=sampled", "simulation.control_period=50"], "simulation.control_period = 50 s is longer"),
-    (["simulation.method=sampled", "simulation.control_period=1.0"], "stability bound"),
-    (["simulation.output_dt=100"], "simulation.output_dt = 100 s is longer than the horizon"),
-    (["simulation.output_dt=1e-6"], "memory"),
-    (["controller.kO=3"], "unknown key 'controller.kO'; did you mean 'k0'?"),
-    (["robots=[{x=1.0}]"], "robots[1].y is required"),
-    (["robots=[{x=1e300, y=0.0}, {x=0.0, y=0.0}, {x=0.3, y=0.0}]"], "robots[1].x = 1e+300"),
-    (["path.kind=parabla"], "did you mean 'parabola'"),
-])
+@pytest.mark.parametrize(
+    "sets, match",
+    [
+        (["simulation.method=rk4", "simulation.dt=50"], "simulation.dt = 50 s is longer than the horizon"),
+        (["simulation.method=rk4", "simulation.dt=1.5"], "beyond RK4's stability bound"),
+        (["simulation.method=sampled", "simulation.control_period=50"], "simulation.control_period = 50 s is longer"),
+        (["simulation.method=sampled", "simulation.control_period=1.0"], "stability bound"),
+        (["simulation.output_dt=100"], "simulation.output_dt = 100 s is longer than the horizon"),
+        (["simulation.output_dt=1e-6"], "memory"),
+        (["controller.kO=3"], "unknown key 'controller.kO'; did you mean 'k0'?"),
+        (["robots=[{x=1.0}]"], "robots[1].y is required"),
+        (["robots=[{x=1e300, y=0.0}, {x=0.0, y=0.0}, {x=0.3, y=0.0}]"], "robots[1].x = 1e+300"),
+        (["path.kind=parabla"], "did you mean 'parabola'"),
+    ],
+)
 def test_nonsense_settings_are_refused_before_any_work(sets, match, tmp_path, capsys):
     args = ["run", "--out", str(tmp_path / "out"), "--no-plots"]
     for s in sets:
@@ -42,8 +45,23 @@ def test_nonsense_settings_are_refused_before_any_work(sets, match, tmp_path, ca
 
 
 def test_a_step_that_does_not_divide_the_output_interval_is_adjusted_and_said(tmp_path, capsys):
-    assert main(["run", "--set", "simulation.method=rk4", "--set", "simulation.output_dt=0.0025",
-                 "--set", "simulation.t_final=1.0", "--out", str(tmp_path / "o"), "--no-plots"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--set",
+                "simulation.method=rk4",
+                "--set",
+                "simulation.output_dt=0.0025",
+                "--set",
+                "simulation.t_final=1.0",
+                "--out",
+                str(tmp_path / "o"),
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
     assert "note: simulation.output_dt = 0.0025 s is not a multiple of the step" in capsys.readouterr().err
 
 
@@ -52,7 +70,7 @@ def test_too_many_robots_are_refused_with_an_estimate(tmp_path, capsys):
     from unimarch.config.presets import preset_text
 
     text = preset_text("paper-4.1")
-    text = text[:text.index("[[robots]]")].replace('kind = "chain"', 'kind = "line"\nspacing = 0.3')
+    text = text[: text.index("[[robots]]")].replace('kind = "chain"', 'kind = "line"\nspacing = 0.3')
     text = text.replace("offsets = [[-0.3, 0.0], [-0.3, 0.0]]   # [c_21, c_32]\n", "")
     file = tmp_path / "big.toml"
     file.write_text(text + rows)
@@ -62,8 +80,7 @@ def test_too_many_robots_are_refused_with_an_estimate(tmp_path, capsys):
 def test_a_binary_file_is_not_a_scenario(tmp_path, capsys):
     file = tmp_path / "image.toml"
     file.write_bytes(bytes(range(256)) * 4)
-    _refused(capsys, "run", str(file), "--out", str(tmp_path / "out"), target=tmp_path / "out",
-             match="not a text file")
+    _refused(capsys, "run", str(file), "--out", str(tmp_path / "out"), target=tmp_path / "out", match="not a text file")
 
 
 @pytest.mark.parametrize("where", ["/proc/unimarch-x", "file/sub"])
@@ -84,13 +101,33 @@ def test_analyze_refuses_a_size_it_cannot_hold(capsys):
 
 
 def test_sweep_refuses_a_grid_it_cannot_hold(tmp_path, capsys):
-    _refused(capsys, "sweep", "paper-4.1", "--vary", "controller.k0=1:10:1000000000", "--out",
-             str(tmp_path / "sw"), target=tmp_path / "sw", match="NUM <=")
+    _refused(
+        capsys,
+        "sweep",
+        "paper-4.1",
+        "--vary",
+        "controller.k0=1:10:1000000000",
+        "--out",
+        str(tmp_path / "sw"),
+        target=tmp_path / "sw",
+        match="NUM <=",
+    )
 
 
 def test_sweep_refuses_a_scheduler_that_is_not_an_address(tmp_path, capsys):
-    _refused(capsys, "sweep", "paper-4.1", "--vary", "controller.k0=1:2:2", "--scheduler", "not-an-address",
-             "--out", str(tmp_path / "sw"), target=tmp_path / "sw", match="--scheduler must be")
+    _refused(
+        capsys,
+        "sweep",
+        "paper-4.1",
+        "--vary",
+        "controller.k0=1:2:2",
+        "--scheduler",
+        "not-an-address",
+        "--out",
+        str(tmp_path / "sw"),
+        target=tmp_path / "sw",
+        match="--scheduler must be",
+    )
 
 
 def test_a_damaged_result_npz_is_named_plainly(tmp_path, capsys):
@@ -102,10 +139,10 @@ def test_a_damaged_result_npz_is_named_plainly(tmp_path, capsys):
 
 
 def test_a_killed_runs_temporary_directory_is_removed_by_the_next_run(tmp_path, capsys):
-    stale = tmp_path / ".r.tmp-999999-abcd"   # no such process
+    stale = tmp_path / ".r.tmp-999999-abcd"  # no such process
     stale.mkdir()
     (stale / "timeseries.csv").write_text("half")
-    alive = tmp_path / ".r.tmp-1-keep"        # pid 1 is alive: another run's, left alone
+    alive = tmp_path / ".r.tmp-1-keep"  # pid 1 is alive: another run's, left alone
     alive.mkdir()
     assert main(["run", "--set", "simulation.t_final=0.5", "--out", str(tmp_path / "r"), "--no-plots"]) == 0
     assert not stale.exists() and alive.exists()
@@ -128,14 +165,28 @@ def test_one_table_where_an_array_of_tables_is_meant_says_to_double_the_brackets
     from unimarch.config.presets import load_preset
 
     data = load_preset("graph-5").to_dict()
-    data["formation"]["edges"] = data["formation"]["edges"][0]   # written as [formation.edges]: one table
+    data["formation"]["edges"] = data["formation"]["edges"][0]  # written as [formation.edges]: one table
     file = tmp_path / "one.toml"
     file.write_text(tomli_w.dumps(data))
     assert "[formation.edges]" in file.read_text()
-    _refused(capsys, "run", str(file), "--out", str(tmp_path / "out"), target=tmp_path / "out",
-             match="(write [[formation.edges]], with double brackets, once per entry)")
+    _refused(
+        capsys,
+        "run",
+        str(file),
+        "--out",
+        str(tmp_path / "out"),
+        target=tmp_path / "out",
+        match="(write [[formation.edges]], with double brackets, once per entry)",
+    )
 
 
 def test_analyze_n_names_why_a_graph_is_not_resized(capsys):
-    _refused(capsys, "analyze", "--preset", "graph-5", "--n", "8",
-             match="--n resizes chains and shapes whose robots follow one robot each; this formation is a graph")
+    _refused(
+        capsys,
+        "analyze",
+        "--preset",
+        "graph-5",
+        "--n",
+        "8",
+        match="--n resizes chains and shapes whose robots follow one robot each; this formation is a graph",
+    )

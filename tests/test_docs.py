@@ -28,8 +28,13 @@ from tests.browser import CHROMIUM_FLAGS, chromium
 from unimarch.cli.main import cli
 
 SITE = Path(__file__).resolve().parents[1] / "docs" / "_build" / "html"
-PAGES = ["index.html", "api/generated/unimarch.sim.simulate.html", "cli.html",
-         "auto_examples/plot_01_three_laws.html", "auto_examples/plot_05_string_stability.html"]
+PAGES = [
+    "index.html",
+    "api/generated/unimarch.sim.simulate.html",
+    "cli.html",
+    "auto_examples/plot_01_three_laws.html",
+    "auto_examples/plot_05_string_stability.html",
+]
 
 _PROBE = """<script>
 window.__seen = {errors: [], console: []};
@@ -61,8 +66,9 @@ window.addEventListener('load', function () {
 </script>"""
 
 #: A page made by the server itself, with a missing image and a broken link: the checks must see both.
-BROKEN = ('<html><head><title>broken</title></head>'
-          '<body><img src="no-such.png"><a href="no-such.html">x</a></body></html>')
+BROKEN = (
+    '<html><head><title>broken</title></head><body><img src="no-such.png"><a href="no-such.html">x</a></body></html>'
+)
 
 
 class _Handler(SimpleHTTPRequestHandler):

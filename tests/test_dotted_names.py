@@ -41,7 +41,7 @@ def _resolves(dotted: str) -> bool:
             continue
         for attr in parts[cut:]:
             fields = getattr(obj, "__dataclass_fields__", {})
-            if attr in fields:   # a field without a default is no class attribute
+            if attr in fields:  # a field without a default is no class attribute
                 return attr == parts[-1]
             if not hasattr(obj, attr):
                 return False

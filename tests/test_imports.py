@@ -11,8 +11,11 @@ import pytest
 from unimarch.extras import OPTIONAL  # the optional packages, each with its extra
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "unimarch"
-MODULES = sorted(".".join(("unimarch", *f.relative_to(SRC).with_suffix("").parts)).removesuffix(".__init__")
-                 for f in SRC.rglob("*.py") if f.name != "__main__.py")
+MODULES = sorted(
+    ".".join(("unimarch", *f.relative_to(SRC).with_suffix("").parts)).removesuffix(".__init__")
+    for f in SRC.rglob("*.py")
+    if f.name != "__main__.py"
+)
 
 
 @pytest.mark.parametrize("module", MODULES)
@@ -20,7 +23,7 @@ def test_module_imports(module):
     try:
         importlib.import_module(module)
     except ModuleNotFoundError as exc:
-        if exc.name and exc.name.split(".")[0] in OPTIONAL:   # only an extra that is not installed
+        if exc.name and exc.name.split(".")[0] in OPTIONAL:  # only an extra that is not installed
             pytest.skip(f"{module} needs {exc.name} (unimarch[{OPTIONAL[exc.name.split('.')[0]]}])")
         raise
 

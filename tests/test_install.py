@@ -84,7 +84,7 @@ def test_the_environment_is_the_tested_set():
 
 
 def test_optional_modules_name_existing_extras_that_install_them():
-    provided = importlib.metadata.packages_distributions()   # mcap_ros2 comes from mcap-ros2-support
+    provided = importlib.metadata.packages_distributions()  # mcap_ros2 comes from mcap-ros2-support
     for module, extra in OPTIONAL.items():
         dists = {d.lower() for d in provided.get(module, [])} or {module.replace("_", "-")}
         assert dists & EXTRAS[extra], (module, extra)
@@ -123,7 +123,6 @@ def test_every_imported_package_is_a_core_dependency_or_optional():
             assert dists & CORE, f"{top} (imported in {sorted(files)}) is not a core dependency"
 
 
-
 def _test_imports() -> dict[str, set[str]]:
     """Top-level third-party modules the tests import (statements and ``pytest.importorskip("x")``) -> files."""
     tests = ROOT / "tests"
@@ -135,8 +134,12 @@ def _test_imports() -> dict[str, set[str]]:
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 names = [node.module]
-            elif (isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "importorskip" and node.args
-                  and isinstance(node.args[0], ast.Constant)):
+            elif (
+                isinstance(node, ast.Call)
+                and getattr(node.func, "attr", "") == "importorskip"
+                and node.args
+                and isinstance(node.args[0], ast.Constant)
+            ):
                 names = [str(node.args[0].value)]
             else:
                 continue
@@ -170,19 +173,23 @@ def _one_error_line(capsys) -> str:
 def test_sweep_on_a_cluster_without_the_cluster_extra(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "distributed", None)  # `import distributed` now fails as if absent
     out = tmp_path / "d2"
-    rc = main(["sweep", "paper-4.1", "--vary", "controller.k0=1:2:2", "--scheduler", "tcp://127.0.0.1:1",
-               "--out", str(out)])
+    rc = main(
+        ["sweep", "paper-4.1", "--vary", "controller.k0=1:2:2", "--scheduler", "tcp://127.0.0.1:1", "--out", str(out)]
+    )
     line = _one_error_line(capsys)
     assert rc == 2 and "--scheduler" in line and pip_install("cluster") in line
     assert not out.exists()
 
 
-@pytest.mark.parametrize(("module", "code", "words"), [
-    ("distributed", 2, pip_install("cluster")),
-    ("dask.dataframe", 2, pip_install("cluster")),
-    ("matplotlib", 1, "installation is broken"),
-    ("no_such_module", 1, "installation is broken"),
-])
+@pytest.mark.parametrize(
+    ("module", "code", "words"),
+    [
+        ("distributed", 2, pip_install("cluster")),
+        ("dask.dataframe", 2, pip_install("cluster")),
+        ("matplotlib", 1, "installation is broken"),
+        ("no_such_module", 1, "installation is broken"),
+    ],
+)
 def test_a_module_missing_inside_a_command(module, code, words, monkeypatch, capsys):
     """Whatever import fails deep inside a command: one line and exit 2 (an extra) or 1 (a broken install)."""
     import unimarch.config.presets as presets
@@ -219,8 +226,9 @@ def _venv_env(tmp: Path) -> dict[str, str]:
 
 
 def _sh(*cmd, cwd: Path, env=None, timeout=600) -> subprocess.CompletedProcess:
-    return subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=timeout, check=False)
+    return subprocess.run(
+        [str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout, check=False
+    )
 
 
 def _build_distributions(tmp_path: Path) -> tuple[Path, Path]:
@@ -290,8 +298,10 @@ def _check_a_new_environment(venv: Path, wheel: Path, tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
     env = _venv_env(tmp_path)
-    probe = ("import importlib.util, unimarch; print(unimarch.__file__); "
-             "print([m for m in ('dask', 'distributed') if importlib.util.find_spec(m)])")
+    probe = (
+        "import importlib.util, unimarch; print(unimarch.__file__); "
+        "print([m for m in ('dask', 'distributed') if importlib.util.find_spec(m)])"
+    )
     proc = _sh(py, "-c", probe, cwd=tmp_path, env=env)
     assert proc.returncode == 0, proc.stderr
     where, extras = proc.stdout.splitlines()
@@ -322,14 +332,27 @@ def _check_a_new_environment(venv: Path, wheel: Path, tmp_path: Path) -> None:
     proc = unimarch("analyze", "--json")
     assert proc.returncode == 0, proc.stderr
 
-    proc = unimarch("sweep", "paper-4.1", "--vary", "controller.k0=1:2:2", "--engine", "numpy",
-                    "--set", "simulation.t_final=0.5", "--out", "S", "--quiet", "--no-figures")
+    proc = unimarch(
+        "sweep",
+        "paper-4.1",
+        "--vary",
+        "controller.k0=1:2:2",
+        "--engine",
+        "numpy",
+        "--set",
+        "simulation.t_final=0.5",
+        "--out",
+        "S",
+        "--quiet",
+        "--no-figures",
+    )
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "S" / "runs.parquet").stat().st_size > 0
 
     # the Dask cluster is the one part a user opts into: without it, one line naming the extra
-    proc = unimarch("sweep", "paper-4.1", "--vary", "controller.k0=1:2:2", "--scheduler", "tcp://127.0.0.1:1",
-                    "--out", "D2")
+    proc = unimarch(
+        "sweep", "paper-4.1", "--vary", "controller.k0=1:2:2", "--scheduler", "tcp://127.0.0.1:1", "--out", "D2"
+    )
     assert proc.returncode == 2, proc.stderr
     assert pip_install("cluster") in proc.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "D2").exists()

@@ -48,8 +48,11 @@ MODULES = _modules()
 def _resolve(module: str, node: ast.ImportFrom | ast.Import, is_package: bool) -> list[tuple[str, list[str]]]:
     """``(imported unimarch module, names)`` pairs of an import statement in ``module``."""
     if isinstance(node, ast.Import):
-        return [(a.name.removeprefix("unimarch.").removeprefix("unimarch"), []) for a in node.names
-                if a.name == "unimarch" or a.name.startswith("unimarch.")]
+        return [
+            (a.name.removeprefix("unimarch.").removeprefix("unimarch"), [])
+            for a in node.names
+            if a.name == "unimarch" or a.name.startswith("unimarch.")
+        ]
     if node.level == 0:
         if not (node.module or "").startswith("unimarch"):
             return []
@@ -60,7 +63,7 @@ def _resolve(module: str, node: ast.ImportFrom | ast.Import, is_package: bool) -
         base = ".".join([*package, node.module] if node.module else package)
     names = [a.name for a in node.names]
     out = []
-    for name in names:   # "from . import x" imports a module x when there is one
+    for name in names:  # "from . import x" imports a module x when there is one
         sub = f"{base}.{name}" if base else name
         out.append((sub, []) if sub in MODULES else (base, [name]))
     return out
@@ -96,7 +99,7 @@ def test_every_module_belongs_to_a_layer():
 def test_each_layer_imports_only_from_the_layers_it_is_allowed_to():
     bad = []
     for module, edges in GRAPH.items():
-        if not module:   # the top-level package re-exports from every layer, lazily
+        if not module:  # the top-level package re-exports from every layer, lazily
             continue
         own = _layer(module)
         for target, _names, line in edges:
@@ -128,9 +131,11 @@ def test_the_real_time_processes_load_no_study_viz_or_heavy_packages():
     import subprocess
     import sys
 
-    code = ("import sys, unimarch.cli.main, unimarch.live.controller, unimarch.live.emulator, unimarch.live.process; "
-            "print(sorted({m.split('.')[0] if not m.startswith('unimarch.') else '.'.join(m.split('.')[:2]) "
-            "for m in sys.modules}))")
+    code = (
+        "import sys, unimarch.cli.main, unimarch.live.controller, unimarch.live.emulator, unimarch.live.process; "
+        "print(sorted({m.split('.')[0] if not m.startswith('unimarch.') else '.'.join(m.split('.')[:2]) "
+        "for m in sys.modules}))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     loaded = set(ast.literal_eval(out))
     assert not loaded & {*NOT_IN_REAL_TIME, "unimarch.study", "unimarch.viz"}, sorted(loaded)
@@ -173,8 +178,11 @@ def test_no_private_name_is_imported_across_modules():
     for module, edges in GRAPH.items():
         for target, names, line in edges:
             if target != module:
-                bad += [f"{module}:{line} imports {target}.{n}" for n in names if n.startswith("_")
-                        and not n.startswith("__")]
+                bad += [
+                    f"{module}:{line} imports {target}.{n}"
+                    for n in names
+                    if n.startswith("_") and not n.startswith("__")
+                ]
             if target.split(".")[-1].startswith("_") and target != module:
                 bad.append(f"{module}:{line} imports the private module {target}")
     assert not bad, "\n".join(bad)
@@ -193,8 +201,13 @@ def test_no_private_attribute_of_another_module_is_used():
             elif isinstance(node, ast.Import):
                 aliases |= {a.asname or a.name.split(".")[0] for a in node.names if a.name.startswith("unimarch")}
         for node in ast.walk(tree):
-            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases
-                    and node.attr.startswith("_") and not node.attr.startswith("__")):
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in aliases
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
                 bad.append(f"{module}:{node.lineno} uses {node.value.id}.{node.attr}")
     assert not bad, "\n".join(bad)
 
@@ -204,7 +217,9 @@ def test_importing_the_package_and_its_api_stays_light(heavy):
     import subprocess
     import sys
 
-    code = ("import sys, unimarch; unimarch.load_preset; unimarch.simulate; unimarch.compute_metrics; "
-            f"print('{heavy}' in sys.modules)")
+    code = (
+        "import sys, unimarch; unimarch.load_preset; unimarch.simulate; unimarch.compute_metrics; "
+        f"print('{heavy}' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -31,14 +31,14 @@ def test_the_minimum_dwell_holds_eta4_until_it_has_passed():
     # robot 1 entered eta4 0.05 s ago (stays), robot 2 0.3 s ago... both entered at 0; at t = 0.05 both stay
     out = hold_min_dwell(mode, new, 0.05, since, 0.1)
     assert out.tolist() == [E, E, E] and since.tolist() == [0.0, 0.0, 0.05]
-    assert hold_min_dwell(mode, new, 0.1, since.copy(), 0.1).tolist() == [M, M, E]   # 0.1 s passed (slack)
+    assert hold_min_dwell(mode, new, 0.1, since.copy(), 0.1).tolist() == [M, M, E]  # 0.1 s passed (slack)
     assert hold_min_dwell(mode, new, 0.05, since.copy(), 0.0).tolist() == new.tolist()
 
 
 def test_the_controller_side_limits_clip_u_and_the_next_speed():
     lim = RobotLimits(max_u=2.0, max_xi=0.5)
     u = lim.clip_acceleration(np.array([5.0, -5.0, 1.0]), np.array([0.0, 0.0, 0.49]), 0.02)
-    assert u.tolist() == pytest.approx([2.0, -2.0, 0.5])   # 0.49 + 0.02 u <= 0.5
+    assert u.tolist() == pytest.approx([2.0, -2.0, 0.5])  # 0.49 + 0.02 u <= 0.5
     free = np.array([9.0])
     assert RobotLimits().clip_acceleration(free, np.zeros(1), 0.02) is free
 

@@ -8,8 +8,8 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 def _quick_start() -> list[str]:
     text = README.read_text(encoding="utf-8")
-    block = text[text.index("## Quick start"):]
-    block = block[:block.index("\n## ", 4)]
+    block = text[text.index("## Quick start") :]
+    block = block[: block.index("\n## ", 4)]
     return [ln.strip() for ln in block.splitlines() if ln.strip().startswith(".venv/bin/unimarch")]
 
 

@@ -19,8 +19,9 @@ __all__ = ["temporary_beside", "publish", "atomic_file", "write_text_atomic", "s
 
 def temporary_beside(file: Path, suffix: str | None = None) -> Path:
     """A new, empty, hidden file in ``file``'s directory (``.<name>.XXXX<suffix>``; suffix: ``file``'s)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{file.name}.", suffix=file.suffix if suffix is None else suffix,
-                               dir=file.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{file.name}.", suffix=file.suffix if suffix is None else suffix, dir=file.parent
+    )
     os.close(fd)
     return Path(tmp)
 

@@ -37,8 +37,9 @@ def non_negative(field: str, value: object) -> float:
 
 def choice(field: str, value: object, allowed: Sequence[str]) -> str:
     if value not in allowed:
-        raise InputError(f"{field} must be one of {', '.join(map(repr, allowed))}; got {value!r}"
-                         + did_you_mean(value, allowed))
+        raise InputError(
+            f"{field} must be one of {', '.join(map(repr, allowed))}; got {value!r}" + did_you_mean(value, allowed)
+        )
     return str(value)
 
 
@@ -112,14 +113,17 @@ def text(field: str, value: object, *, limit: int, multiline: bool = False) -> s
     if not isinstance(value, str):
         raise InputError(f"{field} must be text; got {value!r}")
     if len(value) > limit:
-        raise InputError(f"{field} must be at most {limit} characters; got {len(value)} "
-                         f"({value[:20]!r}...); shorten it")
+        raise InputError(
+            f"{field} must be at most {limit} characters; got {len(value)} ({value[:20]!r}...); shorten it"
+        )
     allowed = "\n\t" if multiline else ""
     for ch in value:
         if (ord(ch) < 32 or 127 <= ord(ch) < 160 or ch in _INVISIBLE) and ch not in allowed:
             kind = "one line of text" if not multiline else "text"
-            raise InputError(f"{field} must be {kind} without control characters; got {ch!r} at position "
-                             f"{value.index(ch) + 1}; remove it")
+            raise InputError(
+                f"{field} must be {kind} without control characters; got {ch!r} at position "
+                f"{value.index(ch) + 1}; remove it"
+            )
     return value
 
 

@@ -17,8 +17,14 @@ from unimarch.study.output import load_result
 
 def unimarch(*args, cwd=None):
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    return subprocess.run([sys.executable, "-m", "unimarch", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, env=env, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "unimarch", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=300,
+    )
 
 
 @pytest.fixture
@@ -71,8 +77,9 @@ def test_run_without_arguments_runs_paper_41_with_eta1(tmp_path):
 
 
 def test_json_override_and_law(short_scenario, tmp_path):
-    proc = unimarch("run", short_scenario, "--law", "eta3", "--set", "controller.k0=4", "--out", tmp_path / "o",
-                    "--json")
+    proc = unimarch(
+        "run", short_scenario, "--law", "eta3", "--set", "controller.k0=4", "--out", tmp_path / "o", "--json"
+    )
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads(proc.stdout)
     assert metrics["law"] == "eta3"
@@ -108,21 +115,35 @@ def test_bad_scenario_one_line_exit_2_traceback_only_with_debug(short_scenario, 
 
 def test_failed_run_exit_1_leaves_nothing(short_scenario, tmp_path):
     out = tmp_path / "diverge"
-    proc = unimarch("run", short_scenario, "--out", out, "--set", "controller.k0=-400",
-                    "--set", "controller.allow_unstable=true", "--set", "controller.k1=-40",
-                    "--set", "simulation.method='sampled'")
+    proc = unimarch(
+        "run",
+        short_scenario,
+        "--out",
+        out,
+        "--set",
+        "controller.k0=-400",
+        "--set",
+        "controller.allow_unstable=true",
+        "--set",
+        "controller.k1=-40",
+        "--set",
+        "simulation.method='sampled'",
+    )
     assert proc.returncode == 1
     assert "diverged" in proc.stderr and "Traceback" not in proc.stderr
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".diverge")]
 
 
-@pytest.mark.parametrize("args,match", [
-    (["run", "--preset", "paper-41"], "did you mean 'paper-4.1'"),
-    (["run", "--set", "controller.k0"], "--set expects KEY=VALUE"),
-    (["run", "--set", "controler.k0=1"], "did you mean 'controller.k0'"),
-    (["run", "nonexistent.toml"], "cannot read scenario file"),
-    (["run", "--law", "eta9"], "Invalid value for '--law'"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (["run", "--preset", "paper-41"], "did you mean 'paper-4.1'"),
+        (["run", "--set", "controller.k0"], "--set expects KEY=VALUE"),
+        (["run", "--set", "controler.k0=1"], "did you mean 'controller.k0'"),
+        (["run", "nonexistent.toml"], "cannot read scenario file"),
+        (["run", "--law", "eta9"], "Invalid value for '--law'"),
+    ],
+)
 def test_bad_arguments(args, match, tmp_path):
     proc = unimarch(*args, cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr

@@ -23,7 +23,7 @@ def test_a_sliding_continuous_run_names_the_exact_commands_that_run(tmp_path):
     commands = re.findall(r"`(unimarch run [^`]*)`", line)
     assert len(commands) == 2
     assert "--set controller.delta_exit=0.06" in commands[0] and "--set simulation.method=sampled" in commands[1]
-    assert commands[1].count("simulation.method") == 1    # the user's own method=continuous is replaced
+    assert commands[1].count("simulation.method") == 1  # the user's own method=continuous is replaced
     for k, command in enumerate(commands):
         argv = shlex.split(command)[1:]
         assert argv[:3] == ["run", "--preset", "paper-4.3"] and "simulation.t_final=0.4" in argv
@@ -41,14 +41,21 @@ def test_a_file_is_named_in_the_commands_as_given(tmp_path):
     file.write_text(tomli_w.dumps(data))
     res = CliRunner().invoke(cli, ["run", str(file), *SHORT, "--out", str(tmp_path / "x")])
     assert res.exit_code == 1
-    assert f"`unimarch run {shlex.quote(str(file))} --set simulation.t_final=0.4 --set controller.delta_exit=0.06`" \
+    assert (
+        f"`unimarch run {shlex.quote(str(file))} --set simulation.t_final=0.4 --set controller.delta_exit=0.06`"
         in res.output
+    )
 
 
 def test_rk4_says_when_it_chatters_at_the_step_rate():
-    sc = load_preset("paper-4.1").with_overrides([
-        ("simulation.method", "rk4"), ("simulation.t_final", 0.1), ("simulation.engine", "numpy"),
-        ("path", {"kind": "circle", "radius": 1.0, "period": 10.0})])
+    sc = load_preset("paper-4.1").with_overrides(
+        [
+            ("simulation.method", "rk4"),
+            ("simulation.t_final", 0.1),
+            ("simulation.engine", "numpy"),
+            ("path", {"kind": "circle", "radius": 1.0, "period": 10.0}),
+        ]
+    )
     result = sc.run()
     (note,) = [n for n in result.notes if "chatters at the step rate" in n]
     assert "R3" in note and "controller.delta_exit=0.034" in note

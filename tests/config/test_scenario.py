@@ -59,33 +59,44 @@ def test_resolved_scenario_round_trips(base, tmp_path):
     assert lower.delta_exit == lower.delta == 0.01  # no hysteresis sneaks in
 
 
-@pytest.mark.parametrize("mutate,match", [
-    (lambda d: d["controller"].update(k00=1.0), r"unknown key 'controller.k00'; did you mean 'k0'\?"),
-    (lambda d: d.update(simulaton={}), r"unknown key 'simulaton'; did you mean 'simulation'\?"),
-    (lambda d: d["robots"][0].update(thetta=0.0), r"did you mean 'theta'"),
-    (lambda d: d["controller"].update(k0="five"), r"controller.k0 must be a number; got 'five'"),
-    (lambda d: d["controller"].update(k0=True), r"controller.k0 must be a number; got True"),
-    (lambda d: d["controller"].update(k0=-1.0), r"controller.k0 must be > 0 \(Theorem 1 needs positive gains\); "
-                                                r"got -1.0; set controller.allow_unstable"),
-    (lambda d: d["controller"].update(c1=0.0), r"controller.c1 must be > 0"),
-    (lambda d: d["controller"].update(q0=-2.0), r"controller.q0 must be > 0 \(Theorem 2 needs q0 > 0\)"),
-    (lambda d: d["controller"].update(delta=0.0), r"controller.delta must be > 0"),
-    (lambda d: d["controller"].update(delta=float("nan")), r"controller.delta must be a finite number; got nan"),
-    (lambda d: d["controller"].update(law="eta5"),
-     r"controller.law must be one of 'eta1', 'eta2', 'eta3', 'frontpoint', 'tracking'; got 'eta5'"),
-    (lambda d: d["controller"].update(theta_reading="atan3"), r"got 'atan3' \(did you mean 'atan2?'\?\)"),
-    (lambda d: d["simulation"].update(t_final=0.0), r"simulation.t_final must be > 0; got 0.0"),
-    (lambda d: d["simulation"].update(t_final=-5), r"simulation.t_final must be > 0"),
-    (lambda d: d["simulation"].update(method="euler"), r"simulation.method must be one of"),
-    (lambda d: d["robots"].append({"x": 0.0, "y": 0.0}), r"formation.offsets has 2 entries .* 4 \[\[robots\]\] tables"),
-    (lambda d: d["robots"].pop(), r"so the chain has 3 robots, but there are 2"),
-    (lambda d: d["robots"][1].update(x=float("inf")), r"robots\[2\]\.x must be a finite number; got inf"),
-    (lambda d: d["path"].update(kind="spiral"), r"path.kind must be one of"),
-    (lambda d: d.pop("path"), r"needs a \[path\] table"),
-    (lambda d: d["controller"].pop("k1"), r"controller.k1 is required"),
-    (lambda d: d["formation"].update(offsets=[[0, 0], [1]]), r"formation.offsets must be a list of"),
-    (lambda d: d["controller"].update(delta_exit=0.001), r"delta_exit must be >= controller.delta"),
-])
+@pytest.mark.parametrize(
+    "mutate,match",
+    [
+        (lambda d: d["controller"].update(k00=1.0), r"unknown key 'controller.k00'; did you mean 'k0'\?"),
+        (lambda d: d.update(simulaton={}), r"unknown key 'simulaton'; did you mean 'simulation'\?"),
+        (lambda d: d["robots"][0].update(thetta=0.0), r"did you mean 'theta'"),
+        (lambda d: d["controller"].update(k0="five"), r"controller.k0 must be a number; got 'five'"),
+        (lambda d: d["controller"].update(k0=True), r"controller.k0 must be a number; got True"),
+        (
+            lambda d: d["controller"].update(k0=-1.0),
+            r"controller.k0 must be > 0 \(Theorem 1 needs positive gains\); "
+            r"got -1.0; set controller.allow_unstable",
+        ),
+        (lambda d: d["controller"].update(c1=0.0), r"controller.c1 must be > 0"),
+        (lambda d: d["controller"].update(q0=-2.0), r"controller.q0 must be > 0 \(Theorem 2 needs q0 > 0\)"),
+        (lambda d: d["controller"].update(delta=0.0), r"controller.delta must be > 0"),
+        (lambda d: d["controller"].update(delta=float("nan")), r"controller.delta must be a finite number; got nan"),
+        (
+            lambda d: d["controller"].update(law="eta5"),
+            r"controller.law must be one of 'eta1', 'eta2', 'eta3', 'frontpoint', 'tracking'; got 'eta5'",
+        ),
+        (lambda d: d["controller"].update(theta_reading="atan3"), r"got 'atan3' \(did you mean 'atan2?'\?\)"),
+        (lambda d: d["simulation"].update(t_final=0.0), r"simulation.t_final must be > 0; got 0.0"),
+        (lambda d: d["simulation"].update(t_final=-5), r"simulation.t_final must be > 0"),
+        (lambda d: d["simulation"].update(method="euler"), r"simulation.method must be one of"),
+        (
+            lambda d: d["robots"].append({"x": 0.0, "y": 0.0}),
+            r"formation.offsets has 2 entries .* 4 \[\[robots\]\] tables",
+        ),
+        (lambda d: d["robots"].pop(), r"so the chain has 3 robots, but there are 2"),
+        (lambda d: d["robots"][1].update(x=float("inf")), r"robots\[2\]\.x must be a finite number; got inf"),
+        (lambda d: d["path"].update(kind="spiral"), r"path.kind must be one of"),
+        (lambda d: d.pop("path"), r"needs a \[path\] table"),
+        (lambda d: d["controller"].pop("k1"), r"controller.k1 is required"),
+        (lambda d: d["formation"].update(offsets=[[0, 0], [1]]), r"formation.offsets must be a list of"),
+        (lambda d: d["controller"].update(delta_exit=0.001), r"delta_exit must be >= controller.delta"),
+    ],
+)
 def test_bad_inputs_give_one_line(base, mutate, match):
     data = copy.deepcopy(base)
     mutate(data)
@@ -108,7 +119,7 @@ def test_named_shapes_and_trees(base):
     wedge = Scenario.from_dict(data).controller.formation
     slots = wedge.slots()
     np.testing.assert_allclose(np.linalg.norm(slots[:2], axis=1), 0.2)  # both followers 0.2 from the leader
-    assert slots[0, 1] == pytest.approx(-slots[1, 1])                    # one on each arm
+    assert slots[0, 1] == pytest.approx(-slots[1, 1])  # one on each arm
     data["formation"] = {"kind": "tree", "parents": [3, 3, 0], "offsets": [[-0.3, 0.1], [-0.3, -0.1], [0, 0]]}
     tree = Scenario.from_dict(data).controller.formation
     assert tree.parents == (2, 2, -1) and not tree.is_chain

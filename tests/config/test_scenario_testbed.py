@@ -33,8 +33,8 @@ def edited(scenario: Scenario, section: str, **values) -> dict:
 def test_preset_loads_with_the_papers_timing_and_the_assumed_robot(testbed_scenario):
     tb = testbed_scenario.testbed
     assert tb is not None
-    assert testbed_scenario.simulation.control_period == 0.02          # paper: 20 ms
-    assert tb.measurement.camera_rate == 64.0                          # paper: 64 frames/s
+    assert testbed_scenario.simulation.control_period == 0.02  # paper: 20 ms
+    assert tb.measurement.camera_rate == 64.0  # paper: 64 frames/s
     ysr = ROBOT_PRESETS["ysr-a-assumed"]
     assert (tb.robot.wheel_radius, tb.robot.axle_length) == (ysr.wheel_radius, ysr.axle_length)
     assert tb.limits.max_wheel_speed == ysr.max_wheel_speed
@@ -62,7 +62,7 @@ def test_ideal_scenarios_are_unchanged_by_the_new_schema():
 def test_ideal_of_a_testbed_scenario_drops_every_realism_key(testbed_scenario):
     ideal = testbed_scenario.ideal()
     assert ideal.testbed is None
-    assert ideal.robot == testbed_scenario.robot          # geometry kept for wheel-speed metrics
+    assert ideal.robot == testbed_scenario.robot  # geometry kept for wheel-speed metrics
 
 
 def test_zeroed_testbed_scenario_equals_its_ideal_run(testbed_scenario):
@@ -76,28 +76,41 @@ def test_zeroed_testbed_scenario_equals_its_ideal_run(testbed_scenario):
     np.testing.assert_allclose(real.states, ideal.states, rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize(("section", "key", "hint"), [
-    ("measurement", "sigmax", "sigma_x"), ("measurement", "latancy", "latency"),
-    ("command", "wheel_lagg", "wheel_lag"), ("robot", "max_wheel_sped", "max_wheel_speed"),
-])
+@pytest.mark.parametrize(
+    ("section", "key", "hint"),
+    [
+        ("measurement", "sigmax", "sigma_x"),
+        ("measurement", "latancy", "latency"),
+        ("command", "wheel_lagg", "wheel_lag"),
+        ("robot", "max_wheel_sped", "max_wheel_speed"),
+    ],
+)
 def test_unknown_keys_fail_with_did_you_mean(testbed_scenario, section, key, hint):
     with pytest.raises(ScenarioError, match=f"unknown key '{section}.{key}'; did you mean '{hint}'"):
         Scenario.from_dict(edited(testbed_scenario, section, **{key: 1.0}))
 
 
-@pytest.mark.parametrize(("section", "key", "value", "match"), [
-    ("measurement", "latency", -0.01, r"measurement\.latency must be >= 0; got -0\.01"),
-    ("measurement", "latency", "soon", r"measurement\.latency must be a number; got 'soon'"),
-    ("measurement", "drop_probability", 1.5, r"measurement\.drop_probability must be a probability"),
-    ("measurement", "compensation", "predikt", r"did you mean 'predict'"),
-    ("command", "on_loss", "halt", r"command\.on_loss must be one of 'hold', 'stop'"),
-    ("robot", "preset", "ysr-a-asumed", r"did you mean 'ysr-a-assumed'"),
-    ("robot", "max_wheel_speed", 0, r"robot\.max_wheel_speed must be > 0"),
-    ("simulation", "seed", 1.5, r"simulation\.seed must be int; got 1\.5"),
-    # the robot preset's own wheel limit is not listed: outside sampled it is not asked for
-    ("simulation", "method", "continuous", r"testbed options \(\[measurement\], \[command\], "
-                                            r"simulation\.seed\).*simulation\.method = 'sampled'"),
-])
+@pytest.mark.parametrize(
+    ("section", "key", "value", "match"),
+    [
+        ("measurement", "latency", -0.01, r"measurement\.latency must be >= 0; got -0\.01"),
+        ("measurement", "latency", "soon", r"measurement\.latency must be a number; got 'soon'"),
+        ("measurement", "drop_probability", 1.5, r"measurement\.drop_probability must be a probability"),
+        ("measurement", "compensation", "predikt", r"did you mean 'predict'"),
+        ("command", "on_loss", "halt", r"command\.on_loss must be one of 'hold', 'stop'"),
+        ("robot", "preset", "ysr-a-asumed", r"did you mean 'ysr-a-assumed'"),
+        ("robot", "max_wheel_speed", 0, r"robot\.max_wheel_speed must be > 0"),
+        ("simulation", "seed", 1.5, r"simulation\.seed must be int; got 1\.5"),
+        # the robot preset's own wheel limit is not listed: outside sampled it is not asked for
+        (
+            "simulation",
+            "method",
+            "continuous",
+            r"testbed options \(\[measurement\], \[command\], "
+            r"simulation\.seed\).*simulation\.method = 'sampled'",
+        ),
+    ],
+)
 def test_bad_values_fail_with_one_line(testbed_scenario, section, key, value, match):
     with pytest.raises(ScenarioError, match=match) as info:
         Scenario.from_dict(edited(testbed_scenario, section, **{key: value}))
@@ -107,8 +120,11 @@ def test_bad_values_fail_with_one_line(testbed_scenario, section, key, value, ma
 def test_robot_needs_geometry_or_preset(testbed_scenario):
     data = testbed_scenario.to_dict()
     data["robot"] = {"axle_length": 0.07}
-    with pytest.raises(ScenarioError, match=r"robot\.axle_length is not a robot yet: \[robot\] needs the wheel "
-                                            r"geometry too, robot\.wheel_radius \(metres\), or robot\.preset"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"robot\.axle_length is not a robot yet: \[robot\] needs the wheel "
+        r"geometry too, robot\.wheel_radius \(metres\), or robot\.preset",
+    ):
         Scenario.from_dict(data)
 
 
@@ -145,19 +161,27 @@ def test_cli_run_writes_testbed_metrics(tmp_path):
     assert result.exit_code == 0, result.output
     metrics = json.loads((out / "metrics.json").read_text())
     tb = metrics["testbed"]
-    for key in ("saturated_samples", "saturated_share", "mode_switches", "J_integral", "J_integral_ideal",
-                "final_formation_error", "final_formation_error_ideal", "peak_wheel_speed_right",
-                "peak_wheel_speed_left", "max_xi_mismatch"):
+    for key in (
+        "saturated_samples",
+        "saturated_share",
+        "mode_switches",
+        "J_integral",
+        "J_integral_ideal",
+        "final_formation_error",
+        "final_formation_error_ideal",
+        "peak_wheel_speed_right",
+        "peak_wheel_speed_left",
+        "max_xi_mismatch",
+    ):
         assert key in tb, key
     assert "testbed: J_integral" in result.output
-    assert metrics["peak_wheel_speed_right"] == tb["peak_wheel_speed_right"]   # realised, within the limit
+    assert metrics["peak_wheel_speed_right"] == tb["peak_wheel_speed_right"]  # realised, within the limit
     peak = max(tb["peak_wheel_speed_right"] + tb["peak_wheel_speed_left"])
     assert peak <= tb["max_wheel_speed"] * (1 + 1e-12)
 
 
 def test_cli_bad_testbed_value_exits_2(tmp_path):
-    args = ["run", "--preset", "paper-4.3-testbed", "--set", "measurement.latency=-1",
-            "--out", str(tmp_path / "x")]
+    args = ["run", "--preset", "paper-4.3-testbed", "--set", "measurement.latency=-1", "--out", str(tmp_path / "x")]
     result = CliRunner().invoke(cli, args)
     assert result.exit_code == 2
     assert "measurement.latency must be >= 0" in result.output
@@ -176,8 +200,9 @@ def test_a_robot_preset_gives_its_geometry_and_footprint_to_every_method(method)
     continuous (tests/sim/test_testbed_wheel_limit.py); its wheels and radius reach every method (new-user reviews)."""
     from unimarch.sim.metrics import compute_metrics
 
-    sc = load_preset("paper-4.1").with_overrides([("robot.preset", "e-puck"), ("simulation.method", method),
-                                                  ("simulation.t_final", 1.0)])
+    sc = load_preset("paper-4.1").with_overrides(
+        [("robot.preset", "e-puck"), ("simulation.method", method), ("simulation.t_final", 1.0)]
+    )
     assert sc.testbed is None and sc.robot.radius == ROBOT_PRESETS["e-puck"].radius
     assert sc.wheel_limit.max_wheel_speed == ROBOT_PRESETS["e-puck"].max_wheel_speed
     assert compute_metrics(sc.run(), sc.robot)["proximity"]["contact"] is False

@@ -18,9 +18,29 @@ from unimarch.errors import InputError
 from unimarch.study.output import RESULTS, default_directory
 from unimarch.validate import slug
 
-HOSTILE_NAMES = ["", "x" * 5000, "../../x", "/etc/cron.d/x", "..", ".", "-rf", ".hidden", "a/../../b", "C:\\x",
-                 "Ωμέγα δοκιμή", "名前", "e\u0301t\u00e9", "tab\there", "nul\x00byte", "esc\x1b[31mred",
-                 "rtl\u202eexe.txt", "\n\n", "\ufeffbom", "///", "a" * 200 + "/" + "b" * 200]
+HOSTILE_NAMES = [
+    "",
+    "x" * 5000,
+    "../../x",
+    "/etc/cron.d/x",
+    "..",
+    ".",
+    "-rf",
+    ".hidden",
+    "a/../../b",
+    "C:\\x",
+    "Ωμέγα δοκιμή",
+    "名前",
+    "e\u0301t\u00e9",
+    "tab\there",
+    "nul\x00byte",
+    "esc\x1b[31mred",
+    "rtl\u202eexe.txt",
+    "\n\n",
+    "\ufeffbom",
+    "///",
+    "a" * 200 + "/" + "b" * 200,
+]
 
 
 def _data(**top):
@@ -39,7 +59,7 @@ def test_the_slug_of_any_text_is_one_visible_entry_inside_results(text):
     target = default_directory(text, "eta1", when=0)
     assert target.parent == RESULTS
     assert (Path("/base") / target).resolve().parent == Path("/base/results")
-    assert len(target.name.encode("utf-8")) < 255   # one file-name component on every Linux file system
+    assert len(target.name.encode("utf-8")) < 255  # one file-name component on every Linux file system
 
 
 @pytest.mark.parametrize("name", HOSTILE_NAMES)
@@ -59,11 +79,22 @@ def test_the_slug_keeps_a_readable_name_readable():
     assert slug("") == slug("///") == slug("..") == "unnamed"
 
 
-@pytest.mark.parametrize("name, accepted", [
-    ("", True), ("../../x", True), ("/etc/cron.d/x", True), ("Ωμέγα δοκιμή", True), ("x" * 200, True),
-    ("x" * 5000, False), ("esc\x1b[31mred", False), ("two\nlines", False), ("nul\x00byte", False),
-    ("rtl\u202eexe.txt", False), ("tab\there", False),
-])
+@pytest.mark.parametrize(
+    "name, accepted",
+    [
+        ("", True),
+        ("../../x", True),
+        ("/etc/cron.d/x", True),
+        ("Ωμέγα δοκιμή", True),
+        ("x" * 200, True),
+        ("x" * 5000, False),
+        ("esc\x1b[31mred", False),
+        ("two\nlines", False),
+        ("nul\x00byte", False),
+        ("rtl\u202eexe.txt", False),
+        ("tab\there", False),
+    ],
+)
 def test_a_name_is_one_line_of_bounded_text(name, accepted):
     if accepted:
         assert Scenario.from_dict(_data(name=name)).name == name
@@ -161,8 +192,15 @@ def test_swept_text_values_are_quoted_in_summary_csv(tmp_path):
     from unimarch.study.sweep import SweepPlan, Vary, run_sweep
 
     names = ("a,b", 'say "hi"')
-    plan = SweepPlan(base=_data(), varies=(Vary("name", names),), runs=1, seed=0,
-                     perturb={"xy": 0.0, "xi": 0.0, "theta": 0.0}, chunk_size=2, method="rk4")
+    plan = SweepPlan(
+        base=_data(),
+        varies=(Vary("name", names),),
+        runs=1,
+        seed=0,
+        perturb={"xy": 0.0, "xi": 0.0, "theta": 0.0},
+        chunk_size=2,
+        method="rk4",
+    )
     run_sweep(plan, tmp_path / "s", progress=False, figures=False)
     with (tmp_path / "s" / "summary.csv").open(newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -174,16 +212,18 @@ def test_a_finished_sweep_leaves_no_empty_parts_directory(tmp_path):
     pytest.importorskip("pyarrow")
     from unimarch.study.sweep import SweepPlan, Vary, run_sweep
 
-    plan = SweepPlan(base=_data(), varies=(Vary("controller.k0", (4.0, 5.0)),), runs=1, seed=0, chunk_size=1,
-                     method="rk4")
+    plan = SweepPlan(
+        base=_data(), varies=(Vary("controller.k0", (4.0, 5.0)),), runs=1, seed=0, chunk_size=1, method="rk4"
+    )
     first = run_sweep(plan, tmp_path / "s", progress=False, figures=False)
     assert not (tmp_path / "s" / "parts").exists() and (tmp_path / "s" / "runs.parquet").exists()
-    again = run_sweep(plan, tmp_path / "s", progress=False, figures=False)   # finished: nothing redone
+    again = run_sweep(plan, tmp_path / "s", progress=False, figures=False)  # finished: nothing redone
     assert not (tmp_path / "s" / "parts").exists() and again["grid"] == first["grid"]
 
 
-@pytest.mark.parametrize("delta_exit, shown", [(None, "delta_exit = delta (one threshold)"),
-                                               (0.035, "delta_exit = 0.035")])
+@pytest.mark.parametrize(
+    "delta_exit, shown", [(None, "delta_exit = delta (one threshold)"), (0.035, "delta_exit = 0.035")]
+)
 def test_the_report_scenario_summary_names_the_commutation(tmp_path, delta_exit, shown):
     from unimarch.sim.metrics import compute_metrics
     from unimarch.study.output import save_run
@@ -196,15 +236,16 @@ def test_the_report_scenario_summary_names_the_commutation(tmp_path, delta_exit,
     result = scenario.run()
     save_run(tmp_path, scenario.to_dict(), result, compute_metrics(result, scenario.robot))
     page = write_run_report(tmp_path).read_text()
-    summary = page[page.index("<h2>Scenario</h2>"):page.index("</dl>")]
+    summary = page[page.index("<h2>Scenario</h2>") : page.index("</dl>")]
     assert shown in summary and "theta_reading = atan" in summary
 
 
 def test_the_report_subtitle_is_what_ran_after_law(tmp_path):
-    res = CliRunner().invoke(cli, ["run", "--law", "eta3", "--set", "simulation.t_final=0.2", "--no-plots",
-                                   "--out", str(tmp_path / "r")])
+    res = CliRunner().invoke(
+        cli, ["run", "--law", "eta3", "--set", "simulation.t_final=0.2", "--no-plots", "--out", str(tmp_path / "r")]
+    )
     assert res.exit_code == 0, res.output
     page = (tmp_path / "r" / "report.html").read_text()
-    lead = page[page.index('<p class="lead">'):]
-    lead = lead[:lead.index("</p>")]
+    lead = page[page.index('<p class="lead">') :]
+    lead = lead[: lead.index("</p>")]
     assert "As run: eta3, continuous, t_f = 0.2 s, 3 robots" in lead and "eta1" not in lead

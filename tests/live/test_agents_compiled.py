@@ -58,16 +58,22 @@ FORMATIONS = {
     "tree6": Formation(parents=(-1, 0, 0, 1, 1, 2), offsets=np.random.default_rng(3).normal(size=(6, 2))),
     "ring4": ring(),
 }
-READINGS = [dict(theta_reading=a, eta4_reading=b, angle_error=c)
-            for a, b, c in itertools.product(("atan", "atan2"), ("derivative", "printed"), ("wrapped", "raw"))]
+READINGS = [
+    dict(theta_reading=a, eta4_reading=b, angle_error=c)
+    for a, b, c in itertools.product(("atan", "atan2"), ("derivative", "printed"), ("wrapped", "raw"))
+]
 
 
 def controller(law, formation, **comm):
-    return GroupController(law=law, formation=formation, gains=Gains(k0=16.0, k1=8.0, c0=16.0, c1=8.0, q0=2.0),
-                           commutation=Commutation(delta=DELTA, **comm))
+    return GroupController(
+        law=law,
+        formation=formation,
+        gains=Gains(k0=16.0, k1=8.0, c0=16.0, c1=8.0, q0=2.0),
+        commutation=Commutation(delta=DELTA, **comm),
+    )
 
 
-WORST = [0.0]   # the largest scaled difference seen (printed by -s runs; the docstring quotes it)
+WORST = [0.0]  # the largest scaled difference seen (printed by -s runs; the docstring quotes it)
 
 
 def close(got, want):
@@ -100,19 +106,22 @@ def random_path(rng):
     m, dm, ddm = rng.normal(size=(3, 2))
     kind = rng.integers(0, 4)
     if kind == 1:
-        dm = np.zeros(2)              # at rest: (17) takes the direction from m''
+        dm = np.zeros(2)  # at rest: (17) takes the direction from m''
     elif kind == 2:
         dm, ddm = np.zeros(2), np.zeros(2)
     elif kind == 3:
-        dm[0] = 0.0                   # velocity along y: atan's copysign branch
+        dm[0] = 0.0  # velocity along y: atan's copysign branch
     return m, dm, ddm
 
 
 def signals(rng, agent):
     d = max(len(agent.neighbours), 1)
-    shape = (2,) if d == 1 and rng.random() < 0.5 else (d, 2)   # one neighbour may come as one pair
-    return {"pred_position": rng.normal(size=shape), "pred_velocity": rng.normal(size=shape),
-            "pred_acceleration": rng.normal(size=shape)}
+    shape = (2,) if d == 1 and rng.random() < 0.5 else (d, 2)  # one neighbour may come as one pair
+    return {
+        "pred_position": rng.normal(size=shape),
+        "pred_velocity": rng.normal(size=shape),
+        "pred_acceleration": rng.normal(size=shape),
+    }
 
 
 @pytest.mark.parametrize("law", list(Law))
@@ -136,7 +145,7 @@ def test_the_compiled_step_equals_robot_agent_command(law, shape, reading, rng):
                 got = fast.command(state, int(mode), **kw)
                 for g, w in zip(got, want, strict=True):
                     if state[2] == 0.0 and mode == Mode.MARCHING:
-                        assert np.isnan(g[1]) == np.isnan(w[1])   # A^-1 has no value at rest
+                        assert np.isnan(g[1]) == np.isnan(w[1])  # A^-1 has no value at rest
                     close(g, w)
 
 
@@ -162,8 +171,14 @@ def test_a_missing_signal_raises_the_references_error_and_only_in_the_marching_m
     state = np.array([0.1, -0.2, 0.4, 0.3])
     for agent in agents_for(ctrl):
         fast = CompiledAgent(agent)
-        full = {"pred_position": (0.0, 0.1), "pred_velocity": (0.1, 0.0), "pred_acceleration": (0.0, 0.0),
-                "path_position": (0.0, 0.0), "path_velocity": (0.1, 0.0), "path_acceleration": (0.0, 0.0)}
+        full = {
+            "pred_position": (0.0, 0.1),
+            "pred_velocity": (0.1, 0.0),
+            "pred_acceleration": (0.0, 0.0),
+            "path_position": (0.0, 0.0),
+            "path_velocity": (0.1, 0.0),
+            "path_acceleration": (0.0, 0.0),
+        }
         full = {k: v for k, v in full.items() if k in agent.required}
         for name in full:
             kw = {k: v for k, v in full.items() if k != name}
@@ -172,21 +187,30 @@ def test_a_missing_signal_raises_the_references_error_and_only_in_the_marching_m
             with pytest.raises(InputError) as got:
                 fast.command(state, 0, **kw)
             assert str(got.value) == str(want.value)
-            if name not in ("path_velocity", "path_acceleration"):   # eta4's (17) needs those
+            if name not in ("path_velocity", "path_acceleration"):  # eta4's (17) needs those
                 fast.command(state, int(Mode.ETA4), **kw)
 
 
 def test_avoidance_is_not_compiled_and_falls_back_to_the_reference_with_the_reason():
     f = Formation.chain([[-0.5, 0.0], [-0.5, 0.0]])
-    ctrl = GroupController(law=Law.ETA1, formation=f, gains=Gains(k0=5, k1=5, c0=3, c1=5, q0=2),
-                           commutation=Commutation(delta=DELTA),
-                           avoidance=Avoidance(detection_radius=0.3, safety_distance=0.1, radial_gain=0.5,
-                                               tangential_gain=0.5))
+    ctrl = GroupController(
+        law=Law.ETA1,
+        formation=f,
+        gains=Gains(k0=5, k1=5, c0=3, c1=5, q0=2),
+        commutation=Commutation(delta=DELTA),
+        avoidance=Avoidance(detection_radius=0.3, safety_distance=0.1, radial_gain=0.5, tangential_gain=0.5),
+    )
     agent = agents_for(ctrl)[0]
     fast = CompiledAgent(agent)
     assert not fast.compiled and "avoidance" in fast.why
-    kw = dict(pred_position=(0.5, 0.0), pred_velocity=(0.1, 0.0), path_velocity=(0.1, 0.0),
-              path_acceleration=(0.0, 0.0), near_positions=[(0.1, 0.05)], near_velocities=[(0.0, 0.0)])
+    kw = dict(
+        pred_position=(0.5, 0.0),
+        pred_velocity=(0.1, 0.0),
+        path_velocity=(0.1, 0.0),
+        path_acceleration=(0.0, 0.0),
+        near_positions=[(0.1, 0.05)],
+        near_velocities=[(0.0, 0.0)],
+    )
     state = np.array([0.0, 0.0, 0.3, 0.1])
     for a, b in zip(fast.command(state, 0, **kw), agent.command(state, 0, **kw), strict=True):
         assert np.array_equal(a, b)
@@ -205,8 +229,8 @@ def test_signals_outside_the_needs_become_nan_before_the_law_runs():
             sig = np.arange(12.0).reshape(2, SIGNAL_COLUMNS)
             _entitled(sum(SIGNAL_BITS[k] for k in need if k in SIGNAL_BITS), sig)
             for name, col in (("pred_position", POS), ("pred_velocity", VEL), ("pred_acceleration", ACC)):
-                assert np.isnan(sig[:, col:col + 2]).all() == (name not in need)
-                assert np.isfinite(sig[:, col:col + 2]).all() == (name in need)
+                assert np.isnan(sig[:, col : col + 2]).all() == (name not in need)
+                assert np.isfinite(sig[:, col : col + 2]).all() == (name in need)
 
 
 @pytest.mark.parametrize("law", list(Law))
@@ -224,8 +248,10 @@ def test_a_padded_neighbour_slot_is_never_used_even_when_it_holds_nan(law, rng):
         padded = sig.copy()
         padded[2] = np.nan
         a, b = np.empty(4), np.empty(4)
-        assert agent_command(LAW_CODES[law], False, needs, state, 0, sig[:2], off[:2], w[:2], table, 0, gains,
-                             False, a) == 0
+        assert (
+            agent_command(LAW_CODES[law], False, needs, state, 0, sig[:2], off[:2], w[:2], table, 0, gains, False, a)
+            == 0
+        )
         assert agent_command(LAW_CODES[law], False, needs, state, 0, padded, off, w, table, 0, gains, False, b) == 0
         assert np.array_equal(a, b)
 
@@ -236,7 +262,7 @@ def hosted_case(rng, ctrl, laws):
     state[:, 2] = [random_xi(rng) for _ in range(n)]
     mode = rng.integers(0, 2, size=n).astype(np.int8)
     active = rng.random(n) < 0.8
-    for i in range(n):   # a follower of a held hosted predecessor holds (the watchdog's rule)
+    for i in range(n):  # a follower of a held hosted predecessor holds (the watchdog's rule)
         if laws.local_row[i] >= 0 and not active[laws.local_row[i]]:
             active[i] = False
     pred_pos, pred_vel, pred_acc = rng.normal(size=(3, n, 2))
@@ -256,7 +282,7 @@ def test_the_hosted_compiled_step_equals_one_robot_agent_command_per_robot(law, 
         for _ in range(25):
             t = rng.uniform(0, 20)
             table = path_rows(path, [t], ctrl.commutation)
-            m, dm, ddm = table[0, 0:2], table[0, 2:4], table[0, 4:6]   # the same path terms for both
+            m, dm, ddm = table[0, 0:2], table[0, 2:4], table[0, 4:6]  # the same path terms for both
             args = hosted_case(rng, ctrl, laws)
             want = laws.evaluate_each(*args, m, dm, ddm)
             got = laws.evaluate_compiled(*args, table, 0)
@@ -270,8 +296,9 @@ def test_rule_16_compiled_equals_next_mode_at_and_around_both_thresholds(rng):
     for exit_ in (DELTA, 0.05):
         comm = Commutation(delta=DELTA, delta_exit=exit_)
         edges = np.array([DELTA, exit_, 0.0])
-        xi = np.concatenate([edges, -edges, np.nextafter(edges, 1), np.nextafter(edges, -1),
-                             rng.uniform(-0.1, 0.1, 2000)])
+        xi = np.concatenate(
+            [edges, -edges, np.nextafter(edges, 1), np.nextafter(edges, -1), rng.uniform(-0.1, 0.1, 2000)]
+        )
         xi = np.concatenate([xi, -xi])
         for old in (Mode.MARCHING, Mode.ETA4):
             mode = np.full(xi.size, old, dtype=np.int8)
@@ -293,7 +320,7 @@ def core_run(sc, path, monkeypatch, ticks, prepare, seed=0):
         stamp = T0 + k * core.T_ns
         for j in range(len(core.need)):
             core.receive_pose(j, stamp, *(0.01 * k + 0.1 * j + rng.normal(0, 0.02, 3)), rx=stamp)
-        if k % 3 == 0:   # speeds around both thresholds: rule (16) switches often, min_dwell holds some
+        if k % 3 == 0:  # speeds around both thresholds: rule (16) switches often, min_dwell holds some
             core.xi = rng.choice([0.02, 0.04, 0.06, 0.3], size=core.h) * rng.choice([-1.0, 1.0], size=core.h)
         r = core.step(k, stamp, stamp)
         out.append((r.mode, np.c_[r.u, r.w, r.v, r.xi, r.acceleration]))

@@ -33,8 +33,10 @@ def _vec(v):
 
 
 def _pose(v):
-    return T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=v[0], y=v[1], z=v[2]),
-                                       orientation=T["geometry_msgs/msg/Quaternion"](x=v[3], y=v[4], z=v[5], w=v[6]))
+    return T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=v[0], y=v[1], z=v[2]),
+        orientation=T["geometry_msgs/msg/Quaternion"](x=v[3], y=v[4], z=v[5], w=v[6]),
+    )
 
 
 def _twist(v):
@@ -49,15 +51,19 @@ def rosbags_message(name, stamp_ns, strings, values):
     if name == "geometry_msgs/msg/TwistStamped":
         return T[name](header=_header(stamp_ns, strings[0]), twist=_twist(v))
     if name == "geometry_msgs/msg/AccelStamped":
-        return T[name](header=_header(stamp_ns, strings[0]),
-                       accel=T["geometry_msgs/msg/Accel"](linear=_vec(v[:3]), angular=_vec(v[3:6])))
+        return T[name](
+            header=_header(stamp_ns, strings[0]),
+            accel=T["geometry_msgs/msg/Accel"](linear=_vec(v[:3]), angular=_vec(v[3:6])),
+        )
     if name == "geometry_msgs/msg/PoseStamped":
         return T[name](header=_header(stamp_ns, strings[0]), pose=_pose(v))
     if name == "nav_msgs/msg/Odometry":
         return T[name](
-            header=_header(stamp_ns, strings[0]), child_frame_id=strings[1],
+            header=_header(stamp_ns, strings[0]),
+            child_frame_id=strings[1],
             pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(v[:7]), covariance=np.array(v[7:43])),
-            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=_twist(v[43:49]), covariance=np.array(v[49:85])))
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=_twist(v[43:49]), covariance=np.array(v[49:85])),
+        )
     raise AssertionError(name)
 
 
@@ -68,8 +74,9 @@ def idl_message(name, stamp_ns, strings, values):
 
     def header():
         sec, nsec = cdr.split_stamp(stamp_ns)
-        return I["std_msgs/msg/Header"](stamp=I["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
-                                        frame_id=strings[0])
+        return I["std_msgs/msg/Header"](
+            stamp=I["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=strings[0]
+        )
 
     def vec(a):
         return I["geometry_msgs/msg/Vector3"](*a)
@@ -78,8 +85,9 @@ def idl_message(name, stamp_ns, strings, values):
         return I["geometry_msgs/msg/Twist"](linear=vec(a[:3]), angular=vec(a[3:6]))
 
     def pose(a):
-        return I["geometry_msgs/msg/Pose"](position=I["geometry_msgs/msg/Point"](*a[:3]),
-                                           orientation=I["geometry_msgs/msg/Quaternion"](*a[3:7]))
+        return I["geometry_msgs/msg/Pose"](
+            position=I["geometry_msgs/msg/Point"](*a[:3]), orientation=I["geometry_msgs/msg/Quaternion"](*a[3:7])
+        )
 
     if name == "geometry_msgs/msg/Twist":
         return twist(v)
@@ -90,9 +98,12 @@ def idl_message(name, stamp_ns, strings, values):
     if name == "geometry_msgs/msg/PoseStamped":
         return I[name](header=header(), pose=pose(v))
     if name == "nav_msgs/msg/Odometry":
-        return I[name](header=header(), child_frame_id=strings[1],
-                       pose=I["geometry_msgs/msg/PoseWithCovariance"](pose=pose(v[:7]), covariance=v[7:43]),
-                       twist=I["geometry_msgs/msg/TwistWithCovariance"](twist=twist(v[43:49]), covariance=v[49:85]))
+        return I[name](
+            header=header(),
+            child_frame_id=strings[1],
+            pose=I["geometry_msgs/msg/PoseWithCovariance"](pose=pose(v[:7]), covariance=v[7:43]),
+            twist=I["geometry_msgs/msg/TwistWithCovariance"](twist=twist(v[43:49]), covariance=v[49:85]),
+        )
     raise AssertionError(name)
 
 
@@ -124,7 +135,7 @@ def test_decode_reads_rosbags_bytes_of_either_endianness_and_padded_payloads(nam
         msg = rosbags_message(name, stamp or 0, strings, values)
         for little in (True, False):
             raw = bytes(TS.serialize_cdr(msg, name, little_endian=little))
-            raw += b"\0" * (-len(raw) % 4)   # what a DataWriter puts on the wire
+            raw += b"\0" * (-len(raw) % 4)  # what a DataWriter puts on the wire
             got_stamp, got_strings, got_values = cdr.decode(name, raw)
             assert got_stamp == stamp and got_strings == strings
             np.testing.assert_array_equal(got_values, values)
@@ -136,8 +147,11 @@ def test_bool_and_time_equal_rosbags():
         assert cdr.encode_bool(value) == theirs
         assert cdr.decode_bool(theirs + b"\0\0\0") is value
     stamp = 1_765_000_000_123_456_789
-    theirs = bytes(TS.serialize_cdr(T["builtin_interfaces/msg/Time"](sec=1_765_000_000, nanosec=123_456_789),
-                                    "builtin_interfaces/msg/Time"))
+    theirs = bytes(
+        TS.serialize_cdr(
+            T["builtin_interfaces/msg/Time"](sec=1_765_000_000, nanosec=123_456_789), "builtin_interfaces/msg/Time"
+        )
+    )
     assert cdr.encode_time(stamp) == theirs
     assert cdr.decode_time(theirs) == stamp
 
@@ -169,13 +183,18 @@ def test_turtlesim_pose_equals_rosbags_and_reads_back(rng):
         x, y, v, w = rng.normal(size=4)
         theta = rng.uniform(-3, 3)
         ours = cdr.encode_turtle_pose(x, y, theta, v, w)
-        msg = T[cdr.TURTLE_POSE](x=np.float32(x), y=np.float32(y), theta=np.float32(theta),
-                                 linear_velocity=np.float32(v), angular_velocity=np.float32(w))
+        msg = T[cdr.TURTLE_POSE](
+            x=np.float32(x),
+            y=np.float32(y),
+            theta=np.float32(theta),
+            linear_velocity=np.float32(v),
+            angular_velocity=np.float32(w),
+        )
         assert ours == bytes(TS.serialize_cdr(msg, cdr.TURTLE_POSE))
         assert ours == IDL_TYPES[cdr.TURTLE_POSE](x, y, theta, v, w).serialize(use_version_2=False)
         stamp, *pose = cdr.read_pose(cdr.TURTLE_POSE, ours)
         assert stamp is None
-        np.testing.assert_allclose(pose, [x, y, theta], rtol=1e-6, atol=1e-6)   # float32 on the wire
+        np.testing.assert_allclose(pose, [x, y, theta], rtol=1e-6, atol=1e-6)  # float32 on the wire
 
 
 def test_yaw_round_trips_through_the_quaternion(rng):

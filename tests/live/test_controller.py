@@ -41,8 +41,14 @@ def test_live_settings_defaults_follow_the_control_period():
 
 
 def test_live_settings_take_templates_for_a_lab():
-    sc = preset(**{"live.robot_names": ["tb1", "tb2", "tb3"], "live.pose_topic": "/vrpn_mocap/{robot}/pose",
-                   "live.command_topic": "/{robot}/diff_drive_controller/cmd_vel", "live.command_type": "Twist"})
+    sc = preset(
+        **{
+            "live.robot_names": ["tb1", "tb2", "tb3"],
+            "live.pose_topic": "/vrpn_mocap/{robot}/pose",
+            "live.command_topic": "/{robot}/diff_drive_controller/cmd_vel",
+            "live.command_type": "Twist",
+        }
+    )
     s = live_settings(sc)
     assert s.topics("pose", 1) == "/vrpn_mocap/tb2/pose"
     assert s.topics("command", 0) == "/tb1/diff_drive_controller/cmd_vel"
@@ -50,20 +56,23 @@ def test_live_settings_take_templates_for_a_lab():
     assert s.robot_index("R3") == 2 and s.robot_index("tb1") == 0 and s.robot_index("2") == 1
 
 
-@pytest.mark.parametrize("key, value, message", [
-    ("live.comand_topic", "/{robot}/x", "did you mean 'command_topic'"),
-    ("live.pose_topic", "/robot/pose", "every robot gets its own topic"),
-    ("live.pose_topic", "relative/{robot}", "absolute ROS topic"),
-    ("live.pose_topic", "/{robot}/{name}", "{robot}, {number} or {index}"),
-    ("live.estop_topic", "/{robot}/estop", "one topic for all robots"),
-    ("live.command_type", "TwistStampd", "did you mean 'TwistStamped'"),
-    ("live.robot_names", ["a", "a", "b"], "must not repeat"),
-    ("live.robot_names", ["a", "b"], "must list 3 robot names"),
-    ("live.pose_timeout", 0.001, "at least one control period"),
-    ("live.domain_id", 300, "0..232"),
-    ("live.velocity_topic", "/{robot}/pose", "the same topic"),
-    ("live.realtime_priority", 120, "0..99"),
-])
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("live.comand_topic", "/{robot}/x", "did you mean 'command_topic'"),
+        ("live.pose_topic", "/robot/pose", "every robot gets its own topic"),
+        ("live.pose_topic", "relative/{robot}", "absolute ROS topic"),
+        ("live.pose_topic", "/{robot}/{name}", "{robot}, {number} or {index}"),
+        ("live.estop_topic", "/{robot}/estop", "one topic for all robots"),
+        ("live.command_type", "TwistStampd", "did you mean 'TwistStamped'"),
+        ("live.robot_names", ["a", "a", "b"], "must not repeat"),
+        ("live.robot_names", ["a", "b"], "must list 3 robot names"),
+        ("live.pose_timeout", 0.001, "at least one control period"),
+        ("live.domain_id", 300, "0..232"),
+        ("live.velocity_topic", "/{robot}/pose", "the same topic"),
+        ("live.realtime_priority", 120, "0..99"),
+    ],
+)
 def test_bad_live_settings_fail_with_one_line_naming_the_key(key, value, message):
     with pytest.raises(InputError, match=None) as exc:
         live_settings(preset(**{key: value}))
@@ -95,7 +104,7 @@ def test_the_world_is_frozen_before_the_start_and_moves_on_exact_arcs():
     world.t = -1.0
     world.advance(-0.2)
     np.testing.assert_array_equal(world.pose(), [[0.0, 0.0, 0.0]])
-    world.command(0, 0.5, 2.0)          # a circle of radius v / w = 0.25 m about (0, 0.25)
+    world.command(0, 0.5, 2.0)  # a circle of radius v / w = 0.25 m about (0, 0.25)
     for t in np.linspace(0.0, 1.0, 37)[1:]:
         world.advance(t)
     x, y, th = world.pose()[0]
@@ -161,7 +170,7 @@ def virtual_run(scenario, t_final, groups=None, faults=None, delay=None):
         for core in sorted(cores, key=lambda c: min(scenario.controller.formation.order.index(r) for r in c.rows)):
             res = core.step(k, stamp, stamp)
             step[id(core)] = res
-            for i, r in enumerate(core.rows):   # shared signals reach followers in other processes at once
+            for i, r in enumerate(core.rows):  # shared signals reach followers in other processes at once
                 if not res.active[i]:
                     continue
                 for f in range(n):
@@ -177,15 +186,24 @@ def virtual_run(scenario, t_final, groups=None, faults=None, delay=None):
                 world.command(r, res.v[i], res.w[i])
         ticks.append({r: (step[id(by_robot[r][0])], by_robot[r][1]) for r in range(n)})
     zeros = np.zeros((K + 1, n))
-    result = SimulationResult.assemble(scenario.controller, scenario.path, np.array(ts), np.array(states),
-                                       np.zeros((K + 1, n, 2)), zeros.astype(np.int8), zeros[0].astype(np.int8),
-                                       [], "virtual")
+    result = SimulationResult.assemble(
+        scenario.controller,
+        scenario.path,
+        np.array(ts),
+        np.array(states),
+        np.zeros((K + 1, n, 2)),
+        zeros.astype(np.int8),
+        zeros[0].astype(np.int8),
+        [],
+        "virtual",
+    )
     return result, ticks
 
 
 def sampled(scenario, t_final):
-    return scenario.with_overrides([("simulation.t_final", t_final), ("simulation.output_dt", 0.02),
-                                    ("simulation.engine", "numpy")]).run()
+    return scenario.with_overrides(
+        [("simulation.t_final", t_final), ("simulation.output_dt", 0.02), ("simulation.engine", "numpy")]
+    ).run()
 
 
 @pytest.mark.parametrize("law", ["eta1", "eta2", "eta3"])
@@ -224,12 +242,12 @@ def test_with_the_robots_wheel_limit_the_live_J_does_not_depend_on_the_loop_dela
             ratios[name].append(J_integral(virtual) / j_sim)
             assert float(total_error(virtual)[-1]) < 0.1
     assert 0.97 <= min(ratios["limited"]) and max(ratios["limited"]) <= 1.05, ratios
-    assert max(ratios["plain"]) - min(ratios["plain"]) > 0.10, ratios   # the chaos the limit removes
+    assert max(ratios["plain"]) - min(ratios["plain"]) > 0.10, ratios  # the chaos the limit removes
 
 
 def test_a_robot_without_poses_holds_its_followers_hold_and_both_resume_in_eta4():
     sc = load_preset("paper-4.3")
-    blackout = (50, 100)   # ticks of R2's camera blackout
+    blackout = (50, 100)  # ticks of R2's camera blackout
 
     def faults(k, robot):
         return not (robot == 1 and blackout[0] <= k < blackout[1])
@@ -242,8 +260,8 @@ def test_a_robot_without_poses_holds_its_followers_hold_and_both_resume_in_eta4(
         return bool(res.active[row]), float(res.v[row]), float(res.w[row]), int(res.mode[row])
 
     held = [k for k in range(len(ticks)) if not state(k, 1)[0]]
-    assert held[0] == blackout[0] + timeout_ticks       # the pose is stale after pose_timeout
-    assert held[-1] == blackout[1] - 1                   # the frame at the end of the blackout resumes it
+    assert held[0] == blackout[0] + timeout_ticks  # the pose is stale after pose_timeout
+    assert held[-1] == blackout[1] - 1  # the frame at the end of the blackout resumes it
     # a held robot brakes straight at live.hold_deceleration: xi_n = xi_0 - a n T down to 0, each period's
     # command the mean of its ramp (not zero in one step: the robot was at speed)
     a, T = live_settings(sc).hold_deceleration, sc.simulation.control_period
@@ -253,8 +271,8 @@ def test_a_robot_without_poses_holds_its_followers_hold_and_both_resume_in_eta4(
     for n, k in enumerate(held):
         ramp = [max(xi0 - a * m * T, 0.0) for m in (n, n + 1)]
         assert state(k, 1)[1] == pytest.approx(0.5 * sum(ramp), abs=1e-12) and state(k, 1)[2] == 0.0
-        assert not state(k, 0)[0]                        # R1 follows R2: holds too
-        assert state(k, 2)[0]                            # the leader is unaffected
+        assert not state(k, 0)[0]  # R1 follows R2: holds too
+        assert state(k, 2)[0]  # the leader is unaffected
     resumed = ticks[held[-1] + 1]
     for robot in (0, 1):
         # both resume from where braking left them: stopped (xi = 0, rule 16 starts it in eta4), or still
@@ -274,7 +292,7 @@ def test_a_robot_without_poses_holds_its_followers_hold_and_both_resume_in_eta4(
 def test_watchdog_reasons_name_what_is_stale():
     sc = load_preset("paper-4.3")
     settings = live_settings(sc)
-    core = ControlCore(sc, settings, [0])          # R1 alone; its predecessor R2 is remote
+    core = ControlCore(sc, settings, [0])  # R1 alone; its predecessor R2 is remote
     res = core.step(0, T0, T0)
     assert not res.active[0] and core.reasons[0] == "no pose yet"
     for j in range(len(core.need)):
@@ -329,8 +347,7 @@ def test_the_controller_compiles_its_law_step_before_real_time():
     from unimarch.live.controller import Controller, ControlPlan
 
     sc = load_preset("paper-4.3-live")
-    Controller.compile_before_realtime(sc, live_settings(sc), ControlPlan(hosted=(0, 1, 2), start_ns=None,
-                                                                          t_final=1.0))
+    Controller.compile_before_realtime(sc, live_settings(sc), ControlPlan(hosted=(0, 1, 2), start_ns=None, t_final=1.0))
 
 
 # ------------------------------------------------------------------------------------------ commands on arrival
@@ -340,8 +357,8 @@ def test_arrival_is_the_source_time_within_the_window_else_the_wake_up():
     wake, mono, ms = T0 + 50 * 1_000_000, 7 * NS, 1_000_000
     assert arrival_ns(wake - 3 * ms, wake, mono, 20 * ms) == mono - 3 * ms
     assert arrival_ns(wake - 20 * ms, wake, mono, 20 * ms) == mono - 20 * ms
-    assert arrival_ns(wake - 21 * ms, wake, mono, 20 * ms) == mono          # another host's clock: not trusted
-    assert arrival_ns(wake + 1 * ms, wake, mono, 20 * ms) == mono           # from the future: not trusted
+    assert arrival_ns(wake - 21 * ms, wake, mono, 20 * ms) == mono  # another host's clock: not trusted
+    assert arrival_ns(wake + 1 * ms, wake, mono, 20 * ms) == mono  # from the future: not trusted
 
 
 class _Samples:
@@ -367,9 +384,9 @@ def test_a_late_wake_up_applies_each_command_when_it_arrived_and_frames_see_it_i
     from unimarch.live.process import EventLog
 
     twist = "geometry_msgs/msg/TwistStamped"
-    emu = Emulator.__new__(Emulator)          # the loop's bookkeeping without DDS
+    emu = Emulator.__new__(Emulator)  # the loop's bookkeeping without DDS
     emu.world = RobotWorld(np.array([[0.0, 0.0, 0.4, 0.0]]))
-    emu.clock, emu.t0_mono = ClockMap(T0), 0      # wall clock = T0 + monotonic; t = 0 at monotonic 0
+    emu.clock, emu.t0_mono = ClockMap(T0), 0  # wall clock = T0 + monotonic; t = 0 at monotonic 0
     emu.cfg = SimpleNamespace(control_period=0.02, command_msg=twist)
     emu.tb, emu.frame_dt, emu.n = Testbed(), 0.02, 1
     emu.cmd_readers, emu.window = [_Samples()], (0, 2**62)
@@ -382,16 +399,17 @@ def test_a_late_wake_up_applies_each_command_when_it_arrived_and_frames_see_it_i
     emu.capture = lambda j: (emu.world.advance(j * emu.frame_dt), frames.append((j, emu.world.pose()[0])))
 
     ms = 1_000_000
-    sent = 31 * ms                      # the command left the controller at t = 31 ms (frame 2 is at 40 ms)
+    sent = 31 * ms  # the command left the controller at t = 31 ms (frame 2 is at 40 ms)
     codec = Codec(twist, ("world",))
-    emu.cmd_readers[0].waiting = [(codec.encode(T0 + sent, [0.4, 0, 0, 0, 0, 1.5]),
-                                   SimpleNamespace(source_timestamp=T0 + sent))]
-    j = emu.catch_up(43 * ms, 2)        # woke at 43 ms: 12 ms late, after frame 2 was due
+    emu.cmd_readers[0].waiting = [
+        (codec.encode(T0 + sent, [0.4, 0, 0, 0, 0, 1.5]), SimpleNamespace(source_timestamp=T0 + sent))
+    ]
+    j = emu.catch_up(43 * ms, 2)  # woke at 43 ms: 12 ms late, after frame 2 was due
 
     assert j == 3 and emu.cmd_at_wake == 0
-    (_, pose), = frames
+    ((_, pose),) = frames
 
-    def arc(t, v=0.4, w=1.5, ts=0.031):   # straight at v until ts, then the circle of radius v / w
+    def arc(t, v=0.4, w=1.5, ts=0.031):  # straight at v until ts, then the circle of radius v / w
         x0 = v * ts
         th = w * (t - ts)
         return x0 + v / w * math.sin(th), v / w * (1 - math.cos(th)), th

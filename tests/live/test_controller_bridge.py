@@ -27,12 +27,12 @@ def run(scenario, t_final, drop, overrides=None):
     core = ControlCore(scenario, settings, list(range(settings.n)))
     world = RobotWorld(scenario.initial_state)
     world.t = -1.0
-    frames = []                        # (deliver t, capture t, poses)
-    j = -round(0.2 / frame)            # the camera runs before the start: the robots stand still
+    frames = []  # (deliver t, capture t, poses)
+    j = -round(0.2 / frame)  # the camera runs before the start: the robots stand still
     ticks, bridge_errors = [], []
     for k in range(round(t_final / T)):
         t = k * T
-        while j * frame <= t:          # frames captured by t
+        while j * frame <= t:  # frames captured by t
             world.advance(j * frame)
             frames.append((j * frame + latency, j * frame, world.pose(), j))
             j += 1
@@ -49,13 +49,13 @@ def run(scenario, t_final, drop, overrides=None):
         if k > 0 and late.any():
             saved = core.stale.copy(), core.bridging.copy(), list(getattr(core, "changes", []))
             core.changes = []
-            predicted = core.poses_now(now)         # what the tick below computes with
+            predicted = core.poses_now(now)  # what the tick below computes with
             core.stale[:], core.bridging[:], core.changes = saved[0], saved[1], saved[2]
             truth = world.pose()
             for jn in np.flatnonzero(late):
                 r = core.need[jn]
                 d = predicted[jn] - truth[r]
-                d[2] = np.angle(np.exp(1j * d[2]))      # headings compared on the circle
+                d[2] = np.angle(np.exp(1j * d[2]))  # headings compared on the circle
                 bridge_errors.append((k, float(np.max(np.abs(d)))))
         res = core.step(k, now, now)
         for i, r in enumerate(core.rows):
@@ -67,9 +67,14 @@ def run(scenario, t_final, drop, overrides=None):
 @pytest.fixture(scope="module")
 def testbed():
     # paper-4.3-testbed's camera without its noise and random drops: every loss here is on purpose
-    return load_preset("paper-4.3-testbed").with_overrides([
-        ("measurement.sigma_x", 0.0), ("measurement.sigma_y", 0.0), ("measurement.sigma_theta", 0.0),
-        ("measurement.drop_probability", 0.0)])
+    return load_preset("paper-4.3-testbed").with_overrides(
+        [
+            ("measurement.sigma_x", 0.0),
+            ("measurement.sigma_y", 0.0),
+            ("measurement.sigma_theta", 0.0),
+            ("measurement.drop_probability", 0.0),
+        ]
+    )
 
 
 def every_fifth_of_the_leader(j, robot):
@@ -92,18 +97,18 @@ def test_the_former_3T_timeout_holds_the_formation_on_the_same_losses(testbed):
     + up to two 15.6 ms intervals), so lost frames hold the leader and with it its followers."""
     ticks, _, core = run(testbed, 3.0, every_fifth_of_the_leader, overrides={"pose_timeout": 0.06})
     held = [k for k, res in enumerate(ticks) if not res.active.all()]
-    assert held and all(not ticks[k].active.any() for k in held)   # the leader holds and so do its followers
+    assert held and all(not ticks[k].active.any() for k in held)  # the leader holds and so do its followers
 
 
 def test_a_tick_does_not_wait_for_a_frame_that_cannot_come_in_time(testbed):
     """With 30 ms latency the next frame arrives 30 ms after its capture, beyond pose_wait (T/4 = 5 ms): the
     learned latency says so and the tick goes ahead; with a 1 ms transport the same frame is waited for."""
     _, _, core = run(testbed, 0.5, lambda j, r: False)
-    assert core.latency.tolist() == [30_000_000] * 3               # learned from receipt - stamp
+    assert core.latency.tolist() == [30_000_000] * 3  # learned from receipt - stamp
     deadline = T0 + 10 * NS
-    core.pose_stamp[:] = deadline - 25_000_000                     # newest frame: captured 25 ms before D_k
+    core.pose_stamp[:] = deadline - 25_000_000  # newest frame: captured 25 ms before D_k
     wait_end = deadline + 5_000_000
-    assert not core.has_frames(deadline)                           # D_k's frame is not there ...
-    assert core.has_frames(deadline, wait_end)                     # ... and the next arrives 20.6 ms after D_k
+    assert not core.has_frames(deadline)  # D_k's frame is not there ...
+    assert core.has_frames(deadline, wait_end)  # ... and the next arrives 20.6 ms after D_k
     core.latency[:] = 1_000_000
-    assert not core.has_frames(deadline, wait_end)                 # 1 ms: it is due now, so the tick waits
+    assert not core.has_frames(deadline, wait_end)  # 1 ms: it is due now, so the tick waits

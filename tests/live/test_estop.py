@@ -30,7 +30,7 @@ pytest.importorskip("mcap_ros2.decoder")
 
 from unimarch.live.netns import private_network_available, run_in_private_network  # noqa: E402
 
-T = 0.02                       # paper-4.3's control period
+T = 0.02  # paper-4.3's control period
 TRIALS = ["once"] * 20 + ["latched"] * 3 + ["best_effort"] * 3
 
 
@@ -38,8 +38,9 @@ def run_inside(name: str, *args: str, timeout: float = 240.0) -> dict:
     ok, why = private_network_available()
     if not ok:
         pytest.skip(f"needs a private network namespace: {why}")
-    done = run_in_private_network([sys.executable, __file__, name, *args], capture_output=True, text=True,
-                                  timeout=timeout)
+    done = run_in_private_network(
+        [sys.executable, __file__, name, *args], capture_output=True, text=True, timeout=timeout
+    )
     assert done.returncode == 0, done.stderr[-4000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -65,11 +66,18 @@ def independent_publisher():
         kind = line.strip()
         if not kind:
             continue
-        reliability = (Policy.Reliability.BestEffort if kind == "best_effort"
-                       else Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)))
+        reliability = (
+            Policy.Reliability.BestEffort
+            if kind == "best_effort"
+            else Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100))
+        )
         durability = Policy.Durability.TransientLocal if kind == "latched" else Policy.Durability.Volatile
-        qos = Qos(reliability, durability, Policy.History.KeepLast(1),
-                  Policy.DataRepresentation(use_cdrv0_representation=True))
+        qos = Qos(
+            reliability,
+            durability,
+            Policy.History.KeepLast(1),
+            Policy.DataRepresentation(use_cdrv0_representation=True),
+        )
         participant = DomainParticipant(0)
         writer = DataWriter(participant, Topic(participant, "rt/estop", Bool), qos=qos)
         end = time.monotonic() + 10
@@ -85,7 +93,7 @@ def independent_publisher():
                 writer.write(Bool(data=True))
         else:
             time.sleep(0.3)
-        participant.__del__()   # deletes the participant and its writer now, as an exiting process would
+        participant.__del__()  # deletes the participant and its writer now, as an exiting process would
         print("done", flush=True)
 
 
@@ -111,8 +119,13 @@ def sniff(quit_, arrivals):
     waitset = WaitSet(participant)
     readers = []
     for reliability in (Policy.Reliability.Reliable(max_blocking_time=0), Policy.Reliability.BestEffort):
-        qos = Qos(reliability, Policy.Durability.Volatile, Policy.History.KeepLast(8), Policy.IgnoreLocal.Process,
-                  Policy.DataRepresentation(use_cdrv0_representation=True))
+        qos = Qos(
+            reliability,
+            Policy.Durability.Volatile,
+            Policy.History.KeepLast(8),
+            Policy.IgnoreLocal.Process,
+            Policy.DataRepresentation(use_cdrv0_representation=True),
+        )
         reader = DataReader(participant, topic, qos=qos)
         waitset.attach(ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any))
         readers.append(reader)
@@ -135,14 +148,15 @@ def node(role: str):
     from unimarch.live.settings import live_settings
     from unimarch.live.transport import Participant
 
-    set_realtime(10, role)   # as the docs advise for a lab (root here: the namespace is the caller's)
+    set_realtime(10, role)  # as the docs advise for a lab (root here: the namespace is the caller's)
     sc = load_preset("paper-4.3")
     settings = live_settings(sc, overrides={"dds_config": "environment"})
     now = time.time_ns()
     quit_, arrivals = threading.Event(), []
     if role == "controller":
-        obj = Controller(sc, settings, ControlPlan(hosted=(0, 1, 2), start_ns=now, t_final=600.0),
-                         Participant(0, "environment"))
+        obj = Controller(
+            sc, settings, ControlPlan(hosted=(0, 1, 2), start_ns=now, t_final=600.0), Participant(0, "environment")
+        )
 
         def loop():
             k = 0
@@ -156,9 +170,12 @@ def node(role: str):
             while not quit_.is_set():
                 obj.waiter.wait(5_000_000)
                 obj.take_estop()
+
     obj.set_start(now)
-    threads = [threading.Thread(target=loop, daemon=True),
-               threading.Thread(target=sniff, args=(quit_, arrivals), daemon=True)]
+    threads = [
+        threading.Thread(target=loop, daemon=True),
+        threading.Thread(target=sniff, args=(quit_, arrivals), daemon=True),
+    ]
     for th in threads:
         th.start()
     print("ready", flush=True)
@@ -172,16 +189,27 @@ def node(role: str):
                 for i in range(obj.n):
                     obj.world.command(i, 0.2, 0.1)
                     obj.stopped[i] = False
-                    obj.last_rx[i] = 1e9     # no command timeout meanwhile
+                    obj.last_rx[i] = 1e9  # no command timeout meanwhile
             mark = len(obj.events.events)
             print("ok", flush=True)
         elif cmd == "report":
             since = int(args[0])
             hits = [e["stamp_ns"] for e in obj.events.events[mark:] if e["event"] == "estop"]
-            stopped = (bool(obj.core.estop) if role == "controller"
-                       else bool(np.all(obj.world.set_v == 0) and np.all(obj.world.set_w == 0)))
-            print(json.dumps({"stop": hits[0] if hits else None, "stopped": stopped,
-                              "arrived": min((a for a in arrivals if a >= since), default=None)}), flush=True)
+            stopped = (
+                bool(obj.core.estop)
+                if role == "controller"
+                else bool(np.all(obj.world.set_v == 0) and np.all(obj.world.set_w == 0))
+            )
+            print(
+                json.dumps(
+                    {
+                        "stop": hits[0] if hits else None,
+                        "stopped": stopped,
+                        "arrived": min((a for a in arrivals if a >= since), default=None),
+                    }
+                ),
+                flush=True,
+            )
     quit_.set()
     for th in threads:
         th.join(2)
@@ -192,7 +220,7 @@ def _die_with_parent() -> None:
     controller, emulator or recorder behind."""
     import ctypes
 
-    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
 def inside_trials(bag_dir: str):
@@ -201,15 +229,40 @@ def inside_trials(bag_dir: str):
     env = {**os.environ, "CYCLONEDDS_URI": ""}
     ready = bag_dir + ".ready"
     children = []
-    recorder = subprocess.Popen([sys.executable, "-m", "unimarch", "live", "record", "--preset", "paper-4.3",
-                                 "--dds-config", "environment", "--out", bag_dir, "--ready-file", ready],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
-                                preexec_fn=_die_with_parent)
+    recorder = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "unimarch",
+            "live",
+            "record",
+            "--preset",
+            "paper-4.3",
+            "--dds-config",
+            "environment",
+            "--out",
+            bag_dir,
+            "--ready-file",
+            ready,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        preexec_fn=_die_with_parent,
+    )
     children.append(recorder)
 
     def spawn(*args):
-        proc = subprocess.Popen([sys.executable, __file__, *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                stderr=subprocess.DEVNULL, text=True, env=env, preexec_fn=_die_with_parent)
+        proc = subprocess.Popen(
+            [sys.executable, __file__, *args],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            env=env,
+            preexec_fn=_die_with_parent,
+        )
         children.append(proc)
         return proc
 
@@ -251,8 +304,9 @@ def _trials(recorder, spawn, ready) -> list:
         trial = {"kind": kind, "written": stamp}
         for role, proc in nodes.items():
             got = json.loads(ask(proc, f"report {stamp}"))
-            trial[role] = {k: (v - stamp if isinstance(v, int) and not isinstance(v, bool) else v)
-                           for k, v in got.items()}
+            trial[role] = {
+                k: (v - stamp if isinstance(v, int) and not isinstance(v, bool) else v) for k, v in got.items()
+            }
         trials.append(trial)
     for proc in (*nodes.values(), publisher):
         proc.stdin.close()

@@ -14,8 +14,9 @@ from unimarch.live.physics_world import PhysicsWorld  # noqa: E402
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_preset("paper-4.3").with_overrides([("simulation.method", "physics"),
-                                                    ("robot.preset", "ysr-a-assumed")])
+    return load_preset("paper-4.3").with_overrides(
+        [("simulation.method", "physics"), ("robot.preset", "ysr-a-assumed")]
+    )
 
 
 def test_gentle_commands_move_the_bodies_as_the_unicycles(scenario):
@@ -25,7 +26,7 @@ def test_gentle_commands_move_the_bodies_as_the_unicycles(scenario):
     for world in (bodies, unicycles):
         for i in range(3):
             world.command(i, 0.1, 0.0)
-    for t in np.arange(1, 151) * 0.02:   # the emulator's wake-ups, 3 s
+    for t in np.arange(1, 151) * 0.02:  # the emulator's wake-ups, 3 s
         bodies.advance(t)
         unicycles.advance(t)
     assert np.max(np.linalg.norm(bodies.pose()[:, :2] - unicycles.pose()[:, :2], axis=1)) < 1e-3
@@ -37,11 +38,11 @@ def test_time_advances_in_whole_steps_and_never_back(scenario):
     world = PhysicsWorld(scenario.initial_state, scenario.testbed, scenario.physics)
     world.advance(0.0031)
     world.pose()
-    assert world.plant.t == pytest.approx(0.002)   # one 2 ms step; the pose is that step's
+    assert world.plant.t == pytest.approx(0.002)  # one 2 ms step; the pose is that step's
     world.advance(0.001)
     world.pose()
     assert world.t == 0.0031 and world.plant.t == pytest.approx(0.002)
-    world.advance(0.05)                            # batched: nothing stepped until read or commanded
+    world.advance(0.05)  # batched: nothing stepped until read or commanded
     assert world.plant.t == pytest.approx(0.002)
     world.command(0, 0.1, 0.0)
     assert world.plant.t == pytest.approx(0.05)
@@ -49,12 +50,12 @@ def test_time_advances_in_whole_steps_and_never_back(scenario):
 
 def test_the_wheel_limit_applies_and_a_large_turn_meets_the_torque_limit(scenario):
     world = PhysicsWorld(scenario.initial_state, scenario.testbed, scenario.physics)
-    world.command(0, 0.0, 500.0)    # eta4-like turn rate: far beyond what the wheels and motors give
+    world.command(0, 0.0, 500.0)  # eta4-like turn rate: far beyond what the wheels and motors give
     world.advance(0.2)
     w = world.w[0]
     assert world.saturated[0] == 1
     assert world.plant.record.time_at_limit[0] > 0.02
-    assert abs(w) < 40.0 * 0.025 / 0.035 + 1e-6   # the limited set-point: r * 40 rad/s / (L/2)
+    assert abs(w) < 40.0 * 0.025 / 0.035 + 1e-6  # the limited set-point: r * 40 rad/s / (L/2)
 
 
 def test_driven_in_virtual_time_with_the_offline_runs_set_points_it_is_the_offline_run():
@@ -91,6 +92,6 @@ def test_driven_in_virtual_time_with_the_offline_runs_set_points_it_is_the_offli
                 world.command(i, v[i], ramp.w[i])
         world.advance((k + 1) * T)
         assert np.array_equal(world.state, offline.states[(k + 1) * sub]), f"period {k}"
-    (pair, first, _), = offline.contacts   # the plant's clock is a sum of steps: batched, it rounds apart
+    ((pair, first, _),) = offline.contacts  # the plant's clock is a sum of steps: batched, it rounds apart
     assert list(world.plant.record.first_contact) == [pair]
     assert world.plant.record.first_contact[pair] == pytest.approx(first, abs=1e-12)

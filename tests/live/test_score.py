@@ -37,8 +37,11 @@ def write_bag(path, scenario, settings, sim) -> None:
     start = bag.add(settings.start_topic, "builtin_interfaces/msg/Time", reliable=True, transient_local=True)
     bag.write(start, START_NS, encode_time(START_NS))
     odom = Codec("nav_msgs/msg/Odometry", ("world", "base_link"))
-    command = Codec(settings.command_msg, ("base_link",)) if settings.command_msg.endswith("Stamped") else \
-        Codec(settings.command_msg, ())
+    command = (
+        Codec(settings.command_msg, ("base_link",))
+        if settings.command_msg.endswith("Stamped")
+        else Codec(settings.command_msg, ())
+    )
     for k in range(sim.n):
         truth = bag.add(settings.topics("truth", k), "nav_msgs/msg/Odometry", reliable=False)
         cmd = bag.add(settings.topics("command", k), settings.command_msg, reliable=False)
@@ -70,7 +73,7 @@ def test_a_bag_of_the_simulated_counterpart_scores_as_that_run(recorded):
     run = live_run(scenario, result, stats)
     # the metrics of every run, then the live statistics, then the counterpart
     alone = run_metrics(scenario, result, compare=False)
-    assert list(run.metrics)[:len(alone)] == list(alone)
+    assert list(run.metrics)[: len(alone)] == list(alone)
     assert {k: run.metrics[k] for k in alone} == alone
     assert all(key in run.metrics for key in stats)
     assert run.metrics["live_J_integral_simulated"] == sim.metrics["J_integral"]
@@ -84,8 +87,21 @@ def test_unimarch_live_score_writes_the_study_runs_metrics(recorded, tmp_path):
     scenario, settings, _, bag = recorded
     result, stats, _ = read_run(bag, scenario, settings)
     expected = json.loads(json.dumps(live_run(scenario, result, stats).metrics))
-    res = CliRunner().invoke(cli, ["live", "score", str(bag), "--preset", "paper-4.3-live", "--set",
-                                   f"simulation.t_final={T_FINAL}", "--no-plots", "--json",
-                                   "--out", str(tmp_path / "s")])
+    res = CliRunner().invoke(
+        cli,
+        [
+            "live",
+            "score",
+            str(bag),
+            "--preset",
+            "paper-4.3-live",
+            "--set",
+            f"simulation.t_final={T_FINAL}",
+            "--no-plots",
+            "--json",
+            "--out",
+            str(tmp_path / "s"),
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / "s" / "metrics.json").read_text()) == expected

@@ -21,9 +21,9 @@ psutil = pytest.importorskip("psutil")
 from unimarch.config.presets import preset_text  # noqa: E402
 from unimarch.live.netns import private_network_available  # noqa: E402
 
-T = 0.02                 # paper-4.3's control period
-COMMAND_TIMEOUT = 0.1    # live.command_timeout default
-SIGNAL_TIMEOUT = 3 * T   # live.signal_timeout default
+T = 0.02  # paper-4.3's control period
+COMMAND_TIMEOUT = 0.1  # live.command_timeout default
+SIGNAL_TIMEOUT = 3 * T  # live.signal_timeout default
 
 
 def leftovers(marker: str) -> list:
@@ -42,8 +42,21 @@ def live_run(out, *args, timeout=180):
     ok, why = private_network_available()
     if not ok:
         pytest.skip(f"needs a private network namespace: {why}")
-    cmd = [sys.executable, "-m", "unimarch", "live", "run", "--private-network", "--out", str(out), "--no-plots",
-           "--json", "--set", "live.realtime_priority=10", *args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "unimarch",
+        "live",
+        "run",
+        "--private-network",
+        "--out",
+        str(out),
+        "--no-plots",
+        "--json",
+        "--set",
+        "live.realtime_priority=10",
+        *args,
+    ]
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     finally:
@@ -86,13 +99,13 @@ def test_paper_4_3_converges_live_and_its_J_is_near_the_sampled_data_simulation(
     out, m, _ = paper_run
     assert m["live_source"] == "live run" and m["live_poses_from"] == "ground truth"
     assert 0.9 <= m["J_integral"] / m["live_J_integral_simulated"] <= 1.15
-    assert m["final_formation_error"] < 5e-3                    # simulation: 8.7e-4 m at 4 s
+    assert m["final_formation_error"] < 5e-3  # simulation: 8.7e-4 m at 4 s
     assert m["final_formation_error"] < 0.05 * m["max_formation_error"]
     # every period is computed or counted as missed (a process descheduled for a whole period skips it rather
     # than catching up: the scheduler's share, not the loop's); a few on a loaded machine, never many
     assert m["live_ticks"] + m["live_deadline_misses"] >= 200 and m["live_ticks"] >= 190
     assert m["live_watchdog_events"] == 0
-    assert m["live_commands_saturated"] > 0                      # the limit is what the robots did
+    assert m["live_commands_saturated"] > 0  # the limit is what the robots did
     for name in ("metrics.json", "report.html", "result.npz", "timeseries.csv", "scenario.toml"):
         assert (out / name).exists()
     assert 'data-key="live_deadline_misses"' in (out / "report.html").read_text(encoding="utf-8")
@@ -117,11 +130,11 @@ def test_the_bag_is_a_rosbag2_mcap_directory_that_the_mcap_reader_decodes(paper_
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             last[channel.topic] = (schema.name, decoded)
     assert last["/robot3/cmd_vel"][0] == "geometry_msgs/msg/TwistStamped"
-    assert last["/robot3/cmd_vel"][1].twist.linear.x == 0.0          # the final zero command is recorded
+    assert last["/robot3/cmd_vel"][1].twist.linear.x == 0.0  # the final zero command is recorded
     assert last["/robot1/pose"][0] == "geometry_msgs/msg/PoseStamped"
     assert last["/robot2/formation/acceleration"][0] == "geometry_msgs/msg/AccelStamped"
     assert counts["/formation/start_time"] >= 1
-    for k in (1, 2, 3):   # a command per tick (and the final stop); frames at 50 Hz over 4 s and before the start
+    for k in (1, 2, 3):  # a command per tick (and the final stop); frames at 50 Hz over 4 s and before the start
         assert counts[f"/robot{k}/cmd_vel"] >= m["live_ticks"] and counts[f"/robot{k}/ground_truth"] >= 200
     assert m["live_bag_messages"] == sum(counts.values())
 
@@ -135,8 +148,12 @@ def test_score_reads_the_bag_alone_like_a_bag_recorded_elsewhere(paper_run, tmp_
 
     shutil.copytree(out / "bag", bag_only)
     (tmp_path / "scenario.toml").write_text((out / "scenario.toml").read_text())
-    done = subprocess.run([sys.executable, "-m", "unimarch", "live", "score", str(bag_only), "--no-simulation",
-                           "--no-plots", "--json"], capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "unimarch", "live", "score", str(bag_only), "--no-simulation", "--no-plots", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     scored = json.loads(done.stdout)
     assert scored["live_source"] == "bag"
@@ -156,8 +173,9 @@ def test_a_moving_start_matches_the_simulation_closely(tmp_path):
 
 # ------------------------------------------------------------------------------------------ faults
 def test_a_killed_controller_stops_its_robot_by_the_timeout_and_its_follower_holds(tmp_path):
-    m, events = live_run(tmp_path / "run", "--preset", "paper-4.3-live", "--t-final", "2.5", "--split",
-                         "--fault", "kill:R2@1.2")
+    m, events = live_run(
+        tmp_path / "run", "--preset", "paper-4.3-live", "--t-final", "2.5", "--split", "--fault", "kill:R2@1.2"
+    )
     kill = first(events, event="fault", robot="R2")["t"]
     stop = first([e for e in events if e["t"] > kill], source="emulate", robot="R2", event="stopped")
     assert stop["reason"].startswith("command timeout")
@@ -171,7 +189,7 @@ def test_a_killed_controller_stops_its_robot_by_the_timeout_and_its_follower_hol
 
     decel = live_settings(load_preset("paper-4.3-live")).hold_deceleration
     r1_stop = first([e for e in events if e["t"] >= hold["t"]], source="emulate", robot="R1", event="stopped")
-    with np.load(tmp_path / "run" / "live" / "controller-R1.npz") as rec:   # the integrator it brakes from
+    with np.load(tmp_path / "run" / "live" / "controller-R1.npz") as rec:  # the integrator it brakes from
         late = (rec["tick"] * T >= hold["t"] - T) & ~rec["active"][:, 0]
         xi_at_hold = float(rec["xi"][np.flatnonzero(late)[0], 0])
     braked = min(hold["t"] + abs(xi_at_hold) / decel, 2.5)
@@ -182,8 +200,9 @@ def test_a_killed_controller_stops_its_robot_by_the_timeout_and_its_follower_hol
 
 def test_a_camera_blackout_holds_the_robot_and_its_follower_then_they_recover_and_the_estop_stops_all(tmp_path):
     out = tmp_path / "run"
-    m, events = live_run(out, "--preset", "paper-4.3-live", "--t-final", "5", "--fault", "blackout:R2@1.0-1.8",
-                         "--fault", "estop@4.5")
+    m, events = live_run(
+        out, "--preset", "paper-4.3-live", "--t-final", "5", "--fault", "blackout:R2@1.0-1.8", "--fault", "estop@4.5"
+    )
     for robot in ("R2", "R1"):
         hold = first(events, robot=robot, event="hold")
         resume = first(events, robot=robot, event="resume")
@@ -205,25 +224,41 @@ def test_a_camera_blackout_holds_the_robot_and_its_follower_then_they_recover_an
 def test_twenty_percent_command_loss_still_converges_with_turtlesims_message_types(tmp_path):
     """Commands as geometry_msgs/Twist and poses as turtlesim/msg/Pose (no header: timed by arrival), as a
     turtlesim would speak them, with one command in five lost."""
-    m, _ = live_run(tmp_path / "run", "--preset", "paper-4.3-live", "--t-final", "5",
-                    "--set", "command.loss_probability=0.2", "--set", "simulation.seed=4",
-                    "--set", "live.command_type=Twist", "--set", "live.pose_type=turtlesim/Pose",
-                    "--set", 'live.robot_names=["turtle1", "turtle2", "turtle3"]')
+    m, _ = live_run(
+        tmp_path / "run",
+        "--preset",
+        "paper-4.3-live",
+        "--t-final",
+        "5",
+        "--set",
+        "command.loss_probability=0.2",
+        "--set",
+        "simulation.seed=4",
+        "--set",
+        "live.command_type=Twist",
+        "--set",
+        "live.pose_type=turtlesim/Pose",
+        "--set",
+        'live.robot_names=["turtle1", "turtle2", "turtle3"]',
+    )
     dropped = m["live_commands_dropped_emulated"] / (3 * m["live_ticks"])
-    assert 0.15 < dropped < 0.25     # 750 Bernoulli(0.2) draws: +-3.4 standard deviations
+    assert 0.15 < dropped < 0.25  # 750 Bernoulli(0.2) draws: +-3.4 standard deviations
     assert m["final_formation_error"] < 0.03
     assert m["final_formation_error"] < 0.05 * m["max_formation_error"]
 
 
 # ------------------------------------------------------------------------------------------ bad input
-@pytest.mark.parametrize("args, message", [
-    (["run", "--preset", "paper-4.3", "--fault", "kill:R9@1"], "robot 'R9' is not one of R1..R3"),
-    (["run", "--preset", "paper-4.3", "--fault", "blackout:R2@2-1"], "0 <= FROM < TO"),
-    (["run", "--preset", "paper-4.3", "--fault", "explode@1"], "--fault must be"),
-    (["run", "--preset", "paper-4.3", "--set", "live.pose_topic=/x"], "every robot gets its own topic"),
-    (["control", "--preset", "paper-4.3", "--robots", "R4"], "R1..R3"),
-    (["score", "/nonexistent/bag", "--preset", "paper-4.3"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["run", "--preset", "paper-4.3", "--fault", "kill:R9@1"], "robot 'R9' is not one of R1..R3"),
+        (["run", "--preset", "paper-4.3", "--fault", "blackout:R2@2-1"], "0 <= FROM < TO"),
+        (["run", "--preset", "paper-4.3", "--fault", "explode@1"], "--fault must be"),
+        (["run", "--preset", "paper-4.3", "--set", "live.pose_topic=/x"], "every robot gets its own topic"),
+        (["control", "--preset", "paper-4.3", "--robots", "R4"], "R1..R3"),
+        (["score", "/nonexistent/bag", "--preset", "paper-4.3"], "does not exist"),
+    ],
+)
 def test_bad_input_exits_2_with_one_line_before_any_network(args, message, tmp_path, capsys):
     """These fail while validating, before a participant (a socket) is created, so no namespace is needed."""
     from unimarch.cli.main import main
@@ -247,12 +282,29 @@ def test_a_supervisor_stopped_mid_run_leaves_no_process_behind(sig, tmp_path):
     if not ok:
         pytest.skip(f"needs a private network namespace: {why}")
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "unimarch", "live", "run", "--private-network", "--preset",
-                             "paper-4.3", "--t-final", "30", "--out", str(out), "--no-plots"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "unimarch",
+            "live",
+            "run",
+            "--private-network",
+            "--preset",
+            "paper-4.3",
+            "--t-final",
+            "30",
+            "--out",
+            str(out),
+            "--no-plots",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         end = time.monotonic() + 90
-        while not list(tmp_path.glob(".run.tmp-*/live/start_time")):   # every process is up
+        while not list(tmp_path.glob(".run.tmp-*/live/start_time")):  # every process is up
             assert proc.poll() is None and time.monotonic() < end, proc.stderr.read() if proc.poll() else "slow"
             time.sleep(0.1)
         time.sleep(0.3)

@@ -24,15 +24,34 @@ def test_the_robots_stop_after_t_f_and_are_scored_moving(tmp_path):
     if not ok:
         pytest.skip(f"needs a private network namespace: {why}")
     out = tmp_path / "run"
-    done = subprocess.run([sys.executable, "-m", "unimarch", "live", "run", "--private-network", "--preset",
-                           "paper-4.3-live", "--t-final", str(T_FINAL), "--out", str(out), "--no-plots", "--json",
-                           "--set", "live.realtime_priority=10"], capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "unimarch",
+            "live",
+            "run",
+            "--private-network",
+            "--preset",
+            "paper-4.3-live",
+            "--t-final",
+            str(T_FINAL),
+            "--out",
+            str(out),
+            "--no-plots",
+            "--json",
+            "--set",
+            "live.realtime_priority=10",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     events = json.loads((out / "live" / "events.json").read_text())
     stop = [e for e in events if e["source"].startswith("control") and e["event"] == "stop"]
-    assert len(stop) == 1 and stop[0]["t"] >= T_FINAL - 1e-4           # before: one period early
-    zero = [e for e in events if e["source"] == "emulate" and e["event"] == "stopped"
-            and e["reason"] == "zero command"]
+    assert len(stop) == 1 and stop[0]["t"] >= T_FINAL - 1e-4  # before: one period early
+    zero = [e for e in events if e["source"] == "emulate" and e["event"] == "stopped" and e["reason"] == "zero command"]
     assert {e["robot"] for e in zero} == {"R1", "R2", "R3"} and min(e["t"] for e in zero) >= T_FINAL
 
     from unimarch.model.unicycle import XI

@@ -44,12 +44,15 @@ def test_estop_settings_read_only_their_keys_and_check_them_like_live_settings()
         estop_settings({"estop_topik": "/e"})
 
 
-@pytest.mark.parametrize("key, value, message", [
-    ("hold_deceleration", 0, "live.hold_deceleration must be a deceleration > 0"),
-    ("command_depth", 0, "live.command_depth must be a whole number 1..1000"),
-    ("command_stamp", "robot", "live.command_stamp must be one of 'controller', 'zero'"),
-    ("dds_config", "lan", "live.dds_config: no Cyclone DDS XML file 'lan'"),
-])
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("hold_deceleration", 0, "live.hold_deceleration must be a deceleration > 0"),
+        ("command_depth", 0, "live.command_depth must be a whole number 1..1000"),
+        ("command_stamp", "robot", "live.command_stamp must be one of 'controller', 'zero'"),
+        ("dds_config", "lan", "live.dds_config: no Cyclone DDS XML file 'lan'"),
+    ],
+)
 def test_new_keys_refuse_bad_values_in_one_line(key, value, message):
     with pytest.raises(InputError, match=message.replace(".", r"\.")):
         live_settings(load_preset("paper-4.3"), overrides={key: value})
@@ -58,17 +61,28 @@ def test_new_keys_refuse_bad_values_in_one_line(key, value, message):
 def test_a_cold_estop_resolves_its_settings_without_numpy_or_the_scenario():
     """What a cold `unimarch live estop` imports before it opens DDS: the CLI, tomllib, the settings;
     numpy (and with it the scenario, scipy, numba) is never imported."""
-    code = ("import sys, json; from unimarch.cli.live import _estop_settings; "
-            "s = _estop_settings(None, 'paper-4.3', ('live.estop_topic=/stop_now',), None, None); "
-            "print(json.dumps([s.estop_topic, 'numpy' in sys.modules, 'unimarch.config.scenario' in sys.modules]))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                          env={**os.environ, "ROS_DOMAIN_ID": ""})
+    code = (
+        "import sys, json; from unimarch.cli.live import _estop_settings; "
+        "s = _estop_settings(None, 'paper-4.3', ('live.estop_topic=/stop_now',), None, None); "
+        "print(json.dumps([s.estop_topic, 'numpy' in sys.modules, 'unimarch.config.scenario' in sys.modules]))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "ROS_DOMAIN_ID": ""},
+    )
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout) == ["/stop_now", False, False]
 
 
 def test_a_bad_estop_topic_exits_2_in_one_line_before_any_network():
-    done = subprocess.run([sys.executable, "-m", "unimarch", "live", "estop", "--set", "live.estop_topic=e stop"],
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-m", "unimarch", "live", "estop", "--set", "live.estop_topic=e stop"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert done.returncode == 2 and "live.estop_topic" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr

@@ -22,8 +22,7 @@ def run_inside(name: str, timeout: float = 60.0) -> dict:
     ok, why = private_network_available()
     if not ok:
         pytest.skip(f"needs a private network namespace: {why}")
-    done = run_in_private_network([sys.executable, __file__, name], capture_output=True, text=True,
-                                  timeout=timeout)
+    done = run_in_private_network([sys.executable, __file__, name], capture_output=True, text=True, timeout=timeout)
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -68,9 +67,10 @@ def inside_round_trip():
     stamp = time.time_ns()
     ours.write(codec.encode(stamp, [0.25, 0.0, 0.0, 0.0, 0.0, -0.5]))
     T = IDL_TYPES
-    msg = T[TWIST](header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=2),
-                                                   frame_id="robot2"),
-                   twist=T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](0.1, 0.0, 0.0)))
+    msg = T[TWIST](
+        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=2), frame_id="robot2"),
+        twist=T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](0.1, 0.0, 0.0)),
+    )
     typed_writer.write(msg)
     waiter = Waiter(b, [raw_reader])
     got_raw = []
@@ -85,16 +85,24 @@ def inside_round_trip():
     assert _wait(lambda: pubs.update({s.topic_name: s for s in spy.take(N=50)}) or "rt/robot1/cmd_vel" in pubs)
     pub = pubs["rt/robot1/cmd_vel"]
     t = got_typed[0]
-    print(json.dumps({
-        "typed": [t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec, t.header.frame_id,
-                  t.twist.linear.x, t.twist.angular.z],
-        "stamp": stamp,
-        "raw": [decode(TWIST, d)[1:] for d in got_raw],
-        "type_name": pub.type_name,
-        "user_data": pub.qos[Policy.Userdata].data.decode(),
-        "xcdr1": pub.qos[Policy.DataRepresentation].use_cdrv0_representation,
-        "xcdr2": pub.qos[Policy.DataRepresentation].use_xcdrv2_representation,
-    }))
+    print(
+        json.dumps(
+            {
+                "typed": [
+                    t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec,
+                    t.header.frame_id,
+                    t.twist.linear.x,
+                    t.twist.angular.z,
+                ],
+                "stamp": stamp,
+                "raw": [decode(TWIST, d)[1:] for d in got_raw],
+                "type_name": pub.type_name,
+                "user_data": pub.qos[Policy.Userdata].data.decode(),
+                "xcdr1": pub.qos[Policy.DataRepresentation].use_cdrv0_representation,
+                "xcdr2": pub.qos[Policy.DataRepresentation].use_xcdrv2_representation,
+            }
+        )
+    )
 
 
 def inside_domains():
@@ -122,12 +130,14 @@ def inside_estop_from_any_publisher():
     out = {}
     for kind in ("volatile", "latched"):
         pub = Participant(0)
-        writer = RawWriter(pub, settings.estop_topic, "std_msgs/msg/Bool", reliable=True, depth=1,
-                           transient_local=kind == "latched")
+        writer = RawWriter(
+            pub, settings.estop_topic, "std_msgs/msg/Bool", reliable=True, depth=1, transient_local=kind == "latched"
+        )
         if kind == "latched":
-            writer.write(encode_bool(True))      # before the controller exists
-        ctl = Controller(sc, settings, ControlPlan(hosted=(0, 1, 2), start_ns=time.time_ns(), t_final=1.0),
-                         Participant(0))
+            writer.write(encode_bool(True))  # before the controller exists
+        ctl = Controller(
+            sc, settings, ControlPlan(hosted=(0, 1, 2), start_ns=time.time_ns(), t_final=1.0), Participant(0)
+        )
         ctl.set_start(time.time_ns())
         if kind == "volatile":
             reader = ctl.estop_readers
@@ -169,10 +179,17 @@ def test_an_estop_reaches_a_controller_from_volatile_and_latched_publishers():
 def test_a_missing_extra_exits_2_naming_it(tmp_path):
     import subprocess
 
-    code = ("import sys; sys.modules['cyclonedds'] = None; sys.modules['cyclonedds.domain'] = None\n"
-            "from unimarch.cli.main import main; sys.exit(main(['live', 'control', '--preset', 'paper-4.3']))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                          env={**os.environ, "ROS_DOMAIN_ID": ""})
+    code = (
+        "import sys; sys.modules['cyclonedds'] = None; sys.modules['cyclonedds.domain'] = None\n"
+        "from unimarch.cli.main import main; sys.exit(main(['live', 'control', '--preset', 'paper-4.3']))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "ROS_DOMAIN_ID": ""},
+    )
     assert done.returncode == 2
     assert "[live] extra" in done.stderr and "pip install" in done.stderr
     assert "Traceback" not in done.stderr

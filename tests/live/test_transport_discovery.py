@@ -42,8 +42,9 @@ def test_localhost_turns_multicast_off_and_adds_localhost_as_a_peer():
 
 
 def test_localhost_only_wins_and_ignores_static_peers_as_jazzy_does():
-    config, text = ros_discovery({"ROS_LOCALHOST_ONLY": "1", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
-                                  "ROS_STATIC_PEERS": "10.0.0.2"})
+    config, text = ros_discovery(
+        {"ROS_LOCALHOST_ONLY": "1", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": "10.0.0.2"}
+    )
     assert '<Peers><Peer address="localhost"/></Peers>' in config and "10.0.0.2" not in config
     assert "ROS_LOCALHOST_ONLY=1" in text
 
@@ -69,10 +70,17 @@ def run_inside(name: str, *args, env=None, timeout: float = 120.0) -> dict:
     ok, why = private_network_available()
     if not ok:
         pytest.skip(f"needs a private network namespace: {why}")
-    env = {**os.environ, "CYCLONEDDS_URI": "", "ROS_AUTOMATIC_DISCOVERY_RANGE": "", "ROS_LOCALHOST_ONLY": "",
-           "ROS_STATIC_PEERS": "", **(env or {})}
-    done = run_in_private_network([sys.executable, __file__, name, *args], capture_output=True, text=True,
-                                  timeout=timeout, env=env)
+    env = {
+        **os.environ,
+        "CYCLONEDDS_URI": "",
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "",
+        "ROS_LOCALHOST_ONLY": "",
+        "ROS_STATIC_PEERS": "",
+        **(env or {}),
+    }
+    done = run_in_private_network(
+        [sys.executable, __file__, name, *args], capture_output=True, text=True, timeout=timeout, env=env
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -118,8 +126,12 @@ def independent_subscriber(topic: str, seconds: str):
         twist: Twist = field(default_factory=Twist)
 
     participant = DomainParticipant(0)
-    qos = Qos(Policy.Reliability.Reliable(max_blocking_time=0), Policy.Durability.Volatile,
-              Policy.History.KeepLast(500), Policy.DataRepresentation(use_cdrv0_representation=True))
+    qos = Qos(
+        Policy.Reliability.Reliable(max_blocking_time=0),
+        Policy.Durability.Volatile,
+        Policy.History.KeepLast(500),
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+    )
     reader = DataReader(participant, Topic(participant, "rt" + topic, TwistStamped), qos=qos)
     print("ready", flush=True)
     import threading
@@ -144,16 +156,21 @@ def inside_commands_reach_a_default_node(dds_config: str, command_stamp: str = "
     from unimarch.live.settings import live_settings
     from unimarch.live.transport import MatchCheck, Participant
 
-    sub = subprocess.Popen([sys.executable, __file__, "independent_subscriber", "/robot1/cmd_vel", "20"],
-                           stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    sub = subprocess.Popen(
+        [sys.executable, __file__, "independent_subscriber", "/robot1/cmd_vel", "20"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert sub.stdout.readline().strip() == "ready"
     sc = load_preset("paper-4.3")
     settings = live_settings(sc, overrides={"dds_config": dds_config, "command_stamp": command_stamp})
-    ctl = Controller(sc, settings, ControlPlan(hosted=(0, 1, 2), start_ns=time.time_ns(), t_final=1.0),
-                     Participant(0, dds_config))
+    ctl = Controller(
+        sc, settings, ControlPlan(hosted=(0, 1, 2), start_ns=time.time_ns(), t_final=1.0), Participant(0, dds_config)
+    )
     ctl.matches = MatchCheck(ctl.matches.endpoints, ctl.matches.domain_id, ctl.matches.dds_config, after=1.5)
     sent, messages = [], []
-    end = time.monotonic() + 5.0          # discovery first (a robot's driver runs long before a run)
+    end = time.monotonic() + 5.0  # discovery first (a robot's driver runs long before a run)
     while time.monotonic() < end and ctl.cmd_writers[0].matched() == 0:
         time.sleep(0.01)
         messages.extend(ctl.matches.poll())
@@ -165,13 +182,22 @@ def inside_commands_reach_a_default_node(dds_config: str, command_stamp: str = "
         time.sleep(0.02)
         messages.extend(ctl.matches.poll())
     time.sleep(0.2)
-    sub.stdin.close()   # tells the subscriber to report
+    sub.stdin.close()  # tells the subscriber to report
     stamps = json.loads(sub.stdout.readline())
     sub.wait(15)
     got = stamps
     in_window = sum(any(a <= st <= b for a, b in sent) for st in stamps)
-    print(json.dumps({"received": len(got), "sent": len(sent), "stamps_zero": sum(st == 0 for st in stamps),
-                      "stamps_at_send": in_window, "messages": messages}))
+    print(
+        json.dumps(
+            {
+                "received": len(got),
+                "sent": len(sent),
+                "stamps_zero": sum(st == 0 for st in stamps),
+                "stamps_at_send": in_window,
+                "messages": messages,
+            }
+        )
+    )
 
 
 @pytest.mark.slow

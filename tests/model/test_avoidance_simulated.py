@@ -24,7 +24,7 @@ from unimarch.model.paths import StraightLine
 from unimarch.model.switching import Commutation
 from unimarch.sim.simulate import simulate
 
-CONTACT_RADIUS = 0.0375   # the assumed YSR-A body of paper-4.3: contact below 0.075 m
+CONTACT_RADIUS = 0.0375  # the assumed YSR-A body of paper-4.3: contact below 0.075 m
 SAFETY = 0.1
 AV = Avoidance(detection_radius=0.2, safety_distance=SAFETY, radial_gain=0.5, tangential_gain=0.5, braking_gain=1.0)
 
@@ -86,7 +86,7 @@ def test_paper_4_3_avoid_keeps_the_safety_distance_and_converges(preset_runs):
     result, m = preset_runs["paper-4.3-avoid"]
     av = load_preset("paper-4.3-avoid").controller.avoidance
     near = m["proximity"]
-    assert near["min_distance"] > av.safety_distance          # on the metric samples, 10 per period
+    assert near["min_distance"] > av.safety_distance  # on the metric samples, 10 per period
     assert not near["contact"]
     assert m["final_formation_error"] < 1e-4
     # nothing to report: no pair inside d, no pair within R while a robot is in eta4
@@ -108,10 +108,13 @@ def test_docs_report_what_the_presets_give(preset_runs):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method, settings_", [
-    ("continuous", [("controller.delta_exit", 0.04)]),   # paper-4.3 slides on delta in continuous time
-    ("rk4", [("simulation.dt", 0.005), ("simulation.t_final", 6.0)]),
-])
+@pytest.mark.parametrize(
+    "method, settings_",
+    [
+        ("continuous", [("controller.delta_exit", 0.04)]),  # paper-4.3 slides on delta in continuous time
+        ("rk4", [("simulation.dt", 0.005), ("simulation.t_final", 6.0)]),
+    ],
+)
 def test_paper_4_3_avoid_keeps_the_safety_distance_with_the_other_methods(method, settings_):
     sc = load_preset("paper-4.3-avoid").with_overrides([("simulation.method", method), *settings_])
     m = compute_metrics(sc.run())
@@ -120,8 +123,9 @@ def test_paper_4_3_avoid_keeps_the_safety_distance_with_the_other_methods(method
 
 
 def test_paper_4_3_testbed_with_avoidance_runs_on_the_testbed_loop():
-    sc = load_preset("paper-4.3-testbed").with_overrides([
-        ("avoidance.enabled", True), ("avoidance.detection_radius", 0.2), ("avoidance.safety_distance", 0.1)])
+    sc = load_preset("paper-4.3-testbed").with_overrides(
+        [("avoidance.enabled", True), ("avoidance.detection_radius", 0.2), ("avoidance.safety_distance", 0.1)]
+    )
     off = compute_metrics(load_preset("paper-4.3-testbed").run())["proximity"]["min_distance"]
     result = sc.run()
     assert type(result).__name__ == "TestbedResult"
@@ -135,38 +139,62 @@ def test_paper_4_3_testbed_with_avoidance_runs_on_the_testbed_loop():
 def star_crossing(n, radius, base, jitter, moving, law, thetas, avoidance, method="sampled", t_final=10.0):
     """n - 1 followers of a star tree start at the reflection of their slots through the leader, so every
     follower's way to its slot crosses the leader's position and the other followers' ways."""
-    angles = base + 2 * np.pi * np.arange(n - 1) / (n - 1) + np.asarray(jitter[:n - 1])
+    angles = base + 2 * np.pi * np.arange(n - 1) / (n - 1) + np.asarray(jitter[: n - 1])
     offsets = np.zeros((n, 2))
-    offsets[:n - 1] = radius * np.column_stack([np.cos(angles), np.sin(angles)])
+    offsets[: n - 1] = radius * np.column_stack([np.cos(angles), np.sin(angles)])
     formation = Formation(parents=(n - 1,) * (n - 1) + (-1,), offsets=offsets)
     x0 = np.zeros((n, 4))
-    x0[:, :2] = -offsets                          # the leader at m(0) = 0
-    if moving:                                    # all with the path's velocity: marching from t = 0
+    x0[:, :2] = -offsets  # the leader at m(0) = 0
+    if moving:  # all with the path's velocity: marching from t = 0
         x0[:, 2] = 0.1
-    else:                                         # at rest in eta4, headings anywhere
+    else:  # at rest in eta4, headings anywhere
         x0[:, 3] = thetas[:n]
-    ctrl = GroupController(law=law, formation=formation, gains=Gains(k0=5.0, k1=5.0, c0=5.0, c1=5.0, q0=2.0),
-                           commutation=Commutation(delta=0.017, delta_exit=0.025), avoidance=avoidance)
-    return simulate(ctrl, StraightLine(velocity=(0.1, 0.0)), x0, t_final, method=method, control_period=0.02,
-                    output_dt=0.02, engine="numpy")
+    ctrl = GroupController(
+        law=law,
+        formation=formation,
+        gains=Gains(k0=5.0, k1=5.0, c0=5.0, c1=5.0, q0=2.0),
+        commutation=Commutation(delta=0.017, delta_exit=0.025),
+        avoidance=avoidance,
+    )
+    return simulate(
+        ctrl,
+        StraightLine(velocity=(0.1, 0.0)),
+        x0,
+        t_final,
+        method=method,
+        control_period=0.02,
+        output_dt=0.02,
+        engine="numpy",
+    )
 
 
-crossings = st.fixed_dictionaries({
-    "n": st.integers(2, 5),
-    "radius": st.floats(0.3, 0.5),
-    "base": st.floats(-np.pi, np.pi),
-    "jitter": st.lists(st.floats(-0.2, 0.2), min_size=4, max_size=4),
-    "moving": st.booleans(),
-    "law": st.sampled_from(["eta1", "eta2", "eta3"]),
-    "thetas": st.lists(st.floats(-np.pi, np.pi), min_size=5, max_size=5),
-})
+crossings = st.fixed_dictionaries(
+    {
+        "n": st.integers(2, 5),
+        "radius": st.floats(0.3, 0.5),
+        "base": st.floats(-np.pi, np.pi),
+        "jitter": st.lists(st.floats(-0.2, 0.2), min_size=4, max_size=4),
+        "moving": st.booleans(),
+        "law": st.sampled_from(["eta1", "eta2", "eta3"]),
+        "thetas": st.lists(st.floats(-np.pi, np.pi), min_size=5, max_size=5),
+    }
+)
 
 
 @pytest.mark.slow
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=crossings)
-@example(case={"n": 3, "radius": 0.4375, "base": 2.0, "jitter": [-0.0625, 0.0, 0.0, 0.0], "moving": False,
-               "law": "eta3", "thetas": [0.0, 1.5, 0.0, 0.0, 0.0]})
+@example(
+    case={
+        "n": 3,
+        "radius": 0.4375,
+        "base": 2.0,
+        "jitter": [-0.0625, 0.0, 0.0, 0.0],
+        "moving": False,
+        "law": "eta3",
+        "thetas": [0.0, 1.5, 0.0, 0.0, 0.0],
+    }
+)
 def test_crossing_robots_keep_the_safety_distance_and_converge_with_the_field(case):
     without = simulate_metrics(star_crossing(**case, avoidance=None))
     assert without["contact"], "the scenario does not bring robots into contact without the field"
@@ -201,21 +229,24 @@ def head_on(tangential_gain, method):
     """R2 (the leader) drives +x along the path; R1 starts 0.3 m ahead of it, reversing toward its slot
     0.3 m behind: exactly on the x-axis (theta = 0, so no rounding leaves the axis)."""
     av = dataclasses.replace(AV, tangential_gain=tangential_gain)
-    ctrl = GroupController(law="eta1", formation=Formation.chain([[-0.3, 0.0]]),
-                           gains=Gains(k0=5.0, k1=5.0, c0=5.0, c1=5.0, q0=2.0),
-                           commutation=Commutation(delta=0.017, delta_exit=0.025), avoidance=av)
+    ctrl = GroupController(
+        law="eta1",
+        formation=Formation.chain([[-0.3, 0.0]]),
+        gains=Gains(k0=5.0, k1=5.0, c0=5.0, c1=5.0, q0=2.0),
+        commutation=Commutation(delta=0.017, delta_exit=0.025),
+        avoidance=av,
+    )
     x0 = np.array([[0.3, 0.0, -0.1, 0.0], [0.0, 0.0, 0.1, 0.0]])
-    return simulate(ctrl, StraightLine(velocity=(0.1, 0.0)), x0, 20.0, method=method, output_dt=0.01,
-                    engine="numpy")
+    return simulate(ctrl, StraightLine(velocity=(0.1, 0.0)), x0, 20.0, method=method, output_dt=0.01, engine="numpy")
 
 
 @pytest.mark.parametrize("method", ["sampled", "continuous"])
 def test_a_head_on_collinear_meeting_deadlocks_a_radial_field_and_the_focus_resolves_it(method):
     radial = head_on(0.0, method)
     m = compute_metrics(radial)
-    assert np.all(radial.states[..., 1] == 0.0)              # never leaves the line
+    assert np.all(radial.states[..., 1] == 0.0)  # never leaves the line
     assert m["proximity"]["min_distance"] > SAFETY
-    assert m["final_formation_error"] > 0.3                  # stuck ahead of the leader
+    assert m["final_formation_error"] > 0.3  # stuck ahead of the leader
     for sign in (1.0, -1.0):
         focus = head_on(sign * 0.5, method)
         m = compute_metrics(focus)

@@ -39,12 +39,12 @@ def test_kanayama_along_track_error_obeys_the_closed_form_of_law_and_servo_on_a_
     ctrl = tracking(Formation.chain([]), kx=2.0, velocity_gain=20.0)
     v_r = 0.2
     path = StraightLine(start=(0.0, 0.0), velocity=(v_r, 0.0))
-    x0 = np.array([[-0.1, 0.0, v_r, 0.0]])         # 0.1 m behind its target, at the reference speed
+    x0 = np.array([[-0.1, 0.0, v_r, 0.0]])  # 0.1 m behind its target, at the reference speed
     res = simulate(ctrl, path, x0, 1.5, method="rk4", dt=2e-3, output_dt=0.01)
-    ex = v_r * res.t - res.states[:, 0, 0]          # along-track error (x_r - x, heading 0)
+    ex = v_r * res.t - res.states[:, 0, 0]  # along-track error (x_r - x, heading 0)
     A = np.array([[0.0, 1.0], [-20.0 * 2.0, -20.0]])
-    want = np.array([(expm(A * t) @ [0.1, 0.0])[0] for t in res.t])   # e_x(0) = 0.1, e_x'(0) = v_r - xi = 0
-    assert np.max(np.abs(ex - want)) < 1e-7          # RK4 at h = 2 ms on rates <= 20/s: ~1e-9 of 0.1 m
+    want = np.array([(expm(A * t) @ [0.1, 0.0])[0] for t in res.t])  # e_x(0) = 0.1, e_x'(0) = v_r - xi = 0
+    assert np.max(np.abs(ex - want)) < 1e-7  # RK4 at h = 2 ms on rates <= 20/s: ~1e-9 of 0.1 m
     assert np.max(np.abs(res.states[:, 0, 1])) < 1e-12 and np.max(np.abs(res.states[:, 0, 3])) < 1e-12
 
 
@@ -53,11 +53,16 @@ def test_kanayama_brings_every_robot_onto_its_target_on_a_circle():
     path = Circle(radius=0.6, period=12.0)
     m0, dm0, _ = path.evaluate(0.0)
     slots = CHAIN.slots()
-    x0 = np.column_stack([m0 + slots + [[0.05, -0.04], [-0.03, 0.06], [0.04, 0.03]], np.zeros(3),
-                          np.arctan2(dm0[1], dm0[0]) + np.array([0.4, -0.3, 0.2])])
+    x0 = np.column_stack(
+        [
+            m0 + slots + [[0.05, -0.04], [-0.03, 0.06], [0.04, 0.03]],
+            np.zeros(3),
+            np.arctan2(dm0[1], dm0[0]) + np.array([0.4, -0.3, 0.2]),
+        ]
+    )
     res = simulate(ctrl, path, x0, 12.0, method="sampled", control_period=0.01, output_dt=0.05)
     final = np.linalg.norm(res.states[-1, :, :2] - (res.path[-1, 0] + slots), axis=-1)
-    assert np.all(final < 1e-3), final   # from ~6 cm to ~1e-4 m (the 10 ms hold leaves a small lag)
+    assert np.all(final < 1e-3), final  # from ~6 cm to ~1e-4 m (the 10 ms hold leaves a small lag)
     heading = np.arctan2(*path.evaluate(12.0)[1][::-1])
     assert np.max(np.abs(np.angle(np.exp(1j * (res.states[-1, :, 3] - heading))))) < 0.01
 
@@ -70,7 +75,7 @@ def test_kanayama_with_a_reversing_reference_converges_thanks_to_the_abs_vr_damp
     x0 = np.array([[0.05, 0.05, 0.0, 0.2]])
     res = simulate(ctrl, path, x0, 10.0, method="sampled", control_period=0.01, output_dt=0.05)
     assert np.linalg.norm(res.errors[-1]) < 1e-3
-    assert abs(res.states[-1, 0, 3]) < 1e-2          # it backs along the path, facing +x
+    assert abs(res.states[-1, 0, 3]) < 1e-2  # it backs along the path, facing +x
 
 
 # ---------------------------------------------------------------------------------------------- front point
@@ -78,10 +83,10 @@ def test_the_front_point_error_dynamics_are_derived_exactly_and_match_their_clos
     ctrl = frontpoint()
     dyn = derive_frontpoint_dynamics(ctrl)
     k, c = 2.0, 3.0
-    want = np.array([[-k, k, 0.0], [0.0, -k, c], [0.0, 0.0, -c]])    # e_i' = -k e_i + (k or c) e_(i+1)
+    want = np.array([[-k, k, 0.0], [0.0, -k, c], [0.0, 0.0, -c]])  # e_i' = -k e_i + (k or c) e_(i+1)
     np.testing.assert_allclose(dyn.G, want, atol=1e-12)
     assert sorted(e.real for e in dyn.eigenvalues) == [-c, -k, -k]
-    graph = Formation.shape("wedge", 5, 0.3, neighbours="two-ahead")   # several neighbours: G = -k I + k W
+    graph = Formation.shape("wedge", 5, 0.3, neighbours="two-ahead")  # several neighbours: G = -k I + k W
     g = derive_frontpoint_dynamics(frontpoint(graph))
     W = graph.weight_matrix()
     lead = graph.leader
@@ -100,18 +105,19 @@ def test_front_point_errors_decay_as_the_linear_dynamics_predict_up_to_the_servo
     for kv in (100.0, 400.0):
         ctrl = frontpoint(velocity_gain=kv)
         m0 = path.evaluate(0.0)[0]
-        pose = np.column_stack([m0 + CHAIN.slots() + [[0.04, -0.03], [-0.02, 0.05], [0.03, 0.02]],
-                                np.zeros(3), [0.3, -0.2, 0.1]])
+        pose = np.column_stack(
+            [m0 + CHAIN.slots() + [[0.04, -0.03], [-0.02, 0.05], [0.03, 0.02]], np.zeros(3), [0.3, -0.2, 0.1]]
+        )
         pose[:, :2] -= 0.05 * np.column_stack([np.cos(pose[:, 3]), np.sin(pose[:, 3])])
         v, _ = ctrl.kinematic_command(pose, *path.evaluate(0.0))
-        pose[:, 2] = v                                                   # the servo starts settled
+        pose[:, 2] = v  # the servo starts settled
         res = simulate(ctrl, path, pose, 1.0, method="rk4", dt=2e-3, output_dt=0.01)
         dyn = derive_frontpoint_dynamics(ctrl)
         e_sim = CHAIN.errors(front_point(res.states, 0.05), res.path[:, 0])
         e_lin = frontpoint_response(dyn, e_sim[0], res.t)
         deviations.append(np.max(np.abs(e_sim - e_lin)) / np.max(np.abs(e_sim[0])))
-    assert deviations[0] < 5 * 3.0 / 100.0          # within 5 (c / k_v) of the initial error
-    assert deviations[1] < deviations[0] / 2.5       # and about 1/k_v: x4 in k_v, x~4 smaller
+    assert deviations[0] < 5 * 3.0 / 100.0  # within 5 (c / k_v) of the initial error
+    assert deviations[1] < deviations[0] / 2.5  # and about 1/k_v: x4 in k_v, x~4 smaller
 
 
 def test_front_point_headings_settle_at_the_closed_form_lag_on_a_circle_and_agree():
@@ -123,12 +129,17 @@ def test_front_point_headings_settle_at_the_closed_form_lag_on_a_circle_and_agre
     ctrl = frontpoint(lookahead=ell, k=3.0, c=3.0)
     m0, dm0, _ = path.evaluate(0.0)
     phi0 = math.atan2(dm0[1], dm0[0])
-    x0 = np.column_stack([m0 + CHAIN.slots() + [[0.03, 0.02], [-0.02, 0.03], [0.02, -0.02]], np.zeros(3),
-                          phi0 + np.array([0.5, -0.4, 0.3])])
+    x0 = np.column_stack(
+        [
+            m0 + CHAIN.slots() + [[0.03, 0.02], [-0.02, 0.03], [0.02, -0.02]],
+            np.zeros(3),
+            phi0 + np.array([0.5, -0.4, 0.3]),
+        ]
+    )
     res = simulate(ctrl, path, x0, 5.0, method="sampled", control_period=0.004, output_dt=0.02)
     _, dm, _ = path.evaluate(res.t[-1])
     lag = np.angle(np.exp(1j * (math.atan2(dm[1], dm[0]) - res.states[-1, :, 3])))
-    np.testing.assert_allclose(lag, math.asin(ell / R), atol=1e-4)    # 0.10017 rad; measured within 1e-6
+    np.testing.assert_allclose(lag, math.asin(ell / R), atol=1e-4)  # 0.10017 rad; measured within 1e-6
     spread = np.ptp(res.states[-1, :, 3])
     assert spread < 1e-4
     # the midpoint sits l behind the front point: the leader's tracking error tends to l
@@ -177,8 +188,7 @@ def test_bad_baseline_settings_are_refused_with_one_line():
     with pytest.raises(ScenarioError, match=r"controller.k0 is required"):
         load_preset("paper-4.1").__class__.from_dict({**base, "controller": {"law": "eta1"}})
     with pytest.raises(InputError, match=r"engine = 'numba' runs eta1-eta3 only"):
-        load_preset("paper-4.1").with_overrides([("controller.law", "tracking"),
-                                                 ("simulation.engine", "numba")]).run()
+        load_preset("paper-4.1").with_overrides([("controller.law", "tracking"), ("simulation.engine", "numba")]).run()
 
 
 def test_live_refuses_a_baseline_law_with_one_line():
@@ -194,7 +204,7 @@ def test_continuous_and_rk4_agree_on_a_baseline_run_without_any_mode_event():
     sc = load_preset("paper-4.1").with_override("controller.law", "frontpoint")
     a = simulate(sc.controller, sc.path, sc.initial_state, 0.5, method="continuous", output_dt=0.01)
     b = simulate(sc.controller, sc.path, sc.initial_state, 0.5, method="rk4", dt=2e-3, output_dt=0.01)
-    assert np.max(np.abs(a.states - b.states)) < 1e-7      # RK4's error at h = 2 ms on the 50/s servo: ~4e-8
+    assert np.max(np.abs(a.states - b.states)) < 1e-7  # RK4's error at h = 2 ms on the 50/s servo: ~4e-8
     assert not a.switches and np.all(a.modes == 0) and np.all(b.modes == 0)
 
 
@@ -211,15 +221,16 @@ def test_analyze_gives_the_front_points_eigenvalues_and_refuses_tracking_with_on
     k = -max(np.roots([1, 5.0, 5.0]).real)
     c = -max(np.roots([1, 5.0, 3.0]).real)
     assert sorted(e[0] for e in rep["eigenvalues"]) == pytest.approx(sorted([-c, -k, -k]))
-    assert rep["heading"]["stops"] == 4                 # the parabola stops every 5 s over t_f = 20 s
+    assert rep["heading"]["stops"] == 4  # the parabola stops every 5 s over t_f = 20 s
     res = CliRunner().invoke(cli, ["analyze", "--law", "tracking", "--no-simulate"])
     assert res.exit_code == 2 and "law tracking (Kanayama) has none" in res.output
 
 
 def test_auto_runs_a_baseline_on_numpy_with_a_note_and_the_step_checks_know_its_rates():
     pytest.importorskip("numba")
-    sc = load_preset("paper-4.1").with_overrides([("controller.law", "tracking"), ("simulation.method", "sampled"),
-                                                  ("simulation.t_final", 0.1)])
+    sc = load_preset("paper-4.1").with_overrides(
+        [("controller.law", "tracking"), ("simulation.method", "sampled"), ("simulation.t_final", 0.1)]
+    )
     assert any("law tracking ran on the numpy reference" in n for n in sc.run().notes)
     # the held-input loop of the servo u = k_v (v - xi) is stable for T < 2 / k_v: 0.02 s > 2 / 200
     with pytest.raises(InputError, match=r"control_period = 0.02 s is beyond the stability bound 0.01 s"):

@@ -64,9 +64,11 @@ def test_every_entry_point_refuses_the_payload_with_exit_2(command, tmp_path, ca
     marker = tmp_path / "marker"
     payload = f"0.1*sin(t) + (__import__('os').system('touch {marker}') or 0)"
     file = _scenario_with_path(tmp_path, payload)
-    args = {"run": ["run", file, "--out", str(tmp_path / "out"), "--no-plots"],
-            "analyze": ["analyze", file, "--no-simulate"],
-            "sweep": ["sweep", file, "--vary", "controller.k0=1:2:2", "--out", str(tmp_path / "sw")]}[command]
+    args = {
+        "run": ["run", file, "--out", str(tmp_path / "out"), "--no-plots"],
+        "analyze": ["analyze", file, "--no-simulate"],
+        "sweep": ["sweep", file, "--vary", "controller.k0=1:2:2", "--out", str(tmp_path / "sw")],
+    }[command]
     assert main(args) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "__import__" in err and "position" in err
@@ -76,20 +78,23 @@ def test_every_entry_point_refuses_the_payload_with_exit_2(command, tmp_path, ca
 
 def test_set_override_with_a_payload_is_refused(tmp_path, capsys):
     marker = tmp_path / "marker"
-    value = f"{{kind=\"expression\", x=\"__import__('os').system('touch {marker}')\", y=\"0\"}}"
+    value = f'{{kind="expression", x="__import__(\'os\').system(\'touch {marker}\')", y="0"}}'
     assert main(["run", "--set", f"path={value}", "--out", str(tmp_path / "o"), "--no-plots"]) == 2
     assert "not allowed" in capsys.readouterr().err
     assert not marker.exists() and not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("text, token, position", [
-    ("t.real", "t.real", 1),
-    ("sin(t) + os.system", "os.system", 10),
-    ("foo(t)", "foo", 1),
-    ("2*t + 'a'", "'a'", 7),
-    ("t if t else 1", "t if t else 1", 1),
-    ("t[0]", "t[0]", 1),
-])
+@pytest.mark.parametrize(
+    "text, token, position",
+    [
+        ("t.real", "t.real", 1),
+        ("sin(t) + os.system", "os.system", 10),
+        ("foo(t)", "foo", 1),
+        ("2*t + 'a'", "'a'", 7),
+        ("t if t else 1", "t if t else 1", 1),
+        ("t[0]", "t[0]", 1),
+    ],
+)
 def test_refusal_names_the_token_and_its_position(text, token, position):
     with pytest.raises(InputError, match=rf"{__import__('re').escape(repr(token))} at position {position}\b"):
         parse_expression(text, {"t": T}, where="path.x")
@@ -114,8 +119,14 @@ def test_parameter_names_must_be_plain_identifiers():
 
 
 def test_allowed_expressions_match_their_closed_forms():
-    path = path_from_spec({"kind": "expression", "x": "a*sin(w*t) + 0.5*t**2 - exp(-t)/2",
-                           "y": "atan2(1, 2) + sqrt(1 + t**2) - cos(pi*t)", "parameters": {"a": 0.3, "w": 1.7}})
+    path = path_from_spec(
+        {
+            "kind": "expression",
+            "x": "a*sin(w*t) + 0.5*t**2 - exp(-t)/2",
+            "y": "atan2(1, 2) + sqrt(1 + t**2) - cos(pi*t)",
+            "parameters": {"a": 0.3, "w": 1.7},
+        }
+    )
     t = np.linspace(0.0, 7.0, 11)
     m, dm, ddm = path.evaluate(t)
     a, w = 0.3, 1.7
@@ -135,11 +146,58 @@ def test_non_smooth_or_undefined_paths_are_refused_before_the_run():
         ExpressionPath(x="log(t)", y="0")
 
 
-_TOKENS = st.sampled_from([
-    "t", "1", "2.5", "1e3", "pi", "e", "sin", "cos", "exp", "sqrt", "atan2", "__import__", "os", "system", "open",
-    "eval", "exec", "lambda", "getattr", "__class__", "__globals__", "(", ")", "[", "]", "{", "}", "+", "-", "*",
-    "/", "**", "%", "//", ".", ",", ":", "'x'", '"y"', " ", "if", "else", "for", "in", "=", "==", ";", "@",
-])
+_TOKENS = st.sampled_from(
+    [
+        "t",
+        "1",
+        "2.5",
+        "1e3",
+        "pi",
+        "e",
+        "sin",
+        "cos",
+        "exp",
+        "sqrt",
+        "atan2",
+        "__import__",
+        "os",
+        "system",
+        "open",
+        "eval",
+        "exec",
+        "lambda",
+        "getattr",
+        "__class__",
+        "__globals__",
+        "(",
+        ")",
+        "[",
+        "]",
+        "{",
+        "}",
+        "+",
+        "-",
+        "*",
+        "/",
+        "**",
+        "%",
+        "//",
+        ".",
+        ",",
+        ":",
+        "'x'",
+        '"y"',
+        " ",
+        "if",
+        "else",
+        "for",
+        "in",
+        "=",
+        "==",
+        ";",
+        "@",
+    ]
+)
 
 
 @settings(max_examples=300, deadline=None)

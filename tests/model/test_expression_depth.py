@@ -24,8 +24,17 @@ def test_a_flat_59_term_fourier_series_parses_to_the_same_function():
         assert float(expr.subs(T, t)) == pytest.approx(want, rel=1e-12, abs=1e-12)
 
 
-@pytest.mark.parametrize("text, value", [("1 - 2 - 3", -4.0), ("8 / 2 / 2", 2.0), ("2 * 3 / 4 * 5", 7.5),
-                                         ("1 - 2 + 3 - 4", -2.0), ("2 ** 3 ** 2", 512.0), ("-2 - -3 * 2", 4.0)])
+@pytest.mark.parametrize(
+    "text, value",
+    [
+        ("1 - 2 - 3", -4.0),
+        ("8 / 2 / 2", 2.0),
+        ("2 * 3 / 4 * 5", 7.5),
+        ("1 - 2 + 3 - 4", -2.0),
+        ("2 ** 3 ** 2", 512.0),
+        ("-2 - -3 * 2", 4.0),
+    ],
+)
 def test_flat_chains_keep_python_precedence_and_left_associativity(text, value):
     assert float(parse_expression(text, {"t": T}, where="x")) == value
 
@@ -41,7 +50,7 @@ def test_deep_function_nesting_is_refused_quickly():
     start = time.perf_counter()
     with pytest.raises(InputError, match=rf"^path\.x nests function calls more than {MAX_CALL_DEPTH} deep"):
         path_from_spec({"kind": "expression", "x": deep, "y": "t"})
-    assert time.perf_counter() - start < 5.0     # refused while parsing (was minutes of derivatives)
+    assert time.perf_counter() - start < 5.0  # refused while parsing (was minutes of derivatives)
 
 
 def test_real_nesting_is_still_bounded():

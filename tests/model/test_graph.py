@@ -93,8 +93,10 @@ class _TreeCode:
         eta4 = eta4_input(st, ref, g.q0, self.commutation)
         with np.errstate(divide="ignore", invalid="ignore"):
             march = apply_decoupling_inverse(st, a)
-        return (np.where(marching[..., None], march, eta4),
-                np.where(marching[..., None], a, apply_decoupling(st, eta4)))
+        return (
+            np.where(marching[..., None], march, eta4),
+            np.where(marching[..., None], a, apply_decoupling(st, eta4)),
+        )
 
     def control(self, state, mode, m, dm, ddm):
         state, mode = np.asarray(state, float), np.asarray(mode)
@@ -106,12 +108,14 @@ class _TreeCode:
             for idx in levels:
                 p = self.parent[idx]
                 inputs[..., idx, :], accel[..., idx, :] = self._one(
-                    state, mode, m, dm, ddm, idx, z[..., p, :], zd[..., p, :], accel[..., p, :])
+                    state, mode, m, dm, ddm, idx, z[..., p, :], zd[..., p, :], accel[..., p, :]
+                )
         return inputs, accel
 
 
-BRANCHING_TREE = dict(parents=(2, 4, 4, 5, -1, 4), offsets=[[-0.2, 0.1], [-0.25, -0.2], [-0.3, 0.3],
-                                                              [0.2, -0.3], [0, 0], [0.1, 0.25]])
+BRANCHING_TREE = dict(
+    parents=(2, 4, 4, 5, -1, 4), offsets=[[-0.2, 0.1], [-0.25, -0.2], [-0.3, 0.3], [0.2, -0.3], [0, 0], [0.1, 0.25]]
+)
 
 
 def _tree_as_graph(weights=(2.5, 1.0, 0.4, 7.0, 1.0)) -> Formation:
@@ -129,13 +133,12 @@ def test_a_tree_given_as_a_graph_runs_bit_for_bit_like_the_tree_code(law, method
     tree = Formation(**BRANCHING_TREE)
     assert graph.is_tree and graph.parents == tree.parents and graph.order == tree.order
     rng = np.random.default_rng(7)
-    x0 = np.column_stack([tree.slots() + rng.normal(scale=0.05, size=(6, 2)), np.zeros(6),
-                          rng.uniform(-1, 1, 6)])
+    x0 = np.column_stack([tree.slots() + rng.normal(scale=0.05, size=(6, 2)), np.zeros(6), rng.uniform(-1, 1, 6)])
     kw = dict(method=method, engine="numpy", dt=0.005, control_period=0.02, output_dt=0.02)
-    hysteresis = Commutation(delta=0.017, delta_exit=0.03)   # from rest these robots would slide on delta
+    hysteresis = Commutation(delta=0.017, delta_exit=0.03)  # from rest these robots would slide on delta
     new = simulate(ctrl(law, graph, delta_exit=0.03), Parabola(), x0, 3.0, **kw)
     old = simulate(_TreeCode(law, tree, commutation=hysteresis), Parabola(), x0, 3.0, **kw)
-    assert new.switches == old.switches and len(new.switches) > 0      # the runs commute: eta4 is exercised
+    assert new.switches == old.switches and len(new.switches) > 0  # the runs commute: eta4 is exercised
     for name in ("states", "inputs", "modes", "errors", "desired"):
         np.testing.assert_array_equal(getattr(new, name), getattr(old, name), err_msg=name)
 
@@ -144,7 +147,7 @@ def test_tree_errors_are_the_parent_formula_bit_for_bit():
     tree, graph = Formation(**BRANCHING_TREE), _tree_as_graph()
     z = np.random.default_rng(3).normal(size=(9, 6, 2))
     m = np.random.default_rng(4).normal(size=(9, 2))
-    old = z - (np.take(z, tree.parent_index(), axis=-2) + tree.offsets)   # eq. (5)-(6) with one parent
+    old = z - (np.take(z, tree.parent_index(), axis=-2) + tree.offsets)  # eq. (5)-(6) with one parent
     old[..., tree.leader, :] = z[..., tree.leader, :] - m
     np.testing.assert_array_equal(graph.errors(z, m), old)
     np.testing.assert_array_equal(tree.errors(z, m), old)
@@ -161,10 +164,13 @@ def test_named_shapes_with_the_default_pattern_are_the_former_trees():
 
 # ---------------------------------------------------------------------------------------------- the generalised laws
 def _graph_examples():
-    return {"ring": ring(2.0), "braced": Formation.shape("wedge", 6, 0.3, neighbours="two-ahead", weights=(2, 1)),
-            "platoon": Formation.shape("line", 5, 0.3, neighbours="both-sides", weights=(1, 0.5)),
-            "plf": Formation.shape("column", 4, 0.3, neighbours="ahead+leader", weights=(1, 3)),
-            "graph-5": load_preset("graph-5").controller.formation}
+    return {
+        "ring": ring(2.0),
+        "braced": Formation.shape("wedge", 6, 0.3, neighbours="two-ahead", weights=(2, 1)),
+        "platoon": Formation.shape("line", 5, 0.3, neighbours="both-sides", weights=(1, 0.5)),
+        "plf": Formation.shape("column", 4, 0.3, neighbours="ahead+leader", weights=(1, 3)),
+        "graph-5": load_preset("graph-5").controller.formation,
+    }
 
 
 @pytest.mark.parametrize("name", ["ring", "braced", "platoon", "plf", "graph-5"])
@@ -173,12 +179,13 @@ def test_desired_point_is_the_weighted_average_over_neighbours(name):
     rng = np.random.default_rng(5)
     z, m = rng.normal(size=(f.n, 2)), rng.normal(size=2)
     want = np.zeros((f.n, 2))
-    for k in range(f.n):   # z*_k = sum_j w_kj (z_j + c_kj) / sum_j w_kj, the formula as stated
+    for k in range(f.n):  # z*_k = sum_j w_kj (z_j + c_kj) / sum_j w_kj, the formula as stated
         edges = f.neighbours(k)
-        want[k] = (sum(e.weight * (z[e.neighbour] + e.offset) for e in edges) / sum(e.weight for e in edges)
-                   if edges else m)
+        want[k] = (
+            sum(e.weight * (z[e.neighbour] + e.offset) for e in edges) / sum(e.weight for e in edges) if edges else m
+        )
     np.testing.assert_allclose(f.desired_positions(z, m), want, rtol=1e-13, atol=1e-15)
-    np.testing.assert_allclose(f.errors(m + f.slots(), m), 0.0, atol=1e-15)   # the slots are the exact shape
+    np.testing.assert_allclose(f.errors(m + f.slots(), m), 0.0, atol=1e-15)  # the slots are the exact shape
 
 
 @pytest.mark.parametrize("law", ["eta1", "eta2", "eta3"])
@@ -240,11 +247,12 @@ def test_each_robots_agent_with_only_its_neighbours_signals_equals_the_group(law
     rng = np.random.default_rng(9)
     state = np.column_stack([rng.normal(size=(f.n, 2)), rng.uniform(0.2, 1, f.n), rng.uniform(-3, 3, f.n)])
     mode = rng.integers(0, 2, f.n).astype(np.int8)
-    path = dict(path_position=rng.normal(size=2), path_velocity=rng.normal(size=2),
-                path_acceleration=rng.normal(size=2))
+    path = dict(
+        path_position=rng.normal(size=2), path_velocity=rng.normal(size=2), path_acceleration=rng.normal(size=2)
+    )
     group_inputs, group_accel = c.control(state, mode, *path.values())
     z, zd = state[:, :2], output_velocity(state)
-    sent = np.zeros((f.n, 2))       # the accelerations broadcast in the last round
+    sent = np.zeros((f.n, 2))  # the accelerations broadcast in the last round
     rounds = 200 if law == "eta2" else 1
     for _ in range(rounds):
         new = np.empty_like(sent)
@@ -265,8 +273,14 @@ def test_an_agent_refuses_a_missing_neighbour_signal():
     agent = agents_for(ctrl("eta1", ring()))[0]
     assert agent.neighbours == (3, 1) and "pred_velocity" in agent.required
     with pytest.raises(InputError, match="needs pred_velocity"):
-        agent.command([0, 0, 0.5, 0], 0, pred_position=[[0.3, 0], [0.1, 0.2]], pred_velocity=[[0.5, 0], [np.nan, 0]],
-                      path_velocity=[0.1, 0], path_acceleration=[0, 0])
+        agent.command(
+            [0, 0, 0.5, 0],
+            0,
+            pred_position=[[0.3, 0], [0.1, 0.2]],
+            pred_velocity=[[0.5, 0], [np.nan, 0]],
+            path_velocity=[0.1, 0],
+            path_acceleration=[0, 0],
+        )
 
 
 # ---------------------------------------------------------------------------------------------- rigid motions
@@ -295,17 +309,36 @@ def test_rigid_motion_of_scene_and_offsets_leaves_the_errors_unchanged(law, angl
     f = load_preset("graph-5").controller.formation
     platoon = _graph_examples()["platoon"]
     for form in (f, platoon):
-        x0 = np.column_stack([form.slots() + np.random.default_rng(1).normal(scale=0.04, size=(form.n, 2)),
-                              np.zeros(form.n), np.zeros(form.n)])
-        base = simulate(ctrl(law, form, theta_reading="atan2"), Parabola(), x0, 2.4, method="sampled",
-                        control_period=0.01, output_dt=0.01)
+        x0 = np.column_stack(
+            [
+                form.slots() + np.random.default_rng(1).normal(scale=0.04, size=(form.n, 2)),
+                np.zeros(form.n),
+                np.zeros(form.n),
+            ]
+        )
+        base = simulate(
+            ctrl(law, form, theta_reading="atan2"),
+            Parabola(),
+            x0,
+            2.4,
+            method="sampled",
+            control_period=0.01,
+            output_dt=0.01,
+        )
         c, s = math.cos(angle), math.sin(angle)
         R = np.array([[c, -s], [s, c]])
         moved_x0 = x0.copy()
         moved_x0[:, :2] = x0[:, :2] @ R.T + shift
         moved_x0[:, 3] += angle
-        moved = simulate(ctrl(law, _moved_formation(form, R), theta_reading="atan2"), _Moved(Parabola(), angle, shift),
-                         moved_x0, 2.4, method="sampled", control_period=0.01, output_dt=0.01)
+        moved = simulate(
+            ctrl(law, _moved_formation(form, R), theta_reading="atan2"),
+            _Moved(Parabola(), angle, shift),
+            moved_x0,
+            2.4,
+            method="sampled",
+            control_period=0.01,
+            output_dt=0.01,
+        )
         assert moved.switches and [ev[1:] for ev in moved.switches] == [ev[1:] for ev in base.switches]
         np.testing.assert_allclose(moved.errors @ R, base.errors, atol=1e-9)
 
@@ -321,28 +354,41 @@ def _edge(robot, neighbour, offset=(0.0, 0.0), weight=1.0):
     return {"robot": robot, "neighbour": neighbour, "weight": weight, "offset": list(offset)}
 
 
-GOOD = [_edge(4, 5, (-0.2, 0.2)), _edge(3, 5, (-0.2, -0.2)), _edge(2, 4, (-0.2, 0.2)), _edge(2, 3, (-0.2, 0.6)),
-        _edge(1, 3, (-0.2, -0.2)), _edge(1, 4, (-0.2, -0.6))]
+GOOD = [
+    _edge(4, 5, (-0.2, 0.2)),
+    _edge(3, 5, (-0.2, -0.2)),
+    _edge(2, 4, (-0.2, 0.2)),
+    _edge(2, 3, (-0.2, 0.6)),
+    _edge(1, 3, (-0.2, -0.2)),
+    _edge(1, 4, (-0.2, -0.6)),
+]
 
 
-@pytest.mark.parametrize("edges, match", [
-    (GOOD, None),
-    ([*GOOD[:2], _edge(2, 1, (0.0, 0.8)), _edge(1, 2, (0.0, -0.8))],
-     "R1, R2 cannot reach the leader R5 by following the formation's edges"),
-    (GOOD[:4], "formation has 2 robots that follow no one (R1, R5): it needs exactly one leader"),
-    ([*GOOD, _edge(5, 4, (0.2, -0.2))], "every robot of the formation follows another one"),
-    ([*GOOD[:5], _edge(1, 1)], "formation.edges[6]: R1 follows itself (a self-loop)"),
-    ([*GOOD[:5], _edge(1, 4, (-0.2, -0.6), weight=0.0)], "formation.edges[6].weight (R1 -> R4) must be > 0"),
-    ([*GOOD[:5], _edge(1, 4, (-0.2, -0.6), weight=-2.0)], "got -2.0"),
-    ([*GOOD, _edge(1, 4, (-0.2, -0.6))], "formation.edges[7] repeats the edge R1 -> R4 of formation.edges[6]"),
-    ([*GOOD[:5], _edge(1, 4, (-0.2, -0.5))],
-     "the offsets around the cycle R1 - R3 - R5 - R4 - R1 do not describe one rigid shape: going round it they add "
-     "up to [0, -0.1] m instead of 0 (tolerance 1e-06 m)"),
-    ([*GOOD[:5], _edge(1, 7)], "formation.edges[6].neighbour must be a robot number 1..5"),
-    ([*GOOD[:5], {"robot": 1, "neighbor": 4, "offset": [0, 0]}], "did you mean 'neighbour'"),
-    ([*GOOD[:5], {"robot": 1, "neighbour": 4}], "formation.edges[6] needs an offset [x, y]"),
-    ([], "formation kind = 'graph' needs [[formation.edges]] tables"),
-])
+@pytest.mark.parametrize(
+    "edges, match",
+    [
+        (GOOD, None),
+        (
+            [*GOOD[:2], _edge(2, 1, (0.0, 0.8)), _edge(1, 2, (0.0, -0.8))],
+            "R1, R2 cannot reach the leader R5 by following the formation's edges",
+        ),
+        (GOOD[:4], "formation has 2 robots that follow no one (R1, R5): it needs exactly one leader"),
+        ([*GOOD, _edge(5, 4, (0.2, -0.2))], "every robot of the formation follows another one"),
+        ([*GOOD[:5], _edge(1, 1)], "formation.edges[6]: R1 follows itself (a self-loop)"),
+        ([*GOOD[:5], _edge(1, 4, (-0.2, -0.6), weight=0.0)], "formation.edges[6].weight (R1 -> R4) must be > 0"),
+        ([*GOOD[:5], _edge(1, 4, (-0.2, -0.6), weight=-2.0)], "got -2.0"),
+        ([*GOOD, _edge(1, 4, (-0.2, -0.6))], "formation.edges[7] repeats the edge R1 -> R4 of formation.edges[6]"),
+        (
+            [*GOOD[:5], _edge(1, 4, (-0.2, -0.5))],
+            "the offsets around the cycle R1 - R3 - R5 - R4 - R1 do not describe one rigid shape: going round it they "
+            "add up to [0, -0.1] m instead of 0 (tolerance 1e-06 m)",
+        ),
+        ([*GOOD[:5], _edge(1, 7)], "formation.edges[6].neighbour must be a robot number 1..5"),
+        ([*GOOD[:5], {"robot": 1, "neighbor": 4, "offset": [0, 0]}], "did you mean 'neighbour'"),
+        ([*GOOD[:5], {"robot": 1, "neighbour": 4}], "formation.edges[6] needs an offset [x, y]"),
+        ([], "formation kind = 'graph' needs [[formation.edges]] tables"),
+    ],
+)
 def test_bad_graphs_are_refused_with_one_line(edges, match, tmp_path, capsys):
     import tomli_w
 
@@ -382,9 +428,12 @@ def test_slots_give_the_offsets_and_the_saved_scenario_is_explicit():
     slots = [[-0.4, -0.4], [-0.4, 0.4], [-0.2, -0.2], [-0.2, 0.2], [0.0, 0.0]]
     edges = [{"robot": e["robot"], "neighbour": e["neighbour"], "weight": e["weight"]} for e in GOOD]
     sc = Scenario.from_dict(_graph_data(edges, slots=slots))
-    np.testing.assert_allclose(sc.controller.formation.edges.offset,
-                               Scenario.from_dict(_graph_data(GOOD)).controller.formation.edges.offset, atol=1e-15)
-    again = Scenario.from_dict(sc.to_dict())                    # offsets written out: re-loads as is
+    np.testing.assert_allclose(
+        sc.controller.formation.edges.offset,
+        Scenario.from_dict(_graph_data(GOOD)).controller.formation.edges.offset,
+        atol=1e-15,
+    )
+    again = Scenario.from_dict(sc.to_dict())  # offsets written out: re-loads as is
     assert "slots" not in sc.to_dict()["formation"] and all("offset" in e for e in sc.to_dict()["formation"]["edges"])
     assert again.controller.formation.structure == sc.controller.formation.structure
     with pytest.raises(InputError, match=r"formation.edges\[1\].offset does not go with formation.slots"):
@@ -393,17 +442,18 @@ def test_slots_give_the_offsets_and_the_saved_scenario_is_explicit():
 
 def test_named_patterns_with_two_neighbours():
     braced = Formation.shape("wedge", 5, 0.3, neighbours="two-ahead", weights=(2.0, 1.0))
-    assert braced.links() == [(0, 2), (0, 3), (1, 3), (1, 2), (2, 4), (3, 4)]   # the rear rank follows both
+    assert braced.links() == [(0, 2), (0, 3), (1, 3), (1, 2), (2, 4), (3, 4)]  # the rear rank follows both
     assert braced.is_acyclic and not braced.is_tree
     plf = Formation.shape("line", 4, 0.3, neighbours="ahead+leader")
     assert plf.links() == [(0, 1), (0, 3), (1, 2), (1, 3), (2, 3)]
     platoon = Formation.shape("line", 4, 0.3, neighbours="both-sides")
     assert platoon.components == ((3,), (0, 1, 2))
-    for f in (braced, plf, platoon):   # the same slots as the tree of the shape
+    for f in (braced, plf, platoon):  # the same slots as the tree of the shape
         np.testing.assert_allclose(f.slots(), Formation.shape(f.kind, f.n, 0.3).slots(), atol=1e-15)
-    sc = load_preset("paper-4.1").with_override("formation", {"kind": "wedge", "spacing": 0.3,
-                                                               "neighbours": "both-sides", "weights": [1, 0.5]})
-    assert sc.controller.formation.structure[1] == ((0, 2), (1, 2))   # 3 robots: no robot behind another
+    sc = load_preset("paper-4.1").with_override(
+        "formation", {"kind": "wedge", "spacing": 0.3, "neighbours": "both-sides", "weights": [1, 0.5]}
+    )
+    assert sc.controller.formation.structure[1] == ((0, 2), (1, 2))  # 3 robots: no robot behind another
     with pytest.raises(InputError, match="formation.neighbours must be one of"):
         load_preset("paper-4.1").with_override("formation", {"kind": "line", "spacing": 0.3, "neighbours": "all"})
     with pytest.raises(InputError, match="formation.edges does not go with kind = 'chain'; use kind = 'graph'"):
@@ -502,7 +552,7 @@ def test_graph_5_runs_converges_and_has_followers_with_two_neighbours(tmp_path, 
 
     metrics = json.loads((tmp_path / "g5" / "metrics.json").read_text())
     assert metrics["final_formation_error"] < 1e-5
-    assert metrics["J_integral"] == pytest.approx(0.1489, abs=2e-3)   # docs/graphs.md
+    assert metrics["J_integral"] == pytest.approx(0.1489, abs=2e-3)  # docs/graphs.md
     capsys.readouterr()
 
 
@@ -513,4 +563,4 @@ def test_eta2_directed_cycle_converges_in_simulation():
     res = simulate(ctrl("eta2", f), path, x0, 12.0, output_dt=0.05)
     assert not res.switches
     total = np.linalg.norm(res.errors.reshape(res.t.size, -1), axis=1)
-    assert total[-1] < 2e-3 * total[0]    # the leader's pole -0.697: e^(-0.697 * 12) = 2e-4
+    assert total[-1] < 2e-3 * total[0]  # the leader's pole -0.697: e^(-0.697 * 12) = 2e-4

@@ -142,12 +142,15 @@ def test_gains_must_be_positive(field):
     assert getattr(Gains(**kwargs, allow_unstable=True), field) == -1.0
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    ({"delta": 0.0}, "controller.delta must be > 0"),
-    ({"delta": 0.1, "delta_exit": 0.05}, "delta_exit must be >= controller.delta"),
-    ({"delta": 0.1, "theta_reading": "tan"}, "theta_reading must be one of"),
-    ({"delta": 0.1, "eta4_reading": "x"}, "eta4_reading must be one of"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"delta": 0.0}, "controller.delta must be > 0"),
+        ({"delta": 0.1, "delta_exit": 0.05}, "delta_exit must be >= controller.delta"),
+        ({"delta": 0.1, "theta_reading": "tan"}, "theta_reading must be one of"),
+        ({"delta": 0.1, "eta4_reading": "x"}, "eta4_reading must be one of"),
+    ],
+)
 def test_commutation_validated(kwargs, match):
     with pytest.raises(InputError, match=match):
         Commutation(**kwargs)

@@ -78,16 +78,19 @@ def test_waypoints_interpolate_and_are_C2():
     np.testing.assert_allclose([dm_after, ddm_after], 0.0)
 
 
-@pytest.mark.parametrize("spec,match", [
-    ({"kind": "parabolla"}, "did you mean 'parabola'"),
-    ({"kind": "parabola", "amplitud": 0.1}, "did you mean 'amplitude'"),
-    ({"kind": "parabola", "period": -1}, "path.period must be > 0"),
-    ({"kind": "circle", "radius": float("nan")}, "path.radius must be a finite number"),
-    ({"kind": "expression", "x": "sin(q*t)", "y": "t"}, "the unknown name 'q' at position 5"),
-    ({"kind": "expression", "x": "sin(", "y": "t"}, "not a valid expression"),
-    ({"kind": "waypoints", "times": [0, 0], "points": [[0, 0], [1, 1]]}, "strictly increasing"),
-    ({"kind": "waypoints", "times": [0, 1], "points": [[0, 0]]}, "one per time"),
-])
+@pytest.mark.parametrize(
+    "spec,match",
+    [
+        ({"kind": "parabolla"}, "did you mean 'parabola'"),
+        ({"kind": "parabola", "amplitud": 0.1}, "did you mean 'amplitude'"),
+        ({"kind": "parabola", "period": -1}, "path.period must be > 0"),
+        ({"kind": "circle", "radius": float("nan")}, "path.radius must be a finite number"),
+        ({"kind": "expression", "x": "sin(q*t)", "y": "t"}, "the unknown name 'q' at position 5"),
+        ({"kind": "expression", "x": "sin(", "y": "t"}, "not a valid expression"),
+        ({"kind": "waypoints", "times": [0, 0], "points": [[0, 0], [1, 1]]}, "strictly increasing"),
+        ({"kind": "waypoints", "times": [0, 1], "points": [[0, 0]]}, "one per time"),
+    ],
+)
 def test_bad_path_specs(spec, match):
     with pytest.raises(InputError, match=match):
         path_from_spec(spec)

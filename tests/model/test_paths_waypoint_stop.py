@@ -15,7 +15,7 @@ def test_the_path_rests_on_a_repeated_point_between_its_two_times():
     t = np.linspace(2.0, 4.0, 41)
     m, dm, ddm = path.evaluate(t)
     assert np.array_equal(m, np.tile([1.0, 0.0], (t.size, 1)))
-    assert not dm.any() and not ddm[1:-1].any()   # m'' jumps at the stop's two ends (C^1 there, as at the ends)
+    assert not dm.any() and not ddm[1:-1].any()  # m'' jumps at the stop's two ends (C^1 there, as at the ends)
     # the pieces on both sides come to rest at the stop: the speed is continuous through it
     _, dm_near, _ = path.evaluate(np.array([2.0 - 1e-6, 4.0 + 1e-6]))
     assert np.abs(dm_near).max() < 1e-5
@@ -44,12 +44,22 @@ def test_without_a_repeated_point_the_path_is_the_plain_spline():
 def test_a_formation_stops_at_the_repeated_waypoint():
     from unimarch.config.presets import load_preset
 
-    sc = load_preset("paper-4.1").with_overrides([
-        ("path", {"kind": "waypoints", "times": [0.0, 4.0, 8.0, 12.0], "points": [[0, 0], [0.4, 0], [0.4, 0],
-                                                                                    [0.8, 0.2]]}),
-        ("simulation.t_final", 12.0), ("simulation.method", "rk4")])
+    sc = load_preset("paper-4.1").with_overrides(
+        [
+            (
+                "path",
+                {
+                    "kind": "waypoints",
+                    "times": [0.0, 4.0, 8.0, 12.0],
+                    "points": [[0, 0], [0.4, 0], [0.4, 0], [0.8, 0.2]],
+                },
+            ),
+            ("simulation.t_final", 12.0),
+            ("simulation.method", "rk4"),
+        ]
+    )
     result = sc.run()
     during = (result.t > 6.5) & (result.t < 8.0)
     leader = result.formation.leader
-    assert np.abs(result.path[during, 1]).max() == 0.0            # m' = 0 while the point is held
+    assert np.abs(result.path[during, 1]).max() == 0.0  # m' = 0 while the point is held
     assert np.abs(result.states[during, leader, 2]).max() < 0.05  # the leader has nearly stopped (m/s)

@@ -48,8 +48,9 @@ def test_apply_matches_matrix(rng):
     inputs = rng.normal(size=(7, 3, 2))
     A = decoupling_matrix(state[..., 3], state[..., 2])
     np.testing.assert_allclose(apply_decoupling(state, inputs), np.einsum("...ij,...j->...i", A, inputs))
-    np.testing.assert_allclose(apply_decoupling_inverse(state, apply_decoupling(state, inputs)), inputs,
-                               rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(
+        apply_decoupling_inverse(state, apply_decoupling(state, inputs)), inputs, rtol=1e-9, atol=1e-9
+    )
 
 
 def test_extended_rhs_by_hand():

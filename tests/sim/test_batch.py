@@ -33,21 +33,25 @@ def _tree_scenario(law: str) -> Scenario:
     """Five robots, leader R3 in the middle, two branches (R2 <- R1 and R4 <- R5): a tree, not a chain."""
     data = load_preset("paper-4.1").to_dict()
     data["controller"]["law"] = law
-    data["formation"] = {"kind": "tree", "parents": [2, 3, 0, 3, 4],
-                         "offsets": [[-0.3, 0.0], [-0.3, 0.1], [0.0, 0.0], [-0.3, -0.1], [-0.3, 0.0]]}
-    data["robots"] = [{"x": -0.6, "y": 0.1, "xi": 0.0, "theta": 0.3},
-                      {"x": -0.25, "y": 0.12, "xi": 0.05, "theta": 0.0},
-                      {"x": 0.03, "y": 0.03, "xi": 0.0, "theta": 0.0},
-                      {"x": -0.33, "y": -0.1, "xi": -0.02, "theta": -0.5},
-                      {"x": -0.7, "y": -0.05, "xi": 0.0, "theta": 2.0}]
+    data["formation"] = {
+        "kind": "tree",
+        "parents": [2, 3, 0, 3, 4],
+        "offsets": [[-0.3, 0.0], [-0.3, 0.1], [0.0, 0.0], [-0.3, -0.1], [-0.3, 0.0]],
+    }
+    data["robots"] = [
+        {"x": -0.6, "y": 0.1, "xi": 0.0, "theta": 0.3},
+        {"x": -0.25, "y": 0.12, "xi": 0.05, "theta": 0.0},
+        {"x": 0.03, "y": 0.03, "xi": 0.0, "theta": 0.0},
+        {"x": -0.33, "y": -0.1, "xi": -0.02, "theta": -0.5},
+        {"x": -0.7, "y": -0.05, "xi": 0.0, "theta": 2.0},
+    ]
     return Scenario.from_dict(data)
 
 
 def _both(sc: Scenario, method: str, t_final: float, **kw):
     out = []
     for engine in ("numpy", "numba"):
-        out.append(simulate(sc.controller, sc.path, sc.initial_state, t_final, method=method, engine=engine,
-                            **kw))
+        out.append(simulate(sc.controller, sc.path, sc.initial_state, t_final, method=method, engine=engine, **kw))
     return out
 
 
@@ -69,8 +73,10 @@ METHOD_KW = {"rk4": {"dt": 0.005, "output_dt": 0.01}, "sampled": {"control_perio
 
 
 @pytest.mark.parametrize("method", ["rk4", "sampled"])
-@pytest.mark.parametrize("t_final, dt, output_dt, period", [(20.0, 0.001, 0.002, 0.02), (1.2345, 0.001, 0.0005, 0.02),
-                                                            (0.7, 0.003, 0.01, 0.03), (1.0, 0.001, 0.003, 0.03)])
+@pytest.mark.parametrize(
+    "t_final, dt, output_dt, period",
+    [(20.0, 0.001, 0.002, 0.02), (1.2345, 0.001, 0.0005, 0.02), (0.7, 0.003, 0.01, 0.03), (1.0, 0.001, 0.003, 0.03)],
+)
 def test_output_rows_of_the_path_table_are_the_output_instants(method, t_final, dt, output_dt, period):
     from unimarch.sim.batch import Grid
 
@@ -88,8 +94,9 @@ def test_a_result_does_not_share_memory_with_the_path_table_cache():
     first = simulate(sc.controller, sc.path, sc.initial_state, 1.0, **kw)
     first.path[:] = 0.0
     second = simulate(sc.controller, sc.path, sc.initial_state, 1.0, **kw)
-    ref = simulate(sc.controller, sc.path, sc.initial_state, 1.0, method="rk4", engine="numpy", dt=0.005,
-                   output_dt=0.01)
+    ref = simulate(
+        sc.controller, sc.path, sc.initial_state, 1.0, method="rk4", engine="numpy", dt=0.005, output_dt=0.01
+    )
     np.testing.assert_array_equal(second.path, ref.path)
     assert np.max(np.abs(second.states - ref.states)) <= TOL
 
@@ -150,9 +157,15 @@ def test_engines_agree_on_a_long_chain_with_eta2():
     data["controller"]["law"] = "eta2"
     data["formation"] = {"kind": "line", "spacing": 0.3}
     rng = np.random.default_rng(3)
-    data["robots"] = [{"x": -0.3 * (n - 1 - k) + float(rng.normal(0, 0.05)),
-                       "y": float(rng.normal(0, 0.05)), "xi": float(rng.uniform(-0.05, 0.1)),
-                       "theta": float(rng.uniform(-1, 1))} for k in range(n)]
+    data["robots"] = [
+        {
+            "x": -0.3 * (n - 1 - k) + float(rng.normal(0, 0.05)),
+            "y": float(rng.normal(0, 0.05)),
+            "xi": float(rng.uniform(-0.05, 0.1)),
+            "theta": float(rng.uniform(-1, 1)),
+        }
+        for k in range(n)
+    ]
     sc = Scenario.from_dict(data)
     ref, fast = _both(sc, "rk4", 2.0, dt=0.01, output_dt=0.01)
     _assert_same(ref, fast)
@@ -162,16 +175,26 @@ def test_engines_agree_on_a_long_chain_with_eta2():
 def test_batch_metrics_match_the_reference_metrics(kernel):
     from unimarch.sim.batch import run_batch
 
-    scs = [_scenario(controller__k0=k0, controller__law=law) for k0, law in [(2.0, "eta1"), (8.0, "eta2"),
-                                                                              (5.0, "eta3"), (1.0, "eta1")]]
+    scs = [
+        _scenario(controller__k0=k0, controller__law=law)
+        for k0, law in [(2.0, "eta1"), (8.0, "eta2"), (5.0, "eta3"), (1.0, "eta1")]
+    ]
     x0s = np.stack([s.initial_state for s in scs])
     x0s[1, :, 3] += 0.5
     # outputs every 10 steps: both engines take the metrics from every step whatever output_dt
-    batch = run_batch([s.controller for s in scs], [s.path for s in scs], x0s, method="rk4", t_final=4.0,
-                      dt=0.005, output_dt=0.05, kernel=kernel, block=3)  # block 3: two blocks, one padded
+    batch = run_batch(
+        [s.controller for s in scs],
+        [s.path for s in scs],
+        x0s,
+        method="rk4",
+        t_final=4.0,
+        dt=0.005,
+        output_dt=0.05,
+        kernel=kernel,
+        block=3,
+    )  # block 3: two blocks, one padded
     for r, s in enumerate(scs):
-        res = simulate(s.controller, s.path, x0s[r], 4.0, method="rk4", engine="numpy", dt=0.005,
-                       output_dt=0.05)
+        res = simulate(s.controller, s.path, x0s[r], 4.0, method="rk4", engine="numpy", dt=0.005, output_dt=0.05)
         m = compute_metrics(res)
         assert batch.J_integral[r] == pytest.approx(m["J_integral"], rel=1e-10)
         assert batch.final_error[r] == pytest.approx(m["final_formation_error"], rel=1e-8, abs=1e-12)
@@ -184,10 +207,12 @@ def test_batch_metrics_match_the_reference_metrics(kernel):
 def test_simd_batch_mixes_laws_readings_and_a_diverging_run():
     from unimarch.sim.batch import NONFINITE, OK, run_batch
 
-    overs = [{"controller__law": "eta2", "controller__angle_error": "raw"},
-             {"controller__law": "eta3", "controller__theta_reading": "atan2"},
-             {"controller__k0": 4e4, "controller__k1": 4e2},  # diverges at dt = 0.05
-             {"controller__eta4_reading": "printed", "controller__delta_exit": 0.03}]
+    overs = [
+        {"controller__law": "eta2", "controller__angle_error": "raw"},
+        {"controller__law": "eta3", "controller__theta_reading": "atan2"},
+        {"controller__k0": 4e4, "controller__k1": 4e2},  # diverges at dt = 0.05
+        {"controller__eta4_reading": "printed", "controller__delta_exit": 0.03},
+    ]
     scs = [_scenario(**o) for o in overs]
     x0s = np.stack([s.initial_state for s in scs])
     x0s[:, :, 3] = [3.0, -2.5, 0.4]
@@ -211,20 +236,33 @@ def test_simd_blocks_run_a_tree_as_the_numpy_reference():
     in one block of six lanes, against the numpy reference run by run."""
     from unimarch.sim.batch import run_batch
 
-    overs = [{"controller__law": "eta1"}, {"controller__law": "eta2", "controller__angle_error": "raw"},
-             {"controller__law": "eta3", "controller__theta_reading": "atan2"},
-             {"controller__law": "eta2", "controller__eta4_reading": "printed", "controller__delta_exit": 0.03},
-             {"controller__law": "eta1", "controller__k0": 2.0}, {"controller__law": "eta3", "controller__c1": 2.0}]
+    overs = [
+        {"controller__law": "eta1"},
+        {"controller__law": "eta2", "controller__angle_error": "raw"},
+        {"controller__law": "eta3", "controller__theta_reading": "atan2"},
+        {"controller__law": "eta2", "controller__eta4_reading": "printed", "controller__delta_exit": 0.03},
+        {"controller__law": "eta1", "controller__k0": 2.0},
+        {"controller__law": "eta3", "controller__c1": 2.0},
+    ]
     scs = [_tree_scenario("eta1").with_overrides([(k.replace("__", "."), v) for k, v in o.items()]) for o in overs]
     assert not scs[0].controller.formation.is_chain
     x0s = np.stack([s.initial_state for s in scs])
     x0s[1::2, :, 3] += [3.0, -2.5, 0.4, 2.9, -3.1]  # turned away: the wrapped and raw heading errors differ
     # outputs every 10 steps: both engines take the metrics from every step whatever output_dt
-    batch = run_batch([s.controller for s in scs], [s.path for s in scs], x0s, method="rk4", t_final=3.0,
-                      dt=0.005, output_dt=0.05, kernel="simd")
+    batch = run_batch(
+        [s.controller for s in scs],
+        [s.path for s in scs],
+        x0s,
+        method="rk4",
+        t_final=3.0,
+        dt=0.005,
+        output_dt=0.05,
+        kernel="simd",
+    )
     for r, s in enumerate(scs):
-        m = compute_metrics(simulate(s.controller, s.path, x0s[r], 3.0, method="rk4", engine="numpy", dt=0.005,
-                                     output_dt=0.05))
+        m = compute_metrics(
+            simulate(s.controller, s.path, x0s[r], 3.0, method="rk4", engine="numpy", dt=0.005, output_dt=0.05)
+        )
         assert batch.J_integral[r] == pytest.approx(m["J_integral"], rel=1e-10)
         assert batch.final_error[r] == pytest.approx(m["final_formation_error"], rel=1e-8)
         np.testing.assert_allclose(batch.time_in_eta4[r], m["time_in_eta4"], atol=1e-9)
@@ -261,10 +299,12 @@ def test_robot_lane_kernel_matches_the_reference_metrics(law):
 
     sc = _tree_scenario(law)
     x0 = sc.initial_state
-    b = run_batch([sc.controller], [sc.path], x0[None], method="rk4", t_final=3.0, dt=0.005, output_dt=0.1,
-                  kernel="lanes")
-    m = compute_metrics(simulate(sc.controller, sc.path, x0, 3.0, method="rk4", engine="numpy", dt=0.005,
-                                 output_dt=0.1))
+    b = run_batch(
+        [sc.controller], [sc.path], x0[None], method="rk4", t_final=3.0, dt=0.005, output_dt=0.1, kernel="lanes"
+    )
+    m = compute_metrics(
+        simulate(sc.controller, sc.path, x0, 3.0, method="rk4", engine="numpy", dt=0.005, output_dt=0.1)
+    )
     assert b.J_integral[0] == pytest.approx(m["J_integral"], rel=1e-10)
     assert b.final_error[0] == pytest.approx(m["final_formation_error"], rel=1e-8)
     np.testing.assert_allclose(b.time_in_eta4[0], m["time_in_eta4"], atol=1e-9)
@@ -273,8 +313,7 @@ def test_robot_lane_kernel_matches_the_reference_metrics(law):
     np.testing.assert_array_equal(b.switch_counts[0], m["mode_switches"])
     assert sum(m["mode_switches"]) > 0
     with pytest.raises(InputError, match="lanes"):
-        run_batch([sc.controller], [sc.path], x0[None], method="rk4", t_final=0.1, kernel="lanes",
-                  record=True)
+        run_batch([sc.controller], [sc.path], x0[None], method="rk4", t_final=0.1, kernel="lanes", record=True)
 
 
 def _big_formation(kind: str, n: int = 40, law: str = "eta2") -> Scenario:
@@ -291,14 +330,19 @@ def _big_formation(kind: str, n: int = 40, law: str = "eta2") -> Scenario:
         parents = [int(rng.integers(k + 1, min(k + 4, n))) for k in range(n - 1)] + [-1]
         offsets = np.column_stack([np.full(n, -0.3), rng.uniform(-0.2, 0.2, n)])
         offsets[-1] = 0.0
-        data["formation"] = {"kind": "tree", "parents": [q + 1 for q in parents],
-                             "offsets": offsets.tolist()}
+        data["formation"] = {"kind": "tree", "parents": [q + 1 for q in parents], "offsets": offsets.tolist()}
     z = np.zeros((n, 2))
     for k in range(n - 2, -1, -1):  # parents have higher indices
         z[k] = z[parents[k]] + offsets[k] + rng.normal(0, 0.03, 2)
-    data["robots"] = [{"x": float(z[k, 0]), "y": float(z[k, 1]),
-                       "xi": 0.0 if k % 3 == 0 else float(rng.choice([-1, 1]) * rng.uniform(0.03, 0.08)),
-                       "theta": float(rng.uniform(-1.5, 1.5))} for k in range(n)]
+    data["robots"] = [
+        {
+            "x": float(z[k, 0]),
+            "y": float(z[k, 1]),
+            "xi": 0.0 if k % 3 == 0 else float(rng.choice([-1, 1]) * rng.uniform(0.03, 0.08)),
+            "theta": float(rng.uniform(-1.5, 1.5)),
+        }
+        for k in range(n)
+    ]
     return Scenario.from_dict(data)
 
 
@@ -349,8 +393,9 @@ def test_robot_lane_kernel_runs_eta2_as_the_scalar_kernel(kind):
 def test_vectorised_sincos_matches_libm():
     from unimarch.sim.kernels.trig import vsincos as _vsincos
 
-    x = np.concatenate([np.linspace(-50, 50, 100_001), [0.0, -0.0, np.pi / 4, 3 * np.pi / 4, 1e4 + 0.3],
-                        [2e5, -3e7, 1e12]])  # the last three take the libm fallback
+    x = np.concatenate(
+        [np.linspace(-50, 50, 100_001), [0.0, -0.0, np.pi / 4, 3 * np.pi / 4, 1e4 + 0.3], [2e5, -3e7, 1e12]]
+    )  # the last three take the libm fallback
     c, s = np.empty_like(x), np.empty_like(x)
     _vsincos(x, c, s)
     assert np.max(np.abs(c - np.cos(x))) < 4e-16 * 8
@@ -399,8 +444,7 @@ def _reference_rhs(controller, path, t, y, mode):
 
 _PATHS = {
     "parabola": {"kind": "parabola", "amplitude": 0.1, "period": 10.0},
-    "circle": {"kind": "circle", "radius": 0.7, "period": 15.0, "center": [0.2, -0.1], "phase": 0.4,
-               "clockwise": True},
+    "circle": {"kind": "circle", "radius": 0.7, "period": 15.0, "center": [0.2, -0.1], "phase": 0.4, "clockwise": True},
     "line": {"kind": "line", "start": [0.1, 0.2], "velocity": [0.05, -0.02]},
 }
 
@@ -415,16 +459,26 @@ def test_compiled_continuous_rhs_is_the_numpy_vector_field(path_kind, law, readi
 
     theta_reading, eta4_reading, angle_error = reading
     sc = _tree_scenario(law) if tree else _scenario(controller__law=law)
-    sc = sc.with_overrides([("controller.theta_reading", theta_reading),
-                            ("controller.eta4_reading", eta4_reading),
-                            ("controller.angle_error", angle_error)])
+    sc = sc.with_overrides(
+        [
+            ("controller.theta_reading", theta_reading),
+            ("controller.eta4_reading", eta4_reading),
+            ("controller.angle_error", angle_error),
+        ]
+    )
     path = path_from_spec(_PATHS[path_kind])
     rhs = compiled_rhs(sc.controller, path)
     rng = np.random.default_rng(7)
     n = sc.controller.n
     for _ in range(40):
-        s = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n),
-                             rng.choice([-1, 1], n) * rng.uniform(0.02, 0.5, n), rng.uniform(-8, 8, n)])
+        s = np.column_stack(
+            [
+                rng.uniform(-1, 1, n),
+                rng.uniform(-1, 1, n),
+                rng.choice([-1, 1], n) * rng.uniform(0.02, 0.5, n),
+                rng.uniform(-8, 8, n),
+            ]
+        )
         mode = rng.integers(0, 2, n).astype(np.int8)
         t = float(rng.uniform(0, 30))
         ref = _reference_rhs(sc.controller, path, t, s.ravel(), mode)
@@ -439,8 +493,14 @@ def test_compiled_rhs_covers_the_analytic_paths_only():
     sc = _scenario()
     assert compiled_rhs(sc.controller, path_from_spec({"kind": "lemniscate"})) is None
     with pytest.raises(InputError, match="'numba' with method 'continuous' needs a path of kind"):
-        simulate(sc.controller, path_from_spec({"kind": "lemniscate"}), sc.initial_state, 1.0,
-                 method="continuous", engine="numba")
+        simulate(
+            sc.controller,
+            path_from_spec({"kind": "lemniscate"}),
+            sc.initial_state,
+            1.0,
+            method="continuous",
+            engine="numba",
+        )
 
 
 @pytest.mark.parametrize("law", ["eta1", "eta2", "eta3"])
@@ -471,8 +531,12 @@ def _ring_controller(law: str, w: float = 1.0):
     slots = np.vstack([np.c_[0.3 * np.cos(ang), 0.3 * np.sin(ang)], [0.0, 0.0]])
     edges = [(i, 3, 1.0, slots[i] - slots[3]) for i in range(3)]
     edges += [(i, (i + 1) % 3, w, slots[i] - slots[(i + 1) % 3]) for i in range(3)]
-    return GroupController(law=law, formation=Formation(n=4, edges=edges),
-                           gains=Gains(k0=5.0, k1=5.0, c0=3.0, c1=5.0, q0=2.0), commutation=Commutation(delta=0.017))
+    return GroupController(
+        law=law,
+        formation=Formation(n=4, edges=edges),
+        gains=Gains(k0=5.0, k1=5.0, c0=3.0, c1=5.0, q0=2.0),
+        commutation=Commutation(delta=0.017),
+    )
 
 
 def _ring_start():
@@ -480,8 +544,11 @@ def _ring_start():
     from unimarch.model.paths import Parabola
 
     m = Parabola(amplitude=0.1, period=10.0).evaluate(0.0)[0]
-    z = m + _ring_controller("eta1").formation.slots() + np.array([[0.05, -0.02], [-0.03, 0.04], [0.02, 0.03],
-                                                                    [0.01, -0.01]])
+    z = (
+        m
+        + _ring_controller("eta1").formation.slots()
+        + np.array([[0.05, -0.02], [-0.03, 0.04], [0.02, 0.03], [0.01, -0.01]])
+    )
     return np.column_stack([z, [0.0, 0.02, 0.0, 0.0], [0.4, -0.3, 1.2, 0.0]])
 
 
@@ -508,8 +575,9 @@ def test_engines_agree_on_a_graph_with_a_directed_cycle(law, method):
     from unimarch.model.paths import Parabola
 
     c, p = _ring_controller(law), Parabola(amplitude=0.1, period=10.0)
-    ref, fast = (simulate(c, p, _ring_start(), 1.0, method=method, engine=e, **METHOD_KW[method])
-                 for e in ("numpy", "numba"))
+    ref, fast = (
+        simulate(c, p, _ring_start(), 1.0, method=method, engine=e, **METHOD_KW[method]) for e in ("numpy", "numba")
+    )
     assert len(ref.switches) >= 3
     _assert_same(ref, fast)
 
@@ -534,8 +602,9 @@ def test_a_batch_of_graphs_with_different_weights_matches_each_reference_run():
 
 
 def test_a_diverging_graph_run_raises_the_same_error_in_both_engines():
-    sc = load_preset("graph-5").with_overrides([("controller.allow_unstable", True), ("controller.k0", -400.0),
-                                                ("controller.k1", -40.0)])
+    sc = load_preset("graph-5").with_overrides(
+        [("controller.allow_unstable", True), ("controller.k0", -400.0), ("controller.k1", -40.0)]
+    )
     errors = []
     for engine in ("numpy", "numba"):
         with pytest.raises(SimulationError, match="diverged at t = .* robot R") as info:

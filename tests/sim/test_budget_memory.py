@@ -29,8 +29,15 @@ def _line(n: int, **simulation) -> Scenario:
     if n != 3:
         data["formation"] = {"kind": "line", "spacing": 0.3}
         rng = np.random.default_rng(0)
-        data["robots"] = [{"x": -0.3 * (n - 1 - k) + float(rng.normal(0, 0.02)), "y": float(rng.normal(0, 0.02)),
-                           "xi": 0.0, "theta": 0.0} for k in range(n)]
+        data["robots"] = [
+            {
+                "x": -0.3 * (n - 1 - k) + float(rng.normal(0, 0.02)),
+                "y": float(rng.normal(0, 0.02)),
+                "xi": 0.0,
+                "theta": 0.0,
+            }
+            for k in range(n)
+        ]
     data["simulation"].update(simulation)
     return Scenario.from_dict(data)
 
@@ -58,7 +65,7 @@ def test_compute_metrics_holds_no_array_per_pair_of_robots():
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     per_robot_sample = 8 * (T + result.samples.t.size)
-    assert peak < 6 * n * per_robot_sample + 2e6, peak   # a few (K, n) temporaries; pairs would be ~n/2 times more
+    assert peak < 6 * n * per_robot_sample + 2e6, peak  # a few (K, n) temporaries; pairs would be ~n/2 times more
 
 
 def test_timeseries_csv_formats_a_bounded_number_of_rows_at_a_time(tmp_path):
@@ -71,7 +78,7 @@ def test_timeseries_csv_formats_a_bounded_number_of_rows_at_a_time(tmp_path):
     tracemalloc.stop()
     rows = result.modes.size
     assert rows == 51_000
-    assert peak < 8e6, peak     # 5000 rows of Python objects (~0.5 kB each); all 51000 rows were ~25 MB
+    assert peak < 8e6, peak  # 5000 rows of Python objects (~0.5 kB each); all 51000 rows were ~25 MB
     with (tmp_path / "ts.csv").open() as fh:
         assert sum(1 for _ in fh) == rows + 1
 
@@ -99,18 +106,22 @@ print(json.dumps({{"T": int(r.t.size), "K": int(r.samples.t.size), "peak": peak}
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("n, sim", [
-    (3, {"method": "rk4", "t_final": 2.0, "engine": "numba"}),
-    (100, {"method": "rk4", "t_final": 1.0, "engine": "numba"}),
-    (300, {"method": "sampled", "t_final": 1.0, "engine": "numba", "output_dt": 0.002}),
-    (1000, {"method": "rk4", "t_final": 0.3, "engine": "numba"}),
-    (300, {"method": "rk4", "t_final": 0.4, "engine": "numpy"}),
-], ids=["3-rk4", "100-rk4", "300-sampled", "1000-rk4", "300-rk4-numpy"])
+@pytest.mark.parametrize(
+    "n, sim",
+    [
+        (3, {"method": "rk4", "t_final": 2.0, "engine": "numba"}),
+        (100, {"method": "rk4", "t_final": 1.0, "engine": "numba"}),
+        (300, {"method": "sampled", "t_final": 1.0, "engine": "numba", "output_dt": 0.002}),
+        (1000, {"method": "rk4", "t_final": 0.3, "engine": "numba"}),
+        (300, {"method": "rk4", "t_final": 0.4, "engine": "numpy"}),
+    ],
+    ids=["3-rk4", "100-rk4", "300-sampled", "1000-rk4", "300-rk4-numpy"],
+)
 def test_memory_estimate_covers_the_measured_peak_within_2x(n, sim):
     """A run, its metrics and its data files in a fresh process: peak RSS <= estimate <= 2 x peak."""
     import inspect
 
-    code = _MEASURE.format(line=inspect.getsource(_line), n=n, sim=sim)   # no pytest or hypothesis loaded
+    code = _MEASURE.format(line=inspect.getsource(_line), n=n, sim=sim)  # no pytest or hypothesis loaded
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     got = json.loads(done.stdout.strip().splitlines()[-1])

@@ -29,13 +29,20 @@ FORMATIONS = {
     "chain3": Formation.chain([[-0.2, 0.2], [0.2, 0.2]]),
     "tree6": Formation(parents=(-1, 0, 0, 1, 1, 2), offsets=np.random.default_rng(3).normal(size=(6, 2))),
 }
-READINGS = [dict(theta_reading=a, eta4_reading=b, angle_error=c)
-            for a, b, c in itertools.product(("atan", "atan2"), ("derivative", "printed"), ("wrapped", "raw"))]
+READINGS = [
+    dict(theta_reading=a, eta4_reading=b, angle_error=c)
+    for a, b, c in itertools.product(("atan", "atan2"), ("derivative", "printed"), ("wrapped", "raw"))
+]
 
 
 def controller(law, formation, **kw):
-    return GroupController(law=law, formation=formation, gains=Gains(k0=16.0, k1=8.0, c0=16.0, c1=8.0, q0=2.0),
-                           commutation=Commutation(delta=0.03, **kw.pop("comm", {})), **kw)
+    return GroupController(
+        law=law,
+        formation=formation,
+        gains=Gains(k0=16.0, k1=8.0, c0=16.0, c1=8.0, q0=2.0),
+        commutation=Commutation(delta=0.03, **kw.pop("comm", {})),
+        **kw,
+    )
 
 
 @pytest.mark.parametrize("law", [Law.ETA1, Law.ETA2, Law.ETA3])
@@ -50,8 +57,9 @@ def test_the_compiled_law_equals_the_numpy_law(law, shape, reading):
     assert compiled is not None, why
     n = ctrl.n
     for row, t in enumerate(times):
-        state = np.column_stack([rng.normal(size=(n, 2)), rng.uniform(0.05, 1.0, n) * rng.choice([-1, 1], n),
-                                 rng.uniform(-4, 4, n)])
+        state = np.column_stack(
+            [rng.normal(size=(n, 2)), rng.uniform(0.05, 1.0, n) * rng.choice([-1, 1], n), rng.uniform(-4, 4, n)]
+        )
         mode = rng.choice([Mode.MARCHING, Mode.ETA4], size=n).astype(np.int8)
         want, _ = ctrl.control(state, mode, *path.evaluate(t))
         got = compiled.control(state, mode, row)
@@ -60,11 +68,18 @@ def test_the_compiled_law_equals_the_numpy_law(law, shape, reading):
 
 def test_what_the_compiled_law_does_not_cover_keeps_the_numpy_law():
     path = Parabola(amplitude=0.1, period=10.0)
-    ring = Formation(n=3, edges=[(0, 2, 1.0, (0.2, 0.0)), (1, 2, 1.0, (0.0, 0.2)), (0, 1, 0.5, (0.2, -0.2)),
-                                 (1, 0, 0.5, (-0.2, 0.2))])
-    cases = {"avoidance": controller(Law.ETA1, FORMATIONS["chain3"], avoidance=Avoidance(
-                               detection_radius=0.1, safety_distance=0.05, radial_gain=0.5, tangential_gain=0.5)),
-             "tree formations": controller(Law.ETA1, ring)}
+    ring = Formation(
+        n=3,
+        edges=[(0, 2, 1.0, (0.2, 0.0)), (1, 2, 1.0, (0.0, 0.2)), (0, 1, 0.5, (0.2, -0.2)), (1, 0, 0.5, (-0.2, 0.2))],
+    )
+    cases = {
+        "avoidance": controller(
+            Law.ETA1,
+            FORMATIONS["chain3"],
+            avoidance=Avoidance(detection_radius=0.1, safety_distance=0.05, radial_gain=0.5, tangential_gain=0.5),
+        ),
+        "tree formations": controller(Law.ETA1, ring),
+    }
     for words, ctrl in cases.items():
         law, why = compiled_law(ctrl, path, np.zeros(1))
         assert law is None and words in why
@@ -74,7 +89,7 @@ def test_a_non_finite_input_raises_the_reference_error():
     ctrl = controller(Law.ETA1, FORMATIONS["chain3"])
     path = Parabola(amplitude=0.1, period=10.0)
     compiled, _ = compiled_law(ctrl, path, np.zeros(1))
-    state = np.array([[0.0, 0.0, 0.0, 0.0], [0.1, 0.0, 0.5, 0.0], [0.2, 0.0, 0.5, 0.0]])   # R1 marching at xi 0
+    state = np.array([[0.0, 0.0, 0.0, 0.0], [0.1, 0.0, 0.5, 0.0], [0.2, 0.0, 0.5, 0.0]])  # R1 marching at xi 0
     mode = np.zeros(3, dtype=np.int8)
     with pytest.raises(Exception) as want:
         ctrl.control(state, mode, *path.evaluate(0.0))
@@ -86,8 +101,9 @@ def test_physics_runs_the_same_trajectory_through_either_law():
     pytest.importorskip("mujoco")
     from unimarch.config.presets import load_preset
 
-    sc = load_preset("paper-4.1").with_overrides([("simulation.method", "physics"), ("robot.preset", "ysr-a-assumed"),
-                                                  ("simulation.t_final", 3.0)])
+    sc = load_preset("paper-4.1").with_overrides(
+        [("simulation.method", "physics"), ("robot.preset", "ysr-a-assumed"), ("simulation.t_final", 3.0)]
+    )
     a, b = (sc.with_override("simulation.engine", e).run() for e in ("numpy", "numba"))
     assert np.max(np.abs(a.states - b.states)) < 1e-10
     assert [s.t for s in a.switches] == [s.t for s in b.switches]

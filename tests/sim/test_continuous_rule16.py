@@ -22,8 +22,13 @@ WEDGE5 = {  # the scenario of the report: eta2 on a circle, a wedge of five, rob
     "path": {"kind": "circle", "radius": 1.0, "period": 20.0, "center": [0.0, 0.0]},
     "formation": {"kind": "wedge", "spacing": 0.3},
     "simulation": {"method": "continuous", "t_final": 30.0},
-    "robots": [{"x": 0.5, "y": -0.4, "theta": 0.5}, {"x": 0.6, "y": 0.3}, {"x": 0.7, "y": -0.1, "theta": 1.0},
-               {"x": 0.8, "y": 0.2}, {"x": 1.1, "y": 0.05, "theta": 1.57}],
+    "robots": [
+        {"x": 0.5, "y": -0.4, "theta": 0.5},
+        {"x": 0.6, "y": 0.3},
+        {"x": 0.7, "y": -0.1, "theta": 1.0},
+        {"x": 0.8, "y": 0.2},
+        {"x": 1.1, "y": 0.05, "theta": 1.57},
+    ],
 }
 
 
@@ -53,7 +58,7 @@ def test_with_hysteresis_the_wedge_keeps_rule_16_and_agrees_with_rk4():
     _rule_16_holds(cont, sc.controller.commutation)
     rk4 = sc.with_overrides([("simulation.method", "rk4"), ("simulation.dt", 0.001)]).run()
     j_c, j_r = compute_metrics(cont)["J_integral"], compute_metrics(rk4)["J_integral"]
-    assert j_c == pytest.approx(j_r, rel=0.02)   # rk4 switches on its 1 ms grid: O(h) in the switch times
+    assert j_c == pytest.approx(j_r, rel=0.02)  # rk4 switches on its 1 ms grid: O(h) in the switch times
     assert j_c < 1.0
 
 
@@ -87,8 +92,11 @@ _PATHS = {
     "parabola": {"kind": "parabola", "amplitude": 0.1, "period": 10.0},
     "circle": {"kind": "circle", "radius": 1.0, "period": 20.0},
     "lemniscate": {"kind": "lemniscate", "amplitude": 1.0, "period": 30.0},
-    "waypoints": {"kind": "waypoints", "times": [0.0, 2.0, 4.0, 6.0],
-                  "points": [[0.0, 0.0], [0.4, 0.2], [0.8, 0.0], [1.2, 0.3]]},
+    "waypoints": {
+        "kind": "waypoints",
+        "times": [0.0, 2.0, 4.0, 6.0],
+        "points": [[0.0, 0.0], [0.4, 0.2], [0.8, 0.0], [1.2, 0.3]],
+    },
 }
 
 
@@ -103,14 +111,24 @@ def scenarios(draw):
     rng = np.random.default_rng(draw(st.integers(0, 2**31)))
     robots = []
     for k in range(n):
-        robots.append({"x": float(-0.3 * (n - 1 - k) + rng.normal(0, 0.05)), "y": float(rng.normal(0, 0.05)),
-                       "xi": 0.0 if at_rest else float(rng.uniform(0.05, 0.3)),
-                       "theta": float(rng.uniform(-np.pi, np.pi))})
+        robots.append(
+            {
+                "x": float(-0.3 * (n - 1 - k) + rng.normal(0, 0.05)),
+                "y": float(rng.normal(0, 0.05)),
+                "xi": 0.0 if at_rest else float(rng.uniform(0.05, 0.3)),
+                "theta": float(rng.uniform(-np.pi, np.pi)),
+            }
+        )
     ctrl = {"law": law, "k0": 5.0, "k1": 5.0, "c0": 3.0, "c1": 5.0, "q0": 2.0, "delta": 0.017}
     if hysteresis:
         ctrl["delta_exit"] = 0.025
-    return {"controller": ctrl, "path": _PATHS[path], "formation": {"kind": shape, "spacing": 0.3},
-            "simulation": {"method": "continuous", "t_final": 3.0}, "robots": robots}
+    return {
+        "controller": ctrl,
+        "path": _PATHS[path],
+        "formation": {"kind": shape, "spacing": 0.3},
+        "simulation": {"method": "continuous", "t_final": 3.0},
+        "robots": robots,
+    }
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -132,17 +150,29 @@ def test_random_scenarios_keep_rule_16_and_agree_with_rk4_or_stop_with_the_slidi
     assert m["J_integral"] == pytest.approx(compute_metrics(rk4)["J_integral"], rel=0.05)
 
 
-@pytest.mark.parametrize("preset, method, engine", [("paper-4.1", "continuous", "auto"), ("paper-4.3", "rk4", "numpy"),
-                                                    ("paper-4.3", "sampled", "numpy")])
+@pytest.mark.parametrize(
+    "preset, method, engine",
+    [("paper-4.1", "continuous", "auto"), ("paper-4.3", "rk4", "numpy"), ("paper-4.3", "sampled", "numpy")],
+)
 def test_metrics_do_not_depend_on_the_output_grid(preset, method, engine):
     from unimarch.config.presets import load_preset
 
-    keys = ("J_integral", "max_formation_error", "settling_time_2pct", "peak_abs_u", "peak_abs_w", "peak_abs_xi",
-            "time_in_eta4", "mode_switches")
-    base = load_preset(preset).with_overrides([("simulation.method", method), ("simulation.engine", engine),
-                                               ("simulation.t_final", 6.0)])
-    got = [compute_metrics(base.with_override("simulation.output_dt", dt).run(), base.robot)
-           for dt in (0.002, 0.5, 2.0)]
+    keys = (
+        "J_integral",
+        "max_formation_error",
+        "settling_time_2pct",
+        "peak_abs_u",
+        "peak_abs_w",
+        "peak_abs_xi",
+        "time_in_eta4",
+        "mode_switches",
+    )
+    base = load_preset(preset).with_overrides(
+        [("simulation.method", method), ("simulation.engine", engine), ("simulation.t_final", 6.0)]
+    )
+    got = [
+        compute_metrics(base.with_override("simulation.output_dt", dt).run(), base.robot) for dt in (0.002, 0.5, 2.0)
+    ]
     for m in got[1:]:
         for k in keys:
             np.testing.assert_allclose(m[k], got[0][k], rtol=1e-12, err_msg=k)
@@ -170,8 +200,12 @@ def test_a_clamped_waypoint_path_starts_exactly_at_rest():
     assert np.all(dm[[0, 2]] == 0.0) and np.all(dm[1] != 0.0)
     ref = heading_reference(dm, ddm)
     assert np.all(np.abs(ref.theta_dot) < 10.0)
-    data = {**WEDGE5, "path": _PATHS["waypoints"], "formation": {"kind": "line", "spacing": 0.3},
-            "simulation": {"method": "rk4", "t_final": 6.0}}
+    data = {
+        **WEDGE5,
+        "path": _PATHS["waypoints"],
+        "formation": {"kind": "line", "spacing": 0.3},
+        "simulation": {"method": "rk4", "t_final": 6.0},
+    }
     for method in ("rk4", "sampled"):
         res = Scenario.from_dict(data).with_override("simulation.method", method).run()
         assert compute_metrics(res)["final_formation_error"] < 0.05

@@ -33,8 +33,14 @@ def test_paper_4_3_warns_once_naming_robot_time_value_and_fix(paper43):
     line = r.warnings[0]
     rotation, robot, t = peak_held_rotation(r, 0.02)
     assert rotation > 10 * HELD_ROTATION_LIMIT
-    for part in (f"R{robot + 1}", f"t = {t:.4g} s", f"{rotation:.3g} rad", "simulation.control_period",
-                 "delta_exit", "robot.max_wheel_speed"):
+    for part in (
+        f"R{robot + 1}",
+        f"t = {t:.4g} s",
+        f"{rotation:.3g} rad",
+        "simulation.control_period",
+        "delta_exit",
+        "robot.max_wheel_speed",
+    ):
         assert part in line, part
     assert held_rotation_warning(r, 0.02, limit=rotation * 1.01) is None
 
@@ -49,8 +55,12 @@ def test_the_cli_prints_the_warning_once(tmp_path):
     import subprocess
     import sys
 
-    done = subprocess.run([sys.executable, "-m", "unimarch", "run", "--preset", "paper-4.3", "--no-plots", "--out",
-                           str(tmp_path / "o")], capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-m", "unimarch", "run", "--preset", "paper-4.3", "--no-plots", "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     assert done.stderr.count("one control period") == 1
     assert "warning: R1's held input turns it 11.4 rad" in done.stderr

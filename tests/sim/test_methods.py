@@ -18,9 +18,9 @@ from unimarch.sim.simulate import simulate
 
 
 def _scenario(method="rk4", t_final=0.5):
-    return load_preset("paper-4.1").with_overrides([("simulation.method", method),
-                                                    ("simulation.t_final", t_final),
-                                                    ("simulation.engine", "numpy")])
+    return load_preset("paper-4.1").with_overrides(
+        [("simulation.method", method), ("simulation.t_final", t_final), ("simulation.engine", "numpy")]
+    )
 
 
 @pytest.mark.parametrize("method", ["continuous", "rk4", "sampled"])
@@ -28,8 +28,19 @@ def test_settings_value_and_the_old_keywords_give_the_same_run(method):
     sc = _scenario(method)
     s = sc.simulation
     whole = simulate(sc.controller, sc.path, sc.initial_state, settings=s)
-    spelled = simulate(sc.controller, sc.path, sc.initial_state, s.t_final, method=s.method, output_dt=s.output_dt,
-                       dt=s.dt, control_period=s.control_period, rtol=s.rtol, atol=s.atol, engine=s.engine)
+    spelled = simulate(
+        sc.controller,
+        sc.path,
+        sc.initial_state,
+        s.t_final,
+        method=s.method,
+        output_dt=s.output_dt,
+        dt=s.dt,
+        control_period=s.control_period,
+        rtol=s.rtol,
+        atol=s.atol,
+        engine=s.engine,
+    )
     assert np.array_equal(whole.t, spelled.t) and np.array_equal(whole.states, spelled.states)
     assert whole.method == method
     assert np.array_equal(sc.run().states, whole.states)
@@ -71,8 +82,9 @@ def test_the_batch_engine_takes_the_same_value():
 def test_a_new_method_is_one_registration():
     # a method that runs rk4 at half the step: the scenario schema, simulate and check_run all see it
     def half_step(controller, path, x0, settings, *, engine, testbed=None):
-        return METHODS["rk4"].run(controller, path, x0, dataclasses.replace(settings, dt=settings.dt / 2),
-                                  engine=engine, testbed=testbed)
+        return METHODS["rk4"].run(
+            controller, path, x0, dataclasses.replace(settings, dt=settings.dt / 2), engine=engine, testbed=testbed
+        )
 
     register_method(Method("half-step-rk4", half_step))
     try:
@@ -80,8 +92,9 @@ def test_a_new_method_is_one_registration():
         data["simulation"]["method"] = "half-step-rk4"
         sc = Scenario.from_dict(data)
         res = sc.run()
-        ref = simulate(sc.controller, sc.path, sc.initial_state, settings=sc.simulation, method="rk4",
-                       dt=sc.simulation.dt / 2)
+        ref = simulate(
+            sc.controller, sc.path, sc.initial_state, settings=sc.simulation, method="rk4", dt=sc.simulation.dt / 2
+        )
         assert np.array_equal(res.states, ref.states)
         with pytest.raises(InputError, match="does not run method 'half-step-rk4'"):
             simulate(sc.controller, sc.path, sc.initial_state, settings=sc.simulation, engine="numba")

@@ -68,4 +68,4 @@ def test_the_experiments_set_up_drives_robots_into_each_other(law, expected):
 def test_the_papers_simulation_keeps_its_distance():
     near = compute_metrics(load_preset("paper-4.1").run())["proximity"]
     assert near["min_distance"] >= 0.296
-    assert "contact" not in near   # no robot radius in paper-4.1: distances only
+    assert "contact" not in near  # no robot radius in paper-4.1: distances only

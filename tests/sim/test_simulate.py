@@ -40,8 +40,9 @@ def _error_matrices(law, n, k0, k1, c0, c1):
 def test_errors_follow_linear_error_dynamics_away_from_switching(law, rng):
     n, gains = 4, Gains(k0=2.0, k1=3.0, c0=1.5, c1=2.5, q0=2.0)
     offsets = rng.uniform(-0.5, 0.5, size=(n - 1, 2))
-    ctrl = GroupController(law=law, formation=Formation.chain(offsets), gains=gains,
-                           commutation=Commutation(delta=0.017))
+    ctrl = GroupController(
+        law=law, formation=Formation.chain(offsets), gains=gains, commutation=Commutation(delta=0.017)
+    )
     path = StraightLine(start=(0.0, 0.0), velocity=(0.6, 0.25))
     slots = ctrl.formation.slots()
     x0 = np.zeros((n, 4))
@@ -63,8 +64,11 @@ def test_errors_follow_linear_error_dynamics_away_from_switching(law, rng):
         np.testing.assert_allclose(res.errors[::25, :, axis], predicted, atol=2e-7)
 
 
-@pytest.mark.parametrize("path,reading", [(Parabola(), "atan"), (Lemniscate(amplitude=0.5, period=15.0), "atan2")],
-                         ids=["parabola-atan", "lemniscate-atan2"])
+@pytest.mark.parametrize(
+    "path,reading",
+    [(Parabola(), "atan"), (Lemniscate(amplitude=0.5, period=15.0), "atan2")],
+    ids=["parabola-atan", "lemniscate-atan2"],
+)
 def test_eta4_derivative_reading_gives_theorem2_decay(path, reading):
     # delta far above any speed keeps every robot in eta4: eps = theta - theta_d must decay as exp(-q0 t).
     # (theta_d must be smooth: atan on the parabola, whose velocity reverses; atan2 on the lemniscate.)
@@ -159,30 +163,55 @@ class _Moved:
 
 
 @settings(max_examples=12, deadline=None)
-@given(angle=st.floats(-math.pi, math.pi), dx=st.floats(-5, 5), dy=st.floats(-5, 5),
-       law=st.sampled_from(["eta1", "eta2", "eta3"]))
+@given(
+    angle=st.floats(-math.pi, math.pi),
+    dx=st.floats(-5, 5),
+    dy=st.floats(-5, 5),
+    law=st.sampled_from(["eta1", "eta2", "eta3"]),
+)
 def test_rigid_motion_leaves_errors_unchanged(angle, dx, dy, law):
     # Rotations need the atan2 reading of (17): atan(y'/x') is not rotation-equivariant (it folds the
     # heading into (-pi/2, pi/2) relative to the x axis). Translations are checked with the default too.
     # The run stops before the path's turning point at t = 2.5 s: there atan2's theta_d jumps by pi, the
     # heading error sits at +-pi and the sign of the turn is decided by rounding (wrap at pi).
     x0 = PAPER_X0
-    base = simulate(make_controller(law, theta_reading="atan2"), Parabola(), x0, 2.4, method="sampled",
-                    control_period=0.01, output_dt=0.01)
+    base = simulate(
+        make_controller(law, theta_reading="atan2"),
+        Parabola(),
+        x0,
+        2.4,
+        method="sampled",
+        control_period=0.01,
+        output_dt=0.01,
+    )
     c, s = math.cos(angle), math.sin(angle)
     R = np.array([[c, -s], [s, c]])
     offs = np.array([[-0.3, 0.0], [-0.3, 0.0]]) @ R.T
     moved_x0 = x0.copy()
     moved_x0[:, :2] = x0[:, :2] @ R.T + [dx, dy]
     moved_x0[:, 3] += angle
-    moved = simulate(make_controller(law, offsets=offs, theta_reading="atan2"), _Moved(Parabola(), angle, (dx, dy)),
-                     moved_x0, 2.4, method="sampled", control_period=0.01, output_dt=0.01)
+    moved = simulate(
+        make_controller(law, offsets=offs, theta_reading="atan2"),
+        _Moved(Parabola(), angle, (dx, dy)),
+        moved_x0,
+        2.4,
+        method="sampled",
+        control_period=0.01,
+        output_dt=0.01,
+    )
     np.testing.assert_allclose(np.linalg.norm(moved.errors, axis=-1), np.linalg.norm(base.errors, axis=-1), atol=1e-9)
     np.testing.assert_array_equal(moved.modes, base.modes)
     shifted_x0 = x0.copy()
     shifted_x0[:, :2] += [dx, dy]
-    shifted = simulate(make_controller(law), _Moved(Parabola(), 0.0, (dx, dy)), shifted_x0, 2.4, method="sampled",
-                       control_period=0.01, output_dt=0.01)
+    shifted = simulate(
+        make_controller(law),
+        _Moved(Parabola(), 0.0, (dx, dy)),
+        shifted_x0,
+        2.4,
+        method="sampled",
+        control_period=0.01,
+        output_dt=0.01,
+    )
     default = simulate(make_controller(law), Parabola(), x0, 2.4, method="sampled", control_period=0.01, output_dt=0.01)
     np.testing.assert_allclose(shifted.errors, default.errors, atol=1e-9)
 

@@ -50,13 +50,27 @@ def sc41():
 def run(sc, t_final, testbed=None, *, control_period=T_S, output_dt=0.005, x0=None):
     # engine="numpy": the ideal loop is the numpy reference, which the testbed loop reproduces bit for bit
     # (the compiled engine agrees with it to rounding only)
-    return simulate(sc.controller, sc.path, sc.initial_state if x0 is None else x0, t_final, method="sampled",
-                    control_period=control_period, output_dt=output_dt, testbed=testbed, engine="numpy")
+    return simulate(
+        sc.controller,
+        sc.path,
+        sc.initial_state if x0 is None else x0,
+        t_final,
+        method="sampled",
+        control_period=control_period,
+        output_dt=output_dt,
+        testbed=testbed,
+        engine="numpy",
+    )
 
 
-NOISY = Testbed(measurement=Measurement(sigma_x=0.002, sigma_y=0.002, sigma_theta=0.02, camera_rate=64.0,
-                                        latency=0.03, drop_probability=0.1),
-                command=CommandPath(loss_probability=0.1), robot=ROBOT, seed=3)
+NOISY = Testbed(
+    measurement=Measurement(
+        sigma_x=0.002, sigma_y=0.002, sigma_theta=0.02, camera_rate=64.0, latency=0.03, drop_probability=0.1
+    ),
+    command=CommandPath(loss_probability=0.1),
+    robot=ROBOT,
+    seed=3,
+)
 
 
 # ---------------------------------------------------------------------------------------------- zero realism
@@ -78,8 +92,14 @@ def test_zero_realism_equals_ideal_sampled(preset, law):
 def test_explicit_zero_options_and_free_running_camera_at_the_control_rate_equal_ideal(sc43):
     """Every option given but inactive: zero noise and latency, a 50 fps camera (= 1/T_s), no loss, no lag,
     a wheel limit far above what is asked for, a zero dwell."""
-    tb = Testbed(measurement=Measurement(camera_rate=1.0 / T_S), command=CommandPath(on_loss="stop"),
-                 robot=ROBOT, limits=RobotLimits(max_wheel_speed=1e9), min_dwell=0.0, seed=123)
+    tb = Testbed(
+        measurement=Measurement(camera_rate=1.0 / T_S),
+        command=CommandPath(on_loss="stop"),
+        robot=ROBOT,
+        limits=RobotLimits(max_wheel_speed=1e9),
+        min_dwell=0.0,
+        seed=123,
+    )
     ideal, real = run(sc43, 2.0), run(sc43, 2.0, tb)
     np.testing.assert_allclose(real.states, ideal.states, rtol=0, atol=1e-12)
     np.testing.assert_allclose(real.inputs, ideal.inputs, rtol=0, atol=1e-9)
@@ -113,10 +133,9 @@ def test_streams_are_independent_drops_do_not_reshuffle_noise(sc43):
     noise = {"sigma_x": 0.01, "sigma_y": 0.01, "sigma_theta": 0.01}
     command = CommandPath(loss_probability=0.3)
     a = run(sc43, 0.5, Testbed(measurement=Measurement(**noise), command=command, seed=9))
-    b = run(sc43, 0.5, Testbed(measurement=Measurement(**noise, drop_probability=0.5), command=command,
-                               seed=9))
-    fresh = b.pose_age < 1e-12                      # samples at which b used a frame of that very instant
-    fresh[0] = False                                # (or, at t = 0 if that frame was dropped, the exact x0)
+    b = run(sc43, 0.5, Testbed(measurement=Measurement(**noise, drop_probability=0.5), command=command, seed=9))
+    fresh = b.pose_age < 1e-12  # samples at which b used a frame of that very instant
+    fresh[0] = False  # (or, at t = 0 if that frame was dropped, the exact x0)
     assert 0 < fresh.sum() < fresh.size
     noise_a = (a.measured - true_pose_at_samples(a))[fresh]
     noise_b = (b.measured - true_pose_at_samples(b))[fresh]
@@ -143,7 +162,7 @@ def test_saturation_keeps_curvature_and_limit(v, w, limit):
     right, left = wheel_speeds(sv, sw, ROBOT)
     assert max(abs(right), abs(left)) <= limit * (1 + 1e-12)
     assert 0 < sigma <= 1
-    assert sv * w == pytest.approx(sw * v, abs=1e-12 * (1 + abs(v * w)))   # same curvature w / v
+    assert sv * w == pytest.approx(sw * v, abs=1e-12 * (1 + abs(v * w)))  # same curvature w / v
     r0, l0 = wheel_speeds(v, w, ROBOT)
     if max(abs(r0), abs(l0)) <= limit:
         assert sigma == 1.0 and sv == v and sw == w
@@ -169,8 +188,9 @@ def test_saturated_run_never_exceeds_the_wheel_limit_and_keeps_curvature(sc43):
 
 def test_wheel_limit_holds_with_velocity_loop_lag(sc43):
     limit = 20.0
-    r = run(sc43, 1.0, Testbed(robot=ROBOT, limits=RobotLimits(max_wheel_speed=limit),
-                                command=CommandPath(wheel_lag=0.03)))
+    r = run(
+        sc43, 1.0, Testbed(robot=ROBOT, limits=RobotLimits(max_wheel_speed=limit), command=CommandPath(wheel_lag=0.03))
+    )
     right, left = r.wheel_speeds()
     assert r.saturated.any()
     assert max(np.max(np.abs(right)), np.max(np.abs(left))) <= limit * (1 + 1e-9)
@@ -232,8 +252,8 @@ def test_free_running_camera_pose_age_matches_frame_clock(sc43):
     rate, latency = 64.0, 0.01
     r = run(sc43, 0.5, Testbed(measurement=Measurement(camera_rate=rate, latency=latency)))
     t = r.sample_t
-    newest = np.floor((t - latency) * rate + 1e-9) / rate         # last frame delivered by t
-    expected = np.where(t >= latency - 1e-12, t - newest, t)       # before that: the initial pose, age t
+    newest = np.floor((t - latency) * rate + 1e-9) / rate  # last frame delivered by t
+    expected = np.where(t >= latency - 1e-12, t - newest, t)  # before that: the initial pose, age t
     np.testing.assert_allclose(r.pose_age, expected, rtol=0, atol=1e-9)
 
 
@@ -250,8 +270,9 @@ def test_dropped_frames_keep_last_pose_and_its_age(sc43):
 
 def test_noise_has_the_configured_standard_deviation(sc43):
     sigma = np.array([0.003, 0.001, 0.02])
-    r = run(sc43, 4.0, Testbed(measurement=Measurement(sigma_x=sigma[0], sigma_y=sigma[1],
-                                                       sigma_theta=sigma[2]), seed=11))
+    r = run(
+        sc43, 4.0, Testbed(measurement=Measurement(sigma_x=sigma[0], sigma_y=sigma[1], sigma_theta=sigma[2]), seed=11)
+    )
     err = (r.measured - true_pose_at_samples(r)).reshape(-1, 3)
     n = err.shape[0]
     np.testing.assert_allclose(err.std(axis=0), sigma, rtol=5 / math.sqrt(2 * n))
@@ -261,14 +282,14 @@ def test_noise_has_the_configured_standard_deviation(sc43):
 # ---------------------------------------------------------------------------------------------- command path
 def test_lost_packet_holds_last_setpoint(sc43):
     r = run(sc43, 2.0, Testbed(command=CommandPath(loss_probability=0.3), seed=2))
-    sp = r.setpoint[:-1].reshape(-1, 4, 3, 2)   # (K, sub, n, [v, w])
+    sp = r.setpoint[:-1].reshape(-1, 4, 3, 2)  # (K, sub, n, [v, w])
     lost = r.packet_lost
     assert lost.any() and (~lost).any()
     for k, i in zip(*np.nonzero(lost), strict=True):
         if k == 0:
             continue
         prev = sp[k - 1, :, i]
-        v_end = prev[0, 0] + (prev[1, 0] - prev[0, 0]) * 4     # extrapolate the previous ramp to its end
+        v_end = prev[0, 0] + (prev[1, 0] - prev[0, 0]) * 4  # extrapolate the previous ramp to its end
         np.testing.assert_allclose(sp[k, :, i, 0], v_end, atol=1e-12)
         np.testing.assert_allclose(sp[k, :, i, 1], prev[0, 1], atol=1e-12)
 
@@ -292,9 +313,12 @@ def test_stop_after_timeout(sc43):
 
 def _rk4_lag(y0, v0, a, w_set, tau, t_end, steps):
     """Independent oracle: classical RK4 of [x, y, theta, v, w]' with a fine fixed step."""
+
     def f(s, y):
-        return np.array([y[3] * np.cos(y[2]), y[3] * np.sin(y[2]), y[4],
-                         (v0 + a * s - y[3]) / tau, (w_set - y[4]) / tau])
+        return np.array(
+            [y[3] * np.cos(y[2]), y[3] * np.sin(y[2]), y[4], (v0 + a * s - y[3]) / tau, (w_set - y[4]) / tau]
+        )
+
     y, h = y0.astype(float).copy(), t_end / steps
     for k in range(steps):
         s = k * h
@@ -321,8 +345,12 @@ def test_lag_vanishes_with_its_time_constant(sc43):
     """The deviation from the ideal run is O(tau) for small tau (at larger tau the commutation near rest
     makes it irregular, which is why only small values are compared)."""
     ideal = run(sc43, 1.0)
-    devs = [np.max(np.abs(run(sc43, 1.0, Testbed(command=CommandPath(wheel_lag=tau))).states[..., :2]
-                          - ideal.states[..., :2])) for tau in (1e-3, 1e-4, 1e-5)]
+    devs = [
+        np.max(
+            np.abs(run(sc43, 1.0, Testbed(command=CommandPath(wheel_lag=tau))).states[..., :2] - ideal.states[..., :2])
+        )
+        for tau in (1e-3, 1e-4, 1e-5)
+    ]
     assert devs[2] > 0
     ratios = np.array(devs[:-1]) / np.array(devs[1:])
     assert np.all((ratios > 5) & (ratios < 20)), (devs, ratios)
@@ -367,20 +395,23 @@ def test_sampled_error_tends_to_continuous_at_order_one(sc41):
 
 
 # ---------------------------------------------------------------------------------------------- validation
-@pytest.mark.parametrize(("factory", "match"), [
-    (lambda: Measurement(sigma_x=-1.0), r"measurement\.sigma_x must be >= 0; got -1\.0"),
-    (lambda: Measurement(camera_rate=0.0), r"measurement\.camera_rate must be > 0"),
-    (lambda: Measurement(drop_probability=1.0), r"measurement\.drop_probability must be a probability"),
-    (lambda: Measurement(compensation="kalman"), r"measurement\.compensation must be one of"),
-    (lambda: CommandPath(on_loss="brake"), r"command\.on_loss must be one of"),
-    (lambda: CommandPath(wheel_lag=float("nan")), r"command\.wheel_lag must be a finite number"),
-    (lambda: RobotLimits(max_wheel_speed=-3), r"robot\.max_wheel_speed must be > 0"),
-    (lambda: Testbed(limits=RobotLimits(max_wheel_speed=3.0)), r"needs the robot's geometry"),
-    (lambda: Testbed(seed=-1), r"simulation\.seed must be a whole number >= 0"),
-    (lambda: Testbed(seed=1.5), r"simulation\.seed must be a whole number"),
-    (lambda: Testbed(min_dwell=-0.1), r"controller\.min_dwell must be >= 0"),
-    (lambda: robot_preset("ysr-a-asumed"), r"did you mean 'ysr-a-assumed'"),
-])
+@pytest.mark.parametrize(
+    ("factory", "match"),
+    [
+        (lambda: Measurement(sigma_x=-1.0), r"measurement\.sigma_x must be >= 0; got -1\.0"),
+        (lambda: Measurement(camera_rate=0.0), r"measurement\.camera_rate must be > 0"),
+        (lambda: Measurement(drop_probability=1.0), r"measurement\.drop_probability must be a probability"),
+        (lambda: Measurement(compensation="kalman"), r"measurement\.compensation must be one of"),
+        (lambda: CommandPath(on_loss="brake"), r"command\.on_loss must be one of"),
+        (lambda: CommandPath(wheel_lag=float("nan")), r"command\.wheel_lag must be a finite number"),
+        (lambda: RobotLimits(max_wheel_speed=-3), r"robot\.max_wheel_speed must be > 0"),
+        (lambda: Testbed(limits=RobotLimits(max_wheel_speed=3.0)), r"needs the robot's geometry"),
+        (lambda: Testbed(seed=-1), r"simulation\.seed must be a whole number >= 0"),
+        (lambda: Testbed(seed=1.5), r"simulation\.seed must be a whole number"),
+        (lambda: Testbed(min_dwell=-0.1), r"controller\.min_dwell must be >= 0"),
+        (lambda: robot_preset("ysr-a-asumed"), r"did you mean 'ysr-a-assumed'"),
+    ],
+)
 def test_invalid_options_fail_with_one_line(factory, match):
     with pytest.raises(InputError, match=match) as info:
         factory()
@@ -390,7 +421,7 @@ def test_invalid_options_fail_with_one_line(factory, match):
 def test_presets_document_their_sources_and_assumptions():
     for key, preset in ROBOT_PRESETS.items():
         assert preset.source, key
-        preset.drive()   # valid geometry
+        preset.drive()  # valid geometry
         assert preset.max_wheel_speed > 0
     assert any("assumed" in a for a in ROBOT_PRESETS["ysr-a-assumed"].assumed)
     # e-puck: one wheel revolution per second (e-puck.org).

@@ -24,8 +24,13 @@ def moving():
     wheels allow): saturated from t = 0, no mode switch."""
     from unimarch.config.presets import load_preset
 
-    data = load_preset("paper-4.1").with_overrides([
-        ("robot.preset", "turtlebot3-burger"), ("simulation.t_final", 0.5), ("simulation.engine", "numpy")]).to_dict()
+    data = (
+        load_preset("paper-4.1")
+        .with_overrides(
+            [("robot.preset", "turtlebot3-burger"), ("simulation.t_final", 0.5), ("simulation.engine", "numpy")]
+        )
+        .to_dict()
+    )
     for r in data["robots"]:
         r["xi"] = 0.6
     return Scenario.from_dict(data)
@@ -68,14 +73,15 @@ def test_the_sampled_testbed_converges_to_the_same_model(moving, continuous):
     J = continuous[1]["J_integral"]
     _, coarse = _run(moving, ("simulation.method", "sampled"), ("simulation.control_period", 0.005))
     _, fine = _run(moving, ("simulation.method", "sampled"), ("simulation.control_period", 0.0025))
-    assert abs(fine["J_integral"] - J) < abs(coarse["J_integral"] - J)      # first order in T
+    assert abs(fine["J_integral"] - J) < abs(coarse["J_integral"] - J)  # first order in T
     assert 2 * fine["J_integral"] - coarse["J_integral"] == pytest.approx(J, rel=2e-4)
     assert "peak_abs_w_realised" in fine and max(fine["peak_wheel_speed_right"]) <= LIMIT * (1 + 1e-9)
 
 
 def test_an_explicit_limit_is_accepted_by_rk4_and_the_compiled_engine_says_why_it_is_not_used(moving):
-    sc = moving.with_overrides([("simulation.method", "rk4"), ("robot.max_wheel_speed", 5.0),
-                                ("simulation.t_final", 0.1)])
+    sc = moving.with_overrides(
+        [("simulation.method", "rk4"), ("robot.max_wheel_speed", 5.0), ("simulation.t_final", 0.1)]
+    )
     assert sc.wheel_limit.max_wheel_speed == 5.0 and sc.testbed is None
     pytest.importorskip("numba")
     auto = sc.with_override("simulation.engine", "auto").run()
@@ -110,5 +116,5 @@ def test_the_wheel_figure_states_the_metrics_peak(continuous, moving):
     fig = fig_wheels(result, "right", moving.robot)
     lines = [ln for ax in fig.axes for ln in ax.get_lines() if str(ln.get_gid()).startswith("wheel-right-R")]
     shown = max(float(np.max(np.abs(ln.get_ydata()))) for ln in lines)
-    assert shown <= LIMIT * (1 + 1e-9)          # the realised wheels are drawn, not the commanded ones
+    assert shown <= LIMIT * (1 + 1e-9)  # the realised wheels are drawn, not the commanded ones
     assert shown == pytest.approx(max(m["peak_wheel_speed_right"]), rel=1e-3)

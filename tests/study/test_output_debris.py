@@ -28,12 +28,11 @@ def test_sigkill_mid_write_leaves_no_worker_and_the_next_run_cleans_up(tmp_path)
     target = tmp_path / "run"
     cmd = [sys.executable, "-m", "unimarch", "run", "--out", str(target), "--set", "simulation.t_final=4"]
     env = {**os.environ, "UNIMARCH_FIGURE_WORKERS": "2"}
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env=env)
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     pgid = proc.pid
     try:
         deadline = time.monotonic() + 120
-        while not list(tmp_path.glob(".run.tmp-*")):   # the output directory is being written
+        while not list(tmp_path.glob(".run.tmp-*")):  # the output directory is being written
             assert proc.poll() is None, "the run ended before it was killed"
             assert time.monotonic() < deadline, "the run never started writing"
             time.sleep(0.005)

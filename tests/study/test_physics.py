@@ -32,12 +32,15 @@ def _refused(capsys, *args, match):
     assert match in err, err
 
 
-@pytest.mark.parametrize("sets, match", [
-    (["robot.body_mass=-0.2"], "robot.body_mass must be > 0"),
-    (["robot.wheel_friction=-1"], "robot.wheel_friction must be >= 0"),
-    (["robot.wheel_width=0.03"], "robot.wheel_width = 0.03 m puts the wheel's outer face"),
-    (["simulation.physics_rate=50"], "simulation.physics_rate = 50 Hz is too slow"),
-])
+@pytest.mark.parametrize(
+    "sets, match",
+    [
+        (["robot.body_mass=-0.2"], "robot.body_mass must be > 0"),
+        (["robot.wheel_friction=-1"], "robot.wheel_friction must be >= 0"),
+        (["robot.wheel_width=0.03"], "robot.wheel_width = 0.03 m puts the wheel's outer face"),
+        (["simulation.physics_rate=50"], "simulation.physics_rate = 50 Hz is too slow"),
+    ],
+)
 def test_impossible_physics_settings_exit_2_in_one_line(sets, match, tmp_path, capsys):
     args = ["run", "--preset", "paper-4.3", "--out", str(tmp_path / "out"), "--no-plots"]
     for s in ["simulation.method=physics", "robot.preset=ysr-a-assumed", *sets]:
@@ -50,13 +53,23 @@ def test_physics_needs_a_robot():
     with pytest.raises(ScenarioError, match=r"needs a \[robot\] table"):
         load_preset("paper-4.1").with_override("simulation.method", "physics")
     with pytest.raises(ScenarioError, match="needs robot.body_mass"):
-        load_preset("paper-4.3").with_override("simulation.method", "physics")   # geometry only
+        load_preset("paper-4.3").with_override("simulation.method", "physics")  # geometry only
 
 
 def test_without_mujoco_the_command_exits_2_naming_the_extra(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)
-    args = ["run", "--preset", "paper-4.3", "--out", str(tmp_path / "out"), "--no-plots",
-            "--set", "simulation.method=physics", "--set", "robot.preset=ysr-a-assumed"]
+    args = [
+        "run",
+        "--preset",
+        "paper-4.3",
+        "--out",
+        str(tmp_path / "out"),
+        "--no-plots",
+        "--set",
+        "simulation.method=physics",
+        "--set",
+        "robot.preset=ysr-a-assumed",
+    ]
     _refused(capsys, *args, match="pip install 'unimarch[physics]'")
 
 
@@ -64,7 +77,7 @@ def test_a_saved_physics_scenario_round_trips():
     sc = physics("paper-4.3", ("simulation.physics_rate", 1000))
     again = type(sc).from_dict(sc.to_dict())
     assert again.physics == sc.physics and again.physics.rate == 1000.0
-    assert sc.ideal().physics.robot == sc.physics.robot   # the ideal run keeps the bodies, drops the limits
+    assert sc.ideal().physics.robot == sc.physics.robot  # the ideal run keeps the bodies, drops the limits
 
 
 def test_same_seed_same_bits_and_the_seed_matters():
@@ -83,14 +96,15 @@ def test_sweep_runs_physics_run_by_run(tmp_path):
     from unimarch.study.sweep import SweepPlan, parse_vary, run_sweep
 
     base = physics("paper-4.3", ("simulation.t_final", 0.2))
-    plan = SweepPlan(base=base.to_dict(), varies=(parse_vary("robot.wheel_friction=0.8,0.1"),), runs=1,
-                     method="scenario")
+    plan = SweepPlan(
+        base=base.to_dict(), varies=(parse_vary("robot.wheel_friction=0.8,0.1"),), runs=1, method="scenario"
+    )
     run_sweep(plan, tmp_path / "s", progress=False, figures=False)
     rows = pq.read_table(tmp_path / "s" / "runs.parquet").to_pylist()
     for row in rows:
         alone = compute_metrics(base.with_override("robot.wheel_friction", row["robot.wheel_friction"]).run())
         assert row["status"] == "ok"
-        assert row["J_integral"] == alone["J_integral"]   # the same deterministic physics run
+        assert row["J_integral"] == alone["J_integral"]  # the same deterministic physics run
 
 
 # ---------------------------------------------------------------------------------------------- the paper's runs
@@ -106,7 +120,7 @@ def paper_4_3():
 def test_the_papers_runs_converge_on_rigid_bodies(preset, paper_4_3):
     if preset == "paper-4.3":
         sc, result, cmp = paper_4_3
-    else:   # paper-4.1 has no robot: the YSR-A, at the experiment's 20 ms control period
+    else:  # paper-4.1 has no robot: the YSR-A, at the experiment's 20 ms control period
         sc = physics(preset)
         result = sc.run()
         cmp = physics_comparison(sc, result)
@@ -144,14 +158,34 @@ def test_a_slippery_floor_shows_slip_and_a_larger_formation_error():
 
 def test_run_writes_the_physics_metrics(tmp_path, capsys):
     out = tmp_path / "run"
-    code = main(["run", "--preset", "paper-4.3", "--out", str(out), "--no-plots", "--set", "simulation.t_final=0.4",
-                 "--set", "simulation.method=physics", "--set", "robot.preset=ysr-a-assumed"])
+    code = main(
+        [
+            "run",
+            "--preset",
+            "paper-4.3",
+            "--out",
+            str(out),
+            "--no-plots",
+            "--set",
+            "simulation.t_final=0.4",
+            "--set",
+            "simulation.method=physics",
+            "--set",
+            "robot.preset=ysr-a-assumed",
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     metrics = json.loads((out / "metrics.json").read_text())
     ph = metrics["physics"]
     assert metrics["method"] == "physics" and ph["physics_rate"] == 500.0
-    for key in ("peak_motor_torque", "time_at_torque_limit", "peak_wheel_slip", "time_in_body_contact",
-                "kinematic_J_integral", "J_ratio"):
+    for key in (
+        "peak_motor_torque",
+        "time_at_torque_limit",
+        "peak_wheel_slip",
+        "time_in_body_contact",
+        "kinematic_J_integral",
+        "J_ratio",
+    ):
         assert key in ph
     assert "physics (500 Hz)" in capsys.readouterr().out
 

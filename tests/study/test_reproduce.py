@@ -19,8 +19,12 @@ from unimarch.study.reproduce import PAPER_J
 @pytest.fixture(scope="module")
 def reproduction_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep") / "reproduction"
-    proc = subprocess.run([sys.executable, "-m", "unimarch", "reproduce", "--out", str(out), "--json"],
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "unimarch", "reproduce", "--out", str(out), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     on_disk = json.loads((out / "reproduction.json").read_text())
     assert json.loads(proc.stdout) == on_disk
@@ -85,7 +89,7 @@ def test_control_period_table_converges_to_rk4_and_is_reported(reproduction):
     rows = {r["control_period"]: r for r in sens["rows"]}
     assert sorted(rows) == [0.001, 0.002, 0.005, 0.01, 0.02]
     j_rk4 = sens["rk4"]["J_integral"]
-    assert reproduction["sec_4_3"]["J_integral"] == rows[0.02]["J_integral"]   # the preset's own run
+    assert reproduction["sec_4_3"]["J_integral"] == rows[0.02]["J_integral"]  # the preset's own run
     # a zero-order hold converges to the continuous loop as T -> 0 (rk4 at 1 ms is its independent estimate)
     assert abs(rows[0.001]["relative_to_rk4"]) < 0.03
     gap = {T: abs(r["relative_to_rk4"]) for T, r in rows.items()}
@@ -108,7 +112,7 @@ def test_report_md_and_docs_quote_the_measured_control_period_numbers(reproducti
     for r in sens["rows"]:
         assert f"| sampled | {r['control_period'] * 1e3:g} ms | {r['J_integral']:.4f} |" in report
     assert f"| rk4 | (dt 1 ms) | {sens['rk4']['J_integral']:.4f} | reference |" in report
-    assert f"against rk4's {sens['rk4']['J_integral']:.4f}" in report     # where J was printed bare
+    assert f"against rk4's {sens['rk4']['J_integral']:.4f}" in report  # where J was printed bare
     assert (reproduction_dir / "sec43_control_period.png").stat().st_size > 10_000
     analysis = (root / "docs" / "analysis.md").read_text(encoding="utf-8")
     assert "hardly changes" not in analysis

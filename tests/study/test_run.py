@@ -23,8 +23,20 @@ def test_python_api_gives_the_metrics_of_unimarch_run(tmp_path):
     assert "testbed" in run.metrics and run.metrics["testbed"]["J_integral_ideal"] > 0
     # the realised wheel peaks replace compute_metrics' (realised speed, commanded turn rate)
     assert run.metrics["peak_wheel_speed_right"] == run.metrics["testbed"]["peak_wheel_speed_right"]
-    res = CliRunner().invoke(cli, ["run", "--preset", "paper-4.3-testbed", "--set", "simulation.t_final=0.4",
-                                   "--no-plots", "--json", "--out", str(tmp_path / "r")])
+    res = CliRunner().invoke(
+        cli,
+        [
+            "run",
+            "--preset",
+            "paper-4.3-testbed",
+            "--set",
+            "simulation.t_final=0.4",
+            "--no-plots",
+            "--json",
+            "--out",
+            str(tmp_path / "r"),
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / "r" / "metrics.json").read_text()) == json.loads(json.dumps(run.metrics))
 

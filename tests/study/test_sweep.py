@@ -22,9 +22,7 @@ from unimarch.study.sweep import SweepPlan, parse_vary, perturbed_state, run_swe
 
 
 def _plan(**kw) -> SweepPlan:
-    base = (
-        load_preset("paper-4.1").with_override("simulation.t_final", 1.0).with_override("simulation.dt", 0.01)
-    )
+    base = load_preset("paper-4.1").with_override("simulation.t_final", 1.0).with_override("simulation.dt", 0.01)
     args = {
         "base": base.to_dict(),
         "varies": (parse_vary("controller.k0=2,8"),),
@@ -57,11 +55,7 @@ def test_rows_match_independent_reference_runs(tmp_path):
     assert [r["run_id"] for r in rows] == list(range(6))
     assert [r["controller.k0"] for r in rows] == [2.0] * 3 + [8.0] * 3
     for r in rows:
-        sc = (
-            load_preset("paper-4.1")
-            .with_override("simulation.t_final", 1.0)
-            .with_override("simulation.dt", 0.01)
-        )
+        sc = load_preset("paper-4.1").with_override("simulation.t_final", 1.0).with_override("simulation.dt", 0.01)
         sc = sc.with_override("controller.k0", r["controller.k0"])
         rng = np.random.default_rng(np.random.SeedSequence(7, spawn_key=(r["run_id"],)))
         x0 = sc.initial_state + rng.standard_normal((3, 4)) * np.array([0.02, 0.02, 0.0, 0.1])
@@ -129,7 +123,7 @@ def test_resume_refuses_a_sweep_of_an_older_runs_format(tmp_path, older):
     (tmp_path / "s" / "sweep.json").write_text(json.dumps(old))
     with pytest.raises(InputError, match=f"runs.parquet format {older}, this version writes format 3.*--force"):
         run_sweep(plan, tmp_path / "s", progress=False, figures=False)
-    run_sweep(plan, tmp_path / "s", force=True, progress=False, figures=False)   # --force redoes it
+    run_sweep(plan, tmp_path / "s", force=True, progress=False, figures=False)  # --force redoes it
 
 
 def test_summary_figures_and_heat_map(tmp_path):
@@ -238,8 +232,9 @@ def test_testbed_scenario_runs_with_the_run_seed_as_noise_seed(tmp_path):
     import dataclasses
 
     base = load_preset("paper-4.3-testbed").with_override("simulation.t_final", 1.0)
-    plan = SweepPlan(base=base.to_dict(), runs=2, seed=3, method="scenario",
-                     perturb={"xy": 0.0, "xi": 0.0, "theta": 0.0})
+    plan = SweepPlan(
+        base=base.to_dict(), runs=2, seed=3, method="scenario", perturb={"xy": 0.0, "xi": 0.0, "theta": 0.0}
+    )
     run_sweep(plan, tmp_path / "s", progress=False, figures=False)
     rows = _rows(tmp_path / "s" / "runs.parquet")
     assert rows[0]["run_seed"] != rows[1]["run_seed"]
@@ -247,8 +242,16 @@ def test_testbed_scenario_runs_with_the_run_seed_as_noise_seed(tmp_path):
     for r in rows:
         tb = dataclasses.replace(base.testbed, seed=r["run_seed"])
         s = base.simulation
-        res = simulate(base.controller, base.path, base.initial_state, s.t_final, method="sampled",
-                       control_period=s.control_period, output_dt=s.output_dt, testbed=tb)
+        res = simulate(
+            base.controller,
+            base.path,
+            base.initial_state,
+            s.t_final,
+            method="sampled",
+            control_period=s.control_period,
+            output_dt=s.output_dt,
+            testbed=tb,
+        )
         assert r["J_integral"] == pytest.approx(compute_metrics(res)["J_integral"], rel=1e-12)
 
 
@@ -265,14 +268,32 @@ def test_plain_grid_runs_the_scenarios_own_initial_state(tmp_path):
     from unimarch.sim.metrics import J_integral
 
     out = tmp_path / "grid"
-    proc = subprocess.run([sys.executable, "-m", "unimarch", "sweep", "paper-4.1", "--vary", "controller.k0=3,6",
-                           "--set", "simulation.t_final=3", "--out", str(out), "--no-figures", "--quiet"],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "unimarch",
+            "sweep",
+            "paper-4.1",
+            "--vary",
+            "controller.k0=3,6",
+            "--set",
+            "simulation.t_final=3",
+            "--out",
+            str(out),
+            "--no-figures",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     table = pq.read_table(out / "runs.parquet").to_pydict()
     for k0, j in zip(table["controller.k0"], table["J_integral"], strict=True):
         scenario = load_preset("paper-4.1").with_overrides(
-            [("simulation.t_final", 3), ("controller.k0", k0), ("simulation.method", "rk4")])
+            [("simulation.t_final", 3), ("controller.k0", k0), ("simulation.method", "rk4")]
+        )
         assert j == pytest.approx(J_integral(scenario.run()), rel=1e-9)
     assert json.loads((out / "sweep.json").read_text())
 
@@ -284,8 +305,16 @@ def test_rows_carry_the_proximity_of_independent_reference_runs(tmp_path, engine
     R2 within 2 x radius; a larger spread of the start (k0 = 8) keeps some runs apart."""
     base = load_preset("paper-4.3").with_override("simulation.t_final", 2.0).with_override("simulation.dt", 0.005)
     assert base.robot is not None and base.robot.radius is not None
-    plan = SweepPlan(base=base.to_dict(), varies=(parse_vary("controller.k0=2,8"),), runs=2, seed=3,
-                     perturb={"xy": 0.03, "xi": 0.0, "theta": 0.3}, method=method, engine=engine, chunk_size=3)
+    plan = SweepPlan(
+        base=base.to_dict(),
+        varies=(parse_vary("controller.k0=2,8"),),
+        runs=2,
+        seed=3,
+        perturb={"xy": 0.03, "xi": 0.0, "theta": 0.3},
+        method=method,
+        engine=engine,
+        chunk_size=3,
+    )
     run_sweep(plan, tmp_path / "s", progress=False, figures=False)
     rows = _rows(tmp_path / "s" / "runs.parquet")
     assert len(rows) == 4
@@ -293,8 +322,17 @@ def test_rows_carry_the_proximity_of_independent_reference_runs(tmp_path, engine
         sc = scenario_for(plan, r["grid_index"])
         x0, _ = perturbed_state(plan, sc.initial_state, r["run_id"])
         s = sc.simulation
-        res = simulate(sc.controller, sc.path, x0, s.t_final, method=method, dt=s.dt, control_period=s.control_period,
-                       output_dt=s.output_dt, engine="numpy")
+        res = simulate(
+            sc.controller,
+            sc.path,
+            x0,
+            s.t_final,
+            method=method,
+            dt=s.dt,
+            control_period=s.control_period,
+            output_dt=s.output_dt,
+            engine="numpy",
+        )
         m = compute_metrics(res, sc.robot)
         p = m["proximity"]
         assert r["min_distance"] == pytest.approx(p["min_distance"], rel=1e-9)
@@ -315,8 +353,14 @@ def test_the_summary_and_figures_carry_the_proximity(tmp_path):
     """Per grid point the closest approach over its runs and the share of runs that touch, counted from the rows;
     the closest-approach histogram; without a radius no touching share (not assessed)."""
     base = load_preset("paper-4.3").with_override("simulation.t_final", 2.0).with_override("simulation.dt", 0.005)
-    plan = SweepPlan(base=base.to_dict(), varies=(parse_vary("controller.k0=2,8"),), runs=2, seed=3,
-                     perturb={"xy": 0.03, "xi": 0.0, "theta": 0.3}, chunk_size=3)
+    plan = SweepPlan(
+        base=base.to_dict(),
+        varies=(parse_vary("controller.k0=2,8"),),
+        runs=2,
+        seed=3,
+        perturb={"xy": 0.03, "xi": 0.0, "theta": 0.3},
+        chunk_size=3,
+    )
     summary = run_sweep(plan, tmp_path / "s", progress=False)
     rows = _rows(tmp_path / "s" / "runs.parquet")
     for g, point in enumerate(summary["grid"]):
@@ -344,8 +388,13 @@ def test_run_by_run_path_honours_the_scenarios_memory_limit():
     # once dropped, so a sweep ran what `unimarch run` of the same scenario refuses)
     from unimarch.study.sweep import run_chunk
 
-    plan = _plan(method="continuous", runs=1, base=load_preset("paper-4.1").with_overrides(
-        [("simulation.t_final", 1.0), ("simulation.memory_limit", 1e-9)]).to_dict())
+    plan = _plan(
+        method="continuous",
+        runs=1,
+        base=load_preset("paper-4.1")
+        .with_overrides([("simulation.t_final", 1.0), ("simulation.memory_limit", 1e-9)])
+        .to_dict(),
+    )
     with pytest.raises(InputError, match="simulation.memory_limit"):
         run_chunk(plan.to_json(), 0, 1)
 
@@ -356,10 +405,18 @@ def test_columns_are_declared_reductions_of_the_metrics_vocabulary():
 
     assert {c.key for c in SWEEP_COLUMNS} <= set(METRIC_DESCRIPTIONS)
     assert set(METRIC_COLUMNS) == {c.name for c in SWEEP_COLUMNS} | {"converged", "status"}
-    metrics = {"J_integral": 2.0, "J_normalized": 0.5, "final_formation_error": 0.1, "max_formation_error": 1.0,
-               "settling_time_2pct": None, "time_in_eta4": [0.5, 1.5], "peak_abs_w": [3.0, -4.0],
-               "peak_abs_u": [1.0, 2.0], "mode_switches": [2, 3],
-               "proximity": {"min_distance": 0.3, "min_distance_pair": ["R1", "R2"], "min_distance_t": 1.0}}
+    metrics = {
+        "J_integral": 2.0,
+        "J_normalized": 0.5,
+        "final_formation_error": 0.1,
+        "max_formation_error": 1.0,
+        "settling_time_2pct": None,
+        "time_in_eta4": [0.5, 1.5],
+        "peak_abs_w": [3.0, -4.0],
+        "peak_abs_u": [1.0, 2.0],
+        "mode_switches": [2, 3],
+        "proximity": {"min_distance": 0.3, "min_distance_pair": ["R1", "R2"], "min_distance_t": 1.0},
+    }
     row = {c.name: c.value(metrics) for c in SWEEP_COLUMNS}
     assert row["time_in_eta4"] == 1.5 and row["time_in_eta4_total"] == 2.0 and row["mode_switches"] == 5
     assert row["min_distance_pair"] == "R1-R2" and row["time_in_contact"] is None

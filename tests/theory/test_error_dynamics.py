@@ -51,8 +51,12 @@ def test_eigenvalues_are_roots_of_the_gain_polynomials(law, n, k0, k1, c0, c1):
 
 
 @settings(max_examples=40, deadline=None)
-@given(law=st.sampled_from(LAWS), n=st.integers(2, 6), data=st.data(),
-       gains=st.tuples(*[st.sampled_from([-2.0, -0.5, 0.0, 0.7, 3.0])] * 4))
+@given(
+    law=st.sampled_from(LAWS),
+    n=st.integers(2, 6),
+    data=st.data(),
+    gains=st.tuples(*[st.sampled_from([-2.0, -0.5, 0.0, 0.7, 3.0])] * 4),
+)
 def test_hurwitz_verdict_matches_routh_hurwitz(law, n, data, gains):
     k0, k1, c0, c1 = gains
     perm = data.draw(st.permutations(range(n)))
@@ -65,7 +69,8 @@ def test_hurwitz_verdict_matches_routh_hurwitz(law, n, data, gains):
     assert ("follower" in offending) == (not followers_ok)
     assert ("leader" in offending) == (not leader_ok)
     assert spec.spectral_abscissa == pytest.approx(
-        max(r.real for a, b in ((k0, k1), (c0, c1)) for r in np.roots([1, b, a])), abs=1e-6)
+        max(r.real for a, b in ((k0, k1), (c0, c1)) for r in np.roots([1, b, a])), abs=1e-6
+    )
 
 
 def _hand_written(law, formation, k0, k1, c0, c1):
@@ -79,7 +84,7 @@ def _hand_written(law, formation, k0, k1, c0, c1):
             continue
         F[k, k], D[k, k] = -k1, -k0
         p_lead = p == leader
-        if law == "eta1":   # a_k - a_p with z_k' - z_p' = e_k'
+        if law == "eta1":  # a_k - a_p with z_k' - z_p' = e_k'
             F[k, p], D[k, p] = (c1, c0) if p_lead else (k1, k0)
         elif law == "eta3":  # z_k' - m' = sum of e' over k and its ancestors
             F[k, p], D[k, p] = (c1 - k1, c0) if p_lead else (0.0, k0)
@@ -123,15 +128,18 @@ def _simulated_e_ddot(ctrl, path, state, tau):
     return ((-3 * rates[0] + 4 * rates[1] - rates[2]) / (2 * tau)).ravel()
 
 
-@pytest.mark.parametrize("law,formation", [("eta1", chain(3)), ("eta2", chain(3)), ("eta3", chain(3)),
-                                           ("eta3", tree([0, 0, 1], [2, 0, 3, 1]))])
+@pytest.mark.parametrize(
+    "law,formation",
+    [("eta1", chain(3)), ("eta2", chain(3)), ("eta3", chain(3)), ("eta3", tree([0, 0, 1], [2, 0, 3, 1]))],
+)
 def test_matches_finite_difference_jacobian_of_the_simulated_closed_loop(law, formation):
     ctrl = controller(law, formation, k0=2.0, k1=3.0, c0=5.0, c1=7.0)
     path = Parabola()
     n = formation.n
     rng = np.random.default_rng(7)
-    state = np.column_stack([rng.normal(scale=0.5, size=(n, 2)), rng.uniform(0.6, 1.2, n),
-                             rng.uniform(-np.pi, np.pi, n)])
+    state = np.column_stack(
+        [rng.normal(scale=0.5, size=(n, 2)), rng.uniform(0.6, 1.2, n), rng.uniform(-np.pi, np.pi, n)]
+    )
     eps, tau = 1e-5, 1e-3
     J_acc, J_err = np.empty((2 * n, 4 * n)), np.empty((4 * n, 4 * n))
     for j in range(4 * n):
@@ -142,10 +150,10 @@ def test_matches_finite_difference_jacobian_of_the_simulated_closed_loop(law, fo
         err = [_errors_and_rates(formation, path, s) for s in (plus, minus)]
         J_acc[:, j] = (acc[0] - acc[1]) / (2 * eps)
         J_err[:, j] = (err[0] - err[1]) / (2 * eps)
-    DF = J_acc @ np.linalg.inv(J_err)            # e'' = [D (x) I2, F (x) I2] [e; e']
+    DF = J_acc @ np.linalg.inv(J_err)  # e'' = [D (x) I2, F (x) I2] [e; e']
     dyn = derive_error_dynamics(ctrl)
-    np.testing.assert_allclose(DF[:, :2 * n], np.kron(dyn.D, np.eye(2)), atol=2e-3)
-    np.testing.assert_allclose(DF[:, 2 * n:], np.kron(dyn.F, np.eye(2)), atol=2e-3)
+    np.testing.assert_allclose(DF[:, : 2 * n], np.kron(dyn.D, np.eye(2)), atol=2e-3)
+    np.testing.assert_allclose(DF[:, 2 * n :], np.kron(dyn.F, np.eye(2)), atol=2e-3)
 
 
 @pytest.mark.parametrize("n", [1, 2, 4])
@@ -158,5 +166,5 @@ def test_jordan_chains_of_equal_gains(n):
         dyn = derive_error_dynamics(controller(law, chain(n), 16.0, 8.0, 16.0, 8.0))
         [(ev, mult, index)] = jordan_index(dyn.M, stability(dyn).eigenvalues)
         assert ev == -4 and mult == 2 * n and index == size
-    dyn = derive_error_dynamics(controller("eta2", chain(n), 6.0, 5.0, 2.0, 3.0))   # distinct roots
+    dyn = derive_error_dynamics(controller("eta2", chain(n), 6.0, 5.0, 2.0, 3.0))  # distinct roots
     assert all(index == 1 for _, _, index in jordan_index(dyn.M, stability(dyn).eigenvalues))

@@ -31,7 +31,7 @@ from unimarch.theory.error_dynamics import derive_error_dynamics, linear_error_r
 
 PATH = StraightLine(start=(0.0, 0.0), velocity=(0.6, 0.25))
 LAWS = ("eta1", "eta2", "eta3")
-G = Gains(k0=2.0, k1=3.0, c0=5.0, c1=7.0, q0=1.0)   # distinct, so that no two symbols coincide
+G = Gains(k0=2.0, k1=3.0, c0=5.0, c1=7.0, q0=1.0)  # distinct, so that no two symbols coincide
 
 
 def examples() -> dict[str, Formation]:
@@ -59,7 +59,7 @@ def test_derived_error_dynamics_are_the_closed_form(law, name):
     f = examples()[name]
     dyn = derive_error_dynamics(ctrl(law, f, G))
     F, D = closed_form_matrices(law, G, f)
-    np.testing.assert_allclose(dyn.F, F, atol=1e-9)   # 12 significant digits kept by the extraction
+    np.testing.assert_allclose(dyn.F, F, atol=1e-9)  # 12 significant digits kept by the extraction
     np.testing.assert_allclose(dyn.D, D, atol=1e-9)
     spec = stability(dyn)
     assert _multiset_gap(spec.eigenvalues, closed_form_eigenvalues(law, G, f)) < 1e-8
@@ -83,8 +83,10 @@ def test_the_rings_laplacian_is_a_circulant(w):
 
 
 @settings(max_examples=300, deadline=None)
-@given(b=st.complex_numbers(max_magnitude=20, allow_nan=False, allow_infinity=False),
-       a=st.complex_numbers(max_magnitude=20, allow_nan=False, allow_infinity=False))
+@given(
+    b=st.complex_numbers(max_magnitude=20, allow_nan=False, allow_infinity=False),
+    a=st.complex_numbers(max_magnitude=20, allow_nan=False, allow_infinity=False),
+)
 def test_complex_routh_hurwitz_agrees_with_the_roots(b, a):
     roots = quadratic_roots(b, a)
     assert _multiset_gap(np.roots([1, b, a]), roots) <= 1e-6 * (1 + abs(b) + abs(a))
@@ -104,7 +106,7 @@ def test_a_weight_on_the_directed_cycle_changes_the_verdict():
     k0, k1 = 5.0, 1.0
     gains = Gains(k0=k0, k1=k1, c0=3.0, c1=5.0, q0=2.0)
     w_star = _critical_ring_weight(k0, k1)
-    assert w_star == pytest.approx(1.4233, abs=1e-4)        # docs/graphs.md
+    assert w_star == pytest.approx(1.4233, abs=1e-4)  # docs/graphs.md
     for w, hurwitz in ((0.97 * w_star, True), (1.03 * w_star, False)):
         spec = stability(derive_error_dynamics(ctrl("eta3", ring(w), gains)))
         assert spec.hurwitz == hurwitz
@@ -164,8 +166,11 @@ def _link_peak(k0: float, k1: float) -> float:
 def test_looking_at_the_leader_too_divides_the_string_gain(beta):
     # predecessor-leader following on a line under eta1: G_ij = W_ij (k1 s + k0) / (s^2 + k1 s + k0), so the
     # follower-to-follower gain is 1.128 / (1 + beta) at the paper's gains: string stable from beta = 0.128
-    f = (Formation.shape("line", 5, 0.3) if beta == 0 else
-         Formation.shape("line", 5, 0.3, neighbours="ahead+leader", weights=(1.0, beta)))
+    f = (
+        Formation.shape("line", 5, 0.3)
+        if beta == 0
+        else Formation.shape("line", 5, 0.3, neighbours="ahead+leader", weights=(1.0, beta))
+    )
     gains = Gains(k0=5.0, k1=5.0, c0=3.0, c1=5.0, q0=2.0)
     sg = string_gain(derive_error_dynamics(ctrl("eta1", f, gains)))
     assert sg.peak == pytest.approx(_link_peak(5.0, 5.0) / (1.0 + beta), rel=1e-9)
@@ -177,7 +182,7 @@ def test_a_follower_with_two_follower_neighbours_sums_their_gains():
     dyn = derive_error_dynamics(ctrl("eta1", f))
     sg = string_gain(dyn)
     assert len(sg.neighbours) == 2
-    assert sg.peak == pytest.approx(_link_peak(5.0, 5.0), rel=1e-9)   # 2/3 + 1/3 of the same link
+    assert sg.peak == pytest.approx(_link_peak(5.0, 5.0), rel=1e-9)  # 2/3 + 1/3 of the same link
 
 
 def test_analyze_reports_the_graph(capsys):

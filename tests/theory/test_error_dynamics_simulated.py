@@ -26,14 +26,16 @@ def _moving_start(formation, rng, scale=0.05):
 def _initial_errors(formation, x0):
     m, dm, _ = PATH.evaluate(0.0)
     zero = np.zeros((formation.n, 2))
-    return (formation.errors(x0[:, :2], m),
-            formation.errors(output_velocity(x0), dm) - formation.errors(zero, np.zeros(2)))
+    return (
+        formation.errors(x0[:, :2], m),
+        formation.errors(output_velocity(x0), dm) - formation.errors(zero, np.zeros(2)),
+    )
 
 
 @pytest.mark.parametrize("law", ["eta1", "eta2", "eta3"])
 def test_nonlinear_errors_follow_the_linear_prediction(law):
     formation = chain(4)
-    ctrl = controller(law, formation, k0=16.0, k1=8.0, c0=16.0, c1=8.0)   # Sec. 4.3: Jordan chains for eta1/3
+    ctrl = controller(law, formation, k0=16.0, k1=8.0, c0=16.0, c1=8.0)  # Sec. 4.3: Jordan chains for eta1/3
     x0 = _moving_start(formation, np.random.default_rng(1))
     res = simulate(ctrl, PATH, x0, 3.0, output_dt=0.01)
     assert not res.switches
@@ -58,7 +60,7 @@ def test_error_decays_at_the_spectral_abscissa():
 
 def test_unstable_leader_gain_diverges_in_simulation():
     formation = chain(3)
-    ctrl = controller("eta1", formation, c0=-2.0, c1=1.0)       # leader block s^2 + s - 2: roots 1, -2
+    ctrl = controller("eta1", formation, c0=-2.0, c1=1.0)  # leader block s^2 + s - 2: roots 1, -2
     spec = stability(derive_error_dynamics(ctrl))
     assert not spec.hurwitz and [b.role for b in spec.offending] == ["leader"]
     x0 = _moving_start(formation, np.random.default_rng(3))
@@ -68,14 +70,14 @@ def test_unstable_leader_gain_diverges_in_simulation():
         return  # blew up to non-finite: diverged
     total = np.linalg.norm(res.errors.reshape(res.t.size, -1), axis=1)
     assert total[-1] > 20 * total[0]
-    late = res.t >= 3.0   # grows at the unstable eigenvalue's rate, +1/s
+    late = res.t >= 3.0  # grows at the unstable eigenvalue's rate, +1/s
     slope = np.polyfit(res.t[late], np.log(total[late]), 1)[0]
     assert slope == pytest.approx(spec.spectral_abscissa, abs=0.05)
 
 
 def test_undamped_followers_do_not_converge_in_simulation():
     formation = chain(3)
-    ctrl = controller("eta2", formation, k0=4.0, k1=0.0)        # followers s^2 + 4: roots +-2j
+    ctrl = controller("eta2", formation, k0=4.0, k1=0.0)  # followers s^2 + 4: roots +-2j
     spec = stability(derive_error_dynamics(ctrl))
     assert not spec.hurwitz and spec.spectral_abscissa == 0.0
     x0 = _moving_start(formation, np.random.default_rng(4), scale=0.02)
@@ -123,8 +125,10 @@ def test_eta1_loses_a_long_line_that_eta2_holds():
     n = 100
     rng = np.random.default_rng(0)
     data["formation"] = {"kind": "line", "spacing": 0.3}
-    data["robots"] = [{"x": -0.3 * (n - 1 - k) + float(rng.normal(0, 0.02)), "y": float(rng.normal(0, 0.02)),
-                       "xi": 0.0, "theta": 0.0} for k in range(n)]
+    data["robots"] = [
+        {"x": -0.3 * (n - 1 - k) + float(rng.normal(0, 0.02)), "y": float(rng.normal(0, 0.02)), "xi": 0.0, "theta": 0.0}
+        for k in range(n)
+    ]
     final = {}
     for law in ("eta1", "eta2"):
         sc = Scenario.from_dict(data).with_override("controller.law", law)

@@ -28,7 +28,7 @@ def test_exactly_the_reported_misprints_differ(n):
 def test_printed_m2_is_not_hurwitz_but_the_derived_one_is():
     gains = Gains(**GENERIC, q0=1.0)
     printed = printed_matrices(4, gains)["M2"]
-    assert np.max(np.linalg.eigvals(printed).real) >= -1e-12        # the zero diagonal block
+    assert np.max(np.linalg.eigvals(printed).real) >= -1e-12  # the zero diagonal block
     assert stability(_dynamics(4)["eta2"]).hurwitz
 
 

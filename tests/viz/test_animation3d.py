@@ -12,8 +12,22 @@ from unimarch.cli.main import main  # noqa: E402
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "p43"
-    code = main(["run", "--preset", "paper-4.3", "--out", str(out), "--no-plots", "--set", "simulation.t_final=0.4",
-                 "--set", "simulation.method=physics", "--set", "robot.preset=ysr-a-assumed"])
+    code = main(
+        [
+            "run",
+            "--preset",
+            "paper-4.3",
+            "--out",
+            str(out),
+            "--no-plots",
+            "--set",
+            "simulation.t_final=0.4",
+            "--set",
+            "simulation.method=physics",
+            "--set",
+            "robot.preset=ysr-a-assumed",
+        ]
+    )
     assert code == 0
     return out
 

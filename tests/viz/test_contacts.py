@@ -23,7 +23,7 @@ from unimarch.viz import figures
 from unimarch.viz.contacts import CONTACT_COLOR, radius_source, robots_in_contact
 from unimarch.viz.style import pyplot
 
-SHORT = ["--set", "simulation.t_final=2.0"]   # the contact is at t = 0.96 .. 1.16 s
+SHORT = ["--set", "simulation.t_final=2.0"]  # the contact is at t = 0.96 .. 1.16 s
 YSR_RADIUS = 0.0375
 CLEAR = DifferentialDrive(wheel_radius=0.025, axle_length=0.07, radius=YSR_RADIUS)
 
@@ -62,15 +62,15 @@ def r41():
 
 # ------------------------------------------------------------------------------------------ where r is from
 def test_the_radius_source_names_the_preset_and_the_assumption():
-    ysr = radius_source(load_preset("paper-4.3").robot)        # explicit keys equal to the assumed preset
+    ysr = radius_source(load_preset("paper-4.3").robot)  # explicit keys equal to the assumed preset
     assert (ysr.radius, ysr.preset, ysr.assumed) == (YSR_RADIUS, "ysr-a-assumed", True)
     assert "ASSUMED" in ysr.describe() and "37.5 mm" in ysr.note
-    puck = radius_source({"preset": "e-puck"})                  # a saved table naming a preset
+    puck = radius_source({"preset": "e-puck"})  # a saved table naming a preset
     assert (puck.radius, puck.preset, puck.assumed) == (0.035, "e-puck", False)
     own = radius_source({"wheel_radius": 0.03, "axle_length": 0.1, "radius": 0.06})
     assert (own.radius, own.preset, own.assumed) == (0.06, None, False) and "[robot]" in own.describe()
     assert radius_source(None).radius is None and radius_source({"wheel_radius": 0.03}).radius is None
-    assert radius_source({"preset": "e-puck", "radius": 0.05}).preset is None   # explicit keys win
+    assert radius_source({"preset": "e-puck", "radius": 0.05}).preset is None  # explicit keys win
 
 
 @pytest.mark.parametrize("n", [2, 9, 120])
@@ -83,7 +83,7 @@ def test_robots_in_contact_match_the_pairwise_oracle(n, rng):
             if d < 2 * radius:
                 expected[[i, j]] = True
         np.testing.assert_array_equal(robots_in_contact(z, radius), expected)
-    assert not robots_in_contact(np.array([[0.0, 0.0], [0.1, 0.0]]), 0.05).any()   # exactly 2r: not closer
+    assert not robots_in_contact(np.array([[0.0, 0.0], [0.1, 0.0]]), 0.05).any()  # exactly 2r: not closer
 
 
 # ------------------------------------------------------------------------------------------ the figure
@@ -104,7 +104,7 @@ def _png(fig) -> bytes:
 def test_trajectory_figure_marks_the_first_contact_and_the_closest_approach(s43):
     sc, r = s43
     first, first_pair, closest, closest_pair = _oracle_contacts(r.states, YSR_RADIUS)
-    assert first_pair == closest_pair == (0, 1)   # R1 and R2
+    assert first_pair == closest_pair == (0, 1)  # R1 and R2
     fig = figures.fig_trajectories(r, robot=sc.robot)
     ax = fig.axes[0]
     rings = {p.get_gid(): p for p in ax.patches if (p.get_gid() or "").startswith("footprint-")}
@@ -122,8 +122,13 @@ def test_trajectory_figure_marks_the_first_contact_and_the_closest_approach(s43)
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert "footprint, radius 0.0375 m, ASSUMED\n(robots touch: closer than 0.075 m)" in legend
     svg = _svg(fig)
-    for gid in ("contact-first", "contact-closest", "contact-first-label", "footprint-first-R1",
-                "footprint-closest-R2"):
+    for gid in (
+        "contact-first",
+        "contact-closest",
+        "contact-first-label",
+        "footprint-first-R1",
+        "footprint-closest-R2",
+    ):
         assert f'id="{gid}"' in svg, gid
 
 
@@ -142,8 +147,9 @@ def test_contact_marks_stay_readable_and_inside_with_many_robots():
     data = load_preset("paper-4.1").to_dict()
     n = 40
     data["formation"] = {"kind": "line", "spacing": 0.3}
-    data["robots"] = [{"x": -0.3 * (n - 1 - k) + (0.22 if k == 17 else 0.0), "y": 0.0, "xi": 0.0, "theta": 0.0}
-                      for k in range(n)]   # R18 starts 8 cm from R19
+    data["robots"] = [
+        {"x": -0.3 * (n - 1 - k) + (0.22 if k == 17 else 0.0), "y": 0.0, "xi": 0.0, "theta": 0.0} for k in range(n)
+    ]  # R18 starts 8 cm from R19
     data["simulation"].update(t_final=2.0, method="rk4")
     data["robot"] = {"wheel_radius": 0.025, "axle_length": 0.07, "radius": 0.05}
     sc = Scenario.from_dict(data)
@@ -200,7 +206,7 @@ def test_animation_without_a_radius_has_no_contact_marks(s43):
 
     scene = AnimationScene(s43[1], None)
     try:
-        scene.draw(int(np.argmin(np.abs(s43[1].t - 1.045))))   # the closest approach
+        scene.draw(int(np.argmin(np.abs(s43[1].t - 1.045))))  # the closest approach
         assert scene.footprints == [] and "touch" not in scene.stamp.get_text()
     finally:
         scene.close()
@@ -250,8 +256,16 @@ def test_run_report_flags_the_contact_and_gives_the_proximity(tmp_path):
     assert text.count('class="contact" role="alert" data-contact="yes"') == 1
     assert text.index('class="contact"') < text.index("<h2>Scenario</h2>"), "the flag is at the top"
     assert 'id="proximity"' in text and 'data-contact="yes"' in text
-    for key in ("min_distance", "min_distance_pair", "min_distance_t", "radius", "contact_distance",
-                "time_in_contact", "first_contact_t", "contact"):
+    for key in (
+        "min_distance",
+        "min_distance_pair",
+        "min_distance_t",
+        "radius",
+        "contact_distance",
+        "time_in_contact",
+        "first_contact_t",
+        "contact",
+    ):
         assert cells[("", key)][0] == near[key], key
     assert cells[("", "contact")][1:] == ("TOUCH", "touch")
     assert float(cells[("", "min_distance")][1].split()[0]) == pytest.approx(near["min_distance"], rel=1e-3)
@@ -260,10 +274,24 @@ def test_run_report_flags_the_contact_and_gives_the_proximity(tmp_path):
     assert f"for {near['time_in_contact']:.4g} s in all" in text
 
 
-@pytest.mark.parametrize("extra, state, verdict", [([], "unknown", "not assessed: no robot radius"),
-                                                   (["--set", "robot.preset=e-puck", "--set",
-                                                     "simulation.method=sampled", "--set",
-                                                     "simulation.control_period=0.02"], "no", "no contact")])
+@pytest.mark.parametrize(
+    "extra, state, verdict",
+    [
+        ([], "unknown", "not assessed: no robot radius"),
+        (
+            [
+                "--set",
+                "robot.preset=e-puck",
+                "--set",
+                "simulation.method=sampled",
+                "--set",
+                "simulation.control_period=0.02",
+            ],
+            "no",
+            "no contact",
+        ),
+    ],
+)
 def test_run_report_without_contact_has_no_flag(tmp_path, extra, state, verdict):
     out = tmp_path / "r41"
     assert main(["run", "--preset", "paper-4.1", "--out", str(out), *SHORT, *extra, "--no-plots"]) == 0
@@ -284,7 +312,7 @@ def test_reproduction_report_puts_the_runs_proximity_side_by_side(tmp_path):
         mp.setattr(rp, "load_preset", lambda name: real(name).with_override("simulation.t_final", 2.0))
         assert main(["reproduce", "--out", str(out), "--no-plots"]) == 0
     text, cells = _report_cells(out)
-    heads = re.findall(r"<th>(Sec\. [^<]*)</th>", text[text.index('id="proximity"'):])
+    heads = re.findall(r"<th>(Sec\. [^<]*)</th>", text[text.index('id="proximity"') :])
     assert heads[:2] == ["Sec. 4.1 (paper-4.1, η₁)", "Sec. 4.3 (paper-4.3, η₂, 20 ms)"]
     for run in ("sec_4_2_eta1", "sec_4_2_eta2", "sec_4_2_eta3", "sec_4_3"):
         near = json.loads((out / run / "metrics.json").read_text(encoding="utf-8"))["proximity"]
@@ -292,7 +320,7 @@ def test_reproduction_report_puts_the_runs_proximity_side_by_side(tmp_path):
     assert cells[("sec_4_3", "contact")][1:] == ("TOUCH", "touch")
     assert cells[("sec_4_2_eta1", "contact")][1] == "not assessed: no robot radius"
     assert cells[("sec_4_2_eta1", "min_distance")][0] >= 0.296
-    flags = re.findall(r'<strong>&#9888; Robots touch([^<]*)\.</strong>', text)
+    flags = re.findall(r"<strong>&#9888; Robots touch([^<]*)\.</strong>", text)
     assert flags == [" in Sec. 4.3 (paper-4.3, η₂, 20 ms)"]
 
 

@@ -216,8 +216,7 @@ def test_trajectories_of_many_robots_draw_the_leader_glyph_and_a_colour_bar():
     assert "R12 (leader)" in labels and "R3" not in labels and len(labels) <= 9
     assert len(fig.axes) == 2, "the trajectories and a colour bar"
     _close(fig)
-    few = figures.fig_trajectories(load_preset("paper-4.1").with_override("simulation.t_final", 1.0).run(),
-                                   instants=4)
+    few = figures.fig_trajectories(load_preset("paper-4.1").with_override("simulation.t_final", 1.0).run(), instants=4)
     assert len([p for p in few.axes[0].patches if isinstance(p, Polygon)]) == 3 * 4
     _close(few)
 
@@ -326,8 +325,10 @@ def test_figures_are_shared_out_in_groups_of_about_equal_cost():
             costs = {f"f{i}": float(c) for i, c in enumerate(rng.uniform(0.05, 1.0, rng.integers(1, 8)))}
             groups = balanced_groups(list(costs), costs, ways)
             assert len(groups) == ways and sorted(s for g in groups for s in g) == sorted(costs)
-            best = min(max(sum(costs[s] for s, w in zip(costs, assign, strict=True) if w == g) for g in range(ways))
-                       for assign in itertools.product(range(ways), repeat=len(costs)))
+            best = min(
+                max(sum(costs[s] for s, w in zip(costs, assign, strict=True) if w == g) for g in range(ways))
+                for assign in itertools.product(range(ways), repeat=len(costs))
+            )
             assert max(sum(costs[s] for s in g) for g in groups) <= 4 / 3 * best + 1e-12
     loads = [sum(RUN_FIGURE_COSTS[s] for s in g) for g in balanced_groups(list(RUN_FIGURES), RUN_FIGURE_COSTS, 2)]
     assert abs(loads[0] - loads[1]) < min(RUN_FIGURE_COSTS.values())

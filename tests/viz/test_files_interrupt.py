@@ -24,7 +24,7 @@ def test_an_idle_figure_worker_leaves_ctrl_c_to_its_parent(capfd):
     with FigureWorkers(1) as workers:
         if not workers.parallel:
             pytest.skip("no fork here")
-        for f in workers._warm:          # the worker is idle, waiting for figures, as during a simulation
+        for f in workers._warm:  # the worker is idle, waiting for figures, as during a simulation
             f.result()
         (pid,) = list(workers._pool._processes)
         os.kill(pid, signal.SIGINT)

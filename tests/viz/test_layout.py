@@ -27,8 +27,11 @@ TOL = 1.0  # pixels
 
 def _tree6() -> Scenario:
     data = load_preset("paper-4.1").to_dict()
-    data["formation"] = {"kind": "tree", "parents": [3, 3, 6, 5, 6, 0],  # paper numbers, 0: the leader
-                         "offsets": [[-0.3, 0.1], [-0.3, -0.1], [-0.3, 0.1], [-0.3, 0.0], [-0.3, -0.1], [0.0, 0.0]]}
+    data["formation"] = {
+        "kind": "tree",
+        "parents": [3, 3, 6, 5, 6, 0],  # paper numbers, 0: the leader
+        "offsets": [[-0.3, 0.1], [-0.3, -0.1], [-0.3, 0.1], [-0.3, 0.0], [-0.3, -0.1], [0.0, 0.0]],
+    }
     data["robots"] = [{"x": -0.3 * k, "y": 0.05 * (k % 3), "xi": 0.0, "theta": 0.2 * k} for k in range(6)]
     data["simulation"].update(t_final=3.0, method="rk4")
     return Scenario.from_dict(data)
@@ -36,8 +39,10 @@ def _tree6() -> Scenario:
 
 def _line50() -> Scenario:
     data = load_scenario(DATA / "line16.toml").to_dict()
-    data["robots"] = [{"x": -0.3 * (49 - k) + 0.02 * (k % 2), "y": 0.03 * (k % 3 - 1), "xi": 0.0,
-                       "theta": 0.4 * (k % 5 - 2)} for k in range(50)]
+    data["robots"] = [
+        {"x": -0.3 * (49 - k) + 0.02 * (k % 2), "y": 0.03 * (k % 3 - 1), "xi": 0.0, "theta": 0.4 * (k % 5 - 2)}
+        for k in range(50)
+    ]
     data["simulation"]["t_final"] = 3.0
     return Scenario.from_dict(data)
 
@@ -54,8 +59,9 @@ def _braced_wedge30() -> Scenario:
     """A graph of 30 robots: a V whose followers also take the robot one rank ahead on the other arm."""
     data = load_preset("paper-4.1").to_dict()
     data["formation"] = {"kind": "wedge", "spacing": 0.3, "neighbours": "two-ahead"}
-    data["robots"] = [{"x": -0.2 * (29 - k), "y": 0.15 * (k % 5 - 2), "xi": 0.0, "theta": 0.3 * (k % 4 - 1)}
-                      for k in range(30)]
+    data["robots"] = [
+        {"x": -0.2 * (29 - k), "y": 0.15 * (k % 5 - 2), "xi": 0.0, "theta": 0.3 * (k % 4 - 1)} for k in range(30)
+    ]
     data["controller"]["law"] = "eta2"
     data["simulation"].update(t_final=2.0, method="rk4")
     return Scenario.from_dict(data)
@@ -66,8 +72,10 @@ DATA = Path(__file__).parents[1] / "data" / "layout"
 RUNS = {
     "paper-4.1": lambda: load_preset("paper-4.1").with_override("simulation.t_final", 4.0),
     # found in review: inputs of 1e-4 with long tick labels; a 4 ms horizon; 8 and 16 robots (legends)
-    **{name: (lambda name=name: load_scenario(DATA / f"{name}.toml")) for name in ("steady", "tiny", "wedge8",
-                                                                                      "line16")},
+    **{
+        name: (lambda name=name: load_scenario(DATA / f"{name}.toml"))
+        for name in ("steady", "tiny", "wedge8", "line16")
+    },
     "paper-4.3": lambda: load_preset("paper-4.3").with_override("simulation.t_final", 4.0),
     "tree-6": _tree6,
     "single": _single,
@@ -109,16 +117,22 @@ def check_layout(fig) -> list[str]:
             if i != j and _overlap(tight, b.get_window_extent(r)):
                 problems.append(f"axes {i}'s decorations run into axes {j}")
     for i, a in enumerate(axes):  # axis labels sit at fixed distances: they must clear their tick labels
-        for axis, ticks, labels in ((a.yaxis, a.get_yticks(), a.get_yticklabels()),
-                                    (a.xaxis, a.get_xticks(), a.get_xticklabels())):
+        for axis, ticks, labels in (
+            (a.yaxis, a.get_yticks(), a.get_yticklabels()),
+            (a.xaxis, a.get_xticks(), a.get_xticklabels()),
+        ):
             label = axis.get_label()
             if not (label.get_visible() and label.get_text()):
                 continue
             lo, hi = sorted(axis.get_view_interval())
             lb = label.get_window_extent(r)
             for tick, text in zip(ticks, labels, strict=True):
-                if lo <= tick <= hi and text.get_visible() and text.get_text() and _overlap(
-                        lb, text.get_window_extent(r)):
+                if (
+                    lo <= tick <= hi
+                    and text.get_visible()
+                    and text.get_text()
+                    and _overlap(lb, text.get_window_extent(r))
+                ):
                     problems.append(f"axes {i}: label {label.get_text()!r} overlaps tick label {text.get_text()!r}")
     for art in others:
         bb = art.get_window_extent(r)
@@ -190,8 +204,13 @@ def test_the_layout_check_catches_a_label_on_long_tick_labels():
 
 
 def test_the_law_comparison_keeps_every_text_inside_and_apart():
-    runs = {law: load_preset("paper-4.1").with_override("simulation.t_final", 3.0)
-            .with_override("controller.law", law).run() for law in ("eta1", "eta2", "eta3")}
+    runs = {
+        law: load_preset("paper-4.1")
+        .with_override("simulation.t_final", 3.0)
+        .with_override("controller.law", law)
+        .run()
+        for law in ("eta1", "eta2", "eta3")
+    }
     fig = fig_compare_laws(runs, {"eta1": 0.1627, "eta2": 0.1616, "eta3": 0.1456})
     try:
         assert check_layout(fig) == []
@@ -228,13 +247,12 @@ def time_label_problems(fig) -> list[str]:
     r = fig.canvas.get_renderer()
     ax = fig.axes[0]
     labels = [a for a in ax.texts if a.get_gid() == "time-label"]
-    boxes = [a.get_bbox_patch().get_window_extent(r) if a.get_bbox_patch() else a.get_window_extent(r)
-             for a in labels]
+    boxes = [a.get_bbox_patch().get_window_extent(r) if a.get_bbox_patch() else a.get_window_extent(r) for a in labels]
     glyphs = [p for p in ax.patches if isinstance(p, Polygon)]
     centres = [p.get_window_extent(r) for p in glyphs]
     problems = []
     for i, (a, bb) in enumerate(zip(labels, boxes, strict=True)):
-        for b, other in zip(labels[i + 1:], boxes[i + 1:], strict=True):
+        for b, other in zip(labels[i + 1 :], boxes[i + 1 :], strict=True):
             if _overlap(bb, other):
                 problems.append(f"{a.get_text()!r} overlaps {b.get_text()!r}")
         for g in centres:

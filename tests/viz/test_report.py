@@ -25,8 +25,16 @@ from unimarch.viz.files import RUN_FIGURES
 
 SHORT = ["--set", "simulation.t_final=2.0"]
 RUN_FIGS = list(RUN_FIGURES)
-REPRO_FIGS = ["fig03_trajectories", "fig04_orientation", "fig05_inputs", "fig08_trajectories",
-              "fig09_orientation", "fig10_right_wheels", "fig11_left_wheels", "compare_laws_errors"]
+REPRO_FIGS = [
+    "fig03_trajectories",
+    "fig04_orientation",
+    "fig05_inputs",
+    "fig08_trajectories",
+    "fig09_orientation",
+    "fig10_right_wheels",
+    "fig11_left_wheels",
+    "compare_laws_errors",
+]
 
 
 @pytest.fixture(scope="module")
@@ -196,8 +204,9 @@ def test_output_formats_from_a_scenario_file(tmp_path):
     assert "data:image/png;base64," in report and "Also as <code>errors.pdf</code>" in report
 
 
-@pytest.mark.parametrize("value, shown", [('["jpg"]', "['jpg']"), ("[]", "[]"), ('["png", "png"]', "['png', 'png']"),
-                                          ('"png"', "'png'")])
+@pytest.mark.parametrize(
+    "value, shown", [('["jpg"]', "['jpg']"), ("[]", "[]"), ('["png", "png"]', "['png', 'png']"), ('"png"', "'png'")]
+)
 def test_bad_output_formats_are_one_line_exit_2(tmp_path, capsys, value, shown):
     scen = tmp_path / "s.toml"
     text = (Path(__file__).parents[2] / "src/unimarch/scenarios/paper-4.1.toml").read_text(encoding="utf-8")
@@ -216,8 +225,11 @@ def test_bad_formats_flag_is_one_line_exit_2_before_any_work(command, tmp_path, 
         raise AssertionError("a bad flag must stop the command before it simulates")
 
     monkeypatch.setattr(unimarch.sim.simulate, "simulate", boom)
-    args = {"run": ["run", "--out", str(tmp_path / "x")], "reproduce": ["reproduce", "--out", str(tmp_path / "x")],
-            "plot": ["plot", str(tmp_path)]}[command]
+    args = {
+        "run": ["run", "--out", str(tmp_path / "x")],
+        "reproduce": ["reproduce", "--out", str(tmp_path / "x")],
+        "plot": ["plot", str(tmp_path)],
+    }[command]
     assert main([*args, "--formats", "png,jpeg"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--formats" in err[0] and "'jpeg'" in err[0] and "png,svg" in err[0], err

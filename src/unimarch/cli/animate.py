@@ -16,9 +16,14 @@ __all__ = ["animate"]
     default=None,
     help="Playback length in seconds; the whole run is shown in this time (default 10).",
 )
-@click.option("--view", type=click.Choice(["2d", "3d"]), default="2d", show_default=True,
-              help="3d: animation_3d.gif of the robots as MuJoCo bodies (needs unimarch[physics] and a headless "
-                   "OpenGL: EGL or OSMesa).")
+@click.option(
+    "--view",
+    type=click.Choice(["2d", "3d"]),
+    default="2d",
+    show_default=True,
+    help="3d: animation_3d.gif of the robots as MuJoCo bodies (needs unimarch[physics] and a headless "
+    "OpenGL: EGL or OSMesa).",
+)
 def animate(run_dir, fps, duration, view):
     """Write animation.gif (and animation.mp4) of RUN_DIR from its result.npz and update report.html."""
     from ..study.render import (
@@ -50,8 +55,14 @@ def animate(run_dir, fps, duration, view):
         from ..viz.report import write_run_report
 
         robot = robot_from_scenario(read_saved_scenario(path))
-        write_animation(read_result(path / "result.npz"), path, fps=fps, duration=duration, progress=True,
-                        radius=None if robot is None else robot.radius)
+        write_animation(
+            read_result(path / "result.npz"),
+            path,
+            fps=fps,
+            duration=duration,
+            progress=True,
+            radius=None if robot is None else robot.radius,
+        )
         write_run_report(path)
         stems = ["animation"]
     kinds = "gif, mp4" if mp4_encoder() else "gif (no MP4 encoder available: install imageio-ffmpeg)"
@@ -68,8 +79,9 @@ def _animate_3d(path, is_repro: bool, fps: float, duration: float, frames: int) 
     from ..viz.animation3d import display_robot, write_animation_3d
 
     if is_repro:
-        raise InputError(f"--view 3d draws one run; give one of the reproduction's run directories, e.g. "
-                         f"{path / 'sec_4_3'}")
+        raise InputError(
+            f"--view 3d draws one run; give one of the reproduction's run directories, e.g. {path / 'sec_4_3'}"
+        )
     robot, source = display_robot(read_saved_scenario(path))
     out = write_animation_3d(read_result(path / "result.npz"), path, robot, fps=fps, duration=duration)
     click.echo(f"wrote {out} ({frames} frames at {fps:g} fps; {source})")

@@ -9,8 +9,16 @@ import click
 from ..errors import InputError, UnimarchError
 from ..extras import describe_missing
 
-__all__ = ["proximity_warning", "EXIT_OK", "EXIT_FAILURE", "EXIT_BAD_INPUT", "ErrorReportingGroup", "status", "quiet",
-           "load_scenario_option"]
+__all__ = [
+    "proximity_warning",
+    "EXIT_OK",
+    "EXIT_FAILURE",
+    "EXIT_BAD_INPUT",
+    "ErrorReportingGroup",
+    "status",
+    "quiet",
+    "load_scenario_option",
+]
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -50,8 +58,9 @@ class ErrorReportingGroup(click.Group):
         except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
             if debug:
                 raise
-            click.echo(f"error: internal error: {type(exc).__name__}: {exc} (run with --debug for a traceback)",
-                       err=True)
+            click.echo(
+                f"error: internal error: {type(exc).__name__}: {exc} (run with --debug for a traceback)", err=True
+            )
             ctx.exit(EXIT_FAILURE)
 
 
@@ -72,10 +81,12 @@ def proximity_warning(near: dict) -> str | None:
     closest = "-".join(near.get("min_distance_pair") or near["first_contact_pair"])
     where = "" if closest == first else f" ({closest} at t = {near['min_distance_t']:.3g} s)"
     # each distance is named with its own pair: the first pair to touch need not be the closest one
-    return (f"robots touch: {first} closer than 2 x radius = "
-            f"{near['contact_distance']:g} m from t = {near['first_contact_t']:.3g} s; robots in contact "
-            f"{near['time_in_contact']:.3g} s in all; closest approach {near['min_distance']:.3g} m{where} "
-            "(see the [avoidance] options in docs/avoidance.md, or the formation's offsets)")
+    return (
+        f"robots touch: {first} closer than 2 x radius = "
+        f"{near['contact_distance']:g} m from t = {near['first_contact_t']:.3g} s; robots in contact "
+        f"{near['time_in_contact']:.3g} s in all; closest approach {near['min_distance']:.3g} m{where} "
+        "(see the [avoidance] options in docs/avoidance.md, or the formation's offsets)"
+    )
 
 
 def load_scenario_option(scenario_file: str | None, preset: str | None, overrides=(), law: str | None = None):

@@ -11,9 +11,12 @@ __all__ = ["plot"]
 
 @click.command()
 @click.argument("run_dir", metavar="RUN_DIR")
-@click.option("--formats", metavar="png,svg,pdf",
-              help="Figure file formats, comma-separated (default: the run's [output] formats, and any format "
-                   "its figures already have).")
+@click.option(
+    "--formats",
+    metavar="png,svg,pdf",
+    help="Figure file formats, comma-separated (default: the run's [output] formats, and any format "
+    "its figures already have).",
+)
 def plot(run_dir, formats):
     """Redraw the figures and report.html of RUN_DIR from its result.npz (no simulation).
 

@@ -27,10 +27,12 @@ def error_growth_warning(result) -> str | None:
     if not (end > 1e-3 and end >= 2.0 * max(start, 1e-9) and end >= 1.1 * late):
         return None
     worst = int(error_norms(result)[-1].argmax())
-    return (f"the formation error grows: {start:.3g} m at t = 0, {late:.3g} m at t = {result.t[j]:.3g} s, "
-            f"{end:.3g} m at t_f = {result.t_final:g} s (largest R{paper_number(worst)}), still growing: the "
-            "design may be unstable or string unstable; `unimarch analyze` with the same scenario checks the "
-            "error dynamics (eqs. 10-12)")
+    return (
+        f"the formation error grows: {start:.3g} m at t = 0, {late:.3g} m at t = {result.t[j]:.3g} s, "
+        f"{end:.3g} m at t_f = {result.t_final:g} s (largest R{paper_number(worst)}), still growing: the "
+        "design may be unstable or string unstable; `unimarch analyze` with the same scenario checks the "
+        "error dynamics (eqs. 10-12)"
+    )
 
 
 def recorded_scenario(scenario, result) -> dict:
@@ -56,12 +58,12 @@ def run_or_suggest(scenario, scenario_file, preset, law, overrides):
     from ..study.run import run_scenario
 
     try:
-        return run_scenario(scenario)   # with a testbed, its comparison with the ideal run
+        return run_scenario(scenario)  # with a testbed, its comparison with the ideal run
     except SlidingError as exc:
         base = ["unimarch", "run", *([scenario_file] if scenario_file else ["--preset", preset] if preset else [])]
         base += ["--law", law] if law else []
 
-        def command(key, value):   # the user's arguments, without their own value of the key the fix sets
+        def command(key, value):  # the user's arguments, without their own value of the key the fix sets
             kept = [x for item in overrides if item.partition("=")[0].strip() != key for x in ("--set", item)]
             return shlex.join([*base, *kept, "--set", f"{key}={value}"])
 
@@ -72,34 +74,52 @@ def run_or_suggest(scenario, scenario_file, preset, law, overrides):
 
 def physics_line(ph: dict) -> str:
     """The console line of a physics run: J beside the kinematic run's, torque limit, slip, body contacts."""
-    contact = (f"first body contact at t = {ph['first_body_contact_t']:.3g} s" if ph["contact"]
-               else "no body contact")
-    return (f"physics ({ph['physics_rate']:g} Hz): J_integral = {ph['J_integral']:.4f} (kinematic sampled "
-            f"{ph['kinematic_J_integral']:.4f}); at the torque limit {max(ph['time_at_torque_limit']):.2f} s, "
-            f"slipping {max(ph['time_slipping']):.2f} s (peak {max(ph['peak_wheel_slip']):.2g} m/s); {contact}")
+    contact = f"first body contact at t = {ph['first_body_contact_t']:.3g} s" if ph["contact"] else "no body contact"
+    return (
+        f"physics ({ph['physics_rate']:g} Hz): J_integral = {ph['J_integral']:.4f} (kinematic sampled "
+        f"{ph['kinematic_J_integral']:.4f}); at the torque limit {max(ph['time_at_torque_limit']):.2f} s, "
+        f"slipping {max(ph['time_slipping']):.2f} s (peak {max(ph['peak_wheel_slip']):.2g} m/s); {contact}"
+    )
 
 
 @click.command()
 @click.argument("scenario_file", required=False, metavar="[SCENARIO.toml]")
 @click.option("--preset", help="Run a shipped preset (see `unimarch presets`); default paper-4.1.")
-@click.option("--law", type=click.Choice(["eta1", "eta2", "eta3", "frontpoint", "tracking"]),
-              help="Override controller.law (frontpoint, tracking: the baselines, docs/baselines.md).")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
-              help="Override a scenario field, e.g. --set controller.k0=4 (repeatable).")
-@click.option("--out", type=click.Path(file_okay=False),
-              help="Output directory (default: results/<name>-<law>-<time>).")
+@click.option(
+    "--law",
+    type=click.Choice(["eta1", "eta2", "eta3", "frontpoint", "tracking"]),
+    help="Override controller.law (frontpoint, tracking: the baselines, docs/baselines.md).",
+)
+@click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override a scenario field, e.g. --set controller.k0=4 (repeatable).",
+)
+@click.option(
+    "--out", type=click.Path(file_okay=False), help="Output directory (default: results/<name>-<law>-<time>)."
+)
 @click.option("--force", is_flag=True, help="Replace the output directory if it exists.")
 @click.option("--json", "as_json", is_flag=True, help="Print metrics.json to stdout.")
 @click.option("--no-plots", is_flag=True, help="Skip the figures (report.html is still written).")
-@click.option("--timeseries", "timeseries", is_flag=True,
-              help="Also write timeseries.csv (the trajectories of result.npz as text, one row per robot and time).")
-@click.option("--formats", metavar="png,svg,pdf",
-              help="Figure file formats, comma-separated (default: the scenario's [output] formats, png).")
+@click.option(
+    "--timeseries",
+    "timeseries",
+    is_flag=True,
+    help="Also write timeseries.csv (the trajectories of result.npz as text, one row per robot and time).",
+)
+@click.option(
+    "--formats",
+    metavar="png,svg,pdf",
+    help="Figure file formats, comma-separated (default: the scenario's [output] formats, png).",
+)
 @click.option("--animate", "animate_", is_flag=True, help="Also write animation.gif (and .mp4).")
 @click.option("--fps", type=float, default=None, help="Animation frames per second (default 15).")
 @click.option("--duration", type=float, default=None, help="Animation playback length in s (default 10).")
-def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, timeseries, formats, animate_, fps,
-        duration):
+def run(
+    scenario_file, preset, law, overrides, out, force, as_json, no_plots, timeseries, formats, animate_, fps, duration
+):
     """Simulate one scenario; write scenario.toml, metrics.json, result.npz, figures and report.html
     (timeseries.csv with --timeseries)."""
     from ..study.output import atomic_directory, check_target, default_directory, dumps, large_output_note, save_run
@@ -118,8 +138,10 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, ti
     if big:
         click.echo(f"note: {big}", err=True)
     if not as_json:
-        status(f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
-                f"t_f = {scenario.simulation.t_final:g} s)")
+        status(
+            f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
+            f"t_f = {scenario.simulation.t_final:g} s)"
+        )
     with figure_workers(not no_plots, formats) as workers:  # draw the figures in parallel (warm during the run)
         run_ = run_or_suggest(scenario, scenario_file, preset, law, overrides)
         result, metrics = run_.result, run_.metrics
@@ -131,9 +153,19 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, ti
             if workers is not None:  # the figures are drawn while the data files are written
                 workers.start_run_figures(tmp, result, scenario.robot, formats)
             save_run(tmp, recorded_scenario(scenario, result), result, metrics, timeseries=timeseries)
-            render_run(tmp, result, scenario.robot, plots=not no_plots, formats=formats, animate=animate_, fps=fps,
-                       duration=duration, progress=not as_json, workers=workers,
-                       say=quiet if as_json else status)
+            render_run(
+                tmp,
+                result,
+                scenario.robot,
+                plots=not no_plots,
+                formats=formats,
+                animate=animate_,
+                fps=fps,
+                duration=duration,
+                progress=not as_json,
+                workers=workers,
+                say=quiet if as_json else status,
+            )
     contact = proximity_warning(metrics.get("proximity", {}))
     if contact:
         click.echo(f"warning: {contact}", err=True)
@@ -143,20 +175,26 @@ def run(scenario_file, preset, law, overrides, out, force, as_json, no_plots, ti
     if as_json:
         click.echo(dumps(metrics), nl=False)
     else:
-        click.echo(f"J_integral = {metrics['J_integral']:.4f}   J_normalized = {metrics['J_normalized']:.5f}   "
-                   f"final error = {metrics['final_formation_error']:.3g} m")
+        click.echo(
+            f"J_integral = {metrics['J_integral']:.4f}   J_normalized = {metrics['J_normalized']:.5f}   "
+            f"final error = {metrics['final_formation_error']:.3g} m"
+        )
         click.echo(f"time in eta4 (R1..R{result.n}): " + ", ".join(f"{x:.2f} s" for x in metrics["time_in_eta4"]))
         near = metrics.get("proximity", {})
         if near.get("min_distance") is not None:
             size = f"robot radius {near['radius']:g} m" if "radius" in near else "no robot.radius: contacts not checked"
-            click.echo(f"closest approach: {near['min_distance']:.3g} m ({'-'.join(near['min_distance_pair'])} at "
-                       f"t = {near['min_distance_t']:.3g} s); {size}")
+            click.echo(
+                f"closest approach: {near['min_distance']:.3g} m ({'-'.join(near['min_distance_pair'])} at "
+                f"t = {near['min_distance_t']:.3g} s); {size}"
+            )
         if "physics" in metrics:
             click.echo(physics_line(metrics["physics"]))
         if "testbed" in metrics:
             tb = metrics["testbed"]
-            click.echo(f"testbed: J_integral = {tb['J_integral']:.4f} (ideal {tb['J_integral_ideal']:.4f})   "
-                       f"switches (R1..R{result.n}) = {tb['mode_switches']} "
-                       f"(ideal {tb['mode_switches_ideal']})   "
-                       f"saturated {100 * tb['saturated_share_all']:.1f} % of samples")
+            click.echo(
+                f"testbed: J_integral = {tb['J_integral']:.4f} (ideal {tb['J_integral_ideal']:.4f})   "
+                f"switches (R1..R{result.n}) = {tb['mode_switches']} "
+                f"(ideal {tb['mode_switches_ideal']})   "
+                f"saturated {100 * tb['saturated_share_all']:.1f} % of samples"
+            )
         click.echo(f"wrote {target}/")

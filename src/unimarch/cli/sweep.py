@@ -126,18 +126,12 @@ def sweep(
     scenario_for(plan, 0)
     if not quiet:
         grid = " x ".join(f"{v.key}[{len(v.values)}]" for v in plan.varies) or "no grid"
-        click.echo(
-            f"  sweep {base.name}: {grid}, {runs} run(s) each = {plan.total} runs, method {method}", err=True
-        )
-    summary = run_sweep(
-        plan, out, force=force, scheduler=scheduler, progress=not quiet, figures=not no_figures
-    )
+        click.echo(f"  sweep {base.name}: {grid}, {runs} run(s) each = {plan.total} runs, method {method}", err=True)
+    summary = run_sweep(plan, out, force=force, scheduler=scheduler, progress=not quiet, figures=not no_figures)
     if quiet:
         return
     _print_summary(summary)
-    click.echo(
-        f"wrote {out}/runs.parquet, summary.json, summary.csv" + (", figures/" if not no_figures else "")
-    )
+    click.echo(f"wrote {out}/runs.parquet, summary.json, summary.csv" + (", figures/" if not no_figures else ""))
 
 
 def _print_summary(summary: dict) -> None:
@@ -156,20 +150,23 @@ def _print_summary(summary: dict) -> None:
     touch = "touching_fraction" in rows[0]
     heads += (["closest (min)"] if near else []) + (["touch"] if touch else [])
     shown = rows if len(rows) <= 40 else rows[:20] + rows[-20:]
-    cells = [[
-        *[f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys],
-        str(r["runs"]),
-        f"{r['J_integral_median']:.4f}",
-        f"{r['J_integral_p05']:.4f}-{r['J_integral_p95']:.4f}",
-        f"{r['final_formation_error_median']:.3g}",
-        f"{r['time_in_eta4_median']:.3f}",
-        f"{r['peak_abs_w_median']:.3g}",
-        f"{100 * r['converged_fraction']:.0f} %",
-        *([f"{r['min_distance_min']:.3g} m"] if near else []),
-        *([f"{100 * r['touching_fraction']:.0f} %"] if touch else []),
-    ] for r in shown]
+    cells = [
+        [
+            *[f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys],
+            str(r["runs"]),
+            f"{r['J_integral_median']:.4f}",
+            f"{r['J_integral_p05']:.4f}-{r['J_integral_p95']:.4f}",
+            f"{r['final_formation_error_median']:.3g}",
+            f"{r['time_in_eta4_median']:.3f}",
+            f"{r['peak_abs_w_median']:.3g}",
+            f"{100 * r['converged_fraction']:.0f} %",
+            *([f"{r['min_distance_min']:.3g} m"] if near else []),
+            *([f"{100 * r['touching_fraction']:.0f} %"] if touch else []),
+        ]
+        for r in shown
+    ]
     widths = [max(len(h), *(len(row[i]) for row in cells)) for i, h in enumerate(heads)]
-    for head, width in zip(heads, widths, strict=True):   # never wrapped or cut: the console widens instead
+    for head, width in zip(heads, widths, strict=True):  # never wrapped or cut: the console widens instead
         table.add_column(head, justify="right", no_wrap=True, min_width=width)
     for row in cells:
         table.add_row(*row)

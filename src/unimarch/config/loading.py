@@ -19,14 +19,18 @@ def read_scenario_data(path: str | Path) -> dict:
     try:
         size = path.stat().st_size
         if size > MAX_SCENARIO_BYTES and path.is_file():
-            raise ScenarioError(f"{str(path)!r} is {size / 1e6:.1f} MB; a scenario is at most "
-                                f"{MAX_SCENARIO_BYTES // 1_000_000} MB of TOML (a few kB usually)")
+            raise ScenarioError(
+                f"{str(path)!r} is {size / 1e6:.1f} MB; a scenario is at most "
+                f"{MAX_SCENARIO_BYTES // 1_000_000} MB of TOML (a few kB usually)"
+            )
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from None
     except UnicodeDecodeError:
-        raise ScenarioError(f"{str(path)!r} is not a text file (a scenario is TOML text, UTF-8); "
-                            "give a .toml scenario such as `unimarch presets --show paper-4.1` prints") from None
+        raise ScenarioError(
+            f"{str(path)!r} is not a text file (a scenario is TOML text, UTF-8); "
+            "give a .toml scenario such as `unimarch presets --show paper-4.1` prints"
+        ) from None
     return parse_toml(text, str(path))
 
 
@@ -56,5 +60,6 @@ def parse_toml(text: str, where: str) -> dict:
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{where}: not valid TOML: {exc}") from None
     except RecursionError:
-        raise ScenarioError(f"{where}: arrays or tables nested too deeply to read (a scenario nests a few "
-                            "levels); flatten the value") from None
+        raise ScenarioError(
+            f"{where}: arrays or tables nested too deeply to read (a scenario nests a few levels); flatten the value"
+        ) from None

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 from ..errors import InputError, ScenarioError
 
-if TYPE_CHECKING:   # the scenario module is imported where a scenario is built: reading a preset's text is light
+if TYPE_CHECKING:  # the scenario module is imported where a scenario is built: reading a preset's text is light
     from .scenario import Scenario
 
 __all__ = ["DEFAULT_PRESET", "preset_files", "preset_text", "list_presets", "load_preset", "load"]
@@ -49,8 +49,10 @@ def list_presets() -> dict[str, str]:
     dict of str to str
         Preset name -> its one-line description, sorted by name.
     """
-    return {name: tomllib.loads(file.read_text(encoding="utf-8")).get("description", "")
-            for name, file in sorted(preset_files().items())}
+    return {
+        name: tomllib.loads(file.read_text(encoding="utf-8")).get("description", "")
+        for name, file in sorted(preset_files().items())
+    }
 
 
 def load_preset(name: str) -> Scenario:

@@ -59,8 +59,18 @@ from .schema import (
     short_value,
 )
 
-__all__ = ["FIGURE_FORMATS", "OutputSettings", "Scenario", "SimulationSettings", "apply_override", "check_formats",
-           "load_scenario", "parse_toml", "read_scenario_data", "robot_geometry"]
+__all__ = [
+    "FIGURE_FORMATS",
+    "OutputSettings",
+    "Scenario",
+    "SimulationSettings",
+    "apply_override",
+    "check_formats",
+    "load_scenario",
+    "parse_toml",
+    "read_scenario_data",
+    "robot_geometry",
+]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -187,8 +197,14 @@ class Scenario:
         """
         from ..sim.simulate import simulate
 
-        return simulate(self.controller, self.path, self.initial_state, settings=self.simulation,
-                        testbed=self.testbed, wheel_limit=self.wheel_limit)
+        return simulate(
+            self.controller,
+            self.path,
+            self.initial_state,
+            settings=self.simulation,
+            testbed=self.testbed,
+            wheel_limit=self.wheel_limit,
+        )
 
     def check(self) -> list[str]:
         """Check the run's settings before any work (:func:`unimarch.sim.budget.check_run`).
@@ -208,13 +224,16 @@ class Scenario:
         from ..sim.simulate import check_initial_state, resolve_engine
 
         check_initial_state(self.controller, self.initial_state)
-        if self.physics is not None:   # before any work: the extra is there
+        if self.physics is not None:  # before any work: the extra is there
             from ..extras import require
 
             require("mujoco", "simulation.method = 'physics'")
         s = self.simulation
-        compiled = (self.testbed is None and self.physics is None
-                    and resolve_engine(s.engine, s.method, self.controller) == "numba")
+        compiled = (
+            self.testbed is None
+            and self.physics is None
+            and resolve_engine(s.engine, s.method, self.controller) == "numba"
+        )
         return check_run(self.controller, self.simulation, compiled=compiled)
 
     def ideal(self) -> Scenario:
@@ -229,11 +248,11 @@ class Scenario:
         data = {k: v for k, v in self.to_dict().items() if k not in ("measurement", "command")}
         data["controller"] = {k: v for k, v in data["controller"].items() if k != "min_dwell"}
         data["simulation"] = {k: v for k, v in data["simulation"].items() if k != "seed"}
-        if self.robot is not None:   # geometry only, resolved from a preset if one was named
+        if self.robot is not None:  # geometry only, resolved from a preset if one was named
             data["robot"] = {"wheel_radius": self.robot.wheel_radius, "axle_length": self.robot.axle_length}
             if self.robot.radius is not None:
                 data["robot"]["radius"] = self.robot.radius
-            if self.physics is not None:   # the rigid bodies stay; only their limits go
+            if self.physics is not None:  # the rigid bodies stay; only their limits go
                 data["robot"].update(self.physics.robot.to_table())
         return Scenario.from_dict(data, origin=f"{self.name} (ideal)")
 
@@ -285,8 +304,11 @@ class Scenario:
         data = self.to_dict()
         for key, value in items:
             data = apply_override(data, key, value)
-        changed = [f"{key} = {short_value(value)}" for key, value in items
-                   if key != "description" and data.get("description", "")]
+        changed = [
+            f"{key} = {short_value(value)}"
+            for key, value in items
+            if key != "description" and data.get("description", "")
+        ]
         if changed:
             data["description"] = f"{data['description']} [changed: {', '.join(changed)}]"
         return Scenario.from_dict(data, origin=self.name)
@@ -324,12 +346,14 @@ def _build(raw: dict) -> Scenario:
             if key not in ctrl:
                 raise InputError(f"controller.{key} is required (law {ctrl['law']}, eqs. 7-9 and 15-16)")
         gains = Gains(**{k: ctrl[k] for k in ("k0", "k1", "c0", "c1", "q0", "allow_unstable")})
-        commutation = Commutation(**{k: ctrl.get(k) for k in
-                                     ("delta", "delta_exit", "theta_reading", "eta4_reading", "angle_error")})
+        commutation = Commutation(
+            **{k: ctrl.get(k) for k in ("delta", "delta_exit", "theta_reading", "eta4_reading", "angle_error")}
+        )
         # delta_exit stays as given: left out it means "= delta", which must follow a later override of delta.
         avoidance = _avoidance(raw, gains)
-        controller = GroupController(law=Law(ctrl["law"]), formation=formation, gains=gains,
-                                     commutation=commutation, avoidance=avoidance)
+        controller = GroupController(
+            law=Law(ctrl["law"]), formation=formation, gains=gains, commutation=commutation, avoidance=avoidance
+        )
     for key in ("t_final", "output_dt", "dt", "control_period", "rtol", "atol", "memory_limit"):
         if key in sim and sim[key] <= 0:
             raise InputError(f"simulation.{key} must be > 0; got {sim[key]!r}")
@@ -337,14 +361,14 @@ def _build(raw: dict) -> Scenario:
     robot, rb = None, None
     data = {**top, "controller": ctrl, "path": path.to_spec(), "formation": form, "simulation": sim}
     if "robot" in raw:
-        data["robot"] = checked_section(raw, "robot")   # as given: a named preset stays a preset
+        data["robot"] = checked_section(raw, "robot")  # as given: a named preset stays a preset
         rb = _robot_section(raw)
         robot = robot_geometry(raw)
     if "avoidance" in raw:
-        data["avoidance"] = checked_section(raw, "avoidance")   # as given: derived gains follow later overrides
+        data["avoidance"] = checked_section(raw, "avoidance")  # as given: derived gains follow later overrides
         _check_clearance(avoidance, robot)
     testbed = _testbed(raw, ctrl, sim, rb, robot, data)
-    wheel_limit = None   # rk4 and continuous: the same saturation as the sampled testbed's
+    wheel_limit = None  # rk4 and continuous: the same saturation as the sampled testbed's
     if sim["method"] in ("rk4", "continuous") and rb is not None and rb.get("max_wheel_speed") is not None:
         wheel_limit = WheelLimit(robot=robot, max_wheel_speed=float(rb["max_wheel_speed"]))
     for name in OWNED_ELSEWHERE:
@@ -361,13 +385,27 @@ def _build(raw: dict) -> Scenario:
     physics = None
     if sim["method"] == "physics":
         if rb is None:
-            raise InputError("simulation.method = 'physics' needs a [robot] table (robot.preset = 'ysr-a-assumed', "
-                             "or the dimensions, masses, frictions and motor of docs/physics.md)")
+            raise InputError(
+                "simulation.method = 'physics' needs a [robot] table (robot.preset = 'ysr-a-assumed', "
+                "or the dimensions, masses, frictions and motor of docs/physics.md)"
+            )
         physics = PhysicsSettings(robot=physical_robot(rb), rate=sim.get("physics_rate", DEFAULTS.physics_rate))
-        settings = dataclasses.replace(settings, physics=physics)   # what the method "physics" runs with
-    return Scenario(name=top["name"], description=top["description"], source=top["source"],
-                    controller=controller, path=path, initial_state=x0, simulation=settings, robot=robot,
-                    data=data, testbed=testbed, output=output, physics=physics, wheel_limit=wheel_limit)
+        settings = dataclasses.replace(settings, physics=physics)  # what the method "physics" runs with
+    return Scenario(
+        name=top["name"],
+        description=top["description"],
+        source=top["source"],
+        controller=controller,
+        path=path,
+        initial_state=x0,
+        simulation=settings,
+        robot=robot,
+        data=data,
+        testbed=testbed,
+        output=output,
+        physics=physics,
+        wheel_limit=wheel_limit,
+    )
 
 
 def _slowest_rate(b: float, a: float) -> float:
@@ -387,24 +425,37 @@ def _baseline_controller(raw: dict, ctrl: dict, formation: Formation) -> Baselin
 
     avoidance = raw.get("avoidance")
     if isinstance(avoidance, dict) and avoidance.get("enabled") is True:
-        raise InputError(f"avoidance.enabled = true goes with eta1, eta2, eta3 only; law {ctrl['law']} runs "
-                         "without it (set avoidance.enabled = false)")
+        raise InputError(
+            f"avoidance.enabled = true goes with eta1, eta2, eta3 only; law {ctrl['law']} runs "
+            "without it (set avoidance.enabled = false)"
+        )
     ctrl.setdefault("velocity_gain", DEFAULT_VELOCITY_GAIN)
     if ctrl["law"] == BaselineLaw.TRACKING:
         for key, value in zip(("kx", "ky", "ktheta"), KANAYAMA_GAINS, strict=True):
             ctrl.setdefault(key, value)
-        gains = TrackingGains(kx=ctrl["kx"], ky=ctrl["ky"], ktheta=ctrl["ktheta"],
-                              velocity_gain=ctrl["velocity_gain"], theta_reading=ctrl["theta_reading"])
+        gains = TrackingGains(
+            kx=ctrl["kx"],
+            ky=ctrl["ky"],
+            ktheta=ctrl["ktheta"],
+            velocity_gain=ctrl["velocity_gain"],
+            theta_reading=ctrl["theta_reading"],
+        )
     else:
         ctrl.setdefault("lookahead", DEFAULT_LOOKAHEAD)
         for key, (b, a) in (("frontpoint_k", ("k1", "k0")), ("frontpoint_c", ("c1", "c0"))):
             if key not in ctrl:
                 if a not in ctrl or b not in ctrl:
-                    raise InputError(f"controller.{key} is required for law frontpoint (1/s), or give "
-                                     f"controller.{a} and controller.{b} to match their slowest rate")
+                    raise InputError(
+                        f"controller.{key} is required for law frontpoint (1/s), or give "
+                        f"controller.{a} and controller.{b} to match their slowest rate"
+                    )
                 ctrl[key] = _slowest_rate(ctrl[b], ctrl[a])
-        gains = FrontPointGains(lookahead=ctrl["lookahead"], k=ctrl["frontpoint_k"], c=ctrl["frontpoint_c"],
-                                velocity_gain=ctrl["velocity_gain"])
+        gains = FrontPointGains(
+            lookahead=ctrl["lookahead"],
+            k=ctrl["frontpoint_k"],
+            c=ctrl["frontpoint_c"],
+            velocity_gain=ctrl["velocity_gain"],
+        )
     return BaselineController(law=BaselineLaw(ctrl["law"]), formation=formation, gains=gains)
 
 
@@ -416,24 +467,32 @@ def _avoidance(raw: dict, gains: Gains) -> Avoidance | None:
     av = checked_section(raw, "avoidance")
     if not av["enabled"]:
         return None
-    for key, what in (("detection_radius", "metres, at most the formation's smallest desired distance"),
-                      ("safety_distance", "metres, centre to centre, at least 2 x robot.radius")):
+    for key, what in (
+        ("detection_radius", "metres, at most the formation's smallest desired distance"),
+        ("safety_distance", "metres, centre to centre, at least 2 x robot.radius"),
+    ):
         if key not in av:
             raise InputError(f"avoidance.{key} is required when avoidance.enabled = true ({what})")
     band = av["detection_radius"] - av["safety_distance"]
-    default = gains.k0 * band if band > 0 else 1.0   # a non-positive band is refused by Avoidance itself
-    return Avoidance(detection_radius=av["detection_radius"], safety_distance=av["safety_distance"],
-                     radial_gain=av.get("radial_gain", default), tangential_gain=av.get("tangential_gain", default),
-                     braking_gain=av.get("braking_gain", 1.0))
+    default = gains.k0 * band if band > 0 else 1.0  # a non-positive band is refused by Avoidance itself
+    return Avoidance(
+        detection_radius=av["detection_radius"],
+        safety_distance=av["safety_distance"],
+        radial_gain=av.get("radial_gain", default),
+        tangential_gain=av.get("tangential_gain", default),
+        braking_gain=av.get("braking_gain", 1.0),
+    )
 
 
 def _check_clearance(avoidance: Avoidance | None, robot: DifferentialDrive | None) -> None:
     if avoidance is None or robot is None or robot.radius is None:
         return
     if avoidance.safety_distance < 2.0 * robot.radius:
-        raise InputError(f"avoidance.safety_distance = {avoidance.safety_distance:g} m is below the contact distance "
-                         f"2 x robot.radius = {2.0 * robot.radius:g} m: robots would touch before the field holds "
-                         f"them; set avoidance.safety_distance >= {2.0 * robot.radius:g}")
+        raise InputError(
+            f"avoidance.safety_distance = {avoidance.safety_distance:g} m is below the contact distance "
+            f"2 x robot.radius = {2.0 * robot.radius:g} m: robots would touch before the field holds "
+            f"them; set avoidance.safety_distance >= {2.0 * robot.radius:g}"
+        )
 
 
 # ---------------------------------------------------------------------------------------------- testbed
@@ -443,8 +502,11 @@ def robot_geometry(data: dict) -> DifferentialDrive | None:
     if not data.get("robot"):
         return None
     rb = _robot_section(data)
-    return DifferentialDrive(wheel_radius=float(rb["wheel_radius"]), axle_length=float(rb["axle_length"]),
-                             radius=None if rb.get("radius") is None else float(rb["radius"]))
+    return DifferentialDrive(
+        wheel_radius=float(rb["wheel_radius"]),
+        axle_length=float(rb["axle_length"]),
+        radius=None if rb.get("radius") is None else float(rb["radius"]),
+    )
 
 
 def _robot_section(raw: dict) -> dict:
@@ -453,9 +515,11 @@ def _robot_section(raw: dict) -> dict:
     missing = [key for key in ("wheel_radius", "axle_length") if key not in rb]
     if missing:
         given = ", ".join(f"robot.{k}" for k in checked_section(raw, "robot")) or "an empty [robot]"
-        raise InputError(f"{given} is not a robot yet: [robot] needs the wheel geometry too, "
-                         f"{' and '.join(f'robot.{k}' for k in missing)} (metres), or robot.preset = one of "
-                         f"{', '.join(sorted(ROBOT_PRESETS))} (keys you give override the preset's)")
+        raise InputError(
+            f"{given} is not a robot yet: [robot] needs the wheel geometry too, "
+            f"{' and '.join(f'robot.{k}' for k in missing)} (metres), or robot.preset = one of "
+            f"{', '.join(sorted(ROBOT_PRESETS))} (keys you give override the preset's)"
+        )
     return rb
 
 
@@ -464,8 +528,8 @@ def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dic
     meas = checked_section(raw, "measurement") if "measurement" in raw else None
     cmd = checked_section(raw, "command") if "command" in raw else None
     limits = {k: rb[k] for k in ("max_wheel_speed", "max_xi", "max_u") if rb and k in rb}
-    if sim["method"] in ("rk4", "continuous"):   # the wheel limit: they integrate it (Scenario.wheel_limit);
-        limits.pop("max_wheel_speed", None)   # the controller's xi and u clamps are the sampled loop's only
+    if sim["method"] in ("rk4", "continuous"):  # the wheel limit: they integrate it (Scenario.wheel_limit);
+        limits.pop("max_wheel_speed", None)  # the controller's xi and u clamps are the sampled loop's only
     dwell = ctrl.get("min_dwell")
     if meas is None and cmd is None and not limits and not dwell and sim.get("seed") is None:
         return None
@@ -473,14 +537,22 @@ def _testbed(raw: dict, ctrl: dict, sim: dict, rb: dict | None, robot, data: dic
     asked += [f"robot.{k}" for k in limits] + (["controller.min_dwell"] if dwell else [])
     asked += ["simulation.seed"] if sim.get("seed") is not None else []
     if sim["method"] not in ("sampled", "physics"):
-        raise InputError(f"testbed options ({', '.join(asked)}) are simulated with simulation.method = "
-                         f"'sampled' only; got {sim['method']!r} (set simulation.method = 'sampled')")
+        raise InputError(
+            f"testbed options ({', '.join(asked)}) are simulated with simulation.method = "
+            f"'sampled' only; got {sim['method']!r} (set simulation.method = 'sampled')"
+        )
     if meas is not None:
         data["measurement"] = meas
     if cmd is not None:
         data["command"] = cmd
-    return Testbed(measurement=Measurement(**(meas or {})), command=CommandPath(**(cmd or {})), robot=robot,
-                   limits=RobotLimits(**limits), min_dwell=float(dwell or 0.0), seed=sim.get("seed") or 0)
+    return Testbed(
+        measurement=Measurement(**(meas or {})),
+        command=CommandPath(**(cmd or {})),
+        robot=robot,
+        limits=RobotLimits(**limits),
+        min_dwell=float(dwell or 0.0),
+        seed=sim.get("seed") or 0,
+    )
 
 
 def _formation(form: dict, n: int) -> Formation:
@@ -499,16 +571,18 @@ def _formation(form: dict, n: int) -> Formation:
     for extra in ("offsets", "parents", "edges", "slots", "spacing", "neighbours", "weights"):
         if extra in form and extra not in allowed[kind]:
             goes = [k for k, keys in allowed.items() if extra in keys and k not in SHAPES[1:]]
-            raise InputError(f"formation.{extra} does not go with kind = {kind!r}; use kind = "
-                             f"{' or '.join(repr(g) for g in goes)}")
+            raise InputError(
+                f"formation.{extra} does not go with kind = {kind!r}; use kind = {' or '.join(repr(g) for g in goes)}"
+            )
     if kind in SHAPES:
         if "spacing" not in form:
             raise InputError(f"formation.spacing is required for kind = {kind!r} (metres between robots)")
         weights = form.get("weights", [1.0, 1.0])
         if len(weights) != 2 or not all(isinstance(w, NUMBER) and not isinstance(w, bool) for w in weights):
             raise InputError(f"formation.weights must be two numbers [first, second neighbour]; got {weights!r}")
-        return Formation.shape(kind, n, form["spacing"], neighbours=form.get("neighbours", "ahead"),
-                               weights=tuple(weights))
+        return Formation.shape(
+            kind, n, form["spacing"], neighbours=form.get("neighbours", "ahead"), weights=tuple(weights)
+        )
     if kind == "graph":
         return _graph(form, n)
     offsets = form.get("offsets")
@@ -536,12 +610,13 @@ def _graph(form: dict, n: int) -> Formation:
     """``kind = "graph"``: the ``[[formation.edges]]`` tables, validated one by one, then the graph."""
     raw = form.get("edges")
     if not raw:
-        raise InputError("formation kind = 'graph' needs [[formation.edges]] tables (robot, neighbour, weight, "
-                         "offset), one per robot-neighbour link, robots in paper numbering")
+        raise InputError(
+            "formation kind = 'graph' needs [[formation.edges]] tables (robot, neighbour, weight, "
+            "offset), one per robot-neighbour link, robots in paper numbering"
+        )
     slots = _pairs("formation.slots", form["slots"]) if "slots" in form else None
     if slots is not None and slots.shape[0] != n:
-        raise InputError(f"formation.slots must give one [x, y] per robot ({n}, leader included); "
-                         f"got {slots.shape[0]}")
+        raise InputError(f"formation.slots must give one [x, y] per robot ({n}, leader included); got {slots.shape[0]}")
     edges, resolved = [], []
     for k, table in enumerate(raw):
         where = f"formation.edges[{k + 1}]"
@@ -554,20 +629,22 @@ def _graph(form: dict, n: int) -> Formation:
         i, j = e["robot"], e["neighbour"]
         for key, value in (("robot", i), ("neighbour", j)):
             if not 1 <= value <= n:
-                raise InputError(f"{where}.{key} must be a robot number 1..{n} (paper numbering, [[robots]] "
-                                 f"order); got {value}")
+                raise InputError(
+                    f"{where}.{key} must be a robot number 1..{n} (paper numbering, [[robots]] order); got {value}"
+                )
         if ("offset" in e) == (slots is not None):
-            raise InputError(f"{where} needs an offset [x, y] (desired z_robot - z_neighbour)"
-                             if slots is None else
-                             f"{where}.offset does not go with formation.slots (offsets come from the slots); "
-                             "give one of them")
+            raise InputError(
+                f"{where} needs an offset [x, y] (desired z_robot - z_neighbour)"
+                if slots is None
+                else f"{where}.offset does not go with formation.slots (offsets come from the slots); give one of them"
+            )
         if slots is not None:
             e["offset"] = (slots[i - 1] - slots[j - 1]).tolist()
         c = _pairs(f"{where}.offset", [e["offset"]])[0]
         edges.append((i - 1, j - 1, e["weight"], c))
         resolved.append({"robot": i, "neighbour": j, "weight": float(e["weight"]), "offset": [float(x) for x in c]})
     form["edges"] = resolved
-    form.pop("slots", None)     # written out as the edges' offsets
+    form.pop("slots", None)  # written out as the edges' offsets
     return Formation(n=n, edges=edges, kind="graph")
 
 

@@ -45,8 +45,15 @@ from ..model.switching import Mode
 from ..model.unicycle import apply_decoupling_inverse, output_velocity
 from ..sim.engine import AgentStep, HostedStep, compiled_step
 
-__all__ = ["HostedLaws", "LawOutput", "CompiledAgent", "require_no_avoidance", "require_paper_law",
-           "compiled_step", "path_rows"]
+__all__ = [
+    "HostedLaws",
+    "LawOutput",
+    "CompiledAgent",
+    "require_no_avoidance",
+    "require_paper_law",
+    "compiled_step",
+    "path_rows",
+]
 
 
 def path_rows(path, times, commutation) -> np.ndarray:
@@ -68,16 +75,18 @@ def path_rows(path, times, commutation) -> np.ndarray:
     """
     from ..sim.engine import path_table
 
-    return path_table(path, np.atleast_1d(np.asarray(times, dtype=float)), commutation.theta_reading,
-                      commutation.eta4_reading)
+    return path_table(
+        path, np.atleast_1d(np.asarray(times, dtype=float)), commutation.theta_reading, commutation.eta4_reading
+    )
 
 
 class _Instant:
     """A path known at one instant only: the terms a robot was given."""
 
     def __init__(self, m, dm, ddm) -> None:
-        self.terms = tuple(np.full((1, 2), np.nan) if a is None else np.asarray(a, float).reshape(1, 2)
-                           for a in (m, dm, ddm))
+        self.terms = tuple(
+            np.full((1, 2), np.nan) if a is None else np.asarray(a, float).reshape(1, 2) for a in (m, dm, ddm)
+        )
 
     def evaluate(self, t):
         return self.terms
@@ -96,25 +105,29 @@ def _raise_missing(law, leader, missing, signals) -> None:
 class LawOutput:
     """One tick's result for the hosted robots (rows in hosting order; nan rows: not evaluated)."""
 
-    inputs: np.ndarray        # (h, 2) [u, w]
+    inputs: np.ndarray  # (h, 2) [u, w]
     acceleration: np.ndarray  # (h, 2) realised z'' (what an eta2 follower is sent)
-    velocity: np.ndarray      # (h, 2) z' = xi [cos theta, sin theta] (what every follower is sent)
+    velocity: np.ndarray  # (h, 2) z' = xi [cos theta, sin theta] (what every follower is sent)
 
 
 def require_no_avoidance(controller) -> None:
     """Refuse a controller with collision avoidance: the live loop does not give robots the positions of
     the robots near them, so it would run without the field rather than with it."""
     if getattr(controller, "avoidance", None) is not None:
-        raise InputError("unimarch live does not support collision avoidance yet ([avoidance] enabled = true); "
-                         "set avoidance.enabled = false, or simulate it with unimarch run")
+        raise InputError(
+            "unimarch live does not support collision avoidance yet ([avoidance] enabled = true); "
+            "set avoidance.enabled = false, or simulate it with unimarch run"
+        )
 
 
 def require_paper_law(controller) -> None:
     """Refuse a baseline law (``frontpoint``, ``tracking``): the live agents run eqs. (7)-(9) and (15) only."""
     law = str(getattr(controller, "law", ""))
     if law not in ("eta1", "eta2", "eta3"):
-        raise InputError(f"unimarch live runs controller.law = eta1, eta2 or eta3; got {law!r} (the baselines run in "
-                         "simulation: unimarch run or unimarch compare)")
+        raise InputError(
+            f"unimarch live runs controller.law = eta1, eta2 or eta3; got {law!r} (the baselines run in "
+            "simulation: unimarch run or unimarch compare)"
+        )
 
 
 class HostedLaws:
@@ -134,8 +147,9 @@ class HostedLaws:
         formation = controller.formation
         hosted = [int(k) for k in hosted]
         if not hosted or len(set(hosted)) != len(hosted) or not all(0 <= k < formation.n for k in hosted):
-            raise InputError(f"hosted robots must be distinct numbers 1..{formation.n}; "
-                             f"got {[paper_number(k) for k in hosted]}")
+            raise InputError(
+                f"hosted robots must be distinct numbers 1..{formation.n}; got {[paper_number(k) for k in hosted]}"
+            )
         all_agents = agents_for(controller)
         # parents before their followers (the formation's breadth-first order)
         self.hosted = [k for k in formation.order if k in hosted]
@@ -146,24 +160,35 @@ class HostedLaws:
         row = {k: i for i, k in enumerate(self.hosted)}
         parents = [formation.parents[k] for k in self.hosted]
         self.is_leader = np.array([p < 0 for p in parents])
-        self.parent = np.array(parents)                              # array index, -1 for the leader
+        self.parent = np.array(parents)  # array index, -1 for the leader
         self.local_row = np.array([row.get(p, -1) for p in parents])  # row of a hosted predecessor, else -1
         self.offset = np.array([a.offset for a in self.agents], dtype=float)
         need = [a.required for a in self.agents]
-        self._mask = {name: np.array([name in r for r in need]) for name in
-                      ("pred_position", "pred_velocity", "pred_acceleration")}
+        self._mask = {
+            name: np.array([name in r for r in need])
+            for name in ("pred_position", "pred_velocity", "pred_acceleration")
+        }
         self._chained = self.law == Law.ETA2
         ok, self.why_not_compiled = compiled_step()
-        self.step = HostedStep(self.law, self.gains, self.commutation, leader=self.is_leader,
-                               parent_row=self.local_row, offset=self.offset,
-                               required=[a.required for a in self.agents]) if ok else None
+        self.step = (
+            HostedStep(
+                self.law,
+                self.gains,
+                self.commutation,
+                leader=self.is_leader,
+                parent_row=self.local_row,
+                offset=self.offset,
+                required=[a.required for a in self.agents],
+            )
+            if ok
+            else None
+        )
 
     def row(self, index: int) -> int:
         """Row of robot ``index`` (array index) among the hosted robots."""
         return self.hosted.index(index)
 
-    def evaluate(self, state, mode, active, pred_position, pred_velocity, pred_acceleration,
-                 m, dm, ddm) -> LawOutput:
+    def evaluate(self, state, mode, active, pred_position, pred_velocity, pred_acceleration, m, dm, ddm) -> LawOutput:
         """The law of every active hosted robot for one tick.
 
         Parameters
@@ -193,14 +218,18 @@ class HostedLaws:
             return LawOutput(inputs, accel, velocity)
         local = self.local_row >= 0
         pv = np.where(local[:, None], velocity[np.maximum(self.local_row, 0)], pred_velocity)
-        pa = np.where(local[:, None], 0.0, pred_acceleration)   # a hosted predecessor's is added below
+        pa = np.where(local[:, None], 0.0, pred_acceleration)  # a hosted predecessor's is added below
         nan = np.nan
         info = LocalInfo(
-            state=state[rows], is_leader=self.is_leader[rows], offset=self.offset[rows],
+            state=state[rows],
+            is_leader=self.is_leader[rows],
+            offset=self.offset[rows],
             pred_position=np.where(self._mask["pred_position"][rows, None], pred_position[rows], nan),
             pred_velocity=np.where(self._mask["pred_velocity"][rows, None], pv[rows], nan),
             pred_acceleration=np.where(self._mask["pred_acceleration"][rows, None], pa[rows], nan),
-            path_position=m, path_velocity=dm, path_acceleration=ddm,
+            path_position=m,
+            path_velocity=dm,
+            path_acceleration=ddm,
         )
         mode = np.asarray(mode)
         with np.errstate(over="ignore", invalid="ignore"):
@@ -208,17 +237,18 @@ class HostedLaws:
             if self._chained:
                 chained = local & active & (np.asarray(mode) == Mode.MARCHING) & ~self.is_leader
                 if np.any(chained):
-                    idx = np.flatnonzero(chained)   # increasing rows: predecessors first
+                    idx = np.flatnonzero(chained)  # increasing rows: predecessors first
                     ax, ay = accel[:, 0].tolist(), accel[:, 1].tolist()
                     for i, p in zip(idx.tolist(), self.local_row[idx].tolist(), strict=True):
-                        ax[i] += ax[p]   # a_i = z_p'' + b_i, z_p'' final since p comes first
+                        ax[i] += ax[p]  # a_i = z_p'' + b_i, z_p'' final since p comes first
                         ay[i] += ay[p]
                     accel[idx, 0], accel[idx, 1] = np.take(ax, idx), np.take(ay, idx)
                     inputs[idx] = apply_decoupling_inverse(state[idx], accel[idx])
         return LawOutput(inputs, accel, velocity)
 
-    def evaluate_compiled(self, state, mode, active, pred_position, pred_velocity, pred_acceleration,
-                          table, row: int) -> LawOutput:
+    def evaluate_compiled(
+        self, state, mode, active, pred_position, pred_velocity, pred_acceleration, table, row: int
+    ) -> LawOutput:
         """:meth:`evaluate` through the compiled step (the module docstring), robot by robot in hosting order.
 
         Parameters
@@ -246,14 +276,16 @@ class HostedLaws:
             As :meth:`evaluate`; rows of inactive robots nan. Raises :class:`~unimarch.errors.InputError` as
             the reference does where a marching robot lacks a signal its law needs.
         """
-        inputs, accel, velocity, missing = self.step(state, mode, active, pred_position, pred_velocity,
-                                                     pred_acceleration, table, row)
+        inputs, accel, velocity, missing = self.step(
+            state, mode, active, pred_position, pred_velocity, pred_acceleration, table, row
+        )
         if missing is not None:
             _raise_missing(self.law, self.is_leader & active & (mode == Mode.MARCHING), missing, self.step.signals)
         return LawOutput(inputs, accel, velocity)
 
-    def evaluate_each(self, state, mode, active, pred_position, pred_velocity, pred_acceleration,
-                      m, dm, ddm) -> LawOutput:
+    def evaluate_each(
+        self, state, mode, active, pred_position, pred_velocity, pred_acceleration, m, dm, ddm
+    ) -> LawOutput:
         """:meth:`evaluate` robot by robot with :meth:`RobotAgent.command` (the per-robot reference, and the
         baseline of ``benchmarks/live_bench.py``): the same signals, one law call per robot."""
         state = np.asarray(state, dtype=float)
@@ -266,13 +298,16 @@ class HostedLaws:
             signals = {}
             if not self.is_leader[i]:
                 local = self.local_row[i]
-                offered = {"pred_position": pred_position[i],
-                           "pred_velocity": velocity[local] if local >= 0 else pred_velocity[i],
-                           "pred_acceleration": accel[local] if local >= 0 else pred_acceleration[i]}
+                offered = {
+                    "pred_position": pred_position[i],
+                    "pred_velocity": velocity[local] if local >= 0 else pred_velocity[i],
+                    "pred_acceleration": accel[local] if local >= 0 else pred_acceleration[i],
+                }
                 signals = {key: value for key, value in offered.items() if key in agent.required}
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                inputs[i], accel[i] = agent.command(state[i], int(mode[i]), path_position=m, path_velocity=dm,
-                                                    path_acceleration=ddm, **signals)
+                inputs[i], accel[i] = agent.command(
+                    state[i], int(mode[i]), path_position=m, path_velocity=dm, path_acceleration=ddm, **signals
+                )
         return LawOutput(inputs, accel, velocity)
 
 
@@ -295,27 +330,58 @@ class CompiledAgent:
         ok, self.why = compiled_step()
         if ok and agent.avoidance is not None:
             ok, self.why = False, "collision avoidance is not in the compiled step; using RobotAgent.command"
-        self.step = AgentStep(Law(agent.law), agent.gains, agent.commutation, leader=agent.is_leader,
-                              required=agent.required, neighbours=len(agent.neighbours), offsets=agent.offsets,
-                              weights=agent.weights) if ok else None
+        self.step = (
+            AgentStep(
+                Law(agent.law),
+                agent.gains,
+                agent.commutation,
+                leader=agent.is_leader,
+                required=agent.required,
+                neighbours=len(agent.neighbours),
+                offsets=agent.offsets,
+                weights=agent.weights,
+            )
+            if ok
+            else None
+        )
 
     @property
     def compiled(self) -> bool:
         """True where :meth:`command` runs the compiled step."""
         return self.step is not None
 
-    def command(self, state, mode: int, *, pred_position=None, pred_velocity=None, pred_acceleration=None,
-                path_position=None, path_velocity=None, path_acceleration=None, near_positions=None,
-                near_velocities=None) -> tuple[np.ndarray, np.ndarray]:
+    def command(
+        self,
+        state,
+        mode: int,
+        *,
+        pred_position=None,
+        pred_velocity=None,
+        pred_acceleration=None,
+        path_position=None,
+        path_velocity=None,
+        path_acceleration=None,
+        near_positions=None,
+        near_velocities=None,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """See :meth:`RobotAgent.command` (the same signals and results, to rounding)."""
         if self.step is None:
-            return self.agent.command(state, mode, pred_position=pred_position, pred_velocity=pred_velocity,
-                                      pred_acceleration=pred_acceleration, path_position=path_position,
-                                      path_velocity=path_velocity, path_acceleration=path_acceleration,
-                                      near_positions=near_positions, near_velocities=near_velocities)
+            return self.agent.command(
+                state,
+                mode,
+                pred_position=pred_position,
+                pred_velocity=pred_velocity,
+                pred_acceleration=pred_acceleration,
+                path_position=path_position,
+                path_velocity=path_velocity,
+                path_acceleration=path_acceleration,
+                near_positions=near_positions,
+                near_velocities=near_velocities,
+            )
         table = path_rows(_Instant(path_position, path_velocity, path_acceleration), 0.0, self.agent.commutation)
         inputs, accel, missing = self.step(state, mode, pred_position, pred_velocity, pred_acceleration, table)
         if missing:
-            _raise_missing(Law(self.agent.law), np.array([self.agent.is_leader]), np.array([missing]),
-                           self.step.signals)
+            _raise_missing(
+                Law(self.agent.law), np.array([self.agent.is_leader]), np.array([missing]), self.step.signals
+            )
         return inputs, accel

@@ -22,11 +22,17 @@ def _qos(reliable: bool, depth: int, transient_local: bool):
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
     zero = QosTime(sec=0, nsec=0)
-    return Qos(history=QosHistory.KEEP_LAST, depth=depth,
-               reliability=QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
-               durability=QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
-               deadline=zero, lifespan=zero, liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=zero,
-               avoid_ros_namespace_conventions=False)
+    return Qos(
+        history=QosHistory.KEEP_LAST,
+        depth=depth,
+        reliability=QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
+        durability=QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
+        deadline=zero,
+        lifespan=zero,
+        liveliness=QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=zero,
+        avoid_ros_namespace_conventions=False,
+    )
 
 
 class BagWriter:
@@ -55,8 +61,9 @@ class BagWriter:
 
     def add(self, topic: str, msg_name: str, *, reliable: bool, depth: int = 10, transient_local: bool = False):
         """A connection for ``topic`` of type ``msg_name`` with the QoS its publisher offers."""
-        return self._writer.add_connection(topic, msg_name, typestore=self.typestore,
-                                           offered_qos_profiles=[_qos(reliable, depth, transient_local)])
+        return self._writer.add_connection(
+            topic, msg_name, typestore=self.typestore, offered_qos_profiles=[_qos(reliable, depth, transient_local)]
+        )
 
     def write(self, connection, log_ns: int, data: bytes) -> None:
         self._writer.write(connection, int(log_ns), data)
@@ -78,8 +85,10 @@ def bag_file(bag_dir: str | Path) -> Path:
     files = sorted(path.glob("*.mcap"))
     if not files:
         if list(path.glob("*.db3")):
-            raise InputError(f"bag {str(path)!r} uses sqlite3 storage; record with `ros2 bag record -s mcap` "
-                             "or convert it with `ros2 bag convert`")
+            raise InputError(
+                f"bag {str(path)!r} uses sqlite3 storage; record with `ros2 bag record -s mcap` "
+                "or convert it with `ros2 bag convert`"
+            )
         raise InputError(f"{str(path)!r} has no .mcap file; give a rosbag2 directory recorded in MCAP storage")
     if len(files) > 1:
         raise InputError(f"bag {str(path)!r} has {len(files)} .mcap files; split bags are not supported")
@@ -112,9 +121,10 @@ def read_bag(bag_dir: str | Path, topics=None) -> dict[str, list]:
     with file.open("rb") as fh:
         try:
             for _, channel, message, decoded in NonSeekingReader(
-                    fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages(log_time_order=False):
+                fh, decoder_factories=[DecoderFactory()]
+            ).iter_decoded_messages(log_time_order=False):
                 if wanted is None or channel.topic in wanted:
                     out[channel.topic].append((message.log_time, decoded))
         except (McapError, EOFError, ValueError, struct.error):
-            pass   # the unfinished tail of a crashed writer
+            pass  # the unfinished tail of a crashed writer
     return {topic: sorted(items, key=lambda item: item[0]) for topic, items in out.items()}

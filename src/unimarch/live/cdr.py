@@ -29,11 +29,29 @@ from dataclasses import dataclass, field
 from ..errors import InputError
 
 __all__ = [
-    "Layout", "Message", "MESSAGES", "Codec", "decode", "ENCAPSULATION_LE", "dds_type_name", "dds_topic_name",
+    "Layout",
+    "Message",
+    "MESSAGES",
+    "Codec",
+    "decode",
+    "ENCAPSULATION_LE",
+    "dds_type_name",
+    "dds_topic_name",
     "message",
-    "split_stamp", "join_stamp", "yaw_from_quaternion", "quaternion_from_yaw",
-    "encode_bool", "decode_bool", "encode_time", "decode_time", "read_pose", "pose_frame_id", "read_twist",
-    "encode_turtle_pose", "TURTLE_POSE", "TURTLE_POSE_MSG",
+    "split_stamp",
+    "join_stamp",
+    "yaw_from_quaternion",
+    "quaternion_from_yaw",
+    "encode_bool",
+    "decode_bool",
+    "encode_time",
+    "decode_time",
+    "read_pose",
+    "pose_frame_id",
+    "read_twist",
+    "encode_turtle_pose",
+    "TURTLE_POSE",
+    "TURTLE_POSE_MSG",
 ]
 
 #: Classic CDR, little endian, no options: what rmw_cyclonedds and rosbags write.
@@ -64,35 +82,69 @@ class Message:
         return dds_type_name(self.name)
 
 
-_POSE = ("position.x", "position.y", "position.z",
-         "orientation.x", "orientation.y", "orientation.z", "orientation.w")
+_POSE = ("position.x", "position.y", "position.z", "orientation.x", "orientation.y", "orientation.z", "orientation.w")
 _TWIST = ("linear.x", "linear.y", "linear.z", "angular.x", "angular.y", "angular.z")
 _COV = tuple(f"covariance[{i}]" for i in range(36))
 
 #: Every message type the live loop publishes or reads. Hashes: rosidl's RIHS01 (ROS 2 Iron and later).
-MESSAGES: dict[str, Message] = {m.name: m for m in (
-    Message("builtin_interfaces/msg/Time", None,
-            "RIHS01_b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197", ("sec", "nanosec")),
-    Message("std_msgs/msg/Bool", None,
-            "RIHS01_feb91e995ff9ebd09c0cb3d2aed18b11077585839fb5db80193b62d74528f6c9", ("data",)),
-    Message("geometry_msgs/msg/Twist", Layout(False, 0, 6),
-            "RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a", _TWIST),
-    Message("geometry_msgs/msg/TwistStamped", Layout(True, 0, 6),
-            "RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64", _TWIST),
-    Message("geometry_msgs/msg/AccelStamped", Layout(True, 0, 6),
-            "RIHS01_ef1df9eabae0a708cc049a061ebcddc4e2a5f745730100ba680e086a9698b165", _TWIST),
-    Message("geometry_msgs/msg/PoseStamped", Layout(True, 0, 7),
-            "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8", _POSE),
-    Message("nav_msgs/msg/Odometry", Layout(True, 1, 85),
+MESSAGES: dict[str, Message] = {
+    m.name: m
+    for m in (
+        Message(
+            "builtin_interfaces/msg/Time",
+            None,
+            "RIHS01_b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197",
+            ("sec", "nanosec"),
+        ),
+        Message(
+            "std_msgs/msg/Bool",
+            None,
+            "RIHS01_feb91e995ff9ebd09c0cb3d2aed18b11077585839fb5db80193b62d74528f6c9",
+            ("data",),
+        ),
+        Message(
+            "geometry_msgs/msg/Twist",
+            Layout(False, 0, 6),
+            "RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a",
+            _TWIST,
+        ),
+        Message(
+            "geometry_msgs/msg/TwistStamped",
+            Layout(True, 0, 6),
+            "RIHS01_5f0fcd4f81d5d06ad9b4c4c63e3ea51b82d6ae4d0558f1d475229b1121db6f64",
+            _TWIST,
+        ),
+        Message(
+            "geometry_msgs/msg/AccelStamped",
+            Layout(True, 0, 6),
+            "RIHS01_ef1df9eabae0a708cc049a061ebcddc4e2a5f745730100ba680e086a9698b165",
+            _TWIST,
+        ),
+        Message(
+            "geometry_msgs/msg/PoseStamped",
+            Layout(True, 0, 7),
+            "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
+            _POSE,
+        ),
+        Message(
+            "nav_msgs/msg/Odometry",
+            Layout(True, 1, 85),
             "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
-            tuple(f"pose.pose.{f}" for f in _POSE) + tuple(f"pose.{c}" for c in _COV)
-            + tuple(f"twist.twist.{f}" for f in _TWIST) + tuple(f"twist.{c}" for c in _COV)),
-)}
+            tuple(f"pose.pose.{f}" for f in _POSE)
+            + tuple(f"pose.{c}" for c in _COV)
+            + tuple(f"twist.twist.{f}" for f in _TWIST)
+            + tuple(f"twist.{c}" for c in _COV),
+        ),
+    )
+}
 
 # turtlesim's pose: five float32 and no header (so its time is its arrival); RIHS01 as Jazzy publishes it.
 MESSAGES["turtlesim/msg/Pose"] = Message(
-    "turtlesim/msg/Pose", None, "RIHS01_739beba26bcba6920404ba722b7b8321348512f92ea5be235c47251940dd8aa9",
-    ("x", "y", "theta", "linear_velocity", "angular_velocity"))
+    "turtlesim/msg/Pose",
+    None,
+    "RIHS01_739beba26bcba6920404ba722b7b8321348512f92ea5be235c47251940dd8aa9",
+    ("x", "y", "theta", "linear_velocity", "angular_velocity"),
+)
 #: Its .msg text, for a bag's schema (rosbags' type store does not ship turtlesim).
 TURTLE_POSE_MSG = "float32 x\nfloat32 y\nfloat32 theta\n\nfloat32 linear_velocity\nfloat32 angular_velocity\n"
 TURTLE_POSE = "turtlesim/msg/Pose"
@@ -104,8 +156,9 @@ ODOM_POSE, ODOM_TWIST = 0, 43
 def message(name: str) -> Message:
     """The :class:`Message` of a ROS type name; raises :class:`InputError` for one the loop does not speak."""
     if name not in MESSAGES:
-        raise InputError(f"message type {name!r} is not one the live loop speaks; use one of "
-                         f"{', '.join(sorted(MESSAGES))}")
+        raise InputError(
+            f"message type {name!r} is not one the live loop speaks; use one of {', '.join(sorted(MESSAGES))}"
+        )
     return MESSAGES[name]
 
 
@@ -123,7 +176,7 @@ def dds_topic_name(ros_topic: str) -> str:
 def split_stamp(stamp_ns: int) -> tuple[int, int]:
     """Nanoseconds since the epoch -> ``builtin_interfaces/Time`` ``(sec, nanosec)``."""
     sec, nsec = divmod(int(stamp_ns), _NS)
-    if not -2**31 <= sec < 2**31:
+    if not -(2**31) <= sec < 2**31:
         raise InputError(f"time stamp {stamp_ns} ns does not fit builtin_interfaces/Time (int32 seconds)")
     return sec, nsec
 
@@ -224,7 +277,7 @@ def decode(name: str, data) -> tuple[int | None, tuple[str, ...], tuple[float, .
     for _ in range(int(lay.stamped) + lay.strings):
         offset += -offset % 4
         (length,) = _cached("I", end).unpack_from(body, offset)
-        raw = bytes(body[offset + 4: offset + 4 + length])
+        raw = bytes(body[offset + 4 : offset + 4 + length])
         if length < 1 or len(raw) != length:
             raise ValueError("string runs past the end of the payload")
         strings.append(raw[:-1].decode("utf-8", errors="replace"))

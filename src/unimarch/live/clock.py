@@ -47,7 +47,7 @@ def sleep_until(deadline_ns: int) -> None:
             time.sleep(remaining / 1e9)
         return
     ts = _Timespec(deadline_ns // 1_000_000_000, deadline_ns % 1_000_000_000)
-    while _NANOSLEEP(_CLOCK_MONOTONIC, _TIMER_ABSTIME, ctypes.byref(ts), None) == 4:   # EINTR: a signal
+    while _NANOSLEEP(_CLOCK_MONOTONIC, _TIMER_ABSTIME, ctypes.byref(ts), None) == 4:  # EINTR: a signal
         if time.monotonic_ns() >= deadline_ns:
             return
 
@@ -82,5 +82,9 @@ def percentiles(values, scale: float = 1.0) -> dict:
     arr = arr[np.isfinite(arr)]
     if arr.size == 0:
         return {"p50": None, "p99": None, "max": None, "count": 0}
-    return {"p50": float(np.percentile(arr, 50) * scale), "p99": float(np.percentile(arr, 99) * scale),
-            "max": float(arr.max() * scale), "count": int(arr.size)}
+    return {
+        "p50": float(np.percentile(arr, 50) * scale),
+        "p99": float(np.percentile(arr, 99) * scale),
+        "max": float(arr.max() * scale),
+        "count": int(arr.size),
+    }

@@ -64,7 +64,7 @@ class ControlPlan:
     """Which robots this process hosts (array indices), when the run starts and ends, where stats go."""
 
     hosted: tuple[int, ...]
-    start_ns: int | None          # None: read it from start_file once ready
+    start_ns: int | None  # None: read it from start_file once ready
     t_final: float
     start_file: Path | None = None
     stats: Path | None = None
@@ -92,7 +92,7 @@ class ControlCore:
         self.T_ns = int(round(self.T * 1e9))
         self.eta2 = self.laws.law == Law.ETA2
         self.parents = [self.ctrl.formation.parents[k] for k in self.rows]
-        self.need = list(dict.fromkeys(self.rows + [p for p in self.parents if p >= 0]))   # poses read
+        self.need = list(dict.fromkeys(self.rows + [p for p in self.parents if p >= 0]))  # poses read
         self.own = np.array([self.need.index(k) for k in self.rows])
         self.pred = np.array([self.need.index(p) if p >= 0 else -1 for p in self.parents])
         self.remote = [i for i in range(h) if self.parents[i] >= 0 and self.laws.local_row[i] < 0]
@@ -100,8 +100,8 @@ class ControlCore:
         self.remote_mask[self.remote] = True
         x0 = scenario.initial_state
         n_need = len(self.need)
-        self.pose = np.full((n_need, 3), np.nan)            # x, y, unwrapped theta
-        self.theta_ref = x0[self.need, THETA].copy()         # continuity reference for the unwrapping
+        self.pose = np.full((n_need, 3), np.nan)  # x, y, unwrapped theta
+        self.theta_ref = x0[self.need, THETA].copy()  # continuity reference for the unwrapping
         self.pose_stamp = np.full(n_need, -1, dtype=np.int64)
         self.pose_rx = np.full(n_need, -1, dtype=np.int64)
         # camera interval per robot: the smallest of its recent frame spacings (a dropped frame doubles one)
@@ -127,7 +127,7 @@ class ControlCore:
         self.sent = [[] for _ in range(h)]
         self.keep_sent = max(4, math.ceil(float(settings.pose_timeout) / self.T) + 3)
         self.hosted_need = {j: self.rows.index(k) for j, k in enumerate(self.need) if k in self.rows}
-        self.stale = np.zeros(h, dtype=np.int64)      # ticks of each robot computed on a late (bridged) frame
+        self.stale = np.zeros(h, dtype=np.int64)  # ticks of each robot computed on a late (bridged) frame
         self.bridging = np.zeros(h, bool)
         self.limits = limits
         self.min_dwell = scenario.testbed.min_dwell if scenario.testbed is not None else 0.0
@@ -139,12 +139,13 @@ class ControlCore:
             want, self.note = "stacked", self.laws.why_not_compiled
         self.laws_path = want if want in LAW_PATHS else "compiled" if self.laws.step is not None else "stacked"
         self._evaluate = {"each": self.laws.evaluate_each, "stacked": self.laws.evaluate}.get(self.laws_path)
-        self._table = None   # the path table's rows from tick _table_k0 on (compiled laws only)
+        self._table = None  # the path table's rows from tick _table_k0 on (compiled laws only)
         self._table_k0 = 0
 
     # ---------------------------------------------------------------------------------------- inputs
-    def receive_pose(self, j: int, stamp: int, x: float, y: float, theta: float, rx: int,
-                     rx_rt: int | None = None) -> bool:
+    def receive_pose(
+        self, j: int, stamp: int, x: float, y: float, theta: float, rx: int, rx_rt: int | None = None
+    ) -> bool:
         """A pose of needed robot ``j`` (index into ``need``) received at ``rx`` (monotonic) and ``rx_rt``
         (wall clock, for the learned latency; None: ``stamp``); False if older than the one held."""
         if rx_rt is not None:
@@ -205,7 +206,7 @@ class ControlCore:
         active = ~((own > cfg.pose_timeout) | (pred > cfg.pose_timeout) | (sig > cfg.signal_timeout) | self.estop)
         flags = active.tolist()
         local = self.laws.local_row.tolist()
-        for i in range(self.h):   # parents before followers: a hosted predecessor that holds stops its follower
+        for i in range(self.h):  # parents before followers: a hosted predecessor that holds stops its follower
             if flags[i] and local[i] >= 0 and not flags[local[i]]:
                 flags[i] = False
         active = np.array(flags)
@@ -288,15 +289,27 @@ class ControlCore:
                 continue
             sent = self.sent[i]
             # times relative to now: epoch seconds in a float lose 0.2 us, radians at a high turn rate
-            history = [((s0 - now_rt) / 1e9, ((sent[n + 1][0] if n + 1 < len(sent) else now_rt) - s0) / 1e9, v,
-                        np.array([[0.0, w]])) for n, (s0, v, w) in enumerate(sent)]
-            pose[j] = predict_pose(pose[j:j + 1], (self.pose_stamp[j] - now_rt) / 1e9, 0.0, history)[0]
+            history = [
+                (
+                    (s0 - now_rt) / 1e9,
+                    ((sent[n + 1][0] if n + 1 < len(sent) else now_rt) - s0) / 1e9,
+                    v,
+                    np.array([[0.0, w]]),
+                )
+                for n, (s0, v, w) in enumerate(sent)
+            ]
+            pose[j] = predict_pose(pose[j : j + 1], (self.pose_stamp[j] - now_rt) / 1e9, 0.0, history)[0]
         own_late = late[self.own]
-        for i in np.flatnonzero(own_late & ~self.bridging & (self.stale == 0)):   # the first one; then counted
-            self.changes.append(("late frame", self.labels[i],
-                                 f"pose {(now_rt - self.pose_stamp[self.own[i]]) / 1e6:.0f} ms old; predicted with "
-                                 "the commands sent until a frame comes or live.pose_timeout (further ones counted "
-                                 "in the stats, not logged)"))
+        for i in np.flatnonzero(own_late & ~self.bridging & (self.stale == 0)):  # the first one; then counted
+            self.changes.append(
+                (
+                    "late frame",
+                    self.labels[i],
+                    f"pose {(now_rt - self.pose_stamp[self.own[i]]) / 1e6:.0f} ms old; predicted with "
+                    "the commands sent until a frame comes or live.pose_timeout (further ones counted "
+                    "in the stats, not logged)",
+                )
+            )
         self.stale += own_late
         self.bridging = own_late
         return pose
@@ -314,13 +327,14 @@ class ControlCore:
         pred_pos = np.where(self.pred[:, None] >= 0, pose[np.maximum(self.pred, 0), :2], np.nan)
         if self.laws_path == "compiled":
             row = self._path_row(k)
-            out = self.laws.evaluate_compiled(state, self.mode, active, pred_pos, self.sig_vel, self.sig_acc,
-                                              self._table, row)
+            out = self.laws.evaluate_compiled(
+                state, self.mode, active, pred_pos, self.sig_vel, self.sig_acc, self._table, row
+            )
         else:
             m, dm, ddm = self.sc.path.evaluate(t)
             out = self._evaluate(state, self.mode, active, pred_pos, self.sig_vel, self.sig_acc, m, dm, ddm)
         u, w = out.inputs[:, 0].copy(), out.inputs[:, 1].copy()
-        if self.limits is not None:   # the controller-side limits, as in the simulated testbed
+        if self.limits is not None:  # the controller-side limits, as in the simulated testbed
             u = self.limits.clip_acceleration(u, self.xi, self.T)
         bad = active & ~(np.isfinite(u) & np.isfinite(w))
         for i in np.flatnonzero(bad):
@@ -343,28 +357,43 @@ class ControlCore:
                 del sent[0]
         changes = self.changes
         for i in np.flatnonzero(active == self.holding):
-            changes.append(("resume", self.labels[i], "signals fresh again") if active[i]
-                           else ("hold", self.labels[i], self.reasons[i] + (
-                               "" if self.estop or bad[i] else
-                               f"; braking at {self.cfg.hold_deceleration:g} m/s^2")))
+            changes.append(
+                ("resume", self.labels[i], "signals fresh again")
+                if active[i]
+                else (
+                    "hold",
+                    self.labels[i],
+                    self.reasons[i]
+                    + ("" if self.estop or bad[i] else f"; braking at {self.cfg.hold_deceleration:g} m/s^2"),
+                )
+            )
             self.holding[i] = not active[i]
-        return TickResult(active=active, v=v, w=w, u=u, xi=xi, mode=self.mode.copy(), velocity=out.velocity,
-                          acceleration=out.acceleration, changes=changes)
+        return TickResult(
+            active=active,
+            v=v,
+            w=w,
+            u=u,
+            xi=xi,
+            mode=self.mode.copy(),
+            velocity=out.velocity,
+            acceleration=out.acceleration,
+            changes=changes,
+        )
 
 
 @dataclass(frozen=True)
 class TickResult:
     """What one tick decided for the hosted robots (rows in hosting order)."""
 
-    active: np.ndarray        # (h,) the law ran (else: zero command, hold)
-    v: np.ndarray             # (h,) commanded linear speed over the period
-    w: np.ndarray             # (h,) commanded turn rate
-    u: np.ndarray             # (h,) the dynamic extension's input (0 for held robots)
-    xi: np.ndarray            # (h,) the integrator at the tick, before it advanced
-    mode: np.ndarray          # (h,) rule (16)'s mode used
-    velocity: np.ndarray      # (h, 2) z' each robot shares
+    active: np.ndarray  # (h,) the law ran (else: zero command, hold)
+    v: np.ndarray  # (h,) commanded linear speed over the period
+    w: np.ndarray  # (h,) commanded turn rate
+    u: np.ndarray  # (h,) the dynamic extension's input (0 for held robots)
+    xi: np.ndarray  # (h,) the integrator at the tick, before it advanced
+    mode: np.ndarray  # (h,) rule (16)'s mode used
+    velocity: np.ndarray  # (h, 2) z' each robot shares
     acceleration: np.ndarray  # (h, 2) z'' each robot shares (eta2)
-    changes: list             # (event, robot, reason) of watchdog changes
+    changes: list  # (event, robot, reason) of watchdog changes
 
 
 class Controller:
@@ -379,27 +408,51 @@ class Controller:
         self.eta2 = core.eta2
         parents = core.parents
         be = settings.pose_reliability == "reliable"
-        self.pose_readers = [RawReader(participant, settings.topics("pose", k), settings.pose_msg, reliable=be,
-                                       depth=4) for k in core.need]
-        self.vel_readers = {i: RawReader(participant, settings.topics("velocity", parents[i]), TWIST_STAMPED,
-                                         depth=4) for i in core.remote}
-        self.acc_readers = {i: RawReader(participant, settings.topics("acceleration", parents[i]), ACCEL_STAMPED,
-                                         depth=4) for i in core.remote} if self.eta2 else {}
+        self.pose_readers = [
+            RawReader(participant, settings.topics("pose", k), settings.pose_msg, reliable=be, depth=4)
+            for k in core.need
+        ]
+        self.vel_readers = {
+            i: RawReader(participant, settings.topics("velocity", parents[i]), TWIST_STAMPED, depth=4)
+            for i in core.remote
+        }
+        self.acc_readers = (
+            {
+                i: RawReader(participant, settings.topics("acceleration", parents[i]), ACCEL_STAMPED, depth=4)
+                for i in core.remote
+            }
+            if self.eta2
+            else {}
+        )
         self.estop_readers = EstopReaders(participant, settings.estop_topic)
         rel = settings.command_reliability == "reliable"
-        self.cmd_writers = [RawWriter(participant, settings.topics("command", k), settings.command_msg,
-                                      reliable=rel, depth=settings.command_depth) for k in self.rows]
-        self.vel_writers = [RawWriter(participant, settings.topics("velocity", k), TWIST_STAMPED, depth=1)
-                            for k in self.rows]
-        self.acc_writers = [RawWriter(participant, settings.topics("acceleration", k), ACCEL_STAMPED, depth=1)
-                            for k in self.rows] if self.eta2 else []
-        self.start_writer = RawWriter(participant, settings.start_topic, "builtin_interfaces/msg/Time", depth=1,
-                                      transient_local=True)
+        self.cmd_writers = [
+            RawWriter(
+                participant,
+                settings.topics("command", k),
+                settings.command_msg,
+                reliable=rel,
+                depth=settings.command_depth,
+            )
+            for k in self.rows
+        ]
+        self.vel_writers = [
+            RawWriter(participant, settings.topics("velocity", k), TWIST_STAMPED, depth=1) for k in self.rows
+        ]
+        self.acc_writers = (
+            [RawWriter(participant, settings.topics("acceleration", k), ACCEL_STAMPED, depth=1) for k in self.rows]
+            if self.eta2
+            else []
+        )
+        self.start_writer = RawWriter(
+            participant, settings.start_topic, "builtin_interfaces/msg/Time", depth=1, transient_local=True
+        )
         readers = self.pose_readers + list(self.vel_readers.values()) + list(self.acc_readers.values())
         self.waiter = Waiter(participant, readers + self.estop_readers.readers)
         stamped = settings.command_type == "TwistStamped"
-        self.cmd_codecs = [Codec(settings.command_msg, (f"{settings.robot_names[k]}/base_link",) if stamped else ())
-                           for k in self.rows]
+        self.cmd_codecs = [
+            Codec(settings.command_msg, (f"{settings.robot_names[k]}/base_link",) if stamped else ()) for k in self.rows
+        ]
         self.sig_codec = Codec(TWIST_STAMPED, (settings.frame_id,))
         self.acc_codec = Codec(ACCEL_STAMPED, (settings.frame_id,))
         self.bad_messages = 0
@@ -410,8 +463,10 @@ class Controller:
         self.matches = MatchCheck(
             [(f"no subscriber on the command topic {w.topic}", w) for w in self.cmd_writers]
             + [(f"no publisher on the pose topic {r.topic}", r) for r in self.pose_readers],
-            participant.domain_id, settings.dds_config)
-        self.window = (0, -1)       # set by set_start
+            participant.domain_id,
+            settings.dds_config,
+        )
+        self.window = (0, -1)  # set by set_start
         self.pose_counted = [set() for _ in core.need]
         self.frame_checked = [False] * len(core.need)
         self.zero_stamp = settings.command_stamp == "zero"
@@ -444,7 +499,7 @@ class Controller:
                 except (ValueError, struct.error):
                     self.bad_messages += 1
                     continue
-                if stamp is None:   # a pose without a header (turtlesim): its time is its arrival
+                if stamp is None:  # a pose without a header (turtlesim): its time is its arrival
                     stamp = now_rt
                 if self._in_window(stamp):
                     self.pose_counted[j].add(stamp)
@@ -475,7 +530,7 @@ class Controller:
                 continue
             if on and not core.estop:
                 core.estop = True
-                self.send_zero()   # now, not at the next tick
+                self.send_zero()  # now, not at the next tick
                 self.events.add("estop", reason="emergency stop received; every hosted robot stops for good")
         self.estop_readers.relay()
 
@@ -485,10 +540,13 @@ class Controller:
         self.frame_checked[j] = True
         frame = pose_frame_id(self.cfg.pose_msg, data)
         if frame is not None and frame != self.cfg.frame_id:
-            self.events.add("frame mismatch", f"R{paper_number(self.core.need[j])}",
-                            f"poses on {self.pose_readers[j].topic} are in frame {frame!r}, live.frame_id is "
-                            f"{self.cfg.frame_id!r}; used as {self.cfg.frame_id!r} (set live.frame_id or fix the "
-                            "pose source)")
+            self.events.add(
+                "frame mismatch",
+                f"R{paper_number(self.core.need[j])}",
+                f"poses on {self.pose_readers[j].topic} are in frame {frame!r}, live.frame_id is "
+                f"{self.cfg.frame_id!r}; used as {self.cfg.frame_id!r} (set live.frame_id or fix the "
+                "pose source)",
+            )
 
     def send_zero(self) -> None:
         stamp = time.time_ns()
@@ -548,8 +606,15 @@ class Controller:
         h = len(core.rows)
         state = np.zeros((h, 4))
         state[:, XI] = 0.5
-        core.laws.evaluate(state, np.zeros(h, np.int8), np.ones(h, bool), np.zeros((h, 2)), np.zeros((h, 2)),
-                           np.zeros((h, 2)), *scenario.path.evaluate(0.0))
+        core.laws.evaluate(
+            state,
+            np.zeros(h, np.int8),
+            np.ones(h, bool),
+            np.zeros((h, 2)),
+            np.zeros((h, 2)),
+            np.zeros((h, 2)),
+            *scenario.path.evaluate(0.0),
+        )
 
     def warm_up(self) -> None:
         """First calls of numpy's and struct's paths cost milliseconds; pay them before the start."""
@@ -557,8 +622,15 @@ class Controller:
         state = np.zeros((h, 4))
         state[:, XI] = 0.5
         for _ in range(3):
-            self.core.laws.evaluate(state, np.zeros(h, np.int8), np.ones(h, bool), np.zeros((h, 2)), np.zeros((h, 2)),
-                               np.zeros((h, 2)), *self.sc.path.evaluate(0.0))
+            self.core.laws.evaluate(
+                state,
+                np.zeros(h, np.int8),
+                np.ones(h, bool),
+                np.zeros((h, 2)),
+                np.zeros((h, 2)),
+                np.zeros((h, 2)),
+                *self.sc.path.evaluate(0.0),
+            )
         self.core.prepare(step_count(self.plan.t_final, self.T))
         for codec in self.cmd_codecs[:1]:
             codec.encode(time.time_ns() if codec.layout.stamped else None, (0.0,) * 6)
@@ -568,11 +640,22 @@ class Controller:
         plan = self.plan
         K = step_count(plan.t_final, self.T)
         shape = (K, self.h)
-        rec = {"n": 0, "k": np.zeros(K, np.int64), "late": np.zeros(K, np.int64), "start": np.zeros(K, np.int64),
-               "done": np.zeros(K, np.int64), "wait": np.zeros(K, np.int64), "mode": np.zeros(shape, np.int8),
-               "xi": np.zeros(shape),
-               "active": np.zeros(shape, bool), "u": np.zeros(shape), "w": np.zeros(shape), "v": np.zeros(shape),
-               "age": np.zeros(shape, np.int64), "p2c": np.zeros(shape, np.int64)}
+        rec = {
+            "n": 0,
+            "k": np.zeros(K, np.int64),
+            "late": np.zeros(K, np.int64),
+            "start": np.zeros(K, np.int64),
+            "done": np.zeros(K, np.int64),
+            "wait": np.zeros(K, np.int64),
+            "mode": np.zeros(shape, np.int8),
+            "xi": np.zeros(shape),
+            "active": np.zeros(shape, bool),
+            "u": np.zeros(shape),
+            "w": np.zeros(shape),
+            "v": np.zeros(shape),
+            "age": np.zeros(shape, np.int64),
+            "p2c": np.zeros(shape, np.int64),
+        }
         self.warm_up()
         mark_ready(plan.ready)
         start = plan.start_ns if plan.start_ns is not None else wait_for_start(plan.start_file, self.stop)
@@ -583,8 +666,11 @@ class Controller:
         self.start_writer.write(encode_time(self.start_ns))
         if self.core.note:
             self.events.add("note", reason=self.core.note)
-        say(plan.name, f"hosting {', '.join(self.labels)} ({self.core.laws.law}, {self.core.laws_path} laws); "
-                       f"{K} ticks of {self.T * 1e3:g} ms from t0 = {self.start_ns / 1e9:.3f}")
+        say(
+            plan.name,
+            f"hosting {', '.join(self.labels)} ({self.core.laws.law}, {self.core.laws_path} laws); "
+            f"{K} ticks of {self.T * 1e3:g} ms from t0 = {self.start_ns / 1e9:.3f}",
+        )
         k = max(0, math.ceil((time.monotonic_ns() - self.t0_mono) / self.T_ns))
         misses = 0
         try:
@@ -595,7 +681,7 @@ class Controller:
                     break
                 woke = time.monotonic_ns()
                 behind = (woke - self.t0_mono) // self.T_ns
-                if behind > k:           # whole periods slept through: they are missed, not caught up
+                if behind > k:  # whole periods slept through: they are missed, not caught up
                     misses += int(behind - k)
                     k = int(behind)
                     deadline = self.t0_mono + k * self.T_ns
@@ -634,23 +720,40 @@ class Controller:
         late = rec["late"][:n]
         compute = rec["done"][:n] - rec["start"][:n]
         save_npz_atomic(
-            self.plan.stats, robots=np.array(self.rows), tick=rec["k"][:n], lateness_ns=late,
+            self.plan.stats,
+            robots=np.array(self.rows),
+            tick=rec["k"][:n],
+            lateness_ns=late,
             pose_wait_ns=rec["wait"][:n],
-            compute_ns=compute, mode=rec["mode"][:n], xi=rec["xi"][:n], active=rec["active"][:n], u=rec["u"][:n],
-            w=rec["w"][:n], v=rec["v"][:n], pose_age_ns=rec["age"][:n], pose_to_command_ns=rec["p2c"][:n],
-            deadline_misses=np.array(misses), control_period=np.array(self.T), start_ns=np.array(self.start_ns),
-            poses_received=np.array([len(s) for s in self.pose_counted]), pose_robots=np.array(self.core.need),
+            compute_ns=compute,
+            mode=rec["mode"][:n],
+            xi=rec["xi"][:n],
+            active=rec["active"][:n],
+            u=rec["u"][:n],
+            w=rec["w"][:n],
+            v=rec["v"][:n],
+            pose_age_ns=rec["age"][:n],
+            pose_to_command_ns=rec["p2c"][:n],
+            deadline_misses=np.array(misses),
+            control_period=np.array(self.T),
+            start_ns=np.array(self.start_ns),
+            poses_received=np.array([len(s) for s in self.pose_counted]),
+            pose_robots=np.array(self.core.need),
             signals_received=np.array([len(self.sig_counted[i]) for i in self.core.remote], dtype=int),
             signal_robots=np.array([self.rows[i] for i in self.core.remote], dtype=int),
             signal_parents=np.array([self.core.parents[i] for i in self.core.remote], dtype=int),
-            commands_sent=np.array(self.sent_counted), signals_sent=np.array(self.sig_sent),
+            commands_sent=np.array(self.sent_counted),
+            signals_sent=np.array(self.sig_sent),
             late_frame_ticks=self.core.stale.copy(),
             bad_messages=np.array(self.bad_messages),
             events=np.array(self.events.to_json()),
         )
         p = percentiles(late, 1e-6)
-        say(self.plan.name, f"{n} ticks, {misses} deadline misses, lateness p50 {p['p50'] or 0:.2f} ms "
-                            f"p99 {p['p99'] or 0:.2f} ms, compute p50 {np.median(compute) / 1e3 if n else 0:.0f} us")
+        say(
+            self.plan.name,
+            f"{n} ticks, {misses} deadline misses, lateness p50 {p['p50'] or 0:.2f} ms "
+            f"p99 {p['p99'] or 0:.2f} ms, compute p50 {np.median(compute) / 1e3 if n else 0:.0f} us",
+        )
 
 
 def run_controller(scenario, settings, plan: ControlPlan) -> int:

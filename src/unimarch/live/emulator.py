@@ -93,8 +93,8 @@ class RobotWorld:
     def __init__(self, x0, testbed: Testbed | None = None, physics_dt: float = 0.002) -> None:
         x0 = np.asarray(x0, dtype=float)
         self.n = x0.shape[0]
-        self.state = x0.copy()                 # [x, y, v_realised, theta]
-        self.w = np.zeros(self.n)               # realised w
+        self.state = x0.copy()  # [x, y, v_realised, theta]
+        self.w = np.zeros(self.n)  # realised w
         self.set_v, self.set_w = x0[:, XI].copy(), np.zeros(self.n)
         self.t = 0.0
         tb = testbed or Testbed()
@@ -149,11 +149,11 @@ class RobotWorld:
 
 @dataclass(frozen=True, kw_only=True)
 class EmulatorPlan:
-    start_ns: int | None          # None: read it from start_file once ready
+    start_ns: int | None  # None: read it from start_file once ready
     t_final: float
     start_file: Path | None = None
-    duration: float | None = None          # stop by itself this long after t0 (None: at SIGTERM/SIGINT)
-    blackouts: tuple[tuple[int, float, float], ...] = field(default=())   # (robot index, from t, to t)
+    duration: float | None = None  # stop by itself this long after t0 (None: at SIGTERM/SIGINT)
+    blackouts: tuple[tuple[int, float, float], ...] = field(default=())  # (robot index, from t, to t)
     stats: Path | None = None
     ready: Path | None = None
     name: str = "emulate"
@@ -167,12 +167,15 @@ class Emulator:
         n = self.n = scenario.controller.n
         tb = scenario.testbed or Testbed()
         self.tb = tb
-        if getattr(scenario, "physics", None) is not None:   # simulation.method = "physics": MuJoCo bodies
+        if getattr(scenario, "physics", None) is not None:  # simulation.method = "physics": MuJoCo bodies
             from .physics_world import PhysicsWorld
 
             self.world = PhysicsWorld(scenario.initial_state, tb, scenario.physics)
-            say(plan.name, f"robots: MuJoCo rigid bodies of [robot] (simulation.method = 'physics', "
-                           f"{scenario.physics.rate:g} Hz steps)")
+            say(
+                plan.name,
+                f"robots: MuJoCo rigid bodies of [robot] (simulation.method = 'physics', "
+                f"{scenario.physics.rate:g} Hz steps)",
+            )
         else:
             self.world = RobotWorld(scenario.initial_state, tb, 1.0 / settings.physics_rate)
         meas = tb.measurement
@@ -180,13 +183,24 @@ class Emulator:
         self.noise_rng, self.drop_rng, self.loss_rng = tb.generators()
         self.sigma = meas.sigma
         rel = settings.pose_reliability == "reliable"
-        self.pose_writers = [RawWriter(participant, settings.topics("pose", k), settings.pose_msg, reliable=rel,
-                                       depth=4) for k in range(n)]
-        self.truth_writers = [RawWriter(participant, settings.topics("truth", k), ODOMETRY, reliable=False,
-                                        depth=4) for k in range(n)]
+        self.pose_writers = [
+            RawWriter(participant, settings.topics("pose", k), settings.pose_msg, reliable=rel, depth=4)
+            for k in range(n)
+        ]
+        self.truth_writers = [
+            RawWriter(participant, settings.topics("truth", k), ODOMETRY, reliable=False, depth=4) for k in range(n)
+        ]
         crel = settings.command_reliability == "reliable"
-        self.cmd_readers = [RawReader(participant, settings.topics("command", k), settings.command_msg,
-                                      reliable=crel, depth=settings.command_depth) for k in range(n)]
+        self.cmd_readers = [
+            RawReader(
+                participant,
+                settings.topics("command", k),
+                settings.command_msg,
+                reliable=crel,
+                depth=settings.command_depth,
+            )
+            for k in range(n)
+        ]
         self.estop_readers = EstopReaders(participant, settings.estop_topic)
         self.estopped = False
         self.waiter = Waiter(participant, self.cmd_readers + self.estop_readers.readers)
@@ -206,10 +220,12 @@ class Emulator:
         self.matches = MatchCheck(
             [(f"no publisher on the command topic {r.topic}", r) for r in self.cmd_readers]
             + [(f"no subscriber on the pose topic {w.topic}", w) for w in self.pose_writers],
-            participant.domain_id, settings.dds_config)
-        self.last_rx = np.zeros(n)                 # world time of each robot's last command
+            participant.domain_id,
+            settings.dds_config,
+        )
+        self.last_rx = np.zeros(n)  # world time of each robot's last command
         self.timed_out = np.zeros(n, bool)
-        self.window = (0, -1)       # set by set_start
+        self.window = (0, -1)  # set by set_start
         self.t0_mono = None
         self.frames_sent = np.zeros(n, int)
         self.frames_dropped = np.zeros(n, int)
@@ -217,10 +233,10 @@ class Emulator:
         self.cmd_received = np.zeros(n, int)
         self.cmd_dropped = np.zeros(n, int)
         self.cmd_latency: list[int] = []
-        self.cmd_at_wake = 0                      # commands applied at the wake-up (source time not trusted)
+        self.cmd_at_wake = 0  # commands applied at the wake-up (source time not trusted)
         self.bad_messages = 0
-        self.stopped = np.zeros(n, bool)           # set-point (0, 0)
-        self.pending: list = []                    # (deliver monotonic ns, seq, capture stamp, poses, mask)
+        self.stopped = np.zeros(n, bool)  # set-point (0, 0)
+        self.pending: list = []  # (deliver monotonic ns, seq, capture stamp, poses, mask)
         self.truth_readers = [True] * n
         self._seq = 0
 
@@ -228,8 +244,7 @@ class Emulator:
         self.start_ns = int(start_ns)
         self.t0_mono = self.clock.to_monotonic(self.start_ns)
         self.events.start_ns = self.start_ns
-        self.window = (self.start_ns,
-                       self.start_ns + int((self.plan.t_final - 2 * self.cfg.control_period) * 1e9))
+        self.window = (self.start_ns, self.start_ns + int((self.plan.t_final - 2 * self.cfg.control_period) * 1e9))
 
     def _world_time(self, mono: int) -> float:
         return (mono - self.t0_mono) / 1e9
@@ -261,8 +276,11 @@ class Emulator:
                 self.estopped = True
                 for i in range(self.n):
                     self._set(i, 0.0, 0.0, "e-stop", t)
-                self.events.add("estop", reason="emergency stop received; every robot stops for good",
-                                stamp_ns=self.clock.to_realtime(now))
+                self.events.add(
+                    "estop",
+                    reason="emergency stop received; every robot stops for good",
+                    stamp_ns=self.clock.to_realtime(now),
+                )
         self.estop_readers.relay()
 
     def read_commands(self, now: int) -> list[tuple[int, int, int | None, float, float]]:
@@ -400,15 +418,18 @@ class Emulator:
         now = time.monotonic_ns()
         j = math.ceil(self._world_time(now) / self.frame_dt)
         end = None if plan.duration is None else self._mono(plan.duration)
-        say(plan.name, f"{self.n} robots, camera every {self.frame_dt * 1e3:g} ms, physics {self.cfg.physics_rate:g} "
-                       f"Hz, command timeout {self.cfg.command_timeout:g} s")
+        say(
+            plan.name,
+            f"{self.n} robots, camera every {self.frame_dt * 1e3:g} ms, physics {self.cfg.physics_rate:g} "
+            f"Hz, command timeout {self.cfg.command_timeout:g} s",
+        )
         next_phys = now
         try:
             while not self.stop and (end is None or time.monotonic_ns() < end):
                 frame_at = self._mono(j * self.frame_dt)
                 wake = min(frame_at, next_phys, self.pending[0][0] if self.pending else frame_at)
                 remaining = wake - time.monotonic_ns()
-                if remaining > _MS:   # a WaitSet timeout can wake late: the last millisecond is a precise sleep
+                if remaining > _MS:  # a WaitSet timeout can wake late: the last millisecond is a precise sleep
                     if not self.waiter.wait(remaining - _MS) and wake < next_phys:
                         sleep_until(wake)
                 elif remaining > 0 and wake < next_phys:
@@ -435,15 +456,24 @@ class Emulator:
             return
         lat = percentiles(self.cmd_latency, 1e-6)
         save_npz_atomic(
-            self.plan.stats, frames_sent=self.frames_sent, frames_dropped=self.frames_dropped,
-            frames_blacked_out=self.frames_blacked, commands_received=self.cmd_received,
-            commands_dropped=self.cmd_dropped, command_latency_ns=np.array(self.cmd_latency, dtype=np.int64),
+            self.plan.stats,
+            frames_sent=self.frames_sent,
+            frames_dropped=self.frames_dropped,
+            frames_blacked_out=self.frames_blacked,
+            commands_received=self.cmd_received,
+            commands_dropped=self.cmd_dropped,
+            command_latency_ns=np.array(self.cmd_latency, dtype=np.int64),
             commands_applied_at_wake=np.array(self.cmd_at_wake),
-            saturated_commands=self.world.saturated, bad_messages=np.array(self.bad_messages),
-            frame_period=np.array(self.frame_dt), events=np.array(self.events.to_json()),
+            saturated_commands=self.world.saturated,
+            bad_messages=np.array(self.bad_messages),
+            frame_period=np.array(self.frame_dt),
+            events=np.array(self.events.to_json()),
         )
-        say(self.plan.name, f"{int(self.frames_sent.sum())} poses sent, {int(self.cmd_received.sum())} commands "
-                            f"received (latency p50 {lat['p50'] or 0:.2f} ms, p99 {lat['p99'] or 0:.2f} ms)")
+        say(
+            self.plan.name,
+            f"{int(self.frames_sent.sum())} poses sent, {int(self.cmd_received.sum())} commands "
+            f"received (latency p50 {lat['p50'] or 0:.2f} ms, p99 {lat['p99'] or 0:.2f} ms)",
+        )
 
 
 def run_emulator(scenario, settings, plan: EmulatorPlan) -> int:

@@ -25,10 +25,10 @@ __all__ = ["EstopPlan", "run_estop"]
 
 @dataclass(frozen=True, kw_only=True)
 class EstopPlan:
-    at_ns: int | None = None            # publish at this wall-clock time (None: now)
-    after_start: float | None = None    # ... or this long after the start time read from start_file
+    at_ns: int | None = None  # publish at this wall-clock time (None: now)
+    after_start: float | None = None  # ... or this long after the start time read from start_file
     start_file: Path | None = None
-    duration: float | None = None       # then stay this long (None: until SIGINT/SIGTERM)
+    duration: float | None = None  # then stay this long (None: until SIGINT/SIGTERM)
     ready: Path | None = None
     stats: Path | None = None
 
@@ -39,10 +39,11 @@ def run_estop(settings, plan: EstopPlan) -> int:
     stop = StopFlag()
     participant = Participant(settings.resolved_domain_id(), settings.dds_config)
     try:
-        writer = RawWriter(participant, settings.estop_topic, "std_msgs/msg/Bool", reliable=True, depth=1,
-                           transient_local=True)
+        writer = RawWriter(
+            participant, settings.estop_topic, "std_msgs/msg/Bool", reliable=True, depth=1, transient_local=True
+        )
         scheduled = plan.at_ns is not None or plan.after_start is not None
-        if scheduled:   # a pre-started e-stop pays for the clock module before it says it is ready
+        if scheduled:  # a pre-started e-stop pays for the clock module before it says it is ready
             from .clock import ClockMap, sleep_until
 
             clock = ClockMap.measure()

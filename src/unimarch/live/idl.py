@@ -15,6 +15,7 @@ from cyclonedds.idl.types import array, float32, float64, int32, uint8, uint32
 
 __all__ = ["IDL_TYPES", "idl_type"]
 
+
 # --- builtin_interfaces / std_msgs -----------------------------------------
 @dataclass
 class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
@@ -117,7 +118,6 @@ class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
     child_frame_id: str = ""
     pose: PoseWithCovariance = field(default_factory=PoseWithCovariance)
     twist: TwistWithCovariance = field(default_factory=TwistWithCovariance)
-
 
 
 # --- turtlesim --------------------------------------------------------------

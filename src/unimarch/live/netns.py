@@ -16,8 +16,13 @@ import subprocess
 
 from ..errors import InputError
 
-__all__ = ["MARKER", "private_network_prefix", "private_network_available", "exec_in_private_network",
-           "run_in_private_network"]
+__all__ = [
+    "MARKER",
+    "private_network_prefix",
+    "private_network_available",
+    "exec_in_private_network",
+    "run_in_private_network",
+]
 
 #: Set in the environment of a process re-executed inside a private namespace.
 MARKER = "UNIMARCH_PRIVATE_NETWORK"
@@ -62,8 +67,10 @@ def private_network_prefix() -> list[str]:
     """
     prefix, reason = _working_prefix()
     if prefix is None:
-        raise InputError(f"--private-network: {reason}; run as root (or allow user namespaces), or leave "
-                         "the option out to use the host network")
+        raise InputError(
+            f"--private-network: {reason}; run as root (or allow user namespaces), or leave "
+            "the option out to use the host network"
+        )
     return [*prefix, "sh", "-c", _UP, "sh"]
 
 

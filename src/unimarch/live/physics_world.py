@@ -40,16 +40,16 @@ class PhysicsWorld:
         # into the controllers' pose timeout
         PhysicsPlant(physics.robot, x0[:1], physics.rate).run(np.zeros((1, 1, 2)))
         self.plant = PhysicsPlant(physics.robot, x0, physics.rate)
-        self.steps = 0        # physics steps taken (counted, not summed: no drift over a long emulation)
+        self.steps = 0  # physics steps taken (counted, not summed: no drift over a long emulation)
         self.set_v, self.set_w = x0[:, 2].copy(), np.zeros(self.n)
         tb = testbed or Testbed()
         self.robot, self.max_wheel = physics.robot.drive(), tb.limits.max_wheel_speed
         self.saturated = np.zeros(self.n, dtype=int)
-        self.t = 0.0          # world time; the plant is at whole steps up to it
+        self.t = 0.0  # world time; the plant is at whole steps up to it
 
     def command(self, i: int, v: float, w: float) -> None:
         """New set-point of robot ``i`` (from the next physics step on), after the wheel limit."""
-        self._catch_up()   # the old set-points up to now
+        self._catch_up()  # the old set-points up to now
         if self.max_wheel is not None:
             sv, sw, scale = saturate_wheels(np.array([v]), np.array([w]), self.robot, self.max_wheel)
             self.saturated[i] += int(scale[0] < 1.0)
@@ -89,4 +89,3 @@ class PhysicsWorld:
         """``(n, 3)`` true ``[x, y, theta]`` (theta continuous)."""
         self._catch_up()
         return self.plant.state[:, [0, 1, 3]]
-

@@ -12,8 +12,17 @@ from pathlib import Path
 from ..atomic import save_npz_atomic
 from ..atomic import write_text_atomic as write_atomic
 
-__all__ = ["StopFlag", "set_realtime", "run_on_dds", "mark_ready", "wait_for_start", "write_atomic",
-           "save_npz_atomic", "EventLog", "say"]
+__all__ = [
+    "StopFlag",
+    "set_realtime",
+    "run_on_dds",
+    "mark_ready",
+    "wait_for_start",
+    "write_atomic",
+    "save_npz_atomic",
+    "EventLog",
+    "say",
+]
 
 
 class StopFlag:
@@ -57,7 +66,6 @@ def set_realtime(priority: int, who: str) -> bool:
         return False
 
 
-
 def run_on_dds(node, scenario, settings, plan) -> int:
     """Run ``node(scenario, settings, plan, participant).run()`` on its own DDS participant, real-time first
     (DDS's threads inherit the policy) and the participant closed however it ends; returns the exit code.
@@ -77,6 +85,7 @@ def run_on_dds(node, scenario, settings, plan) -> int:
         return node(scenario, settings, plan, participant).run()
     finally:
         participant.close()
+
 
 def say(who: str, message: str) -> None:
     """One progress line on stderr, prefixed with the process's role."""
@@ -110,8 +119,16 @@ class EventLog:
     def add(self, kind: str, robot: str = "", reason: str = "", *, stamp_ns: int | None = None) -> None:
         stamp = time.time_ns() if stamp_ns is None else stamp_ns
         t = (stamp - self.start_ns) / 1e9
-        self.events.append({"t": round(t, 6), "stamp_ns": int(stamp), "source": self.who, "robot": robot,
-                            "event": kind, "reason": reason})
+        self.events.append(
+            {
+                "t": round(t, 6),
+                "stamp_ns": int(stamp),
+                "source": self.who,
+                "robot": robot,
+                "event": kind,
+                "reason": reason,
+            }
+        )
         say(self.who, f"t = {t:+.3f} s {robot + ' ' if robot else ''}{kind}{': ' + reason if reason else ''}")
 
     def to_json(self) -> str:

@@ -24,7 +24,7 @@ __all__ = ["RecordPlan", "recorded_streams", "run_recorder"]
 @dataclass(frozen=True, kw_only=True)
 class RecordPlan:
     bag: Path
-    duration: float | None = None          # seconds from now; None: until SIGTERM/SIGINT
+    duration: float | None = None  # seconds from now; None: until SIGTERM/SIGINT
     stats: Path | None = None
     ready: Path | None = None
     name: str = "record"
@@ -68,8 +68,7 @@ def run_recorder(scenario, settings, plan: RecordPlan) -> int:
                 reader = RawReader(participant, topic, msg, reliable=tl, depth=64, transient_local=tl)
                 attached.append(reader)
             readers.append(reader)
-            conns.append(bag.add(topic, msg, reliable=reliable, depth=1 if latched else 10,
-                                 transient_local=latched))
+            conns.append(bag.add(topic, msg, reliable=reliable, depth=1 if latched else 10, transient_local=latched))
         waiter = Waiter(participant, attached)
         stop.wakers.append(waiter.wake)
         mark_ready(plan.ready)

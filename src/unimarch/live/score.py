@@ -69,7 +69,7 @@ LIVE_METRIC_DESCRIPTIONS = {
     "live_frames_blacked_out": "camera frames withheld by a blackout fault",
     "live_commands_dropped_emulated": "commands dropped on purpose ([command] loss_probability)",
     "live_commands_saturated": "commands the (emulated) robot scaled down to its wheel limit ([robot] "
-                               "max_wheel_speed, curvature kept), over all robots",
+    "max_wheel_speed, curvature kept), over all robots",
     "live_watchdog_events": "safety events: watchdog holds, e-stops received, robots stopped by the command timeout",
     "live_events": "the events, with their times since t0",
     "live_pose_gap_max_ms": "longest interval between two recorded poses of one robot (ms)",
@@ -117,8 +117,10 @@ def _start_time(msgs: dict, settings, start_ns: int | None) -> int:
     if items:
         t = items[0][1]
         return int(t.sec) * 1_000_000_000 + int(t.nanosec)
-    raise InputError(f"the bag has no start time on {settings.start_topic!r} (live.start_topic); give the time "
-                     "the leader's path started with --start-at EPOCH_SECONDS")
+    raise InputError(
+        f"the bag has no start time on {settings.start_topic!r} (live.start_topic); give the time "
+        "the leader's path started with --start-at EPOCH_SECONDS"
+    )
 
 
 def _load(path: Path) -> dict:
@@ -133,12 +135,19 @@ def _trajectories(msgs, settings, t0: int, x0, t_final: float):
     truth = [msgs.get(settings.topics("truth", k), []) for k in range(n)]
     use_truth = all(truth)
     source = truth if use_truth else [msgs.get(settings.topics("pose", k), []) for k in range(n)]
-    kind = ("odometry" if use_truth or settings.pose_msg.endswith("Odometry")
-            else "turtle" if settings.pose_msg == TURTLE_POSE else "pose")
+    kind = (
+        "odometry"
+        if use_truth or settings.pose_msg.endswith("Odometry")
+        else "turtle"
+        if settings.pose_msg == TURTLE_POSE
+        else "pose"
+    )
     missing = [f"R{paper_number(k)}" for k in range(n) if not source[k]]
     if missing:
-        raise InputError(f"the bag has no poses of {', '.join(missing)} (topics like "
-                         f"{settings.topics('pose', 0)!r}); check live.robot_names and live.pose_topic")
+        raise InputError(
+            f"the bag has no poses of {', '.join(missing)} (topics like "
+            f"{settings.topics('pose', 0)!r}); check live.robot_names and live.pose_topic"
+        )
     last = min((_stamp(items[-1]) - t0) / 1e9 for items in source)
     t_end = min(t_final, last)
     if t_end <= T:
@@ -193,15 +202,24 @@ def _inputs_and_modes(grid, cmd_v, cmd_w, ctrl_recs, x0, comm):
             u[ticks[ok]], w[ticks[ok]], mode[ticks[ok]] = rec["u"][ok, col], rec["w"][ok, col], rec["mode"][ok, col]
             if not got[0]:
                 mode[0] = initial_mode(x0[[k], 2], comm)[0]
-            for j in range(1, K + 1):   # ticks it did not compute (slept through, or after it stopped)
+            for j in range(1, K + 1):  # ticks it did not compute (slept through, or after it stopped)
                 if not got[j]:
                     u[j], w[j], mode[j] = u[j - 1], w[j - 1], mode[j - 1]
             inputs[:, k, 0], inputs[:, k, 1], modes[:, k] = u, w, mode
     return inputs, modes
 
 
-def read_run(bag_dir, scenario, settings, *, start_ns: int | None = None, t_final: float | None = None,
-             controller_stats=(), emulator_stats=None, extra_events=()):
+def read_run(
+    bag_dir,
+    scenario,
+    settings,
+    *,
+    start_ns: int | None = None,
+    t_final: float | None = None,
+    controller_stats=(),
+    emulator_stats=None,
+    extra_events=(),
+):
     """A recorded run as a simulation's result, with its live statistics; returns ``(SimulationResult,
     stats, events)``.
 
@@ -236,8 +254,9 @@ def read_run(bag_dir, scenario, settings, *, start_ns: int | None = None, t_fina
     grid, states, cmd_v, cmd_w, gaps, use_truth = _trajectories(msgs, settings, t0, x0, t_end)
     inputs, modes = _inputs_and_modes(grid, cmd_v, cmd_w, ctrl_recs, x0, scenario.controller.commutation)
     switches = [ev for j in range(1, grid.size) for ev in switch_events(grid[j], modes[j - 1], modes[j])]
-    result = SimulationResult.assemble(scenario.controller, scenario.path, grid, states, inputs, modes,
-                                       modes[0].copy(), switches, "live")
+    result = SimulationResult.assemble(
+        scenario.controller, scenario.path, grid, states, inputs, modes, modes[0].copy(), switches, "live"
+    )
     stats, events = _live_stats(msgs, settings, t0, ctrl_recs, emu, gaps, use_truth, extra_events)
     return result, stats, events
 
@@ -250,9 +269,11 @@ def _ms(prefix: str, values, scale: float, keys=("p50", "p99", "max")) -> dict:
 def _live_stats(msgs, settings, t0, ctrl_recs, emu, gaps, use_truth, extra_events) -> dict:
     import datetime as dt
 
-    out = {"live_source": "live run" if ctrl_recs else "bag",
-           "live_start_time": dt.datetime.fromtimestamp(t0 / 1e9, dt.UTC).isoformat(timespec="milliseconds"),
-           "live_poses_from": "ground truth" if use_truth else "poses"}
+    out = {
+        "live_source": "live run" if ctrl_recs else "bag",
+        "live_start_time": dt.datetime.fromtimestamp(t0 / 1e9, dt.UTC).isoformat(timespec="milliseconds"),
+        "live_poses_from": "ground truth" if use_truth else "poses",
+    }
     events = list(extra_events)
     if ctrl_recs:
         ticks = sum(int(r["tick"].size) for r in ctrl_recs)
@@ -263,8 +284,11 @@ def _live_stats(msgs, settings, t0, ctrl_recs, emu, gaps, use_truth, extra_event
         active = [r["active"] for r in ctrl_recs]
         age = np.concatenate([r["pose_age_ns"][a] for r, a in zip(ctrl_recs, active, strict=True)])
         p2c = np.concatenate([r["pose_to_command_ns"][a] for r, a in zip(ctrl_recs, active, strict=True)])
-        out |= {"live_ticks": ticks, "live_deadline_misses": misses,
-                "live_deadline_miss_share": misses / max(1, ticks + misses)}
+        out |= {
+            "live_ticks": ticks,
+            "live_deadline_misses": misses,
+            "live_deadline_miss_share": misses / max(1, ticks + misses),
+        }
         out |= _ms("live_tick_lateness", late, 1e-6)
         out["live_pose_wait_p50_ms"] = percentiles(np.concatenate([r["pose_wait_ns"] for r in ctrl_recs]), 1e-6)["p50"]
         out["live_compute_per_tick_p50_us"] = percentiles(compute, 1e-3)["p50"]
@@ -278,27 +302,38 @@ def _live_stats(msgs, settings, t0, ctrl_recs, emu, gaps, use_truth, extra_event
         events.extend(json.loads(str(emu["events"])))
     if ctrl_recs and emu is not None:
         sent = emu["frames_sent"]
-        poses_lost = sum(int(sent[k] - got) for r in ctrl_recs
-                         for k, got in zip(r["pose_robots"], r["poses_received"], strict=True))
+        poses_lost = sum(
+            int(sent[k] - got) for r in ctrl_recs for k, got in zip(r["pose_robots"], r["poses_received"], strict=True)
+        )
         received = emu["commands_received"]
-        commands_lost = sum(int(s - received[k]) for r in ctrl_recs
-                            for k, s in zip(r["robots"], r["commands_sent"], strict=True))
+        commands_lost = sum(
+            int(s - received[k]) for r in ctrl_recs for k, s in zip(r["robots"], r["commands_sent"], strict=True)
+        )
         sig_sent = {int(k): int(s) for r in ctrl_recs for k, s in zip(r["robots"], r["signals_sent"], strict=True)}
         signals_lost = _signals_lost(ctrl_recs, sig_sent)
-        out |= {"live_messages_lost": max(0, poses_lost) + max(0, commands_lost) + max(0, signals_lost),
-                "live_poses_lost": poses_lost, "live_commands_lost": commands_lost,
-                "live_signals_lost": signals_lost}
+        out |= {
+            "live_messages_lost": max(0, poses_lost) + max(0, commands_lost) + max(0, signals_lost),
+            "live_poses_lost": poses_lost,
+            "live_commands_lost": commands_lost,
+            "live_signals_lost": signals_lost,
+        }
     if emu is not None:
-        out |= {"live_frames_dropped_emulated": int(emu["frames_dropped"].sum()),
-                "live_frames_blacked_out": int(emu["frames_blacked_out"].sum()),
-                "live_commands_dropped_emulated": int(emu["commands_dropped"].sum()),
-                "live_commands_saturated": int(emu["saturated_commands"].sum())}
+        out |= {
+            "live_frames_dropped_emulated": int(emu["frames_dropped"].sum()),
+            "live_frames_blacked_out": int(emu["frames_blacked_out"].sum()),
+            "live_commands_dropped_emulated": int(emu["commands_dropped"].sum()),
+            "live_commands_saturated": int(emu["saturated_commands"].sum()),
+        }
     events.sort(key=lambda e: e["t"])
     notable = [e for e in events if e["event"] not in ("moving", "commands again")]
-    out["live_watchdog_events"] = sum(1 for e in notable if e["event"] in ("hold", "estop")
-                                      or e["reason"].startswith("command timeout"))
-    out["live_events"] = [f"t={e['t']:.3f} s {e['source']}: {e['robot'] + ' ' if e['robot'] else ''}{e['event']}"
-                          + (f" ({e['reason']})" if e["reason"] else "") for e in notable]
+    out["live_watchdog_events"] = sum(
+        1 for e in notable if e["event"] in ("hold", "estop") or e["reason"].startswith("command timeout")
+    )
+    out["live_events"] = [
+        f"t={e['t']:.3f} s {e['source']}: {e['robot'] + ' ' if e['robot'] else ''}{e['event']}"
+        + (f" ({e['reason']})" if e["reason"] else "")
+        for e in notable
+    ]
     out["live_pose_gap_max_ms"] = 1e3 * max(gaps) if gaps else None
     out["live_bag_messages"] = sum(len(v) for v in msgs.values())
     return out, events

@@ -67,8 +67,9 @@ def parse_fault(text: str, settings) -> Fault:
         return Fault("estop", at)
     robot, at_sign, when = rest.partition("@")
     if kind not in ("kill", "blackout") or not at_sign:
-        raise InputError(f"--fault must be kill:ROBOT@T, blackout:ROBOT@FROM-TO or estop@T (seconds after the "
-                         f"start); got {text!r}")
+        raise InputError(
+            f"--fault must be kill:ROBOT@T, blackout:ROBOT@FROM-TO or estop@T (seconds after the start); got {text!r}"
+        )
     index = settings.robot_index(robot)
     if kind == "kill":
         try:
@@ -91,9 +92,9 @@ def parse_fault(text: str, settings) -> Fault:
 def _die_with_parent(parent: int):
     libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
 
-    def setup() -> None:   # runs in the child between fork and exec
+    def setup() -> None:  # runs in the child between fork and exec
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-        if os.getppid() != parent:   # the parent died before prctl took effect
+        if os.getppid() != parent:  # the parent died before prctl took effect
             os._exit(1)
 
     return setup
@@ -164,9 +165,23 @@ class LiveSession:
         The children's environment (default: this process's).
     """
 
-    def __init__(self, scenario_file: Path, scenario, settings, workdir: Path, *, t_final: float,
-                 split: bool = False, faults=(), cli_options=(), lead: float = 0.6, grace: float = 10.0,
-                 ready_timeout: float = 90.0, record: bool = True, env: dict | None = None) -> None:
+    def __init__(
+        self,
+        scenario_file: Path,
+        scenario,
+        settings,
+        workdir: Path,
+        *,
+        t_final: float,
+        split: bool = False,
+        faults=(),
+        cli_options=(),
+        lead: float = 0.6,
+        grace: float = 10.0,
+        ready_timeout: float = 90.0,
+        record: bool = True,
+        env: dict | None = None,
+    ) -> None:
         self.scenario, self.settings = scenario, settings
         self.t_final, self.faults, self.lead, self.grace = float(t_final), list(faults), lead, grace
         self.ready_timeout = ready_timeout
@@ -198,9 +213,18 @@ class LiveSession:
             child("control", name, ["--robots", label, "--t-final", repr(self.t_final)], robots)
         for f in self.faults:
             if f.kind == "estop":
-                child("estop", f"estop at {f.at:g}",
-                      ["--after-start", repr(f.at), "--start-file", str(self.start_file),
-                       "--stamp-file", str(self.live_dir / "estop_time")])
+                child(
+                    "estop",
+                    f"estop at {f.at:g}",
+                    [
+                        "--after-start",
+                        repr(f.at),
+                        "--start-file",
+                        str(self.start_file),
+                        "--stamp-file",
+                        str(self.live_dir / "estop_time"),
+                    ],
+                )
             if f.kind == "kill" and not any(f.robot in c.robots for c in children if c.role == "control"):
                 raise InputError(f"--fault {f.describe()}: no controller hosts that robot")
         self.children = children
@@ -211,9 +235,15 @@ class LiveSession:
         for c in self.children:
             fh = c.log.open("w", encoding="utf-8")
             try:
-                c.popen = subprocess.Popen(c.argv, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
-                                           start_new_session=True, preexec_fn=_die_with_parent(parent),
-                                           env=self.env)
+                c.popen = subprocess.Popen(
+                    c.argv,
+                    stdin=subprocess.DEVNULL,
+                    stdout=fh,
+                    stderr=subprocess.STDOUT,
+                    start_new_session=True,
+                    preexec_fn=_die_with_parent(parent),
+                    env=self.env,
+                )
             finally:
                 fh.close()
 
@@ -222,8 +252,10 @@ class LiveSession:
         while True:
             for c in self.children:
                 if not c.alive and not c.ready.exists():
-                    raise SimulationError(f"live run: the {c.name} process exited before it was ready "
-                                          f"(exit {c.popen.returncode}):\n{c.tail()}")
+                    raise SimulationError(
+                        f"live run: the {c.name} process exited before it was ready "
+                        f"(exit {c.popen.returncode}):\n{c.tail()}"
+                    )
             if all(c.ready.exists() for c in self.children):
                 return
             if time.monotonic() > end:
@@ -245,7 +277,7 @@ class LiveSession:
                 say("live run", f"{c.name} did not stop within {self.grace:g} s of SIGTERM; SIGKILL")
                 c.signal_group(signal.SIGKILL)
                 c.popen.wait()
-            c.signal_group(signal.SIGKILL)   # anything it may have left in its group
+            c.signal_group(signal.SIGKILL)  # anything it may have left in its group
 
     def _cleanup(self) -> None:
         self._stop([c for c in self.children if c.alive])
@@ -287,25 +319,31 @@ class LiveSession:
                 target = next(c for c in controllers if fault.robot in c.robots)
                 target.signal_group(signal.SIGKILL)
                 target.killed_at = time.time_ns()
-                record.events.append({"t": (target.killed_at - record.start_ns) / 1e9, "stamp_ns": target.killed_at,
-                                      "source": "live run", "robot": f"R{paper_number(fault.robot)}",
-                                      "event": "fault", "reason": f"SIGKILL to the {target.name} process"})
+                record.events.append(
+                    {
+                        "t": (target.killed_at - record.start_ns) / 1e9,
+                        "stamp_ns": target.killed_at,
+                        "source": "live run",
+                        "robot": f"R{paper_number(fault.robot)}",
+                        "event": "fault",
+                        "reason": f"SIGKILL to the {target.name} process",
+                    }
+                )
                 say("live run", f"fault: SIGKILL to {target.name}")
             for c in self.children:
                 if c.role != "control" and not c.alive:
-                    raise SimulationError(f"live run: the {c.name} process stopped early "
-                                          f"(exit {c.popen.returncode}):\n{c.tail()}")
+                    raise SimulationError(
+                        f"live run: the {c.name} process stopped early (exit {c.popen.returncode}):\n{c.tail()}"
+                    )
             if now > end:
                 raise SimulationError("live run: the controllers did not finish 15 s after t_final")
             time.sleep(0.005)
         for c in controllers:
             if c.killed_at is None and c.popen.returncode != 0:
-                raise SimulationError(f"live run: the {c.name} process failed (exit {c.popen.returncode}):\n"
-                                      f"{c.tail()}")
-        time.sleep(0.3)   # the recorder takes the final zero commands
+                raise SimulationError(f"live run: the {c.name} process failed (exit {c.popen.returncode}):\n{c.tail()}")
+        time.sleep(0.3)  # the recorder takes the final zero commands
         self._stop([c for c in self.children if c.role in ("emulate", "estop")])
         self._stop([c for c in self.children if c.role == "record"])
         for c in self.children:
             if c.role != "control" and c.popen.returncode not in (0, -signal.SIGTERM):
-                raise SimulationError(f"live run: the {c.name} process failed (exit {c.popen.returncode}):\n"
-                                      f"{c.tail()}")
+                raise SimulationError(f"live run: the {c.name} process failed (exit {c.popen.returncode}):\n{c.tail()}")

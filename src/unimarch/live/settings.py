@@ -24,11 +24,24 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["LiveSettings", "live_settings", "LIVE_KEYS", "POSE_TYPES", "COMMAND_TYPES", "COMMAND_STAMPS",
-           "DDS_CONFIGS", "domain_id_from_env", "EstopSettings", "estop_settings"]
+__all__ = [
+    "LiveSettings",
+    "live_settings",
+    "LIVE_KEYS",
+    "POSE_TYPES",
+    "COMMAND_TYPES",
+    "COMMAND_STAMPS",
+    "DDS_CONFIGS",
+    "domain_id_from_env",
+    "EstopSettings",
+    "estop_settings",
+]
 
-POSE_TYPES = {"PoseStamped": "geometry_msgs/msg/PoseStamped", "Odometry": "nav_msgs/msg/Odometry",
-              "turtlesim/Pose": "turtlesim/msg/Pose"}
+POSE_TYPES = {
+    "PoseStamped": "geometry_msgs/msg/PoseStamped",
+    "Odometry": "nav_msgs/msg/Odometry",
+    "turtlesim/Pose": "turtlesim/msg/Pose",
+}
 COMMAND_TYPES = {"TwistStamped": "geometry_msgs/msg/TwistStamped", "Twist": "geometry_msgs/msg/Twist"}
 RELIABILITY = ("best_effort", "reliable")
 POSE_AGE_FROM = ("stamp", "receipt")
@@ -152,8 +165,7 @@ class LiveSettings:
         digits = text[1:] if text[:1] in "Rr" else text
         if digits.isdigit() and 1 <= int(digits) <= self.n:
             return int(digits) - 1
-        raise InputError(f"robot {label!r} is not one of R1..R{self.n} or the names "
-                         f"{', '.join(self.robot_names)}")
+        raise InputError(f"robot {label!r} is not one of R1..R{self.n} or the names {', '.join(self.robot_names)}")
 
     def resolved_domain_id(self) -> int:
         """``live.domain_id`` if set, else ``ROS_DOMAIN_ID``, else 0."""
@@ -180,15 +192,25 @@ def _check_topic(where: str, value, per_robot: bool, n: int) -> str:
     if bad:
         raise InputError(f"{where} may use {{robot}}, {{number}} or {{index}}; got {{{sorted(bad)[0]}}} in {value!r}")
     if per_robot and n > 1 and not fields:
-        raise InputError(f"{where} must contain {{robot}}, {{number}} or {{index}} so that every robot gets its "
-                         f"own topic; got {value!r}")
+        raise InputError(
+            f"{where} must contain {{robot}}, {{number}} or {{index}} so that every robot gets its "
+            f"own topic; got {value!r}"
+        )
     if not per_robot and fields:
         raise InputError(f"{where} is one topic for all robots; it cannot use {{...}}; got {value!r}")
     sample = value.format(robot="r", number=1, index=0)
-    if (not sample.startswith("/") or sample.endswith("/") and sample != "/" or "//" in sample
-            or not re.fullmatch(r"[A-Za-z0-9_/]+", sample) or any(p[:1].isdigit() for p in sample.split("/"))):
-        raise InputError(f"{where} must be an absolute ROS topic name (start with '/', letters, digits, '_' "
-                         f"and '/', no part starting with a digit, no '//'); got {value!r}")
+    if (
+        not sample.startswith("/")
+        or sample.endswith("/")
+        and sample != "/"
+        or "//" in sample
+        or not re.fullmatch(r"[A-Za-z0-9_/]+", sample)
+        or any(p[:1].isdigit() for p in sample.split("/"))
+    ):
+        raise InputError(
+            f"{where} must be an absolute ROS topic name (start with '/', letters, digits, '_' "
+            f"and '/', no part starting with a digit, no '//'); got {value!r}"
+        )
     return value
 
 
@@ -220,10 +242,15 @@ def _check_value(key: str, kind, value, n: int, period: float, scenario=None):
     if kind == "names":
         if value is None:
             value = [f"robot{k + 1}" for k in range(n)]
-        if (not isinstance(value, list) or len(value) != n
-                or not all(isinstance(v, str) and _NAME.match(v) for v in value)):
-            raise InputError(f"{where} must list {n} robot names (letters, digits, '_', one per [[robots]] "
-                             f"table, leader last); got {value!r}")
+        if (
+            not isinstance(value, list)
+            or len(value) != n
+            or not all(isinstance(v, str) and _NAME.match(v) for v in value)
+        ):
+            raise InputError(
+                f"{where} must list {n} robot names (letters, digits, '_', one per [[robots]] "
+                f"table, leader last); got {value!r}"
+            )
         if len(set(value)) != n:
             raise InputError(f"{where} must not repeat a name; got {value!r}")
         value = tuple(value)
@@ -233,8 +260,9 @@ def _check_value(key: str, kind, value, n: int, period: float, scenario=None):
         if value not in kind:
             from ..validate import did_you_mean
 
-            raise InputError(f"{where} must be one of {', '.join(map(repr, kind))}; got {value!r}"
-                             + did_you_mean(value, kind))
+            raise InputError(
+                f"{where} must be one of {', '.join(map(repr, kind))}; got {value!r}" + did_you_mean(value, kind)
+            )
     elif kind == "name":
         if not isinstance(value, str) or not value or not re.fullmatch(r"[A-Za-z0-9_/]+", value):
             raise InputError(f"{where} must be a frame name such as 'world'; got {value!r}")
@@ -245,15 +273,22 @@ def _check_value(key: str, kind, value, n: int, period: float, scenario=None):
             value = 0.25 * period
         elif value == "latency + 3 max(frame, T)":
             value = default_pose_timeout(scenario, period)
-        if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
-                or value < 0 or (kind == "rate" and value <= 0)):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not math.isfinite(value)
+            or value < 0
+            or (kind == "rate" and value <= 0)
+        ):
             unit = "Hz, > 0" if kind == "rate" else "seconds, >= 0"
             raise InputError(f"{where} must be a number ({unit}); got {value!r}")
         value = float(value)
     elif kind == "priority":
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 99:
-            raise InputError(f"{where} must be a whole number 0..99 (0: normal scheduling; 1..99: SCHED_FIFO "
-                             f"priority of the controller and emulator processes); got {value!r}")
+            raise InputError(
+                f"{where} must be a whole number 0..99 (0: normal scheduling; 1..99: SCHED_FIFO "
+                f"priority of the controller and emulator processes); got {value!r}"
+            )
     elif kind == "deceleration":
         if value == "robot.max_u, else 1.0":
             limits = scenario.testbed.limits if scenario is not None and scenario.testbed is not None else None
@@ -263,18 +298,23 @@ def _check_value(key: str, kind, value, n: int, period: float, scenario=None):
         value = float(value)
     elif kind == "depth":
         if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 1000:
-            raise InputError(f"{where} must be a whole number 1..1000 (KEEP_LAST depth; 1 with best_effort: "
-                             f"only the newest set-point, for lossy Wi-Fi); got {value!r}")
+            raise InputError(
+                f"{where} must be a whole number 1..1000 (KEEP_LAST depth; 1 with best_effort: "
+                f"only the newest set-point, for lossy Wi-Fi); got {value!r}"
+            )
     elif kind == "domain":
         value = None if value is None else _domain(where, value)
     elif kind == "config":
         if not isinstance(value, str) or not value:
-            raise InputError(f"{where} must be 'ros', 'loopback', 'environment' or the path of a Cyclone DDS XML "
-                             f"file; got {value!r}")
+            raise InputError(
+                f"{where} must be 'ros', 'loopback', 'environment' or the path of a Cyclone DDS XML file; got {value!r}"
+            )
         if value not in DDS_CONFIGS and not Path(value).is_file():
-            raise InputError(f"{where}: no Cyclone DDS XML file {value!r}; give 'ros' (as a ROS 2 node with "
-                             "rmw_cyclonedds), 'loopback' (this machine only), 'environment' (CYCLONEDDS_URI or "
-                             "Cyclone's defaults) or a file path")
+            raise InputError(
+                f"{where}: no Cyclone DDS XML file {value!r}; give 'ros' (as a ROS 2 node with "
+                "rmw_cyclonedds), 'loopback' (this machine only), 'environment' (CYCLONEDDS_URI or "
+                "Cyclone's defaults) or a file path"
+            )
     return value
 
 
@@ -295,17 +335,28 @@ def live_settings(scenario, *, overrides: dict | None = None) -> LiveSettings:
         out[key] = _check_value(key, kind, raw.get(key, default), n, period, scenario)
     for key in ("pose_timeout", "signal_timeout"):
         if out[key] < period:
-            raise InputError(f"live.{key} must be at least one control period ({period} s), or every tick "
-                             f"would hold; got {out[key]!r}")
+            raise InputError(
+                f"live.{key} must be at least one control period ({period} s), or every tick "
+                f"would hold; got {out[key]!r}"
+            )
     if out["pose_wait"] >= period:
-        raise InputError(f"live.pose_wait must be shorter than the control period ({period} s); "
-                         f"got {out['pose_wait']!r}")
+        raise InputError(
+            f"live.pose_wait must be shorter than the control period ({period} s); got {out['pose_wait']!r}"
+        )
     if out["physics_rate"] < 250.0:
-        raise InputError(f"live.physics_rate must be >= 250 Hz (the emulator's robot physics); "
-                         f"got {out['physics_rate']!r}")
+        raise InputError(
+            f"live.physics_rate must be >= 250 Hz (the emulator's robot physics); got {out['physics_rate']!r}"
+        )
     seen: dict[str, str] = {}
-    for key in ("pose_topic", "command_topic", "velocity_topic", "acceleration_topic", "truth_topic",
-                "estop_topic", "start_topic"):
+    for key in (
+        "pose_topic",
+        "command_topic",
+        "velocity_topic",
+        "acceleration_topic",
+        "truth_topic",
+        "estop_topic",
+        "start_topic",
+    ):
         for i, name in enumerate(out["robot_names"]):
             topic = out[key].format(robot=name, number=i + 1, index=i)
             if seen.get(topic, key) != key:
@@ -351,5 +402,6 @@ def estop_settings(live: dict | None, *, overrides: dict | None = None) -> Estop
     for key in raw:
         if key not in LIVE_KEYS:
             raise _unknown(key)
-    return EstopSettings(**{key: _check_value(key, LIVE_KEYS[key][0], raw.get(key, LIVE_KEYS[key][1]), 1, 1.0)
-                            for key in _ESTOP_KEYS})
+    return EstopSettings(
+        **{key: _check_value(key, LIVE_KEYS[key][0], raw.get(key, LIVE_KEYS[key][1]), 1, 1.0) for key in _ESTOP_KEYS}
+    )

@@ -33,9 +33,19 @@ from pathlib import Path
 from ..errors import InputError
 from .cdr import dds_topic_name, decode_bool, message
 
-__all__ = ["LOOPBACK_CONFIG", "cyclone_config", "ros_discovery", "describe_dds_config", "MatchCheck", "Participant",
-           "RawWriter", "RawReader", "EstopReaders", "Waiter",
-           "require_live"]
+__all__ = [
+    "LOOPBACK_CONFIG",
+    "cyclone_config",
+    "ros_discovery",
+    "describe_dds_config",
+    "MatchCheck",
+    "Participant",
+    "RawWriter",
+    "RawReader",
+    "EstopReaders",
+    "Waiter",
+    "require_live",
+]
 
 #: The shipped Cyclone DDS configuration: loopback only, unicast discovery, no multicast.
 LOOPBACK_CONFIG = "cyclonedds-loopback.xml"
@@ -51,17 +61,22 @@ def require_live(dds_only: bool = False) -> None:
     from ..extras import MissingExtraError, pip_install
 
     missing = []
-    modules = ("cyclonedds.domain",) if dds_only else ("cyclonedds.domain", "rosbags.rosbag2", "mcap.reader",
-                                                        "mcap_ros2.decoder")
+    modules = (
+        ("cyclonedds.domain",)
+        if dds_only
+        else ("cyclonedds.domain", "rosbags.rosbag2", "mcap.reader", "mcap_ros2.decoder")
+    )
     for module in modules:
         try:
             __import__(module)
         except Exception as exc:  # noqa: BLE001 - see the docstring
             missing.append(f"{module.split('.')[0]} ({type(exc).__name__}: {exc})")
     if missing:
-        raise MissingExtraError(f"unimarch live needs the optional [live] extra, which is not installed or "
-                                f"broken: {'; '.join(missing)}; {pip_install('live')} (cyclonedds, rosbags, mcap, "
-                                "mcap-ros2-support)")
+        raise MissingExtraError(
+            f"unimarch live needs the optional [live] extra, which is not installed or "
+            f"broken: {'; '.join(missing)}; {pip_install('live')} (cyclonedds, rosbags, mcap, "
+            "mcap-ros2-support)"
+        )
 
 
 def ros_discovery(env=None) -> tuple[str, str]:
@@ -104,8 +119,10 @@ def ros_discovery(env=None) -> tuple[str, str]:
         if scope == "OFF":
             xml += f"<Discovery><ParticipantIndex>none</ParticipantIndex><Tag>ros_discovery_off_{os.getpid()}</Tag>"
         else:
-            xml += ("<Discovery><ParticipantIndex>auto</ParticipantIndex>"
-                    "<MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>")
+            xml += (
+                "<Discovery><ParticipantIndex>auto</ParticipantIndex>"
+                "<MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>"
+            )
         if localhost or use_peers:
             xml += "<Peers>" + ('<Peer address="localhost"/>' if localhost else "")
             xml += "".join(f'<Peer address="{p}"/>' for p in (peers if use_peers else [])) + "</Peers>"
@@ -113,9 +130,11 @@ def ros_discovery(env=None) -> tuple[str, str]:
     uri = env.get("CYCLONEDDS_URI", "").strip()
     if uri:
         parts.append(uri)
-    text = f"ROS_AUTOMATIC_DISCOVERY_RANGE={scope}{note}, " + (
-        f"ROS_STATIC_PEERS={';'.join(peers)}" if use_peers else "no static peers") + (
-        f", CYCLONEDDS_URI={uri}" if uri else ", CYCLONEDDS_URI unset")
+    text = (
+        f"ROS_AUTOMATIC_DISCOVERY_RANGE={scope}{note}, "
+        + (f"ROS_STATIC_PEERS={';'.join(peers)}" if use_peers else "no static peers")
+        + (f", CYCLONEDDS_URI={uri}" if uri else ", CYCLONEDDS_URI unset")
+    )
     return ",".join(parts), text
 
 
@@ -179,8 +198,11 @@ class MatchCheck:
             return []
         self.done = True
         where = f"domain {self.domain_id}, DDS configuration {describe_dds_config(self.dds_config)}"
-        return [f"{what} after {self.after:g} s ({where}); check the topic name, "
-                "ROS_DOMAIN_ID and live.dds_config" for what, endpoint in self.endpoints if endpoint.matched() == 0]
+        return [
+            f"{what} after {self.after:g} s ({where}); check the topic name, ROS_DOMAIN_ID and live.dds_config"
+            for what, endpoint in self.endpoints
+            if endpoint.matched() == 0
+        ]
 
 
 _DOMAINS: dict[int, tuple[object, str]] = {}
@@ -201,8 +223,10 @@ class Participant:
             if known is None:
                 known = _DOMAINS[domain_id] = (Domain(domain_id, config), config)
             elif known[1] != config:
-                raise InputError(f"domain {domain_id} already runs with configuration {known[1]} in this "
-                                 f"process; cannot switch it to {config}")
+                raise InputError(
+                    f"domain {domain_id} already runs with configuration {known[1]} in this "
+                    f"process; cannot switch it to {config}"
+                )
             self._domain = known[0]
         self.participant = DomainParticipant(domain_id, qos=Qos(Policy.Userdata(data=b"enclave=/;")))
         self.domain_id = domain_id
@@ -226,16 +250,25 @@ class Participant:
             pass
 
 
-def endpoint_qos(msg_name: str, *, reliable: bool, depth: int, transient_local: bool = False,
-                 ignore_local: bool = False, tag: str = ""):
+def endpoint_qos(
+    msg_name: str,
+    *,
+    reliable: bool,
+    depth: int,
+    transient_local: bool = False,
+    ignore_local: bool = False,
+    tag: str = "",
+):
     """KEEP_LAST(depth) QoS like rmw_cyclonedds', with the type hash in USER_DATA (``ignore_local``: not
     matched with endpoints of the same participant, a Cyclone extension that is not on the wire)."""
     from cyclonedds.core import Policy, Qos
     from cyclonedds.util import duration
 
     extra = (Policy.IgnoreLocal.Participant,) if ignore_local else ()
-    return Qos(*extra,
-        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)) if reliable
+    return Qos(
+        *extra,
+        Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100))
+        if reliable
         else Policy.Reliability.BestEffort,
         Policy.History.KeepLast(depth),
         Policy.Durability.TransientLocal if transient_local else Policy.Durability.Volatile,
@@ -248,16 +281,34 @@ def endpoint_qos(msg_name: str, *, reliable: bool, depth: int, transient_local: 
 class RawWriter:
     """Writes CDR bytes (with the encapsulation header) to one ROS topic."""
 
-    def __init__(self, participant: Participant, ros_topic: str, msg_name: str, *, reliable: bool = True,
-                 depth: int = 10, transient_local: bool = False, ignore_local: bool = False, tag: str = "") -> None:
+    def __init__(
+        self,
+        participant: Participant,
+        ros_topic: str,
+        msg_name: str,
+        *,
+        reliable: bool = True,
+        depth: int = 10,
+        transient_local: bool = False,
+        ignore_local: bool = False,
+        tag: str = "",
+    ) -> None:
         from cyclonedds._clayer import ddspy_write
         from cyclonedds.pub import DataWriter
 
-        self.topic, self.msg_name, self.participant = ros_topic, msg_name, participant   # keeps it alive
-        self.writer = DataWriter(participant.participant, participant.topic(ros_topic, msg_name),
-                                 qos=endpoint_qos(msg_name, reliable=reliable, depth=depth,
-                                                  transient_local=transient_local, ignore_local=ignore_local,
-                                                  tag=tag))
+        self.topic, self.msg_name, self.participant = ros_topic, msg_name, participant  # keeps it alive
+        self.writer = DataWriter(
+            participant.participant,
+            participant.topic(ros_topic, msg_name),
+            qos=endpoint_qos(
+                msg_name,
+                reliable=reliable,
+                depth=depth,
+                transient_local=transient_local,
+                ignore_local=ignore_local,
+                tag=tag,
+            ),
+        )
         self._write, self._ref = ddspy_write, self.writer._ref
         self.sent = 0
 
@@ -282,16 +333,26 @@ class RawWriter:
 class RawReader:
     """Takes CDR bytes from one ROS topic (samples without data, from a writer leaving, are skipped)."""
 
-    def __init__(self, participant: Participant, ros_topic: str, msg_name: str, *, reliable: bool = False,
-                 depth: int = 10, transient_local: bool = False) -> None:
+    def __init__(
+        self,
+        participant: Participant,
+        ros_topic: str,
+        msg_name: str,
+        *,
+        reliable: bool = False,
+        depth: int = 10,
+        transient_local: bool = False,
+    ) -> None:
         from cyclonedds._clayer import ddspy_take
         from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState
         from cyclonedds.sub import DataReader
 
-        self.topic, self.msg_name, self.participant = ros_topic, msg_name, participant   # keeps it alive
-        self.reader = DataReader(participant.participant, participant.topic(ros_topic, msg_name),
-                                 qos=endpoint_qos(msg_name, reliable=reliable, depth=depth,
-                                                  transient_local=transient_local))
+        self.topic, self.msg_name, self.participant = ros_topic, msg_name, participant  # keeps it alive
+        self.reader = DataReader(
+            participant.participant,
+            participant.topic(ros_topic, msg_name),
+            qos=endpoint_qos(msg_name, reliable=reliable, depth=depth, transient_local=transient_local),
+        )
         self.condition = ReadCondition(self.reader, SampleState.Any | ViewState.Any | InstanceState.Any)
         self._take, self._ref, self._mask = ddspy_take, self.reader._ref, self.condition.mask
         self._batch = max(depth, 1)
@@ -361,13 +422,16 @@ class EstopReaders:
 
     def __init__(self, participant: Participant, topic: str) -> None:
         bool_msg = "std_msgs/msg/Bool"
-        self.readers = [RawReader(participant, topic, bool_msg, reliable=True, depth=1, transient_local=True),
-                        RawReader(participant, topic, bool_msg, reliable=True, depth=8),
-                        RawReader(participant, topic, bool_msg, reliable=False, depth=8)]
-        self.relay_writer = RawWriter(participant, topic, bool_msg, reliable=True, depth=1, transient_local=True,
-                                      ignore_local=True, tag=RELAY_TAG)
+        self.readers = [
+            RawReader(participant, topic, bool_msg, reliable=True, depth=1, transient_local=True),
+            RawReader(participant, topic, bool_msg, reliable=True, depth=8),
+            RawReader(participant, topic, bool_msg, reliable=False, depth=8),
+        ]
+        self.relay_writer = RawWriter(
+            participant, topic, bool_msg, reliable=True, depth=1, transient_local=True, ignore_local=True, tag=RELAY_TAG
+        )
         self._seen: dict[tuple, None] = {}
-        self._relays: dict[int, bool] = {}       # publication handle -> is a relay
+        self._relays: dict[int, bool] = {}  # publication handle -> is a relay
         self._to_relay: list[bytes] = []
 
     def take(self) -> list[bytes]:
@@ -382,7 +446,7 @@ class EstopReaders:
                 out.append((info.source_timestamp, data))
                 if _is_true(data) and not self._is_relay(reader, info.publication_handle):
                     self._to_relay.append(data)
-        while len(self._seen) > 256:   # only the newest keys can come again (another reader's copy)
+        while len(self._seen) > 256:  # only the newest keys can come again (another reader's copy)
             del self._seen[next(iter(self._seen))]
         return [data for _, data in sorted(out, key=lambda item: item[0])]
 

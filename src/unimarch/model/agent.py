@@ -114,9 +114,20 @@ class RobotAgent:
         """
         return int(next_mode(np.array([mode]), np.array([xi]), self.commutation)[0])
 
-    def command(self, state, mode: int, *, pred_position=None, pred_velocity=None, pred_acceleration=None,
-                path_position=None, path_velocity=None, path_acceleration=None, near_positions=None,
-                near_velocities=None) -> tuple[np.ndarray, np.ndarray]:
+    def command(
+        self,
+        state,
+        mode: int,
+        *,
+        pred_position=None,
+        pred_velocity=None,
+        pred_acceleration=None,
+        path_position=None,
+        path_velocity=None,
+        path_acceleration=None,
+        near_positions=None,
+        near_velocities=None,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Input ``[u, w]`` and output acceleration ``z''`` (what a follower under eta2 is sent).
 
         Signals not given are unknown (nan); which ones the law needs is :attr:`required`.
@@ -167,25 +178,31 @@ class RobotAgent:
             return np.full(2, np.nan) if value is None else np.asarray(value, float)
 
         info = LocalInfo(
-            state=np.asarray(state, float).reshape(1, 4), is_leader=np.array([self.is_leader]),
+            state=np.asarray(state, float).reshape(1, 4),
+            is_leader=np.array([self.is_leader]),
             offset=np.asarray(self.offsets, float).reshape(1, d, 2) if self.offsets else np.zeros((1, 1, 2)),
             weight=np.asarray(self.weights, float).reshape(1, d) if self.weights else np.zeros((1, 1)),
-            pred_position=rows(pred_position), pred_velocity=rows(pred_velocity),
+            pred_position=rows(pred_position),
+            pred_velocity=rows(pred_velocity),
             pred_acceleration=rows(pred_acceleration),
-            path_position=pair(path_position), path_velocity=pair(path_velocity),
+            path_position=pair(path_position),
+            path_velocity=pair(path_velocity),
             path_acceleration=pair(path_acceleration),
         )
         inputs, accel = control_from_info(Law(self.law), info, np.array([mode]), self.gains, self.commutation)
         if self.avoidance is not None:
             if near_positions is None or near_velocities is None:
-                raise InputError("a robot with avoidance needs near_positions and near_velocities (the robots within "
-                                 "avoidance.detection_radius; an empty list when there are none)")
+                raise InputError(
+                    "a robot with avoidance needs near_positions and near_velocities (the robots within "
+                    "avoidance.detection_radius; an empty list when there are none)"
+                )
             own = info.state[0]
-            f = neighbour_acceleration(output_position(own), output_velocity(own), near_positions, near_velocities,
-                                       self.avoidance)
+            f = neighbour_acceleration(
+                output_position(own), output_velocity(own), near_positions, near_velocities, self.avoidance
+            )
             with np.errstate(divide="ignore", invalid="ignore"):
                 extra = apply_decoupling_inverse(own, f)
-            inputs = inputs + (extra if mode == Mode.MARCHING else [extra[0], 0.0])   # see avoidance_inputs
+            inputs = inputs + (extra if mode == Mode.MARCHING else [extra[0], 0.0])  # see avoidance_inputs
         return inputs[0], accel[0]
 
 
@@ -195,8 +212,17 @@ def agents_for(controller) -> list[RobotAgent]:
     agents = []
     for k in range(f.n):
         edges = f.neighbours(k)
-        agents.append(RobotAgent(
-            index=k, law=controller.law, is_leader=k == f.leader, neighbours=tuple(e.neighbour for e in edges),
-            weights=tuple(e.weight for e in edges), offsets=tuple(e.offset for e in edges),
-            gains=controller.gains, commutation=controller.commutation, avoidance=controller.avoidance))
+        agents.append(
+            RobotAgent(
+                index=k,
+                law=controller.law,
+                is_leader=k == f.leader,
+                neighbours=tuple(e.neighbour for e in edges),
+                weights=tuple(e.weight for e in edges),
+                offsets=tuple(e.offset for e in edges),
+                gains=controller.gains,
+                commutation=controller.commutation,
+                avoidance=controller.avoidance,
+            )
+        )
     return agents

@@ -49,8 +49,17 @@ from .formation import Formation, paper_number
 from .switching import Mode
 from .unicycle import apply_decoupling_inverse, output_position, output_velocity
 
-__all__ = ["Avoidance", "GAP_FLOOR", "smoothstep", "pair_acceleration", "avoidance_acceleration",
-           "neighbour_acceleration", "avoidance_inputs", "closest_desired_distance", "encounters"]
+__all__ = [
+    "Avoidance",
+    "GAP_FLOOR",
+    "smoothstep",
+    "pair_acceleration",
+    "avoidance_acceleration",
+    "neighbour_acceleration",
+    "avoidance_inputs",
+    "closest_desired_distance",
+    "encounters",
+]
 
 #: Inside the safety distance, where the field is undefined (a sampled or fixed-step run can land there), the
 #: code uses its value at ``rho - d = GAP_FLOOR (R - d)``: finite, pushing apart; :func:`encounters` reports it.
@@ -97,8 +106,10 @@ class Avoidance:
         R = validate.positive("avoidance.detection_radius", self.detection_radius)
         d = validate.positive("avoidance.safety_distance", self.safety_distance)
         if d >= R:
-            raise InputError(f"avoidance.safety_distance must be < avoidance.detection_radius = {R:g} m (the "
-                             f"field acts between the two); got {self.safety_distance!r}")
+            raise InputError(
+                f"avoidance.safety_distance must be < avoidance.detection_radius = {R:g} m (the "
+                f"field acts between the two); got {self.safety_distance!r}"
+            )
         validate.positive("avoidance.radial_gain", self.radial_gain, "the barrier that keeps the safety distance")
         validate.finite("avoidance.tangential_gain", self.tangential_gain)
         validate.non_negative("avoidance.braking_gain", self.braking_gain)
@@ -132,7 +143,8 @@ class Avoidance:
             f"avoidance.detection_radius = {self.detection_radius:g} m exceeds the smallest desired distance "
             f"in the formation, {dist:.4g} m (R{paper_number(i)}-R{paper_number(j)}): the field would stay "
             f"active at the target and the formation error could not reach zero; set "
-            f"avoidance.detection_radius <= {math.floor(dist * 1e4) / 1e4:g}")
+            f"avoidance.detection_radius <= {math.floor(dist * 1e4) / 1e4:g}"
+        )
 
 
 def smoothstep(s: np.ndarray) -> np.ndarray:
@@ -178,9 +190,9 @@ def avoidance_acceleration(z: np.ndarray, z_dot: np.ndarray, params: Avoidance) 
     out = np.empty(flat_z.shape)
     step = max(1, _CHUNK_PAIRS // (n * n))
     for a in range(0, flat_z.shape[0], step):
-        zz, vv = flat_z[a:a + step], flat_v[a:a + step]
+        zz, vv = flat_z[a : a + step], flat_v[a : a + step]
         f = pair_acceleration(zz[:, :, None, :] - zz[:, None, :, :], vv[:, :, None, :] - vv[:, None, :, :], params)
-        out[a:a + step] = f.sum(axis=2)
+        out[a : a + step] = f.sum(axis=2)
     return out.reshape(shape)
 
 
@@ -189,8 +201,10 @@ def neighbour_acceleration(z, z_dot, near_positions, near_velocities, params: Av
     near_positions = np.asarray(near_positions, dtype=float).reshape(-1, 2)
     near_velocities = np.asarray(near_velocities, dtype=float).reshape(-1, 2)
     if near_positions.shape != near_velocities.shape:
-        raise InputError(f"near_positions and near_velocities must list the same robots; got "
-                         f"{near_positions.shape[0]} positions and {near_velocities.shape[0]} velocities")
+        raise InputError(
+            f"near_positions and near_velocities must list the same robots; got "
+            f"{near_positions.shape[0]} positions and {near_velocities.shape[0]} velocities"
+        )
     f = pair_acceleration(np.asarray(z, float) - near_positions, np.asarray(z_dot, float) - near_velocities, params)
     return f.sum(axis=0)
 
@@ -244,21 +258,25 @@ def encounters(t: np.ndarray, z: np.ndarray, modes: np.ndarray, params: Avoidanc
     exposed = np.zeros(i.size)
     step = max(1, _CHUNK_PAIRS // i.size)
     for a in range(0, T, step):
-        dist = np.hypot(*np.moveaxis(z[a:a + step, i] - z[a:a + step, j], -1, 0))   # (chunk, pairs)
+        dist = np.hypot(*np.moveaxis(z[a : a + step, i] - z[a : a + step, j], -1, 0))  # (chunk, pairs)
         k = np.argmin(dist, axis=0)
         better = dist[k, np.arange(i.size)] < inside
         inside = np.where(better, dist[k, np.arange(i.size)], inside)
         inside_t = np.where(better, t[a + k], inside_t)
-        unprotected = (dist < params.detection_radius) & (eta4[a:a + step, i] | eta4[a:a + step, j])
-        exposed += np.sum(unprotected * dt[a:a + step, None], axis=0)
+        unprotected = (dist < params.detection_radius) & (eta4[a : a + step, i] | eta4[a : a + step, j])
+        exposed += np.sum(unprotected * dt[a : a + step, None], axis=0)
     notes = []
     for p in np.flatnonzero(inside < params.safety_distance):
-        notes.append(f"avoidance: R{paper_number(int(i[p]))}-R{paper_number(int(j[p]))} came {inside[p]:.4g} m "
-                     f"apart at t = {inside_t[p]:.4g} s, inside avoidance.safety_distance = "
-                     f"{params.safety_distance:g} m (nothing guarantees d with sampling, fixed steps, noise or "
-                     "a robot in eta4)")
+        notes.append(
+            f"avoidance: R{paper_number(int(i[p]))}-R{paper_number(int(j[p]))} came {inside[p]:.4g} m "
+            f"apart at t = {inside_t[p]:.4g} s, inside avoidance.safety_distance = "
+            f"{params.safety_distance:g} m (nothing guarantees d with sampling, fixed steps, noise or "
+            "a robot in eta4)"
+        )
     for p in np.flatnonzero(exposed > 0):
-        notes.append(f"avoidance: R{paper_number(int(i[p]))}-R{paper_number(int(j[p]))} were within "
-                     f"avoidance.detection_radius for {exposed[p]:.3g} s while one of them was in eta4, where "
-                     "only the field's part along the heading acts (not protected)")
+        notes.append(
+            f"avoidance: R{paper_number(int(i[p]))}-R{paper_number(int(j[p]))} were within "
+            f"avoidance.detection_radius for {exposed[p]:.3g} s while one of them was in eta4, where "
+            "only the field's part along the heading acts (not protected)"
+        )
     return notes

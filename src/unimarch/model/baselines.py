@@ -39,8 +39,18 @@ from .laws import REQUIRED_INFORMATION, Law
 from .tracking import TrackingGains, kanayama, tracking_reference
 from .unicycle import THETA, XI, apply_decoupling
 
-__all__ = ["BaselineLaw", "BASELINE_INFORMATION", "BASELINE_LAWS", "ALL_LAWS", "required_information", "velocity_servo",
-           "BaselineController", "DEFAULT_LOOKAHEAD", "DEFAULT_VELOCITY_GAIN", "KANAYAMA_GAINS"]
+__all__ = [
+    "BaselineLaw",
+    "BASELINE_INFORMATION",
+    "BASELINE_LAWS",
+    "ALL_LAWS",
+    "required_information",
+    "velocity_servo",
+    "BaselineController",
+    "DEFAULT_LOOKAHEAD",
+    "DEFAULT_VELOCITY_GAIN",
+    "KANAYAMA_GAINS",
+]
 
 
 class BaselineLaw(StrEnum):
@@ -65,12 +75,11 @@ KANAYAMA_GAINS = (10.0, 64.0, 16.0)
 #: neighbour's front point, ``slot`` the robot's own desired displacement from the leader).
 BASELINE_INFORMATION: dict[tuple[BaselineLaw, str], frozenset[str]] = {
     (BaselineLaw.FRONTPOINT, "leader"): frozenset({"state", "path_position", "path_velocity"}),
-    (BaselineLaw.FRONTPOINT, "follower"): frozenset(
-        {"state", "offset", "weight", "pred_front_point", "path_velocity"}),
-    (BaselineLaw.TRACKING, "leader"): frozenset(
-        {"state", "path_position", "path_velocity", "path_acceleration"}),
+    (BaselineLaw.FRONTPOINT, "follower"): frozenset({"state", "offset", "weight", "pred_front_point", "path_velocity"}),
+    (BaselineLaw.TRACKING, "leader"): frozenset({"state", "path_position", "path_velocity", "path_acceleration"}),
     (BaselineLaw.TRACKING, "follower"): frozenset(
-        {"state", "slot", "path_position", "path_velocity", "path_acceleration"}),
+        {"state", "slot", "path_position", "path_velocity", "path_acceleration"}
+    ),
 }
 
 
@@ -161,8 +170,9 @@ class BaselineController:
         ell = self.gains.lookahead
         table = f.table
         p = front_point(state, ell)
-        demand = front_point_demand(p, p[..., table.index, :], table.offset, table.weight, f.leader_mask(), m, dm,
-                                    self.gains)
+        demand = front_point_demand(
+            p, p[..., table.index, :], table.offset, table.weight, f.leader_mask(), m, dm, self.gains
+        )
         return front_point_inverse(state[..., THETA], demand, ell)
 
     def control(self, state, mode, m, dm, ddm) -> tuple[np.ndarray, np.ndarray]:

@@ -155,7 +155,9 @@ class GroupController:
             pred_position=z[..., nbr, :],
             pred_velocity=zd[..., nbr, :],
             pred_acceleration=nan if pred_acceleration is None else pred_acceleration,
-            path_position=m, path_velocity=dm, path_acceleration=ddm,
+            path_position=m,
+            path_velocity=dm,
+            path_acceleration=ddm,
         )
 
     def control(self, state, mode, m, dm, ddm) -> tuple[np.ndarray, np.ndarray]:
@@ -205,7 +207,8 @@ class GroupController:
                         accel[..., robots, :] = self._cycle_accelerations(state, mode, m, dm, ddm, robots, accel)
                     info = self.local_info(state, m, dm, ddm, robots, accel[..., nbr[robots], :])
                     inputs[..., robots, :], accel[..., robots, :] = control_from_info(
-                        self.law, info, mode[..., robots], self.gains, self.commutation)
+                        self.law, info, mode[..., robots], self.gains, self.commutation
+                    )
                     _check_finite(accel[..., robots, :], robots)
             if self.avoidance is not None:
                 inputs = inputs + avoidance_inputs(state, mode, self.avoidance)
@@ -215,11 +218,10 @@ class GroupController:
     def _cycle_accelerations(self, state, mode, m, dm, ddm, robots, accel) -> np.ndarray:
         """Realised accelerations of a directed cycle's robots under eta2 (see the module docstring)."""
         table = self.formation.table
-        nbr = table.index[robots]                                           # (s, d)
-        inside = np.searchsorted(robots, nbr)                               # position in the cycle, if there
-        inside = np.where((inside < robots.size) & (robots[np.minimum(inside, robots.size - 1)] == nbr),
-                          inside, -1)
-        marching = mode[..., robots] == Mode.MARCHING                       # (..., s)
+        nbr = table.index[robots]  # (s, d)
+        inside = np.searchsorted(robots, nbr)  # position in the cycle, if there
+        inside = np.where((inside < robots.size) & (robots[np.minimum(inside, robots.size - 1)] == nbr), inside, -1)
+        marching = mode[..., robots] == Mode.MARCHING  # (..., s)
         # b: the law with the cycle's own accelerations set to 0 (the eta4 robots' come out exact)
         known = accel[..., nbr, :].copy()
         known[..., inside >= 0, :] = 0.0

@@ -54,8 +54,7 @@ from .graph import (
     tree_edges,
 )
 
-__all__ = ["Formation", "Edge", "NeighbourTable", "SHAPES", "NEIGHBOUR_PATTERNS", "OFFSET_TOLERANCE",
-           "paper_number"]
+__all__ = ["Formation", "Edge", "NeighbourTable", "SHAPES", "NEIGHBOUR_PATTERNS", "OFFSET_TOLERANCE", "paper_number"]
 
 SHAPES = ("line", "column", "wedge", "triangle")
 
@@ -114,11 +113,25 @@ class Formation:
         indices, weights or offsets, offsets that do not close around a cycle (:data:`OFFSET_TOLERANCE`).
     """
 
-    __slots__ = ("n", "leader", "kind", "edges", "table", "order", "components", "is_tree", "is_acyclic",
-                 "_parents", "_offsets", "_slots", "_depth")
+    __slots__ = (
+        "n",
+        "leader",
+        "kind",
+        "edges",
+        "table",
+        "order",
+        "components",
+        "is_tree",
+        "is_acyclic",
+        "_parents",
+        "_offsets",
+        "_slots",
+        "_depth",
+    )
 
-    def __init__(self, *, parents=None, offsets=None, edges=None, n: int | None = None,
-                 kind: str | None = None) -> None:
+    def __init__(
+        self, *, parents=None, offsets=None, edges=None, n: int | None = None, kind: str | None = None
+    ) -> None:
         if edges is None:
             if parents is None or offsets is None:
                 raise InputError("a Formation needs parents and offsets (a tree) or n and edges (a graph)")
@@ -139,11 +152,15 @@ class Formation:
         leaders = np.flatnonzero(out_degree == 0)
         if leaders.size != 1:
             if leaders.size == 0:
-                raise InputError("every robot of the formation follows another one: a formation needs exactly "
-                                 "one leader (a robot with no edge, 0 in formation.parents)")
-            raise InputError(f"formation has {leaders.size} robots that follow no one ({robot_names(leaders)}): "
-                             "it needs exactly one leader; give every other robot an edge (formation.edges, or a "
-                             "parent in formation.parents)")
+                raise InputError(
+                    "every robot of the formation follows another one: a formation needs exactly "
+                    "one leader (a robot with no edge, 0 in formation.parents)"
+                )
+            raise InputError(
+                f"formation has {leaders.size} robots that follow no one ({robot_names(leaders)}): "
+                "it needs exactly one leader; give every other robot an edge (formation.edges, or a "
+                "parent in formation.parents)"
+            )
         leader = int(leaders[0])
         _set(self, "leader", leader)
         check_reach(n, leader, follower, neighbour)
@@ -179,8 +196,9 @@ class Formation:
         return Formation.from_arrays, (self.to_arrays(),)
 
     def __repr__(self) -> str:
-        return (f"Formation(kind={self.kind!r}, n={self.n}, leader=R{paper_number(self.leader)}, "
-                f"edges={len(self.edges)})")
+        return (
+            f"Formation(kind={self.kind!r}, n={self.n}, leader=R{paper_number(self.leader)}, edges={len(self.edges)})"
+        )
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -204,8 +222,7 @@ class Formation:
         return cls(parents=parents, offsets=np.vstack([offs, [0.0, 0.0]]), kind="chain")
 
     @classmethod
-    def shape(cls, name: str, n: int, spacing: float, *, neighbours: str = "ahead",
-              weights=(1.0, 1.0)) -> Formation:
+    def shape(cls, name: str, n: int, spacing: float, *, neighbours: str = "ahead", weights=(1.0, 1.0)) -> Formation:
         """A named shape, expressed by slots relative to the leader (world frame).
 
         ``line``: followers on the leader's left along -x, ``spacing`` apart (the paper's chain of Sec. 4.1
@@ -250,8 +267,9 @@ class Formation:
         try:
             w1, w2 = weights
         except (TypeError, ValueError):
-            raise InputError(f"formation.weights must be two numbers [first, second neighbour]; got {weights!r}") \
-                from None
+            raise InputError(
+                f"formation.weights must be two numbers [first, second neighbour]; got {weights!r}"
+            ) from None
         w1 = validate.positive("formation.weights[1]", w1)
         w2 = validate.positive("formation.weights[2]", w2)
         # slots[j] = desired position of the j-th robot behind the leader (j = 0 the leader); ahead[j] the
@@ -274,8 +292,12 @@ class Formation:
         index = n - 1 - np.arange(n)
         edges = []
         for j in range(1, n):
-            others = {"ahead": -1, "two-ahead": second[j], "ahead+leader": 0 if ahead[j] != 0 else -1,
-                      "both-sides": behind[j]}[neighbours]
+            others = {
+                "ahead": -1,
+                "two-ahead": second[j],
+                "ahead+leader": 0 if ahead[j] != 0 else -1,
+                "both-sides": behind[j],
+            }[neighbours]
             for slot, w in ((ahead[j], w1), (others, w2)):
                 if slot >= 0:
                     edges.append((int(index[j]), int(index[slot]), w, slots[j] - slots[slot]))
@@ -310,14 +332,17 @@ class Formation:
         """
         nx = _networkx("Formation.from_networkx")
         if not isinstance(graph, nx.DiGraph) or graph.is_multigraph():
-            raise InputError(f"Formation.from_networkx needs a networkx.DiGraph (edge i -> j: R_i follows R_j); "
-                             f"got {type(graph).__name__}")
+            raise InputError(
+                f"Formation.from_networkx needs a networkx.DiGraph (edge i -> j: R_i follows R_j); "
+                f"got {type(graph).__name__}"
+            )
         nodes = sorted(graph.nodes, key=repr)
         n = graph.number_of_nodes()
-        if set(nodes) != set(range(1, n + 1)) or not all(isinstance(v, int) and not isinstance(v, bool)
-                                                        for v in nodes):
-            raise InputError(f"Formation.from_networkx: nodes must be the robot numbers 1..{n} (paper numbering); "
-                             f"got {nodes[:8]!r}{' ...' if n > 8 else ''}")
+        if set(nodes) != set(range(1, n + 1)) or not all(isinstance(v, int) and not isinstance(v, bool) for v in nodes):
+            raise InputError(
+                f"Formation.from_networkx: nodes must be the robot numbers 1..{n} (paper numbering); "
+                f"got {nodes[:8]!r}{' ...' if n > 8 else ''}"
+            )
         edges = []
         for i, j, attr in graph.edges(data=True):
             if "offset" in attr:
@@ -325,8 +350,10 @@ class Formation:
             else:
                 si, sj = graph.nodes[i].get("slot"), graph.nodes[j].get("slot")
                 if si is None or sj is None:
-                    raise InputError(f"Formation.from_networkx: edge R{i} -> R{j} has no 'offset' and its robots "
-                                     "no 'slot'; give the edge offset=[x, y] or both nodes slot=[x, y]")
+                    raise InputError(
+                        f"Formation.from_networkx: edge R{i} -> R{j} has no 'offset' and its robots "
+                        "no 'slot'; give the edge offset=[x, y] or both nodes slot=[x, y]"
+                    )
                 c = np.subtract(validate.vector2(f"R{i} slot", si), validate.vector2(f"R{j} slot", sj))
             edges.append((i - 1, j - 1, attr.get("weight", 1.0), c))
         return cls(n=n, edges=edges, kind=kind)
@@ -357,8 +384,13 @@ class Formation:
         Formation
         """
         if "edge_follower" in data:
-            edges = zip(np.asarray(data["edge_follower"]).tolist(), np.asarray(data["edge_neighbour"]).tolist(),
-                        np.asarray(data["edge_weight"]).tolist(), np.asarray(data["edge_offset"]), strict=True)
+            edges = zip(
+                np.asarray(data["edge_follower"]).tolist(),
+                np.asarray(data["edge_neighbour"]).tolist(),
+                np.asarray(data["edge_weight"]).tolist(),
+                np.asarray(data["edge_offset"]),
+                strict=True,
+            )
             kind = str(data["formation_kind"]) if "formation_kind" in data else "graph"
             return cls(n=int(np.asarray(data["formation_n"])), edges=list(edges), kind=kind)
         return cls(parents=tuple(int(p) for p in data["parents"]), offsets=data["offsets"])
@@ -372,9 +404,14 @@ class Formation:
             ``formation_n``, ``formation_kind``, ``edge_follower``, ``edge_neighbour``, ``edge_weight``,
             ``edge_offset`` ``(E, 2)``; for a tree also ``parents`` ``(n,)`` and ``offsets`` ``(n, 2)``.
         """
-        out = {"formation_n": np.array(self.n), "formation_kind": np.array(self.kind),
-               "edge_follower": self.edges.follower, "edge_neighbour": self.edges.neighbour,
-               "edge_weight": self.edges.weight, "edge_offset": self.edges.offset}
+        out = {
+            "formation_n": np.array(self.n),
+            "formation_kind": np.array(self.kind),
+            "edge_follower": self.edges.follower,
+            "edge_neighbour": self.edges.neighbour,
+            "edge_weight": self.edges.weight,
+            "edge_offset": self.edges.offset,
+        }
         if self.is_tree:
             out |= {"parents": np.array(self.parents), "offsets": self.offsets}
         return out
@@ -393,10 +430,12 @@ class Formation:
     def _tree_only(self, what: str):
         if not self.is_tree:
             several = [int(k) for k in range(self.n) if np.sum(self.edges.follower == k) > 1]
-            raise InputError(f"Formation.{what} exists for trees only; in this {self.kind} formation "
-                             f"{robot_names(several[:3])}{' ...' if len(several) > 3 else ''} follow several "
-                             "neighbours (Formation.edges has them; code that needs one parent per robot, such as "
-                             "the compiled engine or unimarch live, runs trees only)")
+            raise InputError(
+                f"Formation.{what} exists for trees only; in this {self.kind} formation "
+                f"{robot_names(several[:3])}{' ...' if len(several) > 3 else ''} follow several "
+                "neighbours (Formation.edges has them; code that needs one parent per robot, such as "
+                "the compiled engine or unimarch live, runs trees only)"
+            )
         return self._parents, self._offsets
 
     @property
@@ -482,8 +521,11 @@ class Formation:
             the rows of the followers sum to 1.
         """
         W = np.zeros((self.n, self.n))
-        np.add.at(W, (np.arange(self.n)[:, None].repeat(self.table.index.shape[1], 1), self.table.index),
-                  self.table.normalised)
+        np.add.at(
+            W,
+            (np.arange(self.n)[:, None].repeat(self.table.index.shape[1], 1), self.table.index),
+            self.table.normalised,
+        )
         return W
 
     def pinned_laplacian(self) -> tuple[np.ndarray, np.ndarray]:
@@ -572,11 +614,23 @@ class Formation:
         if self.is_chain:
             return {"kind": "chain", "offsets": self.offsets[:-1].tolist()}
         if self.is_tree:
-            return {"kind": "tree", "parents": [p + 1 if p >= 0 else 0 for p in self.parents],
-                    "offsets": self.offsets.tolist()}
-        return {"kind": "graph", "edges": [
-            {"robot": paper_number(e.follower), "neighbour": paper_number(e.neighbour), "weight": e.weight,
-             "offset": list(e.offset)} for e in self.edges]}
+            return {
+                "kind": "tree",
+                "parents": [p + 1 if p >= 0 else 0 for p in self.parents],
+                "offsets": self.offsets.tolist(),
+            }
+        return {
+            "kind": "graph",
+            "edges": [
+                {
+                    "robot": paper_number(e.follower),
+                    "neighbour": paper_number(e.neighbour),
+                    "weight": e.weight,
+                    "offset": list(e.offset),
+                }
+                for e in self.edges
+            ],
+        }
 
 
 def _networkx(what: str):

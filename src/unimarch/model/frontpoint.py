@@ -65,10 +65,12 @@ class FrontPointGains:
     velocity_gain: float
 
     def __post_init__(self) -> None:
-        for name, why in (("lookahead", "the front point must lie ahead of the wheel axis (B_l is singular at l = 0)"),
-                          ("k", "the followers' front-point errors decay as exp(-k t)"),
-                          ("c", "the leader's front-point error decays as exp(-c t)"),
-                          ("velocity_gain", "the velocity servo u = k_v (v - xi) must be stable")):
+        for name, why in (
+            ("lookahead", "the front point must lie ahead of the wheel axis (B_l is singular at l = 0)"),
+            ("k", "the followers' front-point errors decay as exp(-k t)"),
+            ("c", "the leader's front-point error decays as exp(-c t)"),
+            ("velocity_gain", "the velocity servo u = k_v (v - xi) must be stable"),
+        ):
             key = {"k": "frontpoint_k", "c": "frontpoint_c"}.get(name, name)
             object.__setattr__(self, name, validate.positive(f"controller.{key}", getattr(self, name), why))
 
@@ -129,7 +131,7 @@ def front_point_demand(p, p_pred, offset, weight, is_leader, m, dm, gains: Front
 
     p = np.asarray(p, dtype=float)
     m, dm = (np.asarray(a, dtype=float)[..., None, :] for a in (m, dm))
-    wn = normalised_weights(weight)[..., None]                               # (k, d, 1)
+    wn = normalised_weights(weight)[..., None]  # (k, d, 1)
     rel = np.where(wn > 0, p[..., None, :] - np.asarray(p_pred, float) - np.asarray(offset, float), 0.0)
     e_follow = np.sum(wn * rel, axis=-2)
     lead = dm - gains.c * (p - m)

@@ -16,8 +16,21 @@ from .. import validate
 from ..errors import InputError
 from .laws import normalised_weights
 
-__all__ = ["paper_number", "robot_names", "Edge", "NeighbourTable", "EdgeList", "OFFSET_TOLERANCE", "tree_edges",
-           "check_edges", "check_reach", "neighbour_table", "components", "strong_components", "rigid_slots"]
+__all__ = [
+    "paper_number",
+    "robot_names",
+    "Edge",
+    "NeighbourTable",
+    "EdgeList",
+    "OFFSET_TOLERANCE",
+    "tree_edges",
+    "check_edges",
+    "check_reach",
+    "neighbour_table",
+    "components",
+    "strong_components",
+    "rigid_slots",
+]
 
 #: Offsets around a cycle of the graph may fail to close by at most this much (metres, per component of
 #: the residual vector): rounding of decimal offsets, far below any robot's size.
@@ -52,9 +65,9 @@ class NeighbourTable:
     (a padded slot never contributes). The leader's row is all padding.
     """
 
-    index: np.ndarray       # (n, d) int
-    weight: np.ndarray      # (n, d)
-    offset: np.ndarray      # (n, d, 2)
+    index: np.ndarray  # (n, d) int
+    weight: np.ndarray  # (n, d)
+    offset: np.ndarray  # (n, d, 2)
     normalised: np.ndarray  # (n, d): W_ij = weight / sum(weight) per row (0 on padding and the leader's row)
 
 
@@ -63,17 +76,18 @@ class EdgeList:
     """The edges as arrays (sorted by follower, each follower's edges in the order given); iterating gives
     :class:`Edge` tuples."""
 
-    follower: np.ndarray     # (E,) int
-    neighbour: np.ndarray    # (E,) int
-    weight: np.ndarray       # (E,)
-    offset: np.ndarray       # (E, 2)
+    follower: np.ndarray  # (E,) int
+    neighbour: np.ndarray  # (E,) int
+    weight: np.ndarray  # (E,)
+    offset: np.ndarray  # (E, 2)
 
     def __len__(self) -> int:
         return int(self.follower.size)
 
     def __iter__(self):
-        for i, j, w, c in zip(self.follower.tolist(), self.neighbour.tolist(), self.weight.tolist(),
-                              self.offset.tolist(), strict=True):
+        for i, j, w, c in zip(
+            self.follower.tolist(), self.neighbour.tolist(), self.weight.tolist(), self.offset.tolist(), strict=True
+        ):
             yield Edge(i, j, w, (c[0], c[1]))
 
 
@@ -93,8 +107,7 @@ def tree_edges(parents, offsets) -> tuple[int, list]:
     for k, p in enumerate(parents):
         if p != -1 and not 0 <= p < n or p == k:
             raise InputError(
-                f"formation.parents[{k + 1}] must be another robot's number 1..{n} or 0 for the leader; "
-                f"got {p + 1}"
+                f"formation.parents[{k + 1}] must be another robot's number 1..{n} or 0 for the leader; got {p + 1}"
             )
     offs = np.array(offsets, dtype=float, copy=True)
     if offs.shape != (n, 2) or not np.all(np.isfinite(offs)):
@@ -109,7 +122,8 @@ def tree_edges(parents, offsets) -> tuple[int, list]:
         seen += len(frontier)
     if seen != n:
         raise InputError(
-            f"formation.parents must form a tree rooted at the leader (no cycles); got {[p + 1 for p in parents]}")
+            f"formation.parents must form a tree rooted at the leader (no cycles); got {[p + 1 for p in parents]}"
+        )
     return n, [(k, p, 1.0, offs[k]) for k, p in enumerate(parents) if p >= 0]
 
 
@@ -133,15 +147,19 @@ def check_edges(edges, n: int):
                 raise InputError(f"{where}.{key} must be a robot number 1..{n}; got {shown!r}")
         i, j = int(i), int(j)
         if i == j:
-            raise InputError(f"{where}: R{paper_number(i)} follows itself (a self-loop); a robot's neighbour must be "
-                             "another robot")
-        weight[e] = validate.positive(f"{where}.weight (R{paper_number(i)} -> R{paper_number(j)})", w,
-                                      "the desired point is a weighted average")
+            raise InputError(
+                f"{where}: R{paper_number(i)} follows itself (a self-loop); a robot's neighbour must be another robot"
+            )
+        weight[e] = validate.positive(
+            f"{where}.weight (R{paper_number(i)} -> R{paper_number(j)})", w, "the desired point is a weighted average"
+        )
         offset[e] = validate.vector2(f"{where}.offset", c)
         if (i, j) in seen:
-            raise InputError(f"{where} repeats the edge R{paper_number(i)} -> R{paper_number(j)} of "
-                             f"formation.edges[{seen[(i, j)] + 1}]; give each (robot, neighbour) pair once "
-                             "(add the weights)")
+            raise InputError(
+                f"{where} repeats the edge R{paper_number(i)} -> R{paper_number(j)} of "
+                f"formation.edges[{seen[(i, j)] + 1}]; give each (robot, neighbour) pair once "
+                "(add the weights)"
+            )
         seen[(i, j)] = e
         follower[e], neighbour[e] = i, j
     return follower, neighbour, weight, offset
@@ -162,9 +180,11 @@ def check_reach(n: int, leader: int, follower, neighbour) -> None:
                 stack.append(i)
     if not reached.all():
         lost = np.flatnonzero(~reached)
-        raise InputError(f"{robot_names(lost)} cannot reach the leader R{paper_number(leader)} by following the "
-                         "formation's edges (they follow only each other); give one of them an edge towards "
-                         "a robot that reaches the leader")
+        raise InputError(
+            f"{robot_names(lost)} cannot reach the leader R{paper_number(leader)} by following the "
+            "formation's edges (they follow only each other); give one of them an edge towards "
+            "a robot that reaches the leader"
+        )
 
 
 def neighbour_table(n, leader, follower, neighbour, weight, offset) -> NeighbourTable:
@@ -266,13 +286,13 @@ def strong_components(n: int, out: list[list[int]]) -> np.ndarray:
 def rigid_slots(n, leader, follower, neighbour, offset) -> np.ndarray:
     """Slots from a breadth-first spanning tree of the undirected graph; every other edge closes a cycle
     whose offsets must add up to zero (else one-line error naming the cycle and its residual)."""
-    adj: list[list[tuple[int, int]]] = [[] for _ in range(n)]   # (other robot, edge number)
+    adj: list[list[tuple[int, int]]] = [[] for _ in range(n)]  # (other robot, edge number)
     for e, (i, j) in enumerate(zip(follower.tolist(), neighbour.tolist(), strict=True)):
         adj[j].append((i, e))
         adj[i].append((j, e))
     pos = np.zeros((n, 2))
-    via = np.full(n, -1)          # the tree edge that reached each robot
-    up = np.full(n, -1)           # the robot it was reached from
+    via = np.full(n, -1)  # the tree edge that reached each robot
+    up = np.full(n, -1)  # the robot it was reached from
     seen = np.zeros(n, dtype=bool)
     seen[leader] = True
     queue = deque([leader])
@@ -290,16 +310,19 @@ def rigid_slots(n, leader, follower, neighbour, offset) -> np.ndarray:
         i, j = int(follower[e]), int(neighbour[e])
         residual = (pos[i] - pos[j]) - offset[e]
         if np.max(np.abs(residual)) > OFFSET_TOLERANCE:
-            raise InputError(f"the offsets around the cycle {_cycle(i, j, up)} do not describe one rigid shape: "
-                             f"going round it they add up to [{residual[0]:.6g}, {residual[1]:.6g}] m instead of "
-                             f"0 (tolerance {OFFSET_TOLERANCE:g} m); correct the offset of one of its edges "
-                             f"(e.g. R{paper_number(i)} -> R{paper_number(j)})")
+            raise InputError(
+                f"the offsets around the cycle {_cycle(i, j, up)} do not describe one rigid shape: "
+                f"going round it they add up to [{residual[0]:.6g}, {residual[1]:.6g}] m instead of "
+                f"0 (tolerance {OFFSET_TOLERANCE:g} m); correct the offset of one of its edges "
+                f"(e.g. R{paper_number(i)} -> R{paper_number(j)})"
+            )
     pos.setflags(write=False)
     return pos
 
 
 def _cycle(i: int, j: int, up: np.ndarray) -> str:
     """``R_i - ... - R_j - R_i``: the spanning-tree path from i to j closed by the edge between them."""
+
     def to_root(k):
         path = [k]
         while up[path[-1]] >= 0:
@@ -309,5 +332,5 @@ def _cycle(i: int, j: int, up: np.ndarray) -> str:
     pi, pj = to_root(i), to_root(j)
     common = set(pi) & set(pj)
     top = next(k for k in pi if k in common)
-    path = pi[:pi.index(top) + 1] + list(reversed(pj[:pj.index(top)]))
+    path = pi[: pi.index(top) + 1] + list(reversed(pj[: pj.index(top)]))
     return " - ".join(f"R{paper_number(k)}" for k in path + [i])

@@ -39,8 +39,17 @@ from .switching import Commutation, Mode, eta4_input, heading_reference
 from .unicycle import apply_decoupling_inverse, output_position, output_velocity
 
 __all__ = [
-    "Law", "Gains", "LocalInfo", "REQUIRED_INFORMATION", "AVOIDANCE_INFORMATION", "PARAMETERS", "normalised_weights",
-    "leader_acceleration", "follower_acceleration", "marching_acceleration", "control_from_info",
+    "Law",
+    "Gains",
+    "LocalInfo",
+    "REQUIRED_INFORMATION",
+    "AVOIDANCE_INFORMATION",
+    "PARAMETERS",
+    "normalised_weights",
+    "leader_acceleration",
+    "follower_acceleration",
+    "marching_acceleration",
+    "control_from_info",
 ]
 
 
@@ -111,16 +120,26 @@ class Gains:
 #: (the robots a follower takes its reference from); ``offset`` and ``weight`` are the follower's own
 #: parameters (one per neighbour).
 REQUIRED_INFORMATION: dict[tuple[Law, str], frozenset[str]] = {
-    (law, "leader"): frozenset({"state", "path_position", "path_velocity", "path_acceleration"})
-    for law in Law
+    (law, "leader"): frozenset({"state", "path_position", "path_velocity", "path_acceleration"}) for law in Law
 } | {
     (Law.ETA1, "follower"): frozenset(
-        {"state", "offset", "weight", "pred_position", "pred_velocity", "path_velocity", "path_acceleration"}),
+        {"state", "offset", "weight", "pred_position", "pred_velocity", "path_velocity", "path_acceleration"}
+    ),
     (Law.ETA2, "follower"): frozenset(
-        {"state", "offset", "weight", "pred_position", "pred_velocity", "pred_acceleration", "path_velocity",
-         "path_acceleration"}),
+        {
+            "state",
+            "offset",
+            "weight",
+            "pred_position",
+            "pred_velocity",
+            "pred_acceleration",
+            "path_velocity",
+            "path_acceleration",
+        }
+    ),
     (Law.ETA3, "follower"): frozenset(
-        {"state", "offset", "weight", "pred_position", "path_velocity", "path_acceleration"}),
+        {"state", "offset", "weight", "pred_position", "path_velocity", "path_acceleration"}
+    ),
 }
 # Note: followers need path_velocity/path_acceleration for eta4 (eq. 17); eta1 uses m'' and eta3 m', m''
 # in the marching law itself, eta2's followers use the path only in eta4.
@@ -146,15 +165,15 @@ class LocalInfo:
     are ignored.
     """
 
-    state: np.ndarray                 # (..., k, 4) own [x, y, xi, theta]
-    is_leader: np.ndarray             # (k,) bool
-    offset: np.ndarray                # (k, d, 2) desired z - z_neighbour, per neighbour
-    pred_position: np.ndarray         # (..., k, d, 2) each neighbour's z
-    pred_velocity: np.ndarray         # (..., k, d, 2) each neighbour's z'
-    pred_acceleration: np.ndarray     # (..., k, d, 2) each neighbour's realised z''
-    path_position: np.ndarray         # (..., 2) m(t)
-    path_velocity: np.ndarray         # (..., 2) m'(t)
-    path_acceleration: np.ndarray     # (..., 2) m''(t)
+    state: np.ndarray  # (..., k, 4) own [x, y, xi, theta]
+    is_leader: np.ndarray  # (k,) bool
+    offset: np.ndarray  # (k, d, 2) desired z - z_neighbour, per neighbour
+    pred_position: np.ndarray  # (..., k, d, 2) each neighbour's z
+    pred_velocity: np.ndarray  # (..., k, d, 2) each neighbour's z'
+    pred_acceleration: np.ndarray  # (..., k, d, 2) each neighbour's realised z''
+    path_position: np.ndarray  # (..., 2) m(t)
+    path_velocity: np.ndarray  # (..., 2) m'(t)
+    path_acceleration: np.ndarray  # (..., 2) m''(t)
     weight: np.ndarray | None = None  # (k, d) w > 0 per neighbour, 0 on padding; None: one neighbour each
 
     def neighbour_slots(self) -> tuple[np.ndarray, ...]:
@@ -162,11 +181,17 @@ class LocalInfo:
         (``(k, d, 2)``, ``(k, d)``, ``(..., k, d, 2)`` x 3), added (``d = 1``, weight 1) when ``weight`` is
         None."""
         if self.weight is not None:
-            return (np.asarray(self.offset, float), np.asarray(self.weight, float), self.pred_position,
-                    self.pred_velocity, self.pred_acceleration)
+            return (
+                np.asarray(self.offset, float),
+                np.asarray(self.weight, float),
+                self.pred_position,
+                self.pred_velocity,
+                self.pred_acceleration,
+            )
         offset = np.asarray(self.offset, float)[:, None, :]
-        pred = (np.asarray(a, float)[..., None, :] for a in
-                (self.pred_position, self.pred_velocity, self.pred_acceleration))
+        pred = (
+            np.asarray(a, float)[..., None, :] for a in (self.pred_position, self.pred_velocity, self.pred_acceleration)
+        )
         return (offset, np.ones(offset.shape[:-1]), *pred)
 
 
@@ -180,7 +205,7 @@ def normalised_weights(weight) -> np.ndarray:
 
 def _average(wn: np.ndarray, values: np.ndarray) -> np.ndarray:
     """``sum_d wn[k, d] values[..., k, d, :]``; padded slots (``wn == 0``) never contribute, even nan."""
-    if values.shape[-2] == 1:   # one neighbour: wn is 1 (0 for a leader), the same float operation
+    if values.shape[-2] == 1:  # one neighbour: wn is 1 (0 for a leader), the same float operation
         return wn[:, 0, None] * values[..., 0, :]
     return np.sum(np.where(wn[..., None] > 0, wn[..., None] * values, 0.0), axis=-2)
 
@@ -190,8 +215,9 @@ def leader_acceleration(z, z_dot, m, dm, ddm, gains: Gains) -> np.ndarray:
     return ddm - gains.c1 * (z_dot - dm) - gains.c0 * (z - m)
 
 
-def follower_acceleration(law: Law, z, z_dot, z_pred, z_pred_dot, offset, gains: Gains, *, weight=None,
-                          dm=None, ddm=None, z_pred_ddot=None) -> np.ndarray:
+def follower_acceleration(
+    law: Law, z, z_dot, z_pred, z_pred_dot, offset, gains: Gains, *, weight=None, dm=None, ddm=None, z_pred_ddot=None
+) -> np.ndarray:
     """Followers' bracket of eq. (7), (8) or (9) over several neighbours (see the module docstring).
 
     ``z, z_dot`` are ``(..., k, 2)``; ``z_pred, z_pred_dot, z_pred_ddot`` ``(..., k, d, 2)`` (the
@@ -200,19 +226,27 @@ def follower_acceleration(law: Law, z, z_dot, z_pred, z_pred_dot, offset, gains:
     (``offset`` ``(2,)``); it returns ``(2,)``.
     """
     offset = np.asarray(offset, dtype=float)
-    if offset.ndim == 1:   # one robot, one neighbour, as printed in (7)-(9): (2,) vectors
+    if offset.ndim == 1:  # one robot, one neighbour, as printed in (7)-(9): (2,) vectors
         one = follower_acceleration(
-            law, np.asarray(z)[None], np.asarray(z_dot)[None], np.asarray(z_pred)[None, None],
-            np.asarray(z_pred_dot)[None, None], offset[None, None], gains,
-            weight=None if weight is None else np.reshape(weight, (1, 1)), dm=dm, ddm=ddm,
-            z_pred_ddot=None if z_pred_ddot is None else np.asarray(z_pred_ddot)[None, None])
+            law,
+            np.asarray(z)[None],
+            np.asarray(z_dot)[None],
+            np.asarray(z_pred)[None, None],
+            np.asarray(z_pred_dot)[None, None],
+            offset[None, None],
+            gains,
+            weight=None if weight is None else np.reshape(weight, (1, 1)),
+            dm=dm,
+            ddm=ddm,
+            z_pred_ddot=None if z_pred_ddot is None else np.asarray(z_pred_ddot)[None, None],
+        )
         return one[0]
     wn = normalised_weights(np.ones(offset.shape[:-1]) if weight is None else weight)
     zi = z[..., None, :]
     e = _average(wn, zi - z_pred - offset)
     if law == Law.ETA3:
         return ddm - gains.k1 * (z_dot - dm) - gains.k0 * e
-    rel = _average(wn, z_dot[..., None, :] - z_pred_dot)            # z_i' - z*_i'
+    rel = _average(wn, z_dot[..., None, :] - z_pred_dot)  # z_i' - z*_i'
     if law == Law.ETA1:
         return ddm - gains.k1 * rel - gains.k0 * e
     if law == Law.ETA2:
@@ -223,13 +257,15 @@ def follower_acceleration(law: Law, z, z_dot, z_pred, z_pred_dot, offset, gains:
 def marching_acceleration(law: Law, info: LocalInfo, gains: Gains) -> np.ndarray:
     """Output acceleration demanded by the marching law for every robot in ``info``, ``(..., k, 2)``."""
     z, z_dot = output_position(info.state), output_velocity(info.state)
-    m, dm, ddm = (np.asarray(a, float)[..., None, :] for a in
-                  (info.path_position, info.path_velocity, info.path_acceleration))
+    m, dm, ddm = (
+        np.asarray(a, float)[..., None, :] for a in (info.path_position, info.path_velocity, info.path_acceleration)
+    )
     offset, weight, pos, vel, acc = info.neighbour_slots()
     with np.errstate(invalid="ignore"):
         lead = leader_acceleration(z, z_dot, m, dm, ddm, gains)
-        follow = follower_acceleration(law, z, z_dot, pos, vel, offset, gains, weight=weight, dm=dm, ddm=ddm,
-                                       z_pred_ddot=acc)
+        follow = follower_acceleration(
+            law, z, z_dot, pos, vel, offset, gains, weight=weight, dm=dm, ddm=ddm, z_pred_ddot=acc
+        )
     return np.where(np.asarray(info.is_leader)[:, None], lead, follow)
 
 
@@ -238,7 +274,7 @@ def _check_required(law: Law, info: LocalInfo, marching: np.ndarray) -> None:
     leader = np.asarray(info.is_leader)
     _, weight, *pred = info.neighbour_slots()
     pred = dict(zip(("pred_position", "pred_velocity", "pred_acceleration"), pred, strict=True))
-    used = weight > 0                              # (k, d): the neighbour slots that exist
+    used = weight > 0  # (k, d): the neighbour slots that exist
     for role, rows in (("leader", leader), ("follower", ~leader)):
         users = marching & rows
         if not np.any(users):
@@ -253,8 +289,9 @@ def _check_required(law: Law, info: LocalInfo, marching: np.ndarray) -> None:
                 raise InputError(f"law {law} needs {name} for every {role} in the marching mode; it is missing (nan)")
 
 
-def control_from_info(law: Law, info: LocalInfo, mode: np.ndarray, gains: Gains,
-                      commutation: Commutation) -> tuple[np.ndarray, np.ndarray]:
+def control_from_info(
+    law: Law, info: LocalInfo, mode: np.ndarray, gains: Gains, commutation: Commutation
+) -> tuple[np.ndarray, np.ndarray]:
     """Inputs ``[u, w]`` and realised output accelerations ``z''`` for robots in ``info``.
 
     ``mode`` (``(..., k)``, :class:`~unimarch.model.switching.Mode`) selects per robot between the marching

@@ -17,8 +17,17 @@ from .. import validate
 from ..errors import InputError
 
 __all__ = [
-    "ReferencePath", "Parabola", "Circle", "StraightLine", "Lemniscate", "Waypoints", "ExpressionPath",
-    "path_from_spec", "PATH_KINDS", "snap_rest", "REST_SPEED_FRACTION",
+    "ReferencePath",
+    "Parabola",
+    "Circle",
+    "StraightLine",
+    "Lemniscate",
+    "Waypoints",
+    "ExpressionPath",
+    "path_from_spec",
+    "PATH_KINDS",
+    "snap_rest",
+    "REST_SPEED_FRACTION",
 ]
 
 
@@ -206,8 +215,14 @@ class Circle:
 
         See :meth:`ReferencePath.to_spec`.
         """
-        return {"kind": self.kind, "radius": self.radius, "period": self.period,
-                "center": list(self.center), "phase": self.phase, "clockwise": self.clockwise}
+        return {
+            "kind": self.kind,
+            "radius": self.radius,
+            "period": self.period,
+            "center": list(self.center),
+            "phase": self.phase,
+            "clockwise": self.clockwise,
+        }
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -294,8 +309,7 @@ class Lemniscate:
 
     def to_spec(self):
         """``{"kind": "lemniscate", "amplitude", "period", "center"}``. See :meth:`ReferencePath.to_spec`."""
-        return {"kind": self.kind, "amplitude": self.amplitude, "period": self.period,
-                "center": list(self.center)}
+        return {"kind": self.kind, "amplitude": self.amplitude, "period": self.period, "center": list(self.center)}
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -337,9 +351,7 @@ class Waypoints:
         if np.any(np.diff(times) <= 0):
             raise InputError(f"path.times must be strictly increasing; got {self.times!r}")
         if points.shape != (times.size, 2) or not np.all(np.isfinite(points)):
-            raise InputError(
-                f"path.points must be {times.size} pairs [x, y] (one per time); got {self.points!r}"
-            )
+            raise InputError(f"path.points must be {times.size} pairs [x, y] (one per time); got {self.points!r}")
         validate.choice("path.boundary", self.boundary, ("clamped", "natural", "not-a-knot"))
         object.__setattr__(self, "times", tuple(times.tolist()))
         object.__setattr__(self, "points", tuple(map(tuple, points.tolist())))
@@ -349,12 +361,13 @@ class Waypoints:
         cuts = sorted({0, times.size - 1, *holds, *(i + 1 for i in holds)})
         pieces = []
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-            if a in holds:       # [t_a, t_b] is a hold
+            if a in holds:  # [t_a, t_b] is a hold
                 continue
-            start = ((1, np.zeros(2)) if a in [i + 1 for i in holds] else self.boundary)
-            end = ((1, np.zeros(2)) if b in holds else self.boundary)
-            pieces.append((times[a], times[b], CubicSpline(times[a:b + 1], points[a:b + 1], axis=0,
-                                                           bc_type=_bc(start, end))))
+            start = (1, np.zeros(2)) if a in [i + 1 for i in holds] else self.boundary
+            end = (1, np.zeros(2)) if b in holds else self.boundary
+            pieces.append(
+                (times[a], times[b], CubicSpline(times[a : b + 1], points[a : b + 1], axis=0, bc_type=_bc(start, end)))
+            )
         object.__setattr__(self, "_pieces", tuple(pieces))
         fine = np.linspace(times[0], times[-1], 64 * times.size)
         speed = np.hypot(*self._derivatives(fine)[1].T) if pieces else np.zeros(1)
@@ -382,7 +395,7 @@ class Waypoints:
         inside = ((t >= self.times[0]) & (t <= self.times[-1]))[..., None]
         flat = tc.reshape(-1)
         m, dm, ddm = (x.reshape(*tc.shape, 2) for x in self._derivatives(flat))
-        dm = snap_rest(np.where(inside, dm, 0.0), self.speed_scale)   # clamped ends and stops: exactly 0
+        dm = snap_rest(np.where(inside, dm, 0.0), self.speed_scale)  # clamped ends and stops: exactly 0
         ddm = np.where(inside, ddm, 0.0)
         return m, dm, ddm
 
@@ -393,8 +406,12 @@ class Waypoints:
 
     def to_spec(self):
         """``{"kind": "waypoints", "times", "points", "boundary"}``. See :meth:`ReferencePath.to_spec`."""
-        return {"kind": self.kind, "times": list(self.times), "points": [list(p) for p in self.points],
-                "boundary": self.boundary}
+        return {
+            "kind": self.kind,
+            "times": list(self.times),
+            "points": [list(p) for p in self.points],
+            "boundary": self.boundary,
+        }
 
 
 def _bc(start, end):
@@ -451,13 +468,15 @@ class ExpressionPath:
             expr = parse_expression(getattr(self, axis), symbols, where=f"path.{axis}")
             derivs = [expr, sympy.diff(expr, t), sympy.diff(expr, t, 2)]
             if any(d.has(sympy.DiracDelta, sympy.Derivative, sympy.Subs) for d in derivs):
-                raise InputError(f"path.{axis} = {getattr(self, axis)!r} is not twice differentiable everywhere "
-                                 "(abs, sign, min or max of t); the laws (7)-(9) need m'' (use a smooth expression)")
+                raise InputError(
+                    f"path.{axis} = {getattr(self, axis)!r} is not twice differentiable everywhere "
+                    "(abs, sign, min or max of t); the laws (7)-(9) need m'' (use a smooth expression)"
+                )
             funcs.append([sympy.lambdify(t, d, modules="numpy") for d in derivs])
         object.__setattr__(self, "_funcs", funcs)
         object.__setattr__(self, "parameters", tuple(sorted(params.items())))
         object.__setattr__(self, "_speed_scale", 0.0)
-        probe = self._raw(np.linspace(0.0, _SCALE_HORIZON, 2001))   # fails here, not mid-run, if not finite
+        probe = self._raw(np.linspace(0.0, _SCALE_HORIZON, 2001))  # fails here, not mid-run, if not finite
         object.__setattr__(self, "_speed_scale", float(np.max(np.hypot(*probe[1].T))))
 
     @property
@@ -477,13 +496,17 @@ class ExpressionPath:
         t = np.asarray(t, dtype=float)
         funcs = self._funcs  # type: ignore[attr-defined]
         with np.errstate(all="ignore"):
-            out = [_stack(np.asarray(fx(t), float), np.asarray(fy(t), float), t.shape)
-                   for fx, fy in zip(*funcs, strict=True)]
+            out = [
+                _stack(np.asarray(fx(t), float), np.asarray(fy(t), float), t.shape)
+                for fx, fy in zip(*funcs, strict=True)
+            ]
         finite = np.all([np.all(np.isfinite(a), axis=-1) for a in out], axis=0)
         if not np.all(finite):
             bad = float(np.ravel(np.broadcast_to(t, finite.shape))[np.argmin(np.ravel(finite))])
-            raise InputError(f"path expressions x={self.x!r}, y={self.y!r} (or their derivatives) are not finite at "
-                             f"t = {bad:g} s; use expressions defined on the whole time span")
+            raise InputError(
+                f"path expressions x={self.x!r}, y={self.y!r} (or their derivatives) are not finite at "
+                f"t = {bad:g} s; use expressions defined on the whole time span"
+            )
         return out[0], out[1], out[2]
 
     def to_spec(self):

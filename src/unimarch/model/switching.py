@@ -37,8 +37,16 @@ from ..errors import InputError
 from .unicycle import THETA, XI
 
 __all__ = [
-    "Mode", "Commutation", "HeadingReference", "heading_reference", "eta4_input",
-    "initial_mode", "next_mode", "hold_min_dwell", "DWELL_SLACK", "wrap_angle",
+    "Mode",
+    "Commutation",
+    "HeadingReference",
+    "heading_reference",
+    "eta4_input",
+    "initial_mode",
+    "next_mode",
+    "hold_min_dwell",
+    "DWELL_SLACK",
+    "wrap_angle",
 ]
 
 #: Seconds of slack when a dwell is compared with the minimum dwell (a dwell of 0.1 s computed as 0.0999...).
@@ -127,8 +135,11 @@ def heading_reference(dm: np.ndarray, ddm: np.ndarray, reading: str = "atan") ->
         theta = np.arctan2(dy, dx)
     else:
         with np.errstate(divide="ignore", invalid="ignore"):
-            theta = np.where(dx != 0.0, np.arctan(dy / np.where(dx != 0.0, dx, 1.0)),
-                             np.where(dy != 0.0, np.copysign(np.pi / 2, dy), 0.0))
+            theta = np.where(
+                dx != 0.0,
+                np.arctan(dy / np.where(dx != 0.0, dx, 1.0)),
+                np.where(dy != 0.0, np.copysign(np.pi / 2, dy), 0.0),
+            )
     with np.errstate(divide="ignore", invalid="ignore"):
         theta_dot = np.where(moving, (vx * ay - vy * ax) / np.where(moving, speed2, 1.0), 0.0)
     c, s = np.cos(theta), np.sin(theta)
@@ -176,8 +187,7 @@ def next_mode(mode: np.ndarray, xi: np.ndarray, commutation: Commutation | None)
     return np.where(enter, Mode.ETA4, np.where(leave, Mode.MARCHING, mode)).astype(np.int8)
 
 
-def hold_min_dwell(mode: np.ndarray, new: np.ndarray, t: float, eta4_since: np.ndarray,
-                   min_dwell: float) -> np.ndarray:
+def hold_min_dwell(mode: np.ndarray, new: np.ndarray, t: float, eta4_since: np.ndarray, min_dwell: float) -> np.ndarray:
     """Rule (16)'s ``new`` modes with a minimum dwell in eta4 (the testbed's anti-chattering option).
 
     Parameters

@@ -73,8 +73,11 @@ class TrackingGains:
 
     def __post_init__(self) -> None:
         for name in ("kx", "ky", "ktheta", "velocity_gain"):
-            object.__setattr__(self, name, validate.positive(f"controller.{name}", getattr(self, name),
-                                                             "Kanayama's law needs positive gains"))
+            object.__setattr__(
+                self,
+                name,
+                validate.positive(f"controller.{name}", getattr(self, name), "Kanayama's law needs positive gains"),
+            )
         validate.choice("controller.theta_reading", self.theta_reading, THETA_READINGS)
 
     def eigenvalues(self) -> list[complex]:

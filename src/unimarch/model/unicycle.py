@@ -17,11 +17,26 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = [
-    "X", "Y", "XI", "THETA", "U", "W",
-    "unicycle_rhs", "extended_rhs", "output_position", "output_velocity",
-    "decoupling_matrix", "decoupling_inverse", "apply_decoupling", "apply_decoupling_inverse",
-    "DifferentialDrive", "wheel_speeds", "body_velocities", "zoh_propagate",
-    "ZOH_QUADRATURE_NODES", "ZOH_QUADRATURE_WEIGHTS",
+    "X",
+    "Y",
+    "XI",
+    "THETA",
+    "U",
+    "W",
+    "unicycle_rhs",
+    "extended_rhs",
+    "output_position",
+    "output_velocity",
+    "decoupling_matrix",
+    "decoupling_inverse",
+    "apply_decoupling",
+    "apply_decoupling_inverse",
+    "DifferentialDrive",
+    "wheel_speeds",
+    "body_velocities",
+    "zoh_propagate",
+    "ZOH_QUADRATURE_NODES",
+    "ZOH_QUADRATURE_WEIGHTS",
 ]
 
 X, Y, XI, THETA = 0, 1, 2, 3
@@ -56,9 +71,7 @@ def extended_rhs(state: np.ndarray, inputs: np.ndarray) -> np.ndarray:
     state = np.asarray(state, dtype=float)
     inputs = np.asarray(inputs, dtype=float)
     xi, theta = state[..., XI], state[..., THETA]
-    return np.stack(
-        [xi * np.cos(theta), xi * np.sin(theta), inputs[..., U], inputs[..., W]], axis=-1
-    )
+    return np.stack([xi * np.cos(theta), xi * np.sin(theta), inputs[..., U], inputs[..., W]], axis=-1)
 
 
 def output_position(state: np.ndarray) -> np.ndarray:

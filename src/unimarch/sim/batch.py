@@ -86,8 +86,20 @@ from .kernels.layout import (
 from .result import METRIC_SUBSTEPS, MetricSamples, SimulationResult, SwitchEvent, divergence_error, trapezoid_weights
 from .settings import SimulationSettings, step_count, with_overrides
 
-__all__ = ["Grid", "BatchResult", "path_table", "run_batch", "simulate_engine", "compiled_rhs", "PATH_CODES",
-           "KERNELS", "OK", "NONFINITE", "graph_formation", "compiled_graph"]
+__all__ = [
+    "Grid",
+    "BatchResult",
+    "path_table",
+    "run_batch",
+    "simulate_engine",
+    "compiled_rhs",
+    "PATH_CODES",
+    "KERNELS",
+    "OK",
+    "NONFINITE",
+    "graph_formation",
+    "compiled_graph",
+]
 
 #: what ``run_batch(kernel=...)`` accepts
 KERNELS = ("auto", "scalar", "simd", "lanes")
@@ -124,8 +136,17 @@ def _cached_table(path, grid, times, theta_reading, eta4_reading) -> np.ndarray:
         spec = json.dumps(path.to_spec(), sort_keys=True)
     except (AttributeError, TypeError, ValueError):
         return path_table(path, times, theta_reading, eta4_reading)
-    key = (type(path).__name__, spec, grid.method, grid.t_final, grid.h, grid.steps, grid.every,
-           theta_reading, eta4_reading)
+    key = (
+        type(path).__name__,
+        spec,
+        grid.method,
+        grid.t_final,
+        grid.h,
+        grid.steps,
+        grid.every,
+        theta_reading,
+        eta4_reading,
+    )
     tab = _TABLES.get(key)
     if tab is None:
         # shared: the kernels only read it; not marked read-only, which numba would type (and compile) apart
@@ -151,14 +172,13 @@ class Grid:
 
     method: str
     t_final: float
-    h: float            # RK4 step or control period
-    steps: int          # RK4 steps or samples
-    every: int          # RK4: output every `every` steps; sampled: outputs per sample
+    h: float  # RK4 step or control period
+    steps: int  # RK4 steps or samples
+    every: int  # RK4: output every `every` steps; sampled: outputs per sample
     output_t: np.ndarray
 
     @classmethod
-    def build(cls, method: str, t_final: float, *, dt: float, output_dt: float,
-              control_period: float) -> Grid:
+    def build(cls, method: str, t_final: float, *, dt: float, output_dt: float, control_period: float) -> Grid:
         """The grid of ``method`` ("rk4" or "sampled"), as :mod:`.rk4` and :mod:`.sampled` build it."""
         if method == "rk4":
             if not (math.isfinite(dt) and dt > 0):
@@ -177,8 +197,10 @@ class Grid:
             sub = step_count(control_period, output_dt)
             out = _sub_points(control_period, t_final, samples, sub)
             return cls(method, t_final, control_period, samples, sub, out)
-        raise InputError(f"the compiled engine runs simulation.method = 'rk4' or 'sampled'; got {method!r} "
-                         "(set simulation.engine = 'numpy' for the continuous solver)")
+        raise InputError(
+            f"the compiled engine runs simulation.method = 'rk4' or 'sampled'; got {method!r} "
+            "(set simulation.engine = 'numpy' for the continuous solver)"
+        )
 
     def table_times(self) -> np.ndarray:
         """Times of the path table's rows: RK4 ``t_k`` and ``t_k + h/2`` interleaved; sampled the sample
@@ -210,10 +232,11 @@ class Grid:
     def output_table(self, table: np.ndarray) -> np.ndarray:
         """``table[self.output_rows()]`` by slicing (a fancy-index gather cost ~0.3 ms for 10^4 rows)."""
         if self.method == "rk4":
-            picked = table[0:2 * self.steps + 1:2 * self.every]
-            return picked if self.steps % self.every == 0 else np.concatenate([picked, table[2 * self.steps:]])
-        return np.concatenate([table[self.steps + 1:self.steps + self.output_t.size],
-                               table[self.steps:self.steps + 1]])
+            picked = table[0 : 2 * self.steps + 1 : 2 * self.every]
+            return picked if self.steps % self.every == 0 else np.concatenate([picked, table[2 * self.steps :]])
+        return np.concatenate(
+            [table[self.steps + 1 : self.steps + self.output_t.size], table[self.steps : self.steps + 1]]
+        )
 
     def switch_time(self, step: int) -> float:
         """The time of a switch logged at ``step``."""
@@ -281,9 +304,24 @@ class BatchResult:
 
     #: the keys of :func:`unimarch.sim.metrics.compute_metrics` that the kernels accumulate (what :meth:`metrics`
     #: gives; the per-robot final errors, the orientation spread and the names of robots and law are not kept)
-    METRIC_KEYS = ("method", "t_final", "J_integral", "J_normalized", "final_formation_error", "max_formation_error",
-                   "settling_time_2pct", "time_in_eta4", "starts_in_eta4", "mode_switches", "peak_abs_u", "peak_abs_w",
-                   "peak_abs_xi", "proximity", "peak_wheel_speed_right", "peak_wheel_speed_left")
+    METRIC_KEYS = (
+        "method",
+        "t_final",
+        "J_integral",
+        "J_normalized",
+        "final_formation_error",
+        "max_formation_error",
+        "settling_time_2pct",
+        "time_in_eta4",
+        "starts_in_eta4",
+        "mode_switches",
+        "peak_abs_u",
+        "peak_abs_w",
+        "peak_abs_xi",
+        "proximity",
+        "peak_wheel_speed_right",
+        "peak_wheel_speed_left",
+    )
 
     def metrics(self, r: int) -> dict:
         """Run ``r``'s metrics under the names, units and shapes of :func:`unimarch.sim.metrics.compute_metrics`
@@ -301,15 +339,22 @@ class BatchResult:
         """
         t_final = float(self.grid.output_t[-1])
         settle = float(self.settling_time[r])
-        out = {"method": self.grid.method, "t_final": t_final, "J_integral": float(self.J_integral[r]),
-               "J_normalized": float(self.J_integral[r]) / t_final,
-               "final_formation_error": float(self.final_error[r]), "max_formation_error": float(self.max_error[r]),
-               "settling_time_2pct": None if math.isnan(settle) else settle,
-               "time_in_eta4": self.time_in_eta4[r].tolist(),
-               "starts_in_eta4": (self.initial_modes[r] == int(Mode.ETA4)).tolist(),
-               "mode_switches": self.switch_counts[r].tolist(), "peak_abs_u": self.peak_abs_u[r].tolist(),
-               "peak_abs_w": self.peak_abs_w[r].tolist(), "peak_abs_xi": self.peak_abs_xi[r].tolist(),
-               "proximity": self.proximity(r)}
+        out = {
+            "method": self.grid.method,
+            "t_final": t_final,
+            "J_integral": float(self.J_integral[r]),
+            "J_normalized": float(self.J_integral[r]) / t_final,
+            "final_formation_error": float(self.final_error[r]),
+            "max_formation_error": float(self.max_error[r]),
+            "settling_time_2pct": None if math.isnan(settle) else settle,
+            "time_in_eta4": self.time_in_eta4[r].tolist(),
+            "starts_in_eta4": (self.initial_modes[r] == int(Mode.ETA4)).tolist(),
+            "mode_switches": self.switch_counts[r].tolist(),
+            "peak_abs_u": self.peak_abs_u[r].tolist(),
+            "peak_abs_w": self.peak_abs_w[r].tolist(),
+            "peak_abs_xi": self.peak_abs_xi[r].tolist(),
+            "proximity": self.proximity(r),
+        }
         if np.all(np.isfinite(self.peak_wheel_right[r])):
             out["peak_wheel_speed_right"] = self.peak_wheel_right[r].tolist()
             out["peak_wheel_speed_left"] = self.peak_wheel_left[r].tolist()
@@ -318,21 +363,30 @@ class BatchResult:
     def proximity(self, r: int) -> dict:
         """Run ``r``'s closest approach and contacts as :func:`unimarch.sim.metrics.proximity` reports them
         (robots by paper number; the contact entries only where the run has a robot radius)."""
+
         def names(pair):
             return [f"R{int(p) + 1}" for p in pair]
 
         out: dict = {"min_distance": None, "min_distance_pair": None, "min_distance_t": None}
         if np.isfinite(self.min_distance[r]):
-            out.update(min_distance=float(self.min_distance[r]), min_distance_pair=names(self.min_distance_pair[r]),
-                       min_distance_t=float(self.min_distance_t[r]))
+            out.update(
+                min_distance=float(self.min_distance[r]),
+                min_distance_pair=names(self.min_distance_pair[r]),
+                min_distance_t=float(self.min_distance_t[r]),
+            )
         radius = float(self.radius[r])
         if math.isnan(radius):
             return out
         first = float(self.first_contact_t[r])
         contact = not math.isnan(first)
-        out.update(radius=radius, contact_distance=2.0 * radius, time_in_contact=float(self.time_in_contact[r]),
-                   first_contact_t=first if contact else None,
-                   first_contact_pair=names(self.first_contact_pair[r]) if contact else None, contact=contact)
+        out.update(
+            radius=radius,
+            contact_distance=2.0 * radius,
+            time_in_contact=float(self.time_in_contact[r]),
+            first_contact_t=first if contact else None,
+            first_contact_pair=names(self.first_contact_pair[r]) if contact else None,
+            contact=contact,
+        )
         return out
 
 
@@ -342,20 +396,32 @@ def _result(grid, run_metrics, robot_metrics, counts, status, initial_modes, swi
     radius = body[:, CONTACT_DISTANCE] / 2.0
     has_radius = np.isfinite(radius)
     return BatchResult(
-        grid=grid, J_integral=run_metrics[:, J_INTEGRAL], final_error=run_metrics[:, FINAL_ERROR],
-        max_error=run_metrics[:, MAX_ERROR], settling_time=run_metrics[:, SETTLING_TIME],
-        time_in_eta4=robot_metrics[:, TIME_IN_ETA4], peak_abs_w=robot_metrics[:, PEAK_ABS_W],
-        peak_abs_u=robot_metrics[:, PEAK_ABS_U], peak_abs_xi=robot_metrics[:, PEAK_ABS_XI],
+        grid=grid,
+        J_integral=run_metrics[:, J_INTEGRAL],
+        final_error=run_metrics[:, FINAL_ERROR],
+        max_error=run_metrics[:, MAX_ERROR],
+        settling_time=run_metrics[:, SETTLING_TIME],
+        time_in_eta4=robot_metrics[:, TIME_IN_ETA4],
+        peak_abs_w=robot_metrics[:, PEAK_ABS_W],
+        peak_abs_u=robot_metrics[:, PEAK_ABS_U],
+        peak_abs_xi=robot_metrics[:, PEAK_ABS_XI],
         peak_wheel_right=np.where(wheels, robot_metrics[:, PEAK_WHEEL_RIGHT], np.nan),
         peak_wheel_left=np.where(wheels, robot_metrics[:, PEAK_WHEEL_LEFT], np.nan),
-        min_distance=run_metrics[:, MIN_DISTANCE], min_distance_t=run_metrics[:, MIN_DISTANCE_T],
-        min_distance_pair=run_metrics[:, [MIN_PAIR_I, MIN_PAIR_J]].astype(np.int64), radius=radius,
+        min_distance=run_metrics[:, MIN_DISTANCE],
+        min_distance_t=run_metrics[:, MIN_DISTANCE_T],
+        min_distance_pair=run_metrics[:, [MIN_PAIR_I, MIN_PAIR_J]].astype(np.int64),
+        radius=radius,
         time_in_contact=np.where(has_radius, run_metrics[:, CONTACT_TIME], np.nan),
         first_contact_t=np.where(has_radius, run_metrics[:, FIRST_CONTACT_T], np.nan),
         first_contact_pair=run_metrics[:, [CONTACT_PAIR_I, CONTACT_PAIR_J]].astype(np.int64),
-        switch_counts=counts, initial_modes=initial_modes,
-        status=status[:, CODE].copy(), fail_step=status[:, FAIL_STEP].copy(),
-        fail_robot=status[:, FAIL_ROBOT].copy(), switch_log=switch_log, **recorded)
+        switch_counts=counts,
+        initial_modes=initial_modes,
+        status=status[:, CODE].copy(),
+        fail_step=status[:, FAIL_STEP].copy(),
+        fail_robot=status[:, FAIL_ROBOT].copy(),
+        switch_log=switch_log,
+        **recorded,
+    )
 
 
 def body_row(robot) -> np.ndarray:
@@ -388,18 +454,20 @@ def kernel_formation(formation) -> Formation:
     parents = np.array(formation.parents, dtype=np.int64)
     leader = parents < 0
     parents[leader] = np.flatnonzero(leader)
-    return Formation(order=np.array(formation.order, dtype=np.uint64), parent=parents.astype(np.uint64),
-                     leader=leader)
+    return Formation(order=np.array(formation.order, dtype=np.uint64), parent=parents.astype(np.uint64), leader=leader)
 
 
 def graph_formation(formation) -> GraphFormation:
     """A formation graph as the kernels' record (:class:`~unimarch.sim.kernels.layout.GraphFormation`)."""
     t = formation.table
-    return GraphFormation(order=np.array(formation.order, dtype=np.uint64), leader=formation.leader_mask().copy(),
-                          index=np.ascontiguousarray(t.index, dtype=np.uint64),
-                          weight=np.ascontiguousarray(t.weight, dtype=float),
-                          normalised=np.ascontiguousarray(t.normalised, dtype=float),
-                          offset=np.ascontiguousarray(t.offset, dtype=float))
+    return GraphFormation(
+        order=np.array(formation.order, dtype=np.uint64),
+        leader=formation.leader_mask().copy(),
+        index=np.ascontiguousarray(t.index, dtype=np.uint64),
+        weight=np.ascontiguousarray(t.weight, dtype=float),
+        normalised=np.ascontiguousarray(t.normalised, dtype=float),
+        offset=np.ascontiguousarray(t.offset, dtype=float),
+    )
 
 
 def compiled_graph(controller) -> bool:
@@ -415,18 +483,23 @@ def _check_batch(controllers, paths, x0s) -> np.ndarray:
     if R == 0:
         raise InputError("run_batch needs at least one run; got 0")
     if len(controllers) != R or len(paths) != R:
-        raise InputError(f"run_batch needs one controller and one path per run ({R}); got "
-                         f"{len(controllers)} and {len(paths)}")
+        raise InputError(
+            f"run_batch needs one controller and one path per run ({R}); got {len(controllers)} and {len(paths)}"
+        )
     first = controllers[0].formation
     if x0s.shape != (R, first.n, 4):
         raise InputError(f"initial states must have shape ({R}, {first.n}, 4); got {x0s.shape}")
     for c in controllers:
         if c.formation.is_tree != first.is_tree or c.formation.structure != first.structure:
-            raise InputError("run_batch: every run in a batch must have the same formation structure "
-                             "(formation.parents of a tree, the neighbours of a graph); split the batch by formation")
+            raise InputError(
+                "run_batch: every run in a batch must have the same formation structure "
+                "(formation.parents of a tree, the neighbours of a graph); split the batch by formation"
+            )
         if not first.is_tree and not compiled_graph(c):
-            raise InputError("run_batch: eta2 on a formation graph with a directed cycle runs on the numpy "
-                             "reference only (simulation.engine = 'numpy')")
+            raise InputError(
+                "run_batch: eta2 on a formation graph with a directed cycle runs on the numpy "
+                "reference only (simulation.engine = 'numpy')"
+            )
     return x0s
 
 
@@ -459,10 +532,12 @@ def _runs(controllers, x0s, tab_idx, body):
 
     thresholds = np.array([threshold_row(c.commutation) for c in controllers])
     offsets = [c.formation.offsets if c.formation.is_tree else np.zeros((c.n, 2)) for c in controllers]  # graph:
-    law = LawParams(offsets=np.ascontiguousarray(np.stack(offsets)),   # each edge's offset is in its record
-                    gains=np.array([gain_row(c.gains) for c in controllers]),
-                    law=np.array([LAW_CODES[c.law] for c in controllers], dtype=np.int64),
-                    raw=np.array([c.commutation.angle_error == "raw" for c in controllers]))
+    law = LawParams(
+        offsets=np.ascontiguousarray(np.stack(offsets)),  # each edge's offset is in its record
+        gains=np.array([gain_row(c.gains) for c in controllers]),
+        law=np.array([LAW_CODES[c.law] for c in controllers], dtype=np.int64),
+        raw=np.array([c.commutation.angle_error == "raw" for c in controllers]),
+    )
     modes = np.where(np.abs(x0s[..., XI]) < thresholds[:, DELTA, None], Mode.ETA4, Mode.MARCHING).astype(np.int8)
     return Runs(x0=x0s, modes=modes, thresholds=thresholds, table_index=tab_idx, body=body), law
 
@@ -482,9 +557,19 @@ def _kernel_for(kernel: str, R: int, n: int, method: str, metrics_only: bool) ->
     return "scalar"
 
 
-def run_batch(controllers, paths, x0s, *, settings: SimulationSettings | None = None, record: bool = False,
-              log_capacity: int = 0, kernel: str = "auto", block: int = 256, robots=None,
-              **overrides) -> BatchResult:
+def run_batch(
+    controllers,
+    paths,
+    x0s,
+    *,
+    settings: SimulationSettings | None = None,
+    record: bool = False,
+    log_capacity: int = 0,
+    kernel: str = "auto",
+    block: int = 256,
+    robots=None,
+    **overrides,
+) -> BatchResult:
     """Run ``R`` independent closed loops with the compiled kernels.
 
     ``settings`` is the value :func:`unimarch.sim.simulate.simulate` takes (its ``method``, ``t_final``,
@@ -517,18 +602,25 @@ def run_batch(controllers, paths, x0s, *, settings: SimulationSettings | None = 
         raise InputError(f"kernel must be one of {', '.join(KERNELS)}; got {kernel!r}")
     x0s = _check_batch(controllers, paths, x0s)
     R, n = x0s.shape[:2]
-    grid = Grid.build(method, float(settings.t_final), dt=settings.dt, output_dt=settings.output_dt,
-                      control_period=settings.control_period)
+    grid = Grid.build(
+        method,
+        float(settings.t_final),
+        dt=settings.dt,
+        output_dt=settings.output_dt,
+        control_period=settings.control_period,
+    )
     tab, tab_idx = _tables(controllers, paths, grid)
     runs, law = _runs(controllers, x0s, tab_idx, _bodies(robots, R))
     if not controllers[0].formation.is_tree:
         if kernel not in ("auto", "scalar"):
             raise InputError(f"kernel = {kernel!r} runs tree formations; a formation graph runs on kernel = 'scalar'")
-        result, needed = _run_scalar(grid, runs, law, [graph_formation(c.formation) for c in controllers], tab,
-                                     record, max(int(log_capacity), 0))
+        result, needed = _run_scalar(
+            grid, runs, law, [graph_formation(c.formation) for c in controllers], tab, record, max(int(log_capacity), 0)
+        )
         if result is None:
-            return run_batch(controllers, paths, x0s, settings=settings, record=record, log_capacity=needed,
-                             robots=robots)
+            return run_batch(
+                controllers, paths, x0s, settings=settings, record=record, log_capacity=needed, robots=robots
+            )
         return result
     formation = kernel_formation(controllers[0].formation)
     family = _kernel_for(kernel, R, n, method, not record and log_capacity == 0)
@@ -538,8 +630,7 @@ def run_batch(controllers, paths, x0s, *, settings: SimulationSettings | None = 
         return _run_blocks(grid, runs, law, formation, tab, block)
     result, needed = _run_scalar(grid, runs, law, formation, tab, record, max(int(log_capacity), 0))
     if result is None:  # a switch log overflowed: again with room for the longest
-        return run_batch(controllers, paths, x0s, settings=settings, record=record, log_capacity=needed,
-                         robots=robots)
+        return run_batch(controllers, paths, x0s, settings=settings, record=record, log_capacity=needed, robots=robots)
     return result
 
 
@@ -562,10 +653,15 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     R, n = runs.x0.shape[:2]
     T = grid.output_t.size if record else 0
     K = grid.metric_t().size if record else 0
-    recording = Recording(states=np.zeros((R, T, n, 4)), inputs=np.zeros((R, T, n, 2)),
-                          modes=np.zeros((R, T, n), dtype=np.int8), sample_states=np.zeros((R, K, n, 4)),
-                          sample_inputs=np.zeros((R, K, n, 2)), sample_figures=np.zeros((R, K, 2)),
-                          sample_pairs=np.zeros((R, K, 2), dtype=np.int64))
+    recording = Recording(
+        states=np.zeros((R, T, n, 4)),
+        inputs=np.zeros((R, T, n, 2)),
+        modes=np.zeros((R, T, n), dtype=np.int8),
+        sample_states=np.zeros((R, K, n, 4)),
+        sample_inputs=np.zeros((R, K, n, 2)),
+        sample_figures=np.zeros((R, K, 2)),
+        sample_pairs=np.zeros((R, K, 2), dtype=np.int64),
+    )
     outcome = _outcome((R,), n, cap)
     initial_modes = runs.modes.copy()
     sweep = sweep_flag(n)  # how the kernel finds the closest pair (its compiled specialisation)
@@ -574,10 +670,16 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
         kernel_grid = RK4Grid(h=grid.h, steps=grid.steps, every=grid.every)
     else:
         batch, one = sampled_batch, sampled_run
-        kernel_grid = SampledGrid(period=grid.h, t_final=grid.t_final, samples=grid.steps, sub=grid.every,
-                                  metric_sub=METRIC_SUBSTEPS, nodes=ZOH_QUADRATURE_NODES,
-                                  weights=ZOH_QUADRATURE_WEIGHTS)
-    if isinstance(formation, list):   # graphs: each run its own record, in the calling thread
+        kernel_grid = SampledGrid(
+            period=grid.h,
+            t_final=grid.t_final,
+            samples=grid.steps,
+            sub=grid.every,
+            metric_sub=METRIC_SUBSTEPS,
+            nodes=ZOH_QUADRATURE_NODES,
+            weights=ZOH_QUADRATURE_WEIGHTS,
+        )
+    if isinstance(formation, list):  # graphs: each run its own record, in the calling thread
         one = graph_rk4_run if grid.method == "rk4" else graph_sampled_run
         for r, graph in enumerate(formation):
             one(r, runs, law, graph, tab, kernel_grid, recording, outcome, sweep)
@@ -594,36 +696,71 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     kept = np.where(status[:, CODE] == NONFINITE, 0, np.minimum(status[:, LOG_LENGTH], cap))
     recorded = {}
     if record:
-        recorded = {"states": recording.states, "inputs": recording.inputs, "modes": recording.modes,
-                    "sample_states": recording.sample_states, "sample_inputs": recording.sample_inputs,
-                    "sample_figures": recording.sample_figures, "sample_pairs": recording.sample_pairs,
-                    "path_table": tab[runs.table_index[0]]}
-    return _result(grid, run_metrics, outcome.robot_metrics, outcome.counts, status, initial_modes,
-                   [outcome.log[r, :kept[r]] for r in range(R)], runs.body, **recorded), 0
+        recorded = {
+            "states": recording.states,
+            "inputs": recording.inputs,
+            "modes": recording.modes,
+            "sample_states": recording.sample_states,
+            "sample_inputs": recording.sample_inputs,
+            "sample_figures": recording.sample_figures,
+            "sample_pairs": recording.sample_pairs,
+            "path_table": tab[runs.table_index[0]],
+        }
+    return _result(
+        grid,
+        run_metrics,
+        outcome.robot_metrics,
+        outcome.counts,
+        status,
+        initial_modes,
+        [outcome.log[r, : kept[r]] for r in range(R)],
+        runs.body,
+        **recorded,
+    ), 0
 
 
 def _outcome(runs: tuple, n: int, log_capacity: int = 0, lanes: tuple = ()) -> Outcome:
     """Zeroed kernel outputs (:class:`~unimarch.sim.kernels.layout.Outcome`): ``runs`` leading axes, ``n``
     robots, ``lanes`` the SIMD blocks' trailing axis (else a lane axis of one on the per-run arrays)."""
-    return Outcome(run_metrics=np.zeros((*runs, RUN_METRICS, *(lanes or (1,)))),
-                   robot_metrics=np.zeros((*runs, ROBOT_METRICS, n, *lanes)),
-                   status=np.zeros((*runs, STATUS_FIELDS, *(lanes or (1,))), dtype=np.int64),
-                   counts=np.zeros((*runs, n, *lanes), dtype=np.int64),
-                   log=np.zeros((*runs, log_capacity, LOG_FIELDS), dtype=np.int64))
+    return Outcome(
+        run_metrics=np.zeros((*runs, RUN_METRICS, *(lanes or (1,)))),
+        robot_metrics=np.zeros((*runs, ROBOT_METRICS, n, *lanes)),
+        status=np.zeros((*runs, STATUS_FIELDS, *(lanes or (1,))), dtype=np.int64),
+        counts=np.zeros((*runs, n, *lanes), dtype=np.int64),
+        log=np.zeros((*runs, log_capacity, LOG_FIELDS), dtype=np.int64),
+    )
 
 
 def _run_robot_lanes(grid, runs, law, formation, tab):
     from .kernels.lanes import LaneRun, robot_lanes_rk4
 
     n = runs.x0.shape[1]
-    one = LawParams(offsets=np.ascontiguousarray(law.offsets[0].T), gains=law.gains[0].copy(), law=int(law.law[0]),
-                    raw=bool(law.raw[0]))
-    run = LaneRun(x0=np.ascontiguousarray(runs.x0[0].T), modes=runs.modes[0].astype(float), law=one,
-                  thresholds=runs.thresholds[0].copy(), table=tab[0], body=runs.body[0].copy())
+    one = LawParams(
+        offsets=np.ascontiguousarray(law.offsets[0].T),
+        gains=law.gains[0].copy(),
+        law=int(law.law[0]),
+        raw=bool(law.raw[0]),
+    )
+    run = LaneRun(
+        x0=np.ascontiguousarray(runs.x0[0].T),
+        modes=runs.modes[0].astype(float),
+        law=one,
+        thresholds=runs.thresholds[0].copy(),
+        table=tab[0],
+        body=runs.body[0].copy(),
+    )
     outcome = _outcome((), n)
     robot_lanes_rk4(run, formation, RK4Grid(h=grid.h, steps=grid.steps, every=grid.every), outcome)
-    return _result(grid, outcome.run_metrics.T, outcome.robot_metrics[None], outcome.counts[None],
-                   outcome.status.T, runs.modes, [np.zeros((0, LOG_FIELDS), dtype=np.int64)], runs.body)
+    return _result(
+        grid,
+        outcome.run_metrics.T,
+        outcome.robot_metrics[None],
+        outcome.counts[None],
+        outcome.status.T,
+        runs.modes,
+        [np.zeros((0, LOG_FIELDS), dtype=np.int64)],
+        runs.body,
+    )
 
 
 def _lanes_of_blocks(tab_idx, R, block):
@@ -636,7 +773,7 @@ def _lanes_of_blocks(tab_idx, R, block):
     for t in np.unique(tab_idx):
         members = np.flatnonzero(tab_idx == t)
         for a in range(0, members.size, B):
-            chunk = members[a:a + B]
+            chunk = members[a : a + B]
             lanes.append(np.concatenate([chunk, np.full(B - chunk.size, chunk[0])]))
     return np.array(lanes)
 
@@ -651,11 +788,19 @@ def _run_blocks(grid, runs, law, formation, tab, block):
     def lanes_last(a, axes):
         return np.ascontiguousarray(a[lanes].transpose(axes))
 
-    lane_law = LawParams(offsets=lanes_last(law.offsets, (0, 2, 3, 1)), gains=lanes_last(law.gains, (0, 2, 1)),
-                         law=np.ascontiguousarray(law.law[lanes]), raw=np.ascontiguousarray(law.raw[lanes]))
-    blocks = Blocks(x0=lanes_last(runs.x0, (0, 2, 3, 1)), modes=lanes_last(runs.modes.astype(float), (0, 2, 1)),
-                    thresholds=lanes_last(runs.thresholds, (0, 2, 1)), table_index=runs.table_index[lanes[:, 0]],
-                    body=lanes_last(runs.body, (0, 2, 1)))
+    lane_law = LawParams(
+        offsets=lanes_last(law.offsets, (0, 2, 3, 1)),
+        gains=lanes_last(law.gains, (0, 2, 1)),
+        law=np.ascontiguousarray(law.law[lanes]),
+        raw=np.ascontiguousarray(law.raw[lanes]),
+    )
+    blocks = Blocks(
+        x0=lanes_last(runs.x0, (0, 2, 3, 1)),
+        modes=lanes_last(runs.modes.astype(float), (0, 2, 1)),
+        thresholds=lanes_last(runs.thresholds, (0, 2, 1)),
+        table_index=runs.table_index[lanes[:, 0]],
+        body=lanes_last(runs.body, (0, 2, 1)),
+    )
     outcome = _outcome((NB,), n, lanes=(B,))
     rk4_blocks(blocks, lane_law, formation, tab, RK4Grid(h=grid.h, steps=grid.steps, every=grid.every), outcome)
     run_metrics = np.empty((R, RUN_METRICS))
@@ -667,18 +812,26 @@ def _run_blocks(grid, runs, law, formation, tab, block):
         robot_metrics[lanes[i]] = outcome.robot_metrics[i].transpose(2, 0, 1)
         status[lanes[i]] = outcome.status[i].T
         counts[lanes[i]] = outcome.counts[i].T
-    return _result(grid, run_metrics, robot_metrics, counts, status, runs.modes,
-                   [np.zeros((0, LOG_FIELDS), dtype=np.int64)] * R, runs.body)
+    return _result(
+        grid,
+        run_metrics,
+        robot_metrics,
+        counts,
+        status,
+        runs.modes,
+        [np.zeros((0, LOG_FIELDS), dtype=np.int64)] * R,
+        runs.body,
+    )
 
 
-def simulate_engine(controller, path, x0, settings: SimulationSettings | None = None,
-                    **overrides) -> SimulationResult:
+def simulate_engine(controller, path, x0, settings: SimulationSettings | None = None, **overrides) -> SimulationResult:
     """One run with the compiled engine, returned as the same :class:`SimulationResult` as the reference
     (``settings`` and ``overrides`` as :func:`run_batch` takes them)."""
     settings = with_overrides(settings, "simulate_engine", **overrides)
     method = settings.method
-    batch = run_batch([controller], [path], np.asarray(x0, dtype=float)[None], settings=settings,
-                      record=True, log_capacity=256)
+    batch = run_batch(
+        [controller], [path], np.asarray(x0, dtype=float)[None], settings=settings, record=True, log_capacity=256
+    )
     grid = batch.grid
     if batch.status[0] == NONFINITE:
         step, robot = int(batch.fail_step[0]), int(batch.fail_robot[0])
@@ -691,16 +844,33 @@ def simulate_engine(controller, path, x0, settings: SimulationSettings | None = 
         switches.append(SwitchEvent(t, int(robot), int(mode[robot]), int(new)))
         mode[robot] = new
     # m, m', m'' at output_t; a copy: the table is shared by the cache of later runs
-    path_terms = grid.output_table(batch.path_table)[:, M_X:DDM_Y + 1].reshape(-1, 3, 2).copy()
+    path_terms = grid.output_table(batch.path_table)[:, M_X : DDM_Y + 1].reshape(-1, 3, 2).copy()
     metric_t = grid.metric_t()
     # the kernel's own figures at its metric points: the same as MetricSamples.of would compute from them
     figures, pairs, inputs = batch.sample_figures[0], batch.sample_pairs[0], batch.sample_inputs[0]
-    samples = MetricSamples(t=metric_t, weight=trapezoid_weights(metric_t), total_error=figures[:, 0],
-                            xi=batch.sample_states[0][..., XI], u=inputs[..., 0], w=inputs[..., 1],
-                            min_distance=figures[:, 1], closest=pairs)
+    samples = MetricSamples(
+        t=metric_t,
+        weight=trapezoid_weights(metric_t),
+        total_error=figures[:, 0],
+        xi=batch.sample_states[0][..., XI],
+        u=inputs[..., 0],
+        w=inputs[..., 1],
+        min_distance=figures[:, 1],
+        closest=pairs,
+    )
     return SimulationResult.assemble(
-        controller, path, grid.output_t, batch.states[0], batch.inputs[0], batch.modes[0], init,
-        switches, method, path_terms=path_terms, samples=samples)
+        controller,
+        path,
+        grid.output_t,
+        batch.states[0],
+        batch.inputs[0],
+        batch.modes[0],
+        init,
+        switches,
+        method,
+        path_terms=path_terms,
+        samples=samples,
+    )
 
 
 #: path kinds with compiled path terms for the continuous solver
@@ -720,8 +890,12 @@ def _path_spec(path, commutation):
         code, params = LINE, [path.start[0], path.start[1], path.velocity[0], path.velocity[1]]
     else:
         return None
-    return PathSpec(kind=code, params=np.array(params, dtype=float), atan2=commutation.theta_reading == "atan2",
-                    derivative=commutation.eta4_reading == "derivative")
+    return PathSpec(
+        kind=code,
+        params=np.array(params, dtype=float),
+        atan2=commutation.theta_reading == "atan2",
+        derivative=commutation.eta4_reading == "derivative",
+    )
 
 
 def compiled_rhs(controller, path):
@@ -733,9 +907,12 @@ def compiled_rhs(controller, path):
     if spec is None:
         return None
     formation = kernel_formation(controller.formation)
-    law = LawParams(offsets=np.ascontiguousarray(controller.formation.offsets, dtype=float),
-                    gains=gain_row(controller.gains), law=LAW_CODES[controller.law],
-                    raw=controller.commutation.angle_error == "raw")
+    law = LawParams(
+        offsets=np.ascontiguousarray(controller.formation.offsets, dtype=float),
+        gains=gain_row(controller.gains),
+        law=LAW_CODES[controller.law],
+        raw=controller.commutation.angle_error == "raw",
+    )
 
     def rhs(t, y, mode):
         return closed_loop_rhs(float(t), y, mode, formation, law, spec)

@@ -30,8 +30,17 @@ import numpy as np
 from ..errors import InputError
 from .settings import DEFAULT_MEMORY_LIMIT_GB, GRID_SLACK, SimulationSettings, step_count, with_overrides
 
-__all__ = ["DEFAULT_MEMORY_LIMIT_GB", "check_run", "rk4_stable_step", "sampled_stable_period", "run_points",
-           "estimate_run_bytes", "estimate_output_bytes", "format_bytes", "check_memory"]
+__all__ = [
+    "DEFAULT_MEMORY_LIMIT_GB",
+    "check_run",
+    "rk4_stable_step",
+    "sampled_stable_period",
+    "run_points",
+    "estimate_run_bytes",
+    "estimate_output_bytes",
+    "format_bytes",
+    "check_memory",
+]
 
 # Peak resident bytes, measured (see the module docstring), with about 10 % margin:
 #: the interpreter with numpy, scipy, numba and the package, plus numba's compiler on a cache miss (~150 MB)
@@ -56,7 +65,7 @@ def _rk4_amplification(z: complex) -> float:
 
 
 def _eigenvalues(gains) -> list[complex]:
-    if hasattr(gains, "eigenvalues"):   # a baseline law's own rates (unimarch.model.frontpoint, .tracking)
+    if hasattr(gains, "eigenvalues"):  # a baseline law's own rates (unimarch.model.frontpoint, .tracking)
         return list(gains.eigenvalues())
     lam = []
     for b, a in ((gains.k1, gains.k0), (gains.c1, gains.c0)):
@@ -71,7 +80,7 @@ def rk4_stable_step(gains) -> float:
     for lam in _eigenvalues(gains):
         if lam.real >= 0:
             continue
-        lo, hi = 0.0, 10.0 / abs(lam)   # |R(h lam)| <= 1 on a connected interval [0, h_max]
+        lo, hi = 0.0, 10.0 / abs(lam)  # |R(h lam)| <= 1 on a connected interval [0, h_max]
         for _ in range(80):
             mid = (lo + hi) / 2
             lo, hi = (mid, hi) if _rk4_amplification(mid * lam) <= 1.0 else (lo, mid)
@@ -88,12 +97,14 @@ def _sampled_radius(b: float, a: float, period: float) -> float:
 
 def sampled_stable_period(gains) -> float:
     """The largest control period (s) for which the linearised sampled loop is stable (bisection)."""
-    if hasattr(gains, "eigenvalues"):   # first-order rates lam with the input held: |1 + lam T| < 1
+    if hasattr(gains, "eigenvalues"):  # first-order rates lam with the input held: |1 + lam T| < 1
         return min((2.0 / -lam.real for lam in gains.eigenvalues() if lam.real < 0), default=math.inf)
 
     def stable(T):
-        return (all(_sampled_radius(b, a, T) < 1.0 for b, a in ((gains.k1, gains.k0), (gains.c1, gains.c0)))
-                and abs(1 - gains.q0 * T) < 1.0)
+        return (
+            all(_sampled_radius(b, a, T) < 1.0 for b, a in ((gains.k1, gains.k0), (gains.c1, gains.c0)))
+            and abs(1 - gains.q0 * T) < 1.0
+        )
 
     lo, hi = 0.0, 10.0 / max(gains.k1, gains.c1, gains.q0, math.sqrt(max(gains.k0, gains.c0)), 1e-9)
     if stable(hi):
@@ -139,17 +150,23 @@ def estimate_run_bytes(n: int, output_points: int, metric_points: int, *, compil
     """
     kind = "compiled" if compiled else "numpy"
     rows = min(output_points * n, _CSV_ROWS)
-    return ((_BASE_COMPILED if compiled else _BASE_NUMPY) + rows * _BYTES_PER_CSV_ROW
-            + output_points * (n * _BYTES_PER_OUTPUT[kind] + 6 * 8)
-            + metric_points * (n * _BYTES_PER_METRIC[kind] + 6 * 8))
+    return (
+        (_BASE_COMPILED if compiled else _BASE_NUMPY)
+        + rows * _BYTES_PER_CSV_ROW
+        + output_points * (n * _BYTES_PER_OUTPUT[kind] + 6 * 8)
+        + metric_points * (n * _BYTES_PER_METRIC[kind] + 6 * 8)
+    )
 
 
 def estimate_output_bytes(n: int, output_points: int, metric_points: int) -> dict[str, float]:
     """What a run's data files take on disk (bytes): ``timeseries.csv`` (one row per robot and output point)
     and ``result.npz`` (the output arrays and the metric samples)."""
-    return {"timeseries.csv": float(output_points * n * _CSV_ROW_BYTES),
-            "result.npz": float(output_points * (n * _NPZ_BYTES_PER_OUTPUT + 6 * 8)
-                                + metric_points * (n * _NPZ_BYTES_PER_METRIC + 4 * 8))}
+    return {
+        "timeseries.csv": float(output_points * n * _CSV_ROW_BYTES),
+        "result.npz": float(
+            output_points * (n * _NPZ_BYTES_PER_OUTPUT + 6 * 8) + metric_points * (n * _NPZ_BYTES_PER_METRIC + 4 * 8)
+        ),
+    }
 
 
 def run_points(method: str, t_final: float, *, dt: float, output_dt: float, control_period: float) -> tuple[int, int]:
@@ -172,12 +189,15 @@ def run_points(method: str, t_final: float, *, dt: float, output_dt: float, cont
 def check_memory(estimate: float, limit_gb: float, what: str, fix: str) -> None:
     """Refuse (InputError) when ``estimate`` bytes exceed ``limit_gb``."""
     if estimate > limit_gb * 1e9:
-        raise InputError(f"{what} needs about {format_bytes(estimate)} of memory, above the limit of "
-                         f"{limit_gb:g} GB (simulation.memory_limit); {fix}")
+        raise InputError(
+            f"{what} needs about {format_bytes(estimate)} of memory, above the limit of "
+            f"{limit_gb:g} GB (simulation.memory_limit); {fix}"
+        )
 
 
-def check_run(controller, settings: SimulationSettings | None = None, *, compiled: bool = True,
-              **overrides) -> list[str]:
+def check_run(
+    controller, settings: SimulationSettings | None = None, *, compiled: bool = True, **overrides
+) -> list[str]:
     """Refuse settings that cannot give a meaningful run; return notes on the adjusted ones.
 
     Parameters
@@ -214,8 +234,10 @@ def check_run(controller, settings: SimulationSettings | None = None, *, compile
 
     def within_horizon(name, value, what):
         if value > t_final * (1 + GRID_SLACK):
-            raise InputError(f"simulation.{name} = {value:g} s is longer than the horizon simulation.t_final = "
-                             f"{t_final:g} s ({what}); choose simulation.{name} <= {t_final:g}")
+            raise InputError(
+                f"simulation.{name} = {value:g} s is longer than the horizon simulation.t_final = "
+                f"{t_final:g} s ({what}); choose simulation.{name} <= {t_final:g}"
+            )
 
     positive("output_dt", output_dt)
     within_horizon("output_dt", output_dt, "no output between the start and the end")
@@ -226,19 +248,24 @@ def check_run(controller, settings: SimulationSettings | None = None, *, compile
         steps = step_count(t_final, dt)
         h = t_final / steps
         if abs(h - dt) > GRID_SLACK * dt:
-            notes.append(f"simulation.dt = {dt:g} s does not divide t_final = {t_final:g} s: the step is "
-                         f"{h:.6g} s ({steps} steps)")
+            notes.append(
+                f"simulation.dt = {dt:g} s does not divide t_final = {t_final:g} s: the step is "
+                f"{h:.6g} s ({steps} steps)"
+            )
         if _positive_gains(gains):
             h_max = rk4_stable_step(gains)
             if h > h_max:
                 raise InputError(
                     f"simulation.dt = {dt:g} s is beyond RK4's stability bound {h_max:.3g} s for these gains "
                     "(the error dynamics' eigenvalues of eqs. (10)-(12) and eta4's -q0); choose simulation.dt "
-                    f"<= {h_max / 10:.2g} for an accurate run")
+                    f"<= {h_max / 10:.2g} for an accurate run"
+                )
         every = max(1, int(round(output_dt / h))) if output_dt >= h else 1
         if output_dt >= h and abs(every * h - output_dt) > 1e-6 * output_dt:
-            notes.append(f"simulation.output_dt = {output_dt:g} s is not a multiple of the step {h:.6g} s: "
-                         f"outputs every {every} steps ({every * h:.6g} s)")
+            notes.append(
+                f"simulation.output_dt = {output_dt:g} s is not a multiple of the step {h:.6g} s: "
+                f"outputs every {every} steps ({every * h:.6g} s)"
+            )
     elif method in ("sampled", "physics"):
         positive("control_period", control_period)
         within_horizon("control_period", control_period, "not a single control period inside the run")
@@ -248,14 +275,22 @@ def check_run(controller, settings: SimulationSettings | None = None, *, compile
                 raise InputError(
                     f"simulation.control_period = {control_period:g} s is beyond the stability bound {t_max:.3g} s "
                     "of the sampled loop for these gains (linearised error dynamics with the input held); choose "
-                    f"simulation.control_period <= {t_max / 5:.2g}")
+                    f"simulation.control_period <= {t_max / 5:.2g}"
+                )
         sub = step_count(control_period, output_dt)
         if abs(control_period / sub - output_dt) > 1e-6 * output_dt and output_dt < control_period:
-            notes.append(f"simulation.output_dt = {output_dt:g} s does not divide the control period "
-                         f"{control_period:g} s: outputs every {control_period / sub:.6g} s ({sub} per period)")
-    output_points, metric_points = run_points(method, t_final, dt=dt, output_dt=output_dt,
-                                              control_period=control_period)
+            notes.append(
+                f"simulation.output_dt = {output_dt:g} s does not divide the control period "
+                f"{control_period:g} s: outputs every {control_period / sub:.6g} s ({sub} per period)"
+            )
+    output_points, metric_points = run_points(
+        method, t_final, dt=dt, output_dt=output_dt, control_period=control_period
+    )
     estimate = estimate_run_bytes(n, output_points, metric_points, compiled=compiled)
-    check_memory(estimate, memory_limit, f"this run ({n} robots, {output_points} output points)",
-                 "raise simulation.output_dt, shorten simulation.t_final or raise simulation.memory_limit")
+    check_memory(
+        estimate,
+        memory_limit,
+        f"this run ({n} robots, {output_points} output points)",
+        "raise simulation.output_dt, shorten simulation.t_final or raise simulation.memory_limit",
+    )
     return notes

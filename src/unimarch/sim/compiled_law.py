@@ -73,20 +73,25 @@ class CompiledLaw:
         c = controller.commutation
         self.times = np.asarray(times, dtype=float)
         self.table = path_table(path, self.times, c.theta_reading, c.eta4_reading)
-        self.order = np.array(f.order, dtype=np.int64)               # parents before their followers
+        self.order = np.array(f.order, dtype=np.int64)  # parents before their followers
         rank = np.empty(f.n, dtype=np.int64)
         rank[self.order] = np.arange(f.n)
         parents = np.array(f.parents, dtype=np.int64)[self.order]
         leader = parents < 0
-        self.parent = np.where(leader, self.order, parents)          # the leader reads itself (never used)
+        self.parent = np.where(leader, self.order, parents)  # the leader reads itself (never used)
         every = agents_for(controller)
         agents = [every[k] for k in self.order]
-        self.step = HostedStep(Law(controller.law), controller.gains, c, leader=leader,
-                               parent_row=np.where(leader, -1, rank[np.maximum(parents, 0)]),
-                               offset=np.array([a.offset for a in agents], dtype=float),
-                               required=[a.required for a in agents])
+        self.step = HostedStep(
+            Law(controller.law),
+            controller.gains,
+            c,
+            leader=leader,
+            parent_row=np.where(leader, -1, rank[np.maximum(parents, 0)]),
+            offset=np.array([a.offset for a in agents], dtype=float),
+            required=[a.required for a in agents],
+        )
         self.active = np.ones(f.n, dtype=bool)
-        self._unused = np.full((f.n, 2), np.nan)   # every parent is hosted: its z', z'' are read in the step
+        self._unused = np.full((f.n, 2), np.nan)  # every parent is hosted: its z', z'' are read in the step
 
     def control(self, state: np.ndarray, mode: np.ndarray, row: int) -> np.ndarray:
         """Every robot's ``[u, w]`` ``(n, 2)`` at ``times[row]`` (array order, as ``GroupController.control``).
@@ -115,15 +120,18 @@ class CompiledLaw:
         o = self.order
         st = np.ascontiguousarray(state[o], dtype=float)
         pred = np.ascontiguousarray(state[self.parent][:, [X, Y]])
-        got, _, _, missing = self.step(st, np.asarray(mode, np.int8)[o], self.active, pred, self._unused,
-                                       self._unused, self.table, row)
+        got, _, _, missing = self.step(
+            st, np.asarray(mode, np.int8)[o], self.active, pred, self._unused, self._unused, self.table, row
+        )
         inputs = np.empty((o.size, 2))
         inputs[o] = got
         bad = 0 if missing is None else int(np.bitwise_or.reduce(missing))
         if bad or not np.all(np.isfinite(inputs)):
-            self._reference(state, mode, row)   # raises the reference's error
-            raise InputError(f"the compiled law gave a non-finite input where the numpy law did not (missing-signal "
-                             f"bits {bad}); set simulation.engine = 'numpy'")
+            self._reference(state, mode, row)  # raises the reference's error
+            raise InputError(
+                f"the compiled law gave a non-finite input where the numpy law did not (missing-signal "
+                f"bits {bad}); set simulation.engine = 'numpy'"
+            )
         return inputs
 
     def _reference(self, state, mode, row) -> None:

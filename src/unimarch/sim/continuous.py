@@ -34,11 +34,11 @@ from .result import (
 )
 from .settings import step_count
 
-__all__ = ["simulate_continuous", "output_grid", "settle_modes", "SLIDING_ADVICE", "SlidingError",
-           "hysteresis_fix"]
+__all__ = ["simulate_continuous", "output_grid", "settle_modes", "SLIDING_ADVICE", "SlidingError", "hysteresis_fix"]
 
-SLIDING_ADVICE = ("set controller.delta_exit > controller.delta (hysteresis), or simulate with "
-                  "simulation.method = 'sampled' or 'rk4'")
+SLIDING_ADVICE = (
+    "set controller.delta_exit > controller.delta (hysteresis), or simulate with simulation.method = 'sampled' or 'rk4'"
+)
 #: Gauss-Legendre nodes on [-1, 1] of the per-step quadrature of J (exact to degree 7 on the dense output).
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(4)
 #: A robot that switches this often within CHATTER_WINDOW seconds chatters (switch times piling up).
@@ -57,8 +57,10 @@ class SlidingError(SimulationError):
 
     def __init__(self, message: str, delta: float) -> None:
         super().__init__(message)
-        self.fixes = ((("controller.delta_exit", hysteresis_fix(delta)), "hysteresis, still continuous time"),
-                      (("simulation.method", "sampled"), "the experiment's sampled-data loop"))
+        self.fixes = (
+            (("controller.delta_exit", hysteresis_fix(delta)), "hysteresis, still continuous time"),
+            (("simulation.method", "sampled"), "the experiment's sampled-data loop"),
+        )
 
 
 def output_grid(t_final: float, dt: float) -> np.ndarray:
@@ -79,8 +81,9 @@ def _speed_rates(controller, path, t, state, mode) -> np.ndarray:
     return np.sign(state[:, XI]) * inputs[:, 0]
 
 
-def settle_modes(controller, path, t: float, state: np.ndarray, mode: np.ndarray, fired: np.ndarray,
-                 tol: float) -> np.ndarray:
+def settle_modes(
+    controller, path, t: float, state: np.ndarray, mode: np.ndarray, fired: np.ndarray, tol: float
+) -> np.ndarray:
     """The modes of rule (16) at an event instant ``t``, for every robot at once.
 
     ``fired`` marks the robots whose event stopped the solver (``solve_ivp`` reports only the first of
@@ -92,7 +95,7 @@ def settle_modes(controller, path, t: float, state: np.ndarray, mode: np.ndarray
     """
     comm = controller.commutation
     mode = mode.copy()
-    if comm is None:   # a law without rule (16)
+    if comm is None:  # a law without rule (16)
         return mode
     xi = np.abs(state[:, XI])
     flipped = np.zeros(mode.shape, dtype=int)
@@ -113,7 +116,8 @@ def settle_modes(controller, path, t: float, state: np.ndarray, mode: np.ndarray
             raise SlidingError(
                 f"robot R{paper_number(k)} slides on |xi| = delta = {comm.delta:g} m/s at t = {t:.6g} s: its "
                 "marching law drives |xi| below delta and eta4 drives it back above, so rule (16) would switch "
-                f"infinitely often (it has no solution there in continuous time); {SLIDING_ADVICE}", comm.delta
+                f"infinitely often (it has no solution there in continuous time); {SLIDING_ADVICE}",
+                comm.delta,
             )
         mode[flip] = np.where(mode[flip] == Mode.MARCHING, Mode.ETA4, Mode.MARCHING)
     raise SlidingError(f"the modes of rule (16) do not settle at t = {t:.6g} s; {SLIDING_ADVICE}", comm.delta)
@@ -123,14 +127,16 @@ def _check_chatter(switches, max_switches: int, delta: float) -> None:
     if len(switches) > max_switches:
         raise SlidingError(
             f"more than {max_switches} mode switches by t = {switches[-1].t:.6g} s; the commutation chatters; "
-            + SLIDING_ADVICE, delta
+            + SLIDING_ADVICE,
+            delta,
         )
     last = switches[-1]
-    same = [ev.t for ev in switches[-4 * CHATTER_SWITCHES:] if ev.robot == last.robot]
+    same = [ev.t for ev in switches[-4 * CHATTER_SWITCHES :] if ev.robot == last.robot]
     if len(same) >= CHATTER_SWITCHES and same[-1] - same[-CHATTER_SWITCHES] < CHATTER_WINDOW:
         raise SlidingError(
             f"robot R{paper_number(last.robot)} switched {CHATTER_SWITCHES} times within {CHATTER_WINDOW:g} s "
-            f"by t = {last.t:.9g} s (chattering on |xi| = delta); {SLIDING_ADVICE}", delta
+            f"by t = {last.t:.9g} s (chattering on |xi| = delta); {SLIDING_ADVICE}",
+            delta,
         )
 
 
@@ -143,7 +149,7 @@ def _check_rule_16(controller, segments, tol: float) -> None:
         inner = ts[ts > a] if ts.size > 1 else ts
         if inner.size == 0:
             continue
-        xi = np.abs(dense(inner)[XI::4])      # (n, points)
+        xi = np.abs(dense(inner)[XI::4])  # (n, points)
         eta4 = (seg_mode == Mode.ETA4)[:, None]
         above = eta4 & (xi > comm.delta_exit + tol)
         below = ~eta4 & (xi < comm.delta - tol)
@@ -166,7 +172,7 @@ def _samples(controller, path, segments, t_final: float, wheel_limit=None) -> Me
             continue
         lo, hi = ts[:-1], ts[1:]
         half = (hi - lo) / 2
-        nodes = (lo + half)[:, None] + half[:, None] * _GL_NODES                  # (steps, 4)
+        nodes = (lo + half)[:, None] + half[:, None] * _GL_NODES  # (steps, 4)
         t_seg = np.concatenate([lo[:, None], nodes], axis=1).ravel()
         w_seg = np.concatenate([np.zeros((lo.size, 1)), half[:, None] * _GL_WEIGHTS], axis=1).ravel()
         times.append(t_seg)
@@ -254,6 +260,7 @@ def _limited_rhs(controller, path, wheel_limit, t_final: float):
 
 def _limit_event(excess, k: int, saturated: bool):
     """The event of robot ``k``'s next crossing of the wheel limit (up when unsaturated, down when saturated)."""
+
     def event(t, y, mode, _sat):
         return float(excess(t, y, mode)[k])
 
@@ -278,16 +285,17 @@ def _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol,
     limit_flips = 0
     segments, switches = [], []
     t, y = 0.0, x0.ravel()
-    idle = 0   # consecutive events that switched nobody: the solver would stop at the same place again
-    watched = n if comm is not None else 0   # robots whose rule-(16) crossings are events
+    idle = 0  # consecutive events that switched nobody: the solver would stop at the same place again
+    watched = n if comm is not None else 0  # robots whose rule-(16) crossings are events
     while t < t_final:
         events = [_switch_event(comm, k, mode, y) for k in range(watched)] + [_diverged]
         args = (mode.copy(),)
         if sat is not None:
             events += [_limit_event(excess, k, bool(sat[k])) for k in range(n)]
             args = (mode.copy(), sat.copy())
-        sol = solve_ivp(rhs, (t, t_final), y, method="DOP853", rtol=rtol, atol=atol, events=events,
-                        dense_output=True, args=args)
+        sol = solve_ivp(
+            rhs, (t, t_final), y, method="DOP853", rtol=rtol, atol=atol, events=events, dense_output=True, args=args
+        )
         if sol.status == -1 or not np.all(np.isfinite(sol.y[:, -1])):
             check_bounded(float(sol.t[-1]), sol.y[:, -1].reshape(n, 4))
             raise SimulationError(f"the ODE solver failed at t = {sol.t[-1]:.6g} s: {sol.message}")
@@ -311,12 +319,16 @@ def _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol,
             limit_flips += int(hit.sum())
             flipped = bool(hit.any())
             if limit_flips > max_switches:
-                raise SimulationError(f"more than {max_switches} crossings of the wheel limit by t = "
-                                      f"{t_event:.6g} s; simulate with simulation.method = 'rk4' or 'sampled'")
+                raise SimulationError(
+                    f"more than {max_switches} crossings of the wheel limit by t = "
+                    f"{t_event:.6g} s; simulate with simulation.method = 'rk4' or 'sampled'"
+                )
         idle = 0 if (np.any(new != mode) or flipped) else idle + 1
         if idle > 3:
-            raise SimulationError(f"internal error: the events of rule (16) stop the solver at t = {t_event:.6g} s "
-                                  "without a switch; please report this scenario")
+            raise SimulationError(
+                f"internal error: the events of rule (16) stop the solver at t = {t_event:.6g} s "
+                "without a switch; please report this scenario"
+            )
         switches.extend(switch_events(t_event, mode, new))
         mode = new
         if switches:
@@ -339,8 +351,9 @@ def _on_grid(segments, grid: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray
     return states, modes
 
 
-def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None,
-                        wheel_limit=None):
+def simulate_continuous(
+    controller, path, x0, t_final, output_dt, rtol, atol, max_switches, fast_rhs=None, wheel_limit=None
+):
     """Integrate the switched closed loop; ``fast_rhs`` is a compiled right-hand side of the same vector
     field (:func:`unimarch.sim.batch.compiled_rhs`), None uses the numpy one. Events, switching and outputs
     are the same either way. ``wheel_limit`` (:class:`~unimarch.sim.testbed.WheelLimit`, numpy right-hand
@@ -353,8 +366,9 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
     else:
         rhs = _reference_rhs(controller, path, t_final) if fast_rhs is None else fast_rhs
     tol = _threshold_tolerance(controller.commutation, atol)
-    segments, switches, init_modes = _segments(controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol,
-                                               excess)
+    segments, switches, init_modes = _segments(
+        controller, path, rhs, x0, t_final, rtol, atol, max_switches, tol, excess
+    )
     _check_rule_16(controller, segments, tol)
     grid = output_grid(t_final, output_dt)
     states, modes = _on_grid(segments, grid, controller.n)
@@ -362,8 +376,19 @@ def simulate_continuous(controller, path, x0, t_final, output_dt, rtol, atol, ma
     inputs, _ = controller.control(states, modes, m, dm, ddm)
     realised = None
     if wheel_limit is not None:
-        realised = (wheel_limit.scale(states[..., XI], inputs[..., 1])[..., None]
-                    * np.stack([states[..., XI], inputs[..., 1]], axis=-1))
-    return SimulationResult.assemble(controller, path, grid, states, inputs, modes, init_modes, switches,
-                                     "continuous", samples=_samples(controller, path, segments, t_final, wheel_limit),
-                                     realised=realised)
+        realised = wheel_limit.scale(states[..., XI], inputs[..., 1])[..., None] * np.stack(
+            [states[..., XI], inputs[..., 1]], axis=-1
+        )
+    return SimulationResult.assemble(
+        controller,
+        path,
+        grid,
+        states,
+        inputs,
+        modes,
+        init_modes,
+        switches,
+        "continuous",
+        samples=_samples(controller, path, segments, t_final, wheel_limit),
+        realised=realised,
+    )

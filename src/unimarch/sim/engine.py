@@ -34,7 +34,7 @@ def compiled_step() -> tuple[bool, str]:
     """
     try:
         from .kernels import agent  # noqa: F401
-    except Exception as exc:   # numba is a core dependency; a broken install must still leave the reference
+    except Exception as exc:  # numba is a core dependency; a broken install must still leave the reference
         return False, f"the compiled step is unavailable ({type(exc).__name__}: {exc}); using the numpy laws"
     return True, ""
 
@@ -75,7 +75,7 @@ class HostedStep:
     def __init__(self, law, gains, commutation, *, leader, parent_row, offset, required) -> None:
         k, self._code, self._raw, self._gains = _common(law, gains, commutation)
         self._run = k.hosted_laws
-        self.signals = k.SIGNALS   # the signal names, in the order of the bits of ``missing``
+        self.signals = k.SIGNALS  # the signal names, in the order of the bits of ``missing``
         self.h = h = len(leader)
         self._leader = np.ascontiguousarray(leader, dtype=bool)
         self._needs = np.array([_bits(k, r) for r in required], dtype=np.int64)
@@ -109,16 +109,34 @@ class HostedStep:
             None, or per row the bits (order ``signals``) of needed signals that were nan.
         """
         sig, (pos, vel, acc) = self._sig, self._cols
-        sig[:, 0, pos:pos + 2] = pred_position
-        sig[:, 0, vel:vel + 2] = pred_velocity
-        sig[:, 0, acc:acc + 2] = pred_acceleration
+        sig[:, 0, pos : pos + 2] = pred_position
+        sig[:, 0, vel : vel + 2] = pred_velocity
+        sig[:, 0, acc : acc + 2] = pred_acceleration
         h = self.h
         inputs = np.empty((h, 2))
         accel = np.empty((h, 2))
         velocity = np.empty((h, 2))
         missing = np.empty(h, dtype=np.int64)
-        bad = self._run(self._code, self._raw, self._gains, table, row, state, mode, active, self._leader,
-                        self._needs, self._local, sig, self._offset, self._weight, inputs, accel, velocity, missing)
+        bad = self._run(
+            self._code,
+            self._raw,
+            self._gains,
+            table,
+            row,
+            state,
+            mode,
+            active,
+            self._leader,
+            self._needs,
+            self._local,
+            sig,
+            self._offset,
+            self._weight,
+            inputs,
+            accel,
+            velocity,
+            missing,
+        )
         return inputs, accel, velocity, (missing if bad else None)
 
 
@@ -142,11 +160,12 @@ class AgentStep:
         Their weights.
     """
 
-    def __init__(self, law, gains, commutation, *, leader: bool, required, neighbours: int, offsets=None,
-                 weights=None) -> None:
+    def __init__(
+        self, law, gains, commutation, *, leader: bool, required, neighbours: int, offsets=None, weights=None
+    ) -> None:
         k, self._code, self._raw, self._gains = _common(law, gains, commutation)
         self._kernel, self._run = k, k.agent_command
-        self.signals = k.SIGNALS   # the signal names, in the order of the bits of ``missing``
+        self.signals = k.SIGNALS  # the signal names, in the order of the bits of ``missing``
         self._leader = bool(leader)
         self._needs = _bits(k, required)
         self.d = d = max(int(neighbours), 1)
@@ -162,10 +181,23 @@ class AgentStep:
         sig = np.full((d, k.SIGNAL_COLUMNS), np.nan)
         for col, value in ((k.POS, pred_position), (k.VEL, pred_velocity), (k.ACC, pred_acceleration)):
             if value is not None:
-                sig[:, col:col + 2] = np.asarray(value, float).reshape(d, 2)
+                sig[:, col : col + 2] = np.asarray(value, float).reshape(d, 2)
         out = np.empty(4)
-        missing = self._run(self._code, self._leader, self._needs, np.ascontiguousarray(state, dtype=float).reshape(4),
-                            int(mode), sig, self._offset, self._weight, table, row, self._gains, self._raw, out)
+        missing = self._run(
+            self._code,
+            self._leader,
+            self._needs,
+            np.ascontiguousarray(state, dtype=float).reshape(4),
+            int(mode),
+            sig,
+            self._offset,
+            self._weight,
+            table,
+            row,
+            self._gains,
+            self._raw,
+            out,
+        )
         return out[:2], out[2:], missing
 
 

@@ -41,7 +41,7 @@ def peak_held_rotation(result, control_period: float) -> tuple[float, int, float
     """
     s = result.samples
     t, w = (s.t, s.w) if s is not None else (result.t, result.inputs[..., 1])
-    realised = getattr(result, "realised", None)   # a testbed run: what the robot does after its wheel limits
+    realised = getattr(result, "realised", None)  # a testbed run: what the robot does after its wheel limits
     if realised is not None:
         t, w = result.t, realised[..., 1]
     if w.size == 0:
@@ -71,9 +71,11 @@ def held_rotation_warning(result, control_period: float, limit: float = HELD_ROT
     rotation, robot, t = peak_held_rotation(result, control_period)
     if not rotation > limit:
         return None
-    return (f"R{paper_number(robot)}'s held input turns it {rotation:.3g} rad in one control period at "
-            f"t = {t:.4g} s (|w| = {rotation / control_period:.4g} rad/s held {control_period * 1e3:g} ms; more than "
-            f"{limit:g} rad per period): the sampled loop is far from the continuous design and J can differ a lot "
-            "from an rk4 run's (unimarch reproduce tabulates J against the period); use a smaller "
-            "simulation.control_period, or lower the peak |w| with wheel limits (robot.max_wheel_speed) or "
-            "hysteresis (controller.delta_exit > delta) and compare J with simulation.method = 'rk4'")
+    return (
+        f"R{paper_number(robot)}'s held input turns it {rotation:.3g} rad in one control period at "
+        f"t = {t:.4g} s (|w| = {rotation / control_period:.4g} rad/s held {control_period * 1e3:g} ms; more than "
+        f"{limit:g} rad per period): the sampled loop is far from the continuous design and J can differ a lot "
+        "from an rk4 run's (unimarch reproduce tabulates J against the period); use a smaller "
+        "simulation.control_period, or lower the peak |w| with wheel limits (robot.max_wheel_speed) or "
+        "hysteresis (controller.delta_exit > delta) and compare J with simulation.method = 'rk4'"
+    )

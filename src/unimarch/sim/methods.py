@@ -84,8 +84,9 @@ def method_named(name: str) -> Method:
     return METHODS[name]
 
 
-def _run_continuous(controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str,
-                    testbed=None, wheel_limit=None) -> SimulationResult:
+def _run_continuous(
+    controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str, testbed=None, wheel_limit=None
+) -> SimulationResult:
     from .continuous import simulate_continuous
 
     fast_rhs = None
@@ -94,33 +95,44 @@ def _run_continuous(controller, path, x0: np.ndarray, settings: SimulationSettin
 
         fast_rhs = compiled_rhs(controller, path)
         if fast_rhs is None and settings.engine == "numba":
-            raise InputError(f"simulation.engine = 'numba' with method 'continuous' needs a path of kind "
-                             f"{', '.join(PATH_CODES)}; got {path.kind!r} (use engine = 'auto' or 'numpy')")
+            raise InputError(
+                f"simulation.engine = 'numba' with method 'continuous' needs a path of kind "
+                f"{', '.join(PATH_CODES)}; got {path.kind!r} (use engine = 'auto' or 'numpy')"
+            )
     s = settings
-    return simulate_continuous(controller, path, x0, float(s.t_final), s.output_dt, s.rtol, s.atol,
-                               s.max_switches, fast_rhs, wheel_limit)
+    return simulate_continuous(
+        controller, path, x0, float(s.t_final), s.output_dt, s.rtol, s.atol, s.max_switches, fast_rhs, wheel_limit
+    )
 
 
-def _run_rk4(controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str,
-             testbed=None, wheel_limit=None) -> SimulationResult:
+def _run_rk4(
+    controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str, testbed=None, wheel_limit=None
+) -> SimulationResult:
     if engine == "numba":
         from .batch import simulate_engine
 
         return simulate_engine(controller, path, x0, settings)
     from .rk4 import simulate_rk4
 
-    return simulate_rk4(controller, path, x0, float(settings.t_final), settings.dt, settings.output_dt,
-                        wheel_limit)
+    return simulate_rk4(controller, path, x0, float(settings.t_final), settings.dt, settings.output_dt, wheel_limit)
 
 
-def _run_sampled(controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str,
-                 testbed=None) -> SimulationResult:
+def _run_sampled(
+    controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str, testbed=None
+) -> SimulationResult:
     s = settings
-    if testbed is not None:   # always the numpy testbed loop
+    if testbed is not None:  # always the numpy testbed loop
         from .testbed_loop import simulate_testbed
 
-        return simulate_testbed(controller, path, x0, float(s.t_final), control_period=s.control_period,
-                                output_dt=s.output_dt, testbed=testbed)
+        return simulate_testbed(
+            controller,
+            path,
+            x0,
+            float(s.t_final),
+            control_period=s.control_period,
+            output_dt=s.output_dt,
+            testbed=testbed,
+        )
     if engine == "numba":
         from .batch import simulate_engine
 
@@ -130,19 +142,31 @@ def _run_sampled(controller, path, x0: np.ndarray, settings: SimulationSettings,
     return simulate_sampled(controller, path, x0, float(s.t_final), s.control_period, s.output_dt)
 
 
-def _run_physics(controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str,
-                 testbed=None) -> SimulationResult:
+def _run_physics(
+    controller, path, x0: np.ndarray, settings: SimulationSettings, *, engine: str, testbed=None
+) -> SimulationResult:
     """The sampled loop against MuJoCo robots (:mod:`.physics.loop`; MuJoCo imported by the plant only)."""
     from .physics.loop import simulate_physics
 
     if settings.physics is None:
-        raise InputError("simulation.method = 'physics' needs the robots' physical parameters: a [robot] table "
-                         "(robot.preset = 'ysr-a-assumed', or docs/physics.md), or simulate(..., physics=...)")
+        raise InputError(
+            "simulation.method = 'physics' needs the robots' physical parameters: a [robot] table "
+            "(robot.preset = 'ysr-a-assumed', or docs/physics.md), or simulate(..., physics=...)"
+        )
     s = settings
     # the loop is the numpy testbed loop (engine is "numpy" for every testbed); its law runs compiled as the
     # engine asked for allows (simulation.engine)
-    return simulate_physics(controller, path, x0, float(s.t_final), control_period=s.control_period,
-                            output_dt=s.output_dt, testbed=testbed, physics=s.physics, engine=s.engine)
+    return simulate_physics(
+        controller,
+        path,
+        x0,
+        float(s.t_final),
+        control_period=s.control_period,
+        output_dt=s.output_dt,
+        testbed=testbed,
+        physics=s.physics,
+        engine=s.engine,
+    )
 
 
 register_method(Method("continuous", _run_continuous, engines=("numpy", "numba")))

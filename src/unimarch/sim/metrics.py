@@ -34,9 +34,18 @@ from ..model.unicycle import DifferentialDrive, wheel_speeds
 from .result import SimulationResult
 
 __all__ = [
-    "error_norms", "total_error", "J_integral", "J_normalized", "orientation_differences",
-    "orientation_spread", "settling_time", "compute_metrics", "METRIC_DESCRIPTIONS", "proximity",
-    "realised_motion", "wheel_speed_peaks",
+    "error_norms",
+    "total_error",
+    "J_integral",
+    "J_normalized",
+    "orientation_differences",
+    "orientation_spread",
+    "settling_time",
+    "compute_metrics",
+    "METRIC_DESCRIPTIONS",
+    "proximity",
+    "realised_motion",
+    "wheel_speed_peaks",
 ]
 
 #: The metrics vocabulary: every key :func:`compute_metrics` returns (and the compiled engine's
@@ -66,7 +75,7 @@ METRIC_DESCRIPTIONS = {
     "peak_wheel_speed_left": "peak realised left-wheel speed per robot (rad/s)",
     "peak_commanded_wheel_speed": "peak wheel speed the commanded (xi, w) would need, per robot (rad/s)",
     "proximity": "closest approach of two robots (m, pair, time) and, with a robot radius, the contacts: time "
-                 "closer than 2 radius (s) and the first contact (see the Proximity section)",
+    "closer than 2 radius (s) and the first contact (see the Proximity section)",
 }
 
 
@@ -106,8 +115,7 @@ def _sampled(result: SimulationResult):
     s = result.samples
     if s is not None:
         return s.t, s.total_error, s.xi, s.u, s.w
-    return (result.t, total_error(result), result.states[..., 2], result.inputs[..., 0],
-            result.inputs[..., 1])
+    return (result.t, total_error(result), result.states[..., 2], result.inputs[..., 0], result.inputs[..., 1])
 
 
 def realised_motion(result: SimulationResult) -> tuple[np.ndarray, np.ndarray] | None:
@@ -209,11 +217,11 @@ def orientation_spread(theta) -> float:
         return 0.0
     if not np.all(np.isfinite(theta)):
         return float("nan")
-    circle = np.sort(np.mod(theta, 2.0 * np.pi))   # positions on [0, 2 pi), sorted
+    circle = np.sort(np.mod(theta, 2.0 * np.pi))  # positions on [0, 2 pi), sorted
     order = np.argsort(np.mod(theta, 2.0 * np.pi), kind="stable")
     at = np.searchsorted(circle, np.mod(circle + np.pi, 2.0 * np.pi))
     best = 0.0
-    for shift in (-1, 0):   # the sorted neighbours of each antipode, circularly
+    for shift in (-1, 0):  # the sorted neighbours of each antipode, circularly
         j = order[(at + shift) % n]
         best = max(best, float(np.max(np.abs(wrap_angle(theta[order] - theta[j])))))
     return best
@@ -242,7 +250,7 @@ def proximity(result: SimulationResult, radius: float | None = None) -> dict:
     from .result import trapezoid_weights
 
     s = result.samples
-    if s is not None and s.min_distance is not None:   # the time each sample stands for: half its gaps
+    if s is not None and s.min_distance is not None:  # the time each sample stands for: half its gaps
         return proximity_summary(s.t, trapezoid_weights(s.t), s.min_distance, s.closest, radius)
     distance, pair = closest_pairs(result.states[..., :2])
     return proximity_summary(result.t, trapezoid_weights(result.t), distance, pair, radius)
@@ -272,7 +280,7 @@ def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = 
         ``peak_wheel_speed_left`` (rad/s, realised), and where a limit acted ``peak_commanded_wheel_speed``
         (the larger wheel of the commanded ``(xi, w)``).
     """
-    final_norms = np.linalg.norm(result.errors[-1], axis=-1)   # the last instant only: O(n) memory
+    final_norms = np.linalg.norm(result.errors[-1], axis=-1)  # the last instant only: O(n) memory
     t_s, total_s, xi_s, u_s, w_s = _sampled(result)
     metrics = {
         "law": result.law,
@@ -282,7 +290,7 @@ def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = 
         "leader": f"R{paper_number(result.formation.leader)}",
         "J_integral": J_integral(result),
         "J_normalized": J_normalized(result),
-        "final_formation_error": float(np.sqrt(np.sum(final_norms ** 2))),
+        "final_formation_error": float(np.sqrt(np.sum(final_norms**2))),
         "final_errors": final_norms.tolist(),
         "max_formation_error": float(np.max(total_s)),
         "settling_time_2pct": settling_time(total_s, t_s),
@@ -303,7 +311,7 @@ def compute_metrics(result: SimulationResult, robot: DifferentialDrive | None = 
         right, left = wheel_speed_peaks(result, robot)
         metrics["peak_wheel_speed_right"] = right.tolist()
         metrics["peak_wheel_speed_left"] = left.tolist()
-        if real is not None:   # a testbed's commanded set-point is its own record (its xi column is realised)
+        if real is not None:  # a testbed's commanded set-point is its own record (its xi column is realised)
             setpoint = getattr(result, "setpoint", None)
             cv, cw = (xi_s, w_s) if setpoint is None else (setpoint[..., 0], setpoint[..., 1])
             cr, cl = wheel_speeds(cv, cw, robot)

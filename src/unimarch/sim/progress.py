@@ -59,8 +59,9 @@ def run_progress(say, *, quiet: float | None = None, every: float | None = None)
     every : float, optional
         Seconds between lines (default :data:`EVERY_SECONDS`).
     """
-    return _Listening(say, float(QUIET_SECONDS if quiet is None else quiet),
-                      float(EVERY_SECONDS if every is None else every))
+    return _Listening(
+        say, float(QUIET_SECONDS if quiet is None else quiet), float(EVERY_SECONDS if every is None else every)
+    )
 
 
 class RunProgress:
@@ -89,8 +90,10 @@ class RunProgress:
         self.next = now + self.every
         done = t / self.t_final
         spent = now - self.start
-        self.say(f"{self.what}: t = {t:.3g} of {self.t_final:g} s ({100 * done:.0f} %), {_span(spent)} so far, "
-                 f"about {_span(spent * (1 - done) / done)} left")
+        self.say(
+            f"{self.what}: t = {t:.3g} of {self.t_final:g} s ({100 * done:.0f} %), {_span(spent)} so far, "
+            f"about {_span(spent * (1 - done) / done)} left"
+        )
 
 
 def _span(seconds: float) -> str:

@@ -15,7 +15,7 @@ __all__ = ["closest_pairs", "BRUTE_FORCE_ROBOTS", "proximity_summary"]
 
 #: Up to this many robots the pairs are computed all at once (n^2 / 2 distances per sample, vectorised).
 BRUTE_FORCE_ROBOTS = 48
-_CHUNK_ELEMENTS = 2_000_000   # samples x pairs per vectorised chunk (memory bound of the brute force)
+_CHUNK_ELEMENTS = 2_000_000  # samples x pairs per vectorised chunk (memory bound of the brute force)
 
 
 def closest_pairs(z: np.ndarray, *, method: str = "auto") -> tuple[np.ndarray, np.ndarray]:
@@ -51,11 +51,11 @@ def _pairs(z):
     pair = np.empty((K, 2), dtype=np.int64)
     step = max(1, _CHUNK_ELEMENTS // i.size)
     for a in range(0, K, step):
-        d = z[a:a + step, i] - z[a:a + step, j]
+        d = z[a : a + step, i] - z[a : a + step, j]
         d2 = np.einsum("kpc,kpc->kp", d, d)
         best = np.argmin(d2, axis=1)
-        dist[a:a + step] = np.sqrt(d2[np.arange(best.size), best])
-        pair[a:a + step, 0], pair[a:a + step, 1] = i[best], j[best]
+        dist[a : a + step] = np.sqrt(d2[np.arange(best.size), best])
+        pair[a : a + step, 0], pair[a : a + step, 1] = i[best], j[best]
     return dist, pair
 
 
@@ -74,8 +74,9 @@ def _tree(z):
     return dist, pair
 
 
-def proximity_summary(t: np.ndarray, weight: np.ndarray, distance: np.ndarray, pair: np.ndarray,
-                      radius: float | None) -> dict:
+def proximity_summary(
+    t: np.ndarray, weight: np.ndarray, distance: np.ndarray, pair: np.ndarray, radius: float | None
+) -> dict:
     """The closest approach over a run and, given a robot radius, the contacts (distance < 2 radius).
 
     ``weight`` are the samples' quadrature weights (the time each sample stands for); the time in contact
@@ -85,8 +86,11 @@ def proximity_summary(t: np.ndarray, weight: np.ndarray, distance: np.ndarray, p
     out: dict = {"min_distance": None, "min_distance_pair": None, "min_distance_t": None}
     if np.any(finite):
         k = int(np.argmin(np.where(finite, distance, np.inf)))
-        out.update(min_distance=float(distance[k]), min_distance_pair=[f"R{int(p) + 1}" for p in pair[k]],
-                   min_distance_t=float(t[k]))
+        out.update(
+            min_distance=float(distance[k]),
+            min_distance_pair=[f"R{int(p) + 1}" for p in pair[k]],
+            min_distance_t=float(t[k]),
+        )
     if radius is None:
         return out
     touching = finite & (distance < 2.0 * radius)

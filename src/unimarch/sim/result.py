@@ -11,8 +11,17 @@ from ..errors import SimulationError
 from ..model.formation import Formation, paper_number
 from ..model.switching import Mode
 
-__all__ = ["SwitchEvent", "MetricSamples", "SimulationResult", "DIVERGENCE_BOUND", "divergence_error",
-           "check_bounded", "switch_events", "trapezoid_weights", "METRIC_SUBSTEPS"]
+__all__ = [
+    "SwitchEvent",
+    "MetricSamples",
+    "SimulationResult",
+    "DIVERGENCE_BOUND",
+    "divergence_error",
+    "check_bounded",
+    "switch_events",
+    "trapezoid_weights",
+    "METRIC_SUBSTEPS",
+]
 
 #: Points per control period at which the sampled-data methods sample the metrics (independent of output_dt).
 METRIC_SUBSTEPS = 10
@@ -122,11 +131,17 @@ class MetricSamples:
         states = np.asarray(states, dtype=float)
         errors = formation.errors(states[..., :2], m)
         distance, pair = closest_pairs(states[..., :2])
-        return cls(t=np.asarray(t, dtype=float), weight=np.asarray(weight, dtype=float),
-                   total_error=np.sqrt(np.sum(errors * errors, axis=(-2, -1))), xi=states[..., 2].copy(),
-                   u=np.asarray(inputs[..., 0], dtype=float).copy(), w=np.asarray(inputs[..., 1], dtype=float).copy(),
-                   min_distance=distance, closest=pair,
-                   scale=None if scale is None else np.asarray(scale, dtype=float))
+        return cls(
+            t=np.asarray(t, dtype=float),
+            weight=np.asarray(weight, dtype=float),
+            total_error=np.sqrt(np.sum(errors * errors, axis=(-2, -1))),
+            xi=states[..., 2].copy(),
+            u=np.asarray(inputs[..., 0], dtype=float).copy(),
+            w=np.asarray(inputs[..., 1], dtype=float).copy(),
+            min_distance=distance,
+            closest=pair,
+            scale=None if scale is None else np.asarray(scale, dtype=float),
+        )
 
     @property
     def J_integral(self) -> float:
@@ -218,9 +233,22 @@ class SimulationResult:
     warnings: tuple[str, ...] = ()
 
     @classmethod
-    def assemble(cls, controller, path, t, states, inputs, modes, initial_modes, switches, method: str, *,
-                 path_terms=None, samples: MetricSamples | None = None,
-                 realised: np.ndarray | None = None) -> SimulationResult:
+    def assemble(
+        cls,
+        controller,
+        path,
+        t,
+        states,
+        inputs,
+        modes,
+        initial_modes,
+        switches,
+        method: str,
+        *,
+        path_terms=None,
+        samples: MetricSamples | None = None,
+        realised: np.ndarray | None = None,
+    ) -> SimulationResult:
         """The result of recorded arrays: adds the path terms, the desired positions (5) and errors (6).
 
         Parameters
@@ -260,10 +288,20 @@ class SimulationResult:
         formation = controller.formation
         desired = formation.desired_positions(states[..., :2], path_terms[:, 0])
         return cls(
-            t=t, states=states, inputs=inputs, modes=modes.astype(np.int8, copy=False), path=path_terms,
-            desired=desired, errors=states[..., :2] - desired, initial_modes=initial_modes.astype(np.int8),
-            switches=tuple(switches), formation=formation, law=str(controller.law), method=method,
-            samples=samples, realised=realised,
+            t=t,
+            states=states,
+            inputs=inputs,
+            modes=modes.astype(np.int8, copy=False),
+            path=path_terms,
+            desired=desired,
+            errors=states[..., :2] - desired,
+            initial_modes=initial_modes.astype(np.int8),
+            switches=tuple(switches),
+            formation=formation,
+            law=str(controller.law),
+            method=method,
+            samples=samples,
+            realised=realised,
         )
 
     @property

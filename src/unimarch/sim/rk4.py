@@ -40,7 +40,7 @@ def simulate_rk4(controller, path, x0, t_final, dt, output_dt, wheel_limit=None)
     switches: list[SwitchEvent] = []
     s = x0.copy()
     ts, ss, us, ms = [], [], [], []
-    all_s, all_u = [], []   # every step: the metric samples
+    all_s, all_u = [], []  # every step: the metric samples
     progress = RunProgress("rk4 on the numpy reference", t_final)
     for k in range(steps + 1):
         t = k * h
@@ -66,10 +66,19 @@ def simulate_rk4(controller, path, x0, t_final, dt, output_dt, wheel_limit=None)
     if wheel_limit is not None:
         scale = wheel_limit.scale(all_s[..., XI], all_u[..., 1])
         realised = wheel_limit.scale(ss[..., XI], us[..., 1])[..., None] * np.stack([ss[..., XI], us[..., 1]], -1)
-    samples = MetricSamples.of(controller.formation, t_all, trapezoid_weights(t_all), all_s,
-                               all_u, path.evaluate(t_all)[0], scale=scale)
+    samples = MetricSamples.of(
+        controller.formation, t_all, trapezoid_weights(t_all), all_s, all_u, path.evaluate(t_all)[0], scale=scale
+    )
     return SimulationResult.assemble(
-        controller, path, np.array(ts), ss, us, np.array(ms), init_modes,
-        switches, "rk4", samples=samples, realised=realised)
-
-
+        controller,
+        path,
+        np.array(ts),
+        ss,
+        us,
+        np.array(ms),
+        init_modes,
+        switches,
+        "rk4",
+        samples=samples,
+        realised=realised,
+    )

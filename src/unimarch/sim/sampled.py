@@ -43,7 +43,7 @@ def simulate_sampled(controller, path, x0, t_final, control_period, output_dt):
     ts, ss, us, ms = [], [], [], []
     frac = np.arange(sub) / sub
     qfrac = np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS
-    qt, qs, qu = [], [], []   # the metric samples: METRIC_SUBSTEPS points per period, whatever output_dt
+    qt, qs, qu = [], [], []  # the metric samples: METRIC_SUBSTEPS points per period, whatever output_dt
     progress = RunProgress("sampled on the numpy reference", t_final)
     for k in range(samples):
         t = k * control_period
@@ -70,8 +70,18 @@ def simulate_sampled(controller, path, x0, t_final, control_period, output_dt):
     ts.append(t_final), ss.append(s), us.append(inputs), ms.append(new)
     qt.append(t_final), qs.append(s), qu.append(inputs)
     qt = np.array(qt)
-    samples = MetricSamples.of(controller.formation, qt, trapezoid_weights(qt), np.array(qs), np.array(qu),
-                               path.evaluate(qt)[0])
+    samples = MetricSamples.of(
+        controller.formation, qt, trapezoid_weights(qt), np.array(qs), np.array(qu), path.evaluate(qt)[0]
+    )
     return SimulationResult.assemble(
-        controller, path, np.array(ts), np.array(ss), np.array(us), np.array(ms), init_modes,
-        switches, "sampled", samples=samples)
+        controller,
+        path,
+        np.array(ts),
+        np.array(ss),
+        np.array(us),
+        np.array(ms),
+        init_modes,
+        switches,
+        "sampled",
+        samples=samples,
+    )

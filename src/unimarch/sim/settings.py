@@ -6,8 +6,15 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-__all__ = ["ENGINES", "SimulationSettings", "DEFAULTS", "GRID_SLACK", "step_count", "DEFAULT_MEMORY_LIMIT_GB",
-           "with_overrides"]
+__all__ = [
+    "ENGINES",
+    "SimulationSettings",
+    "DEFAULTS",
+    "GRID_SLACK",
+    "step_count",
+    "DEFAULT_MEMORY_LIMIT_GB",
+    "with_overrides",
+]
 
 #: Runs estimated to need more memory than this (GB) are refused; ``simulation.memory_limit`` overrides it.
 DEFAULT_MEMORY_LIMIT_GB = 4.0
@@ -80,8 +87,9 @@ class SimulationSettings:
 DEFAULTS = SimulationSettings()
 
 
-def with_overrides(settings: SimulationSettings | None, where: str, t_final: float | None = None,
-                   **overrides) -> SimulationSettings:
+def with_overrides(
+    settings: SimulationSettings | None, where: str, t_final: float | None = None, **overrides
+) -> SimulationSettings:
     """``settings`` (default :data:`DEFAULTS`) with ``t_final`` (when not None) and the named fields replaced.
 
     Parameters
@@ -109,8 +117,9 @@ def with_overrides(settings: SimulationSettings | None, where: str, t_final: flo
 
     settings = DEFAULTS if settings is None else settings
     if not isinstance(settings, SimulationSettings):
-        raise TypeError(f"{where}: settings must be a unimarch.sim.settings.SimulationSettings; "
-                        f"got {type(settings).__name__}")
+        raise TypeError(
+            f"{where}: settings must be a unimarch.sim.settings.SimulationSettings; got {type(settings).__name__}"
+        )
     names = [f.name for f in dataclasses.fields(SimulationSettings)]
     for key in overrides:
         if key not in names:

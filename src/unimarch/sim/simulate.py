@@ -28,8 +28,16 @@ from .methods import METHODS, method_named
 from .result import DIVERGENCE_BOUND, SimulationResult
 from .settings import DEFAULTS, ENGINES, SimulationSettings, step_count, with_overrides
 
-__all__ = ["simulate", "METHODS", "ENGINES", "resolve_engine", "check_initial_state", "step_rate_chatter",
-           "output_spacing", "output_grid_note"]
+__all__ = [
+    "simulate",
+    "METHODS",
+    "ENGINES",
+    "resolve_engine",
+    "check_initial_state",
+    "step_rate_chatter",
+    "output_spacing",
+    "output_grid_note",
+]
 
 
 def check_initial_state(controller: GroupController, x0) -> np.ndarray:
@@ -44,14 +52,24 @@ def check_initial_state(controller: GroupController, x0) -> np.ndarray:
     if bad.size:
         k, c = bad[0]
         field = ("x", "y", "xi", "theta")[c]
-        raise InputError(f"robots[{k + 1}].{field} = {float(x0[k, c])!r} must be finite and below "
-                         f"{DIVERGENCE_BOUND:g} in magnitude (the bound beyond which a run counts as diverged)")
+        raise InputError(
+            f"robots[{k + 1}].{field} = {float(x0[k, c])!r} must be finite and below "
+            f"{DIVERGENCE_BOUND:g} in magnitude (the bound beyond which a run counts as diverged)"
+        )
     return x0
 
 
-def simulate(controller: GroupController, path: ReferencePath, x0, t_final: float | None = None, *,
-             settings: SimulationSettings = DEFAULTS, testbed=None, wheel_limit=None,
-             **overrides) -> SimulationResult:
+def simulate(
+    controller: GroupController,
+    path: ReferencePath,
+    x0,
+    t_final: float | None = None,
+    *,
+    settings: SimulationSettings = DEFAULTS,
+    testbed=None,
+    wheel_limit=None,
+    **overrides,
+) -> SimulationResult:
     """Simulate the closed loop (3) under the controller's law, (7), (8) or (9) with eta4 (15) by rule (16).
 
     Parameters
@@ -147,38 +165,49 @@ def simulate(controller: GroupController, path: ReferencePath, x0, t_final: floa
             raise InputError(f"wheel_limit must be a WheelLimit; got {wheel_limit!r}")
         if testbed is not None:
             raise InputError("give a testbed's wheel limit in its limits, not also as wheel_limit")
-        if method.testbed:   # the sampled-data loop's saturation is the testbed's: one model, one code
-            testbed = Testbed(robot=wheel_limit.robot,
-                              limits=RobotLimits(max_wheel_speed=wheel_limit.max_wheel_speed))
+        if method.testbed:  # the sampled-data loop's saturation is the testbed's: one model, one code
+            testbed = Testbed(robot=wheel_limit.robot, limits=RobotLimits(max_wheel_speed=wheel_limit.max_wheel_speed))
             wheel_limit = None
-    if testbed is not None:   # a testbed is always simulated by the numpy testbed loop
+    if testbed is not None:  # a testbed is always simulated by the numpy testbed loop
         if not method.testbed:
-            raise InputError(f"a testbed is simulated with simulation.method = "
-                             f"{' or '.join(repr(m.name) for m in METHODS.values() if m.testbed)} only; "
-                             f"got {method.name!r}")
+            raise InputError(
+                f"a testbed is simulated with simulation.method = "
+                f"{' or '.join(repr(m.name) for m in METHODS.values() if m.testbed)} only; "
+                f"got {method.name!r}"
+            )
         engine = "numpy"
     else:
         engine = resolve_engine(settings.engine, method.name, controller, wheel_limit)
     notes = check_run(controller, settings, compiled=engine == "numba")
-    result = method.run(controller, path, x0, settings, engine=engine, testbed=testbed,
-                        **({"wheel_limit": wheel_limit} if wheel_limit is not None else {}))
+    result = method.run(
+        controller,
+        path,
+        x0,
+        settings,
+        engine=engine,
+        testbed=testbed,
+        **({"wheel_limit": wheel_limit} if wheel_limit is not None else {}),
+    )
     notes += _limit_notes(settings.engine, wheel_limit, controller)
     notes += output_grid_note(result, settings.output_dt, notes)
     if method.name == "rk4" and controller.commutation is not None:
         notes += step_rate_chatter(result, t_final / step_count(t_final, settings.dt), controller.commutation.delta)
-    notes += (_graph_notes(controller, settings.engine, testbed, method.name)
-              + _baseline_notes(controller, settings.engine, testbed))
+    notes += _graph_notes(controller, settings.engine, testbed, method.name) + _baseline_notes(
+        controller, settings.engine, testbed
+    )
     if controller.avoidance is not None:
         notes += _avoidance_notes(settings.engine, testbed) + encounters(
-            result.t, result.states[..., :2], result.modes, controller.avoidance)
+            result.t, result.states[..., :2], result.modes, controller.avoidance
+        )
     warnings = []
     if method.name == "sampled":
         from .held_input import held_rotation_warning
 
         warnings = [w for w in [held_rotation_warning(result, settings.control_period)] if w]
     if notes or warnings:
-        result = dataclasses.replace(result, notes=result.notes + tuple(notes),
-                                     warnings=result.warnings + tuple(warnings))
+        result = dataclasses.replace(
+            result, notes=result.notes + tuple(notes), warnings=result.warnings + tuple(warnings)
+        )
     return result
 
 
@@ -210,8 +239,10 @@ def output_grid_note(result: SimulationResult, output_dt: float, notes=()) -> li
     if any("simulation.output_dt" in n for n in notes):
         return []
     where = "steps" if result.method == "rk4" else "sub-steps of the control period"
-    return [f"outputs every {used:.6g} s, not simulation.output_dt = {output_dt:g} s: {result.method} outputs fall on "
-            f"its {where} (scenario.toml records output_dt = {used:.6g})"]
+    return [
+        f"outputs every {used:.6g} s, not simulation.output_dt = {output_dt:g} s: {result.method} outputs fall on "
+        f"its {where} (scenario.toml records output_dt = {used:.6g})"
+    ]
 
 
 #: Switches of one robot at consecutive steps that make a run "chatter at the step rate".
@@ -247,20 +278,29 @@ def step_rate_chatter(result: SimulationResult, step: float, delta: float) -> li
             who.append(f"R{paper_number(k)} ({t.size} switches, {fast} within 2 steps of the previous)")
     if not who:
         return []
-    return [f"rule (16) chatters at the step rate ({step:g} s) for {', '.join(who)}: with one threshold it has "
-            "no continuous-time solution there (a sliding motion, docs/readings.md), which this fixed-step run "
-            "approximates; for an answer that does not depend on the step set controller.delta_exit > "
-            f"controller.delta (hysteresis, e.g. --set controller.delta_exit={hysteresis_fix(delta):g})"]
+    return [
+        f"rule (16) chatters at the step rate ({step:g} s) for {', '.join(who)}: with one threshold it has "
+        "no continuous-time solution there (a sliding motion, docs/readings.md), which this fixed-step run "
+        "approximates; for an answer that does not depend on the step set controller.delta_exit > "
+        f"controller.delta (hysteresis, e.g. --set controller.delta_exit={hysteresis_fix(delta):g})"
+    ]
 
 
 def _limit_notes(engine: str, wheel_limit, controller) -> list[str]:
     """Say that "auto" did not take the compiled engine because of the wheel limit."""
     import importlib.util
 
-    if (engine == "auto" and wheel_limit is not None and getattr(controller, "avoidance", None) is None
-            and controller.formation.is_tree and importlib.util.find_spec("numba") is not None):
-        return [f"the compiled engine has no wheel saturation: this run with a wheel limit of "
-                f"{wheel_limit.max_wheel_speed:g} rad/s ran on the numpy reference"]
+    if (
+        engine == "auto"
+        and wheel_limit is not None
+        and getattr(controller, "avoidance", None) is None
+        and controller.formation.is_tree
+        and importlib.util.find_spec("numba") is not None
+    ):
+        return [
+            f"the compiled engine has no wheel saturation: this run with a wheel limit of "
+            f"{wheel_limit.max_wheel_speed:g} rad/s ran on the numpy reference"
+        ]
     return []
 
 
@@ -278,12 +318,21 @@ def _graph_notes(controller, engine: str, testbed, method: str) -> list[str]:
     """Say that "auto" did not take the compiled engine for this formation graph, and why."""
     import importlib.util
 
-    if (engine == "auto" and testbed is None and not _graph_compiled(controller, method)
-            and importlib.util.find_spec("numba") is not None):
-        why = ("the continuous method's compiled right-hand side runs trees only" if method == "continuous" else
-               "eta2's accelerations around a directed cycle are solved by the numpy reference only")
-        return [f"this formation graph ran on the numpy reference ({why}); rk4 and sampled runs of graphs "
-                "without that take the compiled engine"]
+    if (
+        engine == "auto"
+        and testbed is None
+        and not _graph_compiled(controller, method)
+        and importlib.util.find_spec("numba") is not None
+    ):
+        why = (
+            "the continuous method's compiled right-hand side runs trees only"
+            if method == "continuous"
+            else "eta2's accelerations around a directed cycle are solved by the numpy reference only"
+        )
+        return [
+            f"this formation graph ran on the numpy reference ({why}); rk4 and sampled runs of graphs "
+            "without that take the compiled engine"
+        ]
     return []
 
 
@@ -291,8 +340,12 @@ def _baseline_notes(controller, engine: str, testbed) -> list[str]:
     """Say that "auto" did not take the compiled engine because the law is a baseline."""
     import importlib.util
 
-    if (engine == "auto" and testbed is None and isinstance(controller, BaselineController)
-            and importlib.util.find_spec("numba") is not None):
+    if (
+        engine == "auto"
+        and testbed is None
+        and isinstance(controller, BaselineController)
+        and importlib.util.find_spec("numba") is not None
+    ):
         return [f"the compiled engine runs eta1-eta3 only: law {controller.law} ran on the numpy reference"]
     return []
 
@@ -306,8 +359,7 @@ def _avoidance_notes(engine: str, testbed) -> list[str]:
     return []
 
 
-def resolve_engine(engine: str, method: str, controller: GroupController | None = None,
-                   wheel_limit=None) -> str:
+def resolve_engine(engine: str, method: str, controller: GroupController | None = None, wheel_limit=None) -> str:
     """``"numpy"`` or ``"numba"``: the engine that will run ``method`` when ``engine`` is asked for.
 
     The compiled engine has no collision avoidance and no wheel saturation, and runs a formation graph with
@@ -323,35 +375,43 @@ def resolve_engine(engine: str, method: str, controller: GroupController | None 
         return "numpy"
     if wheel_limit is not None:
         if engine == "numba":
-            raise InputError("simulation.engine = 'numba' has no wheel saturation (robot.max_wheel_speed, or a "
-                             "robot preset's limit); set simulation.engine = 'auto' or 'numpy'")
+            raise InputError(
+                "simulation.engine = 'numba' has no wheel saturation (robot.max_wheel_speed, or a "
+                "robot preset's limit); set simulation.engine = 'auto' or 'numpy'"
+            )
         return "numpy"
-    if isinstance(controller, BaselineController):   # no kernels for the baselines: numpy only
+    if isinstance(controller, BaselineController):  # no kernels for the baselines: numpy only
         if engine == "numba":
-            raise InputError(f"simulation.engine = 'numba' runs eta1-eta3 only; law {controller.law} runs on "
-                             "numpy: set simulation.engine = 'auto' or 'numpy'")
+            raise InputError(
+                f"simulation.engine = 'numba' runs eta1-eta3 only; law {controller.law} runs on "
+                "numpy: set simulation.engine = 'auto' or 'numpy'"
+            )
         return "numpy"
     if controller is not None and controller.avoidance is not None:
         if engine == "numba":
-            raise InputError("simulation.engine = 'numba' does not support collision avoidance ([avoidance] "
-                             "enabled = true); set simulation.engine = 'auto' or 'numpy'")
+            raise InputError(
+                "simulation.engine = 'numba' does not support collision avoidance ([avoidance] "
+                "enabled = true); set simulation.engine = 'auto' or 'numpy'"
+            )
         return "numpy"
     if controller is not None and not _graph_compiled(controller, method):
         if engine == "numba":
-            raise InputError("simulation.engine = 'numba' runs formation graphs with method 'rk4' or 'sampled', and "
-                             "eta2 only without a directed cycle; set simulation.engine = 'auto' or 'numpy'")
+            raise InputError(
+                "simulation.engine = 'numba' runs formation graphs with method 'rk4' or 'sampled', and "
+                "eta2 only without a directed cycle; set simulation.engine = 'auto' or 'numpy'"
+            )
         return "numpy"
     if "numba" not in entry.engines:
         if engine == "numba":
-            raise InputError(f"simulation.engine = 'numba' does not run method {method!r}; set "
-                             "simulation.engine = 'auto' or 'numpy'")
+            raise InputError(
+                f"simulation.engine = 'numba' does not run method {method!r}; set simulation.engine = 'auto' or 'numpy'"
+            )
         return "numpy"
     has_numba = importlib.util.find_spec("numba") is not None
     if engine == "auto":
         return "numba" if has_numba else "numpy"
     if not has_numba:
-        raise InputError("simulation.engine = 'numba' needs numba: pip install 'unimarch[fast]', "
-                         "or set simulation.engine = 'numpy'")
+        raise InputError(
+            "simulation.engine = 'numba' needs numba: pip install 'unimarch[fast]', or set simulation.engine = 'numpy'"
+        )
     return "numba"
-
-

@@ -41,8 +41,19 @@ from ..errors import InputError
 from ..model.unicycle import DifferentialDrive, wheel_speeds
 
 __all__ = [
-    "Measurement", "CommandPath", "RobotLimits", "Testbed", "RobotPreset", "ROBOT_PRESETS",
-    "robot_preset", "with_preset", "PRESET_KEYS", "wheel_scale", "saturate_wheels", "WheelLimit", "COMPENSATIONS",
+    "Measurement",
+    "CommandPath",
+    "RobotLimits",
+    "Testbed",
+    "RobotPreset",
+    "ROBOT_PRESETS",
+    "robot_preset",
+    "with_preset",
+    "PRESET_KEYS",
+    "wheel_scale",
+    "saturate_wheels",
+    "WheelLimit",
+    "COMPENSATIONS",
     "ON_LOSS",
 ]
 
@@ -104,11 +115,16 @@ class Measurement:
     def __post_init__(self) -> None:
         for name in ("sigma_x", "sigma_y", "sigma_theta", "latency"):
             object.__setattr__(self, name, validate.non_negative(f"measurement.{name}", getattr(self, name)))
-        object.__setattr__(self, "camera_rate", _optional_positive(
-            "measurement.camera_rate", self.camera_rate,
-            "frames per second; leave it out for a synchronous camera"))
-        object.__setattr__(self, "drop_probability",
-                           _probability("measurement.drop_probability", self.drop_probability))
+        object.__setattr__(
+            self,
+            "camera_rate",
+            _optional_positive(
+                "measurement.camera_rate", self.camera_rate, "frames per second; leave it out for a synchronous camera"
+            ),
+        )
+        object.__setattr__(
+            self, "drop_probability", _probability("measurement.drop_probability", self.drop_probability)
+        )
         validate.choice("measurement.compensation", self.compensation, COMPENSATIONS)
 
     @property
@@ -144,8 +160,7 @@ class CommandPath:
     wheel_lag: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "loss_probability",
-                           _probability("command.loss_probability", self.loss_probability))
+        object.__setattr__(self, "loss_probability", _probability("command.loss_probability", self.loss_probability))
         validate.choice("command.on_loss", self.on_loss, ON_LOSS)
         for name in ("stop_timeout", "wheel_lag"):
             object.__setattr__(self, name, validate.non_negative(f"command.{name}", getattr(self, name)))
@@ -197,12 +212,19 @@ class RobotLimits:
         return u
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "max_wheel_speed", _optional_positive(
-            "robot.max_wheel_speed", self.max_wheel_speed, "rad/s; leave it out for unlimited wheels"))
-        object.__setattr__(self, "max_xi", _optional_positive(
-            "robot.max_xi", self.max_xi, "m/s; leave it out for no limit"))
-        object.__setattr__(self, "max_u", _optional_positive(
-            "robot.max_u", self.max_u, "m/s^2; leave it out for no limit"))
+        object.__setattr__(
+            self,
+            "max_wheel_speed",
+            _optional_positive(
+                "robot.max_wheel_speed", self.max_wheel_speed, "rad/s; leave it out for unlimited wheels"
+            ),
+        )
+        object.__setattr__(
+            self, "max_xi", _optional_positive("robot.max_xi", self.max_xi, "m/s; leave it out for no limit")
+        )
+        object.__setattr__(
+            self, "max_u", _optional_positive("robot.max_u", self.max_u, "m/s^2; leave it out for no limit")
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -237,7 +259,6 @@ class Testbed:
     """
 
     __test__ = False  # not a pytest test class, despite the name
-
 
     measurement: Measurement = field(default_factory=Measurement)
     command: CommandPath = field(default_factory=CommandPath)
@@ -316,8 +337,9 @@ class WheelLimit:
     def __post_init__(self) -> None:
         if not isinstance(self.robot, DifferentialDrive):
             raise InputError(f"a wheel limit needs the robot's geometry (a DifferentialDrive); got {self.robot!r}")
-        object.__setattr__(self, "max_wheel_speed", validate.positive(
-            "robot.max_wheel_speed", self.max_wheel_speed, "rad/s"))
+        object.__setattr__(
+            self, "max_wheel_speed", validate.positive("robot.max_wheel_speed", self.max_wheel_speed, "rad/s")
+        )
 
     def excess(self, xi, w) -> np.ndarray:
         """``max(|omega_R|, |omega_L|) - max_wheel_speed`` (rad/s): > 0 where the wheels saturate.
@@ -398,33 +420,46 @@ ROBOT_PRESETS: dict[str, RobotPreset] = {
     # the axle length and the wheel speed limit below are our assumptions within that bound.
     "ysr-a-assumed": RobotPreset(
         name="Yujin YSR-A (dimensions assumed)",
-        wheel_radius=0.025, axle_length=0.07, max_wheel_speed=40.0, radius=0.0375,
+        wheel_radius=0.025,
+        axle_length=0.07,
+        max_wheel_speed=40.0,
+        radius=0.0375,
         source="Hernandez-Martinez et al. 2013, Sec. 4.3 (model only); FIRA MiroSot rules: robot within "
-               "7.5 cm x 7.5 cm x 7.5 cm",
-        assumed=("wheel_radius = 25 mm (assumed)", "axle_length = 70 mm (assumed, < 75 mm body)",
-                 "radius = 37.5 mm (assumed: the disc inscribed in the 7.5 cm square body; its corners reach "
-                 "53 mm)",
-                 "max_wheel_speed = 40 rad/s, i.e. 1 m/s at the rim (assumed; MiroSot robots are often "
-                 "faster, so this is conservative)"),
+        "7.5 cm x 7.5 cm x 7.5 cm",
+        assumed=(
+            "wheel_radius = 25 mm (assumed)",
+            "axle_length = 70 mm (assumed, < 75 mm body)",
+            "radius = 37.5 mm (assumed: the disc inscribed in the 7.5 cm square body; its corners reach 53 mm)",
+            "max_wheel_speed = 40 rad/s, i.e. 1 m/s at the rim (assumed; MiroSot robots are often "
+            "faster, so this is conservative)",
+        ),
     ),
     # e-puck: http://www.e-puck.org (Mechanics): wheel diameter about 41 mm, distance between the wheels
     # about 53 mm, maximum about 1000 steps/s = one wheel revolution per second.
     "e-puck": RobotPreset(
         name="EPFL e-puck",
-        wheel_radius=0.0205, axle_length=0.053, max_wheel_speed=2.0 * math.pi, radius=0.035,
+        wheel_radius=0.0205,
+        axle_length=0.053,
+        max_wheel_speed=2.0 * math.pi,
+        radius=0.035,
         source="e-puck.org, 'Mechanics of the e-puck': wheel diameter ~41 mm, wheel distance ~53 mm, "
-               "max ~1000 steps/s = 1 rev/s; body diameter 70 mm",
+        "max ~1000 steps/s = 1 rev/s; body diameter 70 mm",
     ),
     # TurtleBot3 Burger: ROBOTIS e-Manual 'Specifications' (max 0.22 m/s, 2.84 rad/s) and the
     # turtlebot3 description/firmware (wheel radius 0.033 m, wheel separation 0.160 m).
     "turtlebot3-burger": RobotPreset(
         name="ROBOTIS TurtleBot3 Burger",
-        wheel_radius=0.033, axle_length=0.160, max_wheel_speed=0.22 / 0.033, radius=0.105,
+        wheel_radius=0.033,
+        axle_length=0.160,
+        max_wheel_speed=0.22 / 0.033,
+        radius=0.105,
         source="ROBOTIS e-Manual, TurtleBot3 Specifications (max translational velocity 0.22 m/s, footprint "
-               "138 x 178 mm); turtlebot3 URDF/firmware: wheel radius 0.033 m, separation 0.160 m; "
-               "turtlebot3_navigation2 burger.yaml: robot_radius 0.105 m",
-        assumed=("max_wheel_speed = 0.22 m/s / 0.033 m = 6.67 rad/s (derived from the vehicle's top "
-                 "speed, not a motor rating)",),
+        "138 x 178 mm); turtlebot3 URDF/firmware: wheel radius 0.033 m, separation 0.160 m; "
+        "turtlebot3_navigation2 burger.yaml: robot_radius 0.105 m",
+        assumed=(
+            "max_wheel_speed = 0.22 m/s / 0.033 m = 6.67 rad/s (derived from the vehicle's top "
+            "speed, not a motor rating)",
+        ),
     ),
 }
 

@@ -48,8 +48,16 @@ from .result import (
 from .settings import step_count
 from .testbed import Testbed, wheel_scale
 
-__all__ = ["TestbedResult", "simulate_testbed", "testbed_metrics", "switch_counts", "Ramp", "Motion",
-           "predict_pose", "sample_times"]
+__all__ = [
+    "TestbedResult",
+    "simulate_testbed",
+    "testbed_metrics",
+    "switch_counts",
+    "Ramp",
+    "Motion",
+    "predict_pose",
+    "sample_times",
+]
 
 _EPS = 1e-9  # seconds: tolerance of time comparisons (frame arrival, timeouts, dwell)
 _POSE = [X, Y, THETA]
@@ -77,7 +85,6 @@ class TestbedResult(SimulationResult):
 
     __test__ = False  # not a pytest test class, despite the name
 
-
     xi_command: np.ndarray
     setpoint: np.ndarray
     realised: np.ndarray
@@ -93,8 +100,7 @@ class TestbedResult(SimulationResult):
     def wheel_speeds(self) -> tuple[np.ndarray, np.ndarray]:
         """Realised right and left wheel speeds ``(T, n)``, rad/s (needs ``testbed.robot``)."""
         if self.testbed.robot is None:
-            raise InputError("wheel speeds need the robot's geometry; set robot.wheel_radius and "
-                             "robot.axle_length")
+            raise InputError("wheel speeds need the robot's geometry; set robot.wheel_radius and robot.axle_length")
         return wheel_speeds(self.realised[..., 0], self.realised[..., 1], self.testbed.robot)
 
 
@@ -108,7 +114,7 @@ class _Camera:
         self.sigma = self.meas.sigma
         self.noisy = bool(np.any(self.sigma > 0))
         self.pending: list[tuple[float, np.ndarray]] = []
-        self.pose, self.t_pose = pose0.copy(), 0.0   # the initial pose is known at t = 0
+        self.pose, self.t_pose = pose0.copy(), 0.0  # the initial pose is known at t = 0
         self.next_index = 0
         self.dropped = 0
         self.synchronous = self.meas.camera_rate is None
@@ -177,8 +183,9 @@ def predict_pose(pose: np.ndarray, t_from: float, t_to: float, history) -> np.nd
     return state[:, _POSE]
 
 
-def _lag_propagate(y0: np.ndarray, v0: np.ndarray, a: np.ndarray, w_set: np.ndarray, tau: float,
-                   targets: np.ndarray) -> np.ndarray:
+def _lag_propagate(
+    y0: np.ndarray, v0: np.ndarray, a: np.ndarray, w_set: np.ndarray, tau: float, targets: np.ndarray
+) -> np.ndarray:
     """Robots behind a first-order velocity loop, ``tau [v, w]' = [v0 + a s, w_set] - [v, w]``.
 
     ``y0`` is ``(n, 5)`` = ``[x, y, theta, v, w]`` at ``s = 0``; returns ``y`` at ``targets`` (``(K,)``,
@@ -197,8 +204,7 @@ def _lag_propagate(y0: np.ndarray, v0: np.ndarray, a: np.ndarray, w_set: np.ndar
 
     def speeds(s):
         e = np.exp(-s / tau)
-        return (v0 + a * s - a * tau + cv * e, w_set + cw * e,
-                th0 + w_set * s + cw * tau * (1.0 - e))
+        return (v0 + a * s - a * tau + cv * e, w_set + cw * e, th0 + w_set * s + cw * tau * (1.0 - e))
 
     w_big = float(np.max(np.abs(np.concatenate([w_set, wr0])))) if w_set.size else 0.0
     h_max = min(tau, 0.5 / w_big) if w_big > 0 else tau
@@ -207,7 +213,7 @@ def _lag_propagate(y0: np.ndarray, v0: np.ndarray, a: np.ndarray, w_set: np.ndar
         pieces = step_count(target, h_max)
         edges = np.linspace(0.0, target, pieces + 1)
         half = 0.5 * np.diff(edges)
-        nodes = (edges[:-1, None] + half[:, None] * (ZOH_QUADRATURE_NODES + 1.0)).ravel()   # (pieces * 8,)
+        nodes = (edges[:-1, None] + half[:, None] * (ZOH_QUADRATURE_NODES + 1.0)).ravel()  # (pieces * 8,)
         v, _, th = speeds(nodes[:, None])
         weights = (half[:, None] * ZOH_QUADRATURE_WEIGHTS).ravel()
         z = x0 + np.sum(weights[:, None] * v * np.exp(1j * th), axis=0)
@@ -230,34 +236,42 @@ class _Setup:
     testbed: Testbed
     camera: _Camera
     loss_rng: np.random.Generator
-    frac: np.ndarray    # output sub-steps of a period, as shares of it
-    qfrac: np.ndarray   # the metric samples, whatever output_dt
-    plant: object = None      # None: the kinematic robots; else .propagate(ramp, period, taus, qtaus, frames)
-    method: str = "sampled"   # the result's method label
-    law: object = None        # None: controller.control; else .control(state, mode, row) at the sample row
+    frac: np.ndarray  # output sub-steps of a period, as shares of it
+    qfrac: np.ndarray  # the metric samples, whatever output_dt
+    plant: object = None  # None: the kinematic robots; else .propagate(ramp, period, taus, qtaus, frames)
+    method: str = "sampled"  # the result's method label
+    law: object = None  # None: controller.control; else .control(state, mode, row) at the sample row
 
 
 @dataclass(kw_only=True)
 class _LoopState:
     """What carries over from one control period to the next."""
 
-    plant: np.ndarray        # true [x, y, v_realised, theta]
-    w_real: np.ndarray       # realised w (state of the velocity loop when wheel_lag > 0)
-    xi: np.ndarray           # the controller's integrator
-    hold: np.ndarray         # each robot's last set-point end values [v, w]
-    last_rx: np.ndarray      # time of each robot's last received packet
+    plant: np.ndarray  # true [x, y, v_realised, theta]
+    w_real: np.ndarray  # realised w (state of the velocity loop when wheel_lag > 0)
+    xi: np.ndarray  # the controller's integrator
+    hold: np.ndarray  # each robot's last set-point end values [v, w]
+    last_rx: np.ndarray  # time of each robot's last received packet
     mode: np.ndarray
     eta4_since: np.ndarray
-    history: list            # (t_start, period, xi_start, inputs) of past periods, for the predictor
+    history: list  # (t_start, period, xi_start, inputs) of past periods, for the predictor
     switches: list[SwitchEvent]
 
     @classmethod
     def initial(cls, x0: np.ndarray, mode: np.ndarray) -> _LoopState:
         """The state at ``t = 0``: robots at ``x0``, set-points at rest, in ``mode``."""
         n = x0.shape[0]
-        return cls(plant=x0.copy(), w_real=np.zeros(n), xi=x0[:, XI].copy(),
-                   hold=np.stack([x0[:, XI], np.zeros(n)], axis=-1), last_rx=np.zeros(n), mode=mode,
-                   eta4_since=np.zeros(n), history=[], switches=[])
+        return cls(
+            plant=x0.copy(),
+            w_real=np.zeros(n),
+            xi=x0[:, XI].copy(),
+            hold=np.stack([x0[:, XI], np.zeros(n)], axis=-1),
+            last_rx=np.zeros(n),
+            mode=mode,
+            eta4_since=np.zeros(n),
+            history=[],
+            switches=[],
+        )
 
 
 @dataclass(frozen=True)
@@ -270,8 +284,7 @@ class Ramp:
 
     def at(self, taus: np.ndarray) -> np.ndarray:
         """``[v, w]`` at the offsets ``taus``, ``(K, n, 2)``."""
-        return np.stack([self.v0 + self.a * taus[:, None], np.broadcast_to(self.w, (taus.size, self.w.size))],
-                        axis=-1)
+        return np.stack([self.v0 + self.a * taus[:, None], np.broadcast_to(self.w, (taus.size, self.w.size))], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -282,12 +295,12 @@ class Motion:
     :mod:`unimarch.sim.physics`); states are ``[x, y, v_realised, theta]``.
     """
 
-    traj: np.ndarray             # (sub, n, 4) states at the output offsets
-    qtraj: np.ndarray            # (METRIC_SUBSTEPS, n, 4) states at the metric offsets
-    end: np.ndarray              # (n, 4) state at the period's end
-    grab: np.ndarray | None      # (F, n, 4) states at the camera frames, if any
-    real: np.ndarray             # (sub, n, 2) realised [v, w] at the output offsets
-    w_real: np.ndarray           # (n,) realised w at the period's end
+    traj: np.ndarray  # (sub, n, 4) states at the output offsets
+    qtraj: np.ndarray  # (METRIC_SUBSTEPS, n, 4) states at the metric offsets
+    end: np.ndarray  # (n, 4) state at the period's end
+    grab: np.ndarray | None  # (F, n, 4) states at the camera frames, if any
+    real: np.ndarray  # (sub, n, 2) realised [v, w] at the output offsets
+    w_real: np.ndarray  # (n,) realised w at the period's end
 
 
 def _check_testbed_inputs(x0: np.ndarray, control_period: float, testbed: Testbed) -> None:
@@ -298,15 +311,17 @@ def _check_testbed_inputs(x0: np.ndarray, control_period: float, testbed: Testbe
         raise InputError(f"simulation.control_period must be > 0 (seconds); got {control_period!r}")
     lim = testbed.limits
     if lim.max_xi is not None and np.any(np.abs(x0[:, XI]) > lim.max_xi):
-        raise InputError(f"robot.max_xi = {lim.max_xi} is below an initial |xi| = "
-                         f"{np.max(np.abs(x0[:, XI]))}; raise robot.max_xi or start the robots slower")
+        raise InputError(
+            f"robot.max_xi = {lim.max_xi} is below an initial |xi| = "
+            f"{np.max(np.abs(x0[:, XI]))}; raise robot.max_xi or start the robots slower"
+        )
 
 
 def _perceive(setup: _Setup, history: list, t: float) -> tuple[np.ndarray, float]:
     """Step 1: the pose the controller uses at ``t`` and its capture time (``history`` is pruned)."""
     pose, t_pose = setup.camera.read(t)
     while history and history[0][0] + history[0][1] <= t_pose + _EPS:
-        history.pop(0)   # periods before the newest pose are no longer needed by the predictor
+        history.pop(0)  # periods before the newest pose are no longer needed by the predictor
     if setup.testbed.measurement.compensation == "predict" and t_pose < t - _EPS:
         pose = predict_pose(pose, t_pose, t, history)
     return pose, t_pose
@@ -321,8 +336,7 @@ def _decide_mode(setup: _Setup, st: _LoopState, t: float) -> np.ndarray:
     return new
 
 
-def _sample(setup: _Setup, st: _LoopState, t: float,
-            row: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+def _sample(setup: _Setup, st: _LoopState, t: float, row: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Steps 1-3 at ``t`` (sample ``row``): the new mode, the law's ``[u, w]`` (before limits), the pose used and
     its age."""
     pose, t_pose = _perceive(setup, st.history, t)
@@ -337,8 +351,7 @@ def _sample(setup: _Setup, st: _LoopState, t: float,
     return mode, inputs, pose, t - t_pose
 
 
-def _radio_link(setup: _Setup, st: _LoopState, inputs: np.ndarray,
-                t: float) -> tuple[Ramp, np.ndarray, np.ndarray]:
+def _radio_link(setup: _Setup, st: _LoopState, inputs: np.ndarray, t: float) -> tuple[Ramp, np.ndarray, np.ndarray]:
     """Step 4: the ramp each robot follows, which packets were lost, and the new last-receive times.
 
     A robot whose packet is lost holds its last set-point, or stops once ``stop_timeout`` has passed.
@@ -351,8 +364,11 @@ def _radio_link(setup: _Setup, st: _LoopState, inputs: np.ndarray,
     if cmd.loss_probability > 0:
         lost = setup.loss_rng.random(n) < cmd.loss_probability
         stop = lost & (cmd.on_loss == "stop") & (t - last_rx >= cmd.stop_timeout - _EPS)
-        ramp = Ramp(np.where(lost, np.where(stop, 0.0, st.hold[:, 0]), ramp.v0), np.where(lost, 0.0, ramp.a),
-                     np.where(lost, np.where(stop, 0.0, st.hold[:, 1]), ramp.w))
+        ramp = Ramp(
+            np.where(lost, np.where(stop, 0.0, st.hold[:, 0]), ramp.v0),
+            np.where(lost, 0.0, ramp.a),
+            np.where(lost, np.where(stop, 0.0, st.hold[:, 1]), ramp.w),
+        )
         last_rx = np.where(lost, last_rx, t)
     return ramp, lost, last_rx
 
@@ -366,15 +382,18 @@ def _wheel_saturation(setup: _Setup, ramp: Ramp, period: float) -> tuple[np.ndar
     scale = np.ones(ramp.v0.size)
     if lim.max_wheel_speed is not None:
         robot = setup.testbed.robot
-        scale = np.minimum(wheel_scale(ramp.v0, ramp.w, robot, lim.max_wheel_speed),
-                           wheel_scale(ramp.v0 + ramp.a * period, ramp.w, robot, lim.max_wheel_speed))
+        scale = np.minimum(
+            wheel_scale(ramp.v0, ramp.w, robot, lim.max_wheel_speed),
+            wheel_scale(ramp.v0 + ramp.a * period, ramp.w, robot, lim.max_wheel_speed),
+        )
     saturated = scale < 1.0
     driven = ramp if not np.any(saturated) else Ramp(scale * ramp.v0, scale * ramp.a, scale * ramp.w)
     return scale, saturated, driven
 
 
-def _propagate_exact(plant: np.ndarray, ramp: Ramp, period: float, taus: np.ndarray, qtaus: np.ndarray,
-                     frames: np.ndarray) -> Motion:
+def _propagate_exact(
+    plant: np.ndarray, ramp: Ramp, period: float, taus: np.ndarray, qtaus: np.ndarray, frames: np.ndarray
+) -> Motion:
     """Step 5b without wheel lag: the robots realise the ramp exactly (:func:`zoh_propagate`)."""
     s4 = plant.copy()
     s4[:, XI] = ramp.v0
@@ -383,22 +402,36 @@ def _propagate_exact(plant: np.ndarray, ramp: Ramp, period: float, taus: np.ndar
     qtraj = zoh_propagate(s4[None], drive[None], qtaus[:, None])
     end = zoh_propagate(s4, drive, period)
     grab = None
-    if frames.size:   # a frame at the period's end is the end state itself
+    if frames.size:  # a frame at the period's end is the end state itself
         grab = zoh_propagate(s4[None], drive[None], frames[:, None])
         grab[frames >= period - _EPS] = end
     return Motion(traj=traj, qtraj=qtraj, end=end, grab=grab, real=ramp.at(taus), w_real=ramp.w.copy())
 
 
-def _propagate_lagged(plant: np.ndarray, w_real: np.ndarray, ramp: Ramp, lag: float, period: float,
-                      taus: np.ndarray, qtaus: np.ndarray, frames: np.ndarray) -> Motion:
+def _propagate_lagged(
+    plant: np.ndarray,
+    w_real: np.ndarray,
+    ramp: Ramp,
+    lag: float,
+    period: float,
+    taus: np.ndarray,
+    qtaus: np.ndarray,
+    frames: np.ndarray,
+) -> Motion:
     """Step 5b with wheel lag: the robots follow the ramp through their velocity loop (:func:`_lag_propagate`)."""
     y0 = np.column_stack([plant[:, _POSE], plant[:, XI], w_real])
     targets = np.unique(np.concatenate([taus, qtaus, frames, [period]]))
     ys = _lag_propagate(y0, ramp.v0, ramp.a, ramp.w, lag, targets)
     at_taus, at_end = ys[np.searchsorted(targets, taus)], ys[np.searchsorted(targets, period)]
     grab = _lag_to_state(ys[np.searchsorted(targets, frames)]) if frames.size else None
-    return Motion(traj=_lag_to_state(at_taus), qtraj=_lag_to_state(ys[np.searchsorted(targets, qtaus)]),
-                   end=_lag_to_state(at_end), grab=grab, real=at_taus[..., 3:5], w_real=at_end[:, 4].copy())
+    return Motion(
+        traj=_lag_to_state(at_taus),
+        qtraj=_lag_to_state(ys[np.searchsorted(targets, qtaus)]),
+        end=_lag_to_state(at_end),
+        grab=grab,
+        real=at_taus[..., 3:5],
+        w_real=at_end[:, 4].copy(),
+    )
 
 
 class _Recorder:
@@ -409,9 +442,23 @@ class _Recorder:
         self.met = {k: [] for k in ("t", "s", "u")}
         self.smp = {k: [] for k in ("t", "sat", "scale", "lost", "age", "meas")}
 
-    def period(self, t: float, taus: np.ndarray, qtaus: np.ndarray, *, inputs: np.ndarray, mode: np.ndarray,
-               xi: np.ndarray, setpoint: Ramp, motion: Motion, saturated: np.ndarray, scale: np.ndarray,
-               lost: np.ndarray, age: float, pose: np.ndarray) -> None:
+    def period(
+        self,
+        t: float,
+        taus: np.ndarray,
+        qtaus: np.ndarray,
+        *,
+        inputs: np.ndarray,
+        mode: np.ndarray,
+        xi: np.ndarray,
+        setpoint: Ramp,
+        motion: Motion,
+        saturated: np.ndarray,
+        scale: np.ndarray,
+        lost: np.ndarray,
+        age: float,
+        pose: np.ndarray,
+    ) -> None:
         """Record one period starting at ``t`` (``xi`` the controller's integrator at ``t``)."""
         rec, met, smp = self.rec, self.met, self.smp
         sub = taus.size
@@ -436,17 +483,39 @@ class _Recorder:
         rec, met, smp = self.rec, self.met, self.smp
         controller, path = setup.controller, setup.path
         qt = np.array(met["t"])
-        samples = MetricSamples.of(controller.formation, qt, trapezoid_weights(qt), np.array(met["s"]),
-                                   np.array(met["u"]), path.evaluate(qt)[0])
+        samples = MetricSamples.of(
+            controller.formation,
+            qt,
+            trapezoid_weights(qt),
+            np.array(met["s"]),
+            np.array(met["u"]),
+            path.evaluate(qt)[0],
+        )
         base = SimulationResult.assemble(
-            controller, path, np.array(rec["t"]), np.array(rec["s"]), np.array(rec["u"]),
-            np.array(rec["m"]), init_modes, switches, setup.method, samples=samples)
+            controller,
+            path,
+            np.array(rec["t"]),
+            np.array(rec["s"]),
+            np.array(rec["u"]),
+            np.array(rec["m"]),
+            init_modes,
+            switches,
+            setup.method,
+            samples=samples,
+        )
         return TestbedResult(
             **{f.name: getattr(base, f.name) for f in fields(SimulationResult) if f.name != "realised"},
-            xi_command=np.array(rec["xi"]), setpoint=np.array(rec["sp"]), realised=np.array(rec["re"]),
-            sample_t=np.array(smp["t"]), saturated=np.array(smp["sat"]), scale=np.array(smp["scale"]),
-            packet_lost=np.array(smp["lost"]), pose_age=np.array(smp["age"]), measured=np.array(smp["meas"]),
-            frames_dropped=setup.camera.dropped, testbed=setup.testbed,
+            xi_command=np.array(rec["xi"]),
+            setpoint=np.array(rec["sp"]),
+            realised=np.array(rec["re"]),
+            sample_t=np.array(smp["t"]),
+            saturated=np.array(smp["sat"]),
+            scale=np.array(smp["scale"]),
+            packet_lost=np.array(smp["lost"]),
+            pose_age=np.array(smp["age"]),
+            measured=np.array(smp["meas"]),
+            frames_dropped=setup.camera.dropped,
+            testbed=setup.testbed,
         )
 
 
@@ -472,17 +541,40 @@ def _control_period(setup: _Setup, st: _LoopState, rec: _Recorder, t: float, per
     if motion.grab is not None:
         for tau, g in zip(frames, motion.grab, strict=True):
             setup.camera.capture(t + tau, g[:, _POSE])
-    rec.period(t, taus, qtaus, inputs=inputs, mode=mode, xi=st.xi, setpoint=ramp, motion=motion,
-               saturated=saturated, scale=scale, lost=lost, age=age, pose=pose_used)
+    rec.period(
+        t,
+        taus,
+        qtaus,
+        inputs=inputs,
+        mode=mode,
+        xi=st.xi,
+        setpoint=ramp,
+        motion=motion,
+        saturated=saturated,
+        scale=scale,
+        lost=lost,
+        age=age,
+        pose=pose_used,
+    )
     st.plant, st.w_real = motion.end, motion.w_real
-    st.xi = st.xi + inputs[:, 0] * period   # the controller's integrator, xi' = u (eq. 3)
+    st.xi = st.xi + inputs[:, 0] * period  # the controller's integrator, xi' = u (eq. 3)
     check_bounded(t + period, st.plant)
     check_bounded(t + period, np.column_stack([st.plant, st.xi]))
 
 
-def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.ndarray, t_final: float, *,
-                     control_period: float, output_dt: float, testbed: Testbed, plant=None,
-                     method: str = "sampled", law=None) -> TestbedResult:
+def simulate_testbed(
+    controller: GroupController,
+    path: ReferencePath,
+    x0: np.ndarray,
+    t_final: float,
+    *,
+    control_period: float,
+    output_dt: float,
+    testbed: Testbed,
+    plant=None,
+    method: str = "sampled",
+    law=None,
+) -> TestbedResult:
     """Simulate the closed loop on a testbed; see the module docstring for one period's steps.
 
     Parameters
@@ -515,9 +607,18 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
     camera = _Camera(testbed, control_period, x0[:, _POSE], (noise_rng, drop_rng))
     periods = step_count(t_final, control_period)
     sub = step_count(control_period, output_dt)
-    setup = _Setup(controller, path, testbed, camera, loss_rng, frac=np.arange(sub) / sub,
-                   qfrac=np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS, plant=plant, method=method,
-                   law=None if law is None else law(sample_times(t_final, control_period)))
+    setup = _Setup(
+        controller,
+        path,
+        testbed,
+        camera,
+        loss_rng,
+        frac=np.arange(sub) / sub,
+        qfrac=np.arange(METRIC_SUBSTEPS) / METRIC_SUBSTEPS,
+        plant=plant,
+        method=method,
+        law=None if law is None else law(sample_times(t_final, control_period)),
+    )
     st = _LoopState.initial(x0, initial_mode(x0[:, XI], controller.commutation))
     init_modes = st.mode.copy()
     rec = _Recorder()
@@ -525,7 +626,7 @@ def simulate_testbed(controller: GroupController, path: ReferencePath, x0: np.nd
     for k in range(periods):
         t = k * control_period
         _control_period(setup, st, rec, t, min(control_period, t_final - t), k)
-    mode_f, inputs, _, _ = _sample(setup, st, t_final, periods)   # the input the controller would apply at t_final
+    mode_f, inputs, _, _ = _sample(setup, st, t_final, periods)  # the input the controller would apply at t_final
     rec.final(t_final, st, inputs, mode_f)
     return rec.result(setup, init_modes, st.switches)
 

@@ -44,7 +44,7 @@ class AnalysisSetup:
     scenario: Scenario
     controller: GroupController
     initial_state: np.ndarray
-    refused_by_run: str | None      # the message ``run`` would give, or None
+    refused_by_run: str | None  # the message ``run`` would give, or None
     design: dict | None
 
 
@@ -61,21 +61,21 @@ class GainDesignRequest:
 
     def _one(self, ts, zeta, poles, who: str, flag: str) -> BlockDesign | None:
         if poles is not None and (ts is not None or zeta is not None):
-            raise InputError(f"--{flag}poles does not go with --{flag}settling-time/--{flag}damping; "
-                             "give one of them")
+            raise InputError(f"--{flag}poles does not go with --{flag}settling-time/--{flag}damping; give one of them")
         if poles is not None:
             return design_from_poles(poles.split(","), who=who)
         if (ts is None) != (zeta is None):
-            raise InputError(f"--{flag}settling-time and --{flag}damping go together (seconds, ratio > 0); "
-                             f"got settling time {ts!r}, damping {zeta!r}")
+            raise InputError(
+                f"--{flag}settling-time and --{flag}damping go together (seconds, ratio > 0); "
+                f"got settling time {ts!r}, damping {zeta!r}"
+            )
         if ts is None:
             return None
         return design_from_settling(ts, zeta, who=who)
 
     def resolve(self) -> tuple[BlockDesign | None, BlockDesign | None]:
         followers = self._one(self.settling_time, self.damping, self.poles, "followers", "")
-        leader = self._one(self.leader_settling_time, self.leader_damping, self.leader_poles, "leader",
-                           "leader-")
+        leader = self._one(self.leader_settling_time, self.leader_damping, self.leader_poles, "leader", "leader-")
         if leader is None:
             leader = followers
         return followers, leader
@@ -97,8 +97,10 @@ def _resize(scenario: Scenario, n: int) -> tuple[Formation, np.ndarray]:
         raise InputError(f"--n must be a whole number of robots >= 1; got {n!r}")
     if not old.is_chain:
         what = f"a {old.kind}" if old.kind in ("tree", "graph") else f"a {old.kind} whose robots follow more than one"
-        raise InputError(f"--n resizes chains and shapes whose robots follow one robot each; this formation is {what} "
-                         "(give every robot in the scenario instead: formation.parents, or formation.edges)")
+        raise InputError(
+            f"--n resizes chains and shapes whose robots follow one robot each; this formation is {what} "
+            "(give every robot in the scenario instead: formation.parents, or formation.edges)"
+        )
     if old.kind in ("line", "column", "wedge"):
         spacing = float(scenario.data["formation"]["spacing"])
         new = Formation.shape(old.kind, n, spacing)
@@ -141,18 +143,26 @@ def check_analysis_size(n: object) -> None:
     """Refuse ``--n`` values whose matrices (10)-(12) would not fit in memory or take hours to decompose."""
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise InputError(f"--n must be a whole number of robots >= 1; got {n!r}")
-    size = 4 * n                                     # the state of (12): e and e' for 2 coordinates per robot
-    memory = 10 * 8.0 * size * size                 # F, D, M, the Jacobians and LAPACK's workspace
+    size = 4 * n  # the state of (12): e and e' for 2 coordinates per robot
+    memory = 10 * 8.0 * size * size  # F, D, M, the Jacobians and LAPACK's workspace
     seconds = 10.0 * size**3 / 1e9
     largest = int((MAX_ANALYSIS_SECONDS * 1e9 / 10) ** (1 / 3) / 4)
     if memory > DEFAULT_MEMORY_LIMIT_GB * 1e9 or seconds > MAX_ANALYSIS_SECONDS:
-        raise InputError(f"--n {n} needs matrices of {size} x {size}: about {format_bytes(memory)} of memory and "
-                         f"{seconds / 3600:.3g} h to decompose; use --n <= {largest}")
+        raise InputError(
+            f"--n {n} needs matrices of {size} x {size}: about {format_bytes(memory)} of memory and "
+            f"{seconds / 3600:.3g} h to decompose; use --n <= {largest}"
+        )
 
 
-def load_for_analysis(scenario_file: str | None = None, preset: str | None = None, *,
-                      overrides: list[tuple[str, object]] = (), law: str | None = None, n: int | None = None,
-                      design: GainDesignRequest | None = None) -> AnalysisSetup:
+def load_for_analysis(
+    scenario_file: str | None = None,
+    preset: str | None = None,
+    *,
+    overrides: list[tuple[str, object]] = (),
+    law: str | None = None,
+    n: int | None = None,
+    design: GainDesignRequest | None = None,
+) -> AnalysisSetup:
     """Load a scenario for analysis: overrides, law, gain design and size applied; any gains accepted."""
     if n is not None:
         check_analysis_size(n)
@@ -182,10 +192,12 @@ def load_for_analysis(scenario_file: str | None = None, preset: str | None = Non
         if isinstance(controller, BaselineController):
             controller = BaselineController(law=controller.law, formation=formation, gains=controller.gains)
         else:
-            controller = GroupController(law=controller.law, formation=formation, gains=controller.gains,
-                                         commutation=controller.commutation)
-    return AnalysisSetup(scenario=scenario, controller=controller, initial_state=x0, refused_by_run=refusal,
-                         design=design_info)
+            controller = GroupController(
+                law=controller.law, formation=formation, gains=controller.gains, commutation=controller.commutation
+            )
+    return AnalysisSetup(
+        scenario=scenario, controller=controller, initial_state=x0, refused_by_run=refusal, design=design_info
+    )
 
 
 def _pairs(values) -> list[list[float]]:
@@ -215,11 +227,16 @@ def _simulated(setup: AnalysisSetup) -> dict:
     except SimulationError as exc:
         return {"status": "failed", "message": str(exc), "settling_time_2pct": None}
     total = total_error(result)
-    return {"status": "ok", "method": s.method, "t_final": s.t_final,
-            "settling_time_2pct": settling_time(total, result.t),
-            "initial_error": float(total[0]), "max_error": float(np.max(total)),
-            "final_error": float(total[-1]),
-            "time_in_eta4": result.time_in_mode().tolist()}
+    return {
+        "status": "ok",
+        "method": s.method,
+        "t_final": s.t_final,
+        "settling_time_2pct": settling_time(total, result.t),
+        "initial_error": float(total[0]),
+        "max_error": float(np.max(total)),
+        "final_error": float(total[-1]),
+        "time_in_eta4": result.time_in_mode().tolist(),
+    }
 
 
 def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool = False) -> dict:
@@ -230,8 +247,9 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
         from .frontpoint_analysis import frontpoint_report
 
         if paper:
-            raise InputError("--paper-check compares eta1-eta3 with the paper's matrices; drop it for "
-                             f"law {controller.law}")
+            raise InputError(
+                f"--paper-check compares eta1-eta3 with the paper's matrices; drop it for law {controller.law}"
+            )
         return frontpoint_report(setup, simulate=simulate)
     dyn = derive_error_dynamics(controller)
     spec = stability(dyn)
@@ -242,10 +260,20 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
     blocks = []
     for blk in spec.blocks:
         info = describe_block(blk.a, blk.b).to_dict(blk.names)
-        blocks.append({"robot": name(blk.robot), "role": blk.role, "polynomial": [1.0, blk.b, blk.a],
-                       "polynomial_text": blk.polynomial, "roots": _pairs(blk.roots), "hurwitz": blk.hurwitz,
-                       "reason": blk.reason(), "omega_n": info["omega_n"], "zeta": info["zeta"],
-                       "settling_time_2pct": info["settling_time_2pct"]})
+        blocks.append(
+            {
+                "robot": name(blk.robot),
+                "role": blk.role,
+                "polynomial": [1.0, blk.b, blk.a],
+                "polynomial_text": blk.polynomial,
+                "roots": _pairs(blk.roots),
+                "hurwitz": blk.hurwitz,
+                "reason": blk.reason(),
+                "omega_n": info["omega_n"],
+                "zeta": info["zeta"],
+                "settling_time_2pct": info["settling_time_2pct"],
+            }
+        )
     sigma = spec.spectral_abscissa
     t_final = setup.scenario.simulation.t_final
     predicted = None
@@ -255,23 +283,36 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
         e = linear_error_response(dyn, e0, e0_dot, t)
         predicted = settling_time(np.sqrt(np.sum(e**2, axis=(1, 2))), t)
     report = {
-        "scenario": setup.scenario.name, "law": str(controller.law), "n": formation.n,
+        "scenario": setup.scenario.name,
+        "law": str(controller.law),
+        "n": formation.n,
         "formation": _formation_info(formation),
         "gains": {"k0": g.k0, "k1": g.k1, "c0": g.c0, "c1": g.c1},
         "design": setup.design,
-        "run_would_refuse": setup.refused_by_run is not None, "run_refusal": setup.refused_by_run,
-        "derivation": {"method": "exact extraction from GroupController.control in MARCHING mode (xi != 0)",
-                       "constant_term": dyn.residual, "path_dependence": dyn.path_dependence},
+        "run_would_refuse": setup.refused_by_run is not None,
+        "run_refusal": setup.refused_by_run,
+        "derivation": {
+            "method": "exact extraction from GroupController.control in MARCHING mode (xi != 0)",
+            "constant_term": dyn.residual,
+            "path_dependence": dyn.path_dependence,
+        },
         "order": [name(k) for k in dyn.order],
-        "F": dyn.F_ordered.tolist(), "D": dyn.D_ordered.tolist(), "M": dyn.M.tolist(),
+        "F": dyn.F_ordered.tolist(),
+        "D": dyn.D_ordered.tolist(),
+        "M": dyn.M.tolist(),
         "block_triangular": spec.block_triangular,
         "blocks": blocks,
         "eigenvalues": _pairs(spec.eigenvalues),
         "eigenvalues_of": "M (eq. 12), 2n values; each is double in the 4n-dimensional error system (x, y)",
-        "jordan": None if formation.n > 20 else [
+        "jordan": None
+        if formation.n > 20
+        else [
             {"eigenvalue": [ev.real, ev.imag], "multiplicity": mult, "largest_jordan_block": idx}
-            for ev, mult, idx in jordan_index(dyn.M, spec.eigenvalues)],
-        "spectral_abscissa": sigma, "hurwitz": spec.hurwitz, "verdict": spec.verdict,
+            for ev, mult, idx in jordan_index(dyn.M, spec.eigenvalues)
+        ],
+        "spectral_abscissa": sigma,
+        "hurwitz": spec.hurwitz,
+        "verdict": spec.verdict,
         "offending_blocks": spec.describe_offending(),
         "settling": {
             "definition": "last time the total error sqrt(sum_i |e_i|^2) exceeds 2 % of its peak",
@@ -280,10 +321,21 @@ def analysis_report(setup: AnalysisSetup, *, simulate: bool = True, paper: bool 
             "window": t_final,
         },
         "validity": "while every robot runs its marching law (|xi_i| >= delta); eta4 phases are not covered",
-        "cycles": [{"robots": [name(k) for k in c.robots], "eigenvalues": _pairs(c.eigenvalues),
-                    "hurwitz": c.hurwitz} for c in spec.cycles],
-        "links": [{"robot": name(lg.robot), "parent": name(lg.parent), "weight": _weight(formation, lg),
-                   "transfer": lg.text, "peak": lg.peak, "at_rad_s": lg.at} for lg in links],
+        "cycles": [
+            {"robots": [name(k) for k in c.robots], "eigenvalues": _pairs(c.eigenvalues), "hurwitz": c.hurwitz}
+            for c in spec.cycles
+        ],
+        "links": [
+            {
+                "robot": name(lg.robot),
+                "parent": name(lg.parent),
+                "weight": _weight(formation, lg),
+                "transfer": lg.text,
+                "peak": lg.peak,
+                "at_rad_s": lg.at,
+            }
+            for lg in links
+        ],
         "string_gain": _string(string_gain(dyn, links), name, spec.hurwitz),
         "graph": _graph_closed_form(controller, spec),
     }
@@ -299,8 +351,15 @@ def _formation_info(formation: Formation) -> dict:
     out = {"kind": formation.kind, "is_tree": formation.is_tree, "leader": f"R{paper_number(formation.leader)}"}
     if formation.is_tree:
         out["parents"] = [p + 1 if p >= 0 else 0 for p in formation.parents]
-    out["edges"] = [{"robot": f"R{paper_number(e.follower)}", "neighbour": f"R{paper_number(e.neighbour)}",
-                     "weight": e.weight, "offset": list(e.offset)} for e in formation.edges]
+    out["edges"] = [
+        {
+            "robot": f"R{paper_number(e.follower)}",
+            "neighbour": f"R{paper_number(e.neighbour)}",
+            "weight": e.weight,
+            "offset": list(e.offset),
+        }
+        for e in formation.edges
+    ]
     out["directed_cycles"] = [[f"R{paper_number(k)}" for k in c] for c in formation.components if len(c) > 1]
     return out
 
@@ -326,9 +385,16 @@ def _graph_closed_form(controller: GroupController, spec) -> dict:
     return {
         "pinned_laplacian_eigenvalues": _pairs(lam),
         "laplacian": "L = I - W_FF (followers; W the row-normalised weights)",
-        "factors": [{"role": fac.role, "lambda": None if fac.lam is None else [fac.lam.real, fac.lam.imag],
-                     "polynomial_text": fac.text, "roots": _pairs(fac.roots), "hurwitz": fac.hurwitz}
-                    for fac in closed_form_factors(controller.law, g, f)],
+        "factors": [
+            {
+                "role": fac.role,
+                "lambda": None if fac.lam is None else [fac.lam.real, fac.lam.imag],
+                "polynomial_text": fac.text,
+                "roots": _pairs(fac.roots),
+                "hurwitz": fac.hurwitz,
+            }
+            for fac in closed_form_factors(controller.law, g, f)
+        ],
         "closed_form_eigenvalues": _pairs(closed),
         "max_deviation_from_derived": deviation,
         "agrees": bool(deviation <= 1e-6 * scale),
@@ -355,10 +421,18 @@ def _string(sg, name, hurwitz: bool) -> dict | None:
     several = len(sg.neighbours) > 1
     where = f"{', '.join(name(k) for k in sg.neighbours)} -> {name(sg.robot)}"
     per = "per follower (summed over its follower neighbours)" if several else "per follower-to-follower link"
-    return {"peak": sg.peak, "at_rad_s": sg.at, "link": where, "string_stable": not grows,
-            "meaning": (f"an error can grow by up to {sg.peak:.3g}x {per} (string instability): long "
-                        "formations can lose their shape" + (" although M is Hurwitz" if hurwitz else ""))
-            if grows else "errors do not grow from follower to follower (peak <= 1)"}
+    return {
+        "peak": sg.peak,
+        "at_rad_s": sg.at,
+        "link": where,
+        "string_stable": not grows,
+        "meaning": (
+            f"an error can grow by up to {sg.peak:.3g}x {per} (string instability): long "
+            "formations can lose their shape" + (" although M is Hurwitz" if hurwitz else "")
+        )
+        if grows
+        else "errors do not grow from follower to follower (peak <= 1)",
+    }
 
 
 def _paper(controller: GroupController) -> dict:
@@ -371,13 +445,15 @@ def _paper(controller: GroupController) -> dict:
     chain = formation if formation.n == n else Formation.chain(np.tile([-0.3, 0.0], (n - 1, 1)))
     out = {}
     for label, gains in (("generic", Gains(**GENERIC_GAINS, q0=1.0)), ("scenario", controller.gains)):
-        dyn = {law.value: derive_error_dynamics(GroupController(law=law, formation=chain, gains=gains,
-                                                                commutation=controller.commutation))
-               for law in Law}
+        dyn = {
+            law.value: derive_error_dynamics(
+                GroupController(law=law, formation=chain, gains=gains, commutation=controller.commutation)
+            )
+            for law in Law
+        }
         if label == "generic":
             out = paper_check(dyn, gains)
             out["gains"] = dict(GENERIC_GAINS)
         else:
-            out["misprints_visible_with_scenario_gains"] = [c.name for c in check_matrices(dyn, gains)
-                                                             if not c.agrees]
+            out["misprints_visible_with_scenario_gains"] = [c.name for c in check_matrices(dyn, gains) if not c.agrees]
     return out

@@ -37,8 +37,15 @@ from ..errors import InputError, SimulationError
 from ..model.baselines import ALL_LAWS, required_information
 from ..validate import did_you_mean
 
-__all__ = ["ComparePlan", "METRICS", "compare_run", "run_compare", "parse_laws", "summarise_runs",
-           "orientation_disagreement"]
+__all__ = [
+    "ComparePlan",
+    "METRICS",
+    "compare_run",
+    "run_compare",
+    "parse_laws",
+    "summarise_runs",
+    "orientation_disagreement",
+]
 
 #: (key, label, better): the table's metrics in order; ``better`` is "lower" or "higher".
 METRICS = (
@@ -64,8 +71,9 @@ def parse_laws(text: str) -> tuple[str, ...]:
         raise InputError(f"--laws must list one or more of {', '.join(ALL_LAWS)}, comma-separated; got {text!r}")
     for law in laws:
         if law not in ALL_LAWS:
-            raise InputError(f"--laws: {law!r} is not a law; choose from {', '.join(ALL_LAWS)}"
-                             f"{did_you_mean(law, ALL_LAWS)}")
+            raise InputError(
+                f"--laws: {law!r} is not a law; choose from {', '.join(ALL_LAWS)}{did_you_mean(law, ALL_LAWS)}"
+            )
     if len(set(laws)) != len(laws):
         raise InputError(f"--laws names a law twice: {text!r}; give each law once")
     return laws
@@ -108,14 +116,17 @@ class ComparePlan:
         object.__setattr__(self, "laws", parse_laws(",".join(self.laws)))
         if not isinstance(self.runs, int) or isinstance(self.runs, bool) or self.runs < 1:
             raise InputError(f"--runs must be a whole number >= 1; got {self.runs!r}")
-        if not (isinstance(self.orientation_tol, (int, float)) and math.isfinite(self.orientation_tol)
-                and self.orientation_tol > 0):
+        if not (
+            isinstance(self.orientation_tol, (int, float))
+            and math.isfinite(self.orientation_tol)
+            and self.orientation_tol > 0
+        ):
             raise InputError(f"--orientation-tol must be > 0 (rad); got {self.orientation_tol!r}")
         for key in ("xy", "xi", "theta"):
             v = self.perturb.get(key, 0.0)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise InputError(f"--perturb-{key} must be a finite standard deviation >= 0; got {v!r}")
-        for law in self.laws:   # every law's scenario validates before any work
+        for law in self.laws:  # every law's scenario validates before any work
             self.scenario(law).check()
 
     @property
@@ -215,13 +226,13 @@ def _wheels(result, robot, limit: float | None) -> tuple[float, float | None]:
         t, xi, w = result.t, result.states[..., 2], result.inputs[..., 1]
         weight = trapezoid_weights(t)
     saturated = getattr(result, "saturated", None)
-    if saturated is not None and result.testbed.robot is not None:   # testbed: the wheels as realised
+    if saturated is not None and result.testbed.robot is not None:  # testbed: the wheels as realised
         right, left = result.wheel_speeds()
     else:
         right, left = wheel_speeds(xi, w, robot)
-    wheel = np.maximum(np.abs(right), np.abs(left))                     # (T, n)
+    wheel = np.maximum(np.abs(right), np.abs(left))  # (T, n)
     peak = float(np.max(wheel))
-    if saturated is not None and limit is not None:   # testbed: periods the limit scaled the set-point down
+    if saturated is not None and limit is not None:  # testbed: periods the limit scaled the set-point down
         period = float(np.median(np.diff(result.sample_t))) if result.sample_t.size > 1 else result.t_final
         return peak, float(np.max(saturated.sum(axis=0)) * period)
     if limit is None:
@@ -277,30 +288,33 @@ def compare_run(plan_json: dict, law: str, replicate: int) -> dict:
     sc = plan.scenario(law)
     x0, seed = _initial_state(plan, sc, replicate)
     row = {"law": law, "replicate": int(replicate), "status": "ok", "notes": []}
-    try:   # the study-level run; compare=False: no ideal twin of a testbed run (compare's metrics need none)
+    try:  # the study-level run; compare=False: no ideal twin of a testbed run (compare's metrics need none)
         run = run_scenario(sc, initial_state=x0, testbed_seed=seed, compare=False)
     except SimulationError as exc:
         row.update({key: None for key, _, _ in METRICS}, status="diverged", notes=[str(exc)], series=None)
         return row
     res, m = run.result, run.metrics
     preset = ROBOT_PRESETS[_ASSUMED_ROBOT]
-    robot = sc.robot or DifferentialDrive(wheel_radius=preset.wheel_radius, axle_length=preset.axle_length,
-                                          radius=preset.radius)
+    robot = sc.robot or DifferentialDrive(
+        wheel_radius=preset.wheel_radius, axle_length=preset.axle_length, radius=preset.radius
+    )
     limit = _wheel_limit(sc, preset)
     theta_gap = orientation_disagreement(res.states[..., 3])
     peak, at_limit = _wheels(res, robot, limit)
-    row.update({
-        "J_integral": m["J_integral"],
-        "final_formation_error": m["final_formation_error"],
-        "max_formation_error": m["max_formation_error"],
-        "orientation_disagreement_final": float(theta_gap[-1]),
-        "orientation_settling_time": _stays_below_after(theta_gap, res.t, plan.orientation_tol),
-        "peak_wheel_speed": peak,
-        "time_at_wheel_limit": at_limit,
-        "min_distance": m["proximity"].get("min_distance"),
-        "time_in_eta4": float(max(m["time_in_eta4"], default=0.0)),
-        "notes": list(res.notes),
-    })
+    row.update(
+        {
+            "J_integral": m["J_integral"],
+            "final_formation_error": m["final_formation_error"],
+            "max_formation_error": m["max_formation_error"],
+            "orientation_disagreement_final": float(theta_gap[-1]),
+            "orientation_settling_time": _stays_below_after(theta_gap, res.t, plan.orientation_tol),
+            "peak_wheel_speed": peak,
+            "time_at_wheel_limit": at_limit,
+            "min_distance": m["proximity"].get("min_distance"),
+            "time_in_eta4": float(max(m["time_in_eta4"], default=0.0)),
+            "notes": list(res.notes),
+        }
+    )
     t, err, gap = _decimate(res.t, total_error(res), theta_gap)
     row["series"] = {"t": t.tolist(), "error": err.tolist(), "orientation": gap.tolist()}
     return row
@@ -335,16 +349,21 @@ def summarise_runs(plan: ComparePlan, rows: list[dict]) -> dict:
     laws = {}
     values = {}
     for law, rs in by_law.items():
-        entry = {"runs": len(rs), "diverged": sum(r["status"] != "ok" for r in rs),
-                 "information": {role: sorted(required_information(law, role)) for role in ("leader", "follower")}}
+        entry = {
+            "runs": len(rs),
+            "diverged": sum(r["status"] != "ok" for r in rs),
+            "information": {role: sorted(required_information(law, role)) for role in ("leader", "follower")},
+        }
         for key, _, _ in METRICS:
             x = np.array([_value(r, key) for r in rs])
             values[(law, key)] = x
             ok = x[~np.isnan(x)]
             # not interpolated ("lower"/"higher"): a settling time that never came (inf) stays inf, not nan
-            entry[key] = {"median": _num(np.median(ok)) if ok.size else None,
-                          "p05": _num(np.percentile(ok, 5, method="lower")) if ok.size else None,
-                          "p95": _num(np.percentile(ok, 95, method="higher")) if ok.size else None}
+            entry[key] = {
+                "median": _num(np.median(ok)) if ok.size else None,
+                "p05": _num(np.percentile(ok, 5, method="lower")) if ok.size else None,
+                "p95": _num(np.percentile(ok, 95, method="higher")) if ok.size else None,
+            }
         laws[law] = entry
     verdicts = {key: _verdict(plan, key, label, better, laws, values) for key, label, better in METRICS}
     return {"laws": laws, "verdicts": verdicts}
@@ -361,7 +380,7 @@ def _show(x: float | None, unit: str) -> str:
 
 
 def _verdict(plan: ComparePlan, key: str, label: str, better: str, laws: dict, values: dict) -> dict:
-    unit = label[label.rfind("(") + 1:-1] if label.endswith(")") else ""
+    unit = label[label.rfind("(") + 1 : -1] if label.endswith(")") else ""
     unit = f" {unit}" if unit else ""
     name = label.rsplit(" (", 1)[0]
     med = {}
@@ -377,8 +396,11 @@ def _verdict(plan: ComparePlan, key: str, label: str, better: str, laws: dict, v
     best, a = ranked[0], med[ranked[0]]
     tied = [law for law in ranked if math.isclose(med[law], a, rel_tol=1e-9, abs_tol=1e-12)]
     if len(tied) == len(ranked):
-        text = (f"{name}: every law gives {_show(_num(a), unit)}; no winner." if len(ranked) > 1 else
-                f"{name}: only {best} has a value ({_show(_num(a), unit)}).")
+        text = (
+            f"{name}: every law gives {_show(_num(a), unit)}; no winner."
+            if len(ranked) > 1
+            else f"{name}: only {best} has a value ({_show(_num(a), unit)})."
+        )
         return {"winner": None, "sentence": text}
     second = ranked[len(tied)]
     b = med[second]
@@ -391,7 +413,7 @@ def _verdict(plan: ComparePlan, key: str, label: str, better: str, laws: dict, v
     who = f"{best} wins" if len(tied) == 1 else f"{', '.join(tied[:-1])} and {tied[-1]} tie"
     text = f"{name}: {who} with {'a median of ' if plan.runs > 1 else ''}{_show(_num(a), unit)}, {how}"
     out = {"winner": best if len(tied) == 1 else None, "tied": tied, "runner_up": second}
-    if plan.runs > 1:   # paired: replicate r started from the same state for every law
+    if plan.runs > 1:  # paired: replicate r started from the same state for every law
         fractions = []
         for other in plan.laws:
             if other in tied:
@@ -402,8 +424,10 @@ def _verdict(plan: ComparePlan, key: str, label: str, better: str, laws: dict, v
                 fractions.append(float(np.mean((sign * x[both]) < (sign * y[both]))))
         if fractions:
             out["paired_win_fraction"] = min(fractions)
-            text += (f"; {'it beats' if len(tied) == 1 else f'{best} beats'} every law outside the lead in at "
-                     f"least {100 * min(fractions):.0f} % of the {plan.runs} paired runs")
+            text += (
+                f"; {'it beats' if len(tied) == 1 else f'{best} beats'} every law outside the lead in at "
+                f"least {100 * min(fractions):.0f} % of the {plan.runs} paired runs"
+            )
     out["sentence"] = text + "."
     return out
 
@@ -444,8 +468,9 @@ def _series(plan: ComparePlan, rows: list[dict], which: str) -> dict:
     return out
 
 
-def run_compare(plan: ComparePlan, out, *, force: bool = False, scheduler: str | None = None, say=None,
-                figures: bool = True) -> dict:
+def run_compare(
+    plan: ComparePlan, out, *, force: bool = False, scheduler: str | None = None, say=None, figures: bool = True
+) -> dict:
     """Run every law of ``plan`` into directory ``out`` (atomically); returns the summary.
 
     Parameters
@@ -504,12 +529,16 @@ def run_compare(plan: ComparePlan, out, *, force: bool = False, scheduler: str |
     rows.sort(key=lambda r: (plan.laws.index(r["law"]), r["replicate"]))
     base = plan.scenario(plan.laws[0])
     robot = "the scenario's [robot]" if base.robot is not None else f"{_ASSUMED_ROBOT} (ASSUMED: no [robot] given)"
-    result = {"scenario": base.name, "method": base.simulation.method, "t_final": base.simulation.t_final,
-              "robot": robot,
-              "plan": {k: v for k, v in plan_json.items() if k != "base"},
-              "metrics": [{"key": k, "label": label, "better": b} for k, label, b in METRICS],
-              **summary,
-              "runs": [{k: v for k, v in r.items() if k != "series"} for r in rows]}
+    result = {
+        "scenario": base.name,
+        "method": base.simulation.method,
+        "t_final": base.simulation.t_final,
+        "robot": robot,
+        "plan": {k: v for k, v in plan_json.items() if k != "base"},
+        "metrics": [{"key": k, "label": label, "better": b} for k, label, b in METRICS],
+        **summary,
+        "runs": [{k: v for k, v in r.items() if k != "series"} for r in rows],
+    }
     with atomic_directory(out, force=force) as tmp:
         (tmp / "scenario.toml").write_text(tomli_w.dumps(plan.base), encoding="utf-8")
         (tmp / "compare.json").write_text(dumps(result), encoding="utf-8")
@@ -531,7 +560,11 @@ def _figures(directory, plan: ComparePlan, rows: list[dict], name: str) -> None:
 
     errors, orientation = _series(plan, rows, "error"), _series(plan, rows, "orientation")
     if errors:
-        save_figure(fig_compare_errors(errors, runs=plan.runs, title=f"{name}: formation error by law"), directory,
-                    "errors")
-        save_figure(fig_compare_orientation(orientation, runs=plan.runs,
-                                            title=f"{name}: orientation disagreement by law"), directory, "orientation")
+        save_figure(
+            fig_compare_errors(errors, runs=plan.runs, title=f"{name}: formation error by law"), directory, "errors"
+        )
+        save_figure(
+            fig_compare_orientation(orientation, runs=plan.runs, title=f"{name}: orientation disagreement by law"),
+            directory,
+            "orientation",
+        )

@@ -24,8 +24,10 @@ def frontpoint_report(setup, *, simulate: bool = True) -> dict:
     """
     controller: BaselineController = setup.controller
     if controller.law != BaselineLaw.FRONTPOINT:
-        raise InputError(f"analyze derives linear error dynamics; law {controller.law} (Kanayama) has none: its "
-                         "linearisation depends on the reference speed v_r(t); use `unimarch compare` to measure it")
+        raise InputError(
+            f"analyze derives linear error dynamics; law {controller.law} (Kanayama) has none: its "
+            "linearisation depends on the reference speed v_r(t); use `unimarch compare` to measure it"
+        )
     g = controller.gains
     dyn = derive_frontpoint_dynamics(controller)
     sc = setup.scenario
@@ -37,27 +39,45 @@ def frontpoint_report(setup, *, simulate: bool = True) -> dict:
     m0 = sc.path.evaluate(0.0)[0]
     e0 = f.errors(front_point(setup.initial_state, g.lookahead), m0)
     t = np.linspace(0.0, t_final, int(round(t_final / 0.005)) + 1)
-    predicted = settling_time(np.sqrt(np.sum(frontpoint_response(dyn, e0, t) ** 2, axis=(1, 2))), t) if sigma < 0 \
-        else None
+    predicted = (
+        settling_time(np.sqrt(np.sum(frontpoint_response(dyn, e0, t) ** 2, axis=(1, 2))), t) if sigma < 0 else None
+    )
     rep = {
-        "scenario": sc.name, "law": str(controller.law), "n": f.n, "kind": "first-order",
+        "scenario": sc.name,
+        "law": str(controller.law),
+        "n": f.n,
+        "kind": "first-order",
         "gains": {"lookahead": g.lookahead, "frontpoint_k": g.k, "frontpoint_c": g.c, "velocity_gain": g.velocity_gain},
         "error_dynamics": "e_p' = (G (x) I2) e_p on the front points p = z + l [cos theta, sin theta] (with xi = v)",
-        "derivation": {"method": "exact extraction from BaselineController.kinematic_command",
-                       "constant_term": dyn.residual, "path_dependence": dyn.path_dependence},
+        "derivation": {
+            "method": "exact extraction from BaselineController.kinematic_command",
+            "constant_term": dyn.residual,
+            "path_dependence": dyn.path_dependence,
+        },
         "order": [name(k) for k in dyn.order],
         "G": dyn.G_ordered.tolist(),
         "eigenvalues": [[float(e.real), float(e.imag)] for e in dyn.eigenvalues],
         "velocity_servo_eigenvalue": -g.velocity_gain,
-        "spectral_abscissa": sigma, "hurwitz": sigma < 0,
-        "verdict": ("Hurwitz: the front-point errors converge exponentially" if sigma < 0 else
-                    "not Hurwitz: the front-point errors do not converge"),
-        "heading": {"law": "theta' = (|p'| / l) sin(phi - theta): not controlled, not in G",
-                    "speed_range": list(heading.speed_range),
-                    "max_lookahead_curvature": heading.max_lookahead_curvature, "stops": heading.stops,
-                    "steady_lag": heading.steady_lag, "rate": heading.rate},
-        "settling": {"predicted_linear": predicted, "asymptotic_estimate": 4.0 / -sigma if sigma < 0 else None,
-                     "window": t_final},
+        "spectral_abscissa": sigma,
+        "hurwitz": sigma < 0,
+        "verdict": (
+            "Hurwitz: the front-point errors converge exponentially"
+            if sigma < 0
+            else "not Hurwitz: the front-point errors do not converge"
+        ),
+        "heading": {
+            "law": "theta' = (|p'| / l) sin(phi - theta): not controlled, not in G",
+            "speed_range": list(heading.speed_range),
+            "max_lookahead_curvature": heading.max_lookahead_curvature,
+            "stops": heading.stops,
+            "steady_lag": heading.steady_lag,
+            "rate": heading.rate,
+        },
+        "settling": {
+            "predicted_linear": predicted,
+            "asymptotic_estimate": 4.0 / -sigma if sigma < 0 else None,
+            "window": t_final,
+        },
     }
     if simulate:
         rep["settling"]["simulation"] = _simulated(setup, e0)
@@ -74,36 +94,53 @@ def _simulated(setup, e0) -> dict:
     except SimulationError as exc:
         return {"status": "failed", "message": str(exc)}
     ep = setup.controller.formation.errors(front_point(res.states, g.lookahead), sc.path.evaluate(res.t)[0])
-    total = np.sqrt(np.sum(ep ** 2, axis=(1, 2)))
-    return {"status": "ok", "method": s.method, "settling_time_2pct": settling_time(total, res.t),
-            "initial_error": float(np.linalg.norm(e0)), "final_error": float(total[-1])}
+    total = np.sqrt(np.sum(ep**2, axis=(1, 2)))
+    return {
+        "status": "ok",
+        "method": s.method,
+        "settling_time_2pct": settling_time(total, res.t),
+        "initial_error": float(np.linalg.norm(e0)),
+        "final_error": float(total[-1]),
+    }
 
 
 def render_frontpoint(rep: dict) -> str:
     """Human-readable form of :func:`frontpoint_report`."""
     g = rep["gains"]
-    out = [f"{rep['scenario']}: law frontpoint, n = {rep['n']}, l = {g['lookahead']:g} m, k = {g['frontpoint_k']:.4g}, "
-           f"c = {g['frontpoint_c']:.4g}, k_v = {g['velocity_gain']:g} (1/s)",
-           f"error dynamics {rep['error_dynamics']}; order {', '.join(rep['order'])}", "  G ="]
+    out = [
+        f"{rep['scenario']}: law frontpoint, n = {rep['n']}, l = {g['lookahead']:g} m, k = {g['frontpoint_k']:.4g}, "
+        f"c = {g['frontpoint_c']:.4g}, k_v = {g['velocity_gain']:g} (1/s)",
+        f"error dynamics {rep['error_dynamics']}; order {', '.join(rep['order'])}",
+        "  G =",
+    ]
     cells = [[f"{x:.6g}" for x in row] for row in rep["G"]]
     width = max(len(c) for row in cells for c in row)
     out += ["    [" + "  ".join(c.rjust(width) for c in row) + "]" for row in cells]
-    out.append("eigenvalues of G (each double in x/y): " + ", ".join(f"{re:.6g}" if im == 0 else f"{re:.6g}{im:+.6g}j"
-                                                                    for re, im in rep["eigenvalues"]))
+    out.append(
+        "eigenvalues of G (each double in x/y): "
+        + ", ".join(f"{re:.6g}" if im == 0 else f"{re:.6g}{im:+.6g}j" for re, im in rep["eigenvalues"])
+    )
     out.append(f"velocity servo xi' = k_v (v - xi): {rep['velocity_servo_eigenvalue']:g} per robot (not in G)")
     out.append(f"spectral abscissa {rep['spectral_abscissa']:.6g} 1/s; verdict: {rep['verdict']}")
     h = rep["heading"]
-    line = (f"heading (internal dynamics) {h['law']}; on this path |m'| in [{h['speed_range'][0]:.3g}, "
-            f"{h['speed_range'][1]:.3g}] m/s, max l|kappa| = {h['max_lookahead_curvature']:.3g}, {h['stops']} stop(s)")
+    line = (
+        f"heading (internal dynamics) {h['law']}; on this path |m'| in [{h['speed_range'][0]:.3g}, "
+        f"{h['speed_range'][1]:.3g}] m/s, max l|kappa| = {h['max_lookahead_curvature']:.3g}, {h['stops']} stop(s)"
+    )
     if h["steady_lag"] is not None:
         line += f"; steady heading lag arcsin(l kappa) = {h['steady_lag']:.4g} rad, rate {h['rate']:.4g} 1/s"
     out.append(line)
     s = rep["settling"]
     fmt = lambda x: "n/a" if x is None else f"{x:.3g} s"  # noqa: E731
-    out.append(f"2 % settling of the front-point error: predicted {fmt(s['predicted_linear'])} (linear), asymptotic "
-               f"{fmt(s['asymptotic_estimate'])}")
+    out.append(
+        f"2 % settling of the front-point error: predicted {fmt(s['predicted_linear'])} (linear), asymptotic "
+        f"{fmt(s['asymptotic_estimate'])}"
+    )
     sim = s.get("simulation")
     if sim:
-        out.append(f"  simulated ({sim.get('method')}): {fmt(sim.get('settling_time_2pct'))}" if sim["status"] == "ok"
-                   else f"  simulated: failed ({sim['message']})")
+        out.append(
+            f"  simulated ({sim.get('method')}): {fmt(sim.get('settling_time_2pct'))}"
+            if sim["status"] == "ok"
+            else f"  simulated: failed ({sim['message']})"
+        )
     return "\n".join(out) + "\n"

@@ -23,8 +23,19 @@ from ..model.formation import paper_number
 from ..model.switching import Mode
 from ..sim.result import MetricSamples, SimulationResult, SwitchEvent
 
-__all__ = ["RESULTS", "default_directory", "atomic_directory", "check_target", "remove_stale_temporaries",
-           "write_json", "write_timeseries_csv", "save_run", "load_result", "LARGE_OUTPUT_BYTES", "large_output_note"]
+__all__ = [
+    "RESULTS",
+    "default_directory",
+    "atomic_directory",
+    "check_target",
+    "remove_stale_temporaries",
+    "write_json",
+    "write_timeseries_csv",
+    "save_run",
+    "load_result",
+    "LARGE_OUTPUT_BYTES",
+    "large_output_note",
+]
 
 #: data files above this many bytes in all are announced before the run starts
 LARGE_OUTPUT_BYTES = 100e6
@@ -68,6 +79,8 @@ def default_directory(label: str, *parts: str, when: float | None = None) -> Pat
     if target.parent != RESULTS or name.startswith(("-", ".")):  # the slug's promise, checked where it matters
         raise AssertionError(f"default output directory {str(target)!r} is not directly inside {RESULTS}/")
     return target
+
+
 def large_output_note(scenario, *, timeseries: bool = True) -> str | None:
     """The line a run prints before it starts when its data files will take more than
     :data:`LARGE_OUTPUT_BYTES` (``result.npz`` and, with ``timeseries``, ``timeseries.csv``; estimated), else
@@ -83,8 +96,10 @@ def large_output_note(scenario, *, timeseries: bool = True) -> str | None:
     if total <= LARGE_OUTPUT_BYTES:
         return None
     parts = ", ".join(f"{name} {format_bytes(size)}" for name, size in sizes.items())
-    return (f"this run will write about {format_bytes(total)} of data ({parts}; {scenario.controller.n} robots x "
-            f"{points[0]} output points); raise simulation.output_dt to write less")
+    return (
+        f"this run will write about {format_bytes(total)} of data ({parts}; {scenario.controller.n} robots x "
+        f"{points[0]} output points); raise simulation.output_dt to write less"
+    )
 
 
 def check_target(path: Path, force: bool) -> None:
@@ -98,13 +113,16 @@ def check_target(path: Path, force: bool) -> None:
     while not ancestor.exists():
         ancestor = ancestor.parent
     if not ancestor.is_dir():
-        raise InputError(f"output directory {str(path)!r} cannot be created: {str(ancestor)!r} is a file; "
-                         "choose another --out")
+        raise InputError(
+            f"output directory {str(path)!r} cannot be created: {str(ancestor)!r} is a file; choose another --out"
+        )
     try:  # the only reliable test of writability (root, read-only mounts, /proc): make and remove a directory
         os.rmdir(tempfile.mkdtemp(prefix=".unimarch-probe-", dir=ancestor))
     except OSError as exc:
-        raise InputError(f"output directory {str(path)!r} cannot be created in {str(ancestor)!r}: "
-                         f"{exc.strerror}; choose another --out") from None
+        raise InputError(
+            f"output directory {str(path)!r} cannot be created in {str(ancestor)!r}: "
+            f"{exc.strerror}; choose another --out"
+        ) from None
 
 
 def _pid_alive(pid: int) -> bool:
@@ -122,7 +140,7 @@ def remove_stale_temporaries(path: Path) -> list[Path]:
     removed = []
     for prefix in (f".{path.name}.tmp-", f".{path.name}.old-"):
         for stale in path.parent.glob(f"{prefix}*"):
-            pid = stale.name[len(prefix):].split("-", 1)[0]
+            pid = stale.name[len(prefix) :].split("-", 1)[0]
             if pid.isdigit() and not _pid_alive(int(pid)):
                 shutil.rmtree(stale, ignore_errors=True)
                 removed.append(stale)
@@ -210,13 +228,29 @@ def save_result_arrays(result: SimulationResult, file: Path) -> None:
     8 robots, 21 -> 12 MB), and compressing cost ~0.1 s per 3 MB, more than the rest of writing a run."""
     switches = np.array([tuple(ev) for ev in result.switches], dtype=float).reshape(-1, 4)
     np.savez(
-        file, t=result.t, states=result.states, inputs=result.inputs, modes=result.modes, path=result.path,
-        desired=result.desired, errors=result.errors, initial_modes=result.initial_modes, switches=switches,
+        file,
+        t=result.t,
+        states=result.states,
+        inputs=result.inputs,
+        modes=result.modes,
+        path=result.path,
+        desired=result.desired,
+        errors=result.errors,
+        initial_modes=result.initial_modes,
+        switches=switches,
         **result.formation.to_arrays(),
-        law=np.array(result.law), method=np.array(result.method),
+        law=np.array(result.law),
+        method=np.array(result.method),
         **({"realised": result.realised} if result.realised is not None else {}),
-        **({f"samples_{k}": getattr(result.samples, k) for k in _SAMPLE_FIELDS
-            if getattr(result.samples, k) is not None} if result.samples else {}),
+        **(
+            {
+                f"samples_{k}": getattr(result.samples, k)
+                for k in _SAMPLE_FIELDS
+                if getattr(result.samples, k) is not None
+            }
+            if result.samples
+            else {}
+        ),
     )
 
 
@@ -246,17 +280,32 @@ def load_result(file: str | Path) -> SimulationResult:
     with np.load(file) as data:
         formation = Formation.from_arrays(data)
         switches = tuple(SwitchEvent(float(a), int(b), int(c), int(d)) for a, b, c, d in data["switches"])
-        samples = (MetricSamples(**{k: data[f"samples_{k}"] for k in _SAMPLE_FIELDS if f"samples_{k}" in data.files})
-                   if "samples_t" in data.files else None)
-        return SimulationResult(samples=samples,
-            t=data["t"], states=data["states"], inputs=data["inputs"], modes=data["modes"], path=data["path"],
-            desired=data["desired"], errors=data["errors"], initial_modes=data["initial_modes"],
-            switches=switches, formation=formation, law=str(data["law"]), method=str(data["method"]),
-            realised=data["realised"] if "realised" in data.files else None)
+        samples = (
+            MetricSamples(**{k: data[f"samples_{k}"] for k in _SAMPLE_FIELDS if f"samples_{k}" in data.files})
+            if "samples_t" in data.files
+            else None
+        )
+        return SimulationResult(
+            samples=samples,
+            t=data["t"],
+            states=data["states"],
+            inputs=data["inputs"],
+            modes=data["modes"],
+            path=data["path"],
+            desired=data["desired"],
+            errors=data["errors"],
+            initial_modes=data["initial_modes"],
+            switches=switches,
+            formation=formation,
+            law=str(data["law"]),
+            method=str(data["method"]),
+            realised=data["realised"] if "realised" in data.files else None,
+        )
 
 
-def save_run(directory: Path, scenario_data: dict, result: SimulationResult, metrics: dict, *,
-             timeseries: bool = False) -> None:
+def save_run(
+    directory: Path, scenario_data: dict, result: SimulationResult, metrics: dict, *, timeseries: bool = False
+) -> None:
     """Write ``scenario.toml``, ``metrics.json``, ``switches.csv`` and ``result.npz`` (which holds every
     trajectory), and ``timeseries.csv`` (the same trajectories as text) where ``timeseries`` is True."""
     (directory / "scenario.toml").write_text(tomli_w.dumps(scenario_data), encoding="utf-8")

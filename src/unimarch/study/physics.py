@@ -51,9 +51,11 @@ def _why_not(result: PhysicsResult, final: float) -> str | None:
     if any(e.t >= 0.9 * result.t_final for e in result.switches):
         reasons.append("robots still switching between the marching law and eta4")
     if not reasons:
-        reasons.append("no torque limit, slip or contact near the end: the error is still decaying (a longer "
-                       "t_final), or the plant's lag against the law's gains")
-    return (f"final formation error {final:.3g} m >= {CONVERGED_ERROR:g} m: " + "; ".join(reasons))
+        reasons.append(
+            "no torque limit, slip or contact near the end: the error is still decaying (a longer "
+            "t_final), or the plant's lag against the law's gains"
+        )
+    return f"final formation error {final:.3g} m >= {CONVERGED_ERROR:g} m: " + "; ".join(reasons)
 
 
 def physics_comparison(scenario, result: PhysicsResult) -> dict:
@@ -77,8 +79,13 @@ def physics_comparison(scenario, result: PhysicsResult) -> dict:
     out = physics_metrics(result)
     j, j_kin = J_integral(result), J_integral(kinematic)
     final = float(total_error(result)[-1])
-    out.update(J_integral=j, final_formation_error=final, kinematic_J_integral=j_kin,
-               kinematic_final_formation_error=float(total_error(kinematic)[-1]),
-               J_ratio=j / j_kin if j_kin > 0 else None, converged=final < CONVERGED_ERROR,
-               why_not_converged=_why_not(result, final))
+    out.update(
+        J_integral=j,
+        final_formation_error=final,
+        kinematic_J_integral=j_kin,
+        kinematic_final_formation_error=float(total_error(kinematic)[-1]),
+        J_ratio=j / j_kin if j_kin > 0 else None,
+        converged=final < CONVERGED_ERROR,
+        why_not_converged=_why_not(result, final),
+    )
     return out

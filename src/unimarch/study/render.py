@@ -26,9 +26,21 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["check_animation_options", "figure_workers", "render_run", "render_reproduction",
-           "robot_from_scenario", "open_run_directory", "read_result", "read_saved_scenario", "reproduction_results",
-           "reproduction_animations", "defaults_of_animation", "parse_formats", "redraw_formats"]
+__all__ = [
+    "check_animation_options",
+    "figure_workers",
+    "render_run",
+    "render_reproduction",
+    "robot_from_scenario",
+    "open_run_directory",
+    "read_result",
+    "read_saved_scenario",
+    "reproduction_results",
+    "reproduction_animations",
+    "defaults_of_animation",
+    "parse_formats",
+    "redraw_formats",
+]
 
 Say = Callable[[str], None]
 
@@ -60,8 +72,9 @@ def robot_from_scenario(data: dict):
     try:
         return robot_geometry(data)
     except InputError as exc:
-        raise InputError(f"the saved scenario's [robot] table is not usable ({exc}); give wheel_radius and "
-                         "axle_length in metres") from None
+        raise InputError(
+            f"the saved scenario's [robot] table is not usable ({exc}); give wheel_radius and axle_length in metres"
+        ) from None
 
 
 def parse_formats(text: str | None) -> tuple[str, ...] | None:
@@ -154,10 +167,18 @@ def render_run(
 
 #: The reproduction's figures and the CPU seconds each takes to draw as PNG (measured), by which they are
 #: shared out among the drawing processes.
-REPRODUCTION_FIGURE_COSTS = {"fig03_trajectories": 0.13, "fig04_orientation": 0.08, "fig05_inputs": 0.19,
-                             "fig08_trajectories": 0.15, "fig09_orientation": 0.08, "fig10_right_wheels": 0.12,
-                             "fig11_left_wheels": 0.12, "sec43_errors": 0.11, "compare_laws_errors": 0.12,
-                             "sec43_control_period": 0.08}
+REPRODUCTION_FIGURE_COSTS = {
+    "fig03_trajectories": 0.13,
+    "fig04_orientation": 0.08,
+    "fig05_inputs": 0.19,
+    "fig08_trajectories": 0.15,
+    "fig09_orientation": 0.08,
+    "fig10_right_wheels": 0.12,
+    "fig11_left_wheels": 0.12,
+    "sec43_errors": 0.11,
+    "compare_laws_errors": 0.12,
+    "sec43_control_period": 0.08,
+}
 #: File stems of the reproduction's figures.
 REPRODUCTION_FIGURES = tuple(REPRODUCTION_FIGURE_COSTS)
 
@@ -191,9 +212,7 @@ def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[s
         "fig11_left_wheels": lambda: figures.fig_wheels(
             r43, "left", robot43, title="Fig. 11 (Sec. 4.3 set-up): left wheel speeds"
         ),
-        "sec43_errors": lambda: figures.fig_errors(
-            r43, title="Sec. 4.3 set-up: formation errors (not in the paper)"
-        ),
+        "sec43_errors": lambda: figures.fig_errors(r43, title="Sec. 4.3 set-up: formation errors (not in the paper)"),
         "compare_laws_errors": lambda: figures.fig_compare_laws(
             {law: runs[f"sec_4_2_{law}"] for law in PAPER_J if f"sec_4_2_{law}" in runs}, PAPER_J
         ),
@@ -205,16 +224,24 @@ def _reproduction_figures(directory: Path, runs: dict, robot43, formats: tuple[s
 
         figs["sec43_control_period"] = lambda: fig_control_period(sensitivity)
         stems.append("sec43_control_period")
-    if "sec_4_3_physics" in runs:   # `reproduce --physics`: Fig. 8 with the physics run as the "experiment"
+    if "sec_4_3_physics" in runs:  # `reproduce --physics`: Fig. 8 with the physics run as the "experiment"
         from ..viz.physics_figures import PHYSICS_LABEL, fig_simulation_vs_physics
 
         phys = runs["sec_4_3_physics"]
         figs["fig08_simulation_vs_physics"] = lambda: fig_simulation_vs_physics(
-            r43, phys, radius=None if robot43 is None else robot43.radius, contacts=getattr(phys, "contacts", ()),
-            title=f"Fig. 8 (Sec. 4.3 set-up): kinematic simulation vs {PHYSICS_LABEL}")
+            r43,
+            phys,
+            radius=None if robot43 is None else robot43.radius,
+            contacts=getattr(phys, "contacts", ()),
+            title=f"Fig. 8 (Sec. 4.3 set-up): kinematic simulation vs {PHYSICS_LABEL}",
+        )
         stems.append("fig08_simulation_vs_physics")
-    write_figures(directory, {stem: figs[stem] for stem in stems}, formats,
-                  costs={**REPRODUCTION_FIGURE_COSTS, "fig08_simulation_vs_physics": 0.15})
+    write_figures(
+        directory,
+        {stem: figs[stem] for stem in stems},
+        formats,
+        costs={**REPRODUCTION_FIGURE_COSTS, "fig08_simulation_vs_physics": 0.15},
+    )
 
 
 def _control_period_sensitivity(directory: Path) -> dict | None:
@@ -275,9 +302,7 @@ def render_reproduction(
     if plots and animate:
         say("rendering the animations")
         t0 = time.perf_counter()
-        reproduction_animations(
-            directory, results, *defaults_of_animation(fps, duration), progress, robot43
-        )
+        reproduction_animations(directory, results, *defaults_of_animation(fps, duration), progress, robot43)
         timing["animation"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     note = (
@@ -304,9 +329,7 @@ def open_run_directory(run_dir: str) -> tuple[Path, bool]:
     if (path / "reproduction.json").exists():
         for sub in ("sec_4_2_eta1", "sec_4_3"):
             if not (path / sub / "result.npz").exists():
-                raise InputError(
-                    f"{str(path / sub)!r} has no result.npz; re-run `unimarch reproduce --force`"
-                )
+                raise InputError(f"{str(path / sub)!r} has no result.npz; re-run `unimarch reproduce --force`")
         return path, True
     if not (path / "result.npz").exists():
         raise InputError(
@@ -323,11 +346,14 @@ def read_result(file: Path):
     try:
         return load_result(file)
     except OSError as exc:
-        raise InputError(f"cannot read {str(file)!r}: {exc.strerror or exc}; re-run the simulation to rewrite it"
-                         ) from None
+        raise InputError(
+            f"cannot read {str(file)!r}: {exc.strerror or exc}; re-run the simulation to rewrite it"
+        ) from None
     except (KeyError, ValueError, EOFError, TypeError) as exc:  # np.load names pickles for any foreign file
-        raise InputError(f"{str(file)!r} is not a result.npz written by unimarch, or it is damaged; re-run the "
-                         "simulation to rewrite it") from exc
+        raise InputError(
+            f"{str(file)!r} is not a result.npz written by unimarch, or it is damaged; re-run the "
+            "simulation to rewrite it"
+        ) from exc
 
 
 def read_saved_scenario(directory: Path) -> dict:
@@ -338,9 +364,7 @@ def read_saved_scenario(directory: Path) -> dict:
     try:
         return tomllib.loads(file.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(
-            f"{str(file)!r} is not valid TOML ({exc}); re-run the simulation to rewrite it"
-        ) from None
+        raise InputError(f"{str(file)!r} is not valid TOML ({exc}); re-run the simulation to rewrite it") from None
 
 
 def reproduction_results(path: Path) -> tuple[dict, object]:

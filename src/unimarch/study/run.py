@@ -65,7 +65,7 @@ def run_metrics(scenario: Scenario, result: SimulationResult, *, compare: bool =
         JSON-ready metrics (see :data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`).
     """
     metrics = compute_metrics(result, scenario.robot)
-    if compare and scenario.physics is not None:   # what only physics shows, beside the kinematic run
+    if compare and scenario.physics is not None:  # what only physics shows, beside the kinematic run
         from .physics import physics_comparison
 
         metrics["physics"] = physics_comparison(scenario, result)
@@ -79,8 +79,9 @@ def run_metrics(scenario: Scenario, result: SimulationResult, *, compare: bool =
     return metrics
 
 
-def run_scenario(scenario: Scenario, *, initial_state=None, testbed_seed: int | None = None,
-                 compare: bool = True) -> Run:
+def run_scenario(
+    scenario: Scenario, *, initial_state=None, testbed_seed: int | None = None, compare: bool = True
+) -> Run:
     """Simulate ``scenario`` with its ``[simulation]`` settings and compute its metrics (:func:`run_metrics`).
 
     Parameters
@@ -115,8 +116,14 @@ def run_scenario(scenario: Scenario, *, initial_state=None, testbed_seed: int | 
         if testbed is not None and testbed_seed is not None:
             testbed = dataclasses.replace(testbed, seed=int(testbed_seed))
         x0 = scenario.initial_state if initial_state is None else np.asarray(initial_state, dtype=float)
-        result = simulate(scenario.controller, scenario.path, x0, settings=scenario.simulation, testbed=testbed,
-                          wheel_limit=scenario.wheel_limit)
+        result = simulate(
+            scenario.controller,
+            scenario.path,
+            x0,
+            settings=scenario.simulation,
+            testbed=testbed,
+            wheel_limit=scenario.wheel_limit,
+        )
     return Run(scenario, result, run_metrics(scenario, result, compare=compare))
 
 
@@ -127,8 +134,14 @@ def simulated_counterpart(scenario: Scenario, t_final: float) -> Scenario:
     on unicycles."""
     period = scenario.simulation.control_period
     method = "physics" if scenario.simulation.method == "physics" else "sampled"
-    return scenario.with_overrides([("simulation.method", method), ("simulation.engine", "numpy"),
-                                    ("simulation.t_final", t_final), ("simulation.output_dt", period)])
+    return scenario.with_overrides(
+        [
+            ("simulation.method", method),
+            ("simulation.engine", "numpy"),
+            ("simulation.t_final", t_final),
+            ("simulation.output_dt", period),
+        ]
+    )
 
 
 def live_run(scenario: Scenario, result: SimulationResult, live_stats: dict, *, simulate: bool = True) -> Run:

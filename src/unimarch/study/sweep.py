@@ -52,10 +52,22 @@ from .sweep_plan import (
 )
 from .sweep_summary import summarize
 
-__all__ = ["check_scheduler_address", "connect_scheduler",
-           "MAX_AXIS_VALUES", "MAX_RUNS", "Vary", "SweepPlan", "parse_vary", "run_chunk",
-           "run_sweep", "summarize", "Column", "SWEEP_COLUMNS", "METRIC_COLUMNS", "PROXIMITY_COLUMNS"]
-
+__all__ = [
+    "check_scheduler_address",
+    "connect_scheduler",
+    "MAX_AXIS_VALUES",
+    "MAX_RUNS",
+    "Vary",
+    "SweepPlan",
+    "parse_vary",
+    "run_chunk",
+    "run_sweep",
+    "summarize",
+    "Column",
+    "SWEEP_COLUMNS",
+    "METRIC_COLUMNS",
+    "PROXIMITY_COLUMNS",
+]
 
 
 @dataclass(frozen=True)
@@ -67,8 +79,8 @@ class Column:
     name: str
     key: str
     reduce: Callable[[Any], Any]
-    failed: Any = math.nan      # the value of a diverged run
-    kind: str = "float"         # "float", "int" or "string"
+    failed: Any = math.nan  # the value of a diverged run
+    kind: str = "float"  # "float", "int" or "string"
 
     def value(self, metrics: dict | None):
         """This column's value for a run's ``metrics`` (None: the run diverged)."""
@@ -94,7 +106,7 @@ SWEEP_COLUMNS = (
     Column("final_formation_error", "final_formation_error", float),
     Column("max_formation_error", "max_formation_error", float),
     Column("settling_time_2pct", "settling_time_2pct", lambda x: x, None),
-    Column("time_in_eta4", "time_in_eta4", lambda x: float(np.max(x))),          # the longest of one robot
+    Column("time_in_eta4", "time_in_eta4", lambda x: float(np.max(x))),  # the longest of one robot
     Column("time_in_eta4_total", "time_in_eta4", lambda x: float(np.sum(x))),
     Column("peak_abs_w", "peak_abs_w", lambda x: float(np.max(x))),
     Column("peak_abs_u", "peak_abs_u", lambda x: float(np.max(x))),
@@ -108,8 +120,7 @@ SWEEP_COLUMNS = (
 )
 PROXIMITY_COLUMNS = tuple(c.name for c in SWEEP_COLUMNS if c.key == "proximity")
 #: every metric column in file order: the reductions, then whether the run converged and its status
-METRIC_COLUMNS = (*(c.name for c in SWEEP_COLUMNS if c.key != "proximity"), "converged", "status",
-                  *PROXIMITY_COLUMNS)
+METRIC_COLUMNS = (*(c.name for c in SWEEP_COLUMNS if c.key != "proximity"), "converged", "status", *PROXIMITY_COLUMNS)
 _COLUMN_KINDS = {**{c.name: c.kind for c in SWEEP_COLUMNS}, "converged": "bool", "status": "string"}
 _ADDRESS = re.compile(r"^((tcp|tls|ucx|inproc|ws|wss)://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$|^inproc://.+$")
 
@@ -117,8 +128,9 @@ _ADDRESS = re.compile(r"^((tcp|tls|ucx|inproc|ws|wss)://)?[A-Za-z0-9_.\-\[\]:]+:
 def check_scheduler_address(address: str) -> str:
     """A Dask scheduler address such as ``tcp://10.0.0.5:8786`` (or ``host:port``); InputError otherwise."""
     if not isinstance(address, str) or not _ADDRESS.match(address.strip()):
-        raise InputError(f"--scheduler must be a Dask scheduler address such as tcp://host:8786 or host:8786; "
-                         f"got {address!r}")
+        raise InputError(
+            f"--scheduler must be a Dask scheduler address such as tcp://host:8786 or host:8786; got {address!r}"
+        )
     return address.strip()
 
 
@@ -185,8 +197,7 @@ class _MetricColumns:
         for column in SWEEP_COLUMNS:
             self.columns[column.name][i] = column.value(metrics)
         final = math.nan if metrics is None else float(metrics["final_formation_error"])
-        self.columns["converged"][i] = bool(metrics is not None and math.isfinite(final)
-                                            and final < self.converged_tol)
+        self.columns["converged"][i] = bool(metrics is not None and math.isfinite(final) and final < self.converged_tol)
         self.columns["status"][i] = "ok" if metrics is not None else "diverged"
 
 
@@ -206,7 +217,8 @@ def _batch_groups(scenarios: dict, grid_of: np.ndarray) -> dict[tuple, list[int]
             s.output_dt,
             s.control_period,
             # a testbed (noise, latency, ...) is simulated run by run by unimarch.sim.testbed_loop
-            "testbed" if getattr(sc, "testbed", None) is not None or s.method == "physics"
+            "testbed"
+            if getattr(sc, "testbed", None) is not None or s.method == "physics"
             else resolve_engine(s.engine, s.method, sc.controller, sc.wheel_limit),
         )
         groups.setdefault(key, []).append(i)
@@ -230,8 +242,9 @@ def _run_compiled(scs: list, members: list[int], x0s: list, put) -> None:
         put(i, b.metrics(j) if b.status[j] == OK else None)
 
 
-def _run_each(scs: list, members: list[int], ids: np.ndarray, x0s: list, seeds: list, traj_dir: str | None,
-              put) -> None:
+def _run_each(
+    scs: list, members: list[int], ids: np.ndarray, x0s: list, seeds: list, traj_dir: str | None, put
+) -> None:
     """One group run by run through :func:`_run_one` (the numpy engine, continuous runs, testbeds)."""
     for j, i in enumerate(members):
         _run_one(scs[j], x0s[i], int(ids[i]), traj_dir, put, i, seeds[i])
@@ -251,8 +264,15 @@ def _run_one(sc, x0, run_id, traj_dir, put, i, seed) -> None:
     put(i, run.metrics)
     res = run.result
     if traj_dir is not None:
-        save_npz_atomic(Path(traj_dir) / f"run-{run_id:09d}.npz", compressed=True, t=res.t, states=res.states,
-                        inputs=res.inputs, modes=res.modes, errors=res.errors)
+        save_npz_atomic(
+            Path(traj_dir) / f"run-{run_id:09d}.npz",
+            compressed=True,
+            t=res.t,
+            states=res.states,
+            inputs=res.inputs,
+            modes=res.modes,
+            errors=res.errors,
+        )
 
 
 # ---------------------------------------------------------------------------------------------- driver
@@ -306,9 +326,7 @@ def _prepare(plan: SweepPlan, out: Path, force: bool) -> set[int]:
         shutil.rmtree(out)
     if out.exists() and any(out.iterdir()):
         if not manifest.exists():
-            raise InputError(
-                f"--out {str(out)!r} exists and holds no sweep; choose another --out or pass --force"
-            )
+            raise InputError(f"--out {str(out)!r} exists and holds no sweep; choose another --out or pass --force")
         old = json.loads(manifest.read_text(encoding="utf-8"))
         if old.get("runs_format", 1) != RUNS_FORMAT:
             raise InputError(
@@ -414,7 +432,7 @@ def _run_sweep(plan: SweepPlan, out: Path, force: bool, client, progress: bool, 
         if partial.exists():
             partial.unlink()
     if final.exists() and (out / "parts").is_dir() and not any((out / "parts").iterdir()):
-        (out / "parts").rmdir()   # the journal of a finished sweep is runs.parquet itself
+        (out / "parts").rmdir()  # the journal of a finished sweep is runs.parquet itself
     summary = summarize(plan, out, figures=figures)
     return summary
 
@@ -424,9 +442,7 @@ def _progress(enabled: bool, total: int, finished: int):
         return None
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    prog = Progress(
-        TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=False
-    )
+    prog = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), transient=False)
     task = prog.add_task("runs", total=total, completed=finished)
     return prog, task
 

@@ -16,8 +16,20 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["MAX_AXIS_VALUES", "MAX_RUNS", "METHODS", "PERTURB_KEYS", "PLAN_FILE", "RUNS_FORMAT", "Vary", "SweepPlan",
-           "parse_vary", "scenario_for", "run_seed", "perturbed_state"]
+__all__ = [
+    "MAX_AXIS_VALUES",
+    "MAX_RUNS",
+    "METHODS",
+    "PERTURB_KEYS",
+    "PLAN_FILE",
+    "RUNS_FORMAT",
+    "Vary",
+    "SweepPlan",
+    "parse_vary",
+    "scenario_for",
+    "run_seed",
+    "perturbed_state",
+]
 
 PERTURB_KEYS = ("xy", "xi", "theta")
 METHODS = ("rk4", "sampled", "continuous", "physics", "scenario")
@@ -61,8 +73,10 @@ def parse_vary(text: str) -> Vary:
         if log and (start <= 0 or stop <= 0):
             raise InputError(f"--vary {key}: a :log range needs START, STOP > 0; got {spec!r}")
         if num > MAX_AXIS_VALUES:
-            raise InputError(f"--vary {key}: {num} values ({num * 8 / 1e9:.3g} GB for the values alone, and one "
-                             f"run each) is more than {MAX_AXIS_VALUES}; use NUM <= {MAX_AXIS_VALUES}")
+            raise InputError(
+                f"--vary {key}: {num} values ({num * 8 / 1e9:.3g} GB for the values alone, and one "
+                f"run each) is more than {MAX_AXIS_VALUES}; use NUM <= {MAX_AXIS_VALUES}"
+            )
         values = np.geomspace(start, stop, num) if log else np.linspace(start, stop, num)
         return Vary(key, tuple(float(v) for v in values))
     values = []
@@ -92,9 +106,7 @@ class SweepPlan:
 
     def __post_init__(self) -> None:
         if not isinstance(self.runs, int) or self.runs < 1:
-            raise InputError(
-                f"--runs must be a whole number >= 1 (Monte-Carlo runs per grid point); got {self.runs!r}"
-            )
+            raise InputError(f"--runs must be a whole number >= 1 (Monte-Carlo runs per grid point); got {self.runs!r}")
         if not isinstance(self.chunk_size, int) or self.chunk_size < 1:
             raise InputError(f"--chunk-size must be a whole number >= 1; got {self.chunk_size!r}")
         if self.method not in METHODS:
@@ -109,9 +121,11 @@ class SweepPlan:
         if len(set(keys)) != len(keys):
             raise InputError(f"--vary names a field twice: {keys}; give each field once")
         if self.total > MAX_RUNS:
-            raise InputError(f"this sweep has {self.total:.3g} runs ({self.grid_size} grid points x {self.runs}), "
-                             f"more than {MAX_RUNS:g} (runs.parquet alone would need about "
-                             f"{self.total * 100 / 1e9:.3g} GB); use fewer --vary values or --runs")
+            raise InputError(
+                f"this sweep has {self.total:.3g} runs ({self.grid_size} grid points x {self.runs}), "
+                f"more than {MAX_RUNS:g} (runs.parquet alone would need about "
+                f"{self.total * 100 / 1e9:.3g} GB); use fewer --vary values or --runs"
+            )
 
     # ------------------------------------------------------------------ geometry of the sweep
     @property

@@ -15,6 +15,7 @@ from .sweep_plan import SweepPlan
 
 __all__ = ["summarize", "write_figures"]
 
+
 def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
     """Per-grid-point statistics (``summary.json``, ``summary.csv``) and the figures."""
     import pyarrow.parquet as pq
@@ -23,12 +24,14 @@ def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
     cols = ["grid_index", "J_integral", "final_formation_error", "time_in_eta4", "peak_abs_w", "converged"]
     names = set(pq.read_schema(out / "runs.parquet").names)
     proximity = ("min_distance", "time_in_contact", "first_contact_t")
-    cols += [c for c in proximity if c in names]   # format 2 on
+    cols += [c for c in proximity if c in names]  # format 2 on
     table = pq.read_table(out / "runs.parquet", columns=cols)
     # nulls (no closest pair: one robot; no radius; no contact) as nan
-    data = {c: np.asarray(table.column(c).to_numpy(zero_copy_only=False), dtype=float if c in proximity else None)
-            for c in cols}
-    assessed = "time_in_contact" in data and bool(np.any(np.isfinite(data["time_in_contact"])))   # a radius
+    data = {
+        c: np.asarray(table.column(c).to_numpy(zero_copy_only=False), dtype=float if c in proximity else None)
+        for c in cols
+    }
+    assessed = "time_in_contact" in data and bool(np.any(np.isfinite(data["time_in_contact"])))  # a radius
     grid = data["grid_index"].astype(int)
     rows = []
     for g in range(plan.grid_size):
@@ -45,14 +48,15 @@ def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
             x = x[np.isfinite(x)]
             row[f"{name}_median"] = float(np.median(x)) if x.size else math.nan
             row[f"{name}_mean"] = float(np.mean(x)) if x.size else math.nan
-        if "min_distance" in data:   # the closest two robots came over the runs, and how many runs touched
+        if "min_distance" in data:  # the closest two robots came over the runs, and how many runs touched
             d = data["min_distance"][sel]
             d = d[np.isfinite(d)]
             row["min_distance_min"] = float(np.min(d)) if d.size else math.nan
             row["min_distance_median"] = float(np.median(d)) if d.size else math.nan
         if assessed:
-            row["touching_fraction"] = float(np.mean(np.isfinite(data["first_contact_t"][sel]))) if sel.any() \
-                else math.nan
+            row["touching_fraction"] = (
+                float(np.mean(np.isfinite(data["first_contact_t"][sel]))) if sel.any() else math.nan
+            )
         finite = J[np.isfinite(J)]
         row["J_integral_std"] = float(np.std(finite)) if finite.size else math.nan
         row["J_integral_p05"] = float(np.percentile(finite, 5)) if finite.size else math.nan
@@ -70,7 +74,7 @@ def summarize(plan: SweepPlan, out: Path, *, figures: bool = True) -> dict:
     }
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=True) + "\n")
     keys = list(rows[0].keys())
-    buffer = io.StringIO()   # csv quotes a swept string value holding a comma, a quote or a newline
+    buffer = io.StringIO()  # csv quotes a swept string value holding a comma, a quote or a newline
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(keys)
     writer.writerows([r[k] for k in keys] for r in rows)

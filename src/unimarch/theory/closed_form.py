@@ -35,8 +35,15 @@ import numpy as np
 from ..model.formation import Formation
 from ..model.laws import Gains, Law
 
-__all__ = ["ClosedFormFactor", "pinned_laplacian_eigenvalues", "closed_form_matrices", "closed_form_factors",
-           "closed_form_eigenvalues", "quadratic_roots", "quadratic_hurwitz"]
+__all__ = [
+    "ClosedFormFactor",
+    "pinned_laplacian_eigenvalues",
+    "closed_form_matrices",
+    "closed_form_factors",
+    "closed_form_eigenvalues",
+    "quadratic_roots",
+    "quadratic_hurwitz",
+]
 
 
 def pinned_laplacian_eigenvalues(formation: Formation) -> np.ndarray:
@@ -47,7 +54,7 @@ def pinned_laplacian_eigenvalues(formation: Formation) -> np.ndarray:
         return np.zeros(0, dtype=complex)
     lam = np.ones(followers.size, dtype=complex)
     pos = {int(k): p for p, k in enumerate(followers)}
-    for comp in formation.components:   # L is block triangular over the directed cycles
+    for comp in formation.components:  # L is block triangular over the directed cycles
         if len(comp) > 1:
             idx = [pos[k] for k in comp]
             lam[idx] = np.linalg.eigvals(L[np.ix_(idx, idx)])
@@ -59,7 +66,7 @@ def closed_form_matrices(law: str, gains: Gains, formation: Formation) -> tuple[
     law = Law(law)
     n, ell = formation.n, formation.leader
     f, L = formation.pinned_laplacian()
-    ones = L @ np.ones(f.size)                # W_Fl: the weight each follower gives the leader
+    ones = L @ np.ones(f.size)  # W_Fl: the weight each follower gives the leader
     F, D = np.zeros((n, n)), np.zeros((n, n))
     F[ell, ell], D[ell, ell] = -gains.c1, -gains.c0
     FF = {Law.ETA1: -gains.k1 * L, Law.ETA2: -gains.k1 * np.eye(f.size), Law.ETA3: -gains.k1 * np.eye(f.size)}[law]
@@ -101,8 +108,8 @@ class ClosedFormFactor:
     """One factor ``s^2 + b s + a`` of the characteristic polynomial of eq. (12), for the leader or for one
     eigenvalue ``lam`` of ``L``."""
 
-    role: str                     # "leader" or "followers"
-    lam: complex | None           # the eigenvalue of L (None for the leader)
+    role: str  # "leader" or "followers"
+    lam: complex | None  # the eigenvalue of L (None for the leader)
     b: complex
     a: complex
     roots: tuple[complex, complex]
@@ -137,13 +144,15 @@ def _c(x: complex) -> str:
 def closed_form_factors(law: str, gains: Gains, formation: Formation) -> tuple[ClosedFormFactor, ...]:
     """The leader's factor, then one per eigenvalue of ``L`` (see the module docstring)."""
     law = Law(law)
-    out = [ClosedFormFactor(role="leader", lam=None, b=gains.c1, a=gains.c0,
-                            roots=quadratic_roots(gains.c1, gains.c0))]
+    out = [ClosedFormFactor(role="leader", lam=None, b=gains.c1, a=gains.c0, roots=quadratic_roots(gains.c1, gains.c0))]
     for lam in pinned_laplacian_eigenvalues(formation):
         b = {Law.ETA1: gains.k1 * lam, Law.ETA2: gains.k1 + 0j, Law.ETA3: gains.k1 + 0j}[law]
         a = {Law.ETA1: gains.k0 * lam, Law.ETA2: gains.k0 + 0j, Law.ETA3: gains.k0 * lam}[law]
-        out.append(ClosedFormFactor(role="followers", lam=complex(lam), b=complex(b), a=complex(a),
-                                    roots=quadratic_roots(b, a)))
+        out.append(
+            ClosedFormFactor(
+                role="followers", lam=complex(lam), b=complex(b), a=complex(a), roots=quadratic_roots(b, a)
+            )
+        )
     return tuple(out)
 
 

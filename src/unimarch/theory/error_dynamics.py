@@ -46,9 +46,22 @@ from ..model.switching import Mode
 from ..model.unicycle import apply_decoupling
 
 __all__ = [
-    "ErrorDynamics", "DiagonalBlock", "StabilityReport", "DerivationError",
-    "derive_error_dynamics", "gamma_matrix", "diagonal_blocks", "stability", "linear_error_response",
-    "block_roots", "jordan_index", "LinkGain", "link_gains", "StringGain", "string_gain", "CycleBlock",
+    "ErrorDynamics",
+    "DiagonalBlock",
+    "StabilityReport",
+    "DerivationError",
+    "derive_error_dynamics",
+    "gamma_matrix",
+    "diagonal_blocks",
+    "stability",
+    "linear_error_response",
+    "block_roots",
+    "jordan_index",
+    "LinkGain",
+    "link_gains",
+    "StringGain",
+    "string_gain",
+    "CycleBlock",
 ]
 
 #: Path points at which the derivation is evaluated: (m, m', m''). Two, to confirm independence of m.
@@ -133,7 +146,7 @@ def _error_jacobians(controller: GroupController, m, dm, ddm, step: float):
     formation = controller.formation
     n = formation.n
     zero = np.zeros((n, 2))
-    b_pos = formation.errors(zero, m)                          # e = L z + b_pos
+    b_pos = formation.errors(zero, m)  # e = L z + b_pos
     b0 = formation.errors(zero, np.zeros(2))
     L = np.empty((2 * n, 2 * n))
     for j in range(2 * n):
@@ -168,11 +181,9 @@ def _error_jacobians(controller: GroupController, m, dm, ddm, step: float):
 def _kronecker_factor(J: np.ndarray, what: str, tol: float) -> np.ndarray:
     """``X`` with ``J = X (x) I_2``; raises if x and y are coupled or treated differently."""
     X = J[0::2, 0::2]
-    mismatch = max(np.max(np.abs(J[1::2, 1::2] - X)), np.max(np.abs(J[0::2, 1::2])),
-                   np.max(np.abs(J[1::2, 0::2])))
+    mismatch = max(np.max(np.abs(J[1::2, 1::2] - X)), np.max(np.abs(J[0::2, 1::2])), np.max(np.abs(J[1::2, 0::2])))
     if mismatch > tol:
-        raise DerivationError(
-            f"the law does not act identically and separately on x and y ({what}: {mismatch:.3g})")
+        raise DerivationError(f"the law does not act identically and separately on x and y ({what}: {mismatch:.3g})")
     return X
 
 
@@ -214,10 +225,18 @@ def derive_error_dynamics(controller: GroupController) -> ErrorDynamics:
         raise DerivationError(
             f"the error dynamics of law {controller.law} are not autonomous (dependence on m: "
             f"{dependence:.3g}, "
-            f"constant term: {residual:.3g})")
+            f"constant term: {residual:.3g})"
+        )
     order = tuple(reversed(controller.formation.order))
-    return ErrorDynamics(law=str(controller.law), formation=controller.formation, F=_clean(F, scale),
-                         D=_clean(D, scale), order=order, residual=residual, path_dependence=dependence)
+    return ErrorDynamics(
+        law=str(controller.law),
+        formation=controller.formation,
+        F=_clean(F, scale),
+        D=_clean(D, scale),
+        order=order,
+        residual=residual,
+        path_dependence=dependence,
+    )
 
 
 # ---------------------------------------------------------------------------------------------- spectrum
@@ -238,10 +257,10 @@ def block_roots(b: float, a: float) -> tuple[complex, complex]:
 class DiagonalBlock:
     """A 2x2 diagonal block ``[[0, 1], [-a, -b]]`` of ``M``: characteristic polynomial ``s^2 + b s + a``."""
 
-    robot: int          # array index
-    role: str           # "leader" or "follower"
-    a: float            # constant coefficient (k0 or c0 for eqs. 7-9)
-    b: float            # linear coefficient (k1 or c1)
+    robot: int  # array index
+    role: str  # "leader" or "follower"
+    a: float  # constant coefficient (k0 or c0 for eqs. 7-9)
+    b: float  # linear coefficient (k1 or c1)
     roots: tuple[complex, complex]
 
     @property
@@ -284,8 +303,11 @@ def diagonal_blocks(dyn: ErrorDynamics) -> tuple[DiagonalBlock, ...]:
     out = []
     for k in dyn.order:
         a, b = -float(dyn.D[k, k]), -float(dyn.F[k, k])
-        out.append(DiagonalBlock(robot=k, role="leader" if k == leader else "follower", a=a + 0.0, b=b + 0.0,
-                                 roots=block_roots(b, a)))
+        out.append(
+            DiagonalBlock(
+                robot=k, role="leader" if k == leader else "follower", a=a + 0.0, b=b + 0.0, roots=block_roots(b, a)
+            )
+        )
     return tuple(out)
 
 
@@ -304,8 +326,10 @@ class CycleBlock:
     def describe(self) -> str:
         worst = max(self.eigenvalues, key=lambda e: e.real)
         names = ", ".join(f"R{paper_number(k)}" for k in self.robots)
-        return (f"directed cycle {names}: eigenvalue {worst.real:.4g}{worst.imag:+.4g}j of its block of M "
-                f"(spectral abscissa {worst.real:.4g} 1/s); see the closed form s^2 + b(lambda) s + a(lambda)")
+        return (
+            f"directed cycle {names}: eigenvalue {worst.real:.4g}{worst.imag:+.4g}j of its block of M "
+            f"(spectral abscissa {worst.real:.4g} 1/s); see the closed form s^2 + b(lambda) s + a(lambda)"
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -351,8 +375,9 @@ class StabilityReport:
         return "not Hurwitz (unstable): an eigenvalue has positive real part, the errors diverge"
 
     def describe_offending(self) -> list[str]:
-        return ([f"R{paper_number(b.robot)} ({b.role}) block {b.polynomial}: {b.reason()}" for b in self.offending]
-                + [c.describe() for c in self.cycles if not c.hurwitz])
+        return [f"R{paper_number(b.robot)} ({b.role}) block {b.polynomial}: {b.reason()}" for b in self.offending] + [
+            c.describe() for c in self.cycles if not c.hurwitz
+        ]
 
 
 def stability(dyn: ErrorDynamics) -> StabilityReport:
@@ -407,8 +432,9 @@ def stability(dyn: ErrorDynamics) -> StabilityReport:
         else:
             eig = tuple(complex(x) for x in np.linalg.eigvals(M))
     abscissa = max(e.real for e in eig) + 0.0
-    return StabilityReport(eigenvalues=eig, spectral_abscissa=abscissa, block_triangular=triangular,
-                           blocks=blocks, cycles=tuple(cycles))
+    return StabilityReport(
+        eigenvalues=eig, spectral_abscissa=abscissa, block_triangular=triangular, blocks=blocks, cycles=tuple(cycles)
+    )
 
 
 def jordan_index(M: np.ndarray, eigenvalues) -> list[tuple[complex, int, int]]:
@@ -441,8 +467,7 @@ def jordan_index(M: np.ndarray, eigenvalues) -> list[tuple[complex, int, int]]:
 
 
 # ---------------------------------------------------------------------------------------------- response
-def linear_error_response(dyn: ErrorDynamics, e0: np.ndarray, e0_dot: np.ndarray,
-                          t: np.ndarray) -> np.ndarray:
+def linear_error_response(dyn: ErrorDynamics, e0: np.ndarray, e0_dot: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Errors ``e(t)`` ``(T, n, 2)`` of the linear dynamics (10) from ``e(0), e'(0)`` (``(n, 2)`` each).
 
     ``t`` must be an increasing grid starting at 0 with constant spacing (the response is propagated by
@@ -480,8 +505,8 @@ class LinkGain:
     robot: int
     parent: int
     parent_is_leader: bool
-    numerator: tuple[float, float]     # (b1, b0)
-    denominator: tuple[float, float]   # (a1, a0)
+    numerator: tuple[float, float]  # (b1, b0)
+    denominator: tuple[float, float]  # (a1, a0)
     peak: float
     at: float
 
@@ -529,15 +554,33 @@ def link_gains(dyn: ErrorDynamics) -> tuple[LinkGain, ...]:
         coupled = np.flatnonzero((dyn.F[k] != 0) | (dyn.D[k] != 0))
         others = [int(j) for j in coupled if j != k and j not in nbrs]
         if others:
-            raise DerivationError(f"the error of R{paper_number(k)} depends on robots other than its neighbours "
-                                  f"({', '.join(f'R{paper_number(j)}' for j in others)})")
+            raise DerivationError(
+                f"the error of R{paper_number(k)} depends on robots other than its neighbours "
+                f"({', '.join(f'R{paper_number(j)}' for j in others)})"
+            )
         for p in nbrs:
             b1, b0, a1, a0 = dyn.F[k, p], dyn.D[k, p], -dyn.F[k, k], -dyn.D[k, k]
-            link = LinkGain(robot=k, parent=p, parent_is_leader=p == f.leader, numerator=(b1, b0),
-                            denominator=(a1, a0), peak=0.0, at=0.0)
+            link = LinkGain(
+                robot=k,
+                parent=p,
+                parent_is_leader=p == f.leader,
+                numerator=(b1, b0),
+                denominator=(a1, a0),
+                peak=0.0,
+                at=0.0,
+            )
             peak, at = _peak(np.abs(link.response(_FREQUENCIES)))
-            out.append(LinkGain(robot=k, parent=p, parent_is_leader=p == f.leader, numerator=(b1, b0),
-                                denominator=(a1, a0), peak=peak, at=at))
+            out.append(
+                LinkGain(
+                    robot=k,
+                    parent=p,
+                    parent_is_leader=p == f.leader,
+                    numerator=(b1, b0),
+                    denominator=(a1, a0),
+                    peak=peak,
+                    at=at,
+                )
+            )
     return tuple(out)
 
 

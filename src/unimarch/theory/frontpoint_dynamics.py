@@ -28,8 +28,13 @@ from ..errors import DerivationError
 from ..model.baselines import BaselineController, BaselineLaw
 from ..model.frontpoint import front_point_velocity
 
-__all__ = ["FrontPointDynamics", "derive_frontpoint_dynamics", "frontpoint_response", "heading_dynamics",
-           "HeadingDynamics"]
+__all__ = [
+    "FrontPointDynamics",
+    "derive_frontpoint_dynamics",
+    "frontpoint_response",
+    "heading_dynamics",
+    "HeadingDynamics",
+]
 
 _PATH_POINTS = (
     (np.array([0.3, -0.2]), np.array([0.9, 0.6]), np.array([0.25, -0.4])),
@@ -122,32 +127,36 @@ def derive_frontpoint_dynamics(controller: BaselineController) -> FrontPointDyna
     if controller.law != BaselineLaw.FRONTPOINT:
         raise DerivationError(f"linear error dynamics are derived for the front-point law; got {controller.law}")
     n = controller.n
-    rng = np.random.default_rng(7)   # arbitrary headings: G must not depend on them
+    rng = np.random.default_rng(7)  # arbitrary headings: G must not depend on them
     results = []
     for m, dm, ddm in _PATH_POINTS:
         J, base = _jacobian(controller, m, dm, ddm, rng.uniform(-np.pi, np.pi, n))
         X = J[0::2, 0::2]
         coupled = max(np.max(np.abs(J[1::2, 1::2] - X)), np.max(np.abs(J[0::2, 1::2])), np.max(np.abs(J[1::2, 0::2])))
         if coupled > 1e-8 * (1 + np.max(np.abs(X))):
-            raise DerivationError("the front-point law does not act identically and separately on x and y "
-                                  f"({coupled:.3g})")
+            raise DerivationError(
+                f"the front-point law does not act identically and separately on x and y ({coupled:.3g})"
+            )
         results.append((X, base))
     (G, r0), (G2, r1) = results
     scale = 1.0 + float(np.max(np.abs(G)))
     dependence = float(np.max(np.abs(G - G2)))
     residual = float(max(np.max(np.abs(r0)), np.max(np.abs(r1))))
     if dependence > 1e-8 * scale or residual > 1e-8 * scale:
-        raise DerivationError(f"the front-point error dynamics are not autonomous (dependence {dependence:.3g}, "
-                              f"constant term {residual:.3g})")
+        raise DerivationError(
+            f"the front-point error dynamics are not autonomous (dependence {dependence:.3g}, "
+            f"constant term {residual:.3g})"
+        )
     G = np.where(np.abs(G) < 1e-12 * scale, 0.0, np.round(G, 12)) + 0.0
     order = tuple(reversed(controller.formation.order))
     Go = G[np.ix_(order, order)]
-    if np.all(np.tril(Go, -1) == 0.0):   # triangular: the diagonal, exactly (repeated values stay repeated)
+    if np.all(np.tril(Go, -1) == 0.0):  # triangular: the diagonal, exactly (repeated values stay repeated)
         eig = tuple(complex(x) for x in np.diag(Go))
     else:
         eig = tuple(complex(x) for x in np.linalg.eigvals(G))
-    return FrontPointDynamics(formation=controller.formation, G=G, order=order, eigenvalues=eig, residual=residual,
-                              path_dependence=dependence)
+    return FrontPointDynamics(
+        formation=controller.formation, G=G, order=order, eigenvalues=eig, residual=residual, path_dependence=dependence
+    )
 
 
 def frontpoint_response(dyn: FrontPointDynamics, e0: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -210,11 +219,19 @@ def heading_dynamics(path, lookahead: float, t_final: float, samples: int = 4001
     slow = speed < 1e-3 * float(np.max(speed)) if np.max(speed) > 0 else np.ones_like(speed, bool)
     stops = int(np.sum(np.diff(slow.astype(int)) == 1) + (1 if slow[0] else 0))
     lk = float(np.max(np.abs(lookahead * kappa))) if moving.any() else 0.0
-    constant = moving.all() and np.ptp(kappa) <= 1e-9 * (1 + np.max(np.abs(kappa))) and np.ptp(speed) <= 1e-9 * (
-        1 + np.max(speed))
+    constant = (
+        moving.all()
+        and np.ptp(kappa) <= 1e-9 * (1 + np.max(np.abs(kappa)))
+        and np.ptp(speed) <= 1e-9 * (1 + np.max(speed))
+    )
     lag = rate = None
     if constant and lk < 1:
         lag = float(np.arcsin(lookahead * kappa[0]))
         rate = float(speed[0] / lookahead * np.cos(lag))
-    return HeadingDynamics(speed_range=(float(np.min(speed)), float(np.max(speed))), max_lookahead_curvature=lk,
-                           stops=stops, steady_lag=lag, rate=rate)
+    return HeadingDynamics(
+        speed_range=(float(np.min(speed)), float(np.max(speed))),
+        max_lookahead_curvature=lk,
+        stops=stops,
+        steady_lag=lag,
+        rate=rate,
+    )

@@ -20,8 +20,15 @@ from .. import validate
 from ..errors import InputError
 from .error_dynamics import block_roots
 
-__all__ = ["BlockDesign", "free_response", "block_settling_time", "design_from_settling", "design_from_poles",
-           "describe_block", "SETTLING_FRACTION"]
+__all__ = [
+    "BlockDesign",
+    "free_response",
+    "block_settling_time",
+    "design_from_settling",
+    "design_from_poles",
+    "describe_block",
+    "SETTLING_FRACTION",
+]
 
 SETTLING_FRACTION = 0.02
 
@@ -56,6 +63,7 @@ def block_settling_time(a: float, b: float, fraction: float = SETTLING_FRACTION)
     if last == t.size - 1:  # pragma: no cover - the horizon is long enough by construction
         raise RuntimeError("settling horizon too short")
     sign = math.copysign(1.0, e[last])
+
     def excess(s: float) -> float:
         return sign * free_response(a, b, np.array([s]))[0] - fraction
 
@@ -87,10 +95,14 @@ class BlockDesign:
 
     def to_dict(self, names: tuple[str, str]) -> dict:
         ts = self.settling_time
-        return {names[0]: self.a, names[1]: self.b, "poles": [[p.real, p.imag] for p in self.poles],
-                "omega_n": None if math.isnan(self.omega_n) else self.omega_n,
-                "zeta": None if math.isnan(self.zeta) else self.zeta,
-                "settling_time_2pct": None if math.isinf(ts) else ts}
+        return {
+            names[0]: self.a,
+            names[1]: self.b,
+            "poles": [[p.real, p.imag] for p in self.poles],
+            "omega_n": None if math.isnan(self.omega_n) else self.omega_n,
+            "zeta": None if math.isnan(self.zeta) else self.zeta,
+            "settling_time_2pct": None if math.isinf(ts) else ts,
+        }
 
 
 def describe_block(a: float, b: float) -> BlockDesign:

@@ -25,8 +25,16 @@ from ..model.laws import Gains
 from ..model.unicycle import output_velocity
 from .error_dynamics import ErrorDynamics, gamma_matrix
 
-__all__ = ["printed_matrices", "derived_matrices", "MatrixCheck", "check_matrices", "check_velocity_claim",
-           "check_gamma_ordering", "MISPRINTS", "paper_check"]
+__all__ = [
+    "printed_matrices",
+    "derived_matrices",
+    "MatrixCheck",
+    "check_matrices",
+    "check_velocity_claim",
+    "check_gamma_ordering",
+    "MISPRINTS",
+    "paper_check",
+]
 
 
 def _bidiagonal(n: int, diag: float, sup: float, last_diag: float, last_sup: float) -> np.ndarray:
@@ -39,7 +47,7 @@ def _bidiagonal(n: int, diag: float, sup: float, last_diag: float, last_sup: flo
 def _blocks(n: int, entries: dict[tuple[int, int], np.ndarray]) -> np.ndarray:
     M = np.zeros((2 * n, 2 * n))
     for (i, j), block in entries.items():
-        M[2 * i:2 * i + 2, 2 * j:2 * j + 2] = block
+        M[2 * i : 2 * i + 2, 2 * j : 2 * j + 2] = block
     return M
 
 
@@ -67,8 +75,12 @@ def printed_matrices(n: int, gains: Gains) -> dict[str, np.ndarray]:
     out["M1"] = _blocks(n, m1)
     m2 = {(i, i): B for i in range(n - 2)} | {(n - 2, n - 2): Bc, (n - 1, n - 2): Bc}
     out["M2"] = _blocks(n, m2)
-    m3 = ({(i, i): R for i in range(n - 1)} | {(n - 1, n - 1): Rc} | {(i, i + 1): R1 for i in range(n - 3)}
-          | {(n - 2, n - 1): R2})
+    m3 = (
+        {(i, i): R for i in range(n - 1)}
+        | {(n - 1, n - 1): Rc}
+        | {(i, i + 1): R1 for i in range(n - 3)}
+        | {(n - 2, n - 1): R2}
+    )
     if n >= 3:
         m3[(n - 3, n - 2)] = R2
     out["M3"] = _blocks(n, m3)
@@ -93,52 +105,51 @@ MISPRINTS: dict[str, dict[str, str]] = {
         "printed": "diag(-k0, ..., -k0, -c0) with an extra row of zeros between the dotted rows",
         "correct": "D_2 = diag(-k0, ..., -k0, -c0)  (n x n)",
         "derivation": "eta2 (8): z_i'' = a_i = z_(i+1)'' - k1 e_i' - k0 e_i, so e_i'' = z_i'' - z_(i+1)'' = "
-                      "-k1 e_i' - k0 e_i for every follower and e_n'' = -c1 e_n' - c0 e_n; no row is zero. "
-                      "Read as a row of an n x n matrix, a zero row would give that follower no restoring "
-                      "term, an eigenvalue 0 and no convergence, contradicting Theorem 1.",
+        "-k1 e_i' - k0 e_i for every follower and e_n'' = -c1 e_n' - c0 e_n; no row is zero. "
+        "Read as a row of an n x n matrix, a zero row would give that follower no restoring "
+        "term, an eigenvalue 0 and no convergence, contradicting Theorem 1.",
     },
     "M1": {
         "printed": "last diagonal block A = [[0, 1], [-k0, -k1]] (A_c is defined but never used)",
         "correct": "last diagonal block A_c = [[0, 1], [-c0, -c1]]",
         "derivation": "block (i, j) of M is [[0, delta_ij], [D_ij, F_ij]]; for the leader D_nn = -c0 and "
-                      "F_nn = -c1 (its law is m'' - c1 e_n' - c0 e_n in all three strategies), so the last "
-                      "diagonal block is A_c and the leader's poles are the roots of s^2 + c1 s + c0.",
+        "F_nn = -c1 (its law is m'' - c1 e_n' - c0 e_n in all three strategies), so the last "
+        "diagonal block is A_c and the leader's poles are the roots of s^2 + c1 s + c0.",
     },
     "M2": {
         "printed": "last two block rows both [0 ... 0 B_c 0]",
         "correct": "M_2 = blockdiag(B, ..., B, B_c)",
         "derivation": "F_2 and D_2 are diagonal, so M_2 is block diagonal: block (n-1, n-1) is B (robot "
-                      "R_(n-1) is a follower), block (n, n-1) is 0 and block (n, n) is B_c. As printed the "
-                      "last diagonal block is 0, giving a double eigenvalue 0 (not Hurwitz), contradicting "
-                      "Theorem 1.",
+        "R_(n-1) is a follower), block (n, n-1) is 0 and block (n, n) is B_c. As printed the "
+        "last diagonal block is 0, giving a double eigenvalue 0 (not Hurwitz), contradicting "
+        "Theorem 1.",
     },
     "M3": {
         "printed": "R_2 in block rows n-2 and n-1 ([... R R_2 0 0], [... 0 R R_2 0]), rows shifted by one "
-                   "block column against the last row [... 0 0 0 R_c]",
+        "block column against the last row [... 0 0 0 R_c]",
         "correct": "superdiagonal blocks R_1 = [[0, 0], [k0, 0]] except block (n-1, n) = R_2 = "
-                   "[[0, 0], [c0, c1 - k1]]; diagonal R, ..., R, R_c",
+        "[[0, 0], [c0, c1 - k1]]; diagonal R, ..., R, R_c",
         "derivation": "eta3 (9): z_i' - m' = sum_(j=i)^n e_j', so for i <= n-2 (predecessor a follower) "
-                      "e_i'' = a_i - a_(i+1) = -k1 e_i' - k0 e_i + k0 e_(i+1): block (i, i+1) = [[0, 0], "
-                      "[k0, 0]] = R_1. Only R_(n-1), whose predecessor is the leader, sees c0, c1: "
-                      "e_(n-1)'' = -k1 (e_(n-1)' + e_n') - k0 e_(n-1) + c1 e_n' + c0 e_n, block (n-1, n) = "
-                      "R_2. "
-                      "F_3 and D_3 as printed agree with this.",
+        "e_i'' = a_i - a_(i+1) = -k1 e_i' - k0 e_i + k0 e_(i+1): block (i, i+1) = [[0, 0], "
+        "[k0, 0]] = R_1. Only R_(n-1), whose predecessor is the leader, sees c0, c1: "
+        "e_(n-1)'' = -k1 (e_(n-1)' + e_n') - k0 e_(n-1) + c1 e_n' + c0 e_n, block (n-1, n) = "
+        "R_2. "
+        "F_3 and D_3 as printed agree with this.",
     },
     "velocity_claim": {
         "printed": "z_i' - m' = sum_(i=1)^n e_i'",
         "correct": "z_i' - m' = sum_(j=i)^n e_j'  (for a tree: the sum over R_i and its ancestors)",
         "derivation": "z_i = z_(i+1) + c_(i+1)i + e_i gives z_i' = z_(i+1)' + e_i', and z_n' = m' + e_n'; "
-                      "telescoping, z_i' - m' = e_i' + e_(i+1)' + ... + e_n'. The printed sum runs over all "
-                      "robots, including those behind R_i, whose errors do not enter z_i.",
+        "telescoping, z_i' - m' = e_i' + e_(i+1)' + ... + e_n'. The printed sum runs over all "
+        "robots, including those behind R_i, whose errors do not enter z_i.",
     },
     "gamma_ordering": {
-        "printed": "gamma = [e_11, e_11', e_12, e_12', ..., e_n2, e_n2']^T (11) with "
-                   "gamma' = (M_i (x) I_2) gamma (12)",
+        "printed": "gamma = [e_11, e_11', e_12, e_12', ..., e_n2, e_n2']^T (11) with gamma' = (M_i (x) I_2) gamma (12)",
         "correct": "gamma = [e_1^T, e_1'^T, ..., e_n^T, e_n'^T]^T with e_i in R^2 (the Kronecker factor I_2 "
-                   "acts on the x, y pair); per coordinate c, [e_1c, e_1c', ..., e_nc, e_nc']' = M_i [...]",
+        "acts on the x, y pair); per coordinate c, [e_1c, e_1c', ..., e_nc, e_nc']' = M_i [...]",
         "derivation": "(M (x) I_2) pairs consecutive entries of gamma as (x, y) of one vector; with the "
-                      "printed interleaving it pairs e_11 with e_11' instead, and gamma' = (M (x) I_2) gamma "
-                      "fails (see the evidence). Eq. (10) uses the vector reading e = [e_1; ...; e_n].",
+        "printed interleaving it pairs e_11 with e_11' instead, and gamma' = (M (x) I_2) gamma "
+        "fails (see the evidence). Eq. (10) uses the vector reading e = [e_1; ...; e_n].",
     },
 }
 
@@ -149,13 +160,18 @@ class MatrixCheck:
 
     name: str
     agrees: bool
-    differences: tuple[str, ...]      # human-readable, paper indices
+    differences: tuple[str, ...]  # human-readable, paper indices
     printed: np.ndarray
     derived: np.ndarray
 
     def to_dict(self) -> dict:
-        out = {"name": self.name, "agrees": self.agrees, "differences": list(self.differences),
-               "printed_matrix": self.printed.tolist(), "derived_matrix": self.derived.tolist()}
+        out = {
+            "name": self.name,
+            "agrees": self.agrees,
+            "differences": list(self.differences),
+            "printed_matrix": self.printed.tolist(),
+            "derived_matrix": self.derived.tolist(),
+        }
         if self.name in MISPRINTS:
             out.update({k: v for k, v in MISPRINTS[self.name].items()})
         return out
@@ -168,13 +184,14 @@ def _diff(name: str, printed: np.ndarray, derived: np.ndarray) -> tuple[str, ...
     bad = np.argwhere(~np.isclose(printed, derived, rtol=1e-9, atol=1e-12))
     if name.startswith("M"):
         cells = sorted({(int(i) // 2, int(j) // 2) for i, j in bad})
-        def blk(X, i, j):
-            return X[2 * i:2 * i + 2, 2 * j:2 * j + 2].tolist()
 
-        return tuple(f"block ({i + 1}, {j + 1}): printed {blk(printed, i, j)}, derived {blk(derived, i, j)}"
-                     for i, j in cells)
-    return tuple(f"entry ({i + 1}, {j + 1}): printed {printed[i, j]:g}, derived {derived[i, j]:g}"
-                 for i, j in bad)
+        def blk(X, i, j):
+            return X[2 * i : 2 * i + 2, 2 * j : 2 * j + 2].tolist()
+
+        return tuple(
+            f"block ({i + 1}, {j + 1}): printed {blk(printed, i, j)}, derived {blk(derived, i, j)}" for i, j in cells
+        )
+    return tuple(f"entry ({i + 1}, {j + 1}): printed {printed[i, j]:g}, derived {derived[i, j]:g}" for i, j in bad)
 
 
 def check_matrices(dynamics: dict[str, ErrorDynamics], gains: Gains) -> list[MatrixCheck]:
@@ -184,16 +201,16 @@ def check_matrices(dynamics: dict[str, ErrorDynamics], gains: Gains) -> list[Mat
     out = []
     for name in ("F1", "D1", "F2", "D2", "F3", "D3", "M1", "M2", "M3"):
         diffs = _diff(name, printed[name], derived[name])
-        out.append(MatrixCheck(name=name, agrees=not diffs, differences=diffs, printed=printed[name],
-                               derived=derived[name]))
+        out.append(
+            MatrixCheck(name=name, agrees=not diffs, differences=diffs, printed=printed[name], derived=derived[name])
+        )
     return out
 
 
 def check_velocity_claim(formation, rng: np.random.Generator) -> dict[str, float]:
     """Largest error of the printed and of the corrected formula for ``z_i' - m'`` on a random state."""
     n = formation.n
-    state = np.column_stack([rng.normal(size=(n, 2)), rng.uniform(0.5, 2.0, n),
-                             rng.uniform(-np.pi, np.pi, n)])
+    state = np.column_stack([rng.normal(size=(n, 2)), rng.uniform(0.5, 2.0, n), rng.uniform(-np.pi, np.pi, n)])
     dm = rng.normal(size=2)
     z_dot = output_velocity(state)
     zero = np.zeros((n, 2))
@@ -207,15 +224,17 @@ def check_velocity_claim(formation, rng: np.random.Generator) -> dict[str, float
             j = formation.parents[j]
         corrected[k] = e_dot[chain].sum(axis=0)
     truth = z_dot - dm
-    return {"printed_max_error": float(np.max(np.abs(printed - truth))),
-            "corrected_max_error": float(np.max(np.abs(corrected - truth)))}
+    return {
+        "printed_max_error": float(np.max(np.abs(printed - truth))),
+        "corrected_max_error": float(np.max(np.abs(corrected - truth))),
+    }
 
 
 def check_gamma_ordering(dyn: ErrorDynamics, rng: np.random.Generator) -> dict[str, float]:
     """Residual of ``gamma' = (M (x) I_2) gamma`` for the printed interleaving (11) and the vector reading."""
     n = dyn.n
     e, e_dot = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
-    e_ddot = dyn.F @ e_dot + dyn.D @ e                      # eq. (10), per coordinate
+    e_ddot = dyn.F @ e_dot + dyn.D @ e  # eq. (10), per coordinate
     big = np.kron(gamma_matrix(dyn.F, dyn.D), np.eye(2))
     # printed (11): [e_11, e_11', e_12, e_12', ...]
     lit = np.stack([e, e_dot], axis=-1).reshape(-1)
@@ -223,8 +242,10 @@ def check_gamma_ordering(dyn: ErrorDynamics, rng: np.random.Generator) -> dict[s
     # vector reading: [e_1 (2), e_1' (2), ...]
     vec = np.stack([e, e_dot], axis=1).reshape(-1)
     vec_dot = np.stack([e_dot, e_ddot], axis=1).reshape(-1)
-    return {"printed_ordering_residual": float(np.max(np.abs(big @ lit - lit_dot))),
-            "vector_ordering_residual": float(np.max(np.abs(big @ vec - vec_dot)))}
+    return {
+        "printed_ordering_residual": float(np.max(np.abs(big @ lit - lit_dot))),
+        "vector_ordering_residual": float(np.max(np.abs(big @ vec - vec_dot))),
+    }
 
 
 def paper_check(dynamics: dict[str, ErrorDynamics], gains: Gains, *, seed: int = 0) -> dict:

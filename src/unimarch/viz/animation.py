@@ -54,9 +54,7 @@ def frame_count(fps: float = DEFAULT_FPS, duration: float = DEFAULT_DURATION) ->
     return max(2, int(round(fps * duration)))
 
 
-def frame_indices(
-    result: SimulationResult, fps: float = DEFAULT_FPS, duration: float = DEFAULT_DURATION
-) -> np.ndarray:
+def frame_indices(result: SimulationResult, fps: float = DEFAULT_FPS, duration: float = DEFAULT_DURATION) -> np.ndarray:
     """Indices into ``result.t`` of the frames (nearest sample to evenly spaced instants)."""
     targets = np.linspace(result.t[0], result.t[-1], frame_count(fps, duration))
     idx = np.clip(np.searchsorted(result.t, targets), 1, result.t.size - 1)

@@ -24,8 +24,10 @@ from ..sim.result import SimulationResult
 __all__ = ["write_animation_3d", "display_robot", "RENDERER_HELP"]
 
 #: What to install when no headless OpenGL context can be made.
-RENDERER_HELP = ("`animate --view 3d` needs MuJoCo's off-screen renderer: install EGL (Debian: apt-get install "
-                 "libegl1 libegl-mesa0 libgl1) or OSMesa (apt-get install libosmesa6, then MUJOCO_GL=osmesa)")
+RENDERER_HELP = (
+    "`animate --view 3d` needs MuJoCo's off-screen renderer: install EGL (Debian: apt-get install "
+    "libegl1 libegl-mesa0 libgl1) or OSMesa (apt-get install libosmesa6, then MUJOCO_GL=osmesa)"
+)
 
 _SCENE = """
   <visual><headlight ambient=".3 .3 .3" diffuse=".35 .35 .35"/><global offwidth="{w}" offheight="{h}"/></visual>
@@ -61,30 +63,51 @@ def display_robot(scenario: dict) -> tuple[PhysicalRobot, str]:
 
     drive = robot_geometry(scenario)
     radius = drive.radius or max(base["radius"], drive.axle_length / 2 + 0.004, drive.wheel_radius * 1.2)
-    base.update(wheel_radius=drive.wheel_radius, axle_length=drive.axle_length, radius=radius,
-                wheel_width=min(base["wheel_width"], 2 * (radius - drive.axle_length / 2)),
-                body_height=max(base["body_height"], 2 * drive.wheel_radius), com_offset=0.0)
+    base.update(
+        wheel_radius=drive.wheel_radius,
+        axle_length=drive.axle_length,
+        radius=radius,
+        wheel_width=min(base["wheel_width"], 2 * (radius - drive.axle_length / 2)),
+        body_height=max(base["body_height"], 2 * drive.wheel_radius),
+        com_offset=0.0,
+    )
     return PhysicalRobot(**base), "bodies of the run's [robot] geometry"
 
 
 def _renderer(mujoco, model, width: int, height: int):
     try:
         return mujoco.Renderer(model, height, width)
-    except Exception as exc:   # no GL library, no device: the one-line error names what to install
-        raise InputError(f"{RENDERER_HELP} ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
-                         ) from None
+    except Exception as exc:  # no GL library, no device: the one-line error names what to install
+        raise InputError(
+            f"{RENDERER_HELP} ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+        ) from None
 
 
 def _add_marker(mujoco, scene, pos, size: float, rgba) -> None:
     if scene.ngeom >= scene.maxgeom:
         return
-    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([size, size, size]),
-                        np.asarray(pos, float), np.eye(3).ravel(), np.asarray(rgba, np.float32))
+    mujoco.mjv_initGeom(
+        scene.geoms[scene.ngeom],
+        mujoco.mjtGeom.mjGEOM_SPHERE,
+        np.array([size, size, size]),
+        np.asarray(pos, float),
+        np.eye(3).ravel(),
+        np.asarray(rgba, np.float32),
+    )
     scene.ngeom += 1
 
 
-def write_animation_3d(result: SimulationResult, directory: str | Path, robot: PhysicalRobot, *, fps: float,
-                       duration: float, stem: str = "animation_3d", width: int = 640, height: int = 400) -> Path:
+def write_animation_3d(
+    result: SimulationResult,
+    directory: str | Path,
+    robot: PhysicalRobot,
+    *,
+    fps: float,
+    duration: float,
+    stem: str = "animation_3d",
+    width: int = 640,
+    height: int = 400,
+) -> Path:
     """Render ``result`` with MuJoCo and write ``directory/<stem>.gif`` atomically.
 
     Parameters
@@ -122,8 +145,11 @@ def write_animation_3d(result: SimulationResult, directory: str | Path, robot: P
 
     n = result.n
     xml = robot_mjcf(robot, n, 0.002).replace("\n  <worldbody>", _SCENE.format(w=width, h=height), 1)
-    xml = xml.replace('<geom name="floor" type="plane" size="0 0 1"', '<geom name="floor" type="plane" '
-                      'size="0 0 1" material="floor"', 1)
+    xml = xml.replace(
+        '<geom name="floor" type="plane" size="0 0 1"',
+        '<geom name="floor" type="plane" size="0 0 1" material="floor"',
+        1,
+    )
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     renderer = _renderer(mujoco, model, width, height)
@@ -135,7 +161,7 @@ def write_animation_3d(result: SimulationResult, directory: str | Path, robot: P
     camera.distance = 1.1 * float(max(np.max(hi - lo), 0.3)) + 0.2
     camera.azimuth, camera.elevation = -90.0, -55.0
     colors = [np.array(to_rgba(c)) for c in robot_colors(n)]
-    for k in range(n):   # each chassis in its robot's colour, as in the 2-D figures
+    for k in range(n):  # each chassis in its robot's colour, as in the 2-D figures
         model.geom_rgba[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, chassis_geom(k))] = [*colors[k][:3], 0.85]
     idx = frame_indices(result, fps, duration)
     frames = []
@@ -147,7 +173,7 @@ def write_animation_3d(result: SimulationResult, directory: str | Path, robot: P
         scene = renderer.scene
         m = result.path[i, 0]
         _add_marker(mujoco, scene, [m[0], m[1], 0.01], 0.012, [0, 0, 0, 1])
-        trail = np.unique(np.linspace(max(0, i - 2000), i, 60).astype(int))   # the last 2000 samples
+        trail = np.unique(np.linspace(max(0, i - 2000), i, 60).astype(int))  # the last 2000 samples
         for k in range(n):
             for j in trail:
                 _add_marker(mujoco, scene, [xy[j, k, 0], xy[j, k, 1], 0.002], 0.004, colors[k])

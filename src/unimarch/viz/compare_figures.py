@@ -14,8 +14,7 @@ from .style import pyplot, set_log_scale
 __all__ = ["fig_compare_errors", "fig_compare_orientation", "LAW_COLORS"]
 
 #: One colour per law, the paper's laws first.
-LAW_COLORS = {"eta1": "#1f77b4", "eta2": "#d62728", "eta3": "#2ca02c", "frontpoint": "#9467bd",
-              "tracking": "#8c564b"}
+LAW_COLORS = {"eta1": "#1f77b4", "eta2": "#d62728", "eta3": "#2ca02c", "frontpoint": "#9467bd", "tracking": "#8c564b"}
 _STYLES = {"eta1": "-", "eta2": "--", "eta3": "-.", "frontpoint": "-", "tracking": ":"}
 
 
@@ -25,8 +24,15 @@ def _draw(ax, t: np.ndarray, runs: np.ndarray, law: str, *, log: bool, gid: str)
     floor = 1e-9
     if runs.shape[0] == 1:
         y = runs[0]
-        ax.plot(t, np.maximum(y, floor) if log else y, color=color, linestyle=_STYLES.get(law, "-"), linewidth=1.3,
-                label=law, gid=gid)
+        ax.plot(
+            t,
+            np.maximum(y, floor) if log else y,
+            color=color,
+            linestyle=_STYLES.get(law, "-"),
+            linewidth=1.3,
+            label=law,
+            gid=gid,
+        )
         return
     with np.errstate(invalid="ignore"):
         mid = np.nanmedian(runs, axis=0)
@@ -37,8 +43,9 @@ def _draw(ax, t: np.ndarray, runs: np.ndarray, law: str, *, log: bool, gid: str)
     ax.plot(t, mid, color=color, linestyle=_STYLES.get(law, "-"), linewidth=1.3, label=f"{law} (median)", gid=gid)
 
 
-def _figure(series: dict[str, tuple[np.ndarray, np.ndarray]], ylabel: str, title: str, prefix: str, *,
-            log_floor_label: str):
+def _figure(
+    series: dict[str, tuple[np.ndarray, np.ndarray]], ylabel: str, title: str, prefix: str, *, log_floor_label: str
+):
     plt = pyplot()
     fig, (ax, axl) = plt.subplots(2, 1, figsize=(7.6, 6.2), sharex=True)
     place_grid(fig, 2, 1, hspace=0.25)
@@ -95,5 +102,6 @@ def fig_compare_orientation(series: dict[str, tuple[np.ndarray, np.ndarray]], *,
         Lines with gids ``"orientation-<law>"`` / ``"log-orientation-<law>"``.
     """
     what = "one run per law" if runs == 1 else f"median and 5-95 % band of {runs} runs"
-    return _figure(series, "maxᵢⱼ |θᵢ − θⱼ| (rad)", title or "Orientation disagreement by law", "orientation",
-                   log_floor_label=what)
+    return _figure(
+        series, "maxᵢⱼ |θᵢ − θⱼ| (rad)", title or "Orientation disagreement by law", "orientation", log_floor_label=what
+    )

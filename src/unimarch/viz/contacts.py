@@ -105,8 +105,10 @@ def contact_marks(result: SimulationResult, radius: float | None) -> list[Contac
     if not near.get("contact"):
         return []
     marks = []
-    for kind, t_key, pair_key in (("first", "first_contact_t", "first_contact_pair"),
-                                  ("closest", "min_distance_t", "min_distance_pair")):
+    for kind, t_key, pair_key in (
+        ("first", "first_contact_t", "first_contact_pair"),
+        ("closest", "min_distance_t", "min_distance_pair"),
+    ):
         t = float(near[t_key])
         index = int(np.argmin(np.abs(result.t - t)))
         pair = tuple(sorted(int(name[1:]) - 1 for name in near[pair_key]))
@@ -135,7 +137,7 @@ def robots_in_contact(positions: np.ndarray, radius: float) -> np.ndarray:
         return np.any(d < limit, axis=1)
     from scipy.spatial import cKDTree
 
-    pairs = cKDTree(z).query_pairs(limit, output_type="ndarray")   # distance <= limit: drop the equal ones
+    pairs = cKDTree(z).query_pairs(limit, output_type="ndarray")  # distance <= limit: drop the equal ones
     if pairs.size:
         d = np.linalg.norm(z[pairs[:, 0]] - z[pairs[:, 1]], axis=1)
         pairs = pairs[d < limit]

@@ -84,20 +84,20 @@ _LABEL_OFFSETS = tuple(
     for r in (15, 26, 40, 56, 74)
     for a in np.deg2rad((90, 270, 30, 150, 330, 210, 0, 180, 60, 120, 300, 240))
 )
-_LABEL_HALF = np.array([34.0, 9.0])   # half width and height of a "t = 11.1 s" label at 7.5 pt, in points
-_LEADER_LINE = 22.0                   # offsets farther than this (points) get a thin line to the leader
+_LABEL_HALF = np.array([34.0, 9.0])  # half width and height of a "t = 11.1 s" label at 7.5 pt, in points
+_LEADER_LINE = 22.0  # offsets farther than this (points) get a thin line to the leader
 
 
-def _free_offset(anchor_pts: np.ndarray, placed: list[np.ndarray], obstacles: np.ndarray | None = None,
-                 radius: float = 0.0) -> tuple[int, int]:
+def _free_offset(
+    anchor_pts: np.ndarray, placed: list[np.ndarray], obstacles: np.ndarray | None = None, radius: float = 0.0
+) -> tuple[int, int]:
     """The nearest label offset (points) whose label box overlaps neither a label already placed nor a
     disc of ``radius`` points about any of ``obstacles`` (the robots drawn, in points); records it."""
     for off in _LABEL_OFFSETS:
         centre = anchor_pts + off
         clear_of_labels = all(np.any(np.abs(centre - c) > 2 * _LABEL_HALF) for c in placed)
         if clear_of_labels and (
-            obstacles is None
-            or np.all(np.hypot(*np.maximum(np.abs(obstacles - centre) - _LABEL_HALF, 0.0).T) > radius)
+            obstacles is None or np.all(np.hypot(*np.maximum(np.abs(obstacles - centre) - _LABEL_HALF, 0.0).T) > radius)
         ):
             placed.append(centre)
             return off
@@ -105,8 +105,14 @@ def _free_offset(anchor_pts: np.ndarray, placed: list[np.ndarray], obstacles: np
     return _LABEL_OFFSETS[0]
 
 
-def fig_trajectories(result: SimulationResult, *, instants: int = 5, links: Sequence[tuple[int, int]] | None = None,
-                     robot: DifferentialDrive | None = None, title: str | None = None):
+def fig_trajectories(
+    result: SimulationResult,
+    *,
+    instants: int = 5,
+    links: Sequence[tuple[int, int]] | None = None,
+    robot: DifferentialDrive | None = None,
+    title: str | None = None,
+):
     """Figs. 3/8: path m(t), robot trajectories, oriented glyphs and formation links at ``instants`` times.
 
     ``links``: the ``(child, parent)`` pairs of array indices drawn between robots at those instants;
@@ -127,9 +133,7 @@ def fig_trajectories(result: SimulationResult, *, instants: int = 5, links: Sequ
     """
     pts = np.concatenate([result.states[..., :2].reshape(-1, 2), result.path[:, 0]])
     dx, dy = np.maximum(np.ptp(pts, axis=0), 1e-9)
-    fig, ax = subplots(
-        figsize=(10.0, float(np.clip(6.4 * dy / dx + 1.2, 3.6, 7.5)))
-    )
+    fig, ax = subplots(figsize=(10.0, float(np.clip(6.4 * dy / dx + 1.2, 3.6, 7.5))))
     colors = robot_colors(result.n)
     many = many_robots(result.n)
     _draw_paths(ax, result, colors, many)
@@ -183,24 +187,30 @@ def _draw_paths(ax, result: SimulationResult, colors: list, many: bool) -> None:
             zorder=3,
         )
         if not many:
-            ax.plot(
-                xy[0, 0], xy[0, 1], marker="s", markersize=4, color=colors[k], markerfacecolor="white", zorder=4
-            )
+            ax.plot(xy[0, 0], xy[0, 1], marker="s", markersize=4, color=colors[k], markerfacecolor="white", zorder=4)
     if many:
         start = result.states[0, :, :2]
-        ax.scatter(start[:, 0], start[:, 1], s=9, marker="s", facecolors="white", edgecolors=colors,
-                   linewidths=0.8, zorder=4)
+        ax.scatter(
+            start[:, 0], start[:, 1], s=9, marker="s", facecolors="white", edgecolors=colors, linewidths=0.8, zorder=4
+        )
 
 
-def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, pts_per_m: float,
-                   links: list[tuple[int, int]], many: bool) -> None:
+def _draw_instants(
+    ax,
+    result: SimulationResult,
+    colors: list,
+    idx: np.ndarray,
+    pts_per_m: float,
+    links: list[tuple[int, int]],
+    many: bool,
+) -> None:
     """At each sample of ``idx``: the links, every robot's glyph (with many robots the leader's, the others
     as dots), the time beside the leader (placed clear of the labels already drawn) and m(t)."""
     m = result.path[:, 0]
     lead = result.formation.leader
     size = glyph_size(result.states, result.path, crowded=many)
     placed: list[np.ndarray] = []  # centres of the time labels already drawn, in points
-    robots_pts = result.states[idx][..., :2].reshape(-1, 2) * pts_per_m   # every glyph drawn, in points
+    robots_pts = result.states[idx][..., :2].reshape(-1, 2) * pts_per_m  # every glyph drawn, in points
     # a graph's links (several neighbours per robot) at every instant make a web across the plot: they are
     # drawn at the last instant only, the other instants show the robots alone
     linked = set(idx.tolist()) if result.formation.is_tree else {int(idx[-1])}
@@ -211,13 +221,27 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
         if many:
             _draw_links_collection(ax, st, shown)
             others = np.array([k for k in range(result.n) if k != lead])
-            ax.scatter(st[others, 0], st[others, 1], s=10, c=[colors[k] for k in others], zorder=5,
-                       edgecolors=[ETA4_COLOR if eta4[k] else "none" for k in others], linewidths=1.2)
+            ax.scatter(
+                st[others, 0],
+                st[others, 1],
+                s=10,
+                c=[colors[k] for k in others],
+                zorder=5,
+                edgecolors=[ETA4_COLOR if eta4[k] else "none" for k in others],
+                linewidths=1.2,
+            )
             draw_glyph(ax, st[lead, 0], st[lead, 1], st[lead, 3], size, colors[lead], eta4=eta4[lead])
         else:
             for k, p in shown:
-                ax.plot(st[[k, p], 0], st[[k, p], 1], color="0.35", linewidth=0.9, linestyle=":", zorder=4,
-                        gid=f"link-R{paper_number(k)}-R{paper_number(p)}")
+                ax.plot(
+                    st[[k, p], 0],
+                    st[[k, p], 1],
+                    color="0.35",
+                    linewidth=0.9,
+                    linestyle=":",
+                    zorder=4,
+                    gid=f"link-R{paper_number(k)}-R{paper_number(p)}",
+                )
             for k in range(result.n):
                 draw_glyph(ax, st[k, 0], st[k, 1], st[k, 3], size, colors[k], eta4=eta4[k])
         offset = _free_offset(st[lead, :2] * pts_per_m, placed, robots_pts, 0.6 * size * pts_per_m)
@@ -234,7 +258,8 @@ def _draw_instants(ax, result: SimulationResult, colors: list, idx: np.ndarray, 
             gid="time-label",
             arrowprops=(
                 {"arrowstyle": "-", "color": "0.45", "linewidth": 0.6, "shrinkA": 0, "shrinkB": 2}
-                if np.hypot(*offset) > _LEADER_LINE else None
+                if np.hypot(*offset) > _LEADER_LINE
+                else None
             ),
             bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.75},
             clip_on=True,  # a label near the edge is cut at the axes rather than run under the legend
@@ -250,8 +275,9 @@ def _contact_label_offset(mid: np.ndarray, centre: np.ndarray, kind: str) -> tup
     return dx, (-dy if kind == "closest" else dy)
 
 
-def _draw_contacts(ax, result: SimulationResult, colors: list, marks: list[ContactMark], radius: float,
-                   centre: np.ndarray) -> None:
+def _draw_contacts(
+    ax, result: SimulationResult, colors: list, marks: list[ContactMark], radius: float, centre: np.ndarray
+) -> None:
     """Each mark: the two robots' footprints (circles of ``radius`` around z, at the sample drawn), their
     centres, and a marker between them with a label (fixed size in points, so it stays visible however
     small the footprints are in a large scene). A first contact that is also the closest approach gets
@@ -262,16 +288,45 @@ def _draw_contacts(ax, result: SimulationResult, colors: list, marks: list[Conta
     for m in marks:
         z = result.states[m.index, list(m.pair), :2]
         for k, c in zip(m.pair, z, strict=True):
-            ax.add_patch(Circle(tuple(c), radius, facecolor=CONTACT_COLOR, alpha=0.9, fill=False, linewidth=1.3,
-                                edgecolor=CONTACT_COLOR, linestyle="--" if m.kind == "first" else "-", zorder=8,
-                                gid=f"footprint-{m.kind}-R{paper_number(k)}"))
-            ax.plot(c[0], c[1], marker="o", markersize=3.5, color=colors[k], markeredgecolor="black",
-                    markeredgewidth=0.5, zorder=8.1)
+            ax.add_patch(
+                Circle(
+                    tuple(c),
+                    radius,
+                    facecolor=CONTACT_COLOR,
+                    alpha=0.9,
+                    fill=False,
+                    linewidth=1.3,
+                    edgecolor=CONTACT_COLOR,
+                    linestyle="--" if m.kind == "first" else "-",
+                    zorder=8,
+                    gid=f"footprint-{m.kind}-R{paper_number(k)}",
+                )
+            )
+            ax.plot(
+                c[0],
+                c[1],
+                marker="o",
+                markersize=3.5,
+                color=colors[k],
+                markeredgecolor="black",
+                markeredgewidth=0.5,
+                zorder=8.1,
+            )
         mid = z.mean(axis=0)
-        ax.plot(mid[0], mid[1], marker="X" if m.kind == "closest" else "P", markersize=9, color=CONTACT_COLOR,
-                markeredgecolor="white", markeredgewidth=0.8, linestyle="none", zorder=8.2, gid=f"contact-{m.kind}")
+        ax.plot(
+            mid[0],
+            mid[1],
+            marker="X" if m.kind == "closest" else "P",
+            markersize=9,
+            color=CONTACT_COLOR,
+            markeredgecolor="white",
+            markeredgewidth=0.8,
+            linestyle="none",
+            zorder=8.2,
+            gid=f"contact-{m.kind}",
+        )
         if both and m.kind == "closest":
-            continue   # labelled with the first contact
+            continue  # labelled with the first contact
         names = "–".join(f"R{paper_number(k)}" for k in m.pair)
         if both:
             text = f"first contact = closest approach\n{names}, {marks[1].distance:.3g} m, t = {marks[1].t:.4g} s"
@@ -279,12 +334,27 @@ def _draw_contacts(ax, result: SimulationResult, colors: list, marks: list[Conta
             text = f"first contact {names}\nt = {m.t:.4g} s"
         else:
             text = f"closest approach {names}\n{m.distance:.3g} m, t = {m.t:.4g} s"
-        ax.annotate(text, tuple(mid), xytext=_contact_label_offset(mid, centre, m.kind),
-                    textcoords="offset points", fontsize=7.5, color=CONTACT_COLOR, ha="center", va="center",
-                    zorder=9, gid=f"contact-{m.kind}-label", clip_on=True,
-                    arrowprops={"arrowstyle": "-", "color": CONTACT_COLOR, "linewidth": 0.8, "shrinkB": 5},
-                    bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": CONTACT_COLOR,
-                          "linewidth": 0.6, "alpha": 0.9})
+        ax.annotate(
+            text,
+            tuple(mid),
+            xytext=_contact_label_offset(mid, centre, m.kind),
+            textcoords="offset points",
+            fontsize=7.5,
+            color=CONTACT_COLOR,
+            ha="center",
+            va="center",
+            zorder=9,
+            gid=f"contact-{m.kind}-label",
+            clip_on=True,
+            arrowprops={"arrowstyle": "-", "color": CONTACT_COLOR, "linewidth": 0.8, "shrinkB": 5},
+            bbox={
+                "boxstyle": "round,pad=0.2",
+                "facecolor": "white",
+                "edgecolor": CONTACT_COLOR,
+                "linewidth": 0.6,
+                "alpha": 0.9,
+            },
+        )
 
 
 def _contact_legend(handles: list, labels: list, robot: DifferentialDrive) -> tuple[list, list]:
@@ -294,17 +364,20 @@ def _contact_legend(handles: list, labels: list, robot: DifferentialDrive) -> tu
 
     src = radius_source(robot)
     where = ", ASSUMED" if src.assumed else ""
-    handles = [*handles,
-               Line2D([], [], marker="o", markersize=11, markerfacecolor="none", markeredgecolor=CONTACT_COLOR,
-                      linestyle="none"),
-               Line2D([], [], marker="P", markersize=8, color=CONTACT_COLOR, markeredgecolor="white",
-                      linestyle="none"),
-               Line2D([], [], marker="X", markersize=8, color=CONTACT_COLOR, markeredgecolor="white",
-                      linestyle="none")]
-    labels = [*labels,
-              f"footprint, radius {robot.radius:g} m{where}\n(robots touch: closer than {2 * robot.radius:g} m)",
-              "first contact (footprints dashed)",
-              "closest approach (footprints solid)"]
+    handles = [
+        *handles,
+        Line2D(
+            [], [], marker="o", markersize=11, markerfacecolor="none", markeredgecolor=CONTACT_COLOR, linestyle="none"
+        ),
+        Line2D([], [], marker="P", markersize=8, color=CONTACT_COLOR, markeredgecolor="white", linestyle="none"),
+        Line2D([], [], marker="X", markersize=8, color=CONTACT_COLOR, markeredgecolor="white", linestyle="none"),
+    ]
+    labels = [
+        *labels,
+        f"footprint, radius {robot.radius:g} m{where}\n(robots touch: closer than {2 * robot.radius:g} m)",
+        "first contact (footprints dashed)",
+        "closest approach (footprints solid)",
+    ]
     return handles, labels
 
 
@@ -314,8 +387,10 @@ def _draw_links_collection(ax, st: np.ndarray, links: list[tuple[int, int]]) -> 
 
     if links:
         segments = [st[[k, p], :2] for k, p in links]
-        ax.add_collection(LineCollection(segments, colors="0.35", linewidths=0.8, linestyles=":", zorder=4,
-                                         gid="links"), autolim=False)
+        ax.add_collection(
+            LineCollection(segments, colors="0.35", linewidths=0.8, linestyles=":", zorder=4, gid="links"),
+            autolim=False,
+        )
 
 
 def _trajectory_legend(ax, many: bool) -> tuple[list, list]:
@@ -386,7 +461,7 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
         ld = result.formation.leader
         pairs = [(k, ld) for k in range(result.n) if k != ld]
     else:
-        pairs = list(itertools.combinations(range(result.n), 2))   # every i < j, as orientation_differences
+        pairs = list(itertools.combinations(range(result.n), 2))  # every i < j, as orientation_differences
     many = many_robots(result.n)
     colors = robot_colors(result.n)
     diffs = {(i, j): unwrapped_difference(th[:, i], th[:, j]) for i, j in pairs}
@@ -410,8 +485,11 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
     ax.set_ylabel("orientation difference (rad)")
     ax.set_xlim(result.t[0], result.t[-1])
     _orientation_legend(fig, ax, result, many, colors)
-    what = ("Orientation differences, continuous (a whole turn is 2π)" if wrapped
-            else "Orientation differences, wrapped to (−π, π]")
+    what = (
+        "Orientation differences, continuous (a whole turn is 2π)"
+        if wrapped
+        else "Orientation differences, wrapped to (−π, π]"
+    )
     suptitle(fig, title or _title(result, what))
     finish_layout(fig)
     return fig
@@ -479,21 +557,38 @@ def _per_robot_axes(result: SimulationResult, ncols: int, height: float = 1.85):
     return fig, axes
 
 
-def _fig_overlaid(result: SimulationResult, series: list[tuple[str, str, np.ndarray, str]], title: str,
-                  extra_legend: Sequence = (), peaks: Sequence | None = None):
+def _fig_overlaid(
+    result: SimulationResult,
+    series: list[tuple[str, str, np.ndarray, str]],
+    title: str,
+    extra_legend: Sequence = (),
+    peaks: Sequence | None = None,
+):
     """The per-robot figures for more than :data:`PANELS_PER_ROBOT_MAX` robots: one panel per quantity
     with every robot's curve (``series``: ``(y label, unit, values (T, n), gid prefix)``), and a panel
     of the robots' eta4 intervals (exact switching times) instead of one shaded panel per robot."""
     n, rows = result.n, len(series)
     strip = float(np.clip(0.03 * n, 1.0, 2.4))
-    fig, axes = subplots(rows + 1, 1, figsize=(9.6, 1.4 + 2.0 * rows + strip), sharex=True, squeeze=False,
-                             gridspec_kw={"height_ratios": [2.0] * rows + [strip]})
+    fig, axes = subplots(
+        rows + 1,
+        1,
+        figsize=(9.6, 1.4 + 2.0 * rows + strip),
+        sharex=True,
+        squeeze=False,
+        gridspec_kw={"height_ratios": [2.0] * rows + [strip]},
+    )
     axes = axes[:, 0]
     colors = robot_colors(n)
     for i, (ax, (label, unit, values, gid)) in enumerate(zip(axes, series, strict=False)):
         for k in range(n):
-            ax.plot(result.t, values[:, k], color=colors[k], linewidth=0.8 if many_robots(n) else 1.1,
-                    gid=f"{gid}-R{paper_number(k)}", label=robot_label(result, k))
+            ax.plot(
+                result.t,
+                values[:, k],
+                color=colors[k],
+                linewidth=0.8 if many_robots(n) else 1.1,
+                gid=f"{gid}-R{paper_number(k)}",
+                label=robot_label(result, k),
+            )
         _robust_ylim(ax, values, unit, peak=None if peaks is None else peaks[i])
         ax.set_ylabel(f"{label} ({unit})")
     _eta4_strip(axes[-1], result)
@@ -532,9 +627,11 @@ def fig_inputs(result: SimulationResult, *, title: str | None = None):
     """
     what = "Control inputs: u = dξ/dt (left), w = dθ/dt (right)"
     if result.n > PANELS_PER_ROBOT_MAX:
-        return _fig_overlaid(result, [("uᵢ", "m/s²", result.inputs[..., 0], "u"),
-                                      ("wᵢ", "rad/s", result.inputs[..., 1], "w")],
-                             title or _title(result, "Control inputs u = dξ/dt and w = dθ/dt"))
+        return _fig_overlaid(
+            result,
+            [("uᵢ", "m/s²", result.inputs[..., 0], "u"), ("wᵢ", "rad/s", result.inputs[..., 1], "w")],
+            title or _title(result, "Control inputs u = dξ/dt and w = dθ/dt"),
+        )
     fig, axes = _per_robot_axes(result, 2)
     colors = robot_colors(result.n)
     for row, k in enumerate(_display_order(result)):
@@ -584,30 +681,32 @@ def fig_wheels(
         from ..errors import InputError
 
         raise InputError(f"wheel side must be 'right' or 'left'; got {side!r}")
-    assumed = robot is None or robot == DEFAULT_ROBOT   # the assumed YSR-A geometry, however it was given
+    assumed = robot is None or robot == DEFAULT_ROBOT  # the assumed YSR-A geometry, however it was given
     geo = DEFAULT_ROBOT if robot is None else robot
-    real = result.realised   # a wheel limit: the robots' realised (v, w), as the metrics report them
+    real = result.realised  # a wheel limit: the robots' realised (v, w), as the metrics report them
     v, w = (result.states[..., 2], result.inputs[..., 1]) if real is None else (real[..., 0], real[..., 1])
     right, left = wheel_speeds(v, w, geo)
     speeds = right if side == "right" else left
-    peaks = wheel_speed_peaks(result, geo)[0 if side == "right" else 1]   # metrics.json's peak_wheel_speed_*
+    peaks = wheel_speed_peaks(result, geo)[0 if side == "right" else 1]  # metrics.json's peak_wheel_speed_*
     side_sub = "ᵣ" if side == "right" else "ₗ"
     from matplotlib.lines import Line2D
 
     note = Line2D([], [], linestyle="none", label=_geometry_note(geo, assumed))
-    what = (f"{side.capitalize()} wheel angular speed "
-            f"ω{side_sub} = (ξ {'+' if side == 'right' else '−'} wL/2)/r")
+    what = f"{side.capitalize()} wheel angular speed ω{side_sub} = (ξ {'+' if side == 'right' else '−'} wL/2)/r"
     if result.n > PANELS_PER_ROBOT_MAX:
-        return _fig_overlaid(result, [(f"ω{side_sub}", "rad/s", speeds, f"wheel-{side}")],
-                             title or _title(result, what), [note], peaks=[float(np.max(peaks))])
+        return _fig_overlaid(
+            result,
+            [(f"ω{side_sub}", "rad/s", speeds, f"wheel-{side}")],
+            title or _title(result, what),
+            [note],
+            peaks=[float(np.max(peaks))],
+        )
     fig, axes = _per_robot_axes(result, 1, height=1.6)
     colors = robot_colors(result.n)
     for row, k in enumerate(_display_order(result)):
         ax = axes[row, 0]
         _shade_eta4(ax, result, k)
-        ax.plot(
-            result.t, speeds[:, k], color=colors[k], linewidth=1.1, gid=f"wheel-{side}-R{paper_number(k)}"
-        )
+        ax.plot(result.t, speeds[:, k], color=colors[k], linewidth=1.1, gid=f"wheel-{side}-R{paper_number(k)}")
         _robust_ylim(ax, speeds[:, k], "rad/s", peak=float(peaks[k]))
         ax.set_ylabel(f"ω{side_sub} (rad/s)")  # the panel label names the robot
         panel_label(ax, robot_label(result, k))

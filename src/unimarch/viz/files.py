@@ -47,8 +47,7 @@ RUN_FIGURES = {
     "linear and log scale.",
     "orientation": "Orientation differences theta_i - theta_j, drawn continuously: a whole turn of one robot "
     "against another adds 2 pi (no jump from pi to -pi), and each curve ends in (-pi, pi].",
-    "inputs": "Control inputs u (acceleration) and w (angular velocity) per robot; shaded: the robot "
-    "is in eta4.",
+    "inputs": "Control inputs u (acceleration) and w (angular velocity) per robot; shaded: the robot is in eta4.",
     "wheels_right": "Right wheel angular speed per robot; shaded: the robot is in eta4.",
     "wheels_left": "Left wheel angular speed per robot; shaded: the robot is in eta4.",
 }
@@ -95,8 +94,14 @@ def run_figures(result: SimulationResult, robot: DifferentialDrive | None = None
 
 #: CPU seconds to draw and write each run figure as PNG (paper-4.1, three robots; measured): the drawing
 #: processes get shares of about equal cost (:func:`balanced_groups`).
-RUN_FIGURE_COSTS = {"inputs": 0.22, "trajectories": 0.14, "wheels_left": 0.13, "wheels_right": 0.13,
-                    "errors": 0.12, "orientation": 0.085}
+RUN_FIGURE_COSTS = {
+    "inputs": 0.22,
+    "trajectories": 0.14,
+    "wheels_left": 0.13,
+    "wheels_right": 0.13,
+    "errors": 0.12,
+    "orientation": 0.085,
+}
 
 
 def write_run_figures(
@@ -115,8 +120,7 @@ def write_run_figures(
     either way, and this returns once every file is in place."""
     if workers is not None and workers.parallel:
         return workers.write_run_figures(directory, result, robot, formats)
-    return write_figures(directory, run_figures(result, robot), formats, processes=processes,
-                         costs=RUN_FIGURE_COSTS)
+    return write_figures(directory, run_figures(result, robot), formats, processes=processes, costs=RUN_FIGURE_COSTS)
 
 
 def balanced_groups(stems: Sequence[str], costs: dict[str, float], ways: int) -> list[list[str]]:
@@ -132,8 +136,14 @@ def balanced_groups(stems: Sequence[str], costs: dict[str, float], ways: int) ->
     return groups
 
 
-def write_figures(directory: str | Path, makers: dict, formats: Sequence[str] = DEFAULT_FORMATS, *,
-                  processes: int | None = None, costs: dict[str, float] | None = None) -> dict[str, list[Path]]:
+def write_figures(
+    directory: str | Path,
+    makers: dict,
+    formats: Sequence[str] = DEFAULT_FORMATS,
+    *,
+    processes: int | None = None,
+    costs: dict[str, float] | None = None,
+) -> dict[str, list[Path]]:
     """Draw ``makers`` (``{stem: callable returning a Figure}``) and write each figure in ``formats``;
     returns ``{stem: files}`` in the order of ``makers``.
 
@@ -151,8 +161,9 @@ def write_figures(directory: str | Path, makers: dict, formats: Sequence[str] = 
 def _write_run_figures_forked(directory, result, robot, formats, ways: int) -> dict[str, list[Path]]:
     """Worker side of :class:`FigureWorkers`: every run figure, drawn by :func:`_draw_forked` from this
     (warm) process."""
-    return _draw_forked(directory, run_figures(result, robot), formats,
-                        balanced_groups(list(RUN_FIGURES), RUN_FIGURE_COSTS, ways))
+    return _draw_forked(
+        directory, run_figures(result, robot), formats, balanced_groups(list(RUN_FIGURES), RUN_FIGURE_COSTS, ways)
+    )
 
 
 def _draw_forked(directory, makers: dict, formats, groups: list[list[str]]) -> dict[str, list[Path]]:
@@ -239,7 +250,7 @@ def die_with_parent(parent: int) -> None:
         import ctypes
 
         libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(1, signal.SIGKILL, 0, 0, 0) != 0:   # 1 = PR_SET_PDEATHSIG
+        if libc.prctl(1, signal.SIGKILL, 0, 0, 0) != 0:  # 1 = PR_SET_PDEATHSIG
             raise OSError(ctypes.get_errno(), "prctl")
     except (OSError, AttributeError):
         import threading
@@ -251,7 +262,7 @@ def die_with_parent(parent: int) -> None:
             os._exit(1)
 
         threading.Thread(target=watch, daemon=True).start()
-    if os.getppid() != parent:   # the parent died before the signal was armed
+    if os.getppid() != parent:  # the parent died before the signal was armed
         os._exit(1)
 
 
@@ -285,15 +296,16 @@ class FigureWorkers:
             from concurrent.futures import ProcessPoolExecutor
 
             # one warm worker; it forks the other drawing processes once matplotlib is imported (cheap)
-            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
-                                             initializer=die_with_parent, initargs=(os.getpid(),))
+            self._pool = ProcessPoolExecutor(
+                1, mp_context=multiprocessing.get_context("fork"), initializer=die_with_parent, initargs=(os.getpid(),)
+            )
             self._warm = [self._pool.submit(warm_up, self.formats)]
         return self
 
     def __exit__(self, kind, *exc) -> None:
         if self._pool is None:
             return
-        if kind is not None:   # an error or Ctrl-C: the figures are not wanted, end the workers now
+        if kind is not None:  # an error or Ctrl-C: the figures are not wanted, end the workers now
             for process in list(getattr(self._pool, "_processes", {}).values()):
                 process.terminate()
             self._pool.shutdown(wait=False, cancel_futures=True)
@@ -306,8 +318,9 @@ class FigureWorkers:
         if self._pool is None:
             return
         key = (str(directory), tuple(formats))
-        self._pending[key] = self._pool.submit(_write_run_figures_forked, Path(directory), result, robot,
-                                               tuple(formats), self.processes)
+        self._pending[key] = self._pool.submit(
+            _write_run_figures_forked, Path(directory), result, robot, tuple(formats), self.processes
+        )
 
     def write_run_figures(self, directory, result, robot=None, formats=DEFAULT_FORMATS) -> dict[str, list[Path]]:
         key = (str(directory), tuple(formats))

@@ -19,8 +19,21 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["REPORT_NAME", "ANIMATION_CAPTION", "esc", "code_spans", "format_value", "embedded_figure", "drawn_figure",
-           "animation_html", "metrics_table", "html_page", "how_to_read", "files_list", "read_run_directory"]
+__all__ = [
+    "REPORT_NAME",
+    "ANIMATION_CAPTION",
+    "esc",
+    "code_spans",
+    "format_value",
+    "embedded_figure",
+    "drawn_figure",
+    "animation_html",
+    "metrics_table",
+    "html_page",
+    "how_to_read",
+    "files_list",
+    "read_run_directory",
+]
 
 REPORT_NAME = "report.html"
 
@@ -48,8 +61,7 @@ footer{margin-top:3em;color:#777;font-size:.85em}
 """
 
 _CSP = (
-    "default-src 'none'; img-src data:; media-src data:; style-src 'unsafe-inline'; "
-    "base-uri 'none'; form-action 'none'"
+    "default-src 'none'; img-src data:; media-src data:; style-src 'unsafe-inline'; base-uri 'none'; form-action 'none'"
 )
 
 _HOW_TO_READ_TEMPLATE = """<h2 id="read">How to read this report</h2>
@@ -131,12 +143,15 @@ def drawn_figure(directory: Path, stem: str, caption: str, alt: str) -> str:
     also = (" Also as " + ", ".join(f"<code>{esc(f.name)}</code>" for f in others) + ".") if others else ""
     if files[0].suffix in _EMBEDDABLE:
         return embedded_figure(files[0], caption + also, alt)
-    return (f'<figure id="{esc(stem)}"><p class="note">Written as PDF only (not shown here): '
-            f"<code>{esc(files[0].name)}</code>.</p><figcaption>{caption}</figcaption></figure>")
+    return (
+        f'<figure id="{esc(stem)}"><p class="note">Written as PDF only (not shown here): '
+        f"<code>{esc(files[0].name)}</code>.</p><figcaption>{caption}</figcaption></figure>"
+    )
 
 
-def metrics_table(metrics: dict, *, robots: list[str] | None = None, run: str = "",
-                  descriptions: dict[str, str] | None = None) -> str:
+def metrics_table(
+    metrics: dict, *, robots: list[str] | None = None, run: str = "", descriptions: dict[str, str] | None = None
+) -> str:
     """An HTML table of ``metrics``: metric, meaning, value (rounded), the exact value in ``data-value``.
 
     ``descriptions`` maps a key to its meaning (default :data:`unimarch.sim.metrics.METRIC_DESCRIPTIONS`);
@@ -189,30 +204,21 @@ def read_run_directory(directory: Path) -> tuple[dict, str, dict]:
     mfile, sfile = directory / "metrics.json", directory / "scenario.toml"
     for f in (mfile, sfile):
         if not f.exists():
-            raise InputError(
-                f"{str(directory)!r} has no {f.name}; give a directory written by `unimarch run`"
-            )
+            raise InputError(f"{str(directory)!r} has no {f.name}; give a directory written by `unimarch run`")
     metrics = json.loads(mfile.read_text(encoding="utf-8"))
     text = sfile.read_text(encoding="utf-8")
     try:
         scenario = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(
-            f"{str(sfile)!r} is not valid TOML ({exc}); re-run `unimarch run` to rewrite it"
-        ) from None
+        raise InputError(f"{str(sfile)!r} is not valid TOML ({exc}); re-run `unimarch run` to rewrite it") from None
     return metrics, text, scenario
-
 
 
 def animation_html(file: Path, caption: str) -> str:
     if not file.exists():
         return ""
     mp4 = file.with_suffix(".mp4")
-    also = (
-        f" The same animation as MP4: <code>{esc(mp4.name)}</code> in this directory."
-        if mp4.exists()
-        else ""
-    )
+    also = f" The same animation as MP4: <code>{esc(mp4.name)}</code> in this directory." if mp4.exists() else ""
     return embedded_figure(file, esc(caption) + also, "animation of the robots")
 
 

@@ -31,9 +31,9 @@ __all__ = [
 ]
 
 _LEFT, _RIGHT, _TOP, _BOTTOM = 0.85, 0.2, 0.5, 0.55  # inches: y labels | edge | suptitle | x labels
-_XLABEL_GAP = 0.25        # inches from the spine to the x label (tick labels are one line)
+_XLABEL_GAP = 0.25  # inches from the spine to the x label (tick labels are one line)
 _TICK_TO_TEXT = 7.0 / 72  # tick length + pad (3.5 pt each, matplotlib's defaults)
-_LABEL_ROOM = 0.26        # inches for a y label (one line) and the space around it
+_LABEL_ROOM = 0.26  # inches for a y label (one line) and the space around it
 
 
 def size_inches(fig, artist) -> tuple[float, float]:
@@ -42,12 +42,30 @@ def size_inches(fig, artist) -> tuple[float, float]:
     return bb.width / fig.dpi, bb.height / fig.dpi
 
 
-def place_grid(fig, nrows: int, ncols: int, *, left: float = _LEFT, right: float = _RIGHT, top: float = _TOP,
-               bottom: float = _BOTTOM, hspace: float = 0.3, wspace: float = 0.95) -> None:
+def place_grid(
+    fig,
+    nrows: int,
+    ncols: int,
+    *,
+    left: float = _LEFT,
+    right: float = _RIGHT,
+    top: float = _TOP,
+    bottom: float = _BOTTOM,
+    hspace: float = 0.3,
+    wspace: float = 0.95,
+) -> None:
     """Place the figure's subplot grid with margins and gaps given in inches (kept on the figure for
     :func:`finish_layout`, which may widen ``left`` and ``wspace``, and :func:`legend_right`)."""
-    fig._unimarch_grid = {"nrows": nrows, "ncols": ncols, "left": left, "right": right, "top": top,
-                          "bottom": bottom, "hspace": hspace, "wspace": wspace}
+    fig._unimarch_grid = {
+        "nrows": nrows,
+        "ncols": ncols,
+        "left": left,
+        "right": right,
+        "top": top,
+        "bottom": bottom,
+        "hspace": hspace,
+        "wspace": wspace,
+    }
     _apply_grid(fig, fig._unimarch_grid)
 
 
@@ -55,8 +73,14 @@ def _apply_grid(fig, g: dict) -> None:
     W, H = fig.get_size_inches()
     aw = (W - g["left"] - g["right"] - (g["ncols"] - 1) * g["wspace"]) / g["ncols"]
     ah = (H - g["top"] - g["bottom"] - (g["nrows"] - 1) * g["hspace"]) / g["nrows"]
-    fig.subplots_adjust(left=g["left"] / W, right=1 - g["right"] / W, bottom=g["bottom"] / H,
-                        top=1 - g["top"] / H, wspace=g["wspace"] / aw, hspace=g["hspace"] / ah)
+    fig.subplots_adjust(
+        left=g["left"] / W,
+        right=1 - g["right"] / W,
+        bottom=g["bottom"] / H,
+        top=1 - g["top"] / H,
+        wspace=g["wspace"] / aw,
+        hspace=g["hspace"] / ah,
+    )
 
 
 def legend_right(fig, handles, labels, **kw):
@@ -66,8 +90,9 @@ def legend_right(fig, handles, labels, **kw):
     W, H = fig.get_size_inches()
     room = H - g["top"] - g["bottom"]
     for ncols in range(1, 5):
-        legend = fig.legend(handles, labels, loc="upper right", bbox_to_anchor=(1 - 0.1 / W, 1 - g["top"] / H),
-                            ncols=ncols, **kw)
+        legend = fig.legend(
+            handles, labels, loc="upper right", bbox_to_anchor=(1 - 0.1 / W, 1 - g["top"] / H), ncols=ncols, **kw
+        )
         width, height = size_inches(fig, legend)
         if height <= room or ncols == 4:
             break
@@ -123,8 +148,7 @@ def eta4_legend(fig, extra: Sequence = ()) -> None:
 
     handles = [Patch(facecolor=ETA4_COLOR, alpha=0.35, label=ETA4_LABEL), *extra]
     anchor = (0.5, 0.04 / fig.get_figheight())
-    legend = fig.legend(handles=handles, loc="lower center", bbox_to_anchor=anchor, ncols=len(handles),
-                        frameon=False)
+    legend = fig.legend(handles=handles, loc="lower center", bbox_to_anchor=anchor, ncols=len(handles), frameon=False)
     if size_inches(fig, legend)[0] > fig.get_figwidth() - 0.2:  # too wide for one row: one entry per row
         legend.remove()
         legend = fig.legend(handles=handles, loc="lower center", bbox_to_anchor=anchor, frameon=False)
@@ -140,8 +164,10 @@ def _ytick_label_width(ax, renderer) -> float:
     prop = FontProperties(size=matplotlib.rcParams["ytick.labelsize"])
     lo, hi = sorted(ax.get_ylim())
     widest = 0.0
-    for locator, formatter in ((ax.yaxis.get_major_locator(), ax.yaxis.get_major_formatter()),
-                               (ax.yaxis.get_minor_locator(), ax.yaxis.get_minor_formatter())):
+    for locator, formatter in (
+        (ax.yaxis.get_major_locator(), ax.yaxis.get_major_formatter()),
+        (ax.yaxis.get_minor_locator(), ax.yaxis.get_minor_formatter()),
+    ):
         locs = [v for v in locator() if lo <= v <= hi]
         for text in formatter.format_ticks(locs) if locs else ():
             if text:
@@ -176,8 +202,9 @@ def finish_layout(fig) -> None:
     _apply_grid(fig, g)
     for ax, gap in gaps.items():
         ax.yaxis.set_label_coords(0.0, 0.5, transform=offset_copy(ax.transAxes, fig, x=-gap, y=0.0, units="inches"))
-        ax.xaxis.set_label_coords(0.5, 0.0, transform=offset_copy(ax.transAxes, fig, x=0.0, y=-_XLABEL_GAP,
-                                                                  units="inches"))
+        ax.xaxis.set_label_coords(
+            0.5, 0.0, transform=offset_copy(ax.transAxes, fig, x=0.0, y=-_XLABEL_GAP, units="inches")
+        )
 
 
 def time_axis(ax) -> None:

@@ -20,8 +20,14 @@ __all__ = ["fig_simulation_vs_physics", "PHYSICS_LABEL"]
 PHYSICS_LABEL = "physics simulation (MuJoCo, assumed robot parameters; not the paper's experiment)"
 
 
-def fig_simulation_vs_physics(simulation: SimulationResult, physics: SimulationResult, *, radius: float | None = None,
-                              contacts=(), title: str | None = None):
+def fig_simulation_vs_physics(
+    simulation: SimulationResult,
+    physics: SimulationResult,
+    *,
+    radius: float | None = None,
+    contacts=(),
+    title: str | None = None,
+):
     """Both runs' trajectories in the plane: the kinematic simulation solid, the physics run dashed.
 
     Parameters
@@ -48,11 +54,24 @@ def fig_simulation_vs_physics(simulation: SimulationResult, physics: SimulationR
     for k in range(simulation.n):
         name = f"R{paper_number(k)}"
         xy = simulation.states[:, k, :2]
-        ax.plot(xy[:, 0], xy[:, 1], color=colors[k], linewidth=1.6, label=f"{name} kinematic simulation",
-                gid=f"simulation-{name}")
+        ax.plot(
+            xy[:, 0],
+            xy[:, 1],
+            color=colors[k],
+            linewidth=1.6,
+            label=f"{name} kinematic simulation",
+            gid=f"simulation-{name}",
+        )
         pz = physics.states[:, k, :2]
-        ax.plot(pz[:, 0], pz[:, 1], color=colors[k], linewidth=1.4, linestyle="--", label=f"{name} {PHYSICS_LABEL}"
-                if k == 0 else f"{name} physics simulation", gid=f"physics-{name}")
+        ax.plot(
+            pz[:, 0],
+            pz[:, 1],
+            color=colors[k],
+            linewidth=1.4,
+            linestyle="--",
+            label=f"{name} {PHYSICS_LABEL}" if k == 0 else f"{name} physics simulation",
+            gid=f"physics-{name}",
+        )
         ax.plot(xy[0, 0], xy[0, 1], marker="s", markersize=4, color=colors[k], markerfacecolor="white")
     if contacts:
         (i, j), t0, _ = min(contacts, key=lambda c: c[1])
@@ -63,8 +82,16 @@ def fig_simulation_vs_physics(simulation: SimulationResult, physics: SimulationR
                 ax.add_patch(plt.Circle((x, y), radius, fill=False, color=colors[k], linewidth=1.0))
         mid = physics.states[at, [i, j], :2].mean(axis=0)
         pair = f"R{paper_number(i)}-R{paper_number(j)}"
-        ax.plot(*mid, marker="x", color="crimson", markersize=9, markeredgewidth=2, linestyle="none",
-                gid="physics-contact", label=f"physics: {pair} bodies touch (t = {t0:.2f} s)")
+        ax.plot(
+            *mid,
+            marker="x",
+            color="crimson",
+            markersize=9,
+            markeredgewidth=2,
+            linestyle="none",
+            gid="physics-contact",
+            label=f"physics: {pair} bodies touch (t = {t0:.2f} s)",
+        )
     place_grid(fig, 1, 1)
     handles, labels = ax.get_legend_handles_labels()
     legend_right(fig, handles, labels)

@@ -7,8 +7,14 @@ import json
 
 from .html import esc, format_value
 
-__all__ = ["contact_flag", "proximity_rows", "proximity_cell_class", "proximity_section", "proximity_note",
-           "radius_source_of"]
+__all__ = [
+    "contact_flag",
+    "proximity_rows",
+    "proximity_cell_class",
+    "proximity_section",
+    "proximity_note",
+    "radius_source_of",
+]
 
 
 def radius_source_of(sc: dict):
@@ -44,6 +50,7 @@ def contact_flag(near: dict, where: str = "") -> str:
 
 def proximity_rows(near: dict, source) -> list[tuple[str, str, str, str]]:
     """``(label, shown, data-key, exact JSON)`` rows of a run's proximity; ``source`` its radius source."""
+
     def exact(key):
         return json.dumps(near.get(key), allow_nan=True)
 
@@ -56,19 +63,42 @@ def proximity_rows(near: dict, source) -> list[tuple[str, str, str, str]]:
         verdict = "TOUCH" if near.get("contact") else "no contact"
     rows = [
         ("contact", verdict, "contact", exact("contact")),
-        ("closest approach (centre to centre)", format_value(near.get("min_distance")) + " m"
-         if near.get("min_distance") is not None else "—", "min_distance", exact("min_distance")),
+        (
+            "closest approach (centre to centre)",
+            format_value(near.get("min_distance")) + " m" if near.get("min_distance") is not None else "—",
+            "min_distance",
+            exact("min_distance"),
+        ),
         ("closest pair", _pair(near.get("min_distance_pair")), "min_distance_pair", exact("min_distance_pair")),
         ("at time", _seconds(near.get("min_distance_t")), "min_distance_t", exact("min_distance_t")),
-        ("robot radius", source.describe() if has_radius else "not given: contacts are not assessed",
-         "radius", exact("radius")),
-        ("contact distance 2 radius", f"{near['contact_distance']:g} m" if has_radius else "—",
-         "contact_distance", exact("contact_distance")),
-        ("time closer than 2 radius", _seconds(near.get("time_in_contact")) if has_radius else "—",
-         "time_in_contact", exact("time_in_contact")),
-        ("first contact", (f"{_pair(near.get('first_contact_pair'))} at t = {near['first_contact_t']:.4g} s"
-                           if near.get("contact") else ("never" if has_radius else "—")),
-         "first_contact_t", exact("first_contact_t")),
+        (
+            "robot radius",
+            source.describe() if has_radius else "not given: contacts are not assessed",
+            "radius",
+            exact("radius"),
+        ),
+        (
+            "contact distance 2 radius",
+            f"{near['contact_distance']:g} m" if has_radius else "—",
+            "contact_distance",
+            exact("contact_distance"),
+        ),
+        (
+            "time closer than 2 radius",
+            _seconds(near.get("time_in_contact")) if has_radius else "—",
+            "time_in_contact",
+            exact("time_in_contact"),
+        ),
+        (
+            "first contact",
+            (
+                f"{_pair(near.get('first_contact_pair'))} at t = {near['first_contact_t']:.4g} s"
+                if near.get("contact")
+                else ("never" if has_radius else "—")
+            ),
+            "first_contact_t",
+            exact("first_contact_t"),
+        ),
     ]
     return rows
 
@@ -89,13 +119,16 @@ def proximity_section(metrics: dict, sc: dict) -> str:
     near = metrics.get("proximity") or {}
     source = radius_source_of(sc)
     rows = proximity_rows(near, source)
-    body = ['<h2 id="proximity">Proximity and contacts</h2>']   # the flag itself is at the top of the page
+    body = ['<h2 id="proximity">Proximity and contacts</h2>']  # the flag itself is at the top of the page
     cells = []
     for label, shown, key, exact in rows:
-        cells.append(f'<tr><th scope="row">{esc(label)}</th><td class="{proximity_cell_class(key, near)}" '
-                     f'data-key="{esc(key)}" data-value="{esc(exact)}">{esc(shown)}</td></tr>')
-    body.append(f'<table class="proximity" data-contact="{_contact_state(near)}"><tbody>{"".join(cells)}'
-                "</tbody></table>")
+        cells.append(
+            f'<tr><th scope="row">{esc(label)}</th><td class="{proximity_cell_class(key, near)}" '
+            f'data-key="{esc(key)}" data-value="{esc(exact)}">{esc(shown)}</td></tr>'
+        )
+    body.append(
+        f'<table class="proximity" data-contact="{_contact_state(near)}"><tbody>{"".join(cells)}</tbody></table>'
+    )
     body.append(proximity_note([("", near, source)]))
     return "".join(body)
 
@@ -109,18 +142,22 @@ def proximity_note(runs: list[tuple[str, dict, object]]) -> str:
     footprint, for an assumed radius the assumption. ``runs``: ``(name, proximity, radius source)``."""
     from ..sim.testbed import ROBOT_PRESETS
 
-    text = ("Distances are between the robots' controlled points z (the wheel axis' midpoints), at the "
-            "simulation's own points; two robots touch when they are closer than twice the radius of the disc "
-            "that holds a robot's body.")
+    text = (
+        "Distances are between the robots' controlled points z (the wheel axis' midpoints), at the "
+        "simulation's own points; two robots touch when they are closer than twice the radius of the disc "
+        "that holds a robot's body."
+    )
     assumed = ROBOT_PRESETS["ysr-a-assumed"].radius
     named = len(runs) > 1
     for name, near, source in runs:
         where = f" ({name})" if named else ""
         if "radius" not in near and near.get("min_distance") is not None:
             side = "below" if near["min_distance"] < 2 * assumed else "above"
-            text += (f" Without a radius{where}: for comparison only, the paper's YSR-A robots with the ASSUMED "
-                     f"radius {assumed:g} m would touch below {2 * assumed:g} m, and the closest approach is "
-                     f"{side} that.")
+            text += (
+                f" Without a radius{where}: for comparison only, the paper's YSR-A robots with the ASSUMED "
+                f"radius {assumed:g} m would touch below {2 * assumed:g} m, and the closest approach is "
+                f"{side} that."
+            )
         elif source.assumed:
             text += f" The radius{where} is an assumption: {source.note}."
     return f"<p>{esc(text)}</p>"

@@ -37,10 +37,16 @@ def _scenario_summary(sc: dict, metrics: dict) -> str:
                 for k in ("k0", "k1", "c0", "c1", "q0", "delta")
                 if isinstance(ctl.get(k), int | float)
             )
-            + (f", delta_exit = {ctl['delta_exit']:g}" if isinstance(ctl.get("delta_exit"), int | float)
-               else ", delta_exit = delta (one threshold)" if "delta" in ctl else "")
-            + "".join(f", {k} = {ctl[k]}" for k in ("theta_reading", "eta4_reading", "angle_error", "min_dwell")
-                      if k in ctl),
+            + (
+                f", delta_exit = {ctl['delta_exit']:g}"
+                if isinstance(ctl.get("delta_exit"), int | float)
+                else ", delta_exit = delta (one threshold)"
+                if "delta" in ctl
+                else ""
+            )
+            + "".join(
+                f", {k} = {ctl[k]}" for k in ("theta_reading", "eta4_reading", "angle_error", "min_dwell") if k in ctl
+            ),
         ),
         ("path", ", ".join(f"{k} = {v}" for k, v in path.items())),
         ("formation", ", ".join(f"{k} = {v}" for k, v in form.items())),
@@ -57,8 +63,13 @@ def _scenario_summary(sc: dict, metrics: dict) -> str:
     else:
         from .style import DEFAULT_ROBOT as d
 
-        items.append(("robot geometry", f"not given: wheel speeds use the ASSUMED r = {d.wheel_radius:g} m, "
-                                        f"L = {d.axle_length:g} m (the paper does not give the YSR-A's geometry)"))
+        items.append(
+            (
+                "robot geometry",
+                f"not given: wheel speeds use the ASSUMED r = {d.wheel_radius:g} m, "
+                f"L = {d.axle_length:g} m (the paper does not give the YSR-A's geometry)",
+            )
+        )
     return "<dl>" + "".join(f"<dt>{esc(k)}</dt><dd>{esc(v)}</dd>" for k, v in items) + "</dl>"
 
 
@@ -82,9 +93,11 @@ def write_run_report(directory: str | Path, *, note: str = "", descriptions: dic
     figs = _run_figures_html(directory)
     anim = animation_html(directory / "animation.gif", ANIMATION_CAPTION)
     sim = sc.get("simulation", {})
-    as_run = (f"{metrics.get('law', sc.get('controller', {}).get('law', '?'))}, "
-              f"{metrics.get('method', sim.get('method', '?'))}, t_f = {format_value(metrics.get('t_final'))} s, "
-              f"{len(metrics.get('robots', sc.get('robots', [])))} robots")
+    as_run = (
+        f"{metrics.get('law', sc.get('controller', {}).get('law', '?'))}, "
+        f"{metrics.get('method', sim.get('method', '?'))}, t_f = {format_value(metrics.get('t_final'))} s, "
+        f"{len(metrics.get('robots', sc.get('robots', [])))} robots"
+    )
     # the subtitle is what ran (from metrics.json); the file's description may predate --law / --set
     head = [f"<h1>unimarch run: {esc(name)}</h1>", f'<p class="lead">As run: {esc(as_run)}.</p>']
     if sc.get("description"):
@@ -100,9 +113,7 @@ def write_run_report(directory: str | Path, *, note: str = "", descriptions: dic
     ]
     head.append(
         "<p>"
-        + " &middot; ".join(
-            f"<strong>{esc(k)}</strong>: {esc(format_value(v))}" for k, v in key if v is not None
-        )
+        + " &middot; ".join(f"<strong>{esc(k)}</strong>: {esc(format_value(v))}" for k, v in key if v is not None)
         + "</p>"
     )
     head.append(contact_flag(metrics.get("proximity") or {}))

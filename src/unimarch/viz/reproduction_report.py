@@ -54,9 +54,13 @@ REPRO_FIGURES = {
             "with 20 ms sampling. The paper's figure also shows the experiment; we "
             "have only the simulation.",
         ),
-        ("fig09_orientation", "Fig. 9", "Orientation differences, Sec. 4.3, drawn continuously: a whole turn "
-         "of one robot against another adds 2 pi instead of a jump from pi to -pi (the legend gives the turns "
-         "a difference gains); each ends in (-pi, pi]."),
+        (
+            "fig09_orientation",
+            "Fig. 9",
+            "Orientation differences, Sec. 4.3, drawn continuously: a whole turn "
+            "of one robot against another adds 2 pi instead of a jump from pi to -pi (the legend gives the turns "
+            "a difference gains); each ends in (-pi, pi].",
+        ),
         (
             "fig10_right_wheels",
             "Fig. 10",
@@ -69,9 +73,13 @@ REPRO_FIGURES = {
             "(new)",
             "Formation errors of the Sec. 4.3 run, linear and log scale (not in the paper).",
         ),
-        ("sec43_control_period", "(new)", "J of the Sec. 4.3 set-up against the control period, beside rk4: "
-         "near the commutation threshold w ~ 1/xi is large, and held for a period it turns a robot by |w| T; "
-         "beyond about a radian per period the sampled loop is another closed loop (not in the paper)."),
+        (
+            "sec43_control_period",
+            "(new)",
+            "J of the Sec. 4.3 set-up against the control period, beside rk4: "
+            "near the commutation threshold w ~ 1/xi is large, and held for a period it turns a robot by |w| T; "
+            "beyond about a radian per period the sampled loop is another closed loop (not in the paper).",
+        ),
     ],
 }
 
@@ -134,7 +142,7 @@ def write_reproduction_report(directory: str | Path) -> Path:
     runs = {}
     for sub in sorted(p for p in directory.iterdir() if p.is_dir() and (p / "metrics.json").exists()):
         runs[sub.name] = read_run_directory(sub)
-    saved = {name: run[2] for name, run in runs.items()}   # each run's scenario.toml: the set-ups shown
+    saved = {name: run[2] for name, run in runs.items()}  # each run's scenario.toml: the set-ups shown
     b = [
         *_reproduction_intro(rep, {k: v[0] for k, v in runs.items()}),
         *_reproduction_proximity({k: (v[0], v[2]) for k, v in runs.items()}),
@@ -155,7 +163,7 @@ def _reproduction_intro(rep: dict, run_metrics: dict) -> list[str]:
     return [
         "<h1>Reproduction of Hern&aacute;ndez-Mart&iacute;nez et al. (IJARS 2013), Section 4</h1>",
         '<p class="lead">Formation tracking of three unicycle robots along a parabola: the paper\'s '
-        'simulations '
+        "simulations "
         "(Sec. 4.1, 4.2) and its experiment's set-up (Sec. 4.3), recomputed by <code>unimarch "
         "reproduce</code> "
         "from the printed parameters. Nothing is tuned to the printed numbers.</p>",
@@ -173,8 +181,12 @@ def _reproduction_intro(rep: dict, run_metrics: dict) -> list[str]:
 
 
 #: Column heads of the reproduction's proximity table, in order (runs not listed follow by name).
-_RUN_TITLES = {"sec_4_2_eta1": "Sec. 4.1 (paper-4.1, η₁)", "sec_4_3": "Sec. 4.3 (paper-4.3, η₂, 20 ms)",
-               "sec_4_2_eta2": "Sec. 4.2, η₂", "sec_4_2_eta3": "Sec. 4.2, η₃"}
+_RUN_TITLES = {
+    "sec_4_2_eta1": "Sec. 4.1 (paper-4.1, η₁)",
+    "sec_4_3": "Sec. 4.3 (paper-4.3, η₂, 20 ms)",
+    "sec_4_2_eta2": "Sec. 4.2, η₂",
+    "sec_4_2_eta3": "Sec. 4.2, η₃",
+}
 
 
 def _reproduction_proximity(runs: dict) -> list[str]:
@@ -183,8 +195,9 @@ def _reproduction_proximity(runs: dict) -> list[str]:
     order = [k for k in _RUN_TITLES if k in runs] + sorted(k for k in runs if k not in _RUN_TITLES)
     if not order:
         return []
-    cols = {name: proximity_rows(runs[name][0].get("proximity") or {}, radius_source_of(runs[name][1]))
-            for name in order}
+    cols = {
+        name: proximity_rows(runs[name][0].get("proximity") or {}, radius_source_of(runs[name][1])) for name in order
+    }
     head = "".join(f"<th>{esc(_RUN_TITLES.get(n, n))}</th>" for n in order)
     body = []
     for r, (label, *_rest) in enumerate(cols[order[0]]):
@@ -192,8 +205,10 @@ def _reproduction_proximity(runs: dict) -> list[str]:
         for name in order:
             _label, shown, key, exact = cols[name][r]
             cls = proximity_cell_class(key, runs[name][0].get("proximity") or {})
-            cells.append(f'<td class="{cls}" data-run="{esc(name)}" data-key="{esc(key)}" '
-                         f'data-value="{esc(exact)}">{esc(shown)}</td>')
+            cells.append(
+                f'<td class="{cls}" data-run="{esc(name)}" data-key="{esc(key)}" '
+                f'data-value="{esc(exact)}">{esc(shown)}</td>'
+            )
         body.append(f'<tr><th scope="row">{esc(label)}</th>{"".join(cells)}</tr>')
     flags = [contact_flag(runs[n][0].get("proximity") or {}, f" in {_RUN_TITLES.get(n, n)}") for n in order]
     return [
@@ -203,9 +218,14 @@ def _reproduction_proximity(runs: dict) -> list[str]:
         "(Sec. 4.1, 4.2) give no robot size; the Sec. 4.3 set-up uses the YSR-A's assumed footprint.</p>",
         *[f for f in flags if f],
         f'<table class="proximity"><thead><tr><th></th>{head}</tr></thead><tbody>{"".join(body)}</tbody></table>',
-        proximity_note([(_RUN_TITLES.get(n, n), runs[n][0].get("proximity") or {}, radius_source_of(runs[n][1]))
-                         for n in order if n in ("sec_4_2_eta1", "sec_4_3")] or
-                        [(n, runs[n][0].get("proximity") or {}, radius_source_of(runs[n][1])) for n in order]),
+        proximity_note(
+            [
+                (_RUN_TITLES.get(n, n), runs[n][0].get("proximity") or {}, radius_source_of(runs[n][1]))
+                for n in order
+                if n in ("sec_4_2_eta1", "sec_4_3")
+            ]
+            or [(n, runs[n][0].get("proximity") or {}, radius_source_of(runs[n][1])) for n in order]
+        ),
     ]
 
 
@@ -217,7 +237,7 @@ def _num(value) -> str:
 
 
 def _path_text(path: dict) -> str:
-    if path.get("kind") == "parabola":   # model.paths.Parabola's m(t)
+    if path.get("kind") == "parabola":  # model.paths.Parabola's m(t)
         a, period = _num(path.get("amplitude")), _num(path.get("period"))
         return f"the parabola m(t) = [{a} sin(wt), {a} sin&sup2;(wt)], w = 2&pi;/{period}"
     return "path " + ", ".join(f"{esc(k)} = {esc(v)}" for k, v in path.items())
@@ -247,9 +267,11 @@ def setup_text(sc: dict) -> str:
     law = ctl.get("law", "?")
     gains = ", ".join(f"{k} = {_num(ctl[k])}" for k in ("k0", "k1", "c0", "c1", "delta") if k in ctl)
     gains = gains.replace("delta =", "&delta; =")
-    return (f"{len(sc.get('robots', []))} robots in {_formation_text(sc.get('formation', {}))} on "
-            f"{_path_text(sc.get('path', {}))}; {_LAWS.get(law, esc(law))} with {gains}; {_method_text(sim)}, "
-            f"t<sub>f</sub> = {_num(sim.get('t_final'))} s (preset <code>{esc(sc.get('name', '?'))}</code>).")
+    return (
+        f"{len(sc.get('robots', []))} robots in {_formation_text(sc.get('formation', {}))} on "
+        f"{_path_text(sc.get('path', {}))}; {_LAWS.get(law, esc(law))} with {gains}; {_method_text(sim)}, "
+        f"t<sub>f</sub> = {_num(sim.get('t_final'))} s (preset <code>{esc(sc.get('name', '?'))}</code>)."
+    )
 
 
 def _sec_4_1(directory: Path, sc: dict | None) -> list[str]:
@@ -319,17 +341,29 @@ def _sec_4_3_physics(directory: Path, rep: dict) -> list[str]:
     e = rep.get("sec_4_3_physics")
     if not e:
         return []
-    keys = ("J_integral", "kinematic_J_integral", "final_formation_error", "time_at_torque_limit",
-            "time_slipping", "first_body_contact_t", "why_not_converged")
+    keys = (
+        "J_integral",
+        "kinematic_J_integral",
+        "final_formation_error",
+        "time_at_torque_limit",
+        "time_slipping",
+        "first_body_contact_t",
+        "why_not_converged",
+    )
     return [
         '<h3 id="sec43-physics">Fig. 8, simulation vs a physics simulation (assumed parameters)</h3>',
         f"<p><strong>Not the paper's experiment.</strong> {esc(e['label'])}.</p>",
-        "<p>" + " &middot; ".join(f"<strong>{esc(k)}</strong>: {esc(format_value(e.get(k)))}"
-                                  for k in keys if k in e) + "</p>",
-        drawn_figure(directory, "fig08_simulation_vs_physics",
-                      "<strong>Fig. 8 (our version).</strong> Kinematic simulation (solid) against the physics "
-                      "simulation with assumed robot parameters (dashed), standing where the paper has its "
-                      "experiment.", "Fig. 8 physics"),
+        "<p>"
+        + " &middot; ".join(f"<strong>{esc(k)}</strong>: {esc(format_value(e.get(k)))}" for k in keys if k in e)
+        + "</p>",
+        drawn_figure(
+            directory,
+            "fig08_simulation_vs_physics",
+            "<strong>Fig. 8 (our version).</strong> Kinematic simulation (solid) against the physics "
+            "simulation with assumed robot parameters (dashed), standing where the paper has its "
+            "experiment.",
+            "Fig. 8 physics",
+        ),
     ]
 
 
@@ -342,13 +376,18 @@ def _period_table_html(sens: dict | None) -> str:
         f'<tr><td>sampled</td><td class="num">{r["control_period"] * 1e3:g} ms</td>'
         f'<td class="num">{r["J_integral"]:.4f}</td><td class="num">{100 * r["relative_to_rk4"]:+.1f} %</td>'
         f'<td class="num">{r["peak_rotation_per_period"]:.3g}</td><td class="num">{r["mode_switches"]}</td></tr>'
-        for r in sens["rows"])
-    rows += (f'<tr><td>rk4</td><td class="num">dt {rk4["dt"] * 1e3:g} ms</td><td class="num">{rk4["J_integral"]:.4f}'
-             f'</td><td>reference</td><td></td><td class="num">{rk4["mode_switches"]}</td></tr>')
-    return ("<p>J against the control period: the same closed loop sampled faster, and integrated by rk4 without "
-            "the hold. |w| T is the largest rotation a held input commands in one period.</p>"
-            "<table><thead><tr><th>method</th><th>period</th><th>J_integral</th><th>against rk4</th>"
-            f"<th>peak |w| T (rad)</th><th>mode switches</th></tr></thead><tbody>{rows}</tbody></table>")
+        for r in sens["rows"]
+    )
+    rows += (
+        f'<tr><td>rk4</td><td class="num">dt {rk4["dt"] * 1e3:g} ms</td><td class="num">{rk4["J_integral"]:.4f}'
+        f'</td><td>reference</td><td></td><td class="num">{rk4["mode_switches"]}</td></tr>'
+    )
+    return (
+        "<p>J against the control period: the same closed loop sampled faster, and integrated by rk4 without "
+        "the hold. |w| T is the largest rotation a held input commands in one period.</p>"
+        "<table><thead><tr><th>method</th><th>period</th><th>J_integral</th><th>against rk4</th>"
+        f"<th>peak |w| T (rad)</th><th>mode switches</th></tr></thead><tbody>{rows}</tbody></table>"
+    )
 
 
 def _readings(rep: dict) -> list[str]:
@@ -368,7 +407,5 @@ def _runs(runs: dict) -> list[str]:
     ]
     for name, (metrics, toml_text, _sc) in runs.items():
         b.append(f"<h3>{esc(name)}</h3>" + metrics_table(metrics, robots=metrics.get("robots"), run=name))
-        b.append(
-            f"<details><summary>scenario of {esc(name)}</summary><pre>{esc(toml_text)}</pre></details>"
-        )
+        b.append(f"<details><summary>scenario of {esc(name)}</summary><pre>{esc(toml_text)}</pre></details>")
     return b

@@ -72,8 +72,7 @@ class AnimationScene:
         aspect, lay = self._make_axes(title)
         self.size = (1.3 if aspect >= 0.6 else 1.0) * glyph_size(result.states, result.path, crowded=self.many)
         self._make_robots(formation_links(result) if links is None else [(int(c), int(p)) for c, p in links])
-        self.star = self.ax.plot([], [], marker="*", markersize=11, color="black", linestyle="none",
-                                 zorder=8)[0]
+        self.star = self.ax.plot([], [], marker="*", markersize=11, color="black", linestyle="none", zorder=8)[0]
         self.stamp = self.fig.text(
             *lay["stamp"],
             "",
@@ -85,9 +84,7 @@ class AnimationScene:
             bbox={"boxstyle": "round,pad=0.3", "facecolor": "white", "edgecolor": "0.7"},
         )
         self._make_legend(lay)
-        self.trail_samples = max(
-            1, int(round(TRAIL_SECONDS / max(float(np.median(np.diff(result.t))), 1e-9)))
-        )
+        self.trail_samples = max(1, int(round(TRAIL_SECONDS / max(float(np.median(np.diff(result.t))), 1e-9))))
         self._start_blitting()
 
     def _make_axes(self, title: str | None) -> tuple[float, dict]:
@@ -111,9 +108,7 @@ class AnimationScene:
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.set_title(
-            title
-            or f"{result.law}, {result.method}: robots R1..R{result.n}, "
-            f"leader R{result.formation.leader + 1}",
+            title or f"{result.law}, {result.method}: robots R1..R{result.n}, leader R{result.formation.leader + 1}",
             fontsize=9.5,
             loc="left",
         )
@@ -126,17 +121,21 @@ class AnimationScene:
         from matplotlib.patches import Polygon
 
         ax = self.ax
-        self.links = [
-            (k, p, ax.plot([], [], color="0.3", linestyle=":", linewidth=1.0, zorder=3)[0])
-            for k, p in links
-        ]
+        self.links = [(k, p, ax.plot([], [], color="0.3", linestyle=":", linewidth=1.0, zorder=3)[0]) for k, p in links]
         self.trails, self.bodies, self.wheels, self.names, self.footprints = [], [], [], [], []
         for k in range(self.r.n):
             if self.radius is not None:
                 from matplotlib.patches import Circle
 
-                ring = Circle((0.0, 0.0), self.radius, fill=False, edgecolor=CONTACT_COLOR, linewidth=1.8,
-                              zorder=7.5, visible=False)
+                ring = Circle(
+                    (0.0, 0.0),
+                    self.radius,
+                    fill=False,
+                    edgecolor=CONTACT_COLOR,
+                    linewidth=1.8,
+                    zorder=7.5,
+                    visible=False,
+                )
                 ax.add_patch(ring)
                 self.footprints.append(ring)
             self.trails.append(ax.plot([], [], color=self.colors[k], linewidth=1.6, alpha=0.8, zorder=2)[0])
@@ -144,10 +143,7 @@ class AnimationScene:
             ax.add_patch(body)
             self.bodies.append(body)
             self.wheels.append(
-                [
-                    ax.plot([], [], color="black", linewidth=2.4, solid_capstyle="butt", zorder=6)[0]
-                    for _ in range(2)
-                ]
+                [ax.plot([], [], color="black", linewidth=2.4, solid_capstyle="butt", zorder=6)[0] for _ in range(2)]
             )
             self.names.append(
                 ax.text(
@@ -170,8 +166,9 @@ class AnimationScene:
         from matplotlib.patches import Patch
 
         shown = [self.r.formation.leader] if self.many else range(self.r.n)
-        colour_key = (f"robot colour: marching law (R1 dark .. R{self.r.n} light)" if self.many
-                      else "robot colour: marching law")
+        colour_key = (
+            f"robot colour: marching law (R1 dark .. R{self.r.n} light)" if self.many else "robot colour: marching law"
+        )
         handles = [
             *(Line2D([], [], color=self.colors[k], linewidth=2) for k in shown),
             Line2D([], [], color="0.45", linestyle="--"),
@@ -189,8 +186,18 @@ class AnimationScene:
             "orange: in η₄",
         ]
         if self.radius is not None:
-            handles.append(Line2D([], [], marker="o", markersize=10, markerfacecolor="none",
-                                  markeredgecolor=CONTACT_COLOR, markeredgewidth=1.8, linestyle="none"))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    marker="o",
+                    markersize=10,
+                    markerfacecolor="none",
+                    markeredgecolor=CONTACT_COLOR,
+                    markeredgewidth=1.8,
+                    linestyle="none",
+                )
+            )
             labels.append(f"red ring: touching another\n(closer than {2 * self.radius:g} m)")
         self.fig.legend(handles, labels, fontsize=7.5, frameon=False, **lay["legend"])
 

@@ -41,14 +41,14 @@ def write_sweep_figures(plan, out: Path, data: dict, rows: list[dict]) -> list[s
 
     for name, label in (("J_integral", "J (integral, m s)"), ("final_formation_error", "final formation error (m)")):
         save(fig_histogram(data[name], label), f"hist_{name}.png")
-    if "min_distance" in data:   # runs.parquet written before proximity was recorded has no such column
-        save(fig_histogram(data["min_distance"], "closest approach of two robots (m)",
-                           contact_distance=_contact_distance(plan)), "hist_min_distance.png")
-    numeric = [
-        v
-        for v in plan.varies
-        if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v.values)
-    ]
+    if "min_distance" in data:  # runs.parquet written before proximity was recorded has no such column
+        save(
+            fig_histogram(
+                data["min_distance"], "closest approach of two robots (m)", contact_distance=_contact_distance(plan)
+            ),
+            "hist_min_distance.png",
+        )
+    numeric = [v for v in plan.varies if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v.values)]
     if plan.varies and numeric:
         save(_j_against(plt, plan, numeric[0], rows), f"J_vs_{slug(numeric[0].key)}.png")
     if len(numeric) >= 2 and len(plan.varies) == 2:
@@ -100,8 +100,13 @@ def fig_histogram(values: np.ndarray, label: str, *, contact_distance: float | N
         from .contacts import CONTACT_COLOR
 
         touching = int(np.sum(x < contact_distance))
-        ax.axvline(contact_distance, color=CONTACT_COLOR, linewidth=1.5, gid="contact-distance",
-                   label=f"2 × robot radius = {contact_distance:g} m")
+        ax.axvline(
+            contact_distance,
+            color=CONTACT_COLOR,
+            linewidth=1.5,
+            gid="contact-distance",
+            label=f"2 × robot radius = {contact_distance:g} m",
+        )
         ax.legend(fontsize=8)
         ax.set_title(f"{ax.get_title()}; robots touch in {touching}", fontsize=10)
     ax.set_xlabel(label + (", log scale" if log else ""))
@@ -136,9 +141,12 @@ def _j_against(plt, plan, v, rows: list[dict]):
     ax.set_xlabel(v.key)
     ax.set_ylabel("J (integral, m s)")
     pert = plan.perturb
-    ax.set_title(f"J vs {v.key}: {plan.runs} run{'s' if plan.runs > 1 else ''} per point\n"
-                 f"method {plan.method}; initial state perturbed, sd xy {pert.get('xy', 0):g} m, "
-                 f"theta {pert.get('theta', 0):g} rad, xi {pert.get('xi', 0):g} m/s", fontsize=9)
+    ax.set_title(
+        f"J vs {v.key}: {plan.runs} run{'s' if plan.runs > 1 else ''} per point\n"
+        f"method {plan.method}; initial state perturbed, sd xy {pert.get('xy', 0):g} m, "
+        f"theta {pert.get('theta', 0):g} rad, xi {pert.get('xi', 0):g} m/s",
+        fontsize=9,
+    )
     return fig
 
 

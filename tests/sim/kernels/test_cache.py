@@ -44,8 +44,7 @@ print(json.dumps({"u": float(dy[2]), "dir": str(cache.CACHE_DIR), "hits": sum(st
 
 def _probe(src: Path, cache_dir: Path) -> dict:
     env = {**os.environ, "PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(cache_dir)}
-    out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env, cwd=src,
-                         check=True)
+    out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env, cwd=src, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -110,8 +109,20 @@ def test_an_unwritable_cache_place_disables_caching_instead_of_falling_back_to_a
 
 def test_kernel_modules_take_outside_values_through_layout_only():
     """What the kernels compile in from outside the package is part of the cache key only via layout.py."""
-    allowed = {"__future__", "math", "typing", "numpy", "numba", "hashlib", "os", "shutil", "tempfile",
-               "threading", "time", "pathlib"}
+    allowed = {
+        "__future__",
+        "math",
+        "typing",
+        "numpy",
+        "numba",
+        "hashlib",
+        "os",
+        "shutil",
+        "tempfile",
+        "threading",
+        "time",
+        "pathlib",
+    }
     for path in KERNELS.glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and node.level == 0:
@@ -123,11 +134,13 @@ def test_kernel_modules_take_outside_values_through_layout_only():
 
 
 def test_importing_the_kernel_modules_compiles_nothing():
-    code = ("import numba, unimarch.sim.batch as b\n"
-            "from unimarch.sim.kernels import scalar, simd, lanes, continuous, trig, law, integrate, metrics\n"
-            "mods = (scalar, simd, lanes, continuous, trig, law, integrate, metrics)\n"
-            "d = [v for m in mods for v in vars(m).values() if isinstance(v, numba.core.registry.CPUDispatcher)]\n"
-            "print(len(d), sum(len(x.overloads) for x in d))")
+    code = (
+        "import numba, unimarch.sim.batch as b\n"
+        "from unimarch.sim.kernels import scalar, simd, lanes, continuous, trig, law, integrate, metrics\n"
+        "mods = (scalar, simd, lanes, continuous, trig, law, integrate, metrics)\n"
+        "d = [v for m in mods for v in vars(m).values() if isinstance(v, numba.core.registry.CPUDispatcher)]\n"
+        "print(len(d), sum(len(x.overloads) for x in d))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     dispatchers, compiled = map(int, out.stdout.split())
     assert dispatchers > 20 and compiled == 0

@@ -28,9 +28,17 @@ def test_the_vectorisable_angle_wrap_equals_numpys_to_the_bit():
     rng = np.random.default_rng(0)
     k = np.arange(-160_000, 160_000, dtype=float)
     near = np.pi - k * (2 * np.pi)
-    x = np.concatenate([rng.uniform(-50, 50, 200_000), rng.uniform(-1e6, 1e6, 200_000), rng.normal(0, 3, 100_000),
-                        near, np.nextafter(near, np.inf), np.nextafter(near, -np.inf),
-                        [0.0, -0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e-300, -1e-300, 5e-324]])
+    x = np.concatenate(
+        [
+            rng.uniform(-50, 50, 200_000),
+            rng.uniform(-1e6, 1e6, 200_000),
+            rng.normal(0, 3, 100_000),
+            near,
+            np.nextafter(near, np.inf),
+            np.nextafter(near, -np.inf),
+            [0.0, -0.0, np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1e-300, -1e-300, 5e-324],
+        ]
+    )
     out = np.empty_like(x)
     _wrap_all(x, out)
     ref = wrap_angle(x)
@@ -50,12 +58,14 @@ def test_the_marching_piece_is_the_reference_bracket_of_7_to_9(law):
     for _ in range(50):
         z, v, zp, vp, ap, off, m, dm, ddm = (rng.normal(size=2) for _ in range(9))
         pt = K.PathPoint(m[0], m[1], dm[0], dm[1], ddm[0], ddm[1], 0.0, 0.0, 0.0, 0.0)
-        follower = K.marching_acceleration(LAW_CODES[law], False, tuple(z), tuple(v), tuple(zp), tuple(vp),
-                                           tuple(ap), tuple(off), pt, kg)
+        follower = K.marching_acceleration(
+            LAW_CODES[law], False, tuple(z), tuple(v), tuple(zp), tuple(vp), tuple(ap), tuple(off), pt, kg
+        )
         ref = follower_acceleration(law, z, v, zp, vp, off, g, dm=dm, ddm=ddm, z_pred_ddot=ap)
         np.testing.assert_allclose(follower, ref, rtol=1e-14, atol=1e-14)
-        leader = K.marching_acceleration(LAW_CODES[law], True, tuple(z), tuple(v), tuple(zp), tuple(vp),
-                                         tuple(ap), tuple(off), pt, kg)
+        leader = K.marching_acceleration(
+            LAW_CODES[law], True, tuple(z), tuple(v), tuple(zp), tuple(vp), tuple(ap), tuple(off), pt, kg
+        )
         np.testing.assert_allclose(leader, leader_acceleration(z, v, m, dm, ddm, g), rtol=1e-14, atol=1e-14)
     assert {ETA1, ETA2, ETA3} == set(LAW_CODES.values())
 
@@ -69,10 +79,21 @@ def test_robot_inputs_are_the_reference_inputs_and_realised_acceleration(angle_e
         xi, theta = rng.choice([-1, 1]) * rng.uniform(0.05, 1.0), rng.uniform(-20, 20)
         ref_h = HeadingReference(*(np.array(v) for v in rng.normal(size=4)))
         a = rng.normal(size=2)
-        pt = K.PathPoint(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(ref_h.xi), float(ref_h.theta), float(ref_h.xi_dot),
-                         float(ref_h.theta_dot))
-        u, w, ax, ay = K.robot_inputs(mode, math.cos(theta), math.sin(theta), xi, theta, (a[0], a[1]), pt, 2.0,
-                                      angle_error == "raw")
+        pt = K.PathPoint(
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            float(ref_h.xi),
+            float(ref_h.theta),
+            float(ref_h.xi_dot),
+            float(ref_h.theta_dot),
+        )
+        u, w, ax, ay = K.robot_inputs(
+            mode, math.cos(theta), math.sin(theta), xi, theta, (a[0], a[1]), pt, 2.0, angle_error == "raw"
+        )
         state = np.array([[0.0, 0.0, xi, theta]])
         if mode == 1:
             ref = eta4_input(state, ref_h, 2.0, comm)[0]
@@ -101,5 +122,11 @@ def test_the_bound_check_flags_nan_inf_and_the_divergence_bound():
     from unimarch.sim.result import DIVERGENCE_BOUND
 
     assert [K.out_of_bound(v) for v in (0.0, -1e5, DIVERGENCE_BOUND, -DIVERGENCE_BOUND, np.inf, np.nan)] == [
-        0, 0, 1, 1, 1, 1]
+        0,
+        0,
+        1,
+        1,
+        1,
+        1,
+    ]
     assert K.out_of_bound(np.nextafter(DIVERGENCE_BOUND, 0)) == 0

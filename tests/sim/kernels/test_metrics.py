@@ -63,9 +63,15 @@ def _random_scenario(seed: int) -> Scenario:
     for a in order:
         z[a] = (z[parents[a]] if parents[a] >= 0 else 0.0) + offsets[a] + rng.normal(0, 0.04, 2)
     moving = seed % 3 != 1
-    data["robots"] = [{"x": float(z[k, 0]), "y": float(z[k, 1]),
-                       "xi": float(rng.choice([-1, 1]) * rng.uniform(0.03, 0.1)) if moving and k % 2 else 0.0,
-                       "theta": float(rng.uniform(-2, 2))} for k in range(n)]
+    data["robots"] = [
+        {
+            "x": float(z[k, 0]),
+            "y": float(z[k, 1]),
+            "xi": float(rng.choice([-1, 1]) * rng.uniform(0.03, 0.1)) if moving and k % 2 else 0.0,
+            "theta": float(rng.uniform(-2, 2)),
+        }
+        for k in range(n)
+    ]
     return Scenario.from_dict(data)
 
 
@@ -74,16 +80,26 @@ SEEDS = list(range(12))
 
 def _reference(sc, method, t_final, output_dt):
     kw = {"dt": DT} if method == "rk4" else {"control_period": PERIOD}
-    res = simulate(sc.controller, sc.path, sc.initial_state, t_final, method=method, engine="numpy",
-                   output_dt=output_dt, **kw)
+    res = simulate(
+        sc.controller, sc.path, sc.initial_state, t_final, method=method, engine="numpy", output_dt=output_dt, **kw
+    )
     return compute_metrics(res, sc.robot)
 
 
 def _batch(sc, method, t_final, output_dt, kernel="auto", copies=1, record=False):
     kw = {"dt": DT} if method == "rk4" else {"control_period": PERIOD}
-    return run_batch([sc.controller] * copies, [sc.path] * copies, np.repeat(sc.initial_state[None], copies, 0),
-                     method=method, t_final=t_final, output_dt=output_dt, kernel=kernel, robots=sc.robot,
-                     record=record, **kw)
+    return run_batch(
+        [sc.controller] * copies,
+        [sc.path] * copies,
+        np.repeat(sc.initial_state[None], copies, 0),
+        method=method,
+        t_final=t_final,
+        output_dt=output_dt,
+        kernel=kernel,
+        robots=sc.robot,
+        record=record,
+        **kw,
+    )
 
 
 def _assert_metrics(b, r, m):
@@ -170,9 +186,25 @@ def test_batch_metrics_do_not_change_when_only_output_dt_changes(method):
     if method == "rk4":
         families["simd"] = [_batch(sc, method, 2.0, f * step, kernel="simd", copies=2) for f in (1, 20)]
         families["lanes"] = [_batch(sc, method, 2.0, f * step, kernel="lanes") for f in (1, 20)]
-    fields = ("J_integral", "final_error", "max_error", "settling_time", "peak_abs_u", "peak_abs_w", "peak_abs_xi",
-              "peak_wheel_right", "peak_wheel_left", "min_distance", "min_distance_t", "min_distance_pair",
-              "time_in_contact", "first_contact_t", "first_contact_pair", "time_in_eta4", "switch_counts")
+    fields = (
+        "J_integral",
+        "final_error",
+        "max_error",
+        "settling_time",
+        "peak_abs_u",
+        "peak_abs_w",
+        "peak_abs_xi",
+        "peak_wheel_right",
+        "peak_wheel_left",
+        "min_distance",
+        "min_distance_t",
+        "min_distance_pair",
+        "time_in_contact",
+        "first_contact_t",
+        "first_contact_pair",
+        "time_in_eta4",
+        "switch_counts",
+    )
     for family, runs in families.items():
         assert runs[0].grid.output_t.size > runs[-1].grid.output_t.size  # the output grids do differ
         for b in runs[1:]:
@@ -220,24 +252,46 @@ def test_the_paper_experiment_touches_in_both_engines(method):
 
 def test_without_a_radius_there_are_no_contact_fields_and_without_wheels_no_wheel_speeds():
     sc = _random_scenario(0)
-    res = simulate(sc.controller, sc.path, sc.initial_state, 1.0, method="rk4", engine="numpy", dt=DT,
-                   output_dt=0.1)
+    res = simulate(sc.controller, sc.path, sc.initial_state, 1.0, method="rk4", engine="numpy", dt=DT, output_dt=0.1)
     m = compute_metrics(res)
     from unimarch.model.unicycle import DifferentialDrive
 
-    b = run_batch([sc.controller], [sc.path], sc.initial_state[None], method="rk4", t_final=1.0, dt=DT,
-                  output_dt=0.1, robots=[None])
+    b = run_batch(
+        [sc.controller],
+        [sc.path],
+        sc.initial_state[None],
+        method="rk4",
+        t_final=1.0,
+        dt=DT,
+        output_dt=0.1,
+        robots=[None],
+    )
     assert np.all(np.isnan(b.peak_wheel_right)) and np.isnan(b.time_in_contact[0]) and np.isnan(b.radius[0])
     _assert_proximity(b.proximity(0), m["proximity"])
     wheels = DifferentialDrive(wheel_radius=0.03, axle_length=0.1)
-    b = run_batch([sc.controller], [sc.path], sc.initial_state[None], method="rk4", t_final=1.0, dt=DT,
-                  output_dt=0.1, robots=wheels)
+    b = run_batch(
+        [sc.controller],
+        [sc.path],
+        sc.initial_state[None],
+        method="rk4",
+        t_final=1.0,
+        dt=DT,
+        output_dt=0.1,
+        robots=wheels,
+    )
     mw = compute_metrics(res, wheels)
     np.testing.assert_allclose(b.peak_wheel_left[0], mw["peak_wheel_speed_left"], rtol=1e-7)
     assert "contact" not in b.proximity(0)
     with pytest.raises(InputError, match="one robot geometry per run"):
-        run_batch([sc.controller], [sc.path], sc.initial_state[None], method="rk4", t_final=1.0, dt=DT,
-                  robots=[wheels, wheels])
+        run_batch(
+            [sc.controller],
+            [sc.path],
+            sc.initial_state[None],
+            method="rk4",
+            t_final=1.0,
+            dt=DT,
+            robots=[wheels, wheels],
+        )
 
 
 def test_a_single_robot_has_no_closest_pair():
@@ -353,14 +407,15 @@ def test_large_formations_report_the_references_proximity_with_the_sorted_sweep(
     z = np.zeros((n, 2))
     for k in range(n - 2, -1, -1):
         z[k] = z[parents[k]] + offsets[k] + rng.normal(0, 0.03, 2)
-    data["robots"] = [{"x": float(z[k, 0]), "y": float(z[k, 1]), "xi": 0.0, "theta": float(rng.uniform(-1, 1))}
-                      for k in range(n)]
+    data["robots"] = [
+        {"x": float(z[k, 0]), "y": float(z[k, 1]), "xi": 0.0, "theta": float(rng.uniform(-1, 1))} for k in range(n)
+    ]
     data["robot"] = dict(ROBOT)
     sc = Scenario.from_dict(data)
     m = _reference(sc, "rk4", 1.5, 0.1)
     lanes = _batch(sc, "rk4", 1.5, 0.1, kernel="lanes")
     scalar = _batch(sc, "rk4", 1.5, 0.1, kernel="scalar")
-    recorded = _batch(sc, "rk4", 1.5, 0.1, kernel="scalar", record=True)   # a recording kernel: the same
+    recorded = _batch(sc, "rk4", 1.5, 0.1, kernel="scalar", record=True)  # a recording kernel: the same
     assert m["proximity"]["contact"]  # robots touch: the contact fields are exercised
     _assert_metrics(lanes, 0, m)
     _assert_metrics(scalar, 0, m)

@@ -130,8 +130,10 @@ def test_a_large_formation_graph_reports_the_references_closest_approach(method)
     edges = [{"robot": k, "neighbour": k + 1, "weight": 1.0, "offset": [-0.3, 0.0]} for k in range(1, n)]
     edges += [{"robot": k, "neighbour": k + 2, "weight": 0.5, "offset": [-0.6, 0.0]} for k in range(1, n - 1)]
     data["formation"] = {"kind": "graph", "edges": edges}
-    data["robots"] = [{"x": -0.3 * (n - k) + float(rng.normal(0, 0.05)), "y": float(rng.normal(0, 0.05)),
-                       "xi": 0.0, "theta": 0.0} for k in range(1, n + 1)]
+    data["robots"] = [
+        {"x": -0.3 * (n - k) + float(rng.normal(0, 0.05)), "y": float(rng.normal(0, 0.05)), "xi": 0.0, "theta": 0.0}
+        for k in range(1, n + 1)
+    ]
     sc = Scenario.from_dict(data)
     c, p, x0 = sc.controller, sc.path, sc.initial_state
     want = compute_metrics(simulate(c, p, x0, 0.5, method=method, engine="numpy", output_dt=0.1))["proximity"]

@@ -26,8 +26,9 @@ SHORT = ("--no-plots", "--set", "simulation.t_final=2")
 
 def unimarch(cache_dir: Path, *args) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONWARNINGS": "ignore", "NUMBA_CACHE_DIR": str(cache_dir)}
-    return subprocess.run([sys.executable, "-m", "unimarch", *map(str, args)], capture_output=True, text=True,
-                          env=env, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "unimarch", *map(str, args)], capture_output=True, text=True, env=env, timeout=600
+    )
 
 
 def compile_lines(stderr: str) -> list[str]:
@@ -54,7 +55,8 @@ def test_the_first_run_says_once_what_it_compiles_and_a_warm_run_says_nothing(tm
     assert again.returncode == 0, again.stderr
     assert compile_lines(again.stderr) == [], again.stderr
     assert json.loads((tmp_path / "a" / "metrics.json").read_text()) == json.loads(
-        (tmp_path / "b" / "metrics.json").read_text())
+        (tmp_path / "b" / "metrics.json").read_text()
+    )
 
 
 @pytest.mark.slow
@@ -85,8 +87,10 @@ def test_an_unwritable_cache_says_that_every_run_compiles(tmp_path):
 
 def test_a_run_that_compiles_nothing_imports_no_numba(tmp_path):
     """The notice is installed by every command; asking for it must not load numba (0.3 s)."""
-    code = ("import sys\nfrom unimarch.cli.main import main\n"
-            "rc = main(['presets'])\nprint(rc, 'numba' in sys.modules, file=sys.stderr)")
+    code = (
+        "import sys\nfrom unimarch.cli.main import main\n"
+        "rc = main(['presets'])\nprint(rc, 'numba' in sys.modules, file=sys.stderr)"
+    )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.stderr.split()[-2:] == ["0", "False"], proc.stderr
 
@@ -99,7 +103,7 @@ def test_the_notice_is_said_once_per_kernel_and_process_and_only_inside_compile_
     notice.announce(lambda: "rk4_run compiles", "rk4_run")  # no notice active: nothing said, nothing used up
     with compile_notice(heard.append):
         notice.announce(lambda: cache.first_compile_message("rk4_run"), "rk4_run")
-        notice.announce(lambda: "a callee compiles")   # inside rk4_run's compile: not said apart
+        notice.announce(lambda: "a callee compiles")  # inside rk4_run's compile: not said apart
         notice.announce(lambda: cache.first_compile_message("closed_loop_rhs"), "closed_loop_rhs")
         notice.announce(lambda: cache.first_compile_message("rk4_run"), "rk4_run")
     assert len(heard) == 2 and "rk4_run" in heard[0] and "RK4" in heard[0] and "closed_loop_rhs" in heard[1]
@@ -124,6 +128,10 @@ def test_every_entry_kernel_named_in_the_table_is_a_compiled_kernel():
 
     from unimarch.sim.kernels import agent, continuous, lanes, scalar, servo, simd
 
-    dispatchers = {name for m in (agent, continuous, lanes, scalar, servo, simd) for name, v in vars(m).items()
-                   if isinstance(v, numba.core.registry.CPUDispatcher)}
+    dispatchers = {
+        name
+        for m in (agent, continuous, lanes, scalar, servo, simd)
+        for name, v in vars(m).items()
+        if isinstance(v, numba.core.registry.CPUDispatcher)
+    }
     assert set(cache.ENTRY_KERNELS) <= dispatchers, set(cache.ENTRY_KERNELS) - dispatchers

@@ -25,8 +25,11 @@ PERIOD = 0.02
 def drive(plant: PhysicsPlant, v, w, seconds: float, every_step: bool = False):
     """Hold the set-point ``(v, w)`` (per robot) for ``seconds``; the states at each step if asked."""
     n = plant.n
-    ramp = Ramp(np.broadcast_to(np.asarray(v, float), (n,)).copy(), np.zeros(n),
-                np.broadcast_to(np.asarray(w, float), (n,)).copy())
+    ramp = Ramp(
+        np.broadcast_to(np.asarray(v, float), (n,)).copy(),
+        np.zeros(n),
+        np.broadcast_to(np.asarray(w, float), (n,)).copy(),
+    )
     steps = int(round(PERIOD / plant.h))
     taus = np.arange(steps) * plant.h if every_step else np.array([0.0])
     out, t = [], []
@@ -38,20 +41,23 @@ def drive(plant: PhysicsPlant, v, w, seconds: float, every_step: bool = False):
 
 
 # ---------------------------------------------------------------------------------------------- parameters
-@pytest.mark.parametrize("change, field", [
-    ({"body_mass": 0.0}, "robot.body_mass"),
-    ({"wheel_mass": -0.1}, "robot.wheel_mass"),
-    ({"wheel_friction": -0.2}, "robot.wheel_friction"),
-    ({"caster_friction": -1e-3}, "robot.caster_friction"),
-    ({"wheel_width": 0.02}, "robot.wheel_width"),          # outer face at 45 mm > 37.5 mm footprint
-    ({"wheel_radius": 0.04}, "robot.wheel_radius"),        # a wheel larger than the body
-    ({"com_offset": 0.03}, "robot.com_offset"),            # behind the skid at 30 mm: it tips over
-    ({"com_offset": -0.001}, "robot.com_offset"),
-    ({"max_torque": 0.0}, "robot.max_torque"),
-    ({"servo_bandwidth": float("nan")}, "robot.servo_bandwidth"),
-    ({"body_inertia": (1e-4, 1e-4, 5e-4)}, "robot.body_inertia"),   # Izz > Ixx + Iyy: no rigid body
-    ({"body_inertia": (1e-4, 0.0, 1e-4)}, "robot.body_inertia[2]"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"body_mass": 0.0}, "robot.body_mass"),
+        ({"wheel_mass": -0.1}, "robot.wheel_mass"),
+        ({"wheel_friction": -0.2}, "robot.wheel_friction"),
+        ({"caster_friction": -1e-3}, "robot.caster_friction"),
+        ({"wheel_width": 0.02}, "robot.wheel_width"),  # outer face at 45 mm > 37.5 mm footprint
+        ({"wheel_radius": 0.04}, "robot.wheel_radius"),  # a wheel larger than the body
+        ({"com_offset": 0.03}, "robot.com_offset"),  # behind the skid at 30 mm: it tips over
+        ({"com_offset": -0.001}, "robot.com_offset"),
+        ({"max_torque": 0.0}, "robot.max_torque"),
+        ({"servo_bandwidth": float("nan")}, "robot.servo_bandwidth"),
+        ({"body_inertia": (1e-4, 1e-4, 5e-4)}, "robot.body_inertia"),  # Izz > Ixx + Iyy: no rigid body
+        ({"body_inertia": (1e-4, 0.0, 1e-4)}, "robot.body_inertia[2]"),
+    ],
+)
 def test_impossible_parameters_are_refused_in_one_line_naming_the_field(change, field):
     with pytest.raises(InputError) as info:
         dataclasses.replace(YSR, **change)
@@ -72,7 +78,7 @@ def test_derived_quantities_follow_their_closed_forms():
     assert YSR.torque_limited_acceleration == pytest.approx(2 * YSR.max_torque / (r * m + 2 * jw / r))
     kp, ki = YSR.servo_gains
     J = jw + m * r * r / 2
-    assert kp == pytest.approx(2 * YSR.servo_bandwidth * J) and ki == pytest.approx(YSR.servo_bandwidth ** 2 * J)
+    assert kp == pytest.approx(2 * YSR.servo_bandwidth * J) and ki == pytest.approx(YSR.servo_bandwidth**2 * J)
 
 
 def test_a_missing_mujoco_names_the_extra(monkeypatch):
@@ -102,7 +108,7 @@ def test_a_step_beyond_the_torque_limit_accelerates_at_the_torque_limited_rate()
     # no skid drag and tyres that hold, so the closed form of PhysicalRobot.torque_limited_acceleration applies
     robot = dataclasses.replace(YSR, caster_friction=0.0, wheel_friction=2.0)
     plant = PhysicsPlant(robot, np.zeros((1, 4)), 1000)
-    t, states = drive(plant, 1.0, 0.0, 0.14, every_step=True)   # 40 rad/s at the wheels: far beyond the limit
+    t, states = drive(plant, 1.0, 0.0, 0.14, every_step=True)  # 40 rad/s at the wheels: far beyond the limit
     a = robot.torque_limited_acceleration
     window = (t >= 0.03) & (t <= 0.12)
     assert np.all(states[window, 0, 2] < 0.9), "still accelerating in the window"
@@ -161,15 +167,17 @@ def test_the_compiled_servo_step_gives_the_numpy_plants_bits(monkeypatch):
     def run():
         x0 = np.array([[0.0, 0.0, 0.0, 0.0], [0.2, 0.0, 0.1, np.pi], [0.0, 0.5, 0.0, 1.0]])
         plant = PhysicsPlant(YSR, x0, 500)
-        out = [drive(plant, [0.5, 0.2, -0.3], [0.0, 0.0, 6.0], 0.6, every_step=True)[1],
-               drive(plant, [-0.2, 0.3, 0.05], [2.0, -1.0, 0.1], 0.4, every_step=True)[1]]
+        out = [
+            drive(plant, [0.5, 0.2, -0.3], [0.0, 0.0, 6.0], 0.6, every_step=True)[1],
+            drive(plant, [-0.2, 0.3, 0.05], [2.0, -1.0, 0.1], 0.4, every_step=True)[1],
+        ]
         rec = plant.record
         return np.concatenate(out), rec.peak_torque, rec.time_at_limit, rec.peak_slip, rec.first_contact
 
     compiled = run()
     monkeypatch.setattr(plant_module, "_servo_kernel", lambda: None)
     reference = run()
-    assert compiled[2].max() > 0 and compiled[4]   # the torque limit and a contact were reached
+    assert compiled[2].max() > 0 and compiled[4]  # the torque limit and a contact were reached
     for a, b in zip(compiled[:4], reference[:4], strict=True):
         assert np.array_equal(a, b)
     assert compiled[4] == reference[4]

@@ -39,12 +39,23 @@ from .law import (
 from .layout import DDM_X, DDM_Y, DM_X, DM_Y, ETA3, ETA4, M_X, M_Y, MARCHING, THETA, XI, X, Y
 from .trig import sincos
 
-__all__ = ["SIGNALS", "SIGNAL_BITS", "POS", "VEL", "ACC", "SIGNAL_COLUMNS", "neighbour_terms", "entitled_only",
-           "robot_step", "agent_command", "hosted_laws", "hosted_modes"]
+__all__ = [
+    "SIGNALS",
+    "SIGNAL_BITS",
+    "POS",
+    "VEL",
+    "ACC",
+    "SIGNAL_COLUMNS",
+    "neighbour_terms",
+    "entitled_only",
+    "robot_step",
+    "agent_command",
+    "hosted_laws",
+    "hosted_modes",
+]
 
 #: the signals a robot receives, in the order the reference checks them (sorted names)
-SIGNALS = ("path_acceleration", "path_position", "path_velocity", "pred_acceleration", "pred_position",
-           "pred_velocity")
+SIGNALS = ("path_acceleration", "path_position", "path_velocity", "pred_acceleration", "pred_position", "pred_velocity")
 SIGNAL_BITS = {name: 1 << i for i, name in enumerate(SIGNALS)}
 _PATH_ACC, _PATH_POS, _PATH_VEL, _PRED_ACC, _PRED_POS, _PRED_VEL = (1 << i for i in range(6))
 
@@ -101,14 +112,45 @@ def agent_command(law, leader, needs, state, mode, signals, offset, weight, tab,
     sig = signals.copy()
     entitled_only(needs, sig)
     missing = _missing(needs, mode == MARCHING, sig, weight, tab, row)
-    out[0], out[1], out[2], out[3] = robot_step(law, leader, mode, state[X], state[Y], state[XI], state[THETA], sig,
-                                                offset, weight, path_point(tab, row), run_gains(gains), raw)
+    out[0], out[1], out[2], out[3] = robot_step(
+        law,
+        leader,
+        mode,
+        state[X],
+        state[Y],
+        state[XI],
+        state[THETA],
+        sig,
+        offset,
+        weight,
+        path_point(tab, row),
+        run_gains(gains),
+        raw,
+    )
     return missing
 
 
 @compiled
-def hosted_laws(law, raw, gains, tab, row, state, mode, active, leader, needs, local, signals, offset, weight,
-                inputs, accel, velocity, missing):
+def hosted_laws(
+    law,
+    raw,
+    gains,
+    tab,
+    row,
+    state,
+    mode,
+    active,
+    leader,
+    needs,
+    local,
+    signals,
+    offset,
+    weight,
+    inputs,
+    accel,
+    velocity,
+    missing,
+):
     """The step of every active hosted robot, rows in hosting order (a hosted neighbour's row comes first).
 
     ``state`` ``(h, 4)``, ``mode`` ``(h,)``, ``active``/``leader`` ``(h,)`` bool, ``needs`` ``(h,)`` signal
@@ -142,8 +184,20 @@ def hosted_laws(law, raw, gains, tab, row, state, mode, active, leader, needs, l
         missing[i] = _missing(needs[i], mode[i] == MARCHING, sig, weight[i], tab, row)
         bad |= missing[i]
         inputs[i, 0], inputs[i, 1], accel[i, 0], accel[i, 1] = robot_step(
-            law, leader[i], mode[i], state[i, X], state[i, Y], state[i, XI], state[i, THETA], sig, offset[i],
-            weight[i], pt, g, raw)
+            law,
+            leader[i],
+            mode[i],
+            state[i, X],
+            state[i, Y],
+            state[i, XI],
+            state[i, THETA],
+            sig,
+            offset[i],
+            weight[i],
+            pt,
+            g,
+            raw,
+        )
     return bad
 
 

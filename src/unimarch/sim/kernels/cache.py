@@ -36,8 +36,19 @@ from numba.core import event
 from . import notice
 from .layout import OUTSIDE_VALUES
 
-__all__ = ["SOURCE_HASH", "CACHE_DIR", "CACHE_ENABLED", "OPTIONS", "ENTRY_KERNELS", "compiled", "inline",
-           "source_hash", "prepare", "cache_root", "first_compile_message"]
+__all__ = [
+    "SOURCE_HASH",
+    "CACHE_DIR",
+    "CACHE_ENABLED",
+    "OPTIONS",
+    "ENTRY_KERNELS",
+    "compiled",
+    "inline",
+    "source_hash",
+    "prepare",
+    "cache_root",
+    "first_compile_message",
+]
 
 #: numba options of every kernel (the numpy error model: a division by zero gives inf/nan, never raises;
 #: fused multiply-adds allowed)
@@ -152,8 +163,10 @@ def first_compile_message(kernel: str, directory: Path | None = None, enabled: b
     what = f"the numba kernel of {role} ({kernel})" if role else f"numba kernel {kernel}"
     took = f"about {seconds} s" if seconds else "seconds to a minute"
     if not enabled:
-        return (f"compiling {what}, {took}, in every run: the kernel cache {directory} cannot be written "
-                "(set NUMBA_CACHE_DIR to a writable folder)")
+        return (
+            f"compiling {what}, {took}, in every run: the kernel cache {directory} cannot be written "
+            "(set NUMBA_CACHE_DIR to a writable folder)"
+        )
     return f"first run: compiling {what}, {took}, once per installation (cached in {directory})"
 
 
@@ -164,7 +177,7 @@ class _CompileListener(event.Listener):
     def on_start(self, ev):
         fn = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
         if fn is not None and getattr(fn, "__module__", "").startswith(_TOP_PACKAGE):
-            name = fn.__name__   # each entry kernel once; its compiled callees compile within its notice
+            name = fn.__name__  # each entry kernel once; its compiled callees compile within its notice
             notice.announce(lambda: first_compile_message(name), name if name in ENTRY_KERNELS else None)
 
     def on_end(self, ev):

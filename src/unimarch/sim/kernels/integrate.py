@@ -18,8 +18,18 @@ from .cache import compiled, inline
 from .law import out_of_bound
 from .layout import CODE, ETA4, FAIL_ROBOT, FAIL_STEP, NONFINITE, THETA, XI, U, W, X, Y
 
-__all__ = ["Stepper", "stepper", "rk4_loop", "rk4_loop_compact", "rk4_first", "rk4_next", "rk4_last", "dwell",
-           "mark_diverged", "zoh_step"]
+__all__ = [
+    "Stepper",
+    "stepper",
+    "rk4_loop",
+    "rk4_loop_compact",
+    "rk4_first",
+    "rk4_next",
+    "rk4_last",
+    "dwell",
+    "mark_diverged",
+    "zoh_step",
+]
 
 
 class Stepper(NamedTuple):
@@ -44,9 +54,18 @@ def stepper(state, mode, eta4_time):
     stage = np.empty_like(state)
     deriv = np.empty_like(state)
     total = np.empty_like(state)
-    return Stepper(state, stage, deriv, total, state.reshape(state.size), stage.reshape(state.size),
-                   deriv.reshape(state.size), total.reshape(state.size), mode.reshape(mode.size),
-                   eta4_time.reshape(mode.size))
+    return Stepper(
+        state,
+        stage,
+        deriv,
+        total,
+        state.reshape(state.size),
+        stage.reshape(state.size),
+        deriv.reshape(state.size),
+        total.reshape(state.size),
+        mode.reshape(mode.size),
+        eta4_time.reshape(mode.size),
+    )
 
 
 @inline

@@ -71,15 +71,15 @@ class _System(NamedTuple):
     rk: Stepper
     mode: np.ndarray
     parent_terms: np.ndarray  # each robot's parent's position and velocity (4, n)
-    partial: np.ndarray       # eta2: z'' where it does not need the parent's, else the bracket without it
-    independent: np.ndarray   # eta2: partial is the whole z'' (the leader marching, anyone in eta4)
-    accel: np.ndarray         # eta2: realised z'' (2, n)
+    partial: np.ndarray  # eta2: z'' where it does not need the parent's, else the bracket without it
+    independent: np.ndarray  # eta2: partial is the whole z'' (the leader marching, anyone in eta4)
+    accel: np.ndarray  # eta2: realised z'' (2, n)
     cos: np.ndarray
     sin: np.ndarray
-    last: np.ndarray          # the previous metric point's (LAST_FIELDS, 1)
-    peaks: np.ndarray         # the robot metrics as (ROBOT_METRICS, n, 1)
-    pos0: np.ndarray          # the positions at the last exact closest pair (2, n), the robots sorted
-    order: np.ndarray         # by x and by y (2, n), that pair's distance (1,): kernels.metrics.nearest_pair
+    last: np.ndarray  # the previous metric point's (LAST_FIELDS, 1)
+    peaks: np.ndarray  # the robot metrics as (ROBOT_METRICS, n, 1)
+    pos0: np.ndarray  # the positions at the last exact closest pair (2, n), the robots sorted
+    order: np.ndarray  # by x and by y (2, n), that pair's distance (1,): kernels.metrics.nearest_pair
     near: np.ndarray
     body: np.ndarray
     formation: Formation
@@ -87,8 +87,6 @@ class _System(NamedTuple):
     thresholds: np.ndarray
     table: np.ndarray
     out: Outcome
-
-
 
 
 @inline
@@ -157,8 +155,19 @@ def _field(system, S, row, stage, shift):
     _gather(S, system.formation.parent, C, Sn, P)
     if law != ETA2:
         for i in range(n):
-            u, w, _, _, v = _robot(law, leader[i], mode[i], (S[X, i], S[Y, i], S[XI, i], S[THETA, i]), (C[i], Sn[i]),
-                                   (P[_PX, i], P[_PY, i]), (P[_PVX, i], P[_PVY, i]), (off[0, i], off[1, i]), pt, g, raw)
+            u, w, _, _, v = _robot(
+                law,
+                leader[i],
+                mode[i],
+                (S[X, i], S[Y, i], S[XI, i], S[THETA, i]),
+                (C[i], Sn[i]),
+                (P[_PX, i], P[_PY, i]),
+                (P[_PVX, i], P[_PVY, i]),
+                (off[0, i], off[1, i]),
+                pt,
+                g,
+                raw,
+            )
             D[X, i] = v[0]
             D[Y, i] = v[1]
             D[XI, i] = u
@@ -166,8 +175,19 @@ def _field(system, S, row, stage, shift):
         return
     partial, independent, A = system.partial, system.independent, system.accel
     for i in range(n):
-        u, w, ax, ay, v = _robot(ETA2, leader[i], mode[i], (S[X, i], S[Y, i], S[XI, i], S[THETA, i]), (C[i], Sn[i]),
-                                 (P[_PX, i], P[_PY, i]), (P[_PVX, i], P[_PVY, i]), (off[0, i], off[1, i]), pt, g, raw)
+        u, w, ax, ay, v = _robot(
+            ETA2,
+            leader[i],
+            mode[i],
+            (S[X, i], S[Y, i], S[XI, i], S[THETA, i]),
+            (C[i], Sn[i]),
+            (P[_PX, i], P[_PY, i]),
+            (P[_PVX, i], P[_PVY, i]),
+            (off[0, i], off[1, i]),
+            pt,
+            g,
+            raw,
+        )
         partial[0, i] = ax
         partial[1, i] = ay
         independent[i] = (mode[i] == ETA4) | leader[i]
@@ -227,11 +247,24 @@ def robot_lanes_rk4(run, formation, grid, outcome):
     """RK4, metrics only, of one run (:class:`LaneRun`) of a formation with unsigned ``order``/``parent``."""
     n = run.x0.shape[1]
     system = _System(
-        rk=stepper(run.x0.copy(), run.modes, outcome.robot_metrics[TIME_IN_ETA4]), mode=run.modes,
-        parent_terms=np.empty((4, n)), partial=np.empty((2, n)), independent=np.zeros(n, dtype=np.bool_),
-        accel=np.zeros((2, n)), cos=np.empty(n), sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
-        peaks=outcome.robot_metrics.reshape((ROBOT_METRICS, n, 1)), pos0=np.zeros((2, n)), order=robot_orders(n),
+        rk=stepper(run.x0.copy(), run.modes, outcome.robot_metrics[TIME_IN_ETA4]),
+        mode=run.modes,
+        parent_terms=np.empty((4, n)),
+        partial=np.empty((2, n)),
+        independent=np.zeros(n, dtype=np.bool_),
+        accel=np.zeros((2, n)),
+        cos=np.empty(n),
+        sin=np.empty(n),
+        last=np.zeros((LAST_FIELDS, 1)),
+        peaks=outcome.robot_metrics.reshape((ROBOT_METRICS, n, 1)),
+        pos0=np.zeros((2, n)),
+        order=robot_orders(n),
         near=np.full(1, np.nan),
-        body=run.body, formation=formation,
-        law=run.law, thresholds=run.thresholds, table=run.table, out=outcome)
+        body=run.body,
+        formation=formation,
+        law=run.law,
+        thresholds=run.thresholds,
+        table=run.table,
+        out=outcome,
+    )
     rk4_loop_compact(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop)

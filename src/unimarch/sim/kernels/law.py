@@ -38,10 +38,27 @@ from .layout import (
     XI_D,
 )
 
-__all__ = ["POS", "VEL", "ACC", "SIGNAL_COLUMNS", "neighbour_terms",
-           "PathPoint", "LawGains", "path_point", "run_gains", "lane_gains", "wrap_angle", "decoupling",
-           "decoupling_inverse", "marching_acceleration", "eta4_inputs", "robot_inputs", "next_mode",
-           "out_of_bound", "first_robot_out"]
+__all__ = [
+    "POS",
+    "VEL",
+    "ACC",
+    "SIGNAL_COLUMNS",
+    "neighbour_terms",
+    "PathPoint",
+    "LawGains",
+    "path_point",
+    "run_gains",
+    "lane_gains",
+    "wrap_angle",
+    "decoupling",
+    "decoupling_inverse",
+    "marching_acceleration",
+    "eta4_inputs",
+    "robot_inputs",
+    "next_mode",
+    "out_of_bound",
+    "first_robot_out",
+]
 
 _TWO_PI = 2.0 * math.pi
 # 2 pi = _TWO_PI_HI + _TWO_PI_LO exactly; the head has 26 significant bits, so q * _TWO_PI_HI (and
@@ -107,8 +124,18 @@ class LawGains(NamedTuple):
 @inline
 def path_point(tab, row):
     """Row ``row`` of the path table ``tab`` (columns of :mod:`.layout`)."""
-    return PathPoint(tab[row, M_X], tab[row, M_Y], tab[row, DM_X], tab[row, DM_Y], tab[row, DDM_X],
-                     tab[row, DDM_Y], tab[row, XI_D], tab[row, THETA_D], tab[row, FF_XI], tab[row, FF_THETA])
+    return PathPoint(
+        tab[row, M_X],
+        tab[row, M_Y],
+        tab[row, DM_X],
+        tab[row, DM_Y],
+        tab[row, DDM_X],
+        tab[row, DDM_Y],
+        tab[row, XI_D],
+        tab[row, THETA_D],
+        tab[row, FF_XI],
+        tab[row, FF_THETA],
+    )
 
 
 @inline

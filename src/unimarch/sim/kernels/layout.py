@@ -18,18 +18,86 @@ from ...model.unicycle import THETA, XI, U, W, X, Y
 from ..result import DIVERGENCE_BOUND
 
 __all__ = [
-    "X", "Y", "XI", "THETA", "U", "W",
-    "M_X", "M_Y", "DM_X", "DM_Y", "DDM_X", "DDM_Y", "XI_D", "THETA_D", "FF_XI", "FF_THETA", "TABLE_COLUMNS",
-    "K0", "K1", "C0", "C1", "Q0", "GAIN_COLUMNS", "DELTA", "DELTA_EXIT", "THRESHOLD_COLUMNS",
-    "ETA1", "ETA2", "ETA3", "LAW_CODES", "MARCHING", "ETA4", "BOUND",
-    "J_INTEGRAL", "FINAL_ERROR", "MAX_ERROR", "SETTLING_TIME", "MIN_DISTANCE", "MIN_DISTANCE_T", "MIN_PAIR_I",
-    "MIN_PAIR_J", "CONTACT_TIME", "FIRST_CONTACT_T", "CONTACT_PAIR_I", "CONTACT_PAIR_J", "RUN_METRICS",
-    "LAST_T", "LAST_F", "LAST_TOUCH", "LAST_FIELDS", "SETTLING_FRACTION",
-    "TIME_IN_ETA4", "PEAK_ABS_W", "PEAK_ABS_U", "PEAK_ABS_XI", "PEAK_WHEEL_RIGHT", "PEAK_WHEEL_LEFT", "ROBOT_METRICS",
-    "WHEEL_RADIUS", "HALF_AXLE", "CONTACT_DISTANCE", "BODY_COLUMNS",
-    "OK", "NONFINITE", "LOG_FULL", "CODE", "FAIL_STEP", "FAIL_ROBOT", "LOG_LENGTH", "STATUS_FIELDS",
-    "LOG_STEP", "LOG_ROBOT", "LOG_NEW", "LOG_FIELDS", "OUTSIDE_VALUES", "Formation", "GraphFormation", "RK4Grid",
-    "LawParams", "Outcome",
+    "X",
+    "Y",
+    "XI",
+    "THETA",
+    "U",
+    "W",
+    "M_X",
+    "M_Y",
+    "DM_X",
+    "DM_Y",
+    "DDM_X",
+    "DDM_Y",
+    "XI_D",
+    "THETA_D",
+    "FF_XI",
+    "FF_THETA",
+    "TABLE_COLUMNS",
+    "K0",
+    "K1",
+    "C0",
+    "C1",
+    "Q0",
+    "GAIN_COLUMNS",
+    "DELTA",
+    "DELTA_EXIT",
+    "THRESHOLD_COLUMNS",
+    "ETA1",
+    "ETA2",
+    "ETA3",
+    "LAW_CODES",
+    "MARCHING",
+    "ETA4",
+    "BOUND",
+    "J_INTEGRAL",
+    "FINAL_ERROR",
+    "MAX_ERROR",
+    "SETTLING_TIME",
+    "MIN_DISTANCE",
+    "MIN_DISTANCE_T",
+    "MIN_PAIR_I",
+    "MIN_PAIR_J",
+    "CONTACT_TIME",
+    "FIRST_CONTACT_T",
+    "CONTACT_PAIR_I",
+    "CONTACT_PAIR_J",
+    "RUN_METRICS",
+    "LAST_T",
+    "LAST_F",
+    "LAST_TOUCH",
+    "LAST_FIELDS",
+    "SETTLING_FRACTION",
+    "TIME_IN_ETA4",
+    "PEAK_ABS_W",
+    "PEAK_ABS_U",
+    "PEAK_ABS_XI",
+    "PEAK_WHEEL_RIGHT",
+    "PEAK_WHEEL_LEFT",
+    "ROBOT_METRICS",
+    "WHEEL_RADIUS",
+    "HALF_AXLE",
+    "CONTACT_DISTANCE",
+    "BODY_COLUMNS",
+    "OK",
+    "NONFINITE",
+    "LOG_FULL",
+    "CODE",
+    "FAIL_STEP",
+    "FAIL_ROBOT",
+    "LOG_LENGTH",
+    "STATUS_FIELDS",
+    "LOG_STEP",
+    "LOG_ROBOT",
+    "LOG_NEW",
+    "LOG_FIELDS",
+    "OUTSIDE_VALUES",
+    "Formation",
+    "GraphFormation",
+    "RK4Grid",
+    "LawParams",
+    "Outcome",
 ]
 
 # columns of a path-table row: m, m', m'' (eq. 17's inputs), h_d = [xi_d, theta_d] of (17) and the
@@ -54,8 +122,20 @@ BOUND = float(DIVERGENCE_BOUND)
 # J by the trapezoidal rule, the final and the largest formation error, the 2 % settling time (nan: never),
 # the closest approach of two robots (distance, time, pair as array indices; -1 for a single robot), the
 # time closer than CONTACT_DISTANCE and the first contact (time and pair; nan / -1: none)
-(J_INTEGRAL, FINAL_ERROR, MAX_ERROR, SETTLING_TIME, MIN_DISTANCE, MIN_DISTANCE_T, MIN_PAIR_I, MIN_PAIR_J,
- CONTACT_TIME, FIRST_CONTACT_T, CONTACT_PAIR_I, CONTACT_PAIR_J) = range(12)
+(
+    J_INTEGRAL,
+    FINAL_ERROR,
+    MAX_ERROR,
+    SETTLING_TIME,
+    MIN_DISTANCE,
+    MIN_DISTANCE_T,
+    MIN_PAIR_I,
+    MIN_PAIR_J,
+    CONTACT_TIME,
+    FIRST_CONTACT_T,
+    CONTACT_PAIR_I,
+    CONTACT_PAIR_J,
+) = range(12)
 RUN_METRICS = 12
 # what the accumulation keeps of the previous metric point (per lane): its time, error f and contact flag
 LAST_T, LAST_F, LAST_TOUCH = range(3)
@@ -81,8 +161,11 @@ LOG_FIELDS = 3
 
 #: the values above that come from outside the kernel package (part of the kernel cache key)
 OUTSIDE_VALUES = {
-    "state columns": (X, Y, XI, THETA), "input columns": (U, W), "modes": (MARCHING, ETA4),
-    "laws": tuple(sorted((str(k), v) for k, v in LAW_CODES.items())), "divergence bound": BOUND,
+    "state columns": (X, Y, XI, THETA),
+    "input columns": (U, W),
+    "modes": (MARCHING, ETA4),
+    "laws": tuple(sorted((str(k), v) for k, v in LAW_CODES.items())),
+    "divergence bound": BOUND,
 }
 
 
@@ -113,9 +196,9 @@ class GraphFormation(NamedTuple):
 class RK4Grid(NamedTuple):
     """The time grid of the RK4 kernels."""
 
-    h: float      # the step
+    h: float  # the step
     steps: int
-    every: int    # an output every `every` steps (and at the last)
+    every: int  # an output every `every` steps (and at the last)
 
 
 class LawParams(NamedTuple):

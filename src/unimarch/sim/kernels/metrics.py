@@ -49,10 +49,28 @@ from .layout import (
     Y,
 )
 
-__all__ = ["squared_error", "trapezoid", "peak", "wheel_speeds", "robot_peaks", "squared_distance", "closer",
-           "closest_pair_rows", "closest_pair_swept", "closest_pair_sorted", "nearest_pair", "BOUND_MARGIN",
-           "SWEEP_FROM", "Sweep", "sweep_flag", "new_sweep", "rows_nearest_pair", "proximity_floor", "robot_orders",
-           "metric_point"]
+__all__ = [
+    "squared_error",
+    "trapezoid",
+    "peak",
+    "wheel_speeds",
+    "robot_peaks",
+    "squared_distance",
+    "closer",
+    "closest_pair_rows",
+    "closest_pair_swept",
+    "closest_pair_sorted",
+    "nearest_pair",
+    "BOUND_MARGIN",
+    "SWEEP_FROM",
+    "Sweep",
+    "sweep_flag",
+    "new_sweep",
+    "rows_nearest_pair",
+    "proximity_floor",
+    "robot_orders",
+    "metric_point",
+]
 
 
 @inline

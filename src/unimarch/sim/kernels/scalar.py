@@ -73,8 +73,19 @@ from .metrics import (
 )
 from .trig import shifted_sincos_rows, sincos_rows
 
-__all__ = ["Runs", "Recording", "SampledGrid", "closed_loop_field", "graph_field", "rk4_run", "rk4_batch",
-           "sampled_run", "sampled_batch", "graph_rk4_run", "graph_sampled_run"]
+__all__ = [
+    "Runs",
+    "Recording",
+    "SampledGrid",
+    "closed_loop_field",
+    "graph_field",
+    "rk4_run",
+    "rk4_batch",
+    "sampled_run",
+    "sampled_batch",
+    "graph_rk4_run",
+    "graph_sampled_run",
+]
 
 
 class Runs(NamedTuple):
@@ -109,12 +120,12 @@ class Recording(NamedTuple):
 class SampledGrid(NamedTuple):
     """The time grid of the sampled-data kernels."""
 
-    period: float   # the control period T
+    period: float  # the control period T
     t_final: float
     samples: int
-    sub: int        # output points per period
+    sub: int  # output points per period
     metric_sub: int  # metric points per period (unimarch.sim.result.METRIC_SUBSTEPS)
-    nodes: np.ndarray    # Gauss-Legendre rule of the ZOH step (unimarch.model.unicycle)
+    nodes: np.ndarray  # Gauss-Legendre rule of the ZOH step (unimarch.model.unicycle)
     weights: np.ndarray
 
 
@@ -123,17 +134,17 @@ class _System(NamedTuple):
 
     rk: Stepper
     mode: np.ndarray
-    inputs: np.ndarray      # the inputs at t_k (stage 1), recorded and used for the metrics
-    scratch: np.ndarray     # the inputs of the other stages
-    accel: np.ndarray       # realised z'' (what eta2's followers read)
-    cos0: np.ndarray        # cos, sin of theta at t_k
+    inputs: np.ndarray  # the inputs at t_k (stage 1), recorded and used for the metrics
+    scratch: np.ndarray  # the inputs of the other stages
+    accel: np.ndarray  # realised z'' (what eta2's followers read)
+    cos0: np.ndarray  # cos, sin of theta at t_k
     sin0: np.ndarray
-    cos: np.ndarray         # cos, sin at a stage
+    cos: np.ndarray  # cos, sin at a stage
     sin: np.ndarray
-    last: np.ndarray        # the previous metric point's (LAST_FIELDS, 1)
-    peaks: np.ndarray       # the robot metrics as (ROBOT_METRICS, n, 1)
-    sweep: object           # None (all pairs) or a metrics.Sweep: the kernel's argument sweep
-    body: np.ndarray        # (BODY_COLUMNS,)
+    last: np.ndarray  # the previous metric point's (LAST_FIELDS, 1)
+    peaks: np.ndarray  # the robot metrics as (ROBOT_METRICS, n, 1)
+    sweep: object  # None (all pairs) or a metrics.Sweep: the kernel's argument sweep
+    body: np.ndarray  # (BODY_COLUMNS,)
     formation: Formation
     law: LawParams
     thresholds: np.ndarray
@@ -160,9 +171,18 @@ def closed_loop_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
         c = cs[k]
         si = sn[k]
         v = (xi * c, xi * si)
-        a = marching_acceleration(code, leader[k], (s[k, X], s[k, Y]), v, (s[p, X], s[p, Y]),
-                                  (s[p, XI] * cs[p], s[p, XI] * sn[p]), (acc[p, 0], acc[p, 1]),
-                                  (offsets[k, 0], offsets[k, 1]), pt, g)
+        a = marching_acceleration(
+            code,
+            leader[k],
+            (s[k, X], s[k, Y]),
+            v,
+            (s[p, X], s[p, Y]),
+            (s[p, XI] * cs[p], s[p, XI] * sn[p]),
+            (acc[p, 0], acc[p, 1]),
+            (offsets[k, 0], offsets[k, 1]),
+            pt,
+            g,
+        )
         u, w, acc[k, 0], acc[k, 1] = robot_inputs(mode[k], c, si, xi, s[k, THETA], a, pt, g.q0, raw)
         inp[k, U] = u
         inp[k, W] = w
@@ -225,8 +245,18 @@ def _stage_angles(system, s, stage, shift):
 @inline
 def _graph_field(system, s, row, stage, shift):
     cs, sn, inp = _stage_angles(system, s, stage, shift)
-    graph_field(s, system.mode, system.formation, system.law, path_point(system.table, row), cs, sn, system.rk.deriv,
-                inp, system.accel)
+    graph_field(
+        s,
+        system.mode,
+        system.formation,
+        system.law,
+        path_point(system.table, row),
+        cs,
+        sn,
+        system.rk.deriv,
+        inp,
+        system.accel,
+    )
 
 
 @inline
@@ -238,8 +268,9 @@ def _field(system, s, row, stage, shift):
     else:
         shifted_sincos_rows(s, system.cos0, system.sin0, deriv, shift, system.cos, system.sin)
         cs, sn, inp = system.cos, system.sin, system.scratch
-    closed_loop_field(s, system.mode, system.formation, system.law, path_point(system.table, row), cs, sn, deriv,
-                      inp, system.accel)
+    closed_loop_field(
+        s, system.mode, system.formation, system.law, path_point(system.table, row), cs, sn, deriv, inp, system.accel
+    )
 
 
 @inline
@@ -416,18 +447,40 @@ def _system(r, runs, law, formation, tables, recording, outcome, sweep):
     mode = runs.modes[r]
     robot_metrics = outcome.robot_metrics[r]
     return _System(
-        rk=stepper(runs.x0[r].copy(), mode, robot_metrics[TIME_IN_ETA4]), mode=mode, inputs=np.empty((n, 2)),
-        scratch=np.empty((n, 2)), accel=np.empty((n, 2)), cos0=np.empty(n), sin0=np.empty(n), cos=np.empty(n),
-        sin=np.empty(n), last=np.zeros((LAST_FIELDS, 1)),
-        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)), sweep=sweep,
-        body=runs.body[r], formation=formation,
+        rk=stepper(runs.x0[r].copy(), mode, robot_metrics[TIME_IN_ETA4]),
+        mode=mode,
+        inputs=np.empty((n, 2)),
+        scratch=np.empty((n, 2)),
+        accel=np.empty((n, 2)),
+        cos0=np.empty(n),
+        sin0=np.empty(n),
+        cos=np.empty(n),
+        sin=np.empty(n),
+        last=np.zeros((LAST_FIELDS, 1)),
+        peaks=robot_metrics.reshape((ROBOT_METRICS, n, 1)),
+        sweep=sweep,
+        body=runs.body[r],
+        formation=formation,
         law=LawParams(offsets=law.offsets[r], gains=law.gains[r], law=law.law[r], raw=law.raw[r]),
-        thresholds=runs.thresholds[r], table=tables[runs.table_index[r]],
-        recording=Recording(states=recording.states[r], inputs=recording.inputs[r], modes=recording.modes[r],
-                            sample_states=recording.sample_states[r], sample_inputs=recording.sample_inputs[r],
-                            sample_figures=recording.sample_figures[r], sample_pairs=recording.sample_pairs[r]),
-        out=Outcome(run_metrics=outcome.run_metrics[r], robot_metrics=robot_metrics, status=outcome.status[r],
-                    counts=outcome.counts[r], log=outcome.log[r]))
+        thresholds=runs.thresholds[r],
+        table=tables[runs.table_index[r]],
+        recording=Recording(
+            states=recording.states[r],
+            inputs=recording.inputs[r],
+            modes=recording.modes[r],
+            sample_states=recording.sample_states[r],
+            sample_inputs=recording.sample_inputs[r],
+            sample_figures=recording.sample_figures[r],
+            sample_pairs=recording.sample_pairs[r],
+        ),
+        out=Outcome(
+            run_metrics=outcome.run_metrics[r],
+            robot_metrics=robot_metrics,
+            status=outcome.status[r],
+            counts=outcome.counts[r],
+            log=outcome.log[r],
+        ),
+    )
 
 
 @inline
@@ -518,8 +571,7 @@ def graph_rk4_run(r, runs, law, formation, tables, grid, recording, outcome, swe
             _finish(system)
     else:
         system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        if rk4_loop(system, grid.h, grid.steps, grid.every, _graph_field, _rule16, _graph_sample_swept, _record,
-                    _stop):
+        if rk4_loop(system, grid.h, grid.steps, grid.every, _graph_field, _rule16, _graph_sample_swept, _record, _stop):
             _finish(system)
 
 

@@ -40,11 +40,11 @@ def servo_step(j, omega_ref, qpos, qvel, ctrl, xfrc, integral, qs, vs, torques, 
         for wheel in range(2):
             error = omega_ref[j, k, wheel] - qvel[6 * k + 4 + wheel]
             torque = kp * error + ki * (integral[k, wheel] + error * h)
-            if abs(torque) < share:   # conditional integration: no wind-up at the limit
+            if abs(torque) < share:  # conditional integration: no wind-up at the limit
                 integral[k, wheel] += error * h
-            ctrl[2 * k + wheel] = torque   # MuJoCo clamps it to ctrlrange (= the limit)
+            ctrl[2 * k + wheel] = torque  # MuJoCo clamps it to ctrlrange (= the limit)
             torques[j, k, wheel] = torque
-        if drag > 0.0:   # Coulomb drag at the skid point (linear below creep), as a force and a yaw torque
+        if drag > 0.0:  # Coulomb drag at the skid point (linear below creep), as a force and a yaw torque
             c, s = math.cos(qpos[6 * k + 3]), math.sin(qpos[6 * k + 3])
             w = qvel[6 * k + 3]
             vx, vy = qvel[6 * k] + w * xs * s, qvel[6 * k + 1] - w * xs * c

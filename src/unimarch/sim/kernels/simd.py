@@ -57,17 +57,17 @@ class Blocks(NamedTuple):
 
 class _System(NamedTuple):
     rk: Stepper
-    mode: np.ndarray          # (n, B)
-    accel: np.ndarray         # realised z'' (n, 2, B)
+    mode: np.ndarray  # (n, B)
+    accel: np.ndarray  # realised z'' (n, 2, B)
     parent_accel: np.ndarray  # a copy of the parent's, so a lane loop never reads what it writes
-    cos: np.ndarray           # (n, B)
+    cos: np.ndarray  # (n, B)
     sin: np.ndarray
-    error2: np.ndarray        # sum of squared formation errors per lane
-    near2: np.ndarray         # the closest pair's squared distance per lane, and the pair (as floats: selects)
+    error2: np.ndarray  # sum of squared formation errors per lane
+    near2: np.ndarray  # the closest pair's squared distance per lane, and the pair (as floats: selects)
     near_i: np.ndarray
     near_j: np.ndarray
-    last: np.ndarray          # the previous metric point's, per lane (LAST_FIELDS, B)
-    body: np.ndarray          # (BODY_COLUMNS, B)
+    last: np.ndarray  # the previous metric point's, per lane (LAST_FIELDS, B)
+    body: np.ndarray  # (BODY_COLUMNS, B)
     formation: Formation
     law: LawParams
     thresholds: np.ndarray
@@ -90,9 +90,18 @@ def _robot(system, S, k, pt):
         c = C[k, b]
         si = Sn[k, b]
         v = (xi * c, xi * si)
-        a = marching_acceleration(laws[b], leader, (S[k, X, b], S[k, Y, b]), v, (S[p, X, b], S[p, Y, b]),
-                                  (S[p, XI, b] * C[p, b], S[p, XI, b] * Sn[p, b]), (AP[0, b], AP[1, b]),
-                                  (off[k, 0, b], off[k, 1, b]), pt, lane_gains(g, b))
+        a = marching_acceleration(
+            laws[b],
+            leader,
+            (S[k, X, b], S[k, Y, b]),
+            v,
+            (S[p, X, b], S[p, Y, b]),
+            (S[p, XI, b] * C[p, b], S[p, XI, b] * Sn[p, b]),
+            (AP[0, b], AP[1, b]),
+            (off[k, 0, b], off[k, 1, b]),
+            pt,
+            lane_gains(g, b),
+        )
         u, w, A[k, 0, b], A[k, 1, b] = robot_inputs(mode[k, b], c, si, xi, S[k, THETA, b], a, pt, g[Q0, b], raw[b])
         D[k, X, b] = v[0]
         D[k, Y, b] = v[1]
@@ -140,10 +149,12 @@ def _sample(system, t, row, k):
         p = parent[r]
         lead = leader[r]
         for b in range(S.shape[2]):
-            f2[b] += squared_error((S[r, X, b], S[r, Y, b]), lead, (S[p, X, b], S[p, Y, b]),
-                                   (off[r, 0, b], off[r, 1, b]), pt)
-            robot_peaks(metrics, r, b, D[r, XI, b], D[r, THETA, b], S[r, XI, b], body[WHEEL_RADIUS, b],
-                        body[HALF_AXLE, b])
+            f2[b] += squared_error(
+                (S[r, X, b], S[r, Y, b]), lead, (S[p, X, b], S[p, Y, b]), (off[r, 0, b], off[r, 1, b]), pt
+            )
+            robot_peaks(
+                metrics, r, b, D[r, XI, b], D[r, THETA, b], S[r, XI, b], body[WHEEL_RADIUS, b], body[HALF_AXLE, b]
+            )
     near2[:] = np.inf
     near_i[:] = -1.0
     near_j[:] = -1.0
@@ -156,8 +167,18 @@ def _sample(system, t, row, k):
                 near_i[b] = i if take else near_i[b]
                 near_j[b] = j if take else near_j[b]
     for b in range(S.shape[2]):
-        metric_point(system.out.run_metrics, system.last, b, t, f2[b], near2[b], near_i[b], near_j[b],
-                     body[CONTACT_DISTANCE, b], k == 0)
+        metric_point(
+            system.out.run_metrics,
+            system.last,
+            b,
+            t,
+            f2[b],
+            near2[b],
+            near_i[b],
+            near_j[b],
+            body[CONTACT_DISTANCE, b],
+            k == 0,
+        )
 
 
 @inline
@@ -187,14 +208,30 @@ def _block_rk4(i, blocks, law, formation, tables, grid, outcome):
     mode = blocks.modes[i]
     metrics = outcome.robot_metrics[i]
     system = _System(
-        rk=stepper(blocks.x0[i].copy(), mode, metrics[TIME_IN_ETA4]), mode=mode, accel=np.zeros((n, 2, B)),
-        parent_accel=np.empty((2, B)), cos=np.empty((n, B)), sin=np.empty((n, B)), error2=np.empty(B),
-        near2=np.empty(B), near_i=np.empty(B), near_j=np.empty(B), last=np.zeros((LAST_FIELDS, B)),
-        body=blocks.body[i], formation=formation,
+        rk=stepper(blocks.x0[i].copy(), mode, metrics[TIME_IN_ETA4]),
+        mode=mode,
+        accel=np.zeros((n, 2, B)),
+        parent_accel=np.empty((2, B)),
+        cos=np.empty((n, B)),
+        sin=np.empty((n, B)),
+        error2=np.empty(B),
+        near2=np.empty(B),
+        near_i=np.empty(B),
+        near_j=np.empty(B),
+        last=np.zeros((LAST_FIELDS, B)),
+        body=blocks.body[i],
+        formation=formation,
         law=LawParams(offsets=law.offsets[i], gains=law.gains[i], law=law.law[i], raw=law.raw[i]),
-        thresholds=blocks.thresholds[i], table=tables[blocks.table_index[i]],
-        out=Outcome(run_metrics=outcome.run_metrics[i], robot_metrics=metrics, status=outcome.status[i],
-                    counts=outcome.counts[i], log=outcome.log[i]))
+        thresholds=blocks.thresholds[i],
+        table=tables[blocks.table_index[i]],
+        out=Outcome(
+            run_metrics=outcome.run_metrics[i],
+            robot_metrics=metrics,
+            status=outcome.status[i],
+            counts=outcome.counts[i],
+            log=outcome.log[i],
+        ),
+    )
     rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop)
 
 

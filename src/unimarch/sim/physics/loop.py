@@ -52,8 +52,10 @@ class PhysicsSettings:
             raise InputError(f"physics.robot must be a PhysicalRobot; got {self.robot!r}")
         rate = validate.positive("simulation.physics_rate", self.rate, "physics steps per second")
         if rate < 100:
-            raise InputError(f"simulation.physics_rate = {rate:g} Hz is too slow for the wheel servos and "
-                             "contacts; choose simulation.physics_rate >= 500")
+            raise InputError(
+                f"simulation.physics_rate = {rate:g} Hz is too slow for the wheel servos and "
+                "contacts; choose simulation.physics_rate >= 500"
+            )
         object.__setattr__(self, "rate", rate)
 
 
@@ -85,9 +87,18 @@ class PhysicsResult(TestbedResult):
     contacts: tuple
 
 
-def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, control_period: float,
-                     output_dt: float, testbed: Testbed | None, physics: PhysicsSettings,
-                     engine: str = "auto") -> PhysicsResult:
+def simulate_physics(
+    controller,
+    path,
+    x0: np.ndarray,
+    t_final: float,
+    *,
+    control_period: float,
+    output_dt: float,
+    testbed: Testbed | None,
+    physics: PhysicsSettings,
+    engine: str = "auto",
+) -> PhysicsResult:
     """Simulate the sampled-data loop with MuJoCo robots.
 
     Parameters
@@ -124,26 +135,46 @@ def simulate_physics(controller, path, x0: np.ndarray, t_final: float, *, contro
     drive = physics.robot.drive()
     testbed = testbed if testbed is not None else Testbed()
     notes = []
-    if testbed.command.wheel_lag:   # the kinematic stand-in for the velocity loop; the servos are the real one
-        notes.append(f"command.wheel_lag = {testbed.command.wheel_lag:g} s is not used by simulation.method = "
-                     f"'physics': the wheel servos (robot.servo_bandwidth = {physics.robot.servo_bandwidth:g} rad/s) "
-                     "are the robots' velocity loop")
+    if testbed.command.wheel_lag:  # the kinematic stand-in for the velocity loop; the servos are the real one
+        notes.append(
+            f"command.wheel_lag = {testbed.command.wheel_lag:g} s is not used by simulation.method = "
+            f"'physics': the wheel servos (robot.servo_bandwidth = {physics.robot.servo_bandwidth:g} rad/s) "
+            "are the robots' velocity loop"
+        )
         testbed = dataclasses.replace(testbed, command=dataclasses.replace(testbed.command, wheel_lag=0.0))
     if testbed.robot is not None and testbed.robot != drive:
         raise InputError("the testbed's robot geometry differs from the physical robot's; give one [robot]")
     testbed = dataclasses.replace(testbed, robot=drive)
     law = _law(controller, path, engine)
     plant = PhysicsPlant(physics.robot, x0, physics.rate)
-    base = simulate_testbed(controller, path, x0, t_final, control_period=control_period, output_dt=output_dt,
-                            testbed=testbed, plant=plant, method="physics", law=law)
+    base = simulate_testbed(
+        controller,
+        path,
+        x0,
+        t_final,
+        control_period=control_period,
+        output_dt=output_dt,
+        testbed=testbed,
+        plant=plant,
+        method="physics",
+        law=law,
+    )
     rec = plant.record
     contacts = tuple((pair, rec.first_contact[pair], rec.pair_time[pair]) for pair in sorted(rec.first_contact))
     return PhysicsResult(
-        **{f.name: getattr(base, f.name) for f in fields(TestbedResult) if f.name != "notes"}, physics=physics,
-        peak_torque=rec.peak_torque.copy(), time_at_limit=rec.time_at_limit.copy(), peak_slip=rec.peak_slip.copy(),
-        time_slipping=rec.time_slipping.copy(), peak_skid=rec.peak_skid.copy(),
-        time_in_contact=rec.time_in_contact.copy(), period_torque=np.array(rec.period_torque),
-        period_slip=np.array(rec.period_slip), contacts=contacts, notes=tuple(notes))
+        **{f.name: getattr(base, f.name) for f in fields(TestbedResult) if f.name != "notes"},
+        physics=physics,
+        peak_torque=rec.peak_torque.copy(),
+        time_at_limit=rec.time_at_limit.copy(),
+        peak_slip=rec.peak_slip.copy(),
+        time_slipping=rec.time_slipping.copy(),
+        peak_skid=rec.peak_skid.copy(),
+        time_in_contact=rec.time_in_contact.copy(),
+        period_torque=np.array(rec.period_torque),
+        period_slip=np.array(rec.period_slip),
+        contacts=contacts,
+        notes=tuple(notes),
+    )
 
 
 def _law(controller, path, engine: str):
@@ -189,8 +220,10 @@ def physics_metrics(result: PhysicsResult) -> dict:
         "time_slipping": result.time_slipping.tolist(),
         "peak_lateral_skid": result.peak_skid.tolist(),
         "time_in_body_contact": result.time_in_contact.tolist(),
-        "body_contacts": [{"robots": [f"R{paper_number(i)}", f"R{paper_number(j)}"], "first_t": float(t0),
-                           "time": float(dt)} for (i, j), t0, dt in result.contacts],
+        "body_contacts": [
+            {"robots": [f"R{paper_number(i)}", f"R{paper_number(j)}"], "first_t": float(t0), "time": float(dt)}
+            for (i, j), t0, dt in result.contacts
+        ],
         "first_body_contact_t": None if first is None else float(first),
         "contact": first is not None and math.isfinite(first),
     }

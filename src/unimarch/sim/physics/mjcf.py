@@ -13,8 +13,17 @@ from __future__ import annotations
 
 from .robot import PhysicalRobot
 
-__all__ = ["robot_mjcf", "body_name", "wheel_joint", "joint_names", "chassis_geom", "motor_name", "SOLREF_STEPS",
-           "SOLIMP", "QPOS_PER_ROBOT"]
+__all__ = [
+    "robot_mjcf",
+    "body_name",
+    "wheel_joint",
+    "joint_names",
+    "chassis_geom",
+    "motor_name",
+    "SOLREF_STEPS",
+    "SOLIMP",
+    "QPOS_PER_ROBOT",
+]
 
 #: qpos (and qvel) entries per robot: slides x, y, z, the yaw hinge, the two wheels.
 QPOS_PER_ROBOT = 6
@@ -27,7 +36,7 @@ SOLIMP = "0.99 0.99 0.001"
 
 # contype / conaffinity bits: two geoms collide when (a.contype & b.conaffinity) | (b.contype & a.conaffinity)
 _FLOOR = 'contype="1" conaffinity="0"'
-_ON_FLOOR = 'contype="0" conaffinity="1"'    # wheels, skids
+_ON_FLOOR = 'contype="0" conaffinity="1"'  # wheels, skids
 _CHASSIS = 'contype="2" conaffinity="2"'
 
 
@@ -57,8 +66,14 @@ def _f(x: float) -> str:
 
 def joint_names(k: int) -> tuple[str, ...]:
     """Robot ``k``'s joints in qpos order: slides x, y, z (world axes), yaw hinge, right and left wheel."""
-    return (f"robot{k}_x", f"robot{k}_y", f"robot{k}_z", f"robot{k}_yaw", wheel_joint(k, "right"),
-            wheel_joint(k, "left"))
+    return (
+        f"robot{k}_x",
+        f"robot{k}_y",
+        f"robot{k}_z",
+        f"robot{k}_yaw",
+        wheel_joint(k, "right"),
+        wheel_joint(k, "left"),
+    )
 
 
 def _robot(k: int, robot: PhysicalRobot) -> str:
@@ -68,16 +83,19 @@ def _robot(k: int, robot: PhysicalRobot) -> str:
     disc = robot.wheel_mass * r * r / 2
     jw = min(robot.axle_inertia, disc)
     armature = robot.axle_inertia - jw
-    wheel_side = robot.wheel_mass * (3 * r * r + robot.wheel_width ** 2) / 12   # a disc about a diameter
+    wheel_side = robot.wheel_mass * (3 * r * r + robot.wheel_width**2) / 12  # a disc about a diameter
     xs = robot.skid_distance
     x, y, z, yaw = joint_names(k)[:4]
-    wheels = "".join(f"""
+    wheels = "".join(
+        f"""
       <body name="{body_name(k)}_{side}_wheel" pos="0 {_f(pos)} 0">
         <joint name="{wheel_joint(k, side)}" type="hinge" axis="0 1 0" armature="{_f(armature)}"/>
         <inertial pos="0 0 0" mass="{_f(robot.wheel_mass)}" diaginertia="{_f(wheel_side)} {_f(jw)} {_f(wheel_side)}"/>
         <geom type="sphere" size="{_f(r)}" {_ON_FLOOR} condim="3" friction="{_f(robot.wheel_friction)} 0 0"
               rgba=".1 .1 .1 1"/>
-      </body>""" for side, pos in (("right", -L / 2), ("left", L / 2)))
+      </body>"""
+        for side, pos in (("right", -L / 2), ("left", L / 2))
+    )
     return f"""
     <body name="{body_name(k)}" pos="0 0 {_f(r)}">
       <joint name="{x}" type="slide" axis="1 0 0"/>
@@ -113,7 +131,9 @@ def robot_mjcf(robot: PhysicalRobot, n: int, timestep: float) -> str:
     motors = "".join(
         f'\n    <motor name="{motor_name(k, side)}" joint="{wheel_joint(k, side)}" ctrllimited="true" '
         f'ctrlrange="{_f(-robot.max_torque)} {_f(robot.max_torque)}"/>'
-        for k in range(n) for side in ("right", "left"))
+        for k in range(n)
+        for side in ("right", "left")
+    )
     bodies = "".join(_robot(k, robot) for k in range(n))
     return f"""<mujoco model="unimarch robots">
   <option timestep="{_f(timestep)}" integrator="implicitfast" cone="elliptic"/>

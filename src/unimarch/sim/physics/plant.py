@@ -78,15 +78,20 @@ class PhysicsRecord:
     @classmethod
     def empty(cls, n: int, step: float) -> PhysicsRecord:
         """Nothing seen yet, for ``n`` robots."""
-        return cls(step=step, **{k: np.zeros(n) for k in ("peak_torque", "time_at_limit", "peak_slip",
-                                                          "time_slipping", "peak_skid", "time_in_contact")})
+        return cls(
+            step=step,
+            **{
+                k: np.zeros(n)
+                for k in ("peak_torque", "time_at_limit", "peak_slip", "time_slipping", "peak_skid", "time_in_contact")
+            },
+        )
 
 
 def _servo_kernel():
     """The compiled servo step, or None where numba does not import (the numpy :meth:`PhysicsPlant._servo`)."""
     try:
         from ..kernels.servo import servo_step
-    except Exception:   # numba is a core dependency; a broken install must still leave the numpy plant
+    except Exception:  # numba is a core dependency; a broken install must still leave the numpy plant
         return None
     return servo_step
 
@@ -124,8 +129,11 @@ class PhysicsPlant:
         m, d = self.model, self.data
         obj = mujoco.mjtObj
         first = [mujoco.mj_name2id(m, obj.mjOBJ_JOINT, joint_names(k)[0]) for k in range(n)]
-        if not (np.array_equal(m.jnt_qposadr[first], QPOS_PER_ROBOT * np.arange(n))
-                and np.array_equal(m.jnt_dofadr[first], QPOS_PER_ROBOT * np.arange(n)) and m.nq == m.nv):
+        if not (
+            np.array_equal(m.jnt_qposadr[first], QPOS_PER_ROBOT * np.arange(n))
+            and np.array_equal(m.jnt_dofadr[first], QPOS_PER_ROBOT * np.arange(n))
+            and m.nq == m.nv
+        ):
             raise RuntimeError("unexpected MuJoCo joint layout of the generated robots")
         # views: robot k's [x, y, z, yaw, right, left] positions and speeds, its motors, its chassis' force
         self._qpos, self._qvel = d.qpos.reshape(n, QPOS_PER_ROBOT), d.qvel.reshape(n, QPOS_PER_ROBOT)
@@ -138,10 +146,10 @@ class PhysicsPlant:
         for k in range(n):
             self._robot_of_geom[mujoco.mj_name2id(m, obj.mjOBJ_GEOM, chassis_geom(k))] = k
         self._set_initial(x0, np.zeros(n) if w0 is None else np.asarray(w0, dtype=float))
-        self._force[:, 2] = robot.skid_load            # the skid holds up its share of the weight
+        self._force[:, 2] = robot.skid_load  # the skid holds up its share of the weight
         self._drag = robot.caster_friction * robot.skid_load
         self._skid = np.array([self._drag, robot.skid_distance, robot.com_offset, SKID_CREEP])
-        self.integral = np.zeros((n, 2))   # the PI loops' integrators (rad)
+        self.integral = np.zeros((n, 2))  # the PI loops' integrators (rad)
         self.kp, self.ki = robot.servo_gains
         self.record = PhysicsRecord.empty(n, self.h)
         self.t = 0.0
@@ -164,18 +172,20 @@ class PhysicsPlant:
         """``[x, y, v, theta, w, v_lateral]`` ``(S, n, 6)`` of ``qpos``/``qvel`` rows ``(S, n, 6)``."""
         theta = q[..., 3]
         c, s = np.cos(theta), np.sin(theta)
-        return np.stack([q[..., 0], q[..., 1], v[..., 0] * c + v[..., 1] * s, theta, v[..., 3],
-                         -v[..., 0] * s + v[..., 1] * c], axis=-1)
+        return np.stack(
+            [q[..., 0], q[..., 1], v[..., 0] * c + v[..., 1] * s, theta, v[..., 3], -v[..., 0] * s + v[..., 1] * c],
+            axis=-1,
+        )
 
     def _skid_drag(self) -> None:
         """Coulomb drag of each skid at its point (linear below :data:`SKID_CREEP`), as a force and a yaw torque."""
         q, v = self._qpos, self._qvel
         c, s = np.cos(q[:, 3]), np.sin(q[:, 3])
         xs, xo = self.robot.skid_distance, self.robot.com_offset
-        vx, vy = v[:, 0] + v[:, 3] * xs * s, v[:, 1] - v[:, 3] * xs * c     # the skid point's velocity
+        vx, vy = v[:, 0] + v[:, 3] * xs * s, v[:, 1] - v[:, 3] * xs * c  # the skid point's velocity
         scale = self._drag / np.maximum(np.hypot(vx, vy), SKID_CREEP)
         fx, fy = -scale * vx, -scale * vy
-        lever = xs - xo                                                       # skid behind the centre of mass
+        lever = xs - xo  # skid behind the centre of mass
         self._force[:, 0], self._force[:, 1] = fx, fy
         self._force[:, 5] = -lever * c * fy + lever * s * fx
 
@@ -208,7 +218,7 @@ class PhysicsPlant:
         servo = _servo_kernel() or self._servo
         qpos, qvel, ctrl, xfrc = data.qpos, data.qvel, data.ctrl, data.xfrc_applied
         integral, skid = self.integral, self._skid
-        wheels = 2 * n   # contacts when every wheel is on the floor and no chassis touches another
+        wheels = 2 * n  # contacts when every wheel is on the floor and no chassis touches another
         for j in range(steps):
             servo(j, omega_ref, qpos, qvel, ctrl, xfrc, integral, qs, vs, torques, gains, skid)
             step(model, data)
@@ -234,8 +244,8 @@ class PhysicsPlant:
         qs[j], vs[j] = q, v
         error = omega_ref[j] - v[:, 4:6]
         torque = kp * error + ki * (integral + error * h)
-        integral += error * (h * (np.abs(torque) < share))   # conditional integration: no wind-up at the limit
-        self._ctrl[:] = torque                                # MuJoCo clamps it to ctrlrange (= the limit)
+        integral += error * (h * (np.abs(torque) < share))  # conditional integration: no wind-up at the limit
+        self._ctrl[:] = torque  # MuJoCo clamps it to ctrlrange (= the limit)
         torques[j] = torque
         if self._drag > 0:
             self._skid_drag()
@@ -243,11 +253,11 @@ class PhysicsPlant:
     def _account(self, poses: np.ndarray, vs: np.ndarray, torque: np.ndarray, contacts: list, h: float) -> None:
         rec = self.record
         r, half = self.robot.wheel_radius, self.robot.axle_length / 2
-        spin = vs[..., 4:6]                                               # the chassis does not pitch
+        spin = vs[..., 4:6]  # the chassis does not pitch
         # the ground speed of each wheel centre along its rolling direction
         v, w = poses[..., 2], poses[..., 4]
         ground = np.stack([v + w * half, v - w * half], axis=-1)
-        slip = np.max(np.abs(r * spin - ground), axis=-1)                 # (S, n)
+        slip = np.max(np.abs(r * spin - ground), axis=-1)  # (S, n)
         peak = np.max(torque, axis=-1)
         at_limit = np.any(torque >= self.robot.max_torque * TORQUE_LIMIT_SHARE, axis=-1)
         np.maximum(rec.peak_torque, peak.max(axis=0), out=rec.peak_torque)
@@ -259,14 +269,13 @@ class PhysicsPlant:
         rec.period_slip.append(slip.max(axis=0))
         for j, pairs in contacts:
             now = {(int(a), int(b)) for a, b in np.sort(pairs, axis=1)}
-            t = self.t + j * h   # mj_step detects contacts of the state it starts from
+            t = self.t + j * h  # mj_step detects contacts of the state it starts from
             for pair in now:
                 rec.first_contact.setdefault(pair, t)
                 rec.pair_time[pair] = rec.pair_time.get(pair, 0.0) + h
             rec.time_in_contact[sorted({k for pair in now for k in pair})] += h
 
-    def propagate(self, ramp: Ramp, period: float, taus: np.ndarray, qtaus: np.ndarray,
-                  frames: np.ndarray) -> Motion:
+    def propagate(self, ramp: Ramp, period: float, taus: np.ndarray, qtaus: np.ndarray, frames: np.ndarray) -> Motion:
         """Follow ``ramp`` for ``period`` seconds; the motion at the offsets the testbed loop asks for.
 
         The period is cut into ``ceil(period / step)`` equal physics steps; the wheel set-points are the
@@ -287,7 +296,7 @@ class PhysicsPlant:
         """
         steps = max(1, math.ceil(period / self.h - 1e-9))
         h = period / steps
-        if abs(h - self.h) > 1e-12 * self.h:   # a last, shorter period: one-off steps of its own length
+        if abs(h - self.h) > 1e-12 * self.h:  # a last, shorter period: one-off steps of its own length
             self.model.opt.timestep = h
         offsets = np.arange(steps) * h
         v = ramp.v0[None] + ramp.a[None] * offsets[:, None]
@@ -304,5 +313,11 @@ class PhysicsPlant:
 
         traj = at(taus)
         grab = at(frames)[..., :4].copy() if frames.size else None
-        return Motion(traj=traj[..., :4].copy(), qtraj=at(qtaus)[..., :4].copy(), end=poses[-1, :, :4].copy(),
-                      grab=grab, real=traj[..., [2, 4]].copy(), w_real=poses[-1, :, 4].copy())
+        return Motion(
+            traj=traj[..., :4].copy(),
+            qtraj=at(qtaus)[..., :4].copy(),
+            end=poses[-1, :, :4].copy(),
+            grab=grab,
+            real=traj[..., [2, 4]].copy(),
+            w_real=poses[-1, :, 4].copy(),
+        )

@@ -29,8 +29,7 @@ from ... import validate
 from ...errors import InputError
 from ...model.unicycle import DifferentialDrive
 
-__all__ = ["PhysicalRobot", "PHYSICAL_PRESETS", "PHYSICAL_KEYS", "physical_robot", "CASTER_POSITION_SHARE",
-           "GRAVITY"]
+__all__ = ["PhysicalRobot", "PHYSICAL_PRESETS", "PHYSICAL_KEYS", "physical_robot", "CASTER_POSITION_SHARE", "GRAVITY"]
 
 #: The skid's distance behind the axle as a share of the footprint radius (it stays inside the footprint).
 CASTER_POSITION_SHARE = 0.8
@@ -45,7 +44,7 @@ PHYSICAL_KEYS: dict[str, str] = {
     "wheel_width": "m, so that L/2 + width/2 <= radius (> 0)",
     "com_offset": "m, the chassis' centre of mass behind the axle (>= 0, short of the skid at 0.8 radius)",
     "body_inertia": "kg m^2, [Ixx, Iyy, Izz] about the chassis' centre of mass (each > 0); "
-                    "default a solid cylinder of the footprint",
+    "default a solid cylinder of the footprint",
     "wheel_inertia": "kg m^2, one wheel about its axle, rotor and gear included (> 0); default a solid disc",
     "wheel_friction": "wheel-floor Coulomb coefficient (>= 0)",
     "caster_friction": "skid-floor Coulomb coefficient (>= 0)",
@@ -106,38 +105,58 @@ class PhysicalRobot:
     servo_bandwidth: float = 100.0
 
     def __post_init__(self) -> None:
-        for name in ("wheel_radius", "axle_length", "radius", "body_mass", "wheel_mass", "body_height",
-                     "wheel_width", "max_torque", "servo_bandwidth"):
-            object.__setattr__(self, name, validate.positive(f"robot.{name}", getattr(self, name),
-                                                             PHYSICAL_KEYS.get(name, "metres")))
+        for name in (
+            "wheel_radius",
+            "axle_length",
+            "radius",
+            "body_mass",
+            "wheel_mass",
+            "body_height",
+            "wheel_width",
+            "max_torque",
+            "servo_bandwidth",
+        ):
+            object.__setattr__(
+                self, name, validate.positive(f"robot.{name}", getattr(self, name), PHYSICAL_KEYS.get(name, "metres"))
+            )
         for name in ("wheel_friction", "caster_friction", "com_offset"):
             object.__setattr__(self, name, validate.non_negative(f"robot.{name}", getattr(self, name)))
         edge = self.axle_length / 2 + self.wheel_width / 2
         if edge > self.radius * (1 + 1e-12):
-            raise InputError(f"robot.wheel_width = {self.wheel_width:g} m puts the wheel's outer face at "
-                             f"{edge:g} m from the centre, outside the footprint robot.radius = {self.radius:g} m; "
-                             f"choose wheel_width <= {2 * (self.radius - self.axle_length / 2):g} or a larger radius")
+            raise InputError(
+                f"robot.wheel_width = {self.wheel_width:g} m puts the wheel's outer face at "
+                f"{edge:g} m from the centre, outside the footprint robot.radius = {self.radius:g} m; "
+                f"choose wheel_width <= {2 * (self.radius - self.axle_length / 2):g} or a larger radius"
+            )
         if self.wheel_radius >= self.radius:
-            raise InputError(f"robot.wheel_radius = {self.wheel_radius:g} m is not inside the footprint "
-                             f"robot.radius = {self.radius:g} m; choose a wheel radius below the body's")
+            raise InputError(
+                f"robot.wheel_radius = {self.wheel_radius:g} m is not inside the footprint "
+                f"robot.radius = {self.radius:g} m; choose a wheel radius below the body's"
+            )
         if self.com_offset >= self.skid_distance:
-            raise InputError(f"robot.com_offset = {self.com_offset:g} m puts the centre of mass behind the skid at "
-                             f"{self.skid_distance:g} m (the robot would tip over); choose com_offset < "
-                             f"{self.skid_distance:g}")
+            raise InputError(
+                f"robot.com_offset = {self.com_offset:g} m puts the centre of mass behind the skid at "
+                f"{self.skid_distance:g} m (the robot would tip over); choose com_offset < "
+                f"{self.skid_distance:g}"
+            )
         if self.body_inertia is not None:
             inertia = self.body_inertia
             if not isinstance(inertia, (list, tuple)) or len(inertia) != 3:
                 raise InputError(f"robot.body_inertia must be three numbers [Ixx, Iyy, Izz] (kg m^2); got {inertia!r}")
-            values = tuple(validate.positive(f"robot.body_inertia[{k + 1}]", v, "kg m^2")
-                           for k, v in enumerate(inertia))
+            values = tuple(
+                validate.positive(f"robot.body_inertia[{k + 1}]", v, "kg m^2") for k, v in enumerate(inertia)
+            )
             a, b, c = values
             if a + b < c or b + c < a or a + c < b:
-                raise InputError(f"robot.body_inertia = {list(values)} is not a rigid body's: each moment must be "
-                                 f"at most the sum of the other two; correct the moments")
+                raise InputError(
+                    f"robot.body_inertia = {list(values)} is not a rigid body's: each moment must be "
+                    f"at most the sum of the other two; correct the moments"
+                )
             object.__setattr__(self, "body_inertia", values)
         if self.wheel_inertia is not None:
-            object.__setattr__(self, "wheel_inertia", validate.positive("robot.wheel_inertia", self.wheel_inertia,
-                                                                        "kg m^2"))
+            object.__setattr__(
+                self, "wheel_inertia", validate.positive("robot.wheel_inertia", self.wheel_inertia, "kg m^2")
+            )
 
     # ------------------------------------------------------------------------------------------ derived
     @property
@@ -167,12 +186,12 @@ class PhysicalRobot:
     @property
     def axle_inertia(self) -> float:
         """One wheel's inertia about its axle (given, or the solid disc), kg m^2."""
-        return self.wheel_inertia if self.wheel_inertia is not None else self.wheel_mass * self.wheel_radius ** 2 / 2
+        return self.wheel_inertia if self.wheel_inertia is not None else self.wheel_mass * self.wheel_radius**2 / 2
 
     @property
     def wheel_load_inertia(self) -> float:
         """Inertia one wheel's motor sees when both wheels drive straight: ``J_w + M r^2 / 2``, kg m^2."""
-        return self.axle_inertia + self.mass * self.wheel_radius ** 2 / 2
+        return self.axle_inertia + self.mass * self.wheel_radius**2 / 2
 
     @property
     def servo_gains(self) -> tuple[float, float]:
@@ -188,7 +207,7 @@ class PhysicalRobot:
         Each wheel: ``J_w a / r = tau - F r``; the robot: ``M a = 2 F``; so ``a = 2 tau / (r (M + 2 J_w / r^2))``.
         """
         r = self.wheel_radius
-        return 2 * self.max_torque / (r * (self.mass + 2 * self.axle_inertia / r ** 2))
+        return 2 * self.max_torque / (r * (self.mass + 2 * self.axle_inertia / r**2))
 
     def drive(self) -> DifferentialDrive:
         """The geometry the laws and the proximity report use."""
@@ -217,21 +236,30 @@ _YSR_A: dict[str, _Assumed] = {
     "axle_length": _Assumed(0.07, "as preset ysr-a-assumed (< 75 mm body)"),
     "radius": _Assumed(0.0375, "as preset ysr-a-assumed: the disc inscribed in the 7.5 cm square body"),
     "body_height": _Assumed(0.075, "FIRA MiroSot: a robot fits a 7.5 cm cube"),
-    "wheel_width": _Assumed(0.005, "5 mm, the widest wheel whose outer face stays inside the 37.5 mm disc "
-                                   "with L = 70 mm"),
+    "wheel_width": _Assumed(
+        0.005, "5 mm, the widest wheel whose outer face stays inside the 37.5 mm disc with L = 70 mm"
+    ),
     "body_mass": _Assumed(0.45, "MiroSot robots weigh some 0.4-0.6 kg; motors, batteries and board"),
     "wheel_mass": _Assumed(0.02, "a 50 mm plastic wheel with rubber tyre and hub"),
-    "com_offset": _Assumed(0.005, "5 mm behind the axle, so the rear skid carries a sixth of the chassis' "
-                                  "weight (0.74 N)"),
-    "wheel_inertia": _Assumed(1.4e-5, "disc 0.02 kg x (25 mm)^2 / 2 = 6.3e-6 plus a rotor of ~1.2e-7 kg m^2 "
-                                      "through an assumed 8:1 gear (x 64 = 7.7e-6)"),
+    "com_offset": _Assumed(
+        0.005, "5 mm behind the axle, so the rear skid carries a sixth of the chassis' weight (0.74 N)"
+    ),
+    "wheel_inertia": _Assumed(
+        1.4e-5,
+        "disc 0.02 kg x (25 mm)^2 / 2 = 6.3e-6 plus a rotor of ~1.2e-7 kg m^2 "
+        "through an assumed 8:1 gear (x 64 = 7.7e-6)",
+    ),
     "wheel_friction": _Assumed(0.8, "rubber tyre on the field's painted wood or felt"),
     "caster_friction": _Assumed(0.1, "a polished plastic skid"),
-    "max_torque": _Assumed(0.03, "0.03 N m per wheel: 4.5 m/s^2 straight-line, within the tyres' grip "
-                                 "0.8 x 4.1 N on the wheels = 6.7 m/s^2 (a motor of a few watts through the "
-                                 "assumed gear)"),
-    "servo_bandwidth": _Assumed(100.0, "100 rad/s: the built-in velocity loop settles within about two "
-                                       "20 ms control periods"),
+    "max_torque": _Assumed(
+        0.03,
+        "0.03 N m per wheel: 4.5 m/s^2 straight-line, within the tyres' grip "
+        "0.8 x 4.1 N on the wheels = 6.7 m/s^2 (a motor of a few watts through the "
+        "assumed gear)",
+    ),
+    "servo_bandwidth": _Assumed(
+        100.0, "100 rad/s: the built-in velocity loop settles within about two 20 ms control periods"
+    ),
 }
 
 
@@ -269,14 +297,16 @@ def physical_robot(table: dict) -> PhysicalRobot:
         values.update(PHYSICAL_PRESETS[name][0])
     keys = ("wheel_radius", "axle_length", "radius", *PHYSICAL_KEYS)
     values.update({k: table[k] for k in keys if table.get(k) is not None})
-    missing = [k for k in ("radius", "body_mass", "wheel_mass", "body_height", "wheel_width")
-               if k not in values]
+    missing = [k for k in ("radius", "body_mass", "wheel_mass", "body_height", "wheel_width") if k not in values]
     if missing:
         known = ", ".join(sorted(PHYSICAL_PRESETS))
         what = PHYSICAL_KEYS.get(missing[0], "m")
-        raise InputError(f"simulation.method = 'physics' needs robot.{missing[0]} ({what}); "
-                         f"set it in [robot] or set robot.preset to one with physics: {known}")
+        raise InputError(
+            f"simulation.method = 'physics' needs robot.{missing[0]} ({what}); "
+            f"set it in [robot] or set robot.preset to one with physics: {known}"
+        )
     if "body_inertia" in values and values["body_inertia"] is not None:
-        values["body_inertia"] = tuple(values["body_inertia"]) if isinstance(values["body_inertia"], list) \
-            else values["body_inertia"]
+        values["body_inertia"] = (
+            tuple(values["body_inertia"]) if isinstance(values["body_inertia"], list) else values["body_inertia"]
+        )
     return PhysicalRobot(**values)
