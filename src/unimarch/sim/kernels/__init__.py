@@ -2,7 +2,7 @@
 
 The numpy methods (:mod:`unimarch.sim.rk4`, :mod:`unimarch.sim.sampled`, :mod:`unimarch.sim.continuous`
 with :mod:`unimarch.model.laws` and :mod:`unimarch.model.switching`) are the readable reference; the
-kernels compute the same closed loop and agree with it to rounding (``tests/test_engine.py`` checks <= 1e-9
+kernels compute the same closed loop and agree with it to rounding (``tests/sim/test_batch.py`` checks <= 1e-9
 on states for every law, mode and reading, including runs that switch).
 
 Modules, lowest first
