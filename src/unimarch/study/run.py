@@ -130,8 +130,8 @@ def run_scenario(
 def simulated_counterpart(scenario: Scenario, t_final: float) -> Scenario:
     """The sampled-data simulation of a live run of ``scenario`` (testbed included) over ``t_final``, on the
     control grid, with the numpy engine (no compilation); on the physics plant when the scenario's robots
-    are MuJoCo bodies (``simulation.method = "physics"``, what ``live ... --plant physics`` emulates), else
-    on unicycles."""
+    are MuJoCo bodies (``simulation.method = "physics"``, what ``--plant physics`` emulates), else on
+    unicycles."""
     period = scenario.simulation.control_period
     method = "physics" if scenario.simulation.method == "physics" else "sampled"
     return scenario.with_overrides(
