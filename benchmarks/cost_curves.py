@@ -1,6 +1,7 @@
 """Cost curves: wall time and peak memory against the number of robots, of runs and of hosted robots.
 
-    python benchmarks/cost_curves.py [--quick] [--only robots,sweeps,live] [--max-runs R]
+    python benchmarks/cost_curves.py [--quick] [--only robots,sweeps,live] [--max-runs R] [--methods S]
+    (--methods S: only the robot curves whose method name contains S, merged into the saved results)
 
 * **robots** (3 ... 10 000): one run of a line formation (``benchmarks/run.py``'s chain) per method and
   engine, each point in a process of its own (so its peak RSS is that run's): time per simulated second
@@ -59,7 +60,9 @@ elif method.startswith("rk4 numpy"):
     fn = lambda t: simulate(c, p, x0, t, method="rk4", engine="numpy")
 elif method.startswith("sampled"):
     fn = lambda t: run_batch([c], [p], x0[None], method="sampled", t_final=t)
-else:
+else:   # from rest the line slides on |xi| = delta, which continuous time refuses (SlidingError): hysteresis
+    sc = sc.with_override("controller.delta_exit", 2 * sc.to_dict()["controller"]["delta"])
+    c = sc.controller
     fn = lambda t: simulate(c, p, x0, t, method="continuous")
 fn(0.02)
 t0 = time.perf_counter()
@@ -76,10 +79,13 @@ def exponent(x, y) -> float:
     return float(np.polyfit(x[k:], y[k:], 1)[0])
 
 
-def curve_robots(quick: bool) -> dict:
+def curve_robots(quick: bool, methods: str = "") -> dict:
+    """Per method (those whose name contains ``methods``; all when empty) its points and fitted exponents."""
     sizes = [3, 10, 30, 100, 300, 1000, 3000, 10_000]
     out = {}
     for method, (largest, short, long) in METHODS.items():
+        if methods not in method:
+            continue
         pts = []
         for n in sizes:
             if n > largest or (quick and n > 1000):
@@ -248,12 +254,15 @@ def main() -> int:
     target = HERE / "cost_results.json"
     res = json.loads(target.read_text()) if target.exists() else {}
     max_runs = int(args[args.index("--max-runs") + 1]) if "--max-runs" in args else 1_000_000
-    curves = (("robots", curve_robots), ("sweeps", lambda q: curve_sweeps(q, max_runs)), ("live", curve_live))
+    methods = args[args.index("--methods") + 1] if "--methods" in args else ""   # e.g. "continuous": only those
+    curves = (("robots", lambda q: curve_robots(q, methods)), ("sweeps", lambda q: curve_sweeps(q, max_runs)),
+              ("live", curve_live))
     for name, fn in curves:
         if name in only:
             print(name, flush=True)
-            res[name] = fn(quick) | {"load_average": [load_before, os.getloadavg()],
-                                     "when": time.strftime("%Y-%m-%d %H:%M"), "quick": quick}
+            got = fn(quick) | {"load_average": [load_before, os.getloadavg()],
+                               "when": time.strftime("%Y-%m-%d %H:%M"), "quick": quick}
+            res[name] = (res.get(name, {}) | got) if name == "robots" and methods else got   # a subset: merged
             # written after each curve: a long run stopped later keeps what it measured
             tmp = target.with_name(target.name + ".tmp")
             tmp.write_text(json.dumps(res, indent=2) + "\n", encoding="utf-8")
