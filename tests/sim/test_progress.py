@@ -37,7 +37,7 @@ def test_nobody_listening_means_no_line_and_no_clock():
 _LOG = r"""
 import sys
 from unimarch.sim import progress
-progress.QUIET_SECONDS = progress.EVERY_SECONDS = 0.3
+progress.QUIET_SECONDS = progress.EVERY_SECONDS = 0.0   # a line at every step: a fast machine ran this in < 0.3 s
 from unimarch.cli.main import main
 sys.argv = ["unimarch", "run", "--preset", "paper-4.3-avoid", "--set", "simulation.method=rk4",
             "--set", "simulation.t_final=0.6", "--set", "simulation.dt=0.005", "--no-plots", "--out", {out!r}]
