@@ -339,8 +339,14 @@ def test_an_estop_from_one_shot_latched_and_best_effort_publishers_is_never_lost
             got = trial[role]
             # received: zero commands sent (controller), the robots' set-points zero (emulator) ...
             assert got["stop"] is not None and got["stopped"], trial
-            # ... within 2 control periods of its arrival at that process
-            assert got["arrived"] is not None and got["stop"] - got["arrived"] <= 2 * T * 1e9, trial
+            # ... within 2 control periods of its arrival at that process. The sniffer is a participant of
+            # its own: a one-shot writer that has matched only the node's participant sends its volatile
+            # sample there alone, and the node relays it to the other processes, so the sniffer can miss it
+            # (2 of 1040 process-trials in 20 runs beside two CPU hogs; those nodes stopped 11 ms after the
+            # write). The write is then the only known lower bound of the arrival, which makes the check
+            # stricter, not weaker.
+            arrived = got["arrived"] if got["arrived"] is not None else 0  # times are relative to the write
+            assert got["stop"] - arrived <= 2 * T * 1e9, trial
         # and the bag holds it
         assert any(0 <= log - trial["written"] <= 0.5e9 for log in bag), trial
 
