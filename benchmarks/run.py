@@ -6,7 +6,8 @@ reference is too slow to run the long cases in full, so it runs a shorter horizo
 is scaled linearly in the number of steps (stated in the table as "ref scaled from ...").
 The machine may be shared with other jobs: read the numbers as indications, compare ratios.
 
-``--compile``: only each entry kernel compiled alone into an empty cache (benchmarks/compile_results.json);
+``--compile``: only each entry kernel compiled alone into an empty cache (benchmarks/compile_results.json;
+``--only rk4_run,sampled_run``: those kernels, their rows replaced in the file);
 ``--cli``: only the whole-process ``unimarch run`` cases with their baselines (benchmarks/cli_results.json);
 ``--first-run``: only the first run with an empty kernel cache against a warm one
 (benchmarks/first_run_results.json); both flags: benchmarks/cli_first_run_results.json. ``--quick``: fewer
@@ -278,15 +279,20 @@ COMPILE_CASES = {
 }
 
 
-def bench_compile_each(results: list) -> None:
+def bench_compile_each(results: list, only: list[str] | None = None) -> None:
     """Each entry kernel compiled alone into an empty ``NUMBA_CACHE_DIR`` (a process each, as a first run
     that calls only it): wall time of the process and CPU seconds of the compile (after the imports; what
-    an idle machine of this kind would wait, and what ``ENTRY_KERNELS`` quotes)."""
+    an idle machine of this kind would wait, and what ``ENTRY_KERNELS`` quotes). ``only``: these kernels
+    (names of :data:`COMPILE_CASES`), in that order."""
     head = ("import time, numpy as np\nfrom unimarch.config.presets import load_preset\n"
             "from unimarch.sim.batch import compiled_rhs, run_batch\n"
             "s = load_preset('paper-4.1'); c, p, x = s.controller, s.path, s.initial_state\n"
             "t0 = time.process_time()\n")
-    for name, call in COMPILE_CASES.items():
+    unknown = sorted(set(only or ()) - set(COMPILE_CASES))
+    if unknown:
+        raise SystemExit(f"--only: unknown kernels {unknown}; known: {', '.join(COMPILE_CASES)}")
+    for name in only or COMPILE_CASES:
+        call = COMPILE_CASES[name]
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             out = subprocess.run([sys.executable, "-c", head + call + "\nprint(time.process_time() - t0)"],
@@ -470,7 +476,12 @@ def main() -> int:
     load_before = os.getloadavg()
     results: list[dict] = []
     if "--compile" in sys.argv:  # per entry kernel, into compile_results.json
-        bench_compile_each(results)
+        only = sys.argv[sys.argv.index("--only") + 1].split(",") if "--only" in sys.argv else None
+        bench_compile_each(results, only)
+        if only and (HERE / "compile_results.json").exists():  # a subset: replaces its rows, keeps the others
+            saved = json.loads((HERE / "compile_results.json").read_text(encoding="utf-8"))["results"]
+            fresh = {r["case"] for r in results}
+            results = [r for r in saved if r["case"] not in fresh] + results
         print(f"load average before {load_before}, after {os.getloadavg()}; wrote "
               f"{_write('compile_results.json', results, _info(load_before))}")
         return 0

@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .cache import inline
+from .cache import compiled, inline
 from .layout import (
     BOUND,
     C0,
@@ -150,7 +150,7 @@ def lane_gains(g, b):
     return LawGains(g[K0, b], g[K1, b], g[C0, b], g[C1, b], g[Q0, b])
 
 
-@inline
+@compiled
 def wrap_angle(angle):
     """``pi - mod(pi - angle, 2 pi)`` in (-pi, pi], equal to the bit to :func:`unimarch.model.switching.wrap_angle`.
 
@@ -169,25 +169,25 @@ def wrap_angle(angle):
     return math.pi - (r1 if r < 0.0 else r)
 
 
-@inline
+@compiled
 def decoupling(c, s, xi, u, w):
     """Output acceleration ``z'' = A(theta, xi) [u, w]`` (eq. 4); ``c, s`` = cos, sin theta."""
     return c * u - xi * s * w, s * u + xi * c * w
 
 
-@inline
+@compiled
 def decoupling_inverse(c, s, xi, a):
     """Inputs ``[u, w] = A^{-1}(theta, xi) a`` that realise ``z'' = a`` (eq. 4); ``w`` is nan at ``xi = 0``."""
     w = (c * a[1] - s * a[0]) / xi
     return c * a[0] + s * a[1], (w if xi != 0.0 else np.nan)
 
 
-@inline
+@compiled
 def _bracket(base, v, ref, e, gain_v, gain_p):
     return base - gain_v * (v - ref) - gain_p * e
 
 
-@inline
+@compiled
 def marching_acceleration(law, leader, z, v, zp, vp, ap, offset, pt, gains):
     """``z''`` demanded by the marching laws (7)-(9) (:func:`unimarch.model.laws.leader_acceleration`, ...).
 
@@ -212,7 +212,7 @@ def marching_acceleration(law, leader, z, v, zp, vp, ap, offset, pt, gains):
     return (_bracket(base_x, v[0], ref_x, ex, gain_v, gain_p), _bracket(base_y, v[1], ref_y, ey, gain_v, gain_p))
 
 
-@inline
+@compiled
 def eta4_inputs(xi, theta, pt, q0, raw):
     """Eq. (15): ``[u, w] = ff - q0 (h - h_d)``, the heading error wrapped unless ``raw``.
 
@@ -223,7 +223,7 @@ def eta4_inputs(xi, theta, pt, q0, raw):
     return pt.ff_xi - q0 * (xi - pt.xi_d), pt.ff_theta - q0 * e
 
 
-@inline
+@compiled
 def robot_inputs(mode, c, s, xi, theta, a, pt, q0, raw):
     """The robot's inputs ``(u, w)`` and realised ``z''`` under its mode: the marching law ``A^{-1} a``, or eta4."""
     if mode == ETA4:
@@ -234,7 +234,7 @@ def robot_inputs(mode, c, s, xi, theta, a, pt, q0, raw):
     return u, w, a[0], a[1]
 
 
-@inline
+@compiled
 def next_mode(mode, xi, delta, delta_exit):
     """Rule (16) with hysteresis: enter eta4 where ``|xi| < delta``, leave where ``|xi| >= delta_exit``."""
     speed = abs(xi)
@@ -243,7 +243,7 @@ def next_mode(mode, xi, delta, delta_exit):
     return ETA4 if enter else (MARCHING if leave else mode)
 
 
-@inline
+@compiled
 def out_of_bound(value):
     """1 where a state component is non-finite or at or beyond the divergence bound, else 0."""
     return 0 if abs(value) < BOUND else 1
