@@ -73,7 +73,7 @@ __all__ = [
 ]
 
 
-@compiled
+@inline
 def squared_error(z, leader, zp, offset, pt):
     """``|e_i|^2`` of eq. (6): ``e = z - m`` for the leader, ``z - (z_p + c)`` for a follower."""
     ex = z[0] - (pt.m_x if leader else zp[0] + offset[0])
@@ -81,20 +81,20 @@ def squared_error(z, leader, zp, offset, pt):
     return ex * ex + ey * ey
 
 
-@compiled
+@inline
 def trapezoid(t0, f0, t1, f1):
     """The trapezoidal rule's term for ``f`` from ``t0`` to ``t1``."""
     return (t1 - t0) * (f1 + f0) / 2.0
 
 
-@compiled
+@inline
 def peak(old, value):
     """The running maximum of ``|value|``."""
     a = abs(value)
     return old if a <= old else a
 
 
-@compiled
+@inline
 def wheel_speeds(xi, w, wheel_radius, half_axle):
     """Right and left wheel speeds ``(xi +- w L/2) / r`` (:func:`unimarch.model.unicycle.wheel_speeds`)."""
     return (xi + w * half_axle) / wheel_radius, (xi - w * half_axle) / wheel_radius
@@ -112,7 +112,7 @@ def robot_peaks(metrics, k, b, u, w, xi, wheel_radius, half_axle):
     metrics[PEAK_WHEEL_LEFT, k, b] = peak(metrics[PEAK_WHEEL_LEFT, k, b], left)
 
 
-@compiled
+@inline
 def squared_distance(xi, yi, xj, yj):
     """``|z_i - z_j|^2`` (robot ``i`` before ``j``, as :func:`unimarch.sim.proximity.closest_pairs`)."""
     dx = xi - xj
@@ -120,7 +120,7 @@ def squared_distance(xi, yi, xj, yj):
     return dx * dx + dy * dy
 
 
-@compiled
+@inline
 def closer(d2, i, j, best, bi, bj):
     """Pair ``(i, j)``, ``i < j``, at ``d2`` beats the best so far: nearer, or as near and first in the
     reference's pair order (``numpy.triu_indices``, whose ``argmin`` takes the first)."""

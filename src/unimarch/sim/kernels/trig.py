@@ -28,7 +28,7 @@ _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.1359
 LIBM_BEYOND = 1e5
 
 
-@compiled
+@inline
 def reduced_sincos(x):
     """(cos, sin) of ``x`` for |x| < :data:`LIBM_BEYOND`, branch-free."""
     q = np.floor(x * _INV_PIO2 + 0.5)
@@ -43,7 +43,7 @@ def reduced_sincos(x):
     return (-cv if (m == 1.0) | (m == 2.0) else cv), (-sv if m >= 2.0 else sv)
 
 
-@compiled
+@inline
 def sincos(x):
     """(cos, sin) of one angle: :func:`reduced_sincos`, libm beyond :data:`LIBM_BEYOND`."""
     if not abs(x) < LIBM_BEYOND:
