@@ -111,12 +111,14 @@ def mark_diverged(status, b, k, robot):
 
 
 @inline
-def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
+def rk4_loop(system, h, steps, every, start, field, rule16, sample, record, stop):
     """Classical RK4 over ``steps`` steps of ``h``; False where ``stop`` ended the run early.
 
     ``system`` is the family's record; ``system.rk`` its :class:`Stepper`. The family's functions:
     ``field(system, state, row, stage, shift)`` writes ``system.rk.deriv`` at path-table row ``row``
-    (``stage`` 0: at ``t_k``, where it also keeps the inputs; ``shift``: the stage's step from ``t_k``),
+    (``stage`` 1-3; ``shift``: the stage's step from ``t_k``), ``start`` the same at ``t_k`` (stage 0,
+    shift 0, where it also keeps the inputs; the same function as ``field`` where nothing differs: two
+    functions, so that no call site inlines the other stage's code, which costs compile time),
     ``rule16(system, k)``, ``sample(system, t, row, k)`` at every step (the metric points of
     :func:`unimarch.sim.rk4.simulate_rk4`: the state at ``t_k``, the stage-1 inputs), ``record(system, t,
     row, output_index)`` at the output points, ``stop(system, k)`` (called when a component left the
@@ -130,7 +132,7 @@ def rk4_loop(system, h, steps, every, field, rule16, sample, record, stop):
     for k in range(steps + 1):
         if k > 0:
             rule16(system, k)
-        field(system, state, 2 * k, 0, 0.0)
+        start(system, state, 2 * k, 0, 0.0)
         sample(system, k * h, 2 * k, k)
         if k % every == 0 or k == steps:
             record(system, k * h, 2 * k, o)

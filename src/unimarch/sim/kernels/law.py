@@ -175,7 +175,7 @@ def decoupling(c, s, xi, u, w):
     return c * u - xi * s * w, s * u + xi * c * w
 
 
-@compiled
+@inline
 def decoupling_inverse(c, s, xi, a):
     """Inputs ``[u, w] = A^{-1}(theta, xi) a`` that realise ``z'' = a`` (eq. 4); ``w`` is nan at ``xi = 0``."""
     w = (c * a[1] - s * a[0]) / xi

@@ -232,29 +232,24 @@ def graph_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
         ds[k, THETA] = w
 
 
-@inline
-def _stage_angles(system, s, stage, shift):
-    """cos, sin of every heading at a stage and where the stage's inputs go (stage 0: the recorded ones)."""
-    if stage == 0:
-        sincos_rows(s, system.cos0, system.sin0)
-        return system.cos0, system.sin0, system.inputs
-    shifted_sincos_rows(s, system.cos0, system.sin0, system.rk.deriv, shift, system.cos, system.sin)
-    return system.cos, system.sin, system.scratch
+# The field at t_k (stage 0: cos, sin of the headings afresh, the inputs kept as the recorded ones) and
+# at a later stage (cos, sin from t_k's, shifted; the inputs to scratch): two functions, not a branch on
+# the stage, so that no call site of rk4_loop inlines (and compiles) the other one's code.
 
 
 @inline
-def _graph_field(system, s, row, stage, shift):
-    cs, sn, inp = _stage_angles(system, s, stage, shift)
-    graph_field(
+def _field_start(system, s, row, stage, shift):
+    sincos_rows(s, system.cos0, system.sin0)
+    closed_loop_field(
         s,
         system.mode,
         system.formation,
         system.law,
         path_point(system.table, row),
-        cs,
-        sn,
+        system.cos0,
+        system.sin0,
         system.rk.deriv,
-        inp,
+        system.inputs,
         system.accel,
     )
 
@@ -262,14 +257,53 @@ def _graph_field(system, s, row, stage, shift):
 @inline
 def _field(system, s, row, stage, shift):
     deriv = system.rk.deriv
-    if stage == 0:
-        sincos_rows(s, system.cos0, system.sin0)
-        cs, sn, inp = system.cos0, system.sin0, system.inputs
-    else:
-        shifted_sincos_rows(s, system.cos0, system.sin0, deriv, shift, system.cos, system.sin)
-        cs, sn, inp = system.cos, system.sin, system.scratch
+    shifted_sincos_rows(s, system.cos0, system.sin0, deriv, shift, system.cos, system.sin)
     closed_loop_field(
-        s, system.mode, system.formation, system.law, path_point(system.table, row), cs, sn, deriv, inp, system.accel
+        s,
+        system.mode,
+        system.formation,
+        system.law,
+        path_point(system.table, row),
+        system.cos,
+        system.sin,
+        deriv,
+        system.scratch,
+        system.accel,
+    )
+
+
+@inline
+def _graph_field_start(system, s, row, stage, shift):
+    sincos_rows(s, system.cos0, system.sin0)
+    graph_field(
+        s,
+        system.mode,
+        system.formation,
+        system.law,
+        path_point(system.table, row),
+        system.cos0,
+        system.sin0,
+        system.rk.deriv,
+        system.inputs,
+        system.accel,
+    )
+
+
+@inline
+def _graph_field(system, s, row, stage, shift):
+    deriv = system.rk.deriv
+    shifted_sincos_rows(s, system.cos0, system.sin0, deriv, shift, system.cos, system.sin)
+    graph_field(
+        s,
+        system.mode,
+        system.formation,
+        system.law,
+        path_point(system.table, row),
+        system.cos,
+        system.sin,
+        deriv,
+        system.scratch,
+        system.accel,
     )
 
 
@@ -340,35 +374,34 @@ def _swept(system, s, exact, first):
     return rows_nearest_pair(s, system.sweep, system.out.run_metrics, system.body[CONTACT_DISTANCE], first, exact)
 
 
-@inline
-def _point(system, s, t, row, index, error, closest):
-    """Metric point ``index`` at ``t`` of state ``s`` with the held ``system.inputs``: the run's figures and
-    the peaks (:mod:`.metrics`), and the state and inputs where the metric samples are recorded.
-    ``error`` is the formation's (tree or graph), ``closest`` finds the closest pair: :func:`_all_pairs`, or
-    :func:`_swept` from :data:`.metrics.SWEEP_FROM` robots. Which one is the kernel's argument ``sweep``
-    (None or not), so each compiled specialisation holds one: a sweep behind a run-time branch in the
-    step loop, or behind a call, measured 2.8-3x the time of a paper-4.1 run (n = 3)."""
-    _sample_rest(system, s, t, index, error(system, s, row), closest)
+# Metric point ``index`` at ``t`` of state ``s`` with the held ``system.inputs``: the run's figures and the
+# peaks (:mod:`.metrics`), and the state and inputs where the metric samples are recorded. The error is the
+# formation's (tree or graph), the closest pair by :func:`_all_pairs`, or :func:`_swept` from
+# :data:`.metrics.SWEEP_FROM` robots. Which one is the kernel's argument ``sweep`` (None or not), so each
+# compiled specialisation holds one: a sweep behind a run-time branch in the step loop, or behind a call,
+# measured 2.8-3x the time of a paper-4.1 run (n = 3). Each form calls :func:`_sample_rest` directly (no
+# wrapper between): numba copies an inlined function's IR, with all it inlined, at every level it is
+# inlined through, so every level costs compile time.
 
 
 @inline
 def _sample_point(system, s, t, row, index):
-    _point(system, s, t, row, index, _tree_error, _all_pairs)
+    _sample_rest(system, s, t, index, _tree_error(system, s, row), _all_pairs)
 
 
 @inline
 def _sample_point_swept(system, s, t, row, index):
-    _point(system, s, t, row, index, _tree_error, _swept)
+    _sample_rest(system, s, t, index, _tree_error(system, s, row), _swept)
 
 
 @inline
 def _graph_sample_point(system, s, t, row, index):
-    _point(system, s, t, row, index, _graph_error, _all_pairs)
+    _sample_rest(system, s, t, index, _graph_error(system, s, row), _all_pairs)
 
 
 @inline
 def _graph_sample_point_swept(system, s, t, row, index):
-    _point(system, s, t, row, index, _graph_error, _swept)
+    _sample_rest(system, s, t, index, _graph_error(system, s, row), _swept)
 
 
 @inline
@@ -411,22 +444,26 @@ def _record_point(system, s, o):
 
 @inline
 def _sample(system, t, row, k):
-    _sample_point(system, system.rk.state, t, row, k)
+    s = system.rk.state
+    _sample_rest(system, s, t, k, _tree_error(system, s, row), _all_pairs)
 
 
 @inline
 def _sample_swept(system, t, row, k):
-    _sample_point_swept(system, system.rk.state, t, row, k)
+    s = system.rk.state
+    _sample_rest(system, s, t, k, _tree_error(system, s, row), _swept)
 
 
 @inline
 def _graph_sample(system, t, row, k):
-    _graph_sample_point(system, system.rk.state, t, row, k)
+    s = system.rk.state
+    _sample_rest(system, s, t, k, _graph_error(system, s, row), _all_pairs)
 
 
 @inline
 def _graph_sample_swept(system, t, row, k):
-    _graph_sample_point_swept(system, system.rk.state, t, row, k)
+    s = system.rk.state
+    _sample_rest(system, s, t, k, _graph_error(system, s, row), _swept)
 
 
 @inline
@@ -496,11 +533,12 @@ def rk4_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
     :func:`.metrics.sweep_flag` (None: the closest pair by all pairs)."""
     if sweep is None:  # a branch on an argument's type: numba compiles only the side taken
         system = _system(r, runs, law, formation, tables, recording, outcome, None)
-        if rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop):
+        if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _sample, _record, _stop):
             _finish(system)
     else:
         system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        if rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample_swept, _record, _stop):
+        swept = _sample_swept
+        if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, swept, _record, _stop):
             _finish(system)
 
 
@@ -556,10 +594,11 @@ def _sampled_loop(system, grid, field, sample_point):
 def sampled_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
     """The sampled-data loop (:func:`_sampled_loop`) for run ``r`` of a batch (``sweep``: as :func:`rk4_run`)."""
     if sweep is None:
-        _sampled_loop(_system(r, runs, law, formation, tables, recording, outcome, None), grid, _field, _sample_point)
+        system = _system(r, runs, law, formation, tables, recording, outcome, None)
+        _sampled_loop(system, grid, _field_start, _sample_point)
     else:
         system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        _sampled_loop(system, grid, _field, _sample_point_swept)
+        _sampled_loop(system, grid, _field_start, _sample_point_swept)
 
 
 @compiled
@@ -567,11 +606,15 @@ def graph_rk4_run(r, runs, law, formation, tables, grid, recording, outcome, swe
     """:func:`rk4_run` of a formation graph (``formation`` a :class:`.layout.GraphFormation`)."""
     if sweep is None:
         system = _system(r, runs, law, formation, tables, recording, outcome, None)
-        if rk4_loop(system, grid.h, grid.steps, grid.every, _graph_field, _rule16, _graph_sample, _record, _stop):
+        start = _graph_field_start  # one name a line: numba inlines an assigned function, not an unpacked one
+        sample = _graph_sample
+        if rk4_loop(system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, sample, _record, _stop):
             _finish(system)
     else:
         system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        if rk4_loop(system, grid.h, grid.steps, grid.every, _graph_field, _rule16, _graph_sample_swept, _record, _stop):
+        start = _graph_field_start
+        sample = _graph_sample_swept
+        if rk4_loop(system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, sample, _record, _stop):
             _finish(system)
 
 
@@ -580,10 +623,10 @@ def graph_sampled_run(r, runs, law, formation, tables, grid, recording, outcome,
     """:func:`sampled_run` of a formation graph (``formation`` a :class:`.layout.GraphFormation`)."""
     if sweep is None:
         system = _system(r, runs, law, formation, tables, recording, outcome, None)
-        _sampled_loop(system, grid, _graph_field, _graph_sample_point)
+        _sampled_loop(system, grid, _graph_field_start, _graph_sample_point)
     else:
         system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        _sampled_loop(system, grid, _graph_field, _graph_sample_point_swept)
+        _sampled_loop(system, grid, _graph_field_start, _graph_sample_point_swept)
 
 
 @compiled(parallel=True)

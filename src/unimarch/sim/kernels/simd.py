@@ -232,11 +232,13 @@ def _block_rk4(i, blocks, law, formation, tables, grid, outcome):
             log=outcome.log[i],
         ),
     )
-    rk4_loop(system, grid.h, grid.steps, grid.every, _field, _rule16, _sample, _record, _stop)
+    rk4_loop(system, grid.h, grid.steps, grid.every, _field, _field, _rule16, _sample, _record, _stop)
 
 
 @compiled(parallel=True)
 def rk4_blocks(blocks, law, formation, tables, grid, outcome):
     """RK4, metrics only, for ``NB`` blocks of ``B`` runs in parallel (see :func:`unimarch.sim.batch.run_batch`)."""
     for i in prange(blocks.x0.shape[0]):
-        _block_rk4(i, blocks, law, formation, tables, grid, outcome)
+        # as int64: numba types the loop body with an int64 index and lowers it with prange's unsigned one;
+        # passing the index as it comes compiled _block_rk4 twice (uint64 and int64)
+        _block_rk4(np.int64(i), blocks, law, formation, tables, grid, outcome)
