@@ -144,3 +144,26 @@ def test_importing_the_kernel_modules_compiles_nothing():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     dispatchers, compiled = map(int, out.stdout.split())
     assert dispatchers > 20 and compiled == 0
+
+
+def test_prange_loops_pass_their_index_to_callees_as_int64():
+    """numba types a ``prange`` loop's body with an int64 index and lowers it with an unsigned one, so a
+    compiled callee given the index as it comes compiles twice (uint64 and int64: ``_block_rk4`` did, a third
+    of ``rk4_blocks``' compile time). Every call in a prange loop of the kernels takes ``np.int64(index)``."""
+    loops = 0
+    for path in KERNELS.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not (isinstance(node, ast.For) and isinstance(node.iter, ast.Call)):
+                continue
+            if getattr(node.iter.func, "id", None) != "prange":
+                continue
+            loops += 1
+            index = node.target.id
+            for call in (n for n in ast.walk(node) if isinstance(n, ast.Call)):
+                if ast.unparse(call.func) == "np.int64":
+                    continue
+                for arg in call.args:
+                    assert not (isinstance(arg, ast.Name) and arg.id == index), (
+                        f"{path.name}:{call.lineno}: pass np.int64({index})"
+                    )
+    assert loops >= 3  # rk4_batch, sampled_batch, rk4_blocks
