@@ -276,6 +276,10 @@ COMPILE_CASES = {
                       "kernel='scalar')"),
     "rk4_blocks": "run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='rk4', t_final=0.1, kernel='simd')",
     "robot_lanes_rk4": "run_batch([c], [p], x[None], method='rk4', t_final=0.1, kernel='lanes')",
+    "graph_rk4_run": ("g = load_preset('graph-5'); run_batch([g.controller], [g.path], g.initial_state[None], "
+                      "method='rk4', t_final=0.1, kernel='scalar')"),
+    "graph_sampled_run": ("g = load_preset('graph-5'); run_batch([g.controller], [g.path], g.initial_state[None], "
+                          "method='sampled', t_final=0.1, kernel='scalar')"),
 }
 
 
