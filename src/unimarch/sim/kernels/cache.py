@@ -60,20 +60,22 @@ _LOCK = threading.Lock()
 _TOP_PACKAGE = __package__.split(".")[0] + "."
 
 #: The kernels a run calls first, what each computes and about how many seconds it takes to compile into an
-#: empty cache (2-core shared VM, numba 0.68, CPU seconds of the compile, rounded; docs/performance.md). A
-#: kernel's compiled callees compile with it; a run needs one of these (a sweep: one per method and family).
+#: empty cache (2-core shared VM, numba 0.68, CPU seconds of the compile, rounded; docs/performance.md, "Issue
+#: 23, third session"). A kernel's compiled callees compile with it; a run needs one of these (a sweep: one per
+#: method and family).
 ENTRY_KERNELS = {
+    # not measured again: run.py --compile builds this right-hand side without calling it (0.3 s)
     "closed_loop_rhs": ("the continuous method's right-hand side", 3),
-    "rk4_run": ("the RK4 method", 13),
-    "sampled_run": ("the sampled-data method", 10),
-    # the batches compile rk4_run / sampled_run once (an int64 index) plus their prange wrapper, and the robot
-    # lanes one field call site (rk4_loop_compact): estimated from compile CPU ratios measured at load 10-36
-    # (rk4_batch 80.5 against rk4_run 33.8 CPU-s before; robot_lanes_rk4 21.6 against 48.3 CPU-s), not
-    # measured on a quiet machine
-    "rk4_batch": ("parallel RK4 runs", 18),
-    "sampled_batch": ("parallel sampled-data runs", 15),
-    "rk4_blocks": ("SIMD blocks of RK4 runs", 28),
-    "robot_lanes_rk4": ("RK4 runs of a large formation", 15),
+    # `python benchmarks/run.py --compile`, 2026-12-25 04:04-04:09, load average 4.4-6.0 (main in the same
+    # session, load 5.4-10.6: 20, 19, 29, 26, 39, 15 in this order; side by side, rk4_run 12.5 against 23.6
+    # and rk4_blocks 23.6 against 40.0)
+    "rk4_run": ("the RK4 method", 12),
+    "sampled_run": ("the sampled-data method", 15),
+    # the batches compile rk4_run / sampled_run once (an int64 index) plus their prange wrapper
+    "rk4_batch": ("parallel RK4 runs", 17),
+    "sampled_batch": ("parallel sampled-data runs", 23),
+    "rk4_blocks": ("SIMD blocks of RK4 runs", 25),
+    "robot_lanes_rk4": ("RK4 runs of a large formation", 12),
     # graph_rk4_run measured on a heavily loaded machine (load ~30 on 2 cores, CPU seconds; likely less when
     # quiet); graph_sampled_run not measured, taken alike
     "graph_rk4_run": ("the RK4 method on a formation graph", 40),

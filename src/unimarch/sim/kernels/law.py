@@ -55,6 +55,8 @@ __all__ = [
     "marching_acceleration",
     "eta4_inputs",
     "robot_inputs",
+    "marching_acceleration_call",
+    "robot_inputs_call",
     "next_mode",
     "out_of_bound",
     "first_robot_out",
@@ -150,7 +152,7 @@ def lane_gains(g, b):
     return LawGains(g[K0, b], g[K1, b], g[C0, b], g[C1, b], g[Q0, b])
 
 
-@compiled
+@inline
 def wrap_angle(angle):
     """``pi - mod(pi - angle, 2 pi)`` in (-pi, pi], equal to the bit to :func:`unimarch.model.switching.wrap_angle`.
 
@@ -169,7 +171,7 @@ def wrap_angle(angle):
     return math.pi - (r1 if r < 0.0 else r)
 
 
-@compiled
+@inline
 def decoupling(c, s, xi, u, w):
     """Output acceleration ``z'' = A(theta, xi) [u, w]`` (eq. 4); ``c, s`` = cos, sin theta."""
     return c * u - xi * s * w, s * u + xi * c * w
@@ -182,12 +184,12 @@ def decoupling_inverse(c, s, xi, a):
     return c * a[0] + s * a[1], (w if xi != 0.0 else np.nan)
 
 
-@compiled
+@inline
 def _bracket(base, v, ref, e, gain_v, gain_p):
     return base - gain_v * (v - ref) - gain_p * e
 
 
-@compiled
+@inline
 def marching_acceleration(law, leader, z, v, zp, vp, ap, offset, pt, gains):
     """``z''`` demanded by the marching laws (7)-(9) (:func:`unimarch.model.laws.leader_acceleration`, ...).
 
@@ -212,7 +214,7 @@ def marching_acceleration(law, leader, z, v, zp, vp, ap, offset, pt, gains):
     return (_bracket(base_x, v[0], ref_x, ex, gain_v, gain_p), _bracket(base_y, v[1], ref_y, ey, gain_v, gain_p))
 
 
-@compiled
+@inline
 def eta4_inputs(xi, theta, pt, q0, raw):
     """Eq. (15): ``[u, w] = ff - q0 (h - h_d)``, the heading error wrapped unless ``raw``.
 
@@ -223,7 +225,7 @@ def eta4_inputs(xi, theta, pt, q0, raw):
     return pt.ff_xi - q0 * (xi - pt.xi_d), pt.ff_theta - q0 * e
 
 
-@compiled
+@inline
 def robot_inputs(mode, c, s, xi, theta, a, pt, q0, raw):
     """The robot's inputs ``(u, w)`` and realised ``z''`` under its mode: the marching law ``A^{-1} a``, or eta4."""
     if mode == ETA4:
@@ -234,7 +236,7 @@ def robot_inputs(mode, c, s, xi, theta, a, pt, q0, raw):
     return u, w, a[0], a[1]
 
 
-@compiled
+@inline
 def next_mode(mode, xi, delta, delta_exit):
     """Rule (16) with hysteresis: enter eta4 where ``|xi| < delta``, leave where ``|xi| >= delta_exit``."""
     speed = abs(xi)
@@ -243,7 +245,7 @@ def next_mode(mode, xi, delta, delta_exit):
     return ETA4 if enter else (MARCHING if leave else mode)
 
 
-@compiled
+@inline
 def out_of_bound(value):
     """1 where a state component is non-finite or at or beyond the divergence bound, else 0."""
     return 0 if abs(value) < BOUND else 1
@@ -259,3 +261,12 @@ def first_robot_out(state):
         if out:
             return k
     return -1
+
+
+# The marching law and the inputs once more as compiled functions (numba compiles each once per argument
+# types, with the pieces above inlined into it, and LLVM inlines it into its caller): for the scalar kernels'
+# field, which RK4 calls at four stages, where numba-IR inlining copied, typed and lowered these pieces at
+# every call site (rk4_run compiled in 0.53x the CPU time with these). The SIMD blocks, the robot lanes and
+# the agent keep the @inline forms: compiled, a batch of SIMD blocks measured 1.1-1.3x main's CPU time.
+marching_acceleration_call = compiled(marching_acceleration.py_func)
+robot_inputs_call = compiled(robot_inputs.py_func)
