@@ -66,20 +66,18 @@ _TOP_PACKAGE = __package__.split(".")[0] + "."
 ENTRY_KERNELS = {
     # not measured again: run.py --compile builds this right-hand side without calling it (0.3 s)
     "closed_loop_rhs": ("the continuous method's right-hand side", 3),
-    # `python benchmarks/run.py --compile`, 2026-12-25 04:04-04:09, load average 4.4-6.0 (main in the same
-    # session, load 5.4-10.6: 20, 19, 29, 26, 39, 15 in this order; side by side, rk4_run 12.5 against 23.6
-    # and rk4_blocks 23.6 against 40.0)
-    "rk4_run": ("the RK4 method", 12),
-    "sampled_run": ("the sampled-data method", 15),
+    # `python benchmarks/run.py --compile`, 2026-12-25 04:31-04:36, load average 2.9-4.8 (main, 03:13-03:27,
+    # load 5.4-10.6: 20, 19, 29, 26, 39, 15 in this order; side by side at load 5-6, rk4_run 23.6 against
+    # 12.5 and rk4_blocks 40.0 against 23.6 for an intermediate version of these sources)
+    "rk4_run": ("the RK4 method", 11),
+    "sampled_run": ("the sampled-data method", 14),
     # the batches compile rk4_run / sampled_run once (an int64 index) plus their prange wrapper
-    "rk4_batch": ("parallel RK4 runs", 17),
-    "sampled_batch": ("parallel sampled-data runs", 23),
-    "rk4_blocks": ("SIMD blocks of RK4 runs", 25),
-    "robot_lanes_rk4": ("RK4 runs of a large formation", 12),
-    # graph_rk4_run measured on a heavily loaded machine (load ~30 on 2 cores, CPU seconds; likely less when
-    # quiet); graph_sampled_run not measured, taken alike
-    "graph_rk4_run": ("the RK4 method on a formation graph", 40),
-    "graph_sampled_run": ("the sampled-data method on a formation graph", 40),
+    "rk4_batch": ("parallel RK4 runs", 16),
+    "sampled_batch": ("parallel sampled-data runs", 21),
+    "rk4_blocks": ("SIMD blocks of RK4 runs", 22),
+    "robot_lanes_rk4": ("RK4 runs of a large formation", 16),
+    "graph_rk4_run": ("the RK4 method on a formation graph", 14),
+    "graph_sampled_run": ("the sampled-data method on a formation graph", 20),
     # the live controller's, compiled during its warm-up, before it reports ready (about 6 s wall for both)
     "hosted_laws": ("the live controller's laws", 5),
     "hosted_modes": ("the live controller's rule (16)", 1),

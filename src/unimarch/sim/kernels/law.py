@@ -4,7 +4,9 @@ Each piece is a scalar function of one robot (``@inline``: numba copies it into 
 typing, so it costs no call and a loop over robots or runs that calls it still vectorises). They compute
 what :mod:`unimarch.model.laws` and :mod:`unimarch.model.switching` compute over arrays, with the same
 floating-point operations in the same order, so the kernels agree with the numpy reference to rounding.
-Pairs such as a position or a velocity are tuples ``(x, y)``.
+Pairs such as a position or a velocity are tuples ``(x, y)``. The scalar kernels' field calls
+:data:`marching_acceleration_call` and :data:`robot_inputs_call` instead: the same functions compiled once
+(LLVM inlines them), which spares numba copying them into each of RK4's four stages (compile time).
 """
 
 from __future__ import annotations
