@@ -63,6 +63,8 @@ SHAPES = ("line", "column", "wedge", "triangle")
 #: ahead on the other arm, a braced V); ``ahead+leader`` also the leader (predecessor-leader following);
 #: ``both-sides`` also the robot behind (a bidirectional platoon: directed 2-cycles).
 NEIGHBOUR_PATTERNS = ("ahead", "two-ahead", "ahead+leader", "both-sides")
+#: up to this many robots :meth:`Formation.desired_positions` of recorded arrays goes robot by robot
+_SLICED_ROBOTS = 64
 
 
 class Formation:
@@ -564,6 +566,8 @@ class Formation:
         z = np.asarray(z, dtype=float)
         t = self.table
         wn = t.normalised
+        if self.n <= _SLICED_ROBOTS and z.ndim > 2:
+            return self._desired_sliced(z, m)
         target = np.take(z, t.index[:, 0], axis=-2)  # a copy; take + in-place ops: ~6x fancy indexing
         target += t.offset[:, 0]
         target *= wn[:, 0, None]
@@ -572,6 +576,27 @@ class Formation:
             term += t.offset[:, d]
             term *= wn[:, d, None]
             target += term
+        target[..., self.leader, :] = m
+        return target
+
+    def _desired_sliced(self, z: np.ndarray, m) -> np.ndarray:
+        """:meth:`desired_positions` robot by robot (a slice each: about half the time of ``np.take`` along
+        the robot axis of a recorded run; the same operations on every element, so the same floats; a
+        multiplication by a weight of exactly 1.0, a tree's, is left out, which changes no bit)."""
+        t = self.table
+        wn, index, offset = t.normalised, t.index, t.offset
+        target = np.empty(z.shape[:-2] + (self.n, 2))
+        for k in range(self.n):
+            if k == self.leader:
+                continue
+            out = target[..., k, :]
+            np.add(z[..., index[k, 0], :], offset[k, 0], out=out)
+            if wn[k, 0] != 1.0:
+                out *= wn[k, 0]
+            for d in range(1, index.shape[1]):
+                term = z[..., index[k, d], :] + offset[k, d]
+                term *= wn[k, d]
+                out += term
         target[..., self.leader, :] = m
         return target
 

@@ -843,8 +843,8 @@ def simulate_engine(controller, path, x0, settings: SimulationSettings | None = 
         t = float(grid.switch_time(int(step)))
         switches.append(SwitchEvent(t, int(robot), int(mode[robot]), int(new)))
         mode[robot] = new
-    # m, m', m'' at output_t; a copy: the table is shared by the cache of later runs
-    path_terms = grid.output_table(batch.path_table)[:, M_X : DDM_Y + 1].reshape(-1, 3, 2).copy()
+    # m, m', m'' at output_t; a copy (one: the rows are strided): the table is shared by the cache of later runs
+    path_terms = np.array(grid.output_table(batch.path_table)[:, M_X : DDM_Y + 1], order="C").reshape(-1, 3, 2)
     metric_t = grid.metric_t()
     # the kernel's own figures at its metric points: the same as MetricSamples.of would compute from them
     figures, pairs, inputs = batch.sample_figures[0], batch.sample_pairs[0], batch.sample_inputs[0]

@@ -74,8 +74,39 @@ def _eigenvalues(gains) -> list[complex]:
     return lam
 
 
+#: the bounds of gains already asked about (a bisection of ~0.5 ms per call; sweeps ask the same again)
+_BOUNDS: dict = {}
+_BOUNDS_MAX = 64
+
+
+def _gain_key(gains):
+    """A hashable key of the design gains (None for a baseline law's own rates, which are not cached)."""
+    if hasattr(gains, "eigenvalues"):
+        return None
+    return (float(gains.k0), float(gains.k1), float(gains.c0), float(gains.c1), float(gains.q0))
+
+
+def _cached(kind: str, gains, compute) -> float:
+    """``compute(gains)`` memoised on ``(kind, gains)``: the bisections are deterministic, the answer the same."""
+    key = _gain_key(gains)
+    if key is None:
+        return compute(gains)
+    key = (kind, key)
+    got = _BOUNDS.get(key)
+    if got is None:
+        if len(_BOUNDS) >= _BOUNDS_MAX:
+            _BOUNDS.pop(next(iter(_BOUNDS)))
+        got = _BOUNDS[key] = compute(gains)
+    return got
+
+
 def rk4_stable_step(gains) -> float:
     """The largest RK4 step (s) stable for every eigenvalue of the error dynamics (inf if none is stable)."""
+    return _cached("rk4", gains, _rk4_bisect)
+
+
+def _rk4_bisect(gains) -> float:
+    """:func:`rk4_stable_step` computed (bisection on every eigenvalue)."""
     bound = math.inf
     for lam in _eigenvalues(gains):
         if lam.real >= 0:
@@ -97,6 +128,11 @@ def _sampled_radius(b: float, a: float, period: float) -> float:
 
 def sampled_stable_period(gains) -> float:
     """The largest control period (s) for which the linearised sampled loop is stable (bisection)."""
+    return _cached("sampled", gains, _sampled_bisect)
+
+
+def _sampled_bisect(gains) -> float:
+    """:func:`sampled_stable_period` computed (bisection)."""
     if hasattr(gains, "eigenvalues"):  # first-order rates lam with the input held: |1 + lam T| < 1
         return min((2.0 / -lam.real for lam in gains.eigenvalues() if lam.real < 0), default=math.inf)
 
