@@ -335,8 +335,12 @@ def bench_sweep_memory(results: list) -> None:
     )
 
 
-def _process(cmd, env=None) -> None:
+def _process(cmd, env=None) -> float:
+    """Run ``cmd``; its CPU seconds (user + system of the process and the children it waited for)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, **(env or {})})
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def bench_cli(results: list, repeats: int = 5) -> None:
@@ -364,6 +368,7 @@ def bench_cli(results: list, repeats: int = 5) -> None:
             ("  baseline: numpy, scipy.integrate, numba call, pyplot", [py, f"{tmp}/floor.py"],
              {"NUMBA_CACHE_DIR": f"{tmp}/floor"}, None),
             ("  baseline: same run, figures drawn serially", run, {"UNIMARCH_FIGURE_WORKERS": "0"}, None),
+            ("  baseline: same run, two figure workers", run, {"UNIMARCH_FIGURE_WORKERS": "2"}, None),
             ("  baseline: same run, --no-plots", [*run, "--no-plots"], {}, None),
             ("unimarch run, rk4 (figures)", [*run, *rk4], {}, 1.5),
             ("unimarch run --no-plots, rk4", [*run, *rk4, "--no-plots"], {}, None),
@@ -371,20 +376,25 @@ def bench_cli(results: list, repeats: int = 5) -> None:
         for _, cmd, env, _ in cases:  # warm-up: caches (kernels, fonts), page cache
             _process(cmd, env)
         times: list[list[float]] = [[] for _ in cases]
+        cpus: list[list[float]] = [[] for _ in cases]
         for _ in range(repeats):
             for k, (_, cmd, env, _) in enumerate(cases):
                 t0 = time.perf_counter()
-                _process(cmd, env)
+                cpus[k].append(_process(cmd, env))
                 times[k].append(time.perf_counter() - t0)
-    for (label, _, _, target), all_times in zip(cases, times, strict=True):
+    for (label, _, _, target), all_times, all_cpu in zip(cases, times, cpus, strict=True):
         t = statistics.median(all_times)
         results.append(
             {
                 "case": f"{label}: process, warm",
                 "seconds": t,
                 "all_seconds": all_times,
+                "cpu_seconds": statistics.median(all_cpu),
+                "all_cpu_seconds": all_cpu,
+                "load_average": os.getloadavg(),
                 # per round (the cases of a round ran within seconds of each other), then the median
                 "default_run_over_this": statistics.median(d / x for d, x in zip(times[0], all_times, strict=True)),
+                "default_run_over_this_cpu": statistics.median(d / x for d, x in zip(cpus[0], all_cpu, strict=True)),
                 "target": f"<= {target} s" if target else "baseline",
                 "met": t <= target if target else None,
             }
@@ -486,6 +496,8 @@ def main() -> int:
         target = _write(name, results, _info(load_before))
         for r in results:
             ratio = f"  (default run = {r['default_run_over_this']:.2f} x this)" if "default_run_over_this" in r else ""
+            if "default_run_over_this_cpu" in r:
+                ratio += f"  CPU {r['cpu_seconds']:.3f} s (default run = {r['default_run_over_this_cpu']:.2f} x this)"
             print(f"{r['case']:<72} {r['seconds']:>8.3f} s  {r['target']}{ratio}")
         print(f"load average before {load_before}, after {os.getloadavg()}; wrote {target}")
         return 0

@@ -29,6 +29,7 @@ __all__ = [
     "run_figures",
     "save_figure",
     "warm_up",
+    "BUSY_FREE_CORES",
     "write_figures",
     "write_run_figures",
 ]
@@ -149,8 +150,9 @@ def write_figures(
 
     The figures are shared out by :func:`balanced_groups` (``costs``: seconds or any relative measure per
     stem; default equal) among ``processes`` processes: this one and ``processes - 1`` forked from it
-    after matplotlib is imported (default: as :class:`FigureWorkers`, 2 on two or more cores,
-    ``UNIMARCH_FIGURE_WORKERS``); serially here with 0 or 1, or where ``fork`` is unavailable."""
+    after matplotlib is imported (default: as :class:`FigureWorkers`, 2 on two or more cores with
+    :data:`BUSY_FREE_CORES` free, ``UNIMARCH_FIGURE_WORKERS``); serially here with 0 or 1, or where ``fork``
+    is unavailable."""
     ways = _worker_count() if processes is None else int(processes)
     if ways < 2 or not hasattr(os, "fork"):
         return {stem: save_figure(make(), directory, stem, formats) for stem, make in makers.items()}
@@ -273,10 +275,11 @@ class FigureWorkers:
     its caches while the caller simulates; :meth:`write_run_figures` hands it the result, and it forks
     into ``processes`` drawing processes (largest figures first, dealt in turn) and waits for all of them.
     Processes are forked (POSIX ``fork``), so nothing is imported twice; where ``fork`` is unavailable,
-    on one core, or with ``UNIMARCH_FIGURE_WORKERS=0``, ``parallel`` is False and figures are drawn in
-    the calling process. Files are written by the workers into the caller's directory, each atomically
-    (temporary file + rename), so a directory made by :func:`unimarch.study.output.atomic_directory` is complete
-    when it is renamed into place.
+    on one core, when the load average leaves less than :data:`BUSY_FREE_CORES` of a core free (unless
+    ``UNIMARCH_FIGURE_WORKERS`` sets the count), or with ``UNIMARCH_FIGURE_WORKERS=0``, ``parallel`` is
+    False and figures are drawn in the calling process. Files are written by the workers into the caller's
+    directory, each atomically (temporary file + rename), so a directory made by
+    :func:`unimarch.study.output.atomic_directory` is complete when it is renamed into place.
     """
 
     def __init__(self, processes: int | None = None, *, formats: Sequence[str] = DEFAULT_FORMATS):
@@ -337,4 +340,19 @@ def _worker_count() -> int:
     if env.isdigit():  # drawing processes; 0 draws in the calling process
         return int(env)
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return 2 if cores >= 2 else 0
+    return 2 if cores >= 2 and _free_cores(cores) >= BUSY_FREE_CORES else 0
+
+
+#: drawing processes are forked only when the 1-minute load average leaves at least this much of a core
+#: free: on a loaded machine they find no free core and cost more than they save (docs/performance.md:
+#: serial drawing was 0.91x the CPU seconds and 0.92x the wall time of the workers at load 9 on 2 cores;
+#: at load 1.4 the workers saved 20 % of the wall time)
+BUSY_FREE_CORES = 0.5
+
+
+def _free_cores(cores: int) -> float:
+    """Cores the 1-minute load average leaves free (``cores`` where the platform has no load average)."""
+    try:
+        return cores - os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return float(cores)
