@@ -23,7 +23,9 @@ interval), which the command line prints.
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -74,30 +76,26 @@ def _eigenvalues(gains) -> list[complex]:
     return lam
 
 
-#: the bounds of gains already asked about (a bisection of ~0.5 ms per call; sweeps ask the same again)
-_BOUNDS: dict = {}
-_BOUNDS_MAX = 64
-
-
-def _gain_key(gains):
-    """A hashable key of the design gains (None for a baseline law's own rates, which are not cached)."""
+def _design_gains(gains):
+    """The design gains as a hashable namespace (None for a baseline law's own rates, which are not cached)."""
     if hasattr(gains, "eigenvalues"):
         return None
-    return (float(gains.k0), float(gains.k1), float(gains.c0), float(gains.c1), float(gains.q0))
+    return _Gains5(float(gains.k0), float(gains.k1), float(gains.c0), float(gains.c1), float(gains.q0))
+
+
+class _Gains5(NamedTuple):
+    k0: float
+    k1: float
+    c0: float
+    c1: float
+    q0: float
 
 
 def _cached(kind: str, gains, compute) -> float:
-    """``compute(gains)`` memoised on ``(kind, gains)``: the bisections are deterministic, the answer the same."""
-    key = _gain_key(gains)
-    if key is None:
-        return compute(gains)
-    key = (kind, key)
-    got = _BOUNDS.get(key)
-    if got is None:
-        if len(_BOUNDS) >= _BOUNDS_MAX:
-            _BOUNDS.pop(next(iter(_BOUNDS)))
-        got = _BOUNDS[key] = compute(gains)
-    return got
+    """``compute(gains)`` memoised on the design gains (the bisections, ~0.5 ms a call, are deterministic;
+    sweeps ask the same again); ``functools.lru_cache`` keeps it bounded and thread-safe."""
+    key = _design_gains(gains)
+    return compute(gains) if key is None else _BOUND[kind](key)
 
 
 def rk4_stable_step(gains) -> float:
@@ -149,6 +147,12 @@ def _sampled_bisect(gains) -> float:
         mid = (lo + hi) / 2
         lo, hi = (mid, hi) if stable(mid) else (lo, mid)
     return lo
+
+
+_BOUND = {
+    "rk4": functools.lru_cache(maxsize=64)(lambda g: _rk4_bisect(g)),
+    "sampled": functools.lru_cache(maxsize=64)(lambda g: _sampled_bisect(g)),
+}
 
 
 def _positive_gains(gains) -> bool:
