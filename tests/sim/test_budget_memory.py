@@ -105,6 +105,22 @@ print(json.dumps({{"T": int(r.t.size), "K": int(r.samples.t.size), "peak": peak}
 """
 
 
+def _measure_peak(n: int, sim: dict, env: dict | None = None) -> dict:
+    """A run, its metrics and its data files in a fresh process (no pytest or hypothesis loaded)."""
+    import inspect
+
+    code = _MEASURE.format(line=inspect.getsource(_line), n=n, sim=sim)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _estimate(n: int, sim: dict, **kwargs) -> tuple:
+    s = _line(n, **sim).simulation
+    points = run_points(s.method, s.t_final, dt=s.dt, output_dt=s.output_dt, control_period=s.control_period)
+    return estimate_run_bytes(n, *points, compiled=sim["engine"] == "numba", **kwargs), points, s
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "n, sim",
@@ -118,19 +134,32 @@ print(json.dumps({{"T": int(r.t.size), "K": int(r.samples.t.size), "peak": peak}
     ids=["3-rk4", "100-rk4", "300-sampled", "1000-rk4", "300-rk4-numpy"],
 )
 def test_memory_estimate_covers_the_measured_peak_within_2x(n, sim):
-    """A run, its metrics and its data files in a fresh process: peak RSS <= estimate <= 2 x peak."""
-    import inspect
+    """Peak RSS <= estimate <= 2 x peak with the kernels cached (the first of two processes may compile
+    them, or find them cached by an earlier test: it is held only under the estimate with the compiler)."""
+    first = _measure_peak(n, sim)
+    warm = _measure_peak(n, sim)  # the first process cached this run's kernels
+    estimate, points, s = _estimate(n, sim)
+    cached, _, _ = _estimate(n, sim, compiling=False)
+    assert (warm["T"], warm["K"]) == (points[0] - (s.method == "rk4"), points[1]) or warm["T"] <= points[0]
+    print(
+        f"n = {n}, {sim}: peak {first['peak'] / 1e6:.0f} then {warm['peak'] / 1e6:.0f} MB, estimate "
+        f"{estimate / 1e6:.0f} MB, cached kernels {cached / 1e6:.0f} MB"
+    )
+    assert first["peak"] <= estimate and warm["peak"] <= estimate, (first, warm, estimate)
+    assert warm["peak"] <= cached <= 2 * warm["peak"], (warm, cached)
 
-    code = _MEASURE.format(line=inspect.getsource(_line), n=n, sim=sim)  # no pytest or hypothesis loaded
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-2000:]
-    got = json.loads(done.stdout.strip().splitlines()[-1])
-    s = _line(n, **sim).simulation
-    points = run_points(s.method, s.t_final, dt=s.dt, output_dt=s.output_dt, control_period=s.control_period)
-    assert (got["T"], got["K"]) == (points[0] - (s.method == "rk4"), points[1]) or got["T"] <= points[0]
-    estimate = estimate_run_bytes(n, *points, compiled=sim["engine"] == "numba")
-    print(f"n = {n}, {sim}: peak {got['peak'] / 1e6:.0f} MB, estimate {estimate / 1e6:.0f} MB")
-    assert got["peak"] <= estimate <= 2 * got["peak"], (got, estimate)
+
+@pytest.mark.slow
+def test_memory_estimate_covers_numba_compiling_the_kernels(tmp_path):
+    """With an empty kernel cache (its own NUMBA_CACHE_DIR): peak RSS <= estimate <= 2 x peak. The case
+    whose compile took the most memory when the estimate was measured (a formation of 24 robots or more)."""
+    import os
+
+    n, sim = 100, {"method": "rk4", "t_final": 1.0, "engine": "numba"}
+    cold = _measure_peak(n, sim, env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)})
+    estimate, _, _ = _estimate(n, sim)
+    print(f"n = {n}, {sim}, empty kernel cache: peak {cold['peak'] / 1e6:.0f} MB, estimate {estimate / 1e6:.0f} MB")
+    assert cold["peak"] <= estimate <= 2 * cold["peak"], (cold, estimate)
 
 
 def test_a_run_that_writes_hundreds_of_megabytes_says_so_before_it_starts():

@@ -11,11 +11,13 @@
 
 The memory estimate (:func:`estimate_run_bytes`) is of the peak resident size of the whole process that
 simulates a run, computes its metrics and writes its data files: the interpreter with the libraries the
-engine loads (numba's compiler on a first run included), the kernels' recording (states and inputs at every
-output and metric point), the result's desired positions and errors, the metric samples, the metrics'
-temporaries and the rows of ``timeseries.csv`` being formatted. Its coefficients were measured (peak RSS,
-n = 3 ... 1000 robots, ``tests/sim/test_budget_memory.py`` holds the estimate above the measurement and within
-2x of it). :func:`estimate_output_bytes` is what the data files will take on disk.
+engine loads, numba compiling the kernels on a cache miss (:data:`COMPILE_BYTES`, counted unless told
+otherwise), the kernels' recording (states and inputs at every output and metric point), the result's
+desired positions and errors, the metric samples, the metrics' temporaries and the rows of
+``timeseries.csv`` being formatted. Its coefficients were measured (peak RSS, n = 3 ... 1000 robots;
+``tests/sim/test_budget_memory.py`` holds the estimate above the measured peak and within 2x of it, with
+the kernels cached and with an empty kernel cache). :func:`estimate_output_bytes` is what the data files
+will take on disk.
 
 It returns notes for settings that were adjusted (a step that does not divide the horizon or the output
 interval), which the command line prints.
@@ -39,14 +41,18 @@ __all__ = [
     "sampled_stable_period",
     "run_points",
     "estimate_run_bytes",
+    "COMPILE_BYTES",
     "estimate_output_bytes",
     "format_bytes",
     "check_memory",
 ]
 
 # Peak resident bytes, measured (see the module docstring), with about 10 % margin:
-#: the interpreter with numpy, scipy, numba and the package, plus numba's compiler on a cache miss (~150 MB)
-_BASE_COMPILED = 380e6
+#: the interpreter with numpy, scipy, numba and the package, the kernels loaded from the cache (165-175 MB)
+_BASE_COMPILED = 190e6
+#: numba compiling the kernels a run calls, on a cache miss: measured +173 MB for the paper's 3 robots, +337 to
+#: +357 MB where the kernels of 24 robots or more compile (tests/sim/test_budget_memory.py, 2026-12-25)
+COMPILE_BYTES = 400e6
 #: the interpreter with numpy and scipy only (the numpy engine)
 _BASE_NUMPY = 70e6
 #: per robot and output point: states 4 + inputs 2 + desired 2 + errors 2 floats and a mode byte (81), the
@@ -168,7 +174,9 @@ def format_bytes(n: float) -> str:
     return f"{n / 1e3:.3g} kB"
 
 
-def estimate_run_bytes(n: int, output_points: int, metric_points: int, *, compiled: bool = True) -> float:
+def estimate_run_bytes(
+    n: int, output_points: int, metric_points: int, *, compiled: bool = True, compiling: bool = True
+) -> float:
     """Peak resident memory (bytes) of a process that simulates a run, computes its metrics and writes its
     data files (module docstring).
 
@@ -182,6 +190,10 @@ def estimate_run_bytes(n: int, output_points: int, metric_points: int, *, compil
         The method's own metric points (:class:`~unimarch.sim.result.MetricSamples`).
     compiled : bool
         The compiled engine (numba loaded) rather than the numpy reference.
+    compiling : bool
+        With the compiled engine, count numba compiling the kernels (:data:`COMPILE_BYTES`): the default,
+        because whether the kernel cache holds a run's kernels is known only when they are called. False
+        for a process whose kernels are cached (a warm run's peak is about half a cold one's at small n).
 
     Returns
     -------
@@ -191,7 +203,7 @@ def estimate_run_bytes(n: int, output_points: int, metric_points: int, *, compil
     kind = "compiled" if compiled else "numpy"
     rows = min(output_points * n, _CSV_ROWS)
     return (
-        (_BASE_COMPILED if compiled else _BASE_NUMPY)
+        ((_BASE_COMPILED + (COMPILE_BYTES if compiling else 0.0)) if compiled else _BASE_NUMPY)
         + rows * _BYTES_PER_CSV_ROW
         + output_points * (n * _BYTES_PER_OUTPUT[kind] + 6 * 8)
         + metric_points * (n * _BYTES_PER_METRIC[kind] + 6 * 8)
