@@ -11,11 +11,13 @@
 
 The memory estimate (:func:`estimate_run_bytes`) is of the peak resident size of the whole process that
 simulates a run, computes its metrics and writes its data files: the interpreter with the libraries the
-engine loads (numba's compiler on a first run included), the kernels' recording (states and inputs at every
-output and metric point), the result's desired positions and errors, the metric samples, the metrics'
-temporaries and the rows of ``timeseries.csv`` being formatted. Its coefficients were measured (peak RSS,
-n = 3 ... 1000 robots, ``tests/sim/test_budget_memory.py`` holds the estimate above the measurement and within
-2x of it). :func:`estimate_output_bytes` is what the data files will take on disk.
+engine loads, numba compiling the kernels on a cache miss (:data:`COMPILE_BYTES`, counted unless told
+otherwise), the kernels' recording (states and inputs at every output and metric point), the result's
+desired positions and errors, the metric samples, the metrics' temporaries and the rows of
+``timeseries.csv`` being formatted. Its coefficients were measured (peak RSS, n = 3 ... 1000 robots;
+``tests/sim/test_budget_memory.py`` holds the estimate above the measured peak and within 2x of it, with
+the kernels cached and with an empty kernel cache). :func:`estimate_output_bytes` is what the data files
+will take on disk.
 
 It returns notes for settings that were adjusted (a step that does not divide the horizon or the output
 interval), which the command line prints.
@@ -23,7 +25,9 @@ interval), which the command line prints.
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -37,14 +41,18 @@ __all__ = [
     "sampled_stable_period",
     "run_points",
     "estimate_run_bytes",
+    "COMPILE_BYTES",
     "estimate_output_bytes",
     "format_bytes",
     "check_memory",
 ]
 
 # Peak resident bytes, measured (see the module docstring), with about 10 % margin:
-#: the interpreter with numpy, scipy, numba and the package, plus numba's compiler on a cache miss (~150 MB)
-_BASE_COMPILED = 380e6
+#: the interpreter with numpy, scipy, numba and the package, the kernels loaded from the cache (165-175 MB)
+_BASE_COMPILED = 190e6
+#: numba compiling the kernels a run calls, on a cache miss: measured +173 MB for the paper's 3 robots, +337 to
+#: +357 MB where the kernels of 24 robots or more compile (tests/sim/test_budget_memory.py, 2026-12-25)
+COMPILE_BYTES = 400e6
 #: the interpreter with numpy and scipy only (the numpy engine)
 _BASE_NUMPY = 70e6
 #: per robot and output point: states 4 + inputs 2 + desired 2 + errors 2 floats and a mode byte (81), the
@@ -74,8 +82,35 @@ def _eigenvalues(gains) -> list[complex]:
     return lam
 
 
+def _design_gains(gains):
+    """The design gains as a hashable namespace (None for a baseline law's own rates, which are not cached)."""
+    if hasattr(gains, "eigenvalues"):
+        return None
+    return _Gains5(float(gains.k0), float(gains.k1), float(gains.c0), float(gains.c1), float(gains.q0))
+
+
+class _Gains5(NamedTuple):
+    k0: float
+    k1: float
+    c0: float
+    c1: float
+    q0: float
+
+
+def _cached(kind: str, gains, compute) -> float:
+    """``compute(gains)`` memoised on the design gains (the bisections, ~0.5 ms a call, are deterministic;
+    sweeps ask the same again); ``functools.lru_cache`` keeps it bounded and thread-safe."""
+    key = _design_gains(gains)
+    return compute(gains) if key is None else _BOUND[kind](key)
+
+
 def rk4_stable_step(gains) -> float:
     """The largest RK4 step (s) stable for every eigenvalue of the error dynamics (inf if none is stable)."""
+    return _cached("rk4", gains, _rk4_bisect)
+
+
+def _rk4_bisect(gains) -> float:
+    """:func:`rk4_stable_step` computed (bisection on every eigenvalue)."""
     bound = math.inf
     for lam in _eigenvalues(gains):
         if lam.real >= 0:
@@ -97,6 +132,11 @@ def _sampled_radius(b: float, a: float, period: float) -> float:
 
 def sampled_stable_period(gains) -> float:
     """The largest control period (s) for which the linearised sampled loop is stable (bisection)."""
+    return _cached("sampled", gains, _sampled_bisect)
+
+
+def _sampled_bisect(gains) -> float:
+    """:func:`sampled_stable_period` computed (bisection)."""
     if hasattr(gains, "eigenvalues"):  # first-order rates lam with the input held: |1 + lam T| < 1
         return min((2.0 / -lam.real for lam in gains.eigenvalues() if lam.real < 0), default=math.inf)
 
@@ -115,6 +155,12 @@ def sampled_stable_period(gains) -> float:
     return lo
 
 
+_BOUND = {
+    "rk4": functools.lru_cache(maxsize=64)(lambda g: _rk4_bisect(g)),
+    "sampled": functools.lru_cache(maxsize=64)(lambda g: _sampled_bisect(g)),
+}
+
+
 def _positive_gains(gains) -> bool:
     if hasattr(gains, "eigenvalues"):
         return all(lam.real < 0 for lam in gains.eigenvalues())
@@ -128,7 +174,9 @@ def format_bytes(n: float) -> str:
     return f"{n / 1e3:.3g} kB"
 
 
-def estimate_run_bytes(n: int, output_points: int, metric_points: int, *, compiled: bool = True) -> float:
+def estimate_run_bytes(
+    n: int, output_points: int, metric_points: int, *, compiled: bool = True, compiling: bool = True
+) -> float:
     """Peak resident memory (bytes) of a process that simulates a run, computes its metrics and writes its
     data files (module docstring).
 
@@ -142,6 +190,10 @@ def estimate_run_bytes(n: int, output_points: int, metric_points: int, *, compil
         The method's own metric points (:class:`~unimarch.sim.result.MetricSamples`).
     compiled : bool
         The compiled engine (numba loaded) rather than the numpy reference.
+    compiling : bool
+        With the compiled engine, count numba compiling the kernels (:data:`COMPILE_BYTES`): the default,
+        because whether the kernel cache holds a run's kernels is known only when they are called. False
+        for a process whose kernels are cached (a warm run's peak is about half a cold one's at small n).
 
     Returns
     -------
@@ -151,7 +203,7 @@ def estimate_run_bytes(n: int, output_points: int, metric_points: int, *, compil
     kind = "compiled" if compiled else "numpy"
     rows = min(output_points * n, _CSV_ROWS)
     return (
-        (_BASE_COMPILED if compiled else _BASE_NUMPY)
+        ((_BASE_COMPILED + (COMPILE_BYTES if compiling else 0.0)) if compiled else _BASE_NUMPY)
         + rows * _BYTES_PER_CSV_ROW
         + output_points * (n * _BYTES_PER_OUTPUT[kind] + 6 * 8)
         + metric_points * (n * _BYTES_PER_METRIC[kind] + 6 * 8)
