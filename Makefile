@@ -61,15 +61,17 @@ browser:
 	fi
 
 # Both cores: pytest-xdist, one file per worker at a time (module fixtures such as a live run are shared by
-# the tests of their file). TEST_WORKERS=1 runs serially.
+# the tests of their file), the files in the order tests/conftest.py gives (longest first, not xdist's
+# reordering by number of tests). TEST_WORKERS=1 runs serially.
 TEST_WORKERS ?= 2
 # ruff first (lint and format): an error fails in seconds, before the suite's minutes (`ruff format src tests`
-# mends a format error). Then the documentation site (tests/test_docs.py reads it).
+# mends a format error). The documentation site is built by the suite's first test (tests/test_docs.py, which
+# then reads it: UNIMARCH_DOCS_BUILD names the build, `make docs`), on one worker while the other tests.
 test: browser $(STAMP)
 	$(BIN)/ruff check src tests
 	$(BIN)/ruff format --check src tests
-	$(MAKE) --no-print-directory docs
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+	UNIMARCH_DOCS_BUILD='$(MAKE) --no-print-directory docs' \
+	    $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 # The documentation site (docs/conf.py) into docs/_build/html: warnings are errors, every warning is
 # listed (--keep-going), the gallery's examples run (sphinx-gallery's timings: sg_execution_times.html).

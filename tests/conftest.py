@@ -1,3 +1,4 @@
+import collections
 import os
 
 import numpy as np
@@ -31,3 +32,28 @@ def make_controller(law="eta1", *, offsets=((-0.3, 0.0), (-0.3, 0.0)), gains=Non
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+# The order in which `pytest -n 2 --dist loadfile --no-loadscope-reorder` (make test) hands files to the two
+# workers, longest first, so that neither worker is left with a long file at the end while the other idles.
+# tests/test_docs.py first of all: under make test its first test builds the documentation site (one core for
+# some minutes: the gallery's examples run) while the other worker runs the rest. Then the files that took
+# longest (wall time measured under -n 2, docs/performance.md, issue 23), then the others by number of tests,
+# most first (what xdist's own reordering does), ties in collection order.
+LONGEST_FIRST = (
+    "tests/test_docs.py",
+    "tests/viz/test_layout.py",
+    "tests/model/test_graph.py",
+    "tests/sim/test_batch.py",
+    "tests/cli/test_common.py",
+    "tests/cli/test_analyze.py",
+    "tests/live/test_agents_compiled.py",
+    "tests/test_install.py",
+    "tests/cli/test_main.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    count = collections.Counter(item.path for item in items)
+    rank = {config.rootpath / path: i for i, path in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: (rank.get(item.path, len(rank)), -count[item.path]))

@@ -1,7 +1,9 @@
 """The documentation site as a reader meets it: pages opened in headless Chromium, links followed.
 
-``make test`` builds the site first (``make docs``: Sphinx with warnings as errors, the gallery executed);
-these tests read docs/_build/html. The pages are served from a loopback HTTP server (127.0.0.1, a free
+``make test`` has these tests build the site first (``UNIMARCH_DOCS_BUILD='make docs'``: Sphinx with warnings as
+errors, the gallery executed; the build is this file's first test, so under ``pytest -n 2 --dist loadfile`` one
+worker builds while the other runs the rest of the suite); without that variable they read the docs/_build/html
+that ``make docs`` left. The pages are served from a loopback HTTP server (127.0.0.1, a free
 port) that adds a probe script to each HTML page: it records script errors, ``console.error`` calls,
 resources that fail to load and every request the page makes, and after ``load`` the state of every image.
 """
@@ -91,6 +93,35 @@ class _Handler(SimpleHTTPRequestHandler):
         self.send_header("Content-Length", str(len(body)))
         self.end_headers()
         self.wfile.write(body)
+
+
+#: The command that builds the site (``make test`` sets it to ``make docs``); unset: the site is already built.
+DOCS_BUILD = os.environ.get("UNIMARCH_DOCS_BUILD", "")
+
+
+@functools.cache
+def _build() -> subprocess.CompletedProcess | None:
+    if not DOCS_BUILD:
+        return None
+    root = Path(__file__).resolve().parents[1]
+    return subprocess.run(DOCS_BUILD, shell=True, cwd=root, capture_output=True, text=True, check=False)
+
+
+@pytest.fixture(autouse=True)
+def _built(request):
+    """Every test here reads the site: it is built first (once), and a failed build fails them all."""
+    proc = _build()
+    if proc is not None and proc.returncode != 0 and request.node.originalname != "test_the_site_builds":
+        pytest.fail(f"the site's build ({DOCS_BUILD}) failed: see test_the_site_builds")
+
+
+def test_the_site_builds():
+    """The build (when this run makes it) exits 0: with ``-W --keep-going`` every warning fails it."""
+    proc = _build()
+    if proc is not None:
+        out = (proc.stdout + proc.stderr)[-20000:]
+        assert proc.returncode == 0, f"{DOCS_BUILD} exited {proc.returncode}:\n{out}"
+    assert (SITE / "index.html").is_file(), f"{SITE} has no index.html: build the site first with `make docs`"
 
 
 @pytest.fixture(scope="module")
