@@ -65,11 +65,14 @@ browser:
 # reordering by number of tests). TEST_WORKERS=1 runs serially.
 TEST_WORKERS ?= 2
 # ruff first (lint and format): an error fails in seconds, before the suite's minutes (`ruff format src tests`
-# mends a format error). The documentation site is built by the suite's first test (tests/test_docs.py, which
-# then reads it: UNIMARCH_DOCS_BUILD names the build, `make docs`), on one worker while the other tests.
+# mends a format error). Then the numba kernels that the suite and the gallery call, each compiled once, on both
+# cores (tests/warm_kernels.py; seconds on a warm cache), not again by every process that needs one. The
+# documentation site is built by the suite's first test (tests/test_docs.py, which then reads it:
+# UNIMARCH_DOCS_BUILD names the build, `make docs`), on one worker while the other tests.
 test: browser $(STAMP)
 	$(BIN)/ruff check src tests
 	$(BIN)/ruff format --check src tests
+	$(BIN)/python -m tests.warm_kernels $(TEST_WORKERS)
 	UNIMARCH_DOCS_BUILD='$(MAKE) --no-print-directory docs' \
 	    $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
