@@ -64,6 +64,7 @@ CASES = {
     "graph_rk4_run": (40, 'short("graph-5", method="rk4").run()'),
     "graph_rk4_run, sweep": (98, 'wedge(30, method="rk4").run()'),
     "graph_sampled_run": (40, 'short("graph-5", method="sampled").run()'),
+    "graph_sampled_run, sweep": (73, 'wedge(30, method="sampled").run()'),
     "rk4_batch": (6, 'batch(2, "rk4", "scalar")'),
     "sampled_batch": (6, 'batch(2, "sampled", "scalar")'),
     "rk4_blocks": (28, 'batch(2, "rk4", "simd")'),
