@@ -54,21 +54,22 @@ def batch(runs, method, kernel, n=3):
     run_batch([c] * runs, [p] * runs, np.repeat(x[None], runs, 0), method=method, t_final=0.05, kernel=kernel)
 """
 
-#: case: (compile CPU seconds, roughly, measured in the suite at load 5-8; the code that compiles it)
+#: case: (its CPU seconds into an empty cache, measured at load 3-4 in that order (later cases reuse the
+#: callees earlier ones compiled); the code that compiles it)
 CASES = {
-    "closed_loop_rhs": (4, 'short("paper-4.1", method="continuous").run()'),
-    "rk4_run": (23, 'short("paper-4.1", method="rk4").run()'),
-    "sampled_run": (30, 'short("paper-4.1", method="sampled").run()'),
-    "rk4_run, sweep": (30, 'line(24, method="rk4").run()'),
-    "sampled_run, sweep": (58, 'line(24, method="sampled").run()'),
-    "graph_rk4_run": (40, 'short("graph-5", method="rk4").run()'),
-    "graph_rk4_run, sweep": (98, 'wedge(30, method="rk4").run()'),
-    "graph_sampled_run": (40, 'short("graph-5", method="sampled").run()'),
-    "graph_sampled_run, sweep": (73, 'wedge(30, method="sampled").run()'),
-    "rk4_batch": (6, 'batch(2, "rk4", "scalar")'),
-    "sampled_batch": (6, 'batch(2, "sampled", "scalar")'),
-    "rk4_blocks": (28, 'batch(2, "rk4", "simd")'),
-    "robot_lanes_rk4": (15, 'batch(1, "rk4", "lanes")'),
+    "closed_loop_rhs": (3, 'short("paper-4.1", method="continuous").run()'),
+    "rk4_run": (29, 'short("paper-4.1", method="rk4").run()'),
+    "sampled_run": (27, 'short("paper-4.1", method="sampled").run()'),
+    "rk4_run, sweep": (65, 'line(24, method="rk4").run()'),
+    "sampled_run, sweep": (62, 'line(24, method="sampled").run()'),
+    "graph_rk4_run": (38, 'short("graph-5", method="rk4").run()'),
+    "graph_rk4_run, sweep": (79, 'wedge(30, method="rk4").run()'),
+    "graph_sampled_run": (34, 'short("graph-5", method="sampled").run()'),
+    "graph_sampled_run, sweep": (64, 'wedge(30, method="sampled").run()'),
+    "rk4_batch": (33, 'batch(2, "rk4", "scalar")'),
+    "sampled_batch": (4, 'batch(2, "sampled", "scalar")'),
+    "rk4_blocks": (37, 'batch(2, "rk4", "simd")'),
+    "robot_lanes_rk4": (16, 'batch(1, "rk4", "lanes")'),
 }
 
 
