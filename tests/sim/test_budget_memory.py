@@ -96,11 +96,13 @@ sc = _line({n}, **{sim!r})
 r = sc.run()
 m = compute_metrics(r, sc.robot)
 with tempfile.TemporaryDirectory() as d:
-    save_run(Path(d), sc.to_dict(), r, m)
-# VmHWM, the high-water mark of this process's own memory: ru_maxrss would also count the parent's pages,
-# since Linux carries the maximum across the fork and exec that started this interpreter
-hwm = [line for line in Path("/proc/self/status").read_text().splitlines() if line.startswith("VmHWM:")]
-peak = int(hwm[0].split()[1]) * 1024 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    save_run(Path(d), sc.to_dict(), r, m, timeseries=True)  # the estimate counts timeseries.csv's rows
+# VmHWM, the high-water mark of this process's own memory (ru_maxrss would also count the parent's pages,
+# since Linux carries the maximum across the fork and exec that started this interpreter), less the shared
+# libraries' file pages (RssFile): how many of those a process maps depends on what the page cache holds
+# (numba's llvmlite took 55 MB in one checkout and 117 MB in a fresh one, the anonymous memory the same)
+status = dict(line.split(":", 1) for line in Path("/proc/self/status").read_text().splitlines() if ":" in line)
+peak = (int(status["VmHWM"].split()[0]) - int(status["RssFile"].split()[0])) * 1024
 print(json.dumps({{"T": int(r.t.size), "K": int(r.samples.t.size), "peak": peak}}))
 """
 

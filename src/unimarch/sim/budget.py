@@ -9,11 +9,12 @@
   eta4's ``s + q0`` of Theorem 2);
 * an estimate of the memory a run needs above :data:`DEFAULT_MEMORY_LIMIT_GB` (``simulation.memory_limit``).
 
-The memory estimate (:func:`estimate_run_bytes`) is of the peak resident size of the whole process that
-simulates a run, computes its metrics and writes its data files: the interpreter with the libraries the
-engine loads, numba compiling the kernels on a cache miss (:data:`COMPILE_BYTES`, counted unless told
-otherwise), the kernels' recording (states and inputs at every output and metric point), the result's
-desired positions and errors, the metric samples, the metrics' temporaries and the rows of
+The memory estimate (:func:`estimate_run_bytes`) is of the peak resident size, without the shared
+libraries' file pages (which the page cache can drop), of the whole process that simulates a run,
+computes its metrics and writes its data files: the interpreter with the libraries the engine loads,
+numba compiling the kernels on a cache miss (:data:`COMPILE_BYTES`, counted unless told otherwise), the
+kernels' recording (states and inputs at every output and metric point), the result's desired positions
+and errors, the metric samples, the metrics' temporaries and the rows of
 ``timeseries.csv`` being formatted. Its coefficients were measured (peak RSS, n = 3 ... 1000 robots;
 ``tests/sim/test_budget_memory.py`` holds the estimate above the measured peak and within 2x of it, with
 the kernels cached and with an empty kernel cache). :func:`estimate_output_bytes` is what the data files
@@ -47,14 +48,16 @@ __all__ = [
     "check_memory",
 ]
 
-# Peak resident bytes, measured (see the module docstring), with about 10 % margin:
-#: the interpreter with numpy, scipy, numba and the package, the kernels loaded from the cache (165-175 MB)
-_BASE_COMPILED = 190e6
-#: numba compiling the kernels a run calls, on a cache miss: measured +173 MB for the paper's 3 robots, +337 to
-#: +357 MB where the kernels of 24 robots or more compile (tests/sim/test_budget_memory.py, 2026-12-25)
+# Peak resident bytes of the process's own (anonymous) memory, measured (see the module docstring), with about
+# 10 % margin; the shared libraries' file pages (another 30-150 MB, as many as the page cache holds) are not
+# counted: the page cache can drop them.
+#: the interpreter with numpy, scipy, numba and the package, the kernels loaded from the cache (~80 MB)
+_BASE_COMPILED = 95e6
+#: numba compiling the kernels a run calls, on a cache miss: measured +150 MB for the paper's 3 robots, up to
+#: +260 MB where the kernels of 24 robots or more compile (tests/sim/test_budget_memory.py, 2026-12-25)
 COMPILE_BYTES = 400e6
 #: the interpreter with numpy and scipy only (the numpy engine)
-_BASE_NUMPY = 70e6
+_BASE_NUMPY = 60e6
 #: per robot and output point: states 4 + inputs 2 + desired 2 + errors 2 floats and a mode byte (81), the
 #: desired positions' temporaries; the numpy engine also holds the per-step arrays it stacks
 _BYTES_PER_OUTPUT = {"compiled": 100, "numpy": 160}

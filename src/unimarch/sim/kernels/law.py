@@ -5,7 +5,7 @@ typing, so it costs no call and a loop over robots or runs that calls it still v
 what :mod:`unimarch.model.laws` and :mod:`unimarch.model.switching` compute over arrays, with the same
 floating-point operations in the same order, so the kernels agree with the numpy reference to rounding.
 Pairs such as a position or a velocity are tuples ``(x, y)``. The scalar kernels' field calls
-:data:`marching_acceleration_call` and :data:`robot_inputs_call` instead: the same functions compiled once
+``_marching_acceleration_call`` and ``_robot_inputs_call`` instead: the same functions compiled once
 (LLVM inlines them), which spares numba copying them into each of RK4's four stages (compile time).
 """
 
@@ -57,8 +57,6 @@ __all__ = [
     "marching_acceleration",
     "eta4_inputs",
     "robot_inputs",
-    "marching_acceleration_call",
-    "robot_inputs_call",
     "next_mode",
     "out_of_bound",
     "first_robot_out",
@@ -270,5 +268,5 @@ def first_robot_out(state):
 # field, which RK4 calls at four stages, where numba-IR inlining copied, typed and lowered these pieces at
 # every call site (rk4_run compiled in 0.53x the CPU time with these). The SIMD blocks, the robot lanes and
 # the agent keep the @inline forms: compiled, a batch of SIMD blocks measured 1.1-1.3x main's CPU time.
-marching_acceleration_call = compiled(marching_acceleration.py_func)
-robot_inputs_call = compiled(robot_inputs.py_func)
+_marching_acceleration_call = compiled(marching_acceleration.py_func)
+_robot_inputs_call = compiled(robot_inputs.py_func)

@@ -28,13 +28,13 @@ from .law import (
     POS,
     SIGNAL_COLUMNS,
     VEL,
+    _marching_acceleration_call,
+    _robot_inputs_call,
     first_robot_out,
-    marching_acceleration_call,
     neighbour_terms,
     next_mode,
     out_of_bound,
     path_point,
-    robot_inputs_call,
     run_gains,
 )
 from .layout import (
@@ -171,7 +171,7 @@ def closed_loop_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
         c = cs[k]
         si = sn[k]
         v = (xi * c, xi * si)
-        a = marching_acceleration_call(
+        a = _marching_acceleration_call(
             code,
             leader[k],
             (s[k, X], s[k, Y]),
@@ -183,7 +183,7 @@ def closed_loop_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
             pt,
             g,
         )
-        u, w, acc[k, 0], acc[k, 1] = robot_inputs_call(mode[k], c, si, xi, s[k, THETA], a, pt, g.q0, raw)
+        u, w, acc[k, 0], acc[k, 1] = _robot_inputs_call(mode[k], c, si, xi, s[k, THETA], a, pt, g.q0, raw)
         inp[k, U] = u
         inp[k, W] = w
         ds[k, X] = v[0]
@@ -210,7 +210,7 @@ def graph_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
         v = (xi * c, xi * si)
         z = (s[k, X], s[k, Y])
         if leader[k]:
-            a = marching_acceleration_call(code, True, z, v, z, v, v, (0.0, 0.0), pt, g)
+            a = _marching_acceleration_call(code, True, z, v, z, v, v, (0.0, 0.0), pt, g)
         else:
             for q in range(d):
                 p = index[k, q]
@@ -222,8 +222,8 @@ def graph_field(s, mode, formation, law, pt, cs, sn, ds, inp, acc):
                 sig[q, ACC + 1] = acc[p, 1]
             e, rel, mean_acc = neighbour_terms(z, v, sig, formation.offset[k], formation.weight[k])
             own = v if code == ETA3 else rel
-            a = marching_acceleration_call(code, False, e, own, (0.0, 0.0), (0.0, 0.0), mean_acc, (0.0, 0.0), pt, g)
-        u, w, acc[k, 0], acc[k, 1] = robot_inputs_call(mode[k], c, si, xi, s[k, THETA], a, pt, g.q0, raw)
+            a = _marching_acceleration_call(code, False, e, own, (0.0, 0.0), (0.0, 0.0), mean_acc, (0.0, 0.0), pt, g)
+        u, w, acc[k, 0], acc[k, 1] = _robot_inputs_call(mode[k], c, si, xi, s[k, THETA], a, pt, g.q0, raw)
         inp[k, U] = u
         inp[k, W] = w
         ds[k, X] = v[0]
