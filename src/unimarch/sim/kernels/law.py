@@ -4,9 +4,9 @@ Each piece is a scalar function of one robot (``@inline``: numba copies it into 
 typing, so it costs no call and a loop over robots or runs that calls it still vectorises). They compute
 what :mod:`unimarch.model.laws` and :mod:`unimarch.model.switching` compute over arrays, with the same
 floating-point operations in the same order, so the kernels agree with the numpy reference to rounding.
-Pairs such as a position or a velocity are tuples ``(x, y)``. The scalar kernels' field calls
-``_marching_acceleration_call`` and ``_robot_inputs_call`` instead: the same functions compiled once
-(LLVM inlines them), which spares numba copying them into each of RK4's four stages (compile time).
+Pairs such as a position or a velocity are tuples ``(x, y)``. The scalar kernels' field calls the
+marching law and the inputs compiled once instead (:mod:`unimarch.sim.kernels.scalar`; LLVM inlines
+them), which spares numba copying them into each of RK4's four stages (compile time).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .cache import compiled, inline
+from .cache import inline
 from .layout import (
     BOUND,
     C0,
@@ -261,12 +261,3 @@ def first_robot_out(state):
         if out:
             return k
     return -1
-
-
-# The marching law and the inputs once more as compiled functions (numba compiles each once per argument
-# types, with the pieces above inlined into it, and LLVM inlines it into its caller): for the scalar kernels'
-# field, which RK4 calls at four stages, where numba-IR inlining copied, typed and lowered these pieces at
-# every call site (rk4_run compiled in 0.53x the CPU time with these). The SIMD blocks, the robot lanes and
-# the agent keep the @inline forms: compiled, a batch of SIMD blocks measured 1.1-1.3x main's CPU time.
-_marching_acceleration_call = compiled(marching_acceleration.py_func)
-_robot_inputs_call = compiled(robot_inputs.py_func)

@@ -28,13 +28,13 @@ from .law import (
     POS,
     SIGNAL_COLUMNS,
     VEL,
-    _marching_acceleration_call,
-    _robot_inputs_call,
     first_robot_out,
+    marching_acceleration,
     neighbour_terms,
     next_mode,
     out_of_bound,
     path_point,
+    robot_inputs,
     run_gains,
 )
 from .layout import (
@@ -72,6 +72,15 @@ from .metrics import (
     squared_error,
 )
 from .trig import shifted_sincos_rows, sincos_rows
+
+# The marching law and the inputs once more as compiled functions (numba compiles each once per argument
+# types, with the law pieces inlined into it, and LLVM inlines it into its caller): for the scalar kernels'
+# field, which RK4 calls at four stages, where numba-IR inlining copied, typed and lowered these pieces at
+# every call site (rk4_run compiled in 0.53x the CPU time with these). The SIMD blocks, the robot lanes and
+# the agent keep the @inline forms: compiled, a batch of SIMD blocks measured 1.1-1.3x main's CPU time.
+_marching_acceleration_call = compiled(marching_acceleration.py_func)
+_robot_inputs_call = compiled(robot_inputs.py_func)
+
 
 __all__ = [
     "Runs",
