@@ -6,8 +6,9 @@ with cyclonedds-python, their own QoS, Cyclone's default configuration (what a d
 rmw_cyclonedds uses), each in a fresh participant so that every trial races discovery as a new
 ``ros2 topic pub`` process does:
 
-* ``once``: reliable + volatile, waits until it has matched a reader, writes once, lingers 0.3 s, leaves
-  (``ros2 topic pub --once``; a best-effort reader drops such a sample in about half the trials);
+* ``once``: reliable + volatile, waits until it has matched a reader of the project (not one of the test's
+  sniffers), writes once, lingers 0.3 s, leaves (``ros2 topic pub --once``; a best-effort reader drops such
+  a sample in about half the trials);
 * ``latched``: reliable + transient local, writes once and lingers;
 * ``best_effort``: best effort + volatile, waits for a match, then writes at 10 Hz for 0.3 s
   (``ros2 topic pub -r 10 --qos-reliability best_effort``; one best-effort sample can always be lost).
@@ -81,7 +82,7 @@ def independent_publisher():
         participant = DomainParticipant(0)
         writer = DataWriter(participant, Topic(participant, "rt/estop", Bool), qos=qos)
         end = time.monotonic() + 10
-        while kind != "latched" and writer.get_publication_matched_status().current_count == 0:
+        while kind != "latched" and not _matched_a_project_reader(writer):
             assert time.monotonic() < end, "no reader matched the e-stop publisher"
             time.sleep(0.001)
         stamp = time.time_ns()
@@ -95,6 +96,28 @@ def independent_publisher():
             time.sleep(0.3)
         participant.__del__()  # deletes the participant and its writer now, as an exiting process would
         print("done", flush=True)
+
+
+#: USER_DATA of the test's own sniffing readers (the oracle of a sample's arrival, see :func:`sniff`)
+SNIFFER_TAG = b"test_estop_sniffer"
+
+
+def _matched_a_project_reader(writer) -> bool:
+    """Whether the writer has matched a reader other than the test's sniffers: ``ros2 topic pub --once``
+    waits for one subscriber, and with the project's processes the only subscribers it writes as soon as it
+    has found one of them. Counting a sniffer would let it write when only the oracle had been matched, and
+    no e-stop reader would get the volatile sample (as with any other subscriber, see docs/live.md)."""
+    from cyclonedds.core import Policy
+
+    for handle in writer.get_matched_subscriptions():
+        try:
+            sub = writer.get_matched_subscription_data(handle)
+        except Exception:  # noqa: BLE001 - a reader gone meanwhile
+            continue
+        data = sub.qos[Policy.Userdata].data if sub is not None and Policy.Userdata in sub.qos else b""
+        if SNIFFER_TAG not in bytes(data or b""):
+            return True
+    return False
 
 
 # ------------------------------------------------------------------------------------------ the harness
@@ -124,6 +147,7 @@ def sniff(quit_, arrivals):
             Policy.Durability.Volatile,
             Policy.History.KeepLast(8),
             Policy.IgnoreLocal.Process,
+            Policy.Userdata(SNIFFER_TAG),
             Policy.DataRepresentation(use_cdrv0_representation=True),
         )
         reader = DataReader(participant, topic, qos=qos)
@@ -348,7 +372,8 @@ def test_an_estop_from_one_shot_latched_and_best_effort_publishers_is_never_lost
             arrived = got["arrived"] if got["arrived"] is not None else 0  # times are relative to the write
             assert got["stop"] - arrived <= 2 * T * 1e9, trial
         # and the bag holds it
-        assert any(0 <= log - trial["written"] <= 0.5e9 for log in bag), trial
+        near = [log - trial["written"] for log in bag if -1e9 <= log - trial["written"] <= 5e9]
+        assert any(0 <= t <= 0.5e9 for t in near), f"{trial}: bag log times - write (ms) {[t // 10**6 for t in near]}"
 
 
 if __name__ == "__main__":

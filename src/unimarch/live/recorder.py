@@ -76,9 +76,12 @@ def run_recorder(scenario, settings, plan: RecordPlan) -> int:
         end = None if plan.duration is None else time.monotonic() + plan.duration
         while not stop and (end is None or time.monotonic() < end):
             waiter.wait(50_000_000)
-            now = time.time_ns()
             for reader, conn in zip(readers, conns, strict=True):
-                for data in reader.take():
+                taken = reader.take()
+                # the log time is read after the take, so that it never precedes the sample's arrival (a clock
+                # read before the loop over the readers did, by 14 ms beside CPU hogs)
+                now = time.time_ns()
+                for data in taken:
                     bag.write(conn, now, data)
                 if isinstance(reader, EstopReaders):
                     reader.relay()
