@@ -371,9 +371,14 @@ def test_an_estop_from_one_shot_latched_and_best_effort_publishers_is_never_lost
             # stricter, not weaker.
             arrived = got["arrived"] if got["arrived"] is not None else 0  # times are relative to the write
             assert got["stop"] - arrived <= 2 * T * 1e9, trial
-        # and the bag holds it
+        # and the bag holds it, logged within 0.5 s of the first stop: not a window after the write, because
+        # beside CPU hogs the publisher (not real-time) sent its sample 0.6 s late, and the nodes and the
+        # recorder got it at the same time
+        first_stop = min(trial[role]["stop"] for role in ("controller", "emulator"))
         near = [log - trial["written"] for log in bag if -1e9 <= log - trial["written"] <= 5e9]
-        assert any(0 <= t <= 0.5e9 for t in near), f"{trial}: bag log times - write (ms) {[t // 10**6 for t in near]}"
+        assert any(0 <= t <= first_stop + 0.5e9 for t in near), (
+            f"{trial}: bag log times - write (ms) {[t // 10**6 for t in near]}"
+        )
 
 
 if __name__ == "__main__":
