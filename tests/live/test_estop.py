@@ -327,7 +327,11 @@ def _trials(recorder, spawn, ready) -> list:
         time.sleep(0.05)
         trial = {"kind": kind, "written": stamp}
         for role, proc in nodes.items():
-            got = json.loads(ask(proc, f"report {stamp}"))
+            # a sample that reached only the recorder comes to the nodes by its relay, and the recorder is not
+            # real-time: beside CPU hogs give it up to 2 s (the stop is still checked against the arrival)
+            deadline = time.monotonic() + 2.0
+            while (got := json.loads(ask(proc, f"report {stamp}")))["stop"] is None and time.monotonic() < deadline:
+                time.sleep(0.05)
             trial[role] = {
                 k: (v - stamp if isinstance(v, int) and not isinstance(v, bool) else v) for k, v in got.items()
             }
