@@ -9,7 +9,10 @@ rmw_cyclonedds uses), each in a fresh participant so that every trial races disc
 * ``once``: reliable + volatile, waits until it has matched a reader of the project (not one of the test's
   sniffers), writes once, lingers 0.3 s, leaves (``ros2 topic pub --once``; a best-effort reader drops such
   a sample in about half the trials);
-* ``latched``: reliable + transient local, writes once and lingers;
+* ``latched``: reliable + transient local, waits for a reader of the project as ``once`` does (as
+  ``ros2 topic pub --once --qos-durability transient_local`` does), writes once and lingers; the readers it
+  had not matched then get the sample from its history (a writer that left before any reader matched it,
+  0.3 s beside CPU hogs, had delivered it to nobody);
 * ``best_effort``: best effort + volatile, waits for a match, then writes at 10 Hz for 0.3 s
   (``ros2 topic pub -r 10 --qos-reliability best_effort``; one best-effort sample can always be lost).
 
@@ -81,8 +84,8 @@ def independent_publisher():
         )
         participant = DomainParticipant(0)
         writer = DataWriter(participant, Topic(participant, "rt/estop", Bool), qos=qos)
-        end = time.monotonic() + 10
-        while kind != "latched" and not _matched_a_project_reader(writer):
+        end = time.monotonic() + 30
+        while not _matched_a_project_reader(writer):
             assert time.monotonic() < end, "no reader matched the e-stop publisher"
             time.sleep(0.001)
         stamp = time.time_ns()
@@ -282,7 +285,7 @@ def inside_trials(bag_dir: str):
             [sys.executable, __file__, *args],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
+            stderr=None if args[0] == "independent_publisher" else subprocess.DEVNULL,  # its failure is shown
             text=True,
             env=env,
             preexec_fn=_die_with_parent,
