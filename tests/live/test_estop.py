@@ -112,7 +112,11 @@ def _matched_a_project_reader(writer) -> bool:
     no e-stop reader would get the volatile sample (as with any other subscriber, see docs/live.md)."""
     from cyclonedds.core import Policy
 
-    for handle in writer.get_matched_subscriptions():
+    try:
+        handles = writer.get_matched_subscriptions()
+    except IndexError:  # cyclonedds-python 11.0: a reader matched between its count and its list; poll again
+        return False
+    for handle in handles:
         try:
             sub = writer.get_matched_subscription_data(handle)
         except Exception:  # noqa: BLE001 - a reader gone meanwhile
