@@ -158,7 +158,8 @@ class _System(NamedTuple):
     law: LawParams
     thresholds: np.ndarray
     table: np.ndarray
-    recording: Recording
+    recording: Recording  # its metric-point arrays one scratch row each where nothing is recorded
+    recorded: bool  # the metric points are recorded
     out: Outcome
 
 
@@ -421,18 +422,22 @@ def _sample_rest(system, s, t, index, total, closest):
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
     _, _, _, states, recorded_inputs, figures, pairs = system.recording
     run = system.out.run_metrics
-    d2, i, j = closest(system, s, states.shape[0] > 0, index == 0)
+    exact = system.recorded
+    d2, i, j = closest(system, s, exact, index == 0)
     metric_point(run, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
-    if states.shape[0] > 0:
-        figures[index, 0] = math.sqrt(total)
-        figures[index, 1] = math.sqrt(d2)
-        pairs[index, 0] = i
-        pairs[index, 1] = j
-        for k in range(s.shape[0]):
-            for c in range(s.shape[1]):
-                states[index, k, c] = s[k, c]
-            recorded_inputs[index, k, U] = inputs[k, U]
-            recorded_inputs[index, k, W] = inputs[k, W]
+    # written at every point, into a scratch row where nothing is recorded: under a branch, these arrays
+    # (and s, inputs) kept numba's reference counting (locked increments and decrements) at every step,
+    # 1.2 of the 1.8 ms the metric points added to a metrics-only paper-4.1 run (measured)
+    o = index if exact else 0
+    figures[o, 0] = math.sqrt(total)
+    figures[o, 1] = math.sqrt(d2)
+    pairs[o, 0] = i
+    pairs[o, 1] = j
+    for k in range(s.shape[0]):
+        for c in range(s.shape[1]):
+            states[o, k, c] = s[k, c]
+        recorded_inputs[o, k, U] = inputs[k, U]
+        recorded_inputs[o, k, W] = inputs[k, W]
 
 
 @inline
@@ -492,6 +497,12 @@ def _system(r, runs, law, formation, tables, recording, outcome, sweep):
     n = runs.x0.shape[1]
     mode = runs.modes[r]
     robot_metrics = outcome.robot_metrics[r]
+    recorded = recording.sample_states.shape[1] > 0
+    # no conditional expression inside the call below: numba refuses one among keyword arguments
+    sample_states = recording.sample_states[r] if recorded else np.empty((1, n, 4))
+    sample_inputs = recording.sample_inputs[r] if recorded else np.empty((1, n, 2))
+    sample_figures = recording.sample_figures[r] if recorded else np.empty((1, 2))
+    sample_pairs = recording.sample_pairs[r] if recorded else np.empty((1, 2), dtype=np.int64)
     return _System(
         rk=stepper(runs.x0[r].copy(), mode, robot_metrics[TIME_IN_ETA4]),
         mode=mode,
@@ -514,11 +525,12 @@ def _system(r, runs, law, formation, tables, recording, outcome, sweep):
             states=recording.states[r],
             inputs=recording.inputs[r],
             modes=recording.modes[r],
-            sample_states=recording.sample_states[r],
-            sample_inputs=recording.sample_inputs[r],
-            sample_figures=recording.sample_figures[r],
-            sample_pairs=recording.sample_pairs[r],
+            sample_states=sample_states,
+            sample_inputs=sample_inputs,
+            sample_figures=sample_figures,
+            sample_pairs=sample_pairs,
         ),
+        recorded=recorded,
         out=Outcome(
             run_metrics=outcome.run_metrics[r],
             robot_metrics=robot_metrics,
