@@ -425,9 +425,10 @@ def _sample_rest(system, s, t, index, total, closest):
     exact = system.recorded
     d2, i, j = closest(system, s, exact, index == 0)
     metric_point(run, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
-    # written at every point, into a scratch row where nothing is recorded: under a branch, these arrays
-    # (and s, inputs) kept numba's reference counting (locked increments and decrements) at every step,
-    # 1.2 of the 1.8 ms the metric points added to a metrics-only paper-4.1 run (measured)
+    # written at every point, into a scratch row where nothing is recorded, not under a branch: a
+    # metrics-only paper-4.1 run measured 4.6 ms this way, 4.7-5.8 ms with the branch (docs/performance.md,
+    # fourth session).
+    # These arrays are still reference-counted in the step loop (NRT_incref in its IR)
     o = index if exact else 0
     figures[o, 0] = math.sqrt(total)
     figures[o, 1] = math.sqrt(d2)
