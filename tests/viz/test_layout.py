@@ -85,9 +85,41 @@ RUNS = {
 }
 
 
+_RESULTS: dict = {}
+
+
+def _run(name: str):
+    """The run ``RUNS[name]``, simulated once for this module (the figure tests and the link test share it)."""
+    if name not in _RESULTS:
+        _RESULTS[name] = RUNS[name]().run()
+    return _RESULTS[name]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _forget_the_runs():
+    yield
+    _RESULTS.clear()
+
+
 @pytest.fixture(scope="module", params=list(RUNS))
 def result(request):
-    return RUNS[request.param]().run()
+    return _run(request.param)
+
+
+@pytest.fixture(scope="module")
+def figure(result):
+    """``figure(stem, robot)``: that run figure of ``result``, drawn once for this run's tests (the layout and
+    the readability tests check the same figure where they ask for the same robot); closed after them."""
+    made = {}
+
+    def get(stem, robot=None):
+        if (stem, robot) not in made:
+            made[stem, robot] = run_figures(result, robot)[stem]()
+        return made[stem, robot]
+
+    yield get
+    for fig in made.values():
+        pyplot().close(fig)
 
 
 def _inside(bb, box) -> bool:
@@ -143,13 +175,9 @@ def check_layout(fig) -> list[str]:
 
 
 @pytest.mark.parametrize("stem", list(RUN_FIGURES))
-def test_run_figures_keep_every_text_inside_and_apart(result, stem):
+def test_run_figures_keep_every_text_inside_and_apart(result, figure, stem):
     robot = DifferentialDrive(wheel_radius=0.03, axle_length=0.1) if result.n == 6 else None
-    fig = run_figures(result, robot)[stem]()
-    try:
-        assert check_layout(fig) == []
-    finally:
-        pyplot().close(fig)
+    assert check_layout(figure(stem, robot)) == []
 
 
 def _legend_entries(fig) -> int:
@@ -163,17 +191,14 @@ def _tick_texts(fig) -> set[str]:
 
 
 @pytest.mark.parametrize("stem", list(RUN_FIGURES))
-def test_run_figures_stay_readable_with_many_robots(result, stem):
+def test_run_figures_stay_readable_with_many_robots(result, figure, stem):
     """Size and legend do not grow with the number of robots; above MANY_ROBOTS a colour bar names them."""
-    fig = run_figures(result, None)[stem]()
-    try:
-        width, height = fig.get_size_inches()
-        assert width <= 10.0 and height <= 12.5, (width, height)
-        assert _legend_entries(fig) <= max(MANY_ROBOTS, 4) + 6
-        if result.n > MANY_ROBOTS:
-            assert {"R1", f"R{result.n}"} <= _tick_texts(fig), "a colour bar names the first and last robot"
-    finally:
-        pyplot().close(fig)
+    fig = figure(stem, None)
+    width, height = fig.get_size_inches()
+    assert width <= 10.0 and height <= 12.5, (width, height)
+    assert _legend_entries(fig) <= max(MANY_ROBOTS, 4) + 6
+    if result.n > MANY_ROBOTS:
+        assert {"R1", f"R{result.n}"} <= _tick_texts(fig), "a colour bar names the first and last robot"
 
 
 def test_the_layout_check_catches_a_cut_label(r=None):
@@ -222,7 +247,7 @@ def test_the_law_comparison_keeps_every_text_inside_and_apart():
 def test_the_trajectory_figure_draws_every_link_of_a_graph(name):
     """Each (follower, neighbour) edge at each instant: one link artist per edge with few robots, one
     collection of len(edges) segments per instant with many."""
-    res = RUNS[name]().run()
+    res = _run(name)
     edges = res.formation.links()
     assert any(sum(1 for c, _ in edges if c == k) > 1 for k in range(res.n)), "not a graph with several neighbours"
     fig = run_figures(res, None)["trajectories"]()
@@ -268,8 +293,7 @@ def test_time_labels_sit_clear_of_each_other_and_of_the_robots(name):
     the labels once piled up on the robots (issue 19)."""
     from unimarch.viz.figures import fig_trajectories
 
-    sc = load_preset(name) if name != "tree-6" else _tree6()
-    fig = fig_trajectories(sc.run())
+    fig = fig_trajectories(load_preset(name).run() if name != "tree-6" else _run("tree-6"))
     labels = [a for a in fig.axes[0].texts if a.get_gid() == "time-label"]
     assert len(labels) >= 3
     assert time_label_problems(fig) == []
