@@ -8,6 +8,8 @@ Horizons are short and steps coarse so the numpy reference stays cheap; the kern
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -171,16 +173,33 @@ def test_engines_agree_on_a_long_chain_with_eta2():
     _assert_same(ref, fast)
 
 
-@pytest.mark.parametrize("kernel", ["scalar", "simd"])
-def test_batch_metrics_match_the_reference_metrics(kernel):
-    from unimarch.sim.batch import run_batch
-
+def _four_runs():
     scs = [
         _scenario(controller__k0=k0, controller__law=law)
         for k0, law in [(2.0, "eta1"), (8.0, "eta2"), (5.0, "eta3"), (1.0, "eta1")]
     ]
     x0s = np.stack([s.initial_state for s in scs])
     x0s[1, :, 3] += 0.5
+    return scs, x0s
+
+
+@functools.cache
+def _four_reference_metrics() -> tuple[dict, ...]:
+    """compute_metrics of the numpy reference's runs of :func:`_four_runs`, run once for both kernels' tests."""
+    scs, x0s = _four_runs()
+    return tuple(
+        compute_metrics(
+            simulate(s.controller, s.path, x0s[r], 4.0, method="rk4", engine="numpy", dt=0.005, output_dt=0.05)
+        )
+        for r, s in enumerate(scs)
+    )
+
+
+@pytest.mark.parametrize("kernel", ["scalar", "simd"])
+def test_batch_metrics_match_the_reference_metrics(kernel):
+    from unimarch.sim.batch import run_batch
+
+    scs, x0s = _four_runs()
     # outputs every 10 steps: both engines take the metrics from every step whatever output_dt
     batch = run_batch(
         [s.controller for s in scs],
@@ -193,9 +212,7 @@ def test_batch_metrics_match_the_reference_metrics(kernel):
         kernel=kernel,
         block=3,
     )  # block 3: two blocks, one padded
-    for r, s in enumerate(scs):
-        res = simulate(s.controller, s.path, x0s[r], 4.0, method="rk4", engine="numpy", dt=0.005, output_dt=0.05)
-        m = compute_metrics(res)
+    for r, m in enumerate(_four_reference_metrics()):
         assert batch.J_integral[r] == pytest.approx(m["J_integral"], rel=1e-10)
         assert batch.final_error[r] == pytest.approx(m["final_formation_error"], rel=1e-8, abs=1e-12)
         np.testing.assert_allclose(batch.time_in_eta4[r], m["time_in_eta4"], atol=1e-9)
