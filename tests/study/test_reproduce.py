@@ -19,8 +19,10 @@ from unimarch.study.reproduce import PAPER_J
 @pytest.fixture(scope="module")
 def reproduction_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep") / "reproduction"
+    # the paper's full horizons and figures; no animations (8.5 of the command's 13.5 CPU-s; reproduction.json
+    # is the same with or without them, and tests/viz/test_report.py's repro_dir makes reproduce's animations)
     proc = subprocess.run(
-        [sys.executable, "-m", "unimarch", "reproduce", "--out", str(out), "--json"],
+        [sys.executable, "-m", "unimarch", "reproduce", "--out", str(out), "--json", "--no-animate"],
         capture_output=True,
         text=True,
         timeout=600,
