@@ -54,7 +54,7 @@ def test_run_writes_the_three_files(short_scenario, tmp_path):
     assert float(rows[0]["x"]) == -0.63 and rows[0]["mode"] == "eta4"
     # the resolved scenario re-runs as is, to the same numbers
     again = tmp_path / "again"
-    proc = unimarch("run", out / "scenario.toml", "--out", again)
+    proc = unimarch("run", out / "scenario.toml", "--out", again, "--no-plots")  # figures: the next test
     assert proc.returncode == 0, proc.stderr
     assert json.loads((again / "metrics.json").read_text()) == metrics
     # without --timeseries no CSV: result.npz holds the same trajectories (the CSV's numbers, to its 12 digits)
@@ -78,7 +78,16 @@ def test_run_without_arguments_runs_paper_41_with_eta1(tmp_path):
 
 def test_json_override_and_law(short_scenario, tmp_path):
     proc = unimarch(
-        "run", short_scenario, "--law", "eta3", "--set", "controller.k0=4", "--out", tmp_path / "o", "--json"
+        "run",
+        short_scenario,
+        "--law",
+        "eta3",
+        "--set",
+        "controller.k0=4",
+        "--out",
+        tmp_path / "o",
+        "--json",
+        "--no-plots",
     )
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads(proc.stdout)
@@ -95,7 +104,7 @@ def test_existing_output_is_kept_without_force(short_scenario, tmp_path):
     assert proc.returncode == 2
     assert "exists" in proc.stderr and "--force" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert (out / "keep.txt").read_text() == "mine"
-    proc = unimarch("run", short_scenario, "--out", out, "--force")
+    proc = unimarch("run", short_scenario, "--out", out, "--force", "--no-plots")
     assert proc.returncode == 0, proc.stderr
     assert not (out / "keep.txt").exists() and (out / "metrics.json").exists()
 
