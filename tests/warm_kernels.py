@@ -3,9 +3,10 @@
 ``make test`` runs this before pytest. Without it, on a fresh machine (empty kernel cache) every process
 that needs a kernel before another has written it to the cache compiles it again: the two xdist workers
 and the docs build (tests/test_docs.py) each compiled rk4_run, sampled_run, ... (numba does not
-coordinate). Here each kernel's specialisation compiles once, in one of two processes (the cases split
-longest first), and the suite and the gallery then load them from the cache. On a warm cache this costs
-the two processes' imports and cache loads (a few seconds).
+coordinate). Here each kernel's specialisation compiles once, in one of two processes (the cases handed
+out longest first, each process taking the next one when it is done with its last), and the suite and the
+gallery then load them from the cache. On a warm cache this costs the two processes' imports and cache
+loads (a few seconds).
 
 Each case is an ordinary run through the public API, so it compiles exactly the specialisations the
 suite's runs do (the scalar kernels have two: below and from ``SWEEP_FROM`` robots). Usage:
@@ -15,6 +16,7 @@ suite's runs do (the scalar kernels have two: below and from ``SWEEP_FROM`` robo
 from __future__ import annotations
 
 import os
+import selectors
 import subprocess
 import sys
 import time
@@ -54,50 +56,94 @@ def batch(runs, method, kernel, n=3):
     run_batch([c] * runs, [p] * runs, np.repeat(x[None], runs, 0), method=method, t_final=0.05, kernel=kernel)
 """
 
-#: case: (its CPU seconds into an empty cache, measured at load 3-4 in that order (later cases reuse the
-#: callees earlier ones compiled); the code that compiles it)
+#: case: (its CPU seconds into an empty cache, measured by this script at load 9-11 on 2026-12-25 with the cases
+#: handed out as below (a case reuses the callees that an earlier case wrote to the cache); the code that
+#: compiles it). The sampled kernel from SWEEP_FROM robots is not here: no test or gallery example runs it.
 CASES = {
-    "closed_loop_rhs": (3, 'short("paper-4.1", method="continuous").run()'),
-    "rk4_run": (29, 'short("paper-4.1", method="rk4").run()'),
-    "sampled_run": (27, 'short("paper-4.1", method="sampled").run()'),
-    "rk4_run, sweep": (65, 'line(24, method="rk4").run()'),
-    "sampled_run, sweep": (62, 'line(24, method="sampled").run()'),
-    "graph_rk4_run": (38, 'short("graph-5", method="rk4").run()'),
-    "graph_rk4_run, sweep": (79, 'wedge(30, method="rk4").run()'),
-    "graph_sampled_run": (34, 'short("graph-5", method="sampled").run()'),
-    "graph_sampled_run, sweep": (64, 'wedge(30, method="sampled").run()'),
-    "rk4_batch": (33, 'batch(2, "rk4", "scalar")'),
-    "sampled_batch": (4, 'batch(2, "sampled", "scalar")'),
-    "rk4_blocks": (37, 'batch(2, "rk4", "simd")'),
-    "robot_lanes_rk4": (16, 'batch(1, "rk4", "lanes")'),
+    "closed_loop_rhs": (2, 'short("paper-4.1", method="continuous").run()'),
+    "rk4_run": (14, 'short("paper-4.1", method="rk4").run()'),
+    "sampled_run": (18, 'short("paper-4.1", method="sampled").run()'),
+    "rk4_run, sweep": (24, 'line(24, method="rk4").run()'),
+    "graph_rk4_run": (11, 'short("graph-5", method="rk4").run()'),
+    "graph_rk4_run, sweep": (31, 'wedge(30, method="rk4").run()'),
+    "graph_sampled_run": (20, 'short("graph-5", method="sampled").run()'),
+    "graph_sampled_run, sweep": (51, 'wedge(30, method="sampled").run()'),
+    "rk4_batch": (18, 'batch(2, "rk4", "scalar")'),
+    "sampled_batch": (5, 'batch(2, "sampled", "scalar")'),
+    "rk4_blocks": (22, 'batch(2, "rk4", "simd")'),
+    "robot_lanes_rk4": (17, 'batch(1, "rk4", "lanes")'),
 }
 
+#: a process's loop: each line of its stdin names a case; it runs it and answers "ok <case>" or "failed <case>"
+_LOOP = """
+import traceback
+for _line in sys.stdin:  # names of its own: the cases' code runs in these globals (line() is a helper)
+    _case = _line.rstrip("\\n")
+    _t = time.process_time()
+    try:
+        exec(CODE[_case])
+        _status = "ok"
+    except BaseException:
+        traceback.print_exc()
+        _status = "failed"
+    done(_case, _t)
+    print(_status, _case, flush=True)
+"""
 
-def split(cases: dict, processes: int) -> list[list[str]]:
-    """The cases in ``processes`` groups, longest first to the group with the least so far."""
-    groups: list[list[str]] = [[] for _ in range(processes)]
-    load = [0.0] * processes
-    for name in sorted(cases, key=lambda k: -cases[k][0]):
-        i = load.index(min(load))
-        groups[i].append(name)
-        load[i] += cases[name][0]
-    return [g for g in groups if g]
+
+def order(cases: dict) -> list[str]:
+    """The cases longest first: each process takes the next one when it is done with its last."""
+    return sorted(cases, key=lambda k: -cases[k][0])
 
 
 def main(processes: int = 2) -> int:
     t0 = time.perf_counter()
-    children = []
-    for group in split(CASES, processes):
-        code = _HEAD + "".join(f"t = time.process_time(); {CASES[name][1]}; done({name!r}, t)\n" for name in group)
-        children.append(
-            (group, subprocess.Popen([sys.executable, "-c", code], env={**os.environ, "MPLBACKEND": "Agg"}))
+    queue = order(CASES)
+    codes = {name: code for name, (_, code) in CASES.items()}
+    code = _HEAD + f"CODE = {codes!r}\n" + _LOOP
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    children = [
+        subprocess.Popen(
+            [sys.executable, "-c", code], env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
         )
-    failed = [group for group, child in children if child.wait() != 0]
+        for _ in range(max(1, min(processes, len(queue))))
+    ]
+    running: dict = {}  # child -> the case it runs
+    failed: list[str] = []
+
+    sel = selectors.DefaultSelector()
+
+    def feed(child) -> None:
+        if queue:
+            running[child] = queue.pop(0)
+            child.stdin.write(running[child] + "\n")
+            child.stdin.flush()
+        else:  # nothing left: the process ends
+            running.pop(child, None)
+            sel.unregister(child.stdout)
+            child.stdin.close()
+
+    with sel:
+        for child in children:
+            sel.register(child.stdout, selectors.EVENT_READ, child)
+            feed(child)
+        while running:
+            for key, _ in sel.select():
+                child = key.data
+                answer = child.stdout.readline().split(" ", 1)
+                if len(answer) != 2:  # the process ended without an answer: its case failed
+                    sel.unregister(child.stdout)
+                    failed.append(running.pop(child))
+                    continue
+                if answer[0] != "ok":
+                    failed.append(answer[1].rstrip("\n"))
+                feed(child)
+    rcs = [child.wait() for child in children]
     took = time.perf_counter() - t0
     print(f"warm_kernels: {len(CASES)} cases in {len(children)} processes, {took:.1f} s", file=sys.stderr)
-    for group in failed:
-        print(f"warm_kernels: failed: {', '.join(group)}", file=sys.stderr)
-    return 1 if failed else 0
+    if failed:
+        print(f"warm_kernels: failed: {', '.join(failed)}", file=sys.stderr)
+    return 1 if failed or any(rcs) else 0
 
 
 if __name__ == "__main__":
