@@ -66,7 +66,9 @@ def test_a_step_that_does_not_divide_the_output_interval_is_adjusted_and_said(tm
 
 
 def test_too_many_robots_are_refused_with_an_estimate(tmp_path, capsys):
-    rows = "\n".join(f"[[robots]]\nx = {-0.3 * k}\ny = 0.0\n" for k in range(100_000))
+    # 10 000 robots need ~95 GB at paper-4.1's 10 001 output points, 24x the 4 GB limit (100 000 robots took
+    # 10 CPU-s of TOML and formation checks for the same refusal)
+    rows = "\n".join(f"[[robots]]\nx = {-0.3 * k}\ny = 0.0\n" for k in range(10_000))
     from unimarch.config.presets import preset_text
 
     text = preset_text("paper-4.1")
@@ -74,7 +76,10 @@ def test_too_many_robots_are_refused_with_an_estimate(tmp_path, capsys):
     text = text.replace("offsets = [[-0.3, 0.0], [-0.3, 0.0]]   # [c_21, c_32]\n", "")
     file = tmp_path / "big.toml"
     file.write_text(text + rows)
-    _refused(capsys, "run", str(file), "--out", str(tmp_path / "out"), target=tmp_path / "out", match="GB of memory")
+    err = _refused(
+        capsys, "run", str(file), "--out", str(tmp_path / "out"), target=tmp_path / "out", match="GB of memory"
+    )
+    assert "this run (10000 robots, 10001 output points) needs about" in err, err
 
 
 def test_a_binary_file_is_not_a_scenario(tmp_path, capsys):
