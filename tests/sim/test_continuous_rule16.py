@@ -151,10 +151,16 @@ def test_random_scenarios_keep_rule_16_and_agree_with_rk4_or_stop_with_the_slidi
 
 
 @pytest.mark.parametrize(
-    "preset, method, engine",
-    [("paper-4.1", "continuous", "auto"), ("paper-4.3", "rk4", "numpy"), ("paper-4.3", "sampled", "numpy")],
+    "preset, method, engine, t_final",
+    # rk4 on the numpy reference (dt = 1 ms) over 4 s, not 6: ~15 CPU-s a run; the metrics of 4 s are those of
+    # 6 s but J (settled at 1.74 s, the three commutations of each robot by 0.93 s, the same peaks)
+    [
+        ("paper-4.1", "continuous", "auto", 6.0),
+        ("paper-4.3", "rk4", "numpy", 4.0),
+        ("paper-4.3", "sampled", "numpy", 6.0),
+    ],
 )
-def test_metrics_do_not_depend_on_the_output_grid(preset, method, engine):
+def test_metrics_do_not_depend_on_the_output_grid(preset, method, engine, t_final):
     from unimarch.config.presets import load_preset
 
     keys = (
@@ -168,7 +174,7 @@ def test_metrics_do_not_depend_on_the_output_grid(preset, method, engine):
         "mode_switches",
     )
     base = load_preset(preset).with_overrides(
-        [("simulation.method", method), ("simulation.engine", engine), ("simulation.t_final", 6.0)]
+        [("simulation.method", method), ("simulation.engine", engine), ("simulation.t_final", t_final)]
     )
     got = [
         compute_metrics(base.with_override("simulation.output_dt", dt).run(), base.robot) for dt in (0.002, 0.5, 2.0)
@@ -178,6 +184,8 @@ def test_metrics_do_not_depend_on_the_output_grid(preset, method, engine):
             np.testing.assert_allclose(m[k], got[0][k], rtol=1e-12, err_msg=k)
     # the spikes of w near the commutation are seen whatever the grid (before: 1.5 instead of 15 rad/s)
     assert got[0]["peak_abs_w"][0] > 10
+    # within the horizon the error settles and robots switch, so those metrics are compared too, not two nans
+    assert np.isfinite(got[0]["settling_time_2pct"]) and sum(got[0]["mode_switches"]) > 0
 
 
 def test_testbed_metrics_do_not_depend_on_the_output_grid():
