@@ -132,7 +132,15 @@ def test_eta1_loses_a_long_line_that_eta2_holds():
     final = {}
     for law in ("eta1", "eta2"):
         sc = Scenario.from_dict(data).with_override("controller.law", law)
-        assert (string_gain(derive_error_dynamics(sc.controller)).peak > 1.0) == (law == "eta1")
+        # The link gain of a uniform line is every link's, whatever the length: derived on the line's front 3
+        # and 10 robots (same law, gains and spacing). On all 100 the derivation took 7 CPU-s for eta1 and 80
+        # for eta2 (2026-12-25) and gave the same peak (1.1284281466410062 and 0 at n = 3, 4, 10, 30, 100).
+        fronts = [Scenario.from_dict({**data, "robots": data["robots"][-m:]}) for m in (3, 10)]
+        peaks = [
+            string_gain(derive_error_dynamics(f.with_override("controller.law", law).controller)).peak for f in fronts
+        ]
+        assert peaks[0] == pytest.approx(peaks[1], rel=1e-12, abs=1e-15)
+        assert (peaks[0] > 1.0) == (law == "eta1")
         r = run_batch([sc.controller], [sc.path], sc.initial_state[None], method="rk4", t_final=20.0)
         final[law] = float(r.final_error[0])
     assert final["eta1"] > 1.0  # metres: the formation is lost
