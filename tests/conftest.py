@@ -38,18 +38,28 @@ def rng():
 # workers, longest first, so that neither worker is left with a long file at the end while the other idles.
 # tests/test_docs.py first of all: under make test its first test builds the documentation site (one core for
 # some minutes: the gallery's examples run) while the other worker runs the rest. Then the files that took
-# longest (wall time measured under -n 2, docs/performance.md, issue 23), then the others by number of tests,
-# most first (what xdist's own reordering does), ties in collection order.
+# longest (wall time under -n 2 at load 10, 2026-12-25, after this session's cuts; docs/performance.md, issue
+# 23, fourth session), then the others by number of tests, most first (what xdist's own reordering does), ties
+# in collection order. A file missing from the suite is ignored.
 LONGEST_FIRST = (
     "tests/test_docs.py",
-    "tests/viz/test_layout.py",
-    "tests/model/test_graph.py",
+    "tests/sim/test_budget_memory.py",
+    "tests/model/test_avoidance_simulated.py",
     "tests/sim/test_batch.py",
-    "tests/cli/test_common.py",
-    "tests/cli/test_analyze.py",
-    "tests/live/test_agents_compiled.py",
+    "tests/sim/test_continuous_rule16.py",
     "tests/test_install.py",
+    "tests/viz/test_layout.py",
     "tests/cli/test_main.py",
+    "tests/sim/kernels/test_metrics.py",
+    "tests/live/test_session.py",
+    "tests/sim/kernels/test_metrics_closest_pair.py",
+    "tests/viz/test_report.py",
+    "tests/sim/kernels/test_notice.py",
+    "tests/live/test_transport_discovery.py",
+    "tests/study/test_sweep.py",
+    "tests/sim/kernels/test_cache.py",
+    "tests/model/test_graph.py",
+    "tests/viz/test_figures.py",
 )
 
 
