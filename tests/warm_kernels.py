@@ -58,12 +58,14 @@ def batch(runs, method, kernel, n=3):
 
 #: case: (its CPU seconds into an empty cache, measured by this script at load 9-11 on 2026-12-25 with the cases
 #: handed out as below (a case reuses the callees that an earlier case wrote to the cache); the code that
-#: compiles it). The sampled kernel from SWEEP_FROM robots is not here: no test or gallery example runs it.
+#: compiles it). The sampled kernel from SWEEP_FROM robots: test_layout's 50-robot line and, in a process of its
+#: own, test_budget_memory's 300-robot sampled run (left out, it compiled there: 50 instead of 4 CPU-s).
 CASES = {
     "closed_loop_rhs": (2, 'short("paper-4.1", method="continuous").run()'),
     "rk4_run": (14, 'short("paper-4.1", method="rk4").run()'),
     "sampled_run": (18, 'short("paper-4.1", method="sampled").run()'),
     "rk4_run, sweep": (24, 'line(24, method="rk4").run()'),
+    "sampled_run, sweep": (43, 'line(24, method="sampled").run()'),
     "graph_rk4_run": (11, 'short("graph-5", method="rk4").run()'),
     "graph_rk4_run, sweep": (31, 'wedge(30, method="rk4").run()'),
     "graph_sampled_run": (20, 'short("graph-5", method="sampled").run()'),

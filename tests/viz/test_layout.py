@@ -44,10 +44,6 @@ def _line50() -> Scenario:
         for k in range(50)
     ]
     data["simulation"]["t_final"] = 3.0
-    # the numpy reference engine: the same run (states within 2e-15, every figure the same PNG bytes, checked
-    # 2026-12-25), 0.3 CPU-s, where the compiled sampled kernel from 24 robots would be a specialisation of its
-    # own that no other test or gallery example runs (43-62 CPU-s of compiling on a fresh machine)
-    data["simulation"]["engine"] = "numpy"
     return Scenario.from_dict(data)
 
 
