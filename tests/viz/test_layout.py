@@ -10,6 +10,7 @@ naming the first and the last robot instead of a legend entry per robot.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import pytest
@@ -85,20 +86,16 @@ RUNS = {
 }
 
 
-_RESULTS: dict = {}
-
-
+@functools.cache
 def _run(name: str):
     """The run ``RUNS[name]``, simulated once for this module (the figure tests and the link test share it)."""
-    if name not in _RESULTS:
-        _RESULTS[name] = RUNS[name]().run()
-    return _RESULTS[name]
+    return RUNS[name]().run()
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _forget_the_runs():
     yield
-    _RESULTS.clear()
+    _run.cache_clear()
 
 
 @pytest.fixture(scope="module", params=list(RUNS))
