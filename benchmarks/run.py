@@ -280,7 +280,27 @@ COMPILE_CASES = {
                       "method='rk4', t_final=0.1, kernel='scalar')"),
     "graph_sampled_run": ("g = load_preset('graph-5'); run_batch([g.controller], [g.path], g.initial_state[None], "
                           "method='sampled', t_final=0.1, kernel='scalar')"),
+    # from SWEEP_FROM (24) robots: the closest pair by the sweep (a line of 24 robots, a wedge graph of 30)
+    "rk4_run_swept": ("g = big('line', 24); run_batch([g.controller], [g.path], g.initial_state[None], "
+                      "method='rk4', t_final=0.1, kernel='scalar')"),
+    "sampled_run_swept": ("g = big('line', 24); run_batch([g.controller], [g.path], g.initial_state[None], "
+                          "method='sampled', t_final=0.1, kernel='scalar')"),
+    "graph_rk4_run_swept": ("g = big('wedge', 30); run_batch([g.controller], [g.path], g.initial_state[None], "
+                            "method='rk4', t_final=0.1, kernel='scalar')"),
+    "graph_sampled_run_swept": ("g = big('wedge', 30); run_batch([g.controller], [g.path], g.initial_state[None], "
+                                "method='sampled', t_final=0.1, kernel='scalar')"),
 }
+
+#: the large formations of :data:`COMPILE_CASES` (the robots a little off a line, at rest)
+_BIG = """
+def big(kind, n):
+    from unimarch.config.scenario import Scenario
+    d = load_preset('paper-4.1').to_dict()
+    d['formation'] = {'kind': 'line', 'spacing': 0.3} if kind == 'line' else {
+        'kind': 'wedge', 'spacing': 0.3, 'neighbours': 'two-ahead'}
+    d['robots'] = [{'x': -0.2 * (n - 1 - k), 'y': 0.03 * (k % 5 - 2), 'xi': 0.0, 'theta': 0.0} for k in range(n)]
+    return Scenario.from_dict(d)
+"""
 
 
 def bench_compile_each(results: list, only: list[str] | None = None) -> None:
@@ -290,7 +310,7 @@ def bench_compile_each(results: list, only: list[str] | None = None) -> None:
     (names of :data:`COMPILE_CASES`), in that order."""
     head = ("import time, numpy as np\nfrom unimarch.config.presets import load_preset\n"
             "from unimarch.sim.batch import compiled_rhs, run_batch\n"
-            "s = load_preset('paper-4.1'); c, p, x = s.controller, s.path, s.initial_state\n"
+            "s = load_preset('paper-4.1'); c, p, x = s.controller, s.path, s.initial_state\n" + _BIG +
             "t0 = time.process_time()\n")
     unknown = sorted(set(only or ()) - set(COMPILE_CASES))
     if unknown:

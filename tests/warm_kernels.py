@@ -9,7 +9,7 @@ gallery then load them from the cache. On a warm cache this costs the two proces
 loads (a few seconds).
 
 Each case is an ordinary run through the public API, so it compiles exactly the specialisations the
-suite's runs do (the scalar kernels have two: below and from ``SWEEP_FROM`` robots). Usage:
+suite's runs do (the scalar kernels come in two: below and from ``SWEEP_FROM`` robots, ``*_swept``). Usage:
 ``python -m tests.warm_kernels [processes]``.
 """
 
@@ -35,7 +35,7 @@ def short(name, **sim):
     s["simulation"].update(t_final=0.05, **sim)
     return Scenario.from_dict(s)
 
-def line(n, **sim):  # a line of n robots (n >= SWEEP_FROM: the closest pair by sweep, another specialisation)
+def line(n, **sim):  # a line of n robots (n >= SWEEP_FROM: the closest pair by the sweep, the *_swept kernels)
     s = load_preset("paper-4.1").to_dict()
     s["formation"] = {"kind": "line", "spacing": 0.3}
     s["robots"] = [{"x": -0.3 * (n - 1 - k), "y": 0.03 * (k % 3 - 1), "xi": 0.0, "theta": 0.0} for k in range(n)]
@@ -58,18 +58,19 @@ def batch(runs, method, kernel, n=3):
 
 #: case: (its CPU seconds into an empty cache, measured by this script at load 9-11 on 2026-12-25 with the cases
 #: handed out as below (a case reuses the callees that an earlier case wrote to the cache); the code that
-#: compiles it). The sampled kernel from SWEEP_FROM robots: test_layout's 50-robot line and, in a process of its
+#: compiles it; the four *_swept: each alone into an empty cache, benchmarks/run.py --compile, load 3). The
+#: sampled kernel from SWEEP_FROM robots: test_layout's 50-robot line and, in a process of its
 #: own, test_budget_memory's 300-robot sampled run (left out, it compiled there: 50 instead of 4 CPU-s).
 CASES = {
     "closed_loop_rhs": (2, 'short("paper-4.1", method="continuous").run()'),
     "rk4_run": (14, 'short("paper-4.1", method="rk4").run()'),
     "sampled_run": (18, 'short("paper-4.1", method="sampled").run()'),
-    "rk4_run, sweep": (24, 'line(24, method="rk4").run()'),
-    "sampled_run, sweep": (43, 'line(24, method="sampled").run()'),
+    "rk4_run_swept": (15, 'line(24, method="rk4").run()'),
+    "sampled_run_swept": (18, 'line(24, method="sampled").run()'),
     "graph_rk4_run": (11, 'short("graph-5", method="rk4").run()'),
-    "graph_rk4_run, sweep": (31, 'wedge(30, method="rk4").run()'),
+    "graph_rk4_run_swept": (17, 'wedge(30, method="rk4").run()'),
     "graph_sampled_run": (20, 'short("graph-5", method="sampled").run()'),
-    "graph_sampled_run, sweep": (51, 'wedge(30, method="sampled").run()'),
+    "graph_sampled_run_swept": (18, 'wedge(30, method="sampled").run()'),
     "rk4_batch": (18, 'batch(2, "rk4", "scalar")'),
     "sampled_batch": (5, 'batch(2, "sampled", "scalar")'),
     "rk4_blocks": (22, 'batch(2, "rk4", "simd")'),

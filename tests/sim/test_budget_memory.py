@@ -154,10 +154,11 @@ def test_memory_estimate_covers_the_measured_peak_within_2x(n, sim):
 @pytest.mark.slow
 def test_memory_estimate_covers_numba_compiling_the_kernels(tmp_path):
     """With an empty kernel cache (its own NUMBA_CACHE_DIR): peak RSS <= estimate <= 2 x peak. The case
-    whose compile took the most memory when the estimate was measured (a formation of 24 robots or more)."""
+    whose compile took the most memory when the estimate was measured (sampled_run, +162 MB; the *_swept
+    kernels of 100 robots +124-137 MB, rk4_run +150 MB: budget.COMPILE_BYTES)."""
     import os
 
-    n, sim = 100, {"method": "rk4", "t_final": 1.0, "engine": "numba"}
+    n, sim = 3, {"method": "sampled", "t_final": 1.0, "engine": "numba"}
     cold = _measure_peak(n, sim, env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)})
     estimate, _, _ = _estimate(n, sim)
     print(f"n = {n}, {sim}, empty kernel cache: peak {cold['peak'] / 1e6:.0f} MB, estimate {estimate / 1e6:.0f} MB")

@@ -643,11 +643,15 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
         Recording,
         SampledGrid,
         graph_rk4_run,
+        graph_rk4_run_swept,
         graph_sampled_run,
+        graph_sampled_run_swept,
         rk4_batch,
         rk4_run,
+        rk4_run_swept,
         sampled_batch,
         sampled_run,
+        sampled_run_swept,
     )
 
     R, n = runs.x0.shape[:2]
@@ -664,12 +668,13 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     )
     outcome = _outcome((R,), n, cap)
     initial_modes = runs.modes.copy()
-    sweep = sweep_flag(n)  # how the kernel finds the closest pair (its compiled specialisation)
+    sweep = sweep_flag(n)  # how the kernel finds the closest pair: None, all pairs; else the sweep (*_swept)
+    swept = sweep is not None
     if grid.method == "rk4":
-        batch, one = rk4_batch, rk4_run
+        batch, one = rk4_batch, rk4_run_swept if swept else rk4_run
         kernel_grid = RK4Grid(h=grid.h, steps=grid.steps, every=grid.every)
     else:
-        batch, one = sampled_batch, sampled_run
+        batch, one = sampled_batch, sampled_run_swept if swept else sampled_run
         kernel_grid = SampledGrid(
             period=grid.h,
             t_final=grid.t_final,
@@ -680,13 +685,16 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
             weights=ZOH_QUADRATURE_WEIGHTS,
         )
     if isinstance(formation, list):  # graphs: each run its own record, in the calling thread
-        one = graph_rk4_run if grid.method == "rk4" else graph_sampled_run
+        if grid.method == "rk4":
+            one = graph_rk4_run_swept if swept else graph_rk4_run
+        else:
+            one = graph_sampled_run_swept if swept else graph_sampled_run
         for r, graph in enumerate(formation):
-            one(r, runs, law, graph, tab, kernel_grid, recording, outcome, sweep)
+            one(r, runs, law, graph, tab, kernel_grid, recording, outcome)
     elif R > 1:
         batch(runs, law, formation, tab, kernel_grid, recording, outcome, sweep)
     else:  # in the calling thread: no thread-pool wake-up (milliseconds on a busy machine)
-        one(0, runs, law, formation, tab, kernel_grid, recording, outcome, sweep)
+        one(0, runs, law, formation, tab, kernel_grid, recording, outcome)
     run_metrics, status = outcome.run_metrics[..., 0], outcome.status[..., 0]
     full = status[:, CODE] == LOG_FULL
     if np.any(full) and cap > 0:

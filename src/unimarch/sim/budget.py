@@ -53,9 +53,10 @@ __all__ = [
 # counted: the page cache can drop them.
 #: the interpreter with numpy, scipy, numba and the package, the kernels loaded from the cache (~80 MB)
 _BASE_COMPILED = 95e6
-#: numba compiling the kernels a run calls, on a cache miss: measured +150 MB for the paper's 3 robots, up to
-#: +260 MB where the kernels of 24 robots or more compile (tests/sim/test_budget_memory.py, 2026-12-25)
-COMPILE_BYTES = 400e6
+#: numba compiling the kernels a run calls, on a cache miss: measured +150 MB (rk4) and +162 MB (sampled) for
+#: the paper's 3 robots, +124 and +137 MB for 100 robots (the *_swept kernels; +274 and +305 MB before they
+#: were kernels of their own), 2026-12-25 (tests/sim/test_budget_memory.py); with about 20 % margin
+COMPILE_BYTES = 200e6
 #: the interpreter with numpy and scipy only (the numpy engine)
 _BASE_NUMPY = 60e6
 #: per robot and output point: states 4 + inputs 2 + desired 2 + errors 2 floats and a mode byte (81), the

@@ -78,6 +78,13 @@ ENTRY_KERNELS = {
     "robot_lanes_rk4": ("RK4 runs of a large formation", 16),
     "graph_rk4_run": ("the RK4 method on a formation graph", 14),
     "graph_sampled_run": ("the sampled-data method on a formation graph", 20),
+    # the same from metrics.SWEEP_FROM robots (the closest pair by the sweep): `run.py --compile --only ...`,
+    # 2026-12-25 09:27-09:40, load 2.7-3.7, two rounds (15-21 CPU-s; in one kernel with the all-pairs loop
+    # behind `if sweep is None` they took 28-57)
+    "rk4_run_swept": ("the RK4 method on a large formation", 15),
+    "sampled_run_swept": ("the sampled-data method on a large formation", 18),
+    "graph_rk4_run_swept": ("the RK4 method on a large formation graph", 17),
+    "graph_sampled_run_swept": ("the sampled-data method on a large formation graph", 18),
     # the live controller's, compiled during its warm-up, before it reports ready (about 6 s wall for both)
     "hosted_laws": ("the live controller's laws", 5),
     "hosted_modes": ("the live controller's rule (16)", 1),

@@ -257,6 +257,12 @@ def nearest_pair(pos, pos0, order, near, floor):
     return d2, i, j
 
 
+# nearest_pair once more as a compiled function, called (not inlined) by the scalar kernels' metric points:
+# from SWEEP_FROM robots a call per point is small beside the sweep, and inlined at every metric-point call
+# site it cost its kernel ~9 CPU-s of compile (sampled_run_swept: 21.9 -> 13.0 s; docs/performance.md)
+_nearest_pair_call = compiled(nearest_pair.py_func)
+
+
 #: from this many robots the scalar kernels find the closest pair by :func:`nearest_pair` (sweep and bound),
 #: below it by all pairs (:func:`closest_pair_rows`)
 SWEEP_FROM = 24
@@ -273,8 +279,8 @@ class Sweep(NamedTuple):
 
 
 def sweep_flag(n: int):
-    """The scalar kernels' argument ``sweep``: None (all pairs) below :data:`SWEEP_FROM` robots, else True
-    (:func:`nearest_pair`). Its type picks the kernel's specialisation."""
+    """How the scalar kernels find the closest pair of ``n`` robots: None (all pairs) below :data:`SWEEP_FROM`
+    robots, else True (:func:`nearest_pair`, the ``*_swept`` kernels; the batches' argument ``sweep``)."""
     return None if n < SWEEP_FROM else True
 
 
@@ -295,7 +301,7 @@ def rows_nearest_pair(s, sweep, run, contact, first, exact):
         pos[X, k] = s[k, X]
         pos[Y, k] = s[k, Y]
     floor = np.inf if exact else proximity_floor(run, 0, contact, first)
-    return nearest_pair(pos, sweep.pos0, sweep.order, sweep.near, floor)
+    return _nearest_pair_call(pos, sweep.pos0, sweep.order, sweep.near, floor)
 
 
 @inline

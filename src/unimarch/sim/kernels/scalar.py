@@ -89,11 +89,15 @@ __all__ = [
     "closed_loop_field",
     "graph_field",
     "rk4_run",
+    "rk4_run_swept",
     "rk4_batch",
     "sampled_run",
+    "sampled_run_swept",
     "sampled_batch",
     "graph_rk4_run",
+    "graph_rk4_run_swept",
     "graph_sampled_run",
+    "graph_sampled_run_swept",
 ]
 
 
@@ -152,7 +156,7 @@ class _System(NamedTuple):
     sin: np.ndarray
     last: np.ndarray  # the previous metric point's (LAST_FIELDS, 1)
     peaks: np.ndarray  # the robot metrics as (ROBOT_METRICS, n, 1)
-    sweep: object  # None (all pairs) or a metrics.Sweep: the kernel's argument sweep
+    sweep: object  # None (all pairs) or a metrics.Sweep (the *_swept kernels)
     body: np.ndarray  # (BODY_COLUMNS,)
     formation: Formation
     law: LawParams
@@ -387,9 +391,9 @@ def _swept(system, s, exact, first):
 # Metric point ``index`` at ``t`` of state ``s`` with the held ``system.inputs``: the run's figures and the
 # peaks (:mod:`.metrics`), and the state and inputs where the metric samples are recorded. The error is the
 # formation's (tree or graph), the closest pair by :func:`_all_pairs`, or :func:`_swept` from
-# :data:`.metrics.SWEEP_FROM` robots. Which one is the kernel's argument ``sweep`` (None or not), so each
-# compiled specialisation holds one: a sweep behind a run-time branch in the step loop, or behind a call,
-# measured 2.8-3x the time of a paper-4.1 run (n = 3). Each form calls :func:`_sample_rest` directly (no
+# :data:`.metrics.SWEEP_FROM` robots. Which one is the kernel's (``*_swept`` or not), so each compiled
+# kernel holds one: a sweep behind a run-time branch in the step loop, or behind a call, measured 2.8-3x
+# the time of a paper-4.1 run (n = 3). Each form calls :func:`_sample_rest` directly (no
 # wrapper between): numba copies an inlined function's IR, with all it inlined, at every level it is
 # inlined through, so every level costs compile time.
 
@@ -549,19 +553,28 @@ def _finish(system):
         status[CODE, 0] = LOG_FULL
 
 
+# Each kernel of a tree (rk4_run, sampled_run) and of a graph (graph_rk4_run, graph_sampled_run) comes in two
+# dispatchers: the closest pair by all pairs, and ``*_swept`` by the sorted sweep (from SWEEP_FROM robots;
+# unimarch.sim.batch picks one by metrics.sweep_flag). One dispatcher with both behind ``if sweep is None``
+# compiled both sides for a sweep (numba prunes the branch only where the argument is None or a literal,
+# not for ``sweep=True``): the sweep's specialisation took 2-3x the compile time of the other.
+
+
 @compiled
-def rk4_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
-    """RK4 of run ``r`` of a batch (the only run: in the calling thread, no thread-pool wake-up); ``sweep``
-    :func:`.metrics.sweep_flag` (None: the closest pair by all pairs)."""
-    if sweep is None:  # a branch on an argument's type: numba compiles only the side taken
-        system = _system(r, runs, law, formation, tables, recording, outcome, None)
-        if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _sample, _record, _stop):
-            _finish(system)
-    else:
-        system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        swept = _sample_swept
-        if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, swept, _record, _stop):
-            _finish(system)
+def rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
+    """RK4 of run ``r`` of a batch (the only run: in the calling thread, no thread-pool wake-up), the closest
+    pair by all pairs (:func:`rk4_run_swept`: by the sweep)."""
+    system = _system(r, runs, law, formation, tables, recording, outcome, None)
+    if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _sample, _record, _stop):
+        _finish(system)
+
+
+@compiled
+def rk4_run_swept(r, runs, law, formation, tables, grid, recording, outcome):
+    """:func:`rk4_run` with the closest pair by the sweep (:func:`.metrics.rows_nearest_pair`)."""
+    system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
+    if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _sample_swept, _record, _stop):
+        _finish(system)
 
 
 @inline
@@ -613,54 +626,70 @@ def _sampled_loop(system, grid, field, sample_point):
 
 
 @compiled
-def sampled_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
-    """The sampled-data loop (:func:`_sampled_loop`) for run ``r`` of a batch (``sweep``: as :func:`rk4_run`)."""
-    if sweep is None:
-        system = _system(r, runs, law, formation, tables, recording, outcome, None)
-        _sampled_loop(system, grid, _field_start, _sample_point)
-    else:
-        system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        _sampled_loop(system, grid, _field_start, _sample_point_swept)
+def sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
+    """The sampled-data loop (:func:`_sampled_loop`) for run ``r`` of a batch, all pairs (as :func:`rk4_run`)."""
+    system = _system(r, runs, law, formation, tables, recording, outcome, None)
+    _sampled_loop(system, grid, _field_start, _sample_point)
 
 
 @compiled
-def graph_rk4_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
+def sampled_run_swept(r, runs, law, formation, tables, grid, recording, outcome):
+    """:func:`sampled_run` with the closest pair by the sweep."""
+    system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
+    _sampled_loop(system, grid, _field_start, _sample_point_swept)
+
+
+@compiled
+def graph_rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
     """:func:`rk4_run` of a formation graph (``formation`` a :class:`.layout.GraphFormation`)."""
-    if sweep is None:
-        system = _system(r, runs, law, formation, tables, recording, outcome, None)
-        start = _graph_field_start  # one name a line: numba inlines an assigned function, not an unpacked one
-        sample = _graph_sample
-        if rk4_loop(system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, sample, _record, _stop):
-            _finish(system)
-    else:
-        system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        start = _graph_field_start
-        sample = _graph_sample_swept
-        if rk4_loop(system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, sample, _record, _stop):
-            _finish(system)
+    system = _system(r, runs, law, formation, tables, recording, outcome, None)
+    start = _graph_field_start  # one name a line: numba inlines an assigned function, not an unpacked one
+    sample = _graph_sample
+    if rk4_loop(system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, sample, _record, _stop):
+        _finish(system)
 
 
 @compiled
-def graph_sampled_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
+def graph_rk4_run_swept(r, runs, law, formation, tables, grid, recording, outcome):
+    """:func:`graph_rk4_run` with the closest pair by the sweep."""
+    system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
+    start = _graph_field_start
+    sample = _graph_sample_swept
+    if rk4_loop(system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, sample, _record, _stop):
+        _finish(system)
+
+
+@compiled
+def graph_sampled_run(r, runs, law, formation, tables, grid, recording, outcome):
     """:func:`sampled_run` of a formation graph (``formation`` a :class:`.layout.GraphFormation`)."""
-    if sweep is None:
-        system = _system(r, runs, law, formation, tables, recording, outcome, None)
-        _sampled_loop(system, grid, _graph_field_start, _graph_sample_point)
-    else:
-        system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        _sampled_loop(system, grid, _graph_field_start, _graph_sample_point_swept)
+    system = _system(r, runs, law, formation, tables, recording, outcome, None)
+    _sampled_loop(system, grid, _graph_field_start, _graph_sample_point)
+
+
+@compiled
+def graph_sampled_run_swept(r, runs, law, formation, tables, grid, recording, outcome):
+    """:func:`graph_sampled_run` with the closest pair by the sweep."""
+    system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
+    _sampled_loop(system, grid, _graph_field_start, _graph_sample_point_swept)
 
 
 @compiled(parallel=True)
 def rk4_batch(runs, law, formation, tables, grid, recording, outcome, sweep):
-    """RK4 for ``R`` independent runs in parallel (see :func:`unimarch.sim.batch.run_batch`)."""
+    """RK4 for ``R`` independent runs in parallel (see :func:`unimarch.sim.batch.run_batch`); ``sweep``
+    :func:`.metrics.sweep_flag` (None: :func:`rk4_run`, else :func:`rk4_run_swept`)."""
     for r in prange(runs.x0.shape[0]):
         # prange's index is unsigned: as int64, the call is rk4_run's own compilation, not a second one
-        rk4_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome, sweep)
+        if sweep is None:
+            rk4_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
+        else:
+            rk4_run_swept(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
 
 
 @compiled(parallel=True)
 def sampled_batch(runs, law, formation, tables, grid, recording, outcome, sweep):
-    """Sampled-data ZOH for ``R`` independent runs in parallel."""
+    """Sampled-data ZOH for ``R`` independent runs in parallel (``sweep``: as :func:`rk4_batch`)."""
     for r in prange(runs.x0.shape[0]):
-        sampled_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome, sweep)
+        if sweep is None:
+            sampled_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
+        else:
+            sampled_run_swept(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
