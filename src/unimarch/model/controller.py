@@ -30,7 +30,7 @@ from ..errors import SimulationError
 from .avoidance import Avoidance, avoidance_inputs
 from .formation import Formation, paper_number
 from .laws import Gains, Law, LocalInfo, control_from_info
-from .switching import Commutation, Mode
+from .switching import Commutation, Mode, heading_reference
 from .unicycle import output_position, output_velocity
 
 __all__ = ["GroupController", "Stage"]
@@ -201,13 +201,14 @@ class GroupController:
                 inputs = np.empty(state.shape[:-1] + (2,))
                 accel = np.full(state.shape[:-1] + (2,), np.nan)
                 nbr = self.formation.table.index
+                ref = heading_reference(dm, ddm, self.commutation.theta_reading)  # eq. (17): one for all stages
                 for stage in self.stages:
                     robots = stage.robots
                     if stage.cycle:
                         accel[..., robots, :] = self._cycle_accelerations(state, mode, m, dm, ddm, robots, accel)
                     info = self.local_info(state, m, dm, ddm, robots, accel[..., nbr[robots], :])
                     inputs[..., robots, :], accel[..., robots, :] = control_from_info(
-                        self.law, info, mode[..., robots], self.gains, self.commutation
+                        self.law, info, mode[..., robots], self.gains, self.commutation, ref
                     )
                     _check_finite(accel[..., robots, :], robots)
             if self.avoidance is not None:

@@ -35,7 +35,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import InputError
-from .switching import Commutation, Mode, eta4_input, heading_reference
+from .switching import Commutation, HeadingReference, Mode, eta4_input, heading_reference
 from .unicycle import apply_decoupling_inverse, output_position, output_velocity
 
 __all__ = [
@@ -269,18 +269,26 @@ def marching_acceleration(law: Law, info: LocalInfo, gains: Gains) -> np.ndarray
     return np.where(np.asarray(info.is_leader)[:, None], lead, follow)
 
 
+#: the signals of :data:`REQUIRED_INFORMATION` that :func:`_check_required` checks, by law and role, in order
+_CHECKED = {key: tuple(sorted(names - PARAMETERS)) for key, names in REQUIRED_INFORMATION.items()}
+
+
 def _check_required(law: Law, info: LocalInfo, marching: np.ndarray) -> None:
     """Raise if a robot running the marching law lacks (has nan for) a signal its law needs."""
     leader = np.asarray(info.is_leader)
     _, weight, *pred = info.neighbour_slots()
     pred = dict(zip(("pred_position", "pred_velocity", "pred_acceleration"), pred, strict=True))
-    used = weight > 0  # (k, d): the neighbour slots that exist
+    used = None
     for role, rows in (("leader", leader), ("follower", ~leader)):
         users = marching & rows
-        if not np.any(users):
+        if not users.any():
             continue
-        for name in sorted(REQUIRED_INFORMATION[(law, role)] - PARAMETERS):
+        for name in _CHECKED[(law, role)]:
             value = np.asarray(pred[name] if name in pred else getattr(info, name), dtype=float)
+            if not np.isnan(value).any():  # the common case: nothing is missing (the reference's step loop)
+                continue
+            if used is None:
+                used = weight > 0  # (k, d): the neighbour slots that exist
             if name.startswith("pred_"):
                 missing = np.any(np.any(np.isnan(value), axis=-1) & used, axis=-1) & users
             else:
@@ -290,13 +298,20 @@ def _check_required(law: Law, info: LocalInfo, marching: np.ndarray) -> None:
 
 
 def control_from_info(
-    law: Law, info: LocalInfo, mode: np.ndarray, gains: Gains, commutation: Commutation
+    law: Law,
+    info: LocalInfo,
+    mode: np.ndarray,
+    gains: Gains,
+    commutation: Commutation,
+    reference: HeadingReference | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Inputs ``[u, w]`` and realised output accelerations ``z''`` for robots in ``info``.
 
     ``mode`` (``(..., k)``, :class:`~unimarch.model.switching.Mode`) selects per robot between the marching
     law ``A^{-1} a`` and eta4. Returns ``(inputs, accel)``, each ``(..., k, 2)``; ``accel`` is what a
-    follower running eta2 receives as its neighbour's ``z''``.
+    follower running eta2 receives as its neighbour's ``z''``. ``reference``: eq. (17) of ``info``'s path
+    terms where the caller has it (:func:`~unimarch.model.switching.heading_reference`; computed here
+    otherwise), e.g. once for all the stages of a formation at one instant.
     """
     from .unicycle import apply_decoupling
 
@@ -304,7 +319,9 @@ def control_from_info(
     marching = mode == Mode.MARCHING
     _check_required(law, info, marching)
     a = marching_acceleration(law, info, gains)
-    ref = heading_reference(info.path_velocity, info.path_acceleration, commutation.theta_reading)
+    ref = reference
+    if ref is None:
+        ref = heading_reference(info.path_velocity, info.path_acceleration, commutation.theta_reading)
     eta4 = eta4_input(info.state, ref, gains.q0, commutation)
     with np.errstate(divide="ignore", invalid="ignore"):
         march = apply_decoupling_inverse(info.state, a)
