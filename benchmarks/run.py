@@ -259,8 +259,8 @@ def bench_compile(results: list) -> None:
         {
             "case": "compile all 6 kernels, empty cache (process incl. imports)",
             "seconds": cold,
-            "target": "bounded (CI)",
-            "met": True,
+            "target": "<= 60 s",  # issue 23, item 5
+            "met": cold <= 60,
         }
     )
     results.append({"case": "same, warm on-disk cache", "seconds": warm, "target": "-", "met": None})
@@ -456,13 +456,14 @@ def bench_first_run(results: list, repeats: int = 3) -> None:
         extra_cost = [c - w for c, w in zip(cold, warm, strict=True)]  # paired: the load changes slowly
         for label, times in (("cold (empty kernel cache)", cold), ("warm", warm),
                              ("cold - warm of the same repeat", extra_cost)):
+            judged = (name, label) == ("rk4", "cold (empty kernel cache)")  # issue 23, item 5: <= 10 s
             results.append(
                 {
                     "case": f"first run: unimarch run, {name}, {label}",
                     "seconds": statistics.median(times),
                     "all_seconds": times,
-                    "target": "-",
-                    "met": None,
+                    "target": "<= 10 s" if judged else "-",
+                    "met": statistics.median(times) <= 10 if judged else None,
                 }
             )
 
