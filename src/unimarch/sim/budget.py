@@ -54,7 +54,7 @@ __all__ = [
 #: the interpreter with numpy, scipy, numba and the package, the kernels loaded from the cache (~80 MB)
 _BASE_COMPILED = 95e6
 #: numba compiling the kernels a run calls, on a cache miss: measured +150 MB (rk4) and +162 MB (sampled) for
-#: the paper's 3 robots, +124 and +137 MB for 100 robots (the *_swept kernels; +274 and +305 MB before they
+#: the paper's 3 robots, +124 and +137 MB for 100 robots (the ``*_swept`` kernels; +274 and +305 MB before they
 #: were kernels of their own), 2026-12-25 (tests/sim/test_budget_memory.py); with about 20 % margin
 COMPILE_BYTES = 200e6
 #: the interpreter with numpy and scipy only (the numpy engine)
