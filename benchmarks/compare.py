@@ -1,6 +1,7 @@
 """The compiled engine against another version of unimarch, interleaved call by call (A-B-A-B).
 
     python benchmarks/compare.py --baseline /path/to/other/src [--rounds 3] [--repeats N] [--cases a,b] [--quick]
+                                 [--out PATH]
 
 Each round starts one child process per version (``PYTHONPATH`` this checkout's ``src`` or ``--baseline``);
 both build the case and warm up (compilation and cache load excluded), then the parent has them run the
@@ -12,7 +13,7 @@ the spread is the lowest and highest round ratio (each round is a fresh pair of 
 measured 4.9 and 7.4 ms per paper-4.1 call in two processes on the shared VM, so one process is one sample).
 The target is checked on the CPU ratio (for the two-thread batch it is the work of both threads: read its
 wall ratio beside it). The baseline may be an older layout of the package (``unimarch.engine`` /
-``unimarch.simulate``, before ``sim/``). Writes ``benchmarks/compare_results.json`` (atomically) with
+``unimarch.simulate``, before ``sim/``). Writes ``benchmarks/compare_results.json`` (or ``--out``; atomically) with
 every call's times and the load average before and after each case, and prints a table. The machine is
 shared: read the ratios, not the seconds.
 """
@@ -128,6 +129,7 @@ def main() -> int:
     names = args[args.index("--cases") + 1].split(",") if "--cases" in args else list(CASES)
     fixed = int(args[args.index("--repeats") + 1]) if "--repeats" in args else None
     quick = "--quick" in args
+    out = Path(args[args.index("--out") + 1]) if "--out" in args else HERE / "compare_results.json"
     this = str(ROOT / "src")
     load_before = os.getloadavg()
     rows = []
@@ -195,7 +197,7 @@ def main() -> int:
         "cpus": os.cpu_count(),
         "when": time.strftime("%Y-%m-%d %H:%M"),
     }
-    target = HERE / "compare_results.json"
+    target = out
     tmp = target.with_name(target.name + ".tmp")
     tmp.write_text(json.dumps({"info": info, "results": rows}, indent=2) + "\n", encoding="utf-8")
     os.replace(tmp, target)

@@ -111,7 +111,7 @@ def mark_diverged(status, b, k, robot):
 
 
 @inline
-def rk4_loop(system, h, steps, every, start, field, rule16, sample, record, stop):
+def rk4_loop(system, h, steps, every, start, field, rule16, hold, sample, record, stop):
     """Classical RK4 over ``steps`` steps of ``h``; False where ``stop`` ended the run early.
 
     ``system`` is the family's record; ``system.rk`` its :class:`Stepper`. The family's functions:
@@ -119,8 +119,10 @@ def rk4_loop(system, h, steps, every, start, field, rule16, sample, record, stop
     (``stage`` 1-3; ``shift``: the stage's step from ``t_k``), ``start`` the same at ``t_k`` (stage 0,
     shift 0, where it also keeps the inputs; the same function as ``field`` where nothing differs: two
     functions, so that no call site inlines the other stage's code, which costs compile time),
-    ``rule16(system, k)``, ``sample(system, t, row, k)`` at every step (the metric points of
-    :func:`unimarch.sim.rk4.simulate_rk4`: the state at ``t_k``, the stage-1 inputs), ``record(system, t,
+    ``rule16(system, k)``, ``sample(system, held, state, t, row, k)`` at every step (the metric points of
+    :func:`unimarch.sim.rk4.simulate_rk4`: the state at ``t_k``, the stage-1 inputs; ``held = hold(system)``,
+    taken once before the loop: the arrays ``sample`` uses, so that none is taken from a record inside the
+    loop, where numba keeps reference counting, an atomic pair per array and step), ``record(system, t,
     row, output_index)`` at the output points, ``stop(system, k)`` (called when a component left the
     bounds; True stops).
     """
@@ -128,12 +130,13 @@ def rk4_loop(system, h, steps, every, start, field, rule16, sample, record, stop
     state, stage = rk.state, rk.stage
     rk_state, rk_stage, rk_deriv, rk_total = rk.state_flat, rk.stage_flat, rk.deriv_flat, rk.total_flat
     mode, eta4_time = rk.mode_flat, rk.eta4_time_flat
+    held = hold(system)
     o = 0
     for k in range(steps + 1):
         if k > 0:
             rule16(system, k)
         start(system, state, 2 * k, 0, 0.0)
-        sample(system, k * h, 2 * k, k)
+        sample(system, held, state, k * h, 2 * k, k)
         if k % every == 0 or k == steps:
             record(system, k * h, 2 * k, o)
             o += 1

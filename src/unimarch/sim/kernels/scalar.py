@@ -391,44 +391,55 @@ def _swept(system, s, exact, first):
 # compiled specialisation holds one: a sweep behind a run-time branch in the step loop, or behind a call,
 # measured 2.8-3x the time of a paper-4.1 run (n = 3). Each form calls :func:`_sample_rest` directly (no
 # wrapper between): numba copies an inlined function's IR, with all it inlined, at every level it is
-# inlined through, so every level costs compile time.
+# inlined through, so every level costs compile time. The same forms serve the RK4 loop (``sample`` of
+# :func:`.integrate.rk4_loop`) and the sampled-data loop.
 
 
 @inline
-def _sample_point(system, s, t, row, index):
-    _sample_rest(system, s, t, index, _tree_error(system, s, row), _all_pairs)
+def _sample_point(system, held, s, t, row, index):
+    _sample_rest(system, held, s, t, index, _tree_error(system, s, row), _all_pairs)
 
 
 @inline
-def _sample_point_swept(system, s, t, row, index):
-    _sample_rest(system, s, t, index, _tree_error(system, s, row), _swept)
+def _sample_point_swept(system, held, s, t, row, index):
+    _sample_rest(system, held, s, t, index, _tree_error(system, s, row), _swept)
 
 
 @inline
-def _graph_sample_point(system, s, t, row, index):
-    _sample_rest(system, s, t, index, _graph_error(system, s, row), _all_pairs)
+def _graph_sample_point(system, held, s, t, row, index):
+    _sample_rest(system, held, s, t, index, _graph_error(system, s, row), _all_pairs)
 
 
 @inline
-def _graph_sample_point_swept(system, s, t, row, index):
-    _sample_rest(system, s, t, index, _graph_error(system, s, row), _swept)
+def _graph_sample_point_swept(system, held, s, t, row, index):
+    _sample_rest(system, held, s, t, index, _graph_error(system, s, row), _swept)
 
 
 @inline
-def _sample_rest(system, s, t, index, total, closest):
+def _hold(system):
+    """The arrays a metric point reads or writes across its loops and branches, taken from the records once,
+    before the step loop (``hold`` of :func:`.integrate.rk4_loop`; :func:`_sampled_loop` the same): taken
+    from ``system`` inside the loop, numba kept an ``NRT_incref``/``NRT_decref`` pair (atomic) per array and
+    step, five a step, which cost a metrics-only paper-4.1 run ~0.8 ms of ~4.7 (docs/performance.md, fifth
+    session; the step loop's IR has none now, ``tests/sim/kernels/test_refcount.py``)."""
+    _, _, _, states, recorded_inputs, figures, pairs = system.recording
+    return system.inputs, system.last, states, recorded_inputs, figures, pairs
+
+
+@inline
+def _sample_rest(system, held, s, t, index, total, closest):
     """What every metric point accumulates besides the error: the peaks, the proximity, the recording."""
-    inputs, body = system.inputs, system.body
+    inputs, last, states, recorded_inputs, figures, pairs = held
+    body = system.body
     for k in range(s.shape[0]):
         robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
-    _, _, _, states, recorded_inputs, figures, pairs = system.recording
     run = system.out.run_metrics
     exact = system.recorded
     d2, i, j = closest(system, s, exact, index == 0)
-    metric_point(run, system.last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
+    metric_point(run, last, 0, t, total, d2, i, j, body[CONTACT_DISTANCE], index == 0)
     # written at every point, into a scratch row where nothing is recorded, not under a branch: a
     # metrics-only paper-4.1 run measured 4.6 ms this way, 4.7-5.8 ms with the branch (docs/performance.md,
-    # fourth session).
-    # These arrays are still reference-counted in the step loop (NRT_incref in its IR)
+    # fourth session)
     o = index if exact else 0
     figures[o, 0] = math.sqrt(total)
     figures[o, 1] = math.sqrt(d2)
@@ -455,30 +466,6 @@ def _record_point(system, s, o):
             recorded_inputs[o, k, U] = inputs[k, U]
             recorded_inputs[o, k, W] = inputs[k, W]
             modes[o, k] = mode[k]
-
-
-@inline
-def _sample(system, t, row, k):
-    s = system.rk.state
-    _sample_rest(system, s, t, k, _tree_error(system, s, row), _all_pairs)
-
-
-@inline
-def _sample_swept(system, t, row, k):
-    s = system.rk.state
-    _sample_rest(system, s, t, k, _tree_error(system, s, row), _swept)
-
-
-@inline
-def _graph_sample(system, t, row, k):
-    s = system.rk.state
-    _sample_rest(system, s, t, k, _graph_error(system, s, row), _all_pairs)
-
-
-@inline
-def _graph_sample_swept(system, t, row, k):
-    s = system.rk.state
-    _sample_rest(system, s, t, k, _graph_error(system, s, row), _swept)
 
 
 @inline
@@ -555,12 +542,16 @@ def rk4_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
     :func:`.metrics.sweep_flag` (None: the closest pair by all pairs)."""
     if sweep is None:  # a branch on an argument's type: numba compiles only the side taken
         system = _system(r, runs, law, formation, tables, recording, outcome, None)
-        if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _sample, _record, _stop):
+        if rk4_loop(
+            system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _hold, _sample_point, _record, _stop
+        ):
             _finish(system)
     else:
         system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-        swept = _sample_swept
-        if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, swept, _record, _stop):
+        swept = _sample_point_swept
+        if rk4_loop(
+            system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _hold, swept, _record, _stop
+        ):
             _finish(system)
 
 
@@ -579,6 +570,7 @@ def _sampled_loop(system, grid, field, sample_point):
     nodes, weights = grid.nodes, grid.weights
     samples, sub, q = grid.samples, grid.sub, grid.metric_sub
     recorded = system.recording.states.shape[0] > 0
+    held = _hold(system)
     metric_rows = samples + 1 + samples * sub
     o = 0
     for k in range(samples):
@@ -591,7 +583,7 @@ def _sampled_loop(system, grid, field, sample_point):
         for j in range(q):
             tau = (j / q) * period
             zoh_step(s, system.inputs, tau, nodes, weights, moved)
-            sample_point(system, moved, t + tau, metric_rows + k * q + j, k * q + j)
+            sample_point(system, held, moved, t + tau, metric_rows + k * q + j, k * q + j)
         if recorded:
             for j in range(sub):
                 zoh_step(s, system.inputs, (j / sub) * period, nodes, weights, moved)
@@ -607,7 +599,7 @@ def _sampled_loop(system, grid, field, sample_point):
             return
     _rule16(system, samples)
     field(system, s, samples, 0, 0.0)
-    sample_point(system, s, grid.t_final, samples, samples * q)
+    sample_point(system, held, s, grid.t_final, samples, samples * q)
     _record_point(system, s, samples * sub)
     _finish(system)
 
@@ -629,14 +621,18 @@ def graph_rk4_run(r, runs, law, formation, tables, grid, recording, outcome, swe
     if sweep is None:
         system = _system(r, runs, law, formation, tables, recording, outcome, None)
         start = _graph_field_start  # one name a line: numba inlines an assigned function, not an unpacked one
-        sample = _graph_sample
-        if rk4_loop(system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, sample, _record, _stop):
+        sample = _graph_sample_point
+        if rk4_loop(
+            system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, _hold, sample, _record, _stop
+        ):
             _finish(system)
     else:
         system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
         start = _graph_field_start
-        sample = _graph_sample_swept
-        if rk4_loop(system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, sample, _record, _stop):
+        sample = _graph_sample_point_swept
+        if rk4_loop(
+            system, grid.h, grid.steps, grid.every, start, _graph_field, _rule16, _hold, sample, _record, _stop
+        ):
             _finish(system)
 
 

@@ -137,7 +137,13 @@ def _rule16(system, k):
 
 
 @inline
-def _sample(system, t, row, k):
+def _hold(system):
+    """Nothing taken out before the step loop (``hold`` of :func:`.integrate.rk4_loop`)."""
+    return ()
+
+
+@inline
+def _sample(system, held, state, t, row, k):
     """A metric point of every lane: errors, peaks and the closest pair, all pairs (O(n^2) per point and
     lane: blocks run the small formations; the pair loops outside, the lane loop inside vectorises)."""
     S, D, off, metrics = system.rk.state, system.rk.deriv, system.law.offsets, system.out.robot_metrics
@@ -232,7 +238,7 @@ def _block_rk4(i, blocks, law, formation, tables, grid, outcome):
             log=outcome.log[i],
         ),
     )
-    rk4_loop(system, grid.h, grid.steps, grid.every, _field, _field, _rule16, _sample, _record, _stop)
+    rk4_loop(system, grid.h, grid.steps, grid.every, _field, _field, _rule16, _hold, _sample, _record, _stop)
 
 
 @compiled(parallel=True)
