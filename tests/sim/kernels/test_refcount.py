@@ -5,7 +5,8 @@ An array that a metric point takes from the run's record inside the step loop ke
 ~0.8 ms of ~4.7 (docs/performance.md, fifth session). ``rk4_loop`` takes them once before the loop
 (``hold``). numba's pruning of such pairs depends on the shape of the code around them, so an edit of a
 kernel can bring them back without changing a result: this test compiles ``rk4_run`` afresh (no cache:
-a cached kernel has no IR; ~10 CPU-s) and counts the calls inside the function's largest loop.
+a cached kernel has no IR; 10-15 CPU-s, hence ``slow``) and counts the calls inside the function's largest
+loop. Before the change: 6 ``NRT_incref`` and 5 ``NRT_decref`` call sites there (numba 0.68.1).
 """
 
 from __future__ import annotations
@@ -87,6 +88,7 @@ def _function(ir: str, name: str) -> list[str]:
     raise AssertionError(f"no function {name} in the IR")
 
 
+@pytest.mark.slow
 def test_the_step_loop_of_rk4_run_has_no_reference_counting():
     from unimarch.config.presets import load_preset
     from unimarch.sim import batch as B
