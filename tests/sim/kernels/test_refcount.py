@@ -110,7 +110,9 @@ def test_the_step_loop_of_rk4_run_has_no_reference_counting():
         sample_figures=np.zeros((1, 0, 2)),
         sample_pairs=np.zeros((1, 0, 2), dtype=np.int64),
     )
-    fresh = numba.njit(cache=False, **OPTIONS)(rk4_run.py_func)  # the kernel's own code, compiled here
+    # the kernel's own code and compiler (its loop vectoriser off), compiled here
+    pipeline = rk4_run._compiler.pipeline_class
+    fresh = numba.njit(cache=False, pipeline_class=pipeline, **OPTIONS)(rk4_run.py_func)
     kg = RK4Grid(h=grid.h, steps=grid.steps, every=grid.every)
     fresh(0, runs, law, B.kernel_formation(c.formation), tables, kg, none, B._outcome((1,), n, 0), None)
     body = _function(fresh.inspect_llvm(fresh.signatures[0]), "rk4_run")

@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 import numba
+import numba.core.compiler
 from numba.core import event
 
 from . import notice
@@ -138,16 +139,32 @@ CACHE_DIR = _root / f"{_prefix}{SOURCE_HASH[:20]}"
 CACHE_ENABLED = prepare(CACHE_DIR)
 
 
-def compiled(fn=None, **options):
+class _ScalarLoops(numba.core.compiler.Compiler):
+    """numba's compiler with LLVM's loop vectoriser off while it runs (numba reads the setting when it
+    builds each pass pipeline, under its compiler lock; callees compiled meanwhile are compiled so too).
+    The cache key does not hold the setting: a function always compiles with the one its decorator gives."""
+
+    def _compile_core(self):
+        saved = numba.config.LOOP_VECTORIZE
+        numba.config.LOOP_VECTORIZE = 0
+        try:
+            return super()._compile_core()
+        finally:
+            numba.config.LOOP_VECTORIZE = saved
+
+
+def compiled(fn=None, vectorize=True, **options):
     """``numba.njit`` with :data:`OPTIONS`, cached in :data:`CACHE_DIR`: ``@compiled``, ``@compiled(parallel=True)``
-    (an option given here replaces the one of :data:`OPTIONS`)."""
+    (an option given here replaces the one of :data:`OPTIONS`); ``vectorize=False`` compiles the function with
+    LLVM's loop vectoriser off (:class:`_ScalarLoops`)."""
 
     def decorate(f):
         with _LOCK:
             saved = numba.config.CACHE_DIR
             numba.config.CACHE_DIR = str(CACHE_DIR)
             try:
-                return numba.njit(cache=CACHE_ENABLED, **{**OPTIONS, **options})(f)
+                extra = {} if vectorize else {"pipeline_class": _ScalarLoops}
+                return numba.njit(cache=CACHE_ENABLED, **{**OPTIONS, **options, **extra})(f)
             finally:
                 numba.config.CACHE_DIR = saved
 

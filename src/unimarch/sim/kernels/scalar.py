@@ -536,7 +536,11 @@ def _finish(system):
         status[CODE, 0] = LOG_FULL
 
 
-@compiled
+# Without loop vectorisation: its loops run over 3-12 elements in the paper's runs, where the 8-wide vector
+# loops and their remainders only add code (the step loop's machine code 51 -> 40 KB). With them, the same
+# kernel ran 1.2-2x slower in some processes (not all: the limit loop beside it unmoved), without them
+# not once in 10 rounds, at ~4 % in the others (docs/performance.md, fifth session).
+@compiled(vectorize=False)
 def rk4_run(r, runs, law, formation, tables, grid, recording, outcome, sweep):
     """RK4 of run ``r`` of a batch (the only run: in the calling thread, no thread-pool wake-up); ``sweep``
     :func:`.metrics.sweep_flag` (None: the closest pair by all pairs)."""
