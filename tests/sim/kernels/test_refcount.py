@@ -114,7 +114,7 @@ def test_the_step_loop_of_rk4_run_has_no_reference_counting():
     pipeline = rk4_run._compiler.pipeline_class
     fresh = numba.njit(cache=False, pipeline_class=pipeline, **OPTIONS)(rk4_run.py_func)
     kg = RK4Grid(h=grid.h, steps=grid.steps, every=grid.every)
-    fresh(0, runs, law, B.kernel_formation(c.formation), tables, kg, none, B._outcome((1,), n, 0), None)
+    fresh(0, runs, law, B.kernel_formation(c.formation), tables, kg, none, B._outcome((1,), n, 0))
     body = _function(fresh.inspect_llvm(fresh.signatures[0]), "rk4_run")
     blocks = _blocks(body)
     loops = _loops(blocks)
