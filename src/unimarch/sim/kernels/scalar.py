@@ -550,16 +550,14 @@ def _finish(system):
 # Without loop vectorisation: its loops run over 3-12 elements in the paper's runs, where the 8-wide vector
 # loops and their remainders only add code (the step loop's machine code 51 -> 40 KB). With them, the same
 # kernel ran 1.2-2x slower in some processes (not all: the limit loop beside it unmoved), without them
-# not once in 10 rounds, at ~4 % in the others (docs/performance.md, fifth session). The *_swept kernels
-# (24 robots or more, where loops over the robots are long) keep it.
+# not once in 10 rounds, at ~4 % in the others (docs/performance.md, fifth session).
 @compiled(vectorize=False)
 def rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
     """RK4 of run ``r`` of a batch (the only run: in the calling thread, no thread-pool wake-up), the closest
     pair by all pairs (:func:`rk4_run_swept`: by the sweep)."""
     system = _system(r, runs, law, formation, tables, recording, outcome, None)
-    if rk4_loop(
-        system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _hold, _sample_point, _record, _stop
-    ):
+    sample = _sample_point
+    if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _hold, sample, _record, _stop):
         _finish(system)
 
 
@@ -567,8 +565,8 @@ def rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
 def rk4_run_swept(r, runs, law, formation, tables, grid, recording, outcome):
     """:func:`rk4_run` with the closest pair by the sweep (:func:`.metrics.rows_nearest_pair`)."""
     system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
-    swept = _sample_point_swept
-    if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _hold, swept, _record, _stop):
+    sample = _sample_point_swept
+    if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _hold, sample, _record, _stop):
         _finish(system)
 
 
