@@ -550,7 +550,8 @@ def _finish(system):
 # Without loop vectorisation: its loops run over 3-12 elements in the paper's runs, where the 8-wide vector
 # loops and their remainders only add code (the step loop's machine code 51 -> 40 KB). With them, the same
 # kernel ran 1.2-2x slower in some processes (not all: the limit loop beside it unmoved), without them
-# not once in 10 rounds, at ~4 % in the others (docs/performance.md, fifth session).
+# not once in 10 rounds, at ~4 % in the others (docs/performance.md, fifth session). The *_swept kernels (24
+# robots or more, whose loops over the robots are long) keep it.
 @compiled(vectorize=False)
 def rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
     """RK4 of run ``r`` of a batch (the only run: in the calling thread, no thread-pool wake-up), the closest
