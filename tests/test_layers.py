@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.cycles import cycles
+
 SRC = Path(__file__).resolve().parents[1] / "src" / "unimarch"
 _BASE = {"errors", "validate", "extras", "atomic"}
 #: What each layer may import besides itself (DEVELOPERS.md). Sets, not a rank: ``live`` runs in the real-time
@@ -143,34 +145,13 @@ def test_the_real_time_processes_load_no_study_viz_or_heavy_packages():
 
 def test_no_import_cycles():
     graph = {m: {t for t, _n, _l in e if t in MODULES and t != m and t} for m, e in GRAPH.items() if m}
-    index, low, stack, on, cycles, counter = {}, {}, [], set(), [], [0]
+    found = [sorted(c) for c in cycles(graph)]
+    assert not found, f"import cycles: {found}"
 
-    def strong(v):
-        index[v] = low[v] = counter[0]
-        counter[0] += 1
-        stack.append(v)
-        on.add(v)
-        for w in graph.get(v, ()):
-            if w not in index:
-                strong(w)
-                low[v] = min(low[v], low[w])
-            elif w in on:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = []
-            while True:
-                w = stack.pop()
-                on.discard(w)
-                comp.append(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                cycles.append(sorted(comp))
 
-    for v in graph:
-        if v not in index:
-            strong(v)
-    assert not cycles, f"import cycles: {cycles}"
+def test_the_cycle_finder_sees_a_cycle_and_a_self_loop_and_nothing_in_a_tree():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": set()}) == []
+    assert sorted(map(sorted, cycles({"a": ["b"], "b": ["a", "c"], "c": ["c"], "d": ["a"]}))) == [["a", "b"], ["c"]]
 
 
 def test_no_private_name_is_imported_across_modules():

@@ -12,13 +12,13 @@ loop. Before the change: 6 ``NRT_incref`` and 5 ``NRT_decref`` call sites there 
 from __future__ import annotations
 
 import re
-import sys
 
 import numpy as np
 import pytest
 
 numba = pytest.importorskip("numba")
 
+from tests.cycles import cycles  # noqa: E402
 from unimarch.sim.kernels.cache import OPTIONS  # noqa: E402
 from unimarch.sim.kernels.scalar import rk4_run  # noqa: E402
 
@@ -36,47 +36,12 @@ def _blocks(body: list[str]) -> dict[str, list[str]]:
 
 
 def _loops(blocks: dict[str, list[str]]) -> list[list[str]]:
-    """The control-flow graph's strongly connected components with a cycle (Tarjan's algorithm)."""
+    """The control-flow graph's strongly connected components with a cycle."""
     succ = {
         b: [t for t in re.findall(r'label %"?([\w.$\-]+)"?', "\n".join(lines)) if t in blocks]
         for b, lines in blocks.items()
     }
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on: set[str] = set()
-    found: list[list[str]] = []
-
-    def visit(v: str) -> None:
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on.add(v)
-        for w in succ[v]:
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = []
-            while True:
-                w = stack.pop()
-                on.discard(w)
-                comp.append(w)
-                if w == v:
-                    break
-            if len(comp) > 1 or v in succ[v]:
-                found.append(comp)
-
-    limit = sys.getrecursionlimit()
-    sys.setrecursionlimit(max(limit, 20 * len(blocks)))
-    try:
-        for b in blocks:
-            if b not in index:
-                visit(b)
-    finally:
-        sys.setrecursionlimit(limit)
-    return found
+    return cycles(succ)
 
 
 def _function(ir: str, name: str) -> list[str]:
