@@ -647,9 +647,11 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
         graph_sampled_run,
         graph_sampled_run_swept,
         rk4_batch,
+        rk4_batch_swept,
         rk4_run,
         rk4_run_swept,
         sampled_batch,
+        sampled_batch_swept,
         sampled_run,
         sampled_run_swept,
     )
@@ -668,13 +670,12 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     )
     outcome = _outcome((R,), n, cap)
     initial_modes = runs.modes.copy()
-    sweep = sweep_flag(n)  # how the kernel finds the closest pair: None, all pairs; else the sweep (*_swept)
-    swept = sweep is not None
+    swept = sweep_flag(n)  # the closest pair by the sweep (the *_swept kernels), else by all pairs
     if grid.method == "rk4":
-        batch, one = rk4_batch, rk4_run_swept if swept else rk4_run
+        batch, one = (rk4_batch_swept, rk4_run_swept) if swept else (rk4_batch, rk4_run)
         kernel_grid = RK4Grid(h=grid.h, steps=grid.steps, every=grid.every)
     else:
-        batch, one = sampled_batch, sampled_run_swept if swept else sampled_run
+        batch, one = (sampled_batch_swept, sampled_run_swept) if swept else (sampled_batch, sampled_run)
         kernel_grid = SampledGrid(
             period=grid.h,
             t_final=grid.t_final,
@@ -692,7 +693,7 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
         for r, graph in enumerate(formation):
             one(r, runs, law, graph, tab, kernel_grid, recording, outcome)
     elif R > 1:
-        batch(runs, law, formation, tab, kernel_grid, recording, outcome, sweep)
+        batch(runs, law, formation, tab, kernel_grid, recording, outcome)
     else:  # in the calling thread: no thread-pool wake-up (milliseconds on a busy machine)
         one(0, runs, law, formation, tab, kernel_grid, recording, outcome)
     run_metrics, status = outcome.run_metrics[..., 0], outcome.status[..., 0]

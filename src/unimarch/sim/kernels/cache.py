@@ -86,6 +86,9 @@ ENTRY_KERNELS = {
     "sampled_run_swept": ("the sampled-data method on a large formation", 18),
     "graph_rk4_run_swept": ("the RK4 method on a large formation graph", 17),
     "graph_sampled_run_swept": ("the sampled-data method on a large formation graph", 18),
+    # their batches: the run's kernel and the prange wrapper (not measured alone; as rk4_batch, sampled_batch)
+    "rk4_batch_swept": ("parallel RK4 runs of a large formation", 20),
+    "sampled_batch_swept": ("parallel sampled-data runs of a large formation", 23),
     # the live controller's, compiled during its warm-up, before it reports ready (about 6 s wall for both)
     "hosted_laws": ("the live controller's laws", 5),
     "hosted_modes": ("the live controller's rule (16)", 1),

@@ -165,7 +165,8 @@ def rk4_loop_compact(system, h, steps, every, field, rule16, sample, record, sto
     a family whose stage is long (the robot lanes: a formation of 32 robots or more), but a metrics-only
     paper run of the scalar kernel measured 5x slower with it (the counts are the suspect), so the
     scalar and SIMD kernels use :func:`rk4_loop`.
-    Every stage reads ``system.rk.stage`` (a copy of the state at stage 0).
+    Every stage reads ``system.rk.stage`` (a copy of the state at stage 0). ``sample(system, t, row, k)``
+    takes no held arrays (the robot lanes' metric point), unlike :func:`rk4_loop`'s.
     """
     rk = system.rk
     stage = rk.stage

@@ -278,10 +278,10 @@ class Sweep(NamedTuple):
     near: np.ndarray
 
 
-def sweep_flag(n: int):
-    """How the scalar kernels find the closest pair of ``n`` robots: None (all pairs) below :data:`SWEEP_FROM`
-    robots, else True (:func:`nearest_pair`, the ``*_swept`` kernels; the batches' argument ``sweep``)."""
-    return None if n < SWEEP_FROM else True
+def sweep_flag(n: int) -> bool:
+    """Whether the scalar kernels find the closest pair of ``n`` robots by :func:`nearest_pair` (the
+    ``*_swept`` kernels, from :data:`SWEEP_FROM` robots) rather than by all pairs."""
+    return n >= SWEEP_FROM
 
 
 @inline

@@ -91,9 +91,11 @@ __all__ = [
     "rk4_run",
     "rk4_run_swept",
     "rk4_batch",
+    "rk4_batch_swept",
     "sampled_run",
     "sampled_run_swept",
     "sampled_batch",
+    "sampled_batch_swept",
     "graph_rk4_run",
     "graph_rk4_run_swept",
     "graph_sampled_run",
@@ -668,23 +670,34 @@ def graph_sampled_run_swept(r, runs, law, formation, tables, grid, recording, ou
     _sampled_loop(system, grid, _graph_field_start, _graph_sample_point_swept)
 
 
+# The batches: one prange wrapper per kernel (not one with the choice behind ``if sweep is None``, which
+# would type and compile both kernels for a sweep, as the runs' kernels did).
+
+
 @compiled(parallel=True)
-def rk4_batch(runs, law, formation, tables, grid, recording, outcome, sweep):
-    """RK4 for ``R`` independent runs in parallel (see :func:`unimarch.sim.batch.run_batch`); ``sweep``
-    :func:`.metrics.sweep_flag` (None: :func:`rk4_run`, else :func:`rk4_run_swept`)."""
+def rk4_batch(runs, law, formation, tables, grid, recording, outcome):
+    """RK4 for ``R`` independent runs in parallel (see :func:`unimarch.sim.batch.run_batch`), all pairs."""
     for r in prange(runs.x0.shape[0]):
         # prange's index is unsigned: as int64, the call is rk4_run's own compilation, not a second one
-        if sweep is None:
-            rk4_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
-        else:
-            rk4_run_swept(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
+        rk4_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
 
 
 @compiled(parallel=True)
-def sampled_batch(runs, law, formation, tables, grid, recording, outcome, sweep):
-    """Sampled-data ZOH for ``R`` independent runs in parallel (``sweep``: as :func:`rk4_batch`)."""
+def rk4_batch_swept(runs, law, formation, tables, grid, recording, outcome):
+    """:func:`rk4_batch` of :func:`rk4_run_swept`."""
     for r in prange(runs.x0.shape[0]):
-        if sweep is None:
-            sampled_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
-        else:
-            sampled_run_swept(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
+        rk4_run_swept(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
+
+
+@compiled(parallel=True)
+def sampled_batch(runs, law, formation, tables, grid, recording, outcome):
+    """Sampled-data ZOH for ``R`` independent runs in parallel, all pairs."""
+    for r in prange(runs.x0.shape[0]):
+        sampled_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
+
+
+@compiled(parallel=True)
+def sampled_batch_swept(runs, law, formation, tables, grid, recording, outcome):
+    """:func:`sampled_batch` of :func:`sampled_run_swept`."""
+    for r in prange(runs.x0.shape[0]):
+        sampled_run_swept(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
