@@ -238,7 +238,12 @@ def bench_batch(results: list, repeats: int, ref_rate: float) -> None:
 
 
 def bench_compile(results: list) -> None:
-    """Cold start: every kernel compiled into an empty numba cache (what a fresh CI clone pays once)."""
+    """Cold start: every kernel compiled into an empty numba cache (what a fresh CI clone pays once).
+
+    The six kinds of run of the paper's preset: RK4 and sampled-data, one run and a batch of two (scalar),
+    SIMD blocks, robot lanes. The row keeps its name; since the sixth session of issue 23 a batch of scalar
+    runs calls the run's kernel on threads instead of a ``prange`` wrapper of its own, so the six runs
+    compile four kernels (``rk4_run``, ``sampled_run``, ``rk4_blocks``, ``robot_lanes_rk4``)."""
     code = (
         "import numpy as np; from unimarch.config.presets import load_preset;"
         "from unimarch.sim.batch import run_batch;"
@@ -271,9 +276,6 @@ COMPILE_CASES = {
     "closed_loop_rhs": "compiled_rhs(c, p)",
     "rk4_run": "run_batch([c], [p], x[None], method='rk4', t_final=0.1, kernel='scalar')",
     "sampled_run": "run_batch([c], [p], x[None], method='sampled', t_final=0.1, kernel='scalar')",
-    "rk4_batch": "run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='rk4', t_final=0.1, kernel='scalar')",
-    "sampled_batch": ("run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='sampled', t_final=0.1, "
-                      "kernel='scalar')"),
     "rk4_blocks": "run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='rk4', t_final=0.1, kernel='simd')",
     "robot_lanes_rk4": "run_batch([c], [p], x[None], method='rk4', t_final=0.1, kernel='lanes')",
     "graph_rk4_run": ("g = load_preset('graph-5'); run_batch([g.controller], [g.path], g.initial_state[None], "

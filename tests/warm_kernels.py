@@ -60,7 +60,8 @@ def batch(runs, method, kernel, n=3):
 #: handed out as below (a case reuses the callees that an earlier case wrote to the cache); the code that
 #: compiles it; the four *_swept: each alone into an empty cache, benchmarks/run.py --compile, load 3). The
 #: sampled kernel from SWEEP_FROM robots: test_layout's 50-robot line and, in a process of its
-#: own, test_budget_memory's 300-robot sampled run (left out, it compiled there: 50 instead of 4 CPU-s).
+#: own, test_budget_memory's 300-robot sampled run (left out, it compiled there: 50 instead of 4 CPU-s). A
+#: batch of scalar runs calls the run's kernel on threads (unimarch.sim.run_threads): nothing more to compile.
 CASES = {
     "closed_loop_rhs": (2, 'short("paper-4.1", method="continuous").run()'),
     "rk4_run": (14, 'short("paper-4.1", method="rk4").run()'),
@@ -71,8 +72,6 @@ CASES = {
     "graph_rk4_run_swept": (17, 'wedge(30, method="rk4").run()'),
     "graph_sampled_run": (20, 'short("graph-5", method="sampled").run()'),
     "graph_sampled_run_swept": (18, 'wedge(30, method="sampled").run()'),
-    "rk4_batch": (18, 'batch(2, "rk4", "scalar")'),
-    "sampled_batch": (5, 'batch(2, "sampled", "scalar")'),
     "rk4_blocks": (22, 'batch(2, "rk4", "simd")'),
     "robot_lanes_rk4": (17, 'batch(1, "rk4", "lanes")'),
 }

@@ -590,7 +590,8 @@ def run_batch(
     the sampled-data loop), as the numpy reference's :class:`~unimarch.sim.result.MetricSamples`, so they
     do not depend on ``output_dt``; ``output_dt`` only sets the recorded grid.
 
-    ``kernel``: ``"scalar"`` runs one run per ``prange`` iteration; ``"simd"`` (RK4, metrics only) runs
+    ``kernel``: ``"scalar"`` runs one kernel call per run on numba's thread count
+    (:func:`unimarch.sim.run_threads.run_each`); ``"simd"`` (RK4, metrics only) runs
     blocks of ``block`` runs in lock-step with the run axis vectorised; ``"auto"`` takes ``"simd"`` for
     RK4 batches of at least 2 runs without recording or switch log; ``"lanes"`` (one RK4 run of any law,
     metrics only, no switch log) puts the robots on the vector lanes, taken by ``"auto"`` from
@@ -646,15 +647,12 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
         graph_rk4_run_swept,
         graph_sampled_run,
         graph_sampled_run_swept,
-        rk4_batch,
-        rk4_batch_swept,
         rk4_run,
         rk4_run_swept,
-        sampled_batch,
-        sampled_batch_swept,
         sampled_run,
         sampled_run_swept,
     )
+    from .run_threads import run_each
 
     R, n = runs.x0.shape[:2]
     T = grid.output_t.size if record else 0
@@ -672,10 +670,10 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     initial_modes = runs.modes.copy()
     swept = sweep_flag(n)  # the closest pair by the sweep (the *_swept kernels), else by all pairs
     if grid.method == "rk4":
-        batch, one = (rk4_batch_swept, rk4_run_swept) if swept else (rk4_batch, rk4_run)
+        one = rk4_run_swept if swept else rk4_run
         kernel_grid = RK4Grid(h=grid.h, steps=grid.steps, every=grid.every)
     else:
-        batch, one = (sampled_batch_swept, sampled_run_swept) if swept else (sampled_batch, sampled_run)
+        one = sampled_run_swept if swept else sampled_run
         kernel_grid = SampledGrid(
             period=grid.h,
             t_final=grid.t_final,
@@ -685,17 +683,15 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
             nodes=ZOH_QUADRATURE_NODES,
             weights=ZOH_QUADRATURE_WEIGHTS,
         )
-    if isinstance(formation, list):  # graphs: each run its own record, in the calling thread
+    # one kernel call per run, on numba's thread count (one run: in the calling thread, no thread start-up)
+    if isinstance(formation, list):  # graphs: each run its own record
         if grid.method == "rk4":
             one = graph_rk4_run_swept if swept else graph_rk4_run
         else:
             one = graph_sampled_run_swept if swept else graph_sampled_run
-        for r, graph in enumerate(formation):
-            one(r, runs, law, graph, tab, kernel_grid, recording, outcome)
-    elif R > 1:
-        batch(runs, law, formation, tab, kernel_grid, recording, outcome)
-    else:  # in the calling thread: no thread-pool wake-up (milliseconds on a busy machine)
-        one(0, runs, law, formation, tab, kernel_grid, recording, outcome)
+        run_each(lambda r: one(r, runs, law, formation[r], tab, kernel_grid, recording, outcome), R)
+    else:
+        run_each(lambda r: one(r, runs, law, formation, tab, kernel_grid, recording, outcome), R)
     run_metrics, status = outcome.run_metrics[..., 0], outcome.status[..., 0]
     full = status[:, CODE] == LOG_FULL
     if np.any(full) and cap > 0:

@@ -166,4 +166,4 @@ def test_prange_loops_pass_their_index_to_callees_as_int64():
                     assert not (isinstance(arg, ast.Name) and arg.id == index), (
                         f"{path.name}:{call.lineno}: pass np.int64({index})"
                     )
-    assert loops >= 3  # rk4_batch, sampled_batch, rk4_blocks
+    assert loops >= 1  # rk4_blocks (a batch of scalar runs runs on threads: unimarch.sim.run_threads)

@@ -72,9 +72,7 @@ ENTRY_KERNELS = {
     # 12.5 and rk4_blocks 40.0 against 23.6 for an intermediate version of these sources)
     "rk4_run": ("the RK4 method", 11),
     "sampled_run": ("the sampled-data method", 14),
-    # the batches compile rk4_run / sampled_run once (an int64 index) plus their prange wrapper
-    "rk4_batch": ("parallel RK4 runs", 16),
-    "sampled_batch": ("parallel sampled-data runs", 21),
+    # a batch of scalar runs calls these on threads (unimarch.sim.run_threads; no kernel of its own)
     "rk4_blocks": ("SIMD blocks of RK4 runs", 22),
     "robot_lanes_rk4": ("RK4 runs of a large formation", 16),
     "graph_rk4_run": ("the RK4 method on a formation graph", 14),
@@ -86,9 +84,6 @@ ENTRY_KERNELS = {
     "sampled_run_swept": ("the sampled-data method on a large formation", 18),
     "graph_rk4_run_swept": ("the RK4 method on a large formation graph", 17),
     "graph_sampled_run_swept": ("the sampled-data method on a large formation graph", 18),
-    # their batches: the run's kernel and the prange wrapper (not measured alone; as rk4_batch, sampled_batch)
-    "rk4_batch_swept": ("parallel RK4 runs of a large formation", 20),
-    "sampled_batch_swept": ("parallel sampled-data runs of a large formation", 23),
     # the live controller's, compiled during its warm-up, before it reports ready (about 6 s wall for both)
     "hosted_laws": ("the live controller's laws", 5),
     "hosted_modes": ("the live controller's rule (16)", 1),

@@ -1,4 +1,5 @@
-"""Scalar kernels: one run per ``prange`` iteration (or in the calling thread), RK4 or sampled-data ZOH.
+"""Scalar kernels: one run per call (a batch's runs on threads, :mod:`unimarch.sim.run_threads`), RK4 or
+sampled-data ZOH.
 
 Every law and reading; the only kernels that record trajectories, the metric samples and the switch log
 (``log_capacity`` events per run; the count is exact even when the log is full). The robots of a run are
@@ -19,7 +20,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import prange
 
 from .cache import compiled, inline
 from .integrate import Stepper, dwell, mark_diverged, rk4_loop, stepper, zoh_step
@@ -90,12 +90,8 @@ __all__ = [
     "graph_field",
     "rk4_run",
     "rk4_run_swept",
-    "rk4_batch",
-    "rk4_batch_swept",
     "sampled_run",
     "sampled_run_swept",
-    "sampled_batch",
-    "sampled_batch_swept",
     "graph_rk4_run",
     "graph_rk4_run_swept",
     "graph_sampled_run",
@@ -107,8 +103,7 @@ class Runs(NamedTuple):
     """What differs from run to run of a batch besides the law (run axis first): initial state
     ``(R, n, 4)`` and modes ``(R, n)`` (int8), thresholds ``(R, THRESHOLD_COLUMNS)``, each run's path
     table ``(R,)``, the robots' body ``(R, BODY_COLUMNS)`` (wheel speeds and contact distance). The law
-    is a :class:`.layout.LawParams` with the run axis first (an argument of its own: ``prange`` kernels
-    take records of arrays, not records of records)."""
+    is a :class:`.layout.LawParams` with the run axis first (an argument of its own)."""
 
     x0: np.ndarray
     modes: np.ndarray
@@ -668,36 +663,3 @@ def graph_sampled_run_swept(r, runs, law, formation, tables, grid, recording, ou
     """:func:`graph_sampled_run` with the closest pair by the sweep."""
     system = _system(r, runs, law, formation, tables, recording, outcome, new_sweep(runs.x0.shape[1]))
     _sampled_loop(system, grid, _graph_field_start, _graph_sample_point_swept)
-
-
-# The batches: one prange wrapper per kernel (not one with the choice behind ``if sweep is None``, which
-# would type and compile both kernels for a sweep, as the runs' kernels did).
-
-
-@compiled(parallel=True)
-def rk4_batch(runs, law, formation, tables, grid, recording, outcome):
-    """RK4 for ``R`` independent runs in parallel (see :func:`unimarch.sim.batch.run_batch`), all pairs."""
-    for r in prange(runs.x0.shape[0]):
-        # prange's index is unsigned: as int64, the call is rk4_run's own compilation, not a second one
-        rk4_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
-
-
-@compiled(parallel=True)
-def rk4_batch_swept(runs, law, formation, tables, grid, recording, outcome):
-    """:func:`rk4_batch` of :func:`rk4_run_swept`."""
-    for r in prange(runs.x0.shape[0]):
-        rk4_run_swept(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
-
-
-@compiled(parallel=True)
-def sampled_batch(runs, law, formation, tables, grid, recording, outcome):
-    """Sampled-data ZOH for ``R`` independent runs in parallel, all pairs."""
-    for r in prange(runs.x0.shape[0]):
-        sampled_run(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
-
-
-@compiled(parallel=True)
-def sampled_batch_swept(runs, law, formation, tables, grid, recording, outcome):
-    """:func:`sampled_batch` of :func:`sampled_run_swept`."""
-    for r in prange(runs.x0.shape[0]):
-        sampled_run_swept(np.int64(r), runs, law, formation, tables, grid, recording, outcome)
