@@ -22,6 +22,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.switching import Mode, heading_reference
 from ..model.unicycle import XI, ZOH_QUADRATURE_NODES, ZOH_QUADRATURE_WEIGHTS
+from .buffers import packed_zeros
 from .kernels.layout import (
     BODY_COLUMNS,
     C0,
@@ -657,14 +658,17 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
     R, n = runs.x0.shape[:2]
     T = grid.output_t.size if record else 0
     K = grid.metric_t().size if record else 0
+    # one allocation (sim/buffers.py: a page fault per 2 MiB instead of one per 4 KiB where it is fresh)
     recording = Recording(
-        states=np.zeros((R, T, n, 4)),
-        inputs=np.zeros((R, T, n, 2)),
-        modes=np.zeros((R, T, n), dtype=np.int8),
-        sample_states=np.zeros((R, K, n, 4)),
-        sample_inputs=np.zeros((R, K, n, 2)),
-        sample_figures=np.zeros((R, K, 2)),
-        sample_pairs=np.zeros((R, K, 2), dtype=np.int64),
+        *packed_zeros(
+            ((R, T, n, 4), np.float64),  # states
+            ((R, T, n, 2), np.float64),  # inputs
+            ((R, T, n), np.int8),  # modes
+            ((R, K, n, 4), np.float64),  # sample_states
+            ((R, K, n, 2), np.float64),  # sample_inputs
+            ((R, K, 2), np.float64),  # sample_figures
+            ((R, K, 2), np.int64),  # sample_pairs
+        )
     )
     outcome = _outcome((R,), n, cap)
     initial_modes = runs.modes.copy()
