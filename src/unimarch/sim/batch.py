@@ -100,6 +100,7 @@ __all__ = [
     "NONFINITE",
     "graph_formation",
     "compiled_graph",
+    "wheel_speed_peaks",
 ]
 
 #: what ``run_batch(kernel=...)`` accepts
@@ -391,9 +392,17 @@ class BatchResult:
         return out
 
 
+def wheel_speed_peaks(rim_peaks: np.ndarray, wheel_radius: np.ndarray) -> np.ndarray:
+    """Peak wheel speeds (rad/s) of the kernels' peak rim speeds ``(R, n)`` (m/s,
+    :func:`.kernels.metrics.robot_peaks`) and the runs' wheel radii ``(R,)``; nan where the radius is
+    unknown. The same floats as the peak of the wheel speeds point by point (division rounds monotonically)."""
+    r = np.asarray(wheel_radius, dtype=float)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(np.isfinite(r), rim_peaks / r, np.nan)
+
+
 def _result(grid, run_metrics, robot_metrics, counts, status, initial_modes, switch_log, body, **recorded):
     """A :class:`BatchResult` of the kernels' arrays, run axis first; ``body`` the runs' body rows."""
-    wheels = np.isfinite(body[:, WHEEL_RADIUS])[:, None]
     radius = body[:, CONTACT_DISTANCE] / 2.0
     has_radius = np.isfinite(radius)
     return BatchResult(
@@ -406,8 +415,8 @@ def _result(grid, run_metrics, robot_metrics, counts, status, initial_modes, swi
         peak_abs_w=robot_metrics[:, PEAK_ABS_W],
         peak_abs_u=robot_metrics[:, PEAK_ABS_U],
         peak_abs_xi=robot_metrics[:, PEAK_ABS_XI],
-        peak_wheel_right=np.where(wheels, robot_metrics[:, PEAK_WHEEL_RIGHT], np.nan),
-        peak_wheel_left=np.where(wheels, robot_metrics[:, PEAK_WHEEL_LEFT], np.nan),
+        peak_wheel_right=wheel_speed_peaks(robot_metrics[:, PEAK_WHEEL_RIGHT], body[:, WHEEL_RADIUS]),
+        peak_wheel_left=wheel_speed_peaks(robot_metrics[:, PEAK_WHEEL_LEFT], body[:, WHEEL_RADIUS]),
         min_distance=run_metrics[:, MIN_DISTANCE],
         min_distance_t=run_metrics[:, MIN_DISTANCE_T],
         min_distance_pair=run_metrics[:, [MIN_PAIR_I, MIN_PAIR_J]].astype(np.int64),

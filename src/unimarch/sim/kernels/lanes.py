@@ -37,7 +37,6 @@ from .layout import (
     ROBOT_METRICS,
     THETA,
     TIME_IN_ETA4,
-    WHEEL_RADIUS,
     XI,
     Formation,
     LawParams,
@@ -223,7 +222,7 @@ def _sample(system, t, row, k):
     for i in range(S.shape[1]):
         f2 += squared_error((S[X, i], S[Y, i]), leader[i], (P[_PX, i], P[_PY, i]), (off[0, i], off[1, i]), pt)
     for i in range(S.shape[1]):
-        robot_peaks(peaks, i, 0, D[XI, i], D[THETA, i], S[XI, i], body[WHEEL_RADIUS], body[HALF_AXLE])
+        robot_peaks(peaks, i, 0, D[XI, i], D[THETA, i], S[XI, i], body[HALF_AXLE])
     run = system.out.run_metrics
     floor = proximity_floor(run, 0, body[CONTACT_DISTANCE], k == 0)
     d2, a, b = nearest_pair(S, system.pos0, system.order, system.near, floor)  # S's rows X, Y: the positions

@@ -142,7 +142,8 @@ LAST_T, LAST_F, LAST_TOUCH = range(3)
 LAST_FIELDS = 3
 #: the settling band, a fraction of the peak error (the reference's ``settling_time(fraction=0.02)``)
 SETTLING_FRACTION = 0.02
-# per-robot metrics (rows, each over the robots): peaks over the metric points
+# per-robot metrics (rows, each over the robots): peaks over the metric points (of the wheels' rim speeds
+# xi +- w L/2: batch.wheel_speed_peaks divides them by the wheel radius)
 TIME_IN_ETA4, PEAK_ABS_W, PEAK_ABS_U, PEAK_ABS_XI, PEAK_WHEEL_RIGHT, PEAK_WHEEL_LEFT = range(6)
 ROBOT_METRICS = 6
 # columns of a run's body row: wheel radius r and half the axle length L/2 (wheel speeds (v +- w L/2) / r),

@@ -53,7 +53,7 @@ __all__ = [
     "squared_error",
     "trapezoid",
     "peak",
-    "wheel_speeds",
+    "rim_speeds",
     "robot_peaks",
     "squared_distance",
     "closer",
@@ -95,16 +95,22 @@ def peak(old, value):
 
 
 @inline
-def wheel_speeds(xi, w, wheel_radius, half_axle):
-    """Right and left wheel speeds ``(xi +- w L/2) / r`` (:func:`unimarch.model.unicycle.wheel_speeds`)."""
-    return (xi + w * half_axle) / wheel_radius, (xi - w * half_axle) / wheel_radius
+def rim_speeds(xi, w, half_axle):
+    """Right and left wheels' rim speeds ``xi +- w L/2``: the wheel speeds of
+    :func:`unimarch.model.unicycle.wheel_speeds` times the wheel radius ``r``."""
+    return xi + w * half_axle, xi - w * half_axle
 
 
 @inline
-def robot_peaks(metrics, k, b, u, w, xi, wheel_radius, half_axle):
+def robot_peaks(metrics, k, b, u, w, xi, half_axle):
     """Robot ``k``, lane ``b`` of ``metrics`` ``(ROBOT_METRICS, n, lanes)``: the peaks of |u|, |w|, |xi| and
-    of the wheel speeds."""
-    right, left = wheel_speeds(xi, w, wheel_radius, half_axle)
+    of the wheels' rim speeds (:func:`rim_speeds`).
+
+    The peak wheel speed is the peak rim speed over ``r``, divided once when the run is done
+    (:func:`unimarch.sim.batch.wheel_speed_peaks`), not at every point: rounding is monotonic, so
+    ``max_t fl(|a_t| / r) = fl(max_t |a_t| / r)`` for ``r > 0`` (the same floats; a NaN stays where it was),
+    and the two divisions a robot and point cost ~4 % of a paper-4.1 run."""
+    right, left = rim_speeds(xi, w, half_axle)
     metrics[PEAK_ABS_U, k, b] = peak(metrics[PEAK_ABS_U, k, b], u)
     metrics[PEAK_ABS_W, k, b] = peak(metrics[PEAK_ABS_W, k, b], w)
     metrics[PEAK_ABS_XI, k, b] = peak(metrics[PEAK_ABS_XI, k, b], xi)

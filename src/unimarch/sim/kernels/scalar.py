@@ -53,7 +53,6 @@ from .layout import (
     ROBOT_METRICS,
     THETA,
     TIME_IN_ETA4,
-    WHEEL_RADIUS,
     XI,
     Formation,
     LawParams,
@@ -433,7 +432,7 @@ def _sample_rest(system, held, s, t, index, total, closest):
     inputs, last, states, recorded_inputs, figures, pairs = held
     body = system.body
     for k in range(s.shape[0]):
-        robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[WHEEL_RADIUS], body[HALF_AXLE])
+        robot_peaks(system.peaks, k, 0, inputs[k, U], inputs[k, W], s[k, XI], body[HALF_AXLE])
     run = system.out.run_metrics
     exact = system.recorded
     d2, i, j = closest(system, s, exact, index == 0)

@@ -27,7 +27,6 @@ from .layout import (
     Q0,
     THETA,
     TIME_IN_ETA4,
-    WHEEL_RADIUS,
     XI,
     Formation,
     LawParams,
@@ -158,9 +157,7 @@ def _sample(system, held, state, t, row, k):
             f2[b] += squared_error(
                 (S[r, X, b], S[r, Y, b]), lead, (S[p, X, b], S[p, Y, b]), (off[r, 0, b], off[r, 1, b]), pt
             )
-            robot_peaks(
-                metrics, r, b, D[r, XI, b], D[r, THETA, b], S[r, XI, b], body[WHEEL_RADIUS, b], body[HALF_AXLE, b]
-            )
+            robot_peaks(metrics, r, b, D[r, XI, b], D[r, THETA, b], S[r, XI, b], body[HALF_AXLE, b])
     near2[:] = np.inf
     near_i[:] = -1.0
     near_j[:] = -1.0
