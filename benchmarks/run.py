@@ -366,9 +366,14 @@ def bench_sweep_memory(results: list) -> None:
 
 
 def _process(cmd, env=None) -> float:
-    """Run ``cmd``; its CPU seconds (user + system of the process and the children it waited for)."""
+    """Run ``cmd``; its CPU seconds (user + system of the process and the children it waited for).
+
+    ``PYTHONDONTWRITEBYTECODE`` is removed from the child's environment: with it set, every module
+    without a ``__pycache__`` is compiled from source in every repeat (~0.1-0.15 s for the package),
+    which users, who write bytecode, do not pay."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, **(env or {})})
+    child = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run(cmd, check=True, capture_output=True, env={**child, **(env or {})})
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
@@ -382,7 +387,8 @@ def bench_cli(results: list, repeats: int = 5) -> None:
     the default run cannot avoid (numpy, scipy.integrate, numba with its first cached call, matplotlib's
     pyplot), the same command with the figures drawn serially in the main process
     (``UNIMARCH_FIGURE_WORKERS=0``) and with ``--no-plots``. Ratios to these are what to compare between
-    sessions; the machine is shared."""
+    sessions; the machine is shared. The children run without ``PYTHONDONTWRITEBYTECODE`` (see
+    :func:`_process`): the warm-up round writes the bytecode caches, as a user's first run does."""
     py = str(BIN / "python")
     exe = str(BIN / "unimarch")
     floor = ("import numpy, scipy.integrate, numba\n@numba.njit(cache=True)\ndef f(x):\n    return x\n"
