@@ -142,7 +142,8 @@ def run(
             f"simulating {scenario.name} with {law_name} ({scenario.simulation.method}, "
             f"t_f = {scenario.simulation.t_final:g} s)"
         )
-    with figure_workers(not no_plots, formats) as workers:  # draw the figures in parallel (warm during the run)
+    robots = scenario.initial_state.shape[0]
+    with figure_workers(not no_plots, formats, robots) as workers:  # draw in parallel (warm, prepared during the run)
         run_ = run_or_suggest(scenario, scenario_file, preset, law, overrides)
         result, metrics = run_.result, run_.metrics
         for note in result.notes:

@@ -103,17 +103,28 @@ def redraw_formats(directory: Path, asked: tuple[str, ...] | None, *, reproducti
     return (*own, *present)
 
 
-def figure_workers(enabled: bool = True, formats: tuple[str, ...] = ("png",)):
+def figure_workers(enabled: bool = True, formats: tuple[str, ...] = ("png",), robots: int | None = None):
     """A context manager: :class:`unimarch.viz.files.FigureWorkers` when ``enabled`` (figures will be drawn),
     else a no-op yielding None. Enter it before simulating so the workers warm up (for ``formats``)
-    meanwhile."""
+    meanwhile and, given the number of ``robots``, make the run figures' frames
+    (:meth:`~unimarch.viz.files.FigureWorkers.prepare`)."""
     import contextlib
 
     if not enabled:
         return contextlib.nullcontext(None)
     from ..viz.files import FigureWorkers
 
-    return FigureWorkers(formats=formats)
+    workers = FigureWorkers(formats=formats)
+    if robots is None:
+        return workers
+
+    @contextlib.contextmanager
+    def prepared():
+        with workers:
+            workers.prepare(robots)
+            yield workers
+
+    return prepared()
 
 
 def render_run(

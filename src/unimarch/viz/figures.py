@@ -46,6 +46,7 @@ __all__ = [
     "fig_trajectories",
     "fig_wheels",
     "instant_indices",
+    "run_figure_frames",
     "unwrapped_difference",
 ]
 
@@ -453,7 +454,8 @@ def fig_orientation(result: SimulationResult, *, title: str | None = None):
 
     With more than :data:`PAIRWISE_ORIENTATION_MAX` robots, each follower against the leader instead (with
     more than :data:`~unimarch.viz.style.MANY_ROBOTS`, coloured by robot with a colour bar)."""
-    fig, ax = subplots(figsize=(7.6, 4.2))
+    args, kwargs = _ORIENTATION_FRAME
+    fig, ax = subplots(*args, **kwargs)
     place_grid(fig, 1, 1)
     styles = ["-", "--", "-.", ":"]
     th = result.states[..., 3]
@@ -546,15 +548,46 @@ def _robust_ylim(ax, y: np.ndarray, unit: str, peak: float | None = None) -> Non
         )
 
 
+#: the :func:`~unimarch.viz.style.subplots` call of :func:`fig_orientation`
+_ORIENTATION_FRAME = ((), {"figsize": (7.6, 4.2)})
+
+
+def _errors_frame(n: int) -> tuple[tuple, dict]:
+    """The :func:`~unimarch.viz.style.subplots` call of :func:`fig_errors` for ``n`` robots."""
+    return (2, 1), {"figsize": (9.6 if many_robots(n) else 7.6, 6.2), "sharex": True}
+
+
+def _per_robot_frame(n: int, ncols: int, height: float = 1.85) -> tuple[tuple, dict]:
+    """The :func:`~unimarch.viz.style.subplots` call of a figure with a panel per robot (a row each)."""
+    return (n, ncols), {"figsize": (7.6 if ncols == 1 else 9.6, 0.9 + height * n), "sharex": True, "squeeze": False}
+
+
+def _overlaid_frame(n: int, rows: int) -> tuple[tuple, dict]:
+    """The :func:`~unimarch.viz.style.subplots` call of :func:`_fig_overlaid` (``rows`` quantities)."""
+    strip = float(np.clip(0.03 * n, 1.0, 2.4))
+    return (rows + 1, 1), {
+        "figsize": (9.6, 1.4 + 2.0 * rows + strip),
+        "sharex": True,
+        "squeeze": False,
+        "gridspec_kw": {"height_ratios": [2.0] * rows + [strip]},
+    }
+
+
+def run_figure_frames(n: int) -> list[tuple[tuple, dict]]:
+    """The :func:`~unimarch.viz.style.subplots` calls (``(args, kwargs)``) of the run figures that depend
+    on the number of robots ``n`` only, not on the result: every run figure's but the trajectories' (whose
+    size follows the extent of the paths). :class:`~unimarch.viz.files.FigureWorkers` makes these figures
+    while the simulation runs (:func:`~unimarch.viz.style.prepare_subplots`)."""
+    if n > PANELS_PER_ROBOT_MAX:
+        inputs, wheels = _overlaid_frame(n, 2), _overlaid_frame(n, 1)
+    else:
+        inputs, wheels = _per_robot_frame(n, 2), _per_robot_frame(n, 1, height=1.6)
+    return [_errors_frame(n), _ORIENTATION_FRAME, inputs, wheels, wheels]
+
+
 def _per_robot_axes(result: SimulationResult, ncols: int, height: float = 1.85):
-    fig, axes = subplots(
-        result.n,
-        ncols,
-        figsize=(7.6 if ncols == 1 else 9.6, 0.9 + height * result.n),
-        sharex=True,
-        squeeze=False,
-    )
-    return fig, axes
+    args, kwargs = _per_robot_frame(result.n, ncols, height)
+    return subplots(*args, **kwargs)
 
 
 def _fig_overlaid(
@@ -568,15 +601,8 @@ def _fig_overlaid(
     with every robot's curve (``series``: ``(y label, unit, values (T, n), gid prefix)``), and a panel
     of the robots' eta4 intervals (exact switching times) instead of one shaded panel per robot."""
     n, rows = result.n, len(series)
-    strip = float(np.clip(0.03 * n, 1.0, 2.4))
-    fig, axes = subplots(
-        rows + 1,
-        1,
-        figsize=(9.6, 1.4 + 2.0 * rows + strip),
-        sharex=True,
-        squeeze=False,
-        gridspec_kw={"height_ratios": [2.0] * rows + [strip]},
-    )
+    args, kwargs = _overlaid_frame(n, rows)
+    fig, axes = subplots(*args, **kwargs)
     axes = axes[:, 0]
     colors = robot_colors(n)
     for i, (ax, (label, unit, values, gid)) in enumerate(zip(axes, series, strict=False)):
@@ -731,7 +757,8 @@ def fig_errors(result: SimulationResult, *, title: str | None = None):
     ``"error-total"`` (log panel: ``"log-error-..."``).
     """
     many = many_robots(result.n)
-    fig, (ax, axl) = subplots(2, 1, figsize=(9.6 if many else 7.6, 6.2), sharex=True)
+    args, kwargs = _errors_frame(result.n)
+    fig, (ax, axl) = subplots(*args, **kwargs)
     place_grid(fig, 2, 1, hspace=0.25)
     colors = robot_colors(result.n)
     norms, total = error_norms(result), total_error(result)

@@ -21,6 +21,7 @@ from .style import forget, set_log_scale, subplots
 
 __all__ = [
     "DEFAULT_FORMATS",
+    "PNG_OPTIONS",
     "RUN_FIGURES",
     "FigureWorkers",
     "RUN_FIGURE_COSTS",
@@ -54,10 +55,20 @@ RUN_FIGURES = {
 }
 
 
+#: Options of PIL's PNG encoder for every PNG written here: zlib level 1 instead of PIL's 6. The pixels
+#: are the same (PNG is lossless); the run's six files are ~6 % larger (528 kB instead of 496 kB) and
+#: encoding them takes ~35 % less CPU (~0.08 s instead of ~0.125 s, docs/performance.md).
+PNG_OPTIONS = {"compress_level": 1}
+
+
 def atomic_savefig(fig, file: Path, **kwargs) -> None:
-    """``fig.savefig`` into a temporary file beside ``file``, then renamed to it (format: the suffix)."""
+    """``fig.savefig`` into a temporary file beside ``file``, then renamed to it (format: the suffix). A PNG
+    is encoded with :data:`PNG_OPTIONS` unless ``pil_kwargs`` is given."""
+    fmt = file.suffix[1:]
+    if fmt == "png":
+        kwargs.setdefault("pil_kwargs", dict(PNG_OPTIONS))
     with atomic_file(file) as tmp:
-        fig.savefig(tmp, format=file.suffix[1:], **kwargs)
+        fig.savefig(tmp, format=fmt, **kwargs)
 
 
 def save_figure(fig, directory: str | Path, stem: str, formats: Sequence[str] = DEFAULT_FORMATS) -> list[Path]:
@@ -235,6 +246,31 @@ def warm_up(formats: Sequence[str] = DEFAULT_FORMATS) -> None:
         fig.savefig(io.BytesIO(), format=fmt)
 
 
+def _warm_worker(formats: Sequence[str]) -> None:
+    """The warm worker's first task: :func:`warm_up`, then collect and freeze what survives (matplotlib's
+    modules and caches), so that :func:`_draw_forked` finds little to collect when the result arrives
+    (its ``gc.collect()`` took ~40 ms in the critical path otherwise)."""
+    import gc
+
+    warm_up(formats)
+    gc.collect()
+    gc.freeze()
+
+
+def _prepare_run_figures(n: int) -> None:
+    """The warm worker's second task: make the figures and axes of the run figures of ``n`` robots that do
+    not depend on the result (:func:`~unimarch.viz.figures.run_figure_frames`), so that drawing begins
+    with them made; then collect and freeze again (as :func:`_warm_worker`)."""
+    import gc
+
+    from .figures import run_figure_frames
+    from .style import prepare_subplots
+
+    prepare_subplots(run_figure_frames(n))
+    gc.collect()
+    gc.freeze()
+
+
 def die_with_parent(parent: int) -> None:
     """Make this (forked) process end when ``parent`` does, even if the parent is killed with SIGKILL, and
     leave SIGINT (Ctrl-C) to the parent.
@@ -272,7 +308,8 @@ class FigureWorkers:
     """Processes that draw run figures in parallel with each other and with the caller.
 
     Started before the simulation (``with FigureWorkers(): ...``), one worker imports matplotlib and warms
-    its caches while the caller simulates; :meth:`write_run_figures` hands it the result, and it forks
+    its caches while the caller simulates (and, after :meth:`prepare`, makes the figures that do not
+    depend on the result); :meth:`write_run_figures` hands it the result, and it forks
     into ``processes`` drawing processes (largest figures first, dealt in turn) and waits for all of them.
     Processes are forked (POSIX ``fork``), so nothing is imported twice; where ``fork`` is unavailable,
     on one core, when the load average leaves less than :data:`BUSY_FREE_CORES` of a core free (unless
@@ -302,7 +339,7 @@ class FigureWorkers:
             self._pool = ProcessPoolExecutor(
                 1, mp_context=multiprocessing.get_context("fork"), initializer=die_with_parent, initargs=(os.getpid(),)
             )
-            self._warm = [self._pool.submit(warm_up, self.formats)]
+            self._warm = [self._pool.submit(_warm_worker, self.formats)]
         return self
 
     def __exit__(self, kind, *exc) -> None:
@@ -315,6 +352,13 @@ class FigureWorkers:
         else:
             self._pool.shutdown(wait=True, cancel_futures=True)
         self._pool = None
+
+    def prepare(self, robots: int) -> None:
+        """Have the warm worker make, after its warm-up and before the result arrives, the figures and axes
+        of the run figures of ``robots`` robots that do not depend on the result (the figures drawn are
+        the same as without; a no-op when not :attr:`parallel`)."""
+        if self._pool is not None:
+            self._warm.append(self._pool.submit(_prepare_run_figures, int(robots)))
 
     def start_run_figures(self, directory, result, robot=None, formats=DEFAULT_FORMATS) -> None:
         """Hand out the figures of :func:`write_run_figures` now and return; that call then waits."""

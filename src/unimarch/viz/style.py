@@ -30,6 +30,8 @@ __all__ = [
     "many_robots",
     "RC_SETTINGS",
     "forget",
+    "forget_prepared",
+    "prepare_subplots",
     "pyplot",
     "robot_colors",
     "robot_label",
@@ -83,10 +85,44 @@ def _apply_settings() -> None:
     matplotlib.rcParams.update(RC_SETTINGS)
 
 
+#: figures made ahead by :func:`prepare_subplots`, by the arguments of their :func:`subplots` call
+_PREPARED: dict[str, list] = {}
+
+
+def _subplots_key(args: tuple, kwargs: dict) -> str:
+    return repr((args, sorted(kwargs.items())))
+
+
+def prepare_subplots(calls) -> None:
+    """Make the figures of ``calls`` (``(args, kwargs)`` of :func:`subplots` calls) now; a later
+    :func:`subplots` call with the same arguments returns one of them instead of making it. What the
+    warm figure worker does while the simulation runs (:class:`~unimarch.viz.files.FigureWorkers`): a
+    figure and its axes are the same made early as made when drawn (the figure settings are applied at
+    both times; nothing else changes the rcParams in that process)."""
+    for args, kwargs in calls:
+        _PREPARED.setdefault(_subplots_key(tuple(args), dict(kwargs)), []).append(_new_subplots(*args, **kwargs))
+
+
+def forget_prepared() -> int:
+    """Drop the figures made by :func:`prepare_subplots` and not used; returns how many there were."""
+    count = sum(len(v) for v in _PREPARED.values())
+    _PREPARED.clear()
+    return count
+
+
 def subplots(*args, **kwargs):
     """``(fig, axes)`` as ``pyplot.subplots`` returns them, with the figures' settings, but a
     ``matplotlib.figure.Figure`` on the Agg canvas: pyplot (its backend machinery, the figure manager)
-    is not imported and the figure needs no closing."""
+    is not imported and the figure needs no closing. A figure made ahead with the same arguments
+    (:func:`prepare_subplots`) is returned if there is one."""
+    if _PREPARED:
+        ready = _PREPARED.get(_subplots_key(args, kwargs))
+        if ready:
+            return ready.pop()
+    return _new_subplots(*args, **kwargs)
+
+
+def _new_subplots(*args, **kwargs):
     _apply_settings()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
