@@ -60,17 +60,27 @@ def test_subplots_returns_a_prepared_figure_for_the_same_arguments_only():
     assert tuple(fig.get_size_inches()) == (3.0, 2.0)
 
 
-@pytest.mark.parametrize("n", [3, 8])
-def test_every_prepared_frame_is_used_by_the_run_figures(n):
-    """run_figure_frames(n) lists exactly the subplots calls the run figures make for n robots (but the
-    trajectories'): drawing them uses up every prepared figure."""
+def _line_of(n: int, t_final: float):
     sc = load_preset("paper-4.1")
     if n != 3:
         data = sc.to_dict()
         data["formation"] = {"kind": "line", "spacing": 0.3}
-        data["robots"] = [{"x": -0.3 * (n - 1 - k), "y": 0.0, "xi": 0.0, "theta": 0.0} for k in range(n)]
+        data["robots"] = [{"x": -0.3 * (n - 1 - k), "y": 0.02 * k, "xi": 0.0, "theta": 0.0} for k in range(n)]
         sc = type(sc).from_dict(data)
-    result = sc.with_override("simulation.t_final", 0.5).run()
+    return sc.with_override("simulation.t_final", t_final).run()
+
+
+@pytest.fixture(scope="module")
+def r8():
+    """Eight robots: the figures with one panel per quantity (more than PANELS_PER_ROBOT_MAX robots)."""
+    return _line_of(8, 2.0)
+
+
+@pytest.mark.parametrize("n", [3, 8])
+def test_every_prepared_frame_is_used_by_the_run_figures(n):
+    """run_figure_frames(n) lists exactly the subplots calls the run figures make for n robots (but the
+    trajectories'): drawing them uses up every prepared figure."""
+    result = _line_of(n, 0.5)
     assert result.n == n
     style.prepare_subplots(figures.run_figure_frames(n))
     made = {key: list(ready) for key, ready in style._PREPARED.items()}
@@ -82,13 +92,16 @@ def test_every_prepared_frame_is_used_by_the_run_figures(n):
     assert used == [s for s in RUN_FIGURES if s != "trajectories"]
 
 
-def test_prepared_figures_give_the_same_pngs_as_the_serial_path(tmp_path, r41):
-    """Frames made ahead (as the warm worker does) and figures made when drawn: the same PNG pixels."""
+@pytest.mark.parametrize(("which", "ticks"), [("r41", 0), ("r41", files.PREPARED_TICKS), ("r41", 12), ("r8", 5)])
+def test_prepared_figures_give_the_same_pngs_as_the_serial_path(tmp_path, request, which, ticks):
+    """Frames made ahead (as the warm worker does), with ticks made ahead (more than drawn: 12), and
+    figures made when drawn: the same PNG pixels."""
+    result = request.getfixturevalue(which)
     serial, prepared = tmp_path / "serial", tmp_path / "prepared"
     serial.mkdir(), prepared.mkdir()
-    write_run_figures(serial, r41, processes=0)
-    style.prepare_subplots(figures.run_figure_frames(r41.n))
-    write_run_figures(prepared, r41, processes=0)
+    write_run_figures(serial, result, processes=0)
+    style.prepare_subplots(figures.run_figure_frames(result.n), ticks=ticks)
+    write_run_figures(prepared, result, processes=0)
     assert style.forget_prepared() == 0
     for stem in RUN_FIGURES:
         a, b = _pixels(serial / f"{stem}.png"), _pixels(prepared / f"{stem}.png")

@@ -257,6 +257,11 @@ def _warm_worker(formats: Sequence[str]) -> None:
     gc.freeze()
 
 
+#: major ticks made ahead on each axis of the prepared run figures: the time axes of a run have five
+#: (0, 5, .. 20 s for the paper's), their y axes five to eleven
+PREPARED_TICKS = 5
+
+
 def _prepare_run_figures(n: int) -> None:
     """The warm worker's second task: make the figures and axes of the run figures of ``n`` robots that do
     not depend on the result (:func:`~unimarch.viz.figures.run_figure_frames`), so that drawing begins
@@ -266,7 +271,7 @@ def _prepare_run_figures(n: int) -> None:
     from .figures import run_figure_frames
     from .style import prepare_subplots
 
-    prepare_subplots(run_figure_frames(n))
+    prepare_subplots(run_figure_frames(n), ticks=PREPARED_TICKS)
     gc.collect()
     gc.freeze()
 

@@ -93,14 +93,22 @@ def _subplots_key(args: tuple, kwargs: dict) -> str:
     return repr((args, sorted(kwargs.items())))
 
 
-def prepare_subplots(calls) -> None:
+def prepare_subplots(calls, ticks: int = 0) -> None:
     """Make the figures of ``calls`` (``(args, kwargs)`` of :func:`subplots` calls) now; a later
     :func:`subplots` call with the same arguments returns one of them instead of making it. What the
     warm figure worker does while the simulation runs (:class:`~unimarch.viz.files.FigureWorkers`): a
     figure and its axes are the same made early as made when drawn (the figure settings are applied at
-    both times; nothing else changes the rcParams in that process)."""
+    both times; nothing else changes the rcParams in that process).
+
+    ``ticks``: also make that many major ticks on each axis (matplotlib makes a tick per tick location
+    when it first draws the axes, copying the first tick's properties; a draw uses as many as it has
+    locations, so ticks made ahead that are not needed are not drawn)."""
     for args, kwargs in calls:
-        _PREPARED.setdefault(_subplots_key(tuple(args), dict(kwargs)), []).append(_new_subplots(*args, **kwargs))
+        made = _new_subplots(*args, **kwargs)
+        for ax in made[0].axes:
+            ax.xaxis.get_major_ticks(ticks)
+            ax.yaxis.get_major_ticks(ticks)
+        _PREPARED.setdefault(_subplots_key(tuple(args), dict(kwargs)), []).append(made)
 
 
 def forget_prepared() -> int:
