@@ -120,3 +120,30 @@ def test_workers_prepared_for_the_robots_write_the_serial_files(tmp_path, r41):
         write_run_figures(parallel, r41, workers=workers)
     for stem in RUN_FIGURES:
         np.testing.assert_array_equal(_pixels(serial / f"{stem}.png")[1], _pixels(parallel / f"{stem}.png")[1])
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_serial_drawing_frees_each_figure_and_restores_the_collector(tmp_path, enabled):
+    """write_figures(processes=0) draws with the collector paused: each figure is freed (collected) before
+    the next is made, and the collector is left as it was (on or off, nothing frozen)."""
+    import gc
+    import weakref
+
+    made = []
+
+    def make():
+        assert all(ref() is None for ref in made), "an earlier figure is still alive"
+        fig, ax = style.subplots(figsize=(2, 1.5))
+        ax.plot([0, 1], [0, 1])
+        made.append(weakref.ref(fig))
+        return fig
+
+    was = gc.isenabled()
+    (gc.enable if enabled else gc.disable)()
+    try:
+        out = files.write_figures(tmp_path, {"a": make, "b": make, "c": make}, processes=0)
+        assert gc.isenabled() == enabled and gc.get_freeze_count() == 0
+    finally:
+        (gc.enable if was else gc.disable)()
+    assert [p.name for stem in out for p in out[stem]] == ["a.png", "b.png", "c.png"]
+    assert all(ref() is None for ref in made)

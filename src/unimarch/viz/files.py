@@ -166,7 +166,7 @@ def write_figures(
     is unavailable."""
     ways = _worker_count() if processes is None else int(processes)
     if ways < 2 or not hasattr(os, "fork"):
-        return {stem: save_figure(make(), directory, stem, formats) for stem, make in makers.items()}
+        return _draw_serially(directory, makers, formats)
     _import_matplotlib()  # once, before forking
     return _draw_forked(directory, makers, formats, balanced_groups(list(makers), costs or {}, ways))
 
@@ -177,6 +177,30 @@ def _write_run_figures_forked(directory, result, robot, formats, ways: int) -> d
     return _draw_forked(
         directory, run_figures(result, robot), formats, balanced_groups(list(RUN_FIGURES), RUN_FIGURE_COSTS, ways)
     )
+
+
+def _draw_serially(directory, makers: dict, formats) -> dict[str, list[Path]]:
+    """``makers`` drawn one after the other in this process, the cyclic collector paused as in
+    :func:`_draw_forked` but without a full collection first (after a simulation, with numpy, scipy and
+    numba loaded, one costs ~0.1 s): what is alive is frozen, and after each figure a collection, which
+    scans only what was made since (the figure's garbage, modules imported meanwhile), frees the
+    figure and freezes the survivors."""
+    import gc
+
+    enabled = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        files = {}
+        for stem, make in makers.items():
+            files[stem] = save_figure(make(), directory, stem, formats)
+            gc.collect()
+            gc.freeze()
+        return files
+    finally:
+        gc.unfreeze()
+        if enabled:
+            gc.enable()
 
 
 def _draw_forked(directory, makers: dict, formats, groups: list[list[str]]) -> dict[str, list[Path]]:
