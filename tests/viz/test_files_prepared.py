@@ -8,7 +8,7 @@ import pytest
 from PIL import Image
 
 from unimarch.config.presets import load_preset
-from unimarch.viz import files, figures, style
+from unimarch.viz import figures, files, style
 from unimarch.viz.files import RUN_FIGURES, FigureWorkers, write_run_figures
 
 
