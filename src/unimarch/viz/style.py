@@ -105,7 +105,7 @@ def prepare_subplots(calls, ticks: int = 0) -> None:
     locations, so ticks made ahead that are not needed are not drawn)."""
     for args, kwargs in calls:
         made = _new_subplots(*args, **kwargs)
-        for ax in made[0].axes:
+        for ax in made[0].axes if ticks > 0 else ():
             ax.xaxis.get_major_ticks(ticks)
             ax.yaxis.get_major_ticks(ticks)
         _PREPARED.setdefault(_subplots_key(tuple(args), dict(kwargs)), []).append(made)
