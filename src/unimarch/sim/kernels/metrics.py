@@ -108,8 +108,9 @@ def robot_peaks(metrics, k, b, u, w, xi, half_axle):
 
     The peak wheel speed is the peak rim speed over ``r``, divided once when the run is done
     (:func:`unimarch.sim.batch.wheel_speed_peaks`), not at every point: rounding is monotonic, so
-    ``max_t fl(|a_t| / r) = fl(max_t |a_t| / r)`` for ``r > 0`` (the same floats; a NaN stays where it was),
-    and the two divisions a robot and point cost ~4 % of a paper-4.1 run."""
+    ``max_t fl(|a_t| / r) = fl(max_t |a_t| / r)`` for ``r > 0`` (the same floats; a NaN stays where it was):
+    two divisions fewer a robot and point (the kernel alone within noise of before: docs/performance.md,
+    "Issue 23, sixth session")."""
     right, left = rim_speeds(xi, w, half_axle)
     metrics[PEAK_ABS_U, k, b] = peak(metrics[PEAK_ABS_U, k, b], u)
     metrics[PEAK_ABS_W, k, b] = peak(metrics[PEAK_ABS_W, k, b], w)
