@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import prange
 
+from ._noalias import NoAliasCompiler
 from .cache import compiled, inline
 from .integrate import Stepper, mark_diverged, rk4_loop, stepper
 from .law import first_robot_out, lane_gains, marching_acceleration, next_mode, path_point, robot_inputs
@@ -75,11 +76,14 @@ class _System(NamedTuple):
     out: Outcome
 
 
-@compiled
+@compiled(pipeline_class=NoAliasCompiler)
 def _robot(system, S, k, pt):
     """The law of robot ``k`` on every lane (its parent's ``z''`` already in ``parent_accel``).
 
-    A compiled function of its own: one call per robot and stage, the lane loop inside vectorised.
+    A compiled function of its own: one call per robot and stage, the lane loop inside vectorised. Its
+    arguments ``noalias`` (:mod:`._noalias`): it writes ``accel`` and ``rk.deriv`` only, each read through
+    no other argument (``S`` is the state or the stage), so the loop vectorises without LLVM's run-time
+    alias checks (~170 comparisons per call: with them the loop stayed scalar).
     """
     p = system.formation.parent[k]
     leader = system.formation.leader[k]
