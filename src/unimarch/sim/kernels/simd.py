@@ -8,6 +8,7 @@ the formation tree and one path table; everything else may differ lane by lane.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -37,7 +38,7 @@ from .layout import (
     Y,
 )
 from .metrics import metric_point, robot_peaks, squared_distance, squared_error
-from .trig import vsincos
+from .trig import LIBM_BEYOND, reduced_sincos
 
 __all__ = ["Blocks", "rk4_blocks"]
 
@@ -114,19 +115,48 @@ def _robot(system, S, k, pt):
 
 
 @inline
-def _field(system, S, row, stage, shift):
-    pt = path_point(system.table, row)
+def _sincos_lanes(S, k, C, Sn):
+    """cos and sin of robot ``k``'s heading on every lane into ``C[k]``, ``Sn[k]``: :func:`.trig.vsincos`'s
+    arithmetic on the rows of the block's arrays (no views: a view is a reference count per call); the libm
+    pass only where a lane is beyond :data:`.trig.LIBM_BEYOND` (counted in the vectorised loop)."""
+    far = 0
+    for b in range(S.shape[2]):
+        x = S[k, THETA, b]
+        C[k, b], Sn[k, b] = reduced_sincos(x)
+        far += 0 if abs(x) < LIBM_BEYOND else 1
+    if far:
+        for b in range(S.shape[2]):
+            x = S[k, THETA, b]
+            if not abs(x) < LIBM_BEYOND:
+                C[k, b] = math.cos(x)
+                Sn[k, b] = math.sin(x)
+
+
+@compiled(pipeline_class=NoAliasCompiler)
+def _stage(system, S, pt):
+    """The vector field at one stage on every lane: sin/cos of every robot, then the robots in tree order.
+
+    A compiled function of its own, its arguments ``noalias`` (:mod:`._noalias`): it writes ``cos``, ``sin``,
+    ``parent_accel``, ``accel`` and ``rk.deriv``, none of them reached through another argument (``S``, the
+    state or the stage, is only read), so its lane loops vectorise without run-time alias checks.
+    """
     order, parent, leader = system.formation.order, system.formation.parent, system.formation.leader
     C, Sn, A, AP = system.cos, system.sin, system.accel, system.parent_accel
     for k in range(S.shape[0]):
-        vsincos(S[k, THETA], C[k], Sn[k])
+        _sincos_lanes(S, k, C, Sn)
     for j in range(S.shape[0]):
         k = order[j]
         if not leader[k]:
             p = parent[k]
-            AP[0, :] = A[p, 0, :]
-            AP[1, :] = A[p, 1, :]
+            for b in range(S.shape[2]):
+                AP[0, b] = A[p, 0, b]
+                AP[1, b] = A[p, 1, b]
         _robot(system, S, k, pt)
+
+
+@inline
+def _field(system, S, row, stage, shift):
+    _stage(system, S, path_point(system.table, row))
 
 
 @inline
