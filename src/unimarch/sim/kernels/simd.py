@@ -17,12 +17,21 @@ from numba import prange
 from ._noalias import NoAliasCompiler
 from .cache import compiled, inline
 from .integrate import Stepper, mark_diverged, rk4_loop, stepper
-from .law import first_robot_out, lane_gains, marching_acceleration, next_mode, path_point, robot_inputs
+from .law import (
+    decoupling_inverse,
+    first_robot_out,
+    lane_gains,
+    marching_acceleration,
+    next_mode,
+    path_point,
+    robot_inputs,
+)
 from .layout import (
     CODE,
     CONTACT_DISTANCE,
     DELTA,
     DELTA_EXIT,
+    ETA4,
     HALF_AXLE,
     LAST_FIELDS,
     OK,
@@ -77,6 +86,30 @@ class _System(NamedTuple):
     out: Outcome
 
 
+@inline
+def _demand(system, S, k, p, leader, b, pt):
+    """Robot ``k``'s velocity and the ``z''`` its marching law demands on lane ``b``: ``(c, s, xi, v, a)``."""
+    C, Sn, AP = system.cos, system.sin, system.parent_accel
+    off, g, laws = system.law.offsets, system.law.gains, system.law.law
+    xi = S[k, XI, b]
+    c = C[k, b]
+    si = Sn[k, b]
+    v = (xi * c, xi * si)
+    a = marching_acceleration(
+        laws[b],
+        leader,
+        (S[k, X, b], S[k, Y, b]),
+        v,
+        (S[p, X, b], S[p, Y, b]),
+        (S[p, XI, b] * C[p, b], S[p, XI, b] * Sn[p, b]),
+        (AP[0, b], AP[1, b]),
+        (off[k, 0, b], off[k, 1, b]),
+        pt,
+        lane_gains(g, b),
+    )
+    return c, si, xi, v, a
+
+
 @compiled(pipeline_class=NoAliasCompiler)
 def _robot(system, S, k, pt):
     """The law of robot ``k`` on every lane (its parent's ``z''`` already in ``parent_accel``).
@@ -88,26 +121,31 @@ def _robot(system, S, k, pt):
     """
     p = system.formation.parent[k]
     leader = system.formation.leader[k]
-    C, Sn, A, AP, D = system.cos, system.sin, system.accel, system.parent_accel, system.rk.deriv
-    off, g, laws, raw, mode = system.law.offsets, system.law.gains, system.law.law, system.law.raw, system.mode
+    A, D, g, raw, mode = system.accel, system.rk.deriv, system.law.gains, system.law.raw, system.mode
     for b in range(S.shape[2]):
-        xi = S[k, XI, b]
-        c = C[k, b]
-        si = Sn[k, b]
-        v = (xi * c, xi * si)
-        a = marching_acceleration(
-            laws[b],
-            leader,
-            (S[k, X, b], S[k, Y, b]),
-            v,
-            (S[p, X, b], S[p, Y, b]),
-            (S[p, XI, b] * C[p, b], S[p, XI, b] * Sn[p, b]),
-            (AP[0, b], AP[1, b]),
-            (off[k, 0, b], off[k, 1, b]),
-            pt,
-            lane_gains(g, b),
-        )
+        c, si, xi, v, a = _demand(system, S, k, p, leader, b, pt)
         u, w, A[k, 0, b], A[k, 1, b] = robot_inputs(mode[k, b], c, si, xi, S[k, THETA, b], a, pt, g[Q0, b], raw[b])
+        D[k, X, b] = v[0]
+        D[k, Y, b] = v[1]
+        D[k, XI, b] = u
+        D[k, THETA, b] = w
+
+
+@compiled(pipeline_class=NoAliasCompiler)
+def _robot_marching(system, S, k, pt):
+    """:func:`_robot` where no lane of robot ``k`` is in eta4 (most steps): the marching law's inputs only.
+    The vectorised :func:`.law.robot_inputs` computes both branches on every lane (eta4's heading wrap has
+    a division) and selects; its marching branch is this loop's arithmetic, so the results are the same.
+    Two functions, not a branch in one: a larger ``_robot`` was no longer inlined by LLVM, and then each
+    call reference-counted the record's ~36 arrays (an atomic pair each)."""
+    p = system.formation.parent[k]
+    leader = system.formation.leader[k]
+    A, D = system.accel, system.rk.deriv
+    for b in range(S.shape[2]):
+        c, si, xi, v, a = _demand(system, S, k, p, leader, b, pt)
+        u, w = decoupling_inverse(c, si, xi, a)
+        A[k, 0, b] = a[0]
+        A[k, 1, b] = a[1]
         D[k, X, b] = v[0]
         D[k, Y, b] = v[1]
         D[k, XI, b] = u
@@ -141,7 +179,7 @@ def _stage(system, S, pt):
     state or the stage, is only read), so its lane loops vectorise without run-time alias checks.
     """
     order, parent, leader = system.formation.order, system.formation.parent, system.formation.leader
-    C, Sn, A, AP = system.cos, system.sin, system.accel, system.parent_accel
+    C, Sn, A, AP, mode = system.cos, system.sin, system.accel, system.parent_accel, system.mode
     for k in range(S.shape[0]):
         _sincos_lanes(S, k, C, Sn)
     for j in range(S.shape[0]):
@@ -151,7 +189,13 @@ def _stage(system, S, pt):
             for b in range(S.shape[2]):
                 AP[0, b] = A[p, 0, b]
                 AP[1, b] = A[p, 1, b]
-        _robot(system, S, k, pt)
+        eta4 = 0
+        for b in range(S.shape[2]):
+            eta4 += 1 if mode[k, b] == ETA4 else 0
+        if eta4:
+            _robot(system, S, k, pt)
+        else:
+            _robot_marching(system, S, k, pt)
 
 
 @inline
