@@ -2,7 +2,9 @@
 
 Structure of arrays with the lane axis contiguous: every inner loop runs over lanes without branches
 (each lane's law, mode and readings are selects inside the law pieces), so LLVM vectorises it
-(AVX2/AVX-512); sin/cos by :func:`.trig.vsincos`. Blocks go to the cores with ``prange``. A block shares
+(AVX2/AVX-512); sin/cos by :func:`.trig.vsincos`'s arithmetic. The vector field of a stage is one compiled
+function with ``noalias`` arguments (:func:`_stage`, :mod:`._noalias`): without them LLVM left the robots'
+lane loop scalar (too many run-time alias checks). Blocks go to the cores with ``prange``. A block shares
 the formation tree and one path table; everything else may differ lane by lane.
 """
 
@@ -200,6 +202,8 @@ def _stage(system, S, pt):
 
 @inline
 def _field(system, S, row, stage, shift):
+    """:func:`_stage` at path-table row ``row`` (``stage``, ``shift``: :func:`.integrate.rk4_loop`'s, unused;
+    inlined, not compiled: rk4_loop passes ``stage`` as a literal, which would compile it once per stage)."""
     _stage(system, S, path_point(system.table, row))
 
 
