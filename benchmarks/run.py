@@ -238,7 +238,12 @@ def bench_batch(results: list, repeats: int, ref_rate: float) -> None:
 
 
 def bench_compile(results: list) -> None:
-    """Cold start: every kernel compiled into an empty numba cache (what a fresh CI clone pays once)."""
+    """Cold start: every kernel compiled into an empty numba cache (what a fresh CI clone pays once).
+
+    The six kinds of run of the paper's preset: RK4 and sampled-data, one run and a batch of two (scalar),
+    SIMD blocks, robot lanes. The row keeps its name; since the sixth session of issue 23 a batch of scalar
+    runs calls the run's kernel on threads instead of a ``prange`` wrapper of its own, so the six runs
+    compile four kernels (``rk4_run``, ``sampled_run``, ``rk4_blocks``, ``robot_lanes_rk4``)."""
     code = (
         "import numpy as np; from unimarch.config.presets import load_preset;"
         "from unimarch.sim.batch import run_batch;"
@@ -271,9 +276,6 @@ COMPILE_CASES = {
     "closed_loop_rhs": "compiled_rhs(c, p)",
     "rk4_run": "run_batch([c], [p], x[None], method='rk4', t_final=0.1, kernel='scalar')",
     "sampled_run": "run_batch([c], [p], x[None], method='sampled', t_final=0.1, kernel='scalar')",
-    "rk4_batch": "run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='rk4', t_final=0.1, kernel='scalar')",
-    "sampled_batch": ("run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='sampled', t_final=0.1, "
-                      "kernel='scalar')"),
     "rk4_blocks": "run_batch([c] * 2, [p] * 2, np.repeat(x[None], 2, 0), method='rk4', t_final=0.1, kernel='simd')",
     "robot_lanes_rk4": "run_batch([c], [p], x[None], method='rk4', t_final=0.1, kernel='lanes')",
     "graph_rk4_run": ("g = load_preset('graph-5'); run_batch([g.controller], [g.path], g.initial_state[None], "
@@ -366,9 +368,14 @@ def bench_sweep_memory(results: list) -> None:
 
 
 def _process(cmd, env=None) -> float:
-    """Run ``cmd``; its CPU seconds (user + system of the process and the children it waited for)."""
+    """Run ``cmd``; its CPU seconds (user + system of the process and the children it waited for).
+
+    ``PYTHONDONTWRITEBYTECODE`` is removed from the child's environment: with it set, every module
+    without a ``__pycache__`` is compiled from source in every repeat (~0.1-0.15 s for the package),
+    which users, who write bytecode, do not pay."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, **(env or {})})
+    child = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run(cmd, check=True, capture_output=True, env={**child, **(env or {})})
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
@@ -382,7 +389,8 @@ def bench_cli(results: list, repeats: int = 5) -> None:
     the default run cannot avoid (numpy, scipy.integrate, numba with its first cached call, matplotlib's
     pyplot), the same command with the figures drawn serially in the main process
     (``UNIMARCH_FIGURE_WORKERS=0``) and with ``--no-plots``. Ratios to these are what to compare between
-    sessions; the machine is shared."""
+    sessions; the machine is shared. The children run without ``PYTHONDONTWRITEBYTECODE`` (see
+    :func:`_process`): the warm-up round writes the bytecode caches, as a user's first run does."""
     py = str(BIN / "python")
     exe = str(BIN / "unimarch")
     floor = ("import numpy, scipy.integrate, numba\n@numba.njit(cache=True)\ndef f(x):\n    return x\n"

@@ -22,6 +22,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.switching import Mode, heading_reference
 from ..model.unicycle import XI, ZOH_QUADRATURE_NODES, ZOH_QUADRATURE_WEIGHTS
+from .buffers import packed_zeros
 from .kernels.layout import (
     BODY_COLUMNS,
     C0,
@@ -99,6 +100,7 @@ __all__ = [
     "NONFINITE",
     "graph_formation",
     "compiled_graph",
+    "wheel_speed_peaks",
 ]
 
 #: what ``run_batch(kernel=...)`` accepts
@@ -390,9 +392,17 @@ class BatchResult:
         return out
 
 
+def wheel_speed_peaks(rim_peaks: np.ndarray, wheel_radius: np.ndarray) -> np.ndarray:
+    """Peak wheel speeds (rad/s) of the kernels' peak rim speeds ``(R, n)`` (m/s,
+    :func:`.kernels.metrics.robot_peaks`) and the runs' wheel radii ``(R,)``; nan where the radius is
+    unknown. The same floats as the peak of the wheel speeds point by point (division rounds monotonically)."""
+    r = np.asarray(wheel_radius, dtype=float)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(np.isfinite(r), rim_peaks / r, np.nan)
+
+
 def _result(grid, run_metrics, robot_metrics, counts, status, initial_modes, switch_log, body, **recorded):
     """A :class:`BatchResult` of the kernels' arrays, run axis first; ``body`` the runs' body rows."""
-    wheels = np.isfinite(body[:, WHEEL_RADIUS])[:, None]
     radius = body[:, CONTACT_DISTANCE] / 2.0
     has_radius = np.isfinite(radius)
     return BatchResult(
@@ -405,8 +415,8 @@ def _result(grid, run_metrics, robot_metrics, counts, status, initial_modes, swi
         peak_abs_w=robot_metrics[:, PEAK_ABS_W],
         peak_abs_u=robot_metrics[:, PEAK_ABS_U],
         peak_abs_xi=robot_metrics[:, PEAK_ABS_XI],
-        peak_wheel_right=np.where(wheels, robot_metrics[:, PEAK_WHEEL_RIGHT], np.nan),
-        peak_wheel_left=np.where(wheels, robot_metrics[:, PEAK_WHEEL_LEFT], np.nan),
+        peak_wheel_right=wheel_speed_peaks(robot_metrics[:, PEAK_WHEEL_RIGHT], body[:, WHEEL_RADIUS]),
+        peak_wheel_left=wheel_speed_peaks(robot_metrics[:, PEAK_WHEEL_LEFT], body[:, WHEEL_RADIUS]),
         min_distance=run_metrics[:, MIN_DISTANCE],
         min_distance_t=run_metrics[:, MIN_DISTANCE_T],
         min_distance_pair=run_metrics[:, [MIN_PAIR_I, MIN_PAIR_J]].astype(np.int64),
@@ -590,7 +600,8 @@ def run_batch(
     the sampled-data loop), as the numpy reference's :class:`~unimarch.sim.result.MetricSamples`, so they
     do not depend on ``output_dt``; ``output_dt`` only sets the recorded grid.
 
-    ``kernel``: ``"scalar"`` runs one run per ``prange`` iteration; ``"simd"`` (RK4, metrics only) runs
+    ``kernel``: ``"scalar"`` runs one kernel call per run on numba's thread count
+    (:func:`unimarch.sim.run_threads.run_each`); ``"simd"`` (RK4, metrics only) runs
     blocks of ``block`` runs in lock-step with the run axis vectorised; ``"auto"`` takes ``"simd"`` for
     RK4 batches of at least 2 runs without recording or switch log; ``"lanes"`` (one RK4 run of any law,
     metrics only, no switch log) puts the robots on the vector lanes, taken by ``"auto"`` from
@@ -646,36 +657,36 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
         graph_rk4_run_swept,
         graph_sampled_run,
         graph_sampled_run_swept,
-        rk4_batch,
-        rk4_batch_swept,
         rk4_run,
         rk4_run_swept,
-        sampled_batch,
-        sampled_batch_swept,
         sampled_run,
         sampled_run_swept,
     )
+    from .run_threads import run_each
 
     R, n = runs.x0.shape[:2]
     T = grid.output_t.size if record else 0
     K = grid.metric_t().size if record else 0
+    # one allocation (sim/buffers.py: a page fault per 2 MiB instead of one per 4 KiB where it is fresh)
     recording = Recording(
-        states=np.zeros((R, T, n, 4)),
-        inputs=np.zeros((R, T, n, 2)),
-        modes=np.zeros((R, T, n), dtype=np.int8),
-        sample_states=np.zeros((R, K, n, 4)),
-        sample_inputs=np.zeros((R, K, n, 2)),
-        sample_figures=np.zeros((R, K, 2)),
-        sample_pairs=np.zeros((R, K, 2), dtype=np.int64),
+        *packed_zeros(
+            ((R, T, n, 4), np.float64),  # states
+            ((R, T, n, 2), np.float64),  # inputs
+            ((R, T, n), np.int8),  # modes
+            ((R, K, n, 4), np.float64),  # sample_states
+            ((R, K, n, 2), np.float64),  # sample_inputs
+            ((R, K, 2), np.float64),  # sample_figures
+            ((R, K, 2), np.int64),  # sample_pairs
+        )
     )
     outcome = _outcome((R,), n, cap)
     initial_modes = runs.modes.copy()
     swept = sweep_flag(n)  # the closest pair by the sweep (the *_swept kernels), else by all pairs
     if grid.method == "rk4":
-        batch, one = (rk4_batch_swept, rk4_run_swept) if swept else (rk4_batch, rk4_run)
+        one = rk4_run_swept if swept else rk4_run
         kernel_grid = RK4Grid(h=grid.h, steps=grid.steps, every=grid.every)
     else:
-        batch, one = (sampled_batch_swept, sampled_run_swept) if swept else (sampled_batch, sampled_run)
+        one = sampled_run_swept if swept else sampled_run
         kernel_grid = SampledGrid(
             period=grid.h,
             t_final=grid.t_final,
@@ -685,17 +696,15 @@ def _run_scalar(grid, runs, law, formation, tab, record, cap):
             nodes=ZOH_QUADRATURE_NODES,
             weights=ZOH_QUADRATURE_WEIGHTS,
         )
-    if isinstance(formation, list):  # graphs: each run its own record, in the calling thread
+    # one kernel call per run, on numba's thread count (one run: in the calling thread, no thread start-up)
+    if isinstance(formation, list):  # graphs: each run its own record
         if grid.method == "rk4":
             one = graph_rk4_run_swept if swept else graph_rk4_run
         else:
             one = graph_sampled_run_swept if swept else graph_sampled_run
-        for r, graph in enumerate(formation):
-            one(r, runs, law, graph, tab, kernel_grid, recording, outcome)
-    elif R > 1:
-        batch(runs, law, formation, tab, kernel_grid, recording, outcome)
-    else:  # in the calling thread: no thread-pool wake-up (milliseconds on a busy machine)
-        one(0, runs, law, formation, tab, kernel_grid, recording, outcome)
+        run_each(lambda r: one(r, runs, law, formation[r], tab, kernel_grid, recording, outcome), R)
+    else:
+        run_each(lambda r: one(r, runs, law, formation, tab, kernel_grid, recording, outcome), R)
     run_metrics, status = outcome.run_metrics[..., 0], outcome.status[..., 0]
     full = status[:, CODE] == LOG_FULL
     if np.any(full) and cap > 0:
