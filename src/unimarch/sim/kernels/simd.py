@@ -2,25 +2,38 @@
 
 Structure of arrays with the lane axis contiguous: every inner loop runs over lanes without branches
 (each lane's law, mode and readings are selects inside the law pieces), so LLVM vectorises it
-(AVX2/AVX-512); sin/cos by :func:`.trig.vsincos`. Blocks go to the cores with ``prange``. A block shares
+(AVX2/AVX-512); sin/cos by :func:`.trig.vsincos`'s arithmetic. The vector field of a stage is one compiled
+function with ``noalias`` arguments (:func:`_stage`, :mod:`._noalias`): without them LLVM left the robots'
+lane loop scalar (too many run-time alias checks). Blocks go to the cores with ``prange``. A block shares
 the formation tree and one path table; everything else may differ lane by lane.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 from numba import prange
 
+from ._noalias import NoAliasCompiler
 from .cache import compiled, inline
 from .integrate import Stepper, mark_diverged, rk4_loop, stepper
-from .law import first_robot_out, lane_gains, marching_acceleration, next_mode, path_point, robot_inputs
+from .law import (
+    decoupling_inverse,
+    first_robot_out,
+    lane_gains,
+    marching_acceleration,
+    next_mode,
+    path_point,
+    robot_inputs,
+)
 from .layout import (
     CODE,
     CONTACT_DISTANCE,
     DELTA,
     DELTA_EXIT,
+    ETA4,
     HALF_AXLE,
     LAST_FIELDS,
     OK,
@@ -35,7 +48,7 @@ from .layout import (
     Y,
 )
 from .metrics import metric_point, robot_peaks, squared_distance, squared_error
-from .trig import vsincos
+from .trig import LIBM_BEYOND, reduced_sincos
 
 __all__ = ["Blocks", "rk4_blocks"]
 
@@ -74,33 +87,44 @@ class _System(NamedTuple):
     out: Outcome
 
 
-@compiled
+@inline
+def _demand(system, S, k, p, leader, b, pt):
+    """Robot ``k``'s velocity and the ``z''`` its marching law demands on lane ``b``: ``(c, s, xi, v, a)``."""
+    C, Sn, AP = system.cos, system.sin, system.parent_accel
+    off, g, laws = system.law.offsets, system.law.gains, system.law.law
+    xi = S[k, XI, b]
+    c = C[k, b]
+    si = Sn[k, b]
+    v = (xi * c, xi * si)
+    a = marching_acceleration(
+        laws[b],
+        leader,
+        (S[k, X, b], S[k, Y, b]),
+        v,
+        (S[p, X, b], S[p, Y, b]),
+        (S[p, XI, b] * C[p, b], S[p, XI, b] * Sn[p, b]),
+        (AP[0, b], AP[1, b]),
+        (off[k, 0, b], off[k, 1, b]),
+        pt,
+        lane_gains(g, b),
+    )
+    return c, si, xi, v, a
+
+
+@compiled(pipeline_class=NoAliasCompiler)
 def _robot(system, S, k, pt):
     """The law of robot ``k`` on every lane (its parent's ``z''`` already in ``parent_accel``).
 
-    A compiled function of its own: one call per robot and stage, the lane loop inside vectorised.
+    A compiled function of its own: one call per robot and stage, the lane loop inside vectorised. Its
+    arguments ``noalias`` (:mod:`._noalias`): it writes ``accel`` and ``rk.deriv`` only, each read through
+    no other argument (``S`` is the state or the stage), so the loop vectorises without LLVM's run-time
+    alias checks (~170 comparisons per call: with them the loop stayed scalar).
     """
     p = system.formation.parent[k]
     leader = system.formation.leader[k]
-    C, Sn, A, AP, D = system.cos, system.sin, system.accel, system.parent_accel, system.rk.deriv
-    off, g, laws, raw, mode = system.law.offsets, system.law.gains, system.law.law, system.law.raw, system.mode
+    A, D, g, raw, mode = system.accel, system.rk.deriv, system.law.gains, system.law.raw, system.mode
     for b in range(S.shape[2]):
-        xi = S[k, XI, b]
-        c = C[k, b]
-        si = Sn[k, b]
-        v = (xi * c, xi * si)
-        a = marching_acceleration(
-            laws[b],
-            leader,
-            (S[k, X, b], S[k, Y, b]),
-            v,
-            (S[p, X, b], S[p, Y, b]),
-            (S[p, XI, b] * C[p, b], S[p, XI, b] * Sn[p, b]),
-            (AP[0, b], AP[1, b]),
-            (off[k, 0, b], off[k, 1, b]),
-            pt,
-            lane_gains(g, b),
-        )
+        c, si, xi, v, a = _demand(system, S, k, p, leader, b, pt)
         u, w, A[k, 0, b], A[k, 1, b] = robot_inputs(mode[k, b], c, si, xi, S[k, THETA, b], a, pt, g[Q0, b], raw[b])
         D[k, X, b] = v[0]
         D[k, Y, b] = v[1]
@@ -108,20 +132,78 @@ def _robot(system, S, k, pt):
         D[k, THETA, b] = w
 
 
+@compiled(pipeline_class=NoAliasCompiler)
+def _robot_marching(system, S, k, pt):
+    """:func:`_robot` where no lane of robot ``k`` is in eta4 (most steps): the marching law's inputs only.
+    The vectorised :func:`.law.robot_inputs` computes both branches on every lane (eta4's heading wrap has
+    a division) and selects; its marching branch is this loop's arithmetic, so the results are the same.
+    Two functions, not a branch in one: a larger ``_robot`` was no longer inlined by LLVM, and then each
+    call reference-counted the record's ~36 arrays (an atomic pair each)."""
+    p = system.formation.parent[k]
+    leader = system.formation.leader[k]
+    A, D = system.accel, system.rk.deriv
+    for b in range(S.shape[2]):
+        c, si, xi, v, a = _demand(system, S, k, p, leader, b, pt)
+        u, w = decoupling_inverse(c, si, xi, a)
+        A[k, 0, b] = a[0]
+        A[k, 1, b] = a[1]
+        D[k, X, b] = v[0]
+        D[k, Y, b] = v[1]
+        D[k, XI, b] = u
+        D[k, THETA, b] = w
+
+
 @inline
-def _field(system, S, row, stage, shift):
-    pt = path_point(system.table, row)
+def _sincos_lanes(S, k, C, Sn):
+    """cos and sin of robot ``k``'s heading on every lane into ``C[k]``, ``Sn[k]``: :func:`.trig.vsincos`'s
+    arithmetic on the rows of the block's arrays (no views: a view is a reference count per call); the libm
+    pass only where a lane is beyond :data:`.trig.LIBM_BEYOND` (counted in the vectorised loop)."""
+    far = 0
+    for b in range(S.shape[2]):
+        x = S[k, THETA, b]
+        C[k, b], Sn[k, b] = reduced_sincos(x)
+        far += 0 if abs(x) < LIBM_BEYOND else 1
+    if far:
+        for b in range(S.shape[2]):
+            x = S[k, THETA, b]
+            if not abs(x) < LIBM_BEYOND:
+                C[k, b] = math.cos(x)
+                Sn[k, b] = math.sin(x)
+
+
+@compiled(pipeline_class=NoAliasCompiler)
+def _stage(system, S, pt):
+    """The vector field at one stage on every lane: sin/cos of every robot, then the robots in tree order.
+
+    A compiled function of its own, its arguments ``noalias`` (:mod:`._noalias`): it writes ``cos``, ``sin``,
+    ``parent_accel``, ``accel`` and ``rk.deriv``, none of them reached through another argument (``S``, the
+    state or the stage, is only read), so its lane loops vectorise without run-time alias checks.
+    """
     order, parent, leader = system.formation.order, system.formation.parent, system.formation.leader
-    C, Sn, A, AP = system.cos, system.sin, system.accel, system.parent_accel
+    C, Sn, A, AP, mode = system.cos, system.sin, system.accel, system.parent_accel, system.mode
     for k in range(S.shape[0]):
-        vsincos(S[k, THETA], C[k], Sn[k])
+        _sincos_lanes(S, k, C, Sn)
     for j in range(S.shape[0]):
         k = order[j]
         if not leader[k]:
             p = parent[k]
-            AP[0, :] = A[p, 0, :]
-            AP[1, :] = A[p, 1, :]
-        _robot(system, S, k, pt)
+            for b in range(S.shape[2]):
+                AP[0, b] = A[p, 0, b]
+                AP[1, b] = A[p, 1, b]
+        eta4 = 0
+        for b in range(S.shape[2]):
+            eta4 += 1 if mode[k, b] == ETA4 else 0
+        if eta4:
+            _robot(system, S, k, pt)
+        else:
+            _robot_marching(system, S, k, pt)
+
+
+@inline
+def _field(system, S, row, stage, shift):
+    """:func:`_stage` at path-table row ``row`` (``stage``, ``shift``: :func:`.integrate.rk4_loop`'s, unused;
+    inlined, not compiled: rk4_loop passes ``stage`` as a literal, which would compile it once per stage)."""
+    _stage(system, S, path_point(system.table, row))
 
 
 @inline
