@@ -1,4 +1,4 @@
-"""kernels/_noalias.py: numba's compiler with the compiled function's pointer arguments marked noalias."""
+"""kernels/noalias.py: numba's compiler with the compiled function's pointer arguments marked noalias."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 
 numba = pytest.importorskip("numba")
 
-from unimarch.sim.kernels._noalias import NoAliasCompiler  # noqa: E402
 from unimarch.sim.kernels.cache import OPTIONS  # noqa: E402
+from unimarch.sim.kernels.noalias import NoAliasCompiler  # noqa: E402
 
 
 def _add_rows(out, a, b):

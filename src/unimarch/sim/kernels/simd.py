@@ -3,7 +3,7 @@
 Structure of arrays with the lane axis contiguous: every inner loop runs over lanes without branches
 (each lane's law, mode and readings are selects inside the law pieces), so LLVM vectorises it
 (AVX2/AVX-512); sin/cos by :func:`.trig.vsincos`'s arithmetic. The vector field of a stage is one compiled
-function with ``noalias`` arguments (:func:`_stage`, :mod:`._noalias`): without them LLVM left the robots'
+function with ``noalias`` arguments (:func:`_stage`, :mod:`.noalias`): without them LLVM left the robots'
 lane loop scalar (too many run-time alias checks). Blocks go to the cores with ``prange``. A block shares
 the formation tree and one path table; everything else may differ lane by lane.
 """
@@ -16,7 +16,6 @@ from typing import NamedTuple
 import numpy as np
 from numba import prange
 
-from ._noalias import NoAliasCompiler
 from .cache import compiled, inline
 from .integrate import Stepper, mark_diverged, rk4_loop, stepper
 from .law import (
@@ -48,6 +47,7 @@ from .layout import (
     Y,
 )
 from .metrics import metric_point, robot_peaks, squared_distance, squared_error
+from .noalias import NoAliasCompiler
 from .trig import LIBM_BEYOND, reduced_sincos
 
 __all__ = ["Blocks", "rk4_blocks"]
@@ -116,7 +116,7 @@ def _robot(system, S, k, pt):
     """The law of robot ``k`` on every lane (its parent's ``z''`` already in ``parent_accel``).
 
     A compiled function of its own: one call per robot and stage, the lane loop inside vectorised. Its
-    arguments ``noalias`` (:mod:`._noalias`): it writes ``accel`` and ``rk.deriv`` only, each read through
+    arguments ``noalias`` (:mod:`.noalias`): it writes ``accel`` and ``rk.deriv`` only, each read through
     no other argument (``S`` is the state or the stage), so the loop vectorises without LLVM's run-time
     alias checks (~170 comparisons per call: with them the loop stayed scalar).
     """
@@ -175,7 +175,7 @@ def _sincos_lanes(S, k, C, Sn):
 def _stage(system, S, pt):
     """The vector field at one stage on every lane: sin/cos of every robot, then the robots in tree order.
 
-    A compiled function of its own, its arguments ``noalias`` (:mod:`._noalias`): it writes ``cos``, ``sin``,
+    A compiled function of its own, its arguments ``noalias`` (:mod:`.noalias`): it writes ``cos``, ``sin``,
     ``parent_accel``, ``accel`` and ``rk.deriv``, none of them reached through another argument (``S``, the
     state or the stage, is only read), so its lane loops vectorise without run-time alias checks.
     """
