@@ -114,17 +114,7 @@ def figure_workers(enabled: bool = True, formats: tuple[str, ...] = ("png",), ro
         return contextlib.nullcontext(None)
     from ..viz.files import FigureWorkers
 
-    workers = FigureWorkers(formats=formats)
-    if robots is None:
-        return workers
-
-    @contextlib.contextmanager
-    def prepared():
-        with workers:
-            workers.prepare(robots)
-            yield workers
-
-    return prepared()
+    return FigureWorkers(formats=formats, robots=robots)
 
 
 def render_run(

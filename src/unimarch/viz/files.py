@@ -348,9 +348,12 @@ class FigureWorkers:
     :func:`unimarch.study.output.atomic_directory` is complete when it is renamed into place.
     """
 
-    def __init__(self, processes: int | None = None, *, formats: Sequence[str] = DEFAULT_FORMATS):
+    def __init__(
+        self, processes: int | None = None, *, formats: Sequence[str] = DEFAULT_FORMATS, robots: int | None = None
+    ):
         self.processes = _worker_count() if processes is None else int(processes)
         self.formats = tuple(formats)  # the formats to warm up for
+        self.robots = robots  # given: the run figures' frames are made on entry (:meth:`prepare`)
         self._pool = None
         self._warm, self._pending = [], {}
 
@@ -369,6 +372,8 @@ class FigureWorkers:
                 1, mp_context=multiprocessing.get_context("fork"), initializer=die_with_parent, initargs=(os.getpid(),)
             )
             self._warm = [self._pool.submit(_warm_worker, self.formats)]
+            if self.robots is not None:
+                self.prepare(self.robots)
         return self
 
     def __exit__(self, kind, *exc) -> None:
