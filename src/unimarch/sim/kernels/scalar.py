@@ -550,8 +550,7 @@ def _finish(system):
 # robots or more, whose loops over the robots are long) keep it.
 @compiled(vectorize=False)
 def rk4_run(r, runs, law, formation, tables, grid, recording, outcome):
-    """RK4 of run ``r`` of a batch (the only run: in the calling thread, no thread-pool wake-up), the closest
-    pair by all pairs (:func:`rk4_run_swept`: by the sweep)."""
+    """RK4 of run ``r`` of a batch, the closest pair by all pairs (:func:`rk4_run_swept`: by the sweep)."""
     system = _system(r, runs, law, formation, tables, recording, outcome, None)
     sample = _sample_point
     if rk4_loop(system, grid.h, grid.steps, grid.every, _field_start, _field, _rule16, _hold, sample, _record, _stop):
