@@ -144,11 +144,14 @@ def rk4_loop(system, h, steps, every, start, field, rule16, hold, sample, record
             break
         dwell(mode, eta4_time, h)
         rk4_first(rk_state, rk_deriv, rk_total, rk_stage, h / 2)
-        field(system, stage, 2 * k + 1, 1, h / 2)
-        rk4_next(rk_state, rk_deriv, rk_total, rk_stage, h / 2)
-        field(system, stage, 2 * k + 1, 2, h / 2)
-        rk4_next(rk_state, rk_deriv, rk_total, rk_stage, h)
-        field(system, stage, 2 * k + 2, 3, h)
+        # stages 1-3 from one call site of `field`, inlined once instead of three times: compile time
+        # -9 % (rk4_run) to -27 % (graph_rk4_run), run time and results unchanged (docs/performance.md,
+        # seventh session); the step loop keeps no reference counting (tests/sim/kernels/test_refcount.py)
+        for j in range(1, 4):
+            shift = h if j == 3 else h / 2
+            field(system, stage, 2 * k + 1 + j // 3, j, shift)
+            if j < 3:
+                rk4_next(rk_state, rk_deriv, rk_total, rk_stage, shift if j == 1 else h)
         if rk4_last(rk_state, rk_deriv, rk_total, h / 6) and stop(system, k + 1):
             return False
     return True
