@@ -584,22 +584,40 @@ def _sampled_loop(system, grid, field, sample_point):
     held = _hold(system)
     metric_rows = samples + 1 + samples * sub
     o = 0
-    for k in range(samples):
+    # t_final is the loop's last turn (k = samples): every piece then has one call site, so it is inlined once
+    # (the field, the metric point, rule (16), the output point); that turn's points are the state itself
+    for k in range(samples + 1):
+        last = k == samples
         t = k * grid.period
         period = min(grid.period, grid.t_final - t)
-        if k > 0:
+        if k > 0 or last:
             _rule16(system, k)
         field(system, s, k, 0, 0.0)
-        dwell(mode, eta4_time, period)
-        for j in range(q):
-            tau = (j / q) * period
-            zoh_step(s, system.inputs, tau, nodes, weights, moved)
-            sample_point(system, held, moved, t + tau, metric_rows + k * q + j, k * q + j)
-        if recorded:
-            for j in range(sub):
-                zoh_step(s, system.inputs, (j / sub) * period, nodes, weights, moved)
-                _record_point(system, moved, o)
-                o += 1
+        if not last:
+            dwell(mode, eta4_time, period)
+        else:
+            for i in range(s.shape[0]):
+                for c in range(s.shape[1]):
+                    moved[i, c] = s[i, c]
+        for j in range(1 if last else q):
+            if last:
+                tt, row, index = grid.t_final, samples, samples * q
+            else:
+                tau = (j / q) * period
+                zoh_step(s, system.inputs, tau, nodes, weights, moved)
+                tt, row, index = t + tau, metric_rows + k * q + j, k * q + j
+            sample_point(system, held, moved, tt, row, index)
+        if recorded or last:
+            for j in range(1 if last else sub):
+                if last:
+                    out = samples * sub
+                else:
+                    zoh_step(s, system.inputs, (j / sub) * period, nodes, weights, moved)
+                    out = o
+                    o += 1
+                _record_point(system, moved, out)
+        if last:
+            break
         zoh_step(s, system.inputs, period, nodes, weights, moved)
         bad = 0
         for i in range(s.shape[0]):
@@ -608,10 +626,6 @@ def _sampled_loop(system, grid, field, sample_point):
                 bad += out_of_bound(s[i, c])
         if bad and _stop(system, k + 1):
             return
-    _rule16(system, samples)
-    field(system, s, samples, 0, 0.0)
-    sample_point(system, held, s, grid.t_final, samples, samples * q)
-    _record_point(system, s, samples * sub)
     _finish(system)
 
 
