@@ -34,7 +34,7 @@ import numba
 import numba.core.compiler
 from numba.core import event
 
-from . import notice
+from . import inlining, notice
 from .layout import OUTSIDE_VALUES
 
 __all__ = [
@@ -136,6 +136,7 @@ def _prune(keep: Path) -> None:
             pass
 
 
+inlining.install()  # before any kernel compiles: numba's inliner without its scope copies per block
 SOURCE_HASH = source_hash()
 _root, _prefix = cache_root()
 #: where this version of the kernel sources is cached
