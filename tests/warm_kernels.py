@@ -56,24 +56,24 @@ def batch(runs, method, kernel, n=3):
     run_batch([c] * runs, [p] * runs, np.repeat(x[None], runs, 0), method=method, t_final=0.05, kernel=kernel)
 """
 
-#: case: (its CPU seconds into an empty cache, measured by this script at load 9-11 on 2026-12-25 with the cases
-#: handed out as below (a case reuses the callees that an earlier case wrote to the cache); the code that
-#: compiles it; the four *_swept: each alone into an empty cache, benchmarks/run.py --compile, load 3). The
-#: sampled kernel from SWEEP_FROM robots: test_layout's 50-robot line and, in a process of its
-#: own, test_budget_memory's 300-robot sampled run (left out, it compiled there: 50 instead of 4 CPU-s). A
-#: batch of scalar runs calls the run's kernel on threads (unimarch.sim.run_threads): nothing more to compile.
+#: case: (its CPU seconds into an empty cache, each alone: benchmarks/run.py's COMPILE_CASES in an A-B against
+#: 37bfd06 at load 1.0, 2026-12-25 14:56-15:00 (docs/performance.md, "Issue 23, seventh session"), only the order
+#: the cases are handed out in (longest first) depends on them; the code that compiles it. The sampled kernel
+#: from SWEEP_FROM robots: test_layout's 50-robot line and, in a process of its own, test_budget_memory's
+#: 300-robot sampled run (left out, it compiled there: 50 instead of 4 CPU-s). A batch of scalar runs calls the
+#: run's kernel on threads (unimarch.sim.run_threads): nothing more to compile.
 CASES = {
     "closed_loop_rhs": (2, 'short("paper-4.1", method="continuous").run()'),
-    "rk4_run": (14, 'short("paper-4.1", method="rk4").run()'),
-    "sampled_run": (18, 'short("paper-4.1", method="sampled").run()'),
-    "rk4_run_swept": (15, 'line(24, method="rk4").run()'),
-    "sampled_run_swept": (18, 'line(24, method="sampled").run()'),
-    "graph_rk4_run": (11, 'short("graph-5", method="rk4").run()'),
-    "graph_rk4_run_swept": (17, 'wedge(30, method="rk4").run()'),
-    "graph_sampled_run": (20, 'short("graph-5", method="sampled").run()'),
-    "graph_sampled_run_swept": (18, 'wedge(30, method="sampled").run()'),
-    "rk4_blocks": (22, 'batch(2, "rk4", "simd")'),
-    "robot_lanes_rk4": (17, 'batch(1, "rk4", "lanes")'),
+    "rk4_run": (8, 'short("paper-4.1", method="rk4").run()'),
+    "sampled_run": (12, 'short("paper-4.1", method="sampled").run()'),
+    "rk4_run_swept": (10, 'line(24, method="rk4").run()'),
+    "sampled_run_swept": (10, 'line(24, method="sampled").run()'),
+    "graph_rk4_run": (10, 'short("graph-5", method="rk4").run()'),
+    "graph_rk4_run_swept": (10, 'wedge(30, method="rk4").run()'),
+    "graph_sampled_run": (11, 'short("graph-5", method="sampled").run()'),
+    "graph_sampled_run_swept": (10, 'wedge(30, method="sampled").run()'),
+    "rk4_blocks": (14, 'batch(2, "rk4", "simd")'),
+    "robot_lanes_rk4": (9, 'batch(1, "rk4", "lanes")'),
 }
 
 #: a process's loop: each line of its stdin names a case; it runs it and answers "ok <case>" or "failed <case>"

@@ -62,28 +62,27 @@ _TOP_PACKAGE = __package__.split(".")[0] + "."
 
 #: The kernels a run calls first, what each computes and about how many seconds it takes to compile into an
 #: empty cache (2-core shared VM, numba 0.68, CPU seconds of the compile, rounded; docs/performance.md, "Issue
-#: 23, third session"). A kernel's compiled callees compile with it; a run needs one of these (a sweep: one per
+#: 23, seventh session"). A kernel's compiled callees compile with it; a run needs one of these (a sweep: one per
 #: method and family).
 ENTRY_KERNELS = {
     # not measured again: run.py --compile builds this right-hand side without calling it (0.3 s)
     "closed_loop_rhs": ("the continuous method's right-hand side", 3),
-    # `python benchmarks/run.py --compile`, 2026-12-25 04:31-04:36, load average 2.9-4.8 (main, 03:13-03:27,
-    # load 5.4-10.6: 20, 19, 29, 26, 39, 15 in this order; side by side at load 5-6, rk4_run 23.6 against
-    # 12.5 and rk4_blocks 40.0 against 23.6 for an intermediate version of these sources)
-    "rk4_run": ("the RK4 method", 11),
-    "sampled_run": ("the sampled-data method", 14),
+    # CPU seconds of each compile into an empty cache, one process each: an A-B of these sources against the
+    # session's start (37bfd06), 2026-12-25 14:56-15:00, load 1.0 (docs/performance.md, "Issue 23, seventh
+    # session"; this machine's speed varies by ~1.3x within a day: read them as about)
+    "rk4_run": ("the RK4 method", 8),
+    "sampled_run": ("the sampled-data method", 10),
     # a batch of scalar runs calls these on threads (unimarch.sim.run_threads; no kernel of its own)
-    "rk4_blocks": ("SIMD blocks of RK4 runs", 22),
-    "robot_lanes_rk4": ("RK4 runs of a large formation", 16),
-    "graph_rk4_run": ("the RK4 method on a formation graph", 14),
-    "graph_sampled_run": ("the sampled-data method on a formation graph", 20),
-    # the same from metrics.SWEEP_FROM robots (the closest pair by the sweep): `run.py --compile --only ...`,
-    # 2026-12-25 09:27-09:40, load 2.7-3.7, two rounds (15-21 CPU-s; in one kernel with the all-pairs loop
-    # behind `if sweep is None` they took 28-57)
-    "rk4_run_swept": ("the RK4 method on a large formation", 15),
-    "sampled_run_swept": ("the sampled-data method on a large formation", 18),
-    "graph_rk4_run_swept": ("the RK4 method on a large formation graph", 17),
-    "graph_sampled_run_swept": ("the sampled-data method on a large formation graph", 18),
+    "rk4_blocks": ("SIMD blocks of RK4 runs", 14),
+    "robot_lanes_rk4": ("RK4 runs of a large formation", 9),
+    "graph_rk4_run": ("the RK4 method on a formation graph", 10),
+    "graph_sampled_run": ("the sampled-data method on a formation graph", 11),
+    # the same from metrics.SWEEP_FROM robots (the closest pair by the sweep; in one kernel with the all-pairs
+    # loop behind `if sweep is None` they took 28-57 CPU-s)
+    "rk4_run_swept": ("the RK4 method on a large formation", 10),
+    "sampled_run_swept": ("the sampled-data method on a large formation", 10),
+    "graph_rk4_run_swept": ("the RK4 method on a large formation graph", 10),
+    "graph_sampled_run_swept": ("the sampled-data method on a large formation graph", 10),
     # the live controller's, compiled during its warm-up, before it reports ready (about 6 s wall for both)
     "hosted_laws": ("the live controller's laws", 5),
     "hosted_modes": ("the live controller's rule (16)", 1),
