@@ -72,7 +72,7 @@ CASES = {
     "graph_rk4_run_swept": (10, 'wedge(30, method="rk4").run()'),
     "graph_sampled_run": (11, 'short("graph-5", method="sampled").run()'),
     "graph_sampled_run_swept": (10, 'wedge(30, method="sampled").run()'),
-    "rk4_blocks": (10, 'batch(2, "rk4", "simd")'),
+    "rk4_blocks": (14, 'batch(2, "rk4", "simd")'),
     "robot_lanes_rk4": (9, 'batch(1, "rk4", "lanes")'),
 }
 

@@ -602,10 +602,10 @@ def run_batch(
 
     ``kernel``: ``"scalar"`` runs one kernel call per run on numba's thread count
     (:func:`unimarch.sim.run_threads.run_each`); ``"simd"`` (RK4, metrics only) runs
-    blocks of ``block`` runs in lock-step with the run axis vectorised (a kernel call per block, the same
-    way); ``"auto"`` takes ``"simd"`` for RK4 batches of at least 2 runs without recording or switch log;
-    ``"lanes"`` (one RK4 run of any law, metrics only, no switch log) puts the robots on the vector lanes,
-    taken by ``"auto"`` from :data:`LANES_FROM` robots; otherwise ``"scalar"``.
+    blocks of ``block`` runs in lock-step with the run axis vectorised; ``"auto"`` takes ``"simd"`` for
+    RK4 batches of at least 2 runs without recording or switch log; ``"lanes"`` (one RK4 run of any law,
+    metrics only, no switch log) puts the robots on the vector lanes, taken by ``"auto"`` from
+    :data:`LANES_FROM` robots; otherwise ``"scalar"``.
     """
     settings = with_overrides(settings, "run_batch", **overrides)
     method = settings.method
@@ -798,7 +798,6 @@ def _lanes_of_blocks(tab_idx, R, block):
 
 def _run_blocks(grid, runs, law, formation, tab, block):
     from .kernels.simd import Blocks, rk4_blocks
-    from .run_threads import run_each
 
     R, n = runs.x0.shape[:2]
     lanes = _lanes_of_blocks(runs.table_index, R, block)
@@ -821,8 +820,7 @@ def _run_blocks(grid, runs, law, formation, tab, block):
         body=lanes_last(runs.body, (0, 2, 1)),
     )
     outcome = _outcome((NB,), n, lanes=(B,))
-    kernel_grid = RK4Grid(h=grid.h, steps=grid.steps, every=grid.every)
-    run_each(lambda i: rk4_blocks(i, blocks, lane_law, formation, tab, kernel_grid, outcome), NB)
+    rk4_blocks(blocks, lane_law, formation, tab, RK4Grid(h=grid.h, steps=grid.steps, every=grid.every), outcome)
     run_metrics = np.empty((R, RUN_METRICS))
     robot_metrics = np.empty((R, ROBOT_METRICS, n))
     status = np.empty((R, STATUS_FIELDS), dtype=np.int64)

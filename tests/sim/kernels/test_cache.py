@@ -148,11 +148,24 @@ def test_importing_the_kernel_modules_compiles_nothing():
     assert dispatchers > 20 and compiled == 0
 
 
-def test_no_kernel_runs_independent_runs_or_blocks_in_a_prange_loop():
-    """A ``prange`` wrapper that calls a compiled kernel compiles that kernel a second time (numba links the
-    callee's module into the wrapper's library and optimises it again: 5-6 CPU-s per scalar wrapper, the SIMD
-    blocks' wrapper likewise); runs and blocks go to threads (``unimarch.sim.run_threads``)."""
+def test_prange_loops_pass_their_index_to_callees_as_int64():
+    """numba types a ``prange`` loop's body with an int64 index and lowers it with an unsigned one, so a
+    compiled callee given the index as it comes compiles twice (uint64 and int64: ``_block_rk4`` did, a third
+    of ``rk4_blocks``' compile time). Every call in a prange loop of the kernels takes ``np.int64(index)``."""
+    loops = 0
     for path in KERNELS.glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.For) and isinstance(node.iter, ast.Call):
-                assert getattr(node.iter.func, "id", None) != "prange", f"{path.name}:{node.lineno}: a prange loop"
+            if not (isinstance(node, ast.For) and isinstance(node.iter, ast.Call)):
+                continue
+            if getattr(node.iter.func, "id", None) != "prange":
+                continue
+            loops += 1
+            index = node.target.id
+            for call in (n for n in ast.walk(node) if isinstance(n, ast.Call)):
+                if ast.unparse(call.func) == "np.int64":
+                    continue
+                for arg in call.args:
+                    assert not (isinstance(arg, ast.Name) and arg.id == index), (
+                        f"{path.name}:{call.lineno}: pass np.int64({index})"
+                    )
+    assert loops >= 1  # rk4_blocks (a batch of scalar runs runs on threads: unimarch.sim.run_threads)

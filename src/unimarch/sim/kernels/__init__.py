@@ -19,10 +19,10 @@ Modules, lowest first
   closest pair and the contacts;
 * :mod:`.integrate` - the one RK4 loop (the family supplies its vector field, rule (16), its output point
   and its stop as functions of its record), the time in eta4, the exact zero-order-hold step;
-* the families, each calling the pieces above: :mod:`.scalar` (one run per call, RK4 or sampled-data
-  ZOH; the only kernels that record trajectories and the switch log), :mod:`.simd` (a block of up to 256
-  metrics-only RK4 runs on the vector lanes per call), :mod:`.lanes` (one large formation with the robots
-  on the vector lanes), :mod:`.continuous` (the right-hand side for scipy's solver), :mod:`.agent`
+* the families, each calling the pieces above: :mod:`.scalar` (one run per ``prange`` iteration, RK4 or
+  sampled-data ZOH; the only kernels that record trajectories and the switch log), :mod:`.simd` (blocks
+  of up to 256 metrics-only RK4 runs on the vector lanes), :mod:`.lanes` (one large formation with the
+  robots on the vector lanes), :mod:`.continuous` (the right-hand side for scipy's solver), :mod:`.agent`
   (one robot's control step and the steps of the robots a live controller hosts, for ``unimarch live``).
 
 Path terms and eq. (17) come in as a table computed by the reference functions themselves

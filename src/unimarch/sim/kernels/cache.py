@@ -73,7 +73,7 @@ ENTRY_KERNELS = {
     "rk4_run": ("the RK4 method", 8),
     "sampled_run": ("the sampled-data method", 10),
     # a batch of scalar runs calls these on threads (unimarch.sim.run_threads; no kernel of its own)
-    "rk4_blocks": ("SIMD blocks of RK4 runs", 10),
+    "rk4_blocks": ("SIMD blocks of RK4 runs", 14),
     "robot_lanes_rk4": ("RK4 runs of a large formation", 9),
     "graph_rk4_run": ("the RK4 method on a formation graph", 10),
     "graph_sampled_run": ("the sampled-data method on a formation graph", 11),

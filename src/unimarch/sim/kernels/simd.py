@@ -4,9 +4,8 @@ Structure of arrays with the lane axis contiguous: every inner loop runs over la
 (each lane's law, mode and readings are selects inside the law pieces), so LLVM vectorises it
 (AVX2/AVX-512); sin/cos by :func:`.trig.vsincos`'s arithmetic. The vector field of a stage is one compiled
 function with ``noalias`` arguments (:func:`_stage`, :mod:`.noalias`): without them LLVM left the robots'
-lane loop scalar (too many run-time alias checks). One call of :func:`rk4_blocks` runs one block; a batch's
-blocks go to the cores on threads (:func:`unimarch.sim.run_threads.run_each`). A block shares the formation
-tree and one path table; everything else may differ lane by lane.
+lane loop scalar (too many run-time alias checks). Blocks go to the cores with ``prange``. A block shares
+the formation tree and one path table; everything else may differ lane by lane.
 """
 
 from __future__ import annotations
@@ -15,6 +14,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba import prange
 
 from .cache import compiled, inline
 from .integrate import Stepper, mark_diverged, rk4_loop, stepper
@@ -287,13 +287,8 @@ def _stop(system, k):
     return alive == 0
 
 
-# One block per call, its blocks on threads (run_threads.run_each): the prange wrapper that called this per block
-# linked it into its own library, where numba optimised and compiled it a second time (docs/performance.md,
-# "Issue 23, seventh session").
 @compiled
-def rk4_blocks(i, blocks, law, formation, tables, grid, outcome):
-    """RK4, metrics only, of block ``i`` of ``blocks`` (its ``B`` runs on the lanes; see
-    :func:`unimarch.sim.batch.run_batch`)."""
+def _block_rk4(i, blocks, law, formation, tables, grid, outcome):
     n, _, B = blocks.x0.shape[1:]
     mode = blocks.modes[i]
     metrics = outcome.robot_metrics[i]
@@ -323,3 +318,12 @@ def rk4_blocks(i, blocks, law, formation, tables, grid, outcome):
         ),
     )
     rk4_loop(system, grid.h, grid.steps, grid.every, _field, _field, _rule16, _hold, _sample, _record, _stop)
+
+
+@compiled(parallel=True)
+def rk4_blocks(blocks, law, formation, tables, grid, outcome):
+    """RK4, metrics only, for ``NB`` blocks of ``B`` runs in parallel (see :func:`unimarch.sim.batch.run_batch`)."""
+    for i in prange(blocks.x0.shape[0]):
+        # as int64: numba types the loop body with an int64 index and lowers it with prange's unsigned one;
+        # passing the index as it comes compiled _block_rk4 twice (uint64 and int64)
+        _block_rk4(np.int64(i), blocks, law, formation, tables, grid, outcome)
