@@ -19,7 +19,7 @@ Modules, lowest first
   closest pair and the contacts;
 * :mod:`.integrate` - the one RK4 loop (the family supplies its vector field, rule (16), its output point
   and its stop as functions of its record), the time in eta4, the exact zero-order-hold step;
-* the families, each calling the pieces above: :mod:`.scalar` (one run per ``prange`` iteration, RK4 or
+* the families, each calling the pieces above: :mod:`.scalar` (one run per call, RK4 or
   sampled-data ZOH; the only kernels that record trajectories and the switch log), :mod:`.simd` (blocks
   of up to 256 metrics-only RK4 runs on the vector lanes), :mod:`.lanes` (one large formation with the
   robots on the vector lanes), :mod:`.continuous` (the right-hand side for scipy's solver), :mod:`.agent`
