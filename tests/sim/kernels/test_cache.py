@@ -123,7 +123,7 @@ def test_kernel_modules_take_outside_values_through_layout_only():
         "time",
         "pathlib",
         "copy",  # inlining.py: numba's inliner, no value of a kernel
-        "inspect",
+        "types",
     }
     for path in KERNELS.glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):

@@ -12,14 +12,15 @@ a piece of this package; each block is otherwise copied as before, and numba's o
 The copies are equal either way (numba's copies of the scope are equal to each other), and the compiled
 kernels are the same: ``rk4_run``'s optimised LLVM IR and machine code are byte-identical with and
 without it (``tests/sim/kernels/test_inlining.py`` compares the IR of a kernel). Where numba's code is not
-the one this was written for (``inline_ir`` not copying blocks with ``copy.deepcopy``), nothing is changed.
+the one this was written for (``inline_ir`` without a nested ``copy_ir`` that calls ``copy.deepcopy``), nothing is
+changed.
 """
 
 from __future__ import annotations
 
 import copy
-import inspect
 import threading
+import types
 
 __all__ = ["install", "uninstall", "installed", "sharing"]
 
@@ -61,6 +62,16 @@ def installed() -> bool:
     return _installed
 
 
+def _copies_blocks_with_deepcopy(inline_ir) -> bool:
+    """Whether numba's ``inline_ir`` is the code this was written for: its nested ``copy_ir`` calls
+    ``copy.deepcopy`` (read from the code object, not the source: no file read at import)."""
+    code = getattr(inline_ir, "__code__", None)
+    if code is None:
+        return False
+    nested = (c for c in code.co_consts if isinstance(c, types.CodeType))
+    return any(c.co_name == "copy_ir" and {"copy", "deepcopy", "blocks"} <= set(c.co_names) for c in nested)
+
+
 def install() -> bool:
     """Make ``InlineWorker.inline_ir`` copy the blocks of this package's pieces with one scope copy per
     copy of the IR (idempotent); returns :func:`installed`."""
@@ -70,11 +81,7 @@ def install() -> bool:
     from numba.core import inline_closurecall as icc
 
     original = icc.InlineWorker.inline_ir
-    try:
-        source = inspect.getsource(original)
-    except (OSError, TypeError):
-        return False
-    if getattr(icc, "copy", None) is not copy or "copy.deepcopy(the_ir.blocks[block_label])" not in source:
+    if getattr(icc, "copy", None) is not copy or not _copies_blocks_with_deepcopy(original):
         return False
 
     def inline_ir(self, caller_ir, block, i, callee_ir, callee_freevars, arg_typs=None):

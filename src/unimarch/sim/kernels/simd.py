@@ -202,7 +202,8 @@ def _stage(system, S, pt):
 @inline
 def _field(system, S, row, stage, shift):
     """:func:`_stage` at path-table row ``row`` (``stage``, ``shift``: :func:`.integrate.rk4_loop`'s, unused;
-    inlined, not compiled: rk4_loop passes ``stage`` as a literal, which would compile it once per stage)."""
+    inlined, not compiled: rk4_loop passes ``stage`` as a literal at stage 0 and a variable at stages 1-3, which
+    would compile a dispatcher once for each)."""
     _stage(system, S, path_point(system.table, row))
 
 
