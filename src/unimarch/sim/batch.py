@@ -13,6 +13,7 @@ status per run in a batch).
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -132,12 +133,13 @@ _TABLES: dict = {}
 _TABLES_MAX = 8
 
 
-def _cached_table(path, grid, times, theta_reading, eta4_reading) -> np.ndarray:
-    """:func:`path_table`, memoised on the path's spec and the grid (sweeps and repeated runs reuse it)."""
+def _cached_table(path, grid, theta_reading, eta4_reading) -> np.ndarray:
+    """:func:`path_table` at ``grid.table_times()``, memoised on the path's spec and the grid (sweeps and
+    repeated runs reuse it; the times are computed only where the table is: 2 x 10^4 of them for 20 s at 1 ms)."""
     try:
         spec = json.dumps(path.to_spec(), sort_keys=True)
     except (AttributeError, TypeError, ValueError):
-        return path_table(path, times, theta_reading, eta4_reading)
+        return path_table(path, grid.table_times(), theta_reading, eta4_reading)
     key = (
         type(path).__name__,
         spec,
@@ -152,7 +154,7 @@ def _cached_table(path, grid, times, theta_reading, eta4_reading) -> np.ndarray:
     tab = _TABLES.get(key)
     if tab is None:
         # shared: the kernels only read it; not marked read-only, which numba would type (and compile) apart
-        tab = path_table(path, times, theta_reading, eta4_reading)
+        tab = path_table(path, grid.table_times(), theta_reading, eta4_reading)
         if len(_TABLES) >= _TABLES_MAX:
             _TABLES.pop(next(iter(_TABLES)))
         _TABLES[key] = tab
@@ -177,7 +179,17 @@ class Grid:
     h: float  # RK4 step or control period
     steps: int  # RK4 steps or samples
     every: int  # RK4: output every `every` steps; sampled: outputs per sample
-    output_t: np.ndarray
+
+    @functools.cached_property
+    def output_t(self) -> np.ndarray:
+        """The output instants: RK4 every ``every``-th step and ``t_final``; sampled ``every`` points per
+        sample and ``t_final``. Computed when first asked for (a metrics-only run never does)."""
+        if self.method == "rk4":
+            ks = np.arange(0, self.steps + 1, self.every)
+            if ks[-1] != self.steps:
+                ks = np.append(ks, self.steps)
+            return ks * self.h
+        return _sub_points(self.h, self.t_final, self.steps, self.every)
 
     @classmethod
     def build(cls, method: str, t_final: float, *, dt: float, output_dt: float, control_period: float) -> Grid:
@@ -188,17 +200,13 @@ class Grid:
             steps = step_count(t_final, dt)
             h = t_final / steps
             every = max(1, int(round(output_dt / h))) if output_dt >= h else 1
-            ks = np.arange(0, steps + 1, every)
-            if ks[-1] != steps:
-                ks = np.append(ks, steps)
-            return cls(method, t_final, h, steps, every, ks * h)
+            return cls(method, t_final, h, steps, every)
         if method == "sampled":
             if not (math.isfinite(control_period) and control_period > 0):
                 raise InputError(f"simulation.control_period must be > 0 (seconds); got {control_period!r}")
             samples = step_count(t_final, control_period)
             sub = step_count(control_period, output_dt)
-            out = _sub_points(control_period, t_final, samples, sub)
-            return cls(method, t_final, control_period, samples, sub, out)
+            return cls(method, t_final, control_period, samples, sub)
         raise InputError(
             f"the compiled engine runs simulation.method = 'rk4' or 'sampled'; got {method!r} "
             "(set simulation.engine = 'numpy' for the continuous solver)"
@@ -515,13 +523,12 @@ def _check_batch(controllers, paths, x0s) -> np.ndarray:
 
 def _tables(controllers, paths, grid):
     """The distinct path tables of a batch ``(G, rows, TABLE_COLUMNS)`` and each run's index into them."""
-    times = grid.table_times()
     tables, index, tab_idx = [], {}, np.empty(len(controllers), dtype=np.int64)
     for r, (c, p) in enumerate(zip(controllers, paths, strict=True)):
         key = (id(p), c.commutation.theta_reading, c.commutation.eta4_reading)
         if key not in index:
             index[key] = len(tables)
-            tables.append(_cached_table(p, grid, times, key[1], key[2]))
+            tables.append(_cached_table(p, grid, key[1], key[2]))
         tab_idx[r] = index[key]
     tab = tables[0][None] if len(tables) == 1 else np.ascontiguousarray(np.stack(tables))
     return tab, tab_idx

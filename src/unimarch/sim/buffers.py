@@ -10,6 +10,8 @@ One allocation of 4 MiB or more is one that numpy advises the kernel to back wit
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["packed_zeros"]
@@ -25,7 +27,7 @@ def packed_zeros(*specs: tuple[tuple[int, ...], type | np.dtype]) -> list[np.nda
     layout, size = [], 0
     for shape, dtype in specs:
         dt = np.dtype(dtype)
-        nbytes = int(np.prod(shape, dtype=np.int64)) * dt.itemsize
+        nbytes = math.prod(shape) * dt.itemsize  # not np.prod: ~3 us a call, 7 arrays a run
         layout.append((size, nbytes, tuple(shape), dt))
         size += -(-nbytes // ALIGN) * ALIGN
     buffer = np.zeros(size + ALIGN, dtype=np.uint8)
