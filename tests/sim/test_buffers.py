@@ -37,3 +37,18 @@ def test_views_are_disjoint():
 def test_empty_and_single(n):
     arrays = packed_zeros(*([((n, 3), np.float64)] * 2))
     assert [a.shape for a in arrays] == [(n, 3), (n, 3)]
+
+
+def test_numpy_integer_dimensions_are_sized_as_python_ints():
+    # a narrow or unsigned numpy integer in a shape must not overflow or turn the size into a float
+    specs = [
+        ((np.uint8(200), np.uint8(200)), np.int8),
+        ((np.int32(70), np.int64(3)), float),
+        ((2, np.uint64(3)), np.int64),
+    ]
+    arrays = packed_zeros(*specs)
+    assert [a.shape for a in arrays] == [(200, 200), (70, 3), (2, 3)]
+    assert [a.nbytes for a in arrays] == [40000, 70 * 3 * 8, 2 * 3 * 8]
+    for k, a in enumerate(arrays):
+        for b in arrays[k + 1 :]:
+            assert not np.shares_memory(a, b)

@@ -27,7 +27,8 @@ def packed_zeros(*specs: tuple[tuple[int, ...], type | np.dtype]) -> list[np.nda
     layout, size = [], 0
     for shape, dtype in specs:
         dt = np.dtype(dtype)
-        nbytes = math.prod(shape) * dt.itemsize  # not np.prod: ~3 us a call, 7 arrays a run
+        # not np.prod (~3 us a call, 7 arrays a run); int() of each: numpy integers would keep their own width
+        nbytes = math.prod(int(d) for d in shape) * dt.itemsize
         layout.append((size, nbytes, tuple(shape), dt))
         size += -(-nbytes // ALIGN) * ALIGN
     buffer = np.zeros(size + ALIGN, dtype=np.uint8)
