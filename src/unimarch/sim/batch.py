@@ -183,7 +183,8 @@ class Grid:
     @functools.cached_property
     def output_t(self) -> np.ndarray:
         """The output instants: RK4 every ``every``-th step and ``t_final``; sampled ``every`` points per
-        sample and ``t_final``. Computed when first asked for (a metrics-only run never does)."""
+        sample and ``t_final``. Computed when first asked for: a metrics-only :func:`run_batch` does not ask (its
+        :meth:`BatchResult.metrics` reads the last)."""
         if self.method == "rk4":
             ks = np.arange(0, self.steps + 1, self.every)
             if ks[-1] != self.steps:

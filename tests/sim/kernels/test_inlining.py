@@ -53,7 +53,7 @@ def test_installed_on_the_tested_numba():
     assert inlining.installed()
 
 
-def test_the_kernel_compiles_to_the_same_llvm_ir_with_and_without(monkeypatch):
+def test_the_kernel_compiles_to_the_same_machine_code_with_and_without(monkeypatch):
     args = _rhs_arguments()
     shared = []
     deepcopy = inlining._SharedScopeCopy.deepcopy

@@ -11,7 +11,7 @@ CPU-s, profiled).
 a piece of this package; each block is otherwise copied as before, and numba's own code does the rest.
 The copies are equal either way (numba's copies of the scope are equal to each other), and the compiled
 kernels are the same: ``rk4_run``'s optimised LLVM IR and machine code are byte-identical with and
-without it (``tests/sim/kernels/test_inlining.py`` compares the IR of a kernel). Where numba's code is not
+without it (``tests/sim/kernels/test_inlining.py`` compares a kernel's machine code). Where numba's code is not
 the one this was written for (``inline_ir`` without a nested ``copy_ir`` that calls ``copy.deepcopy``), nothing is
 changed.
 """
